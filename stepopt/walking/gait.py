@@ -1,0 +1,148 @@
+"""Gait parameters: timing, swing arcs, cart-table constants and preview weights.
+
+A walk is timed as follows (``T = step_period``, ``T_ds = double_support_fraction * T``,
+``T_ss = T - T_ds``)::
+
+    t = 0              initial double support (``initial_double_support``): ZMP goes
+                       from the start-stance midpoint to the first support sole
+    t_i = T_init + i T lift-off of step i; single support for T_ss (swing foot in the air)
+    t_i + T_ss         touch-down of step i; double support for T_ds, ZMP moves to the
+                       next support sole (step i's footprint)
+    t_n-1 + T_ss       touch-down of the last step; ZMP moves to the final stance
+                       midpoint over ``final_double_support``, then stays there.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+from stepopt.walking.errors import WalkingError
+
+
+@dataclass(frozen=True)
+class SwingArc:
+    """Shape of one swing-foot arc.
+
+    The sole rises smoothly to ``height`` during the first ``rise_fraction`` of the
+    single support, may hold it, and comes down during the last ``rise_fraction``.
+    It moves horizontally (and turns) only while it is at least ``clearance`` above
+    the ground, so an obstacle lower than ``clearance`` lying strictly between the
+    two footprints is never touched by the sole. ``clearance = 0`` gives an ordinary
+    step (horizontal motion over the whole swing).
+
+    Attributes:
+        height: Peak sole height [m], > 0.
+        clearance: Sole height [m] held during the horizontal motion, 0 <= clearance < height.
+        rise_fraction: Fraction of the single support spent rising (and descending), in (0, 0.5].
+    """
+
+    height: float
+    clearance: float = 0.0
+    rise_fraction: float = 0.3
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.height) and self.height > 0.0):
+            raise WalkingError(f"swing arc: height {self.height} m must be > 0")
+        if not (0.0 <= self.clearance < self.height):
+            raise WalkingError(
+                f"swing arc: clearance {self.clearance} m must be in [0, height={self.height} m); "
+                "raise the step height or lower the clearance"
+            )
+        if not (0.0 < self.rise_fraction <= 0.5):
+            raise WalkingError(f"swing arc: rise_fraction {self.rise_fraction} must be in (0, 0.5]")
+
+
+@dataclass(frozen=True)
+class GaitParams:
+    """Parameters of the pattern generator (HRP-2 class defaults).
+
+    Attributes:
+        step_period: Duration of one step, single + double support [s].
+        double_support_fraction: Fraction of ``step_period`` in double support, in (0, 1).
+        initial_double_support: Double support before the first lift-off [s].
+        final_double_support: Double support after the last touch-down, during which
+            the ZMP moves to the final stance midpoint [s].
+        step_height: Peak swing-sole height of an ordinary step [m].
+        com_height: Constant CoM height ``z_c`` of the cart-table model [m].
+        gravity: ``g`` [m/s^2].
+        preview_horizon: Preview time ``N dt`` of the ZMP preview controller [s].
+        dt: Control period [s].
+        q_zmp: Weight ``Q_e`` on the ZMP tracking error [1/m^2].
+        r_jerk: Weight ``R`` on the CoM jerk input [s^6/m^2].
+    """
+
+    step_period: float = 0.8
+    double_support_fraction: float = 0.2
+    initial_double_support: float = 1.0
+    final_double_support: float = 1.0
+    step_height: float = 0.05
+    com_height: float = 0.81
+    gravity: float = 9.81
+    preview_horizon: float = 1.6
+    dt: float = 0.005
+    q_zmp: float = 1.0
+    r_jerk: float = 1e-6
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise WalkingError(f"gait.{f.name}: {v!r} is not a finite number")
+        positive = ("step_period", "initial_double_support", "final_double_support", "step_height",
+                    "com_height", "gravity", "preview_horizon", "dt", "q_zmp", "r_jerk")
+        for name in positive:
+            if getattr(self, name) <= 0.0:
+                raise WalkingError(f"gait.{name}: {getattr(self, name)} must be > 0")
+        if not (0.0 < self.double_support_fraction < 1.0):
+            raise WalkingError(
+                f"gait.double_support_fraction: {self.double_support_fraction} must be in (0, 1)"
+            )
+        if self.preview_horizon < 2 * self.dt:
+            raise WalkingError(f"gait.preview_horizon: {self.preview_horizon} s is shorter than two dt")
+        if self.single_support < 2 * self.dt or self.double_support < self.dt:
+            raise WalkingError("gait: single and double support must each last at least a few dt; "
+                               "lengthen step_period or shorten dt")
+
+    @property
+    def double_support(self) -> float:
+        """Double-support duration between two steps ``T_ds`` [s]."""
+        return self.double_support_fraction * self.step_period
+
+    @property
+    def single_support(self) -> float:
+        """Single-support (swing) duration ``T_ss = T - T_ds`` [s]."""
+        return self.step_period - self.double_support
+
+    @property
+    def preview_steps(self) -> int:
+        """Number of preview samples ``N = round(preview_horizon / dt)``."""
+        return int(round(self.preview_horizon / self.dt))
+
+    @property
+    def default_arc(self) -> SwingArc:
+        """Arc of an ordinary step: a single bump of ``step_height``, no clearance hold."""
+        return SwingArc(height=self.step_height, clearance=0.0, rise_fraction=0.5)
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> GaitParams:
+        """Build from a mapping of field names (e.g. a TOML ``[gait]`` table).
+
+        Raises:
+            WalkingError: an unknown key is given.
+        """
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise WalkingError(f"gait: unknown parameter(s) {unknown}; known: {sorted(names)}")
+        return cls(**{k: float(v) for k, v in d.items()})
+
+    @classmethod
+    def from_toml(cls, path: str | Path, table: str = "gait") -> GaitParams:
+        """Load from ``[table]`` of a TOML file (the whole file if the table is absent)."""
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+        return cls.from_dict(data.get(table, data))
