@@ -1,0 +1,160 @@
+"""Initial footstep sequences laid along a stance path, and step-count estimates.
+
+The stance (midpoint of the two soles, mean heading) moves along a path
+``σ(s)``; footprint ``i`` of ``n`` is put at progress ``t_i = min(i/(n-1), 1)``,
+offset by ``±w/2`` laterally (``w`` the nominal width), so the last two steps
+form the goal stance. Two heading profiles are considered:
+
+- *facing*: turn towards the path, walk forwards, turn to the goal heading;
+- *keeping*: interpolate the heading from start to goal (side or back steps).
+
+:func:`estimate_steps` counts the steps each needs under the step bounds and
+the cheaper profile is used.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from stepopt.footsteps.bounds import StepBounds
+from stepopt.footsteps.chain import relative_parameters
+from stepopt.footsteps.step import Side, other_side
+from stepopt.geometry.se2 import wrap_angle
+
+Profile = Literal["facing", "keeping"]
+
+
+@dataclass(frozen=True)
+class StanceTrajectory:
+    """A stance path with a heading profile: ``points`` (K×2) [m], cumulative length [m],
+    start and goal headings [rad] (goal unwrapped) and the profile."""
+
+    points: NDArray[np.float64]
+    theta_start: float
+    theta_goal: float
+    profile: Profile
+
+    @property
+    def lengths(self) -> NDArray[np.float64]:
+        seg = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
+        return np.concatenate([[0.0], np.cumsum(seg)])
+
+    @property
+    def length(self) -> float:
+        return float(self.lengths[-1])
+
+    def point(self, s: float) -> NDArray[np.float64]:
+        """Point at arc length ``s`` [m]."""
+        L = self.lengths
+        if L[-1] < 1e-9:
+            return self.points[0].copy()
+        return np.array([np.interp(s, L, self.points[:, 0]), np.interp(s, L, self.points[:, 1])])
+
+    def tangent_heading(self, s: float) -> float:
+        """Heading [rad] of the path at arc length ``s``."""
+        L = self.lengths
+        k = int(np.clip(np.searchsorted(L, s, side="right") - 1, 0, len(L) - 2))
+        d = self.points[k + 1] - self.points[k]
+        return math.atan2(d[1], d[0])
+
+    def pose(self, t: float) -> NDArray[np.float64]:
+        """Stance pose at progress ``t ∈ [0, 1]``.
+
+        *keeping*: ``θ = θ_s + t (θ_g - θ_s)``; *facing*: the first and last fifths
+        of the progress turn between the start/goal headings and the path's.
+        """
+        s = t * self.length
+        p = self.point(s)
+        if self.profile == "keeping" or self.length < 1e-6:
+            return np.array([p[0], p[1], self.theta_start + t * (self.theta_goal - self.theta_start)])
+        h0 = self.theta_start + wrap_angle(self.tangent_heading(0.0) - self.theta_start)
+        h1 = h0 + wrap_angle(self.tangent_heading(self.length) - h0)
+        hg = h1 + wrap_angle(self.theta_goal - h1)
+        if t < 0.2:
+            th = self.theta_start + (t / 0.2) * (h0 - self.theta_start)
+        elif t > 0.8:
+            th = h1 + ((t - 0.8) / 0.2) * (hg - h1)
+        else:
+            th = h0 + wrap_angle(self.tangent_heading(s) - h0)
+        return np.array([p[0], p[1], th])
+
+
+def _body_motion(dx: float, dy: float, dth: float, b: StepBounds) -> float:
+    """Steps needed to move the stance by ``(dx, dy)`` in its frame and turn by ``dth``."""
+    fwd = max(dx, 0.0) / (0.85 * b.dx_max) + max(-dx, 0.0) / (0.85 * -b.dx_min)
+    lat = abs(dy) / (0.85 * 0.5 * (b.width_max - b.width_nominal))
+    turn = abs(dth) / (0.85 * 0.5 * (b.dtheta_out + b.dtheta_in))
+    return max(fwd + lat, turn)
+
+
+def estimate_steps(traj: StanceTrajectory, bounds: StepBounds) -> int:
+    """Step count the trajectory needs (a generous estimate, +2 for the first and last)."""
+    L = traj.length
+    if traj.profile == "keeping" or L < 1e-6:
+        # Body-frame displacement at the mean heading.
+        th = 0.5 * (traj.theta_start + traj.theta_goal)
+        d = traj.points[-1] - traj.points[0]
+        dx = math.cos(th) * d[0] + math.sin(th) * d[1]
+        dy = -math.sin(th) * d[0] + math.cos(th) * d[1]
+        extra = max(L - float(np.linalg.norm(d)), 0.0)
+        n = _body_motion(dx + extra, dy, traj.theta_goal - traj.theta_start, bounds)
+    else:
+        h0 = traj.tangent_heading(0.0)
+        h1 = traj.tangent_heading(L)
+        turn = abs(wrap_angle(h0 - traj.theta_start)) + abs(wrap_angle(traj.theta_goal - h1))
+        n = _body_motion(L, 0.0, 0.0, bounds) + _body_motion(0.0, 0.0, turn, bounds)
+    return max(2, int(math.ceil(n)) + 2)
+
+
+def trajectory(path: NDArray[np.float64], theta_start: float, theta_goal: float,
+               bounds: StepBounds) -> tuple[StanceTrajectory, int]:
+    """The cheaper of the two heading profiles along ``path`` and its step estimate."""
+    best: tuple[StanceTrajectory, int] | None = None
+    for profile in ("keeping", "facing"):
+        tr = StanceTrajectory(np.asarray(path, float), theta_start, theta_goal, profile)  # type: ignore[arg-type]
+        n = estimate_steps(tr, bounds)
+        if best is None or n < best[1]:
+            best = (tr, n)
+    assert best is not None
+    return best
+
+
+def lay_footsteps(traj: StanceTrajectory, n: int, first: Side, width: float) -> NDArray[np.float64]:
+    """World poses (n×3) of ``n`` footprints along ``traj``, sides alternating from ``first``."""
+    out = []
+    side = first
+    for i in range(1, n + 1):
+        t = 1.0 if n == 1 else min(i / (n - 1), 1.0)
+        st = traj.pose(t)
+        sgn = 1.0 if side == "left" else -1.0
+        out.append([st[0] - sgn * 0.5 * width * math.sin(st[2]),
+                    st[1] + sgn * 0.5 * width * math.cos(st[2]), st[2]])
+        side = other_side(side)
+    return np.array(out)
+
+
+def initial_parameters(p0: NDArray[np.float64], poses: NDArray[np.float64],
+                       sides: list[Side], bounds: StepBounds) -> NDArray[np.float64]:
+    """Relative parameters (3n) of laid footprints, clipped into the step bounds."""
+    q = relative_parameters(p0, poses).reshape(-1, 3)
+    for i, s in enumerate(sides):
+        lo, hi = bounds.box(s)
+        q[i] = np.clip(q[i], lo, hi)
+    return q.reshape(-1)
+
+
+def choose_first(p_left: NDArray[np.float64], p_right: NDArray[np.float64],
+                 goal: NDArray[np.float64]) -> Side:
+    """Which foot starts: the one on the side the goal lies or turns to (right when straight)."""
+    mid = 0.5 * (p_left[:2] + p_right[:2])
+    th = 0.5 * (p_left[2] + p_right[2])
+    d = goal[:2] - mid
+    lateral = -math.sin(th) * d[0] + math.cos(th) * d[1]
+    turn = wrap_angle(goal[2] - th)
+    score = lateral + 0.3 * turn
+    return "left" if score > 0.02 else "right"

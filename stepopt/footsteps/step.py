@@ -1,0 +1,71 @@
+"""A footstep: which foot, and where its sole centre lands."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from stepopt.errors import SceneError
+
+Side = Literal["left", "right"]
+
+
+def other_side(side: Side) -> Side:
+    """The other foot."""
+    return "right" if side == "left" else "left"
+
+
+def side_sign(side: Side) -> float:
+    """``+1`` for the left foot, ``-1`` for the right foot (the lateral direction it lies to)."""
+    return 1.0 if side == "left" else -1.0
+
+
+def _number(obj: dict, key: str, field: str) -> float:
+    if not isinstance(obj, dict):
+        raise SceneError(field, f"expected an object with x, y, theta, got {type(obj).__name__}")
+    if key not in obj:
+        raise SceneError(f"{field}.{key}", "missing number")
+    v = obj[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise SceneError(f"{field}.{key}", f"expected a number, got {type(v).__name__}")
+    if not math.isfinite(v):
+        raise SceneError(f"{field}.{key}", f"must be finite, got {v}")
+    return float(v)
+
+
+@dataclass(frozen=True)
+class Footstep:
+    """A footprint: ``side`` and the sole-centre pose ``(x, y, theta)`` [m, m, rad], world frame."""
+
+    side: Side
+    x: float
+    y: float
+    theta: float
+
+    @property
+    def pose(self) -> np.ndarray:
+        """``(x, y, theta)`` as an array."""
+        return np.array([self.x, self.y, self.theta])
+
+    def to_json(self) -> dict:
+        return {"side": self.side, "x": self.x, "y": self.y, "theta": self.theta}
+
+    @classmethod
+    def from_json(cls, obj: object, field: str = "footstep") -> "Footstep":
+        """Parse ``{"side", "x", "y", "theta"}``; raise :class:`SceneError` naming the field."""
+        if not isinstance(obj, dict):
+            raise SceneError(field, f"expected an object, got {type(obj).__name__}")
+        side = obj.get("side")
+        if side not in ("left", "right"):
+            raise SceneError(f"{field}.side", f"must be 'left' or 'right', got {side!r}")
+        return cls(side, *(_number(obj, k, field) for k in ("x", "y", "theta")))
+
+
+def pose_from_json(obj: object, field: str) -> np.ndarray:
+    """Parse ``{"x", "y", "theta"}`` [m, m, rad] into an array; raise :class:`SceneError`."""
+    if not isinstance(obj, dict):
+        raise SceneError(field, f"expected an object with x, y, theta, got {type(obj).__name__}")
+    return np.array([_number(obj, k, field) for k in ("x", "y", "theta")])

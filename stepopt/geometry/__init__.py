@@ -1,0 +1,1 @@
+"""Planar geometry: SE(2) poses, footprint rectangles, obstacle shapes, distances."""

@@ -1,0 +1,213 @@
+"""The parametric footstep NLP, built once per problem structure.
+
+Decision variables: ``q = (q_1, …, q_n)``, the relative parameters of the
+virtual links (3 per step), and, lifted, the world poses ``p_i`` of the
+footprints tied to them by the chain ``p_i = p_{i-1} ⊕ q_i`` (equality
+constraints): the same problem as the pure chain, but every other constraint
+touches one or two footprints, so derivatives stay sparse and cheap. Parameters ``P``: support-foot start pose, goal,
+obstacle geometry, crossing-bar lines and sides, pinned targets — so a moving
+goal or obstacle only changes ``P`` and the same solver is re-run warm.
+
+    min_q   w_xy ‖m(q) - g_xy‖² + w_θ (θ_m(q) - g_θ)² + w_reg Σ_i ‖q_i - q̄_i‖² + w_fin ‖q_n - q̄_n‖²
+    s.t.    q_min,i ≤ q_i ≤ q_max,i                           (reachability, eq. 7)
+            sep(F_i, F_j) ≥ margin_feet                       (self-collision, eq. 8)
+            sep(F_i, O_k) ≥ margin_obstacle                   (holes, boxes, free bars, eq. 9)
+            σ_ik (n_k·(c_i - a_k)) - h_i(n_k) - ρ_k ≥ margin_bar   (side of a crossed bar)
+            p_i(q) = T_k ⊕ r_i                                (Algorithm 1: steps pinned to a bar)
+
+``sep`` are the conservative smooth separations of :mod:`stepopt.geometry.smooth`,
+so every constraint implies the exact one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from stepopt.footsteps.chain import chain_poses_sym
+from stepopt.footsteps.step import Side, other_side
+from stepopt.geometry.footprint import FootSize
+from stepopt.geometry.smooth import (
+    consecutive_feet_separation,
+    half_plane_clearance,
+    rect_polygon_separation,
+    rect_rect_separation,
+)
+from stepopt.planner.config import PlannerConfig
+
+
+@dataclass(frozen=True)
+class NlpLayout:
+    """What fixes the structure of the NLP (a new layout builds a new solver).
+
+    Attributes:
+        n: Number of steps.
+        first: Foot that moves first.
+        polygons: Vertex count of every obstacle kept at a distance (1 circle, 2 bar, m polygon).
+        n_bars: Number of bars the plan crosses (side constraints on every step).
+        pinned: Indices (0-based) of steps pinned to a bar (Algorithm 1), one bar index each.
+    """
+
+    n: int
+    first: Side
+    polygons: tuple[int, ...] = ()
+    n_bars: int = 0
+    pinned: tuple[tuple[int, int], ...] = ()
+
+    def sides(self) -> list[Side]:
+        """Side of each step ``1 … n``."""
+        out, s = [], self.first
+        for _ in range(self.n):
+            out.append(s)
+            s = other_side(s)
+        return out
+
+    @property
+    def n_params(self) -> int:
+        return 6 + sum(2 * m + 1 for m in self.polygons) + self.n_bars * (5 + self.n) + 3 * len(self.pinned)
+
+
+@dataclass
+class FootstepNlp:
+    """Symbolic NLP of one layout: ``x``, ``p``, ``f``, ``g`` and the constraint bounds."""
+
+    layout: NlpLayout
+    x: ca.SX
+    p: ca.SX
+    f: ca.SX
+    g: ca.SX
+    lbg: np.ndarray
+    ubg: np.ndarray
+    cost: ca.Function  # (x, P) -> f
+
+    @property
+    def n_steps(self) -> int:
+        return self.layout.n
+
+    def split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Split a primal vector into ``q`` (n×3 relative) and world poses (n×3)."""
+        x = np.asarray(x, dtype=float).reshape(-1)
+        n = self.layout.n
+        return x[: 3 * n].reshape(n, 3), x[3 * n:].reshape(n, 3)
+
+    def as_dict(self) -> dict:
+        return {"x": self.x, "p": self.p, "f": self.f, "g": self.g}
+
+
+def pack_parameters(
+    layout: NlpLayout,
+    p0: np.ndarray,
+    goal: np.ndarray,
+    polygons: list[tuple[np.ndarray, float]],
+    bars: list[tuple[np.ndarray, np.ndarray, float, np.ndarray]],
+    pin_targets: list[np.ndarray],
+) -> np.ndarray:
+    """Flatten the numeric parameters in the order :func:`build_nlp` reads them.
+
+    Args:
+        p0: Start pose of the support foot ``(x, y, θ)``.
+        goal: Goal stance ``(x, y, θ)`` with θ unwrapped near the plan's heading.
+        polygons: ``(vertices m×2, radius)`` per kept-away obstacle.
+        bars: ``(point a (2), unit normal n (2), radius ρ, sides σ (n))`` per crossed bar.
+        pin_targets: World target pose per pinned step.
+    """
+    parts: list[np.ndarray] = [np.asarray(p0, float), np.asarray(goal, float)]
+    for (verts, radius), m in zip(polygons, layout.polygons, strict=True):
+        assert verts.shape == (m, 2)
+        parts += [verts.reshape(-1), np.array([radius])]
+    for a, nrm, rho, sides in bars:
+        parts += [np.asarray(a, float), np.asarray(nrm, float), np.array([rho]), np.asarray(sides, float)]
+    parts += [np.asarray(t, float) for t in pin_targets]
+    out = np.concatenate(parts)
+    assert out.size == layout.n_params
+    return out
+
+
+def build_nlp(layout: NlpLayout, foot: FootSize, config: PlannerConfig) -> FootstepNlp:
+    """Build the symbolic NLP of ``layout`` (pure; the caller caches it)."""
+    n = layout.n
+    he = foot.half_extents
+    k = config.smooth_k
+    w = config.weights
+    q = ca.SX.sym("q", 3 * n)
+    pw = ca.SX.sym("p", 3 * n)  # lifted world poses of the footprints
+    x = ca.vertcat(q, pw)
+    P = ca.SX.sym("P", layout.n_params)
+    p0, goal = P[0:3], P[3:6]
+    off = 6
+    poses = [pw[3 * i: 3 * i + 3] for i in range(n)]
+    sides = layout.sides()
+
+    g_list: list[ca.SX] = []
+    lb: list[float] = []
+    ub: list[float] = []
+
+    # The chain (virtual links): p_i = p_{i-1} ⊕ q_i, lifted as equality constraints so that
+    # every other constraint depends on one or two footprints only (sparse derivatives).
+    for i in range(n):
+        prev = p0 if i == 0 else poses[i - 1]
+        link = chain_poses_sym(prev, q[3 * i: 3 * i + 3], 1)[0]
+        g_list.append(poses[i] - link)
+        lb += [0.0, 0.0, 0.0]
+        ub += [0.0, 0.0, 0.0]
+
+    def ineq(expr: ca.SX, low: float) -> None:
+        g_list.append(expr)
+        lb.append(low)
+        ub.append(np.inf)
+
+    # Self-collision (eq. 8): consecutive feet share the ground; "all" adds every pair.
+    ground = [p0] + poses
+    if config.self_collision == "all":
+        for i in range(n + 1):
+            for j in range(i + 1, n + 1):
+                ineq(rect_rect_separation(ground[i], ground[j], he, k), config.margins.feet)
+    else:
+        for i in range(1, n + 1):
+            sign = 1.0 if sides[i - 1] == "left" else -1.0
+            ineq(consecutive_feet_separation(ground[i - 1], ground[i], he, sign, k), config.margins.feet)
+
+    # Obstacles kept at a distance (eq. 9).
+    for m in layout.polygons:
+        verts = [(P[off + 2 * v], P[off + 2 * v + 1]) for v in range(m)]
+        radius = P[off + 2 * m]
+        off += 2 * m + 1
+        margin = config.margins.bar if m == 2 else config.margins.obstacle
+        for pi in poses:
+            ineq(rect_polygon_separation(pi, he, verts, radius, k), margin)
+
+    # Crossed bars: every footprint wholly on its assigned side.
+    for _ in range(layout.n_bars):
+        a = (P[off], P[off + 1])
+        nrm = (P[off + 2], P[off + 3])
+        rho = P[off + 4]
+        sig = P[off + 5: off + 5 + n]
+        off += 5 + n
+        for i, pi in enumerate(poses):
+            sx, sy = sig[i] * nrm[0], sig[i] * nrm[1]
+            ineq(half_plane_clearance(pi, he, a, (sx, sy)) - rho, config.margins.bar)
+
+    # Algorithm 1: steps pinned to the bar they cross.
+    for step, _bar in layout.pinned:
+        target = P[off: off + 3]
+        off += 3
+        g_list.append(poses[step] - target)
+        lb += [0.0, 0.0, 0.0]
+        ub += [0.0, 0.0, 0.0]
+    assert off == layout.n_params
+
+    # Objective.
+    last, prev = poses[-1], poses[-2] if n >= 2 else p0
+    mid_xy = 0.5 * (last[0:2] + prev[0:2])
+    mid_th = 0.5 * (last[2] + prev[2])
+    f = w.goal_xy * ca.sumsqr(mid_xy - goal[0:2]) + w.goal_theta * (mid_th - goal[2]) ** 2
+    nominal = ca.vertcat(*[ca.DM([0.0, config.bounds.width_nominal * (1 if s == "left" else -1), 0.0])
+                           for s in sides])
+    dq = q - nominal
+    f += w.step * ca.sumsqr(dq) + w.final_stance * ca.sumsqr(dq[3 * n - 3:])
+
+    g = ca.vertcat(*g_list) if g_list else ca.SX(0, 1)
+    cost_fn = ca.Function("cost", [x, P], [f])
+    return FootstepNlp(layout, x, P, f, g, np.array(lb), np.array(ub), cost_fn)

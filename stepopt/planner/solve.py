@@ -1,0 +1,100 @@
+"""Solvers of one footstep NLP: the real-time SQP and the IPOPT reference, with warm starts.
+
+Both are CasADi ``nlpsol`` instances of the same symbolic problem:
+
+- ``"sqp"``: CasADi's ``sqpmethod`` with the exact Lagrangian Hessian and the
+  active-set QP solver ``qrqp``; warm-started from the previous primal and dual
+  solution it typically converges in one to three iterations.
+- ``"ipopt"``: the interior-point reference, used cold (and as the fallback).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from stepopt.planner.config import PlannerConfig
+from stepopt.planner.nlp import FootstepNlp
+
+
+@dataclass
+class SolveResult:
+    """One solver run.
+
+    Attributes:
+        x: Primal solution (q then lifted poses).
+        lam_x, lam_g: Multipliers of the bounds and constraints (for the next warm start).
+        f: Objective value.
+        success: The solver reported convergence and the constraints hold to 1e-6.
+        status: Solver return status.
+        iterations: Solver iterations.
+        solve_ms: Wall time of the solver call [ms].
+        solver: ``"sqp"`` or ``"ipopt"``.
+        warm: Whether it started from a previous solution.
+    """
+
+    x: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    f: float
+    success: bool
+    status: str
+    iterations: int
+    solve_ms: float
+    solver: str
+    warm: bool
+
+
+class NlpSolvers:
+    """The SQP and IPOPT solvers of one :class:`FootstepNlp`, built lazily."""
+
+    def __init__(self, nlp: FootstepNlp, config: PlannerConfig) -> None:
+        self.nlp = nlp
+        self.config = config
+        self._solvers: dict[str, ca.Function] = {}
+        self._g = ca.Function("g", [nlp.x, nlp.p], [nlp.g])
+
+    def _get(self, name: str) -> ca.Function:
+        if name not in self._solvers:
+            c = self.config
+            if name == "sqp":
+                opts = {
+                    "qpsol": "qrqp",
+                    "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
+                    "print_time": False, "print_header": False, "print_iteration": False,
+                    "print_status": False, "tol_pr": c.sqp_tol, "tol_du": c.sqp_tol,
+                    "max_iter": min(c.max_iter, 60), "error_on_fail": False,
+                }
+                self._solvers[name] = ca.nlpsol("footsteps_sqp", "sqpmethod", self.nlp.as_dict(), opts)
+            else:
+                opts = {"print_time": False, "error_on_fail": False,
+                        "ipopt": {"print_level": 0, "sb": "yes", "tol": c.ipopt_tol,
+                                  "max_iter": c.max_iter, "acceptable_iter": 0}}
+                self._solvers[name] = ca.nlpsol("footsteps_ipopt", "ipopt", self.nlp.as_dict(), opts)
+        return self._solvers[name]
+
+    def solve(self, solver: str, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, x0: np.ndarray,
+              lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None) -> SolveResult:
+        """Run ``solver`` (``"sqp"`` or ``"ipopt"``) from ``x0`` (and multipliers when given)."""
+        S = self._get(solver)
+        args = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.nlp.lbg, ubg=self.nlp.ubg)
+        warm = lam_x0 is not None and lam_g0 is not None
+        if warm:
+            args.update(lam_x0=lam_x0, lam_g0=lam_g0)
+        t0 = time.perf_counter()
+        r = S(**args)
+        ms = 1e3 * (time.perf_counter() - t0)
+        stats = S.stats()
+        x = np.array(r["x"]).reshape(-1)
+        g = np.array(self._g(x, p)).reshape(-1)
+        viol = max(float(np.max(self.nlp.lbg - g, initial=0.0)), float(np.max(g - self.nlp.ubg, initial=0.0)),
+                   float(np.max(lbx - x, initial=0.0)), float(np.max(x - ubx, initial=0.0)))
+        ok = bool(stats.get("success", False)) and viol <= 1e-6 and np.all(np.isfinite(x))
+        return SolveResult(
+            x=x, lam_x=np.array(r["lam_x"]).reshape(-1), lam_g=np.array(r["lam_g"]).reshape(-1),
+            f=float(r["f"]), success=ok, status=str(stats.get("return_status", "unknown")),
+            iterations=int(stats.get("iter_count", -1)), solve_ms=ms, solver=solver, warm=warm,
+        )

@@ -1,0 +1,99 @@
+"""Exact verification of a footstep plan (rectangles and shapes, not the NLP's smooth bounds).
+
+A plan passes when:
+
+1. sides alternate, starting with the foot that is not the start support;
+2. every step ``q_i = p_{i-1}⁻¹ ⊕ p_i`` lies in its box bounds (tolerance 1e-6);
+3. footprints on the ground together (consecutive ones; every pair with
+   ``self_collision = "all"``) are at least ``margins.feet`` apart;
+4. every footprint is at least its margin away from every obstacle's exact ground region.
+
+Whether the goal is reached is reported separately (:func:`goal_error`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from stepopt.footsteps.bounds import StepBounds
+from stepopt.footsteps.step import Footstep, other_side
+from stepopt.geometry.exact import footprint_distance, footprint_obstacle_distance
+from stepopt.geometry.footprint import FootSize
+from stepopt.geometry.obstacles import Bar
+from stepopt.geometry.se2 import relative, wrap_angle
+from stepopt.planner.config import PlannerConfig
+from stepopt.scene import Scene
+
+TOL = 1e-6
+
+
+@dataclass
+class Verification:
+    """Result of :func:`verify_plan`: ``ok`` and the list of violations (human-readable)."""
+
+    ok: bool
+    violations: list[str] = field(default_factory=list)
+    min_feet_distance: float = float("inf")
+    min_obstacle_distance: float = float("inf")
+
+
+def goal_error(footsteps: list[Footstep], scene: Scene) -> tuple[float, float]:
+    """Distance [m] and heading error [rad] of the final stance to a stance goal.
+
+    The final stance is the midpoint of the last two footprints and their mean heading
+    (with the start feet standing in when fewer than two steps are planned).
+    """
+    feet = [scene.left, scene.right] + [f.pose for f in footsteps]
+    a, b = feet[-1], feet[-2]
+    mid = 0.5 * (a[:2] + b[:2])
+    th = b[2] + 0.5 * wrap_angle(a[2] - b[2])
+    g = scene.goal.pose  # type: ignore[union-attr]
+    return float(np.linalg.norm(mid - g[:2])), abs(wrap_angle(th - g[2]))
+
+
+def verify_plan(footsteps: list[Footstep], scene: Scene, config: PlannerConfig,
+                crossing_steps: set[int] = frozenset()) -> Verification:  # type: ignore[assignment]
+    """Check a plan against the exact geometry; see the module docstring for the rules.
+
+    Args:
+        crossing_steps: Indices of steps allowed the longer crossing bound ``dx_max_crossing``.
+    """
+    bounds: StepBounds = config.bounds
+    foot: FootSize = scene.foot
+    v: list[str] = []
+    if not footsteps:
+        return Verification(True)
+    first = footsteps[0].side
+    support = scene.start_pose(other_side(first))
+    ground = [support] + [f.pose for f in footsteps]
+    side = first
+    for i, f in enumerate(footsteps):
+        if f.side != side:
+            v.append(f"step {i}: side {f.side}, expected {side} (feet alternate)")
+        side = other_side(side)
+    for i, f in enumerate(footsteps):
+        q = relative(ground[i], ground[i + 1])
+        lo, hi = bounds.box(f.side, crossing=i in crossing_steps)
+        if np.any(q < lo - TOL) or np.any(q > hi + TOL):
+            v.append(f"step {i}: relative step {np.round(q, 4).tolist()} outside bounds "
+                     f"[{np.round(lo, 3).tolist()}, {np.round(hi, 3).tolist()}]")
+    pairs = [(i, i + 1) for i in range(len(ground) - 1)]
+    if config.self_collision == "all":
+        pairs = [(i, j) for i in range(len(ground)) for j in range(i + 1, len(ground))]
+    dmin = float("inf")
+    for i, j in pairs:
+        d = footprint_distance(ground[i], ground[j], foot)
+        dmin = min(dmin, d)
+        if d < config.margins.feet - TOL:
+            v.append(f"footprints {i - 1} and {j - 1} are {d:.4f} m apart (< {config.margins.feet} m)")
+    omin = float("inf")
+    for i, f in enumerate(footsteps):
+        for k, o in enumerate(scene.obstacles):
+            margin = config.margins.bar if isinstance(o, Bar) else config.margins.obstacle
+            d = footprint_obstacle_distance(f.pose, foot, o)
+            omin = min(omin, d)
+            if d < margin - TOL:
+                v.append(f"step {i} is {d:.4f} m from obstacles[{k}] ({o.kind}; margin {margin} m)")
+    return Verification(not v, v, dmin, omin)
