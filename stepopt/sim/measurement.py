@@ -1,0 +1,285 @@
+"""What the simulated robot's sensors tell: pose, joints, contact forces, ZMP, falls.
+
+Everything here is read from PyBullet, never from the plan:
+
+- base pose: the URDF base frame (PyBullet reports the base's inertial frame;
+  :meth:`World.base_frame` converts);
+- joints: positions [rad] and velocities [rad/s] in ``robot.joint_names`` order;
+- soles: poses of the sole frames and the contact wrench each sole box gets;
+- measured ZMP (centre of pressure) of all contacts of the robot, for flat
+  ground ``p = Σ_i f_z,i p_i / Σ_i f_z,i`` over the contact points ``p_i``
+  with normal-force components ``f_z,i`` [N] (the friction forces of contacts
+  on the plane z = 0 have no moment about the plane's points);
+- support polygon: convex hull of the sole rectangles (measured sole poses)
+  of the soles that carry at least ``contact_force`` [N];
+- fall: the base frame below ``fall_height`` [m], or any robot link other than
+  the soles touching the floor (including pit walls and bottoms).
+
+The ZMP is averaged over the physics steps of a control cycle
+(:meth:`Sensors.accumulate` after each physics step, :meth:`Sensors.measure`
+once per cycle), which is what a force sensor sampled at 1 kHz and filtered
+to the control rate gives.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+import pybullet as pb
+from numpy.typing import NDArray
+
+from stepopt.sim.world import World
+
+_NORMAL_FORCE = 9  # index of the normal force in a getContactPoints tuple
+_LINK_A = 3
+_BODY_B = 2
+_POS_ON_B = 6
+_NORMAL_ON_B = 7
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    """Thresholds of the measurements.
+
+    Attributes:
+        contact_force: A sole is in contact when its normal force is at least this [N].
+        fall_height: The robot has fallen when its base frame is below this height [m].
+        zmp_margin: The ZMP counts as inside the support polygon when it lies at
+            least this far inside its boundary [m]; a ZMP on an edge means the
+            sole is tipping about that edge.
+    """
+
+    contact_force: float = 20.0
+    fall_height: float = 0.5
+    zmp_margin: float = 0.005
+
+
+@dataclass(frozen=True)
+class SoleState:
+    """One sole, measured.
+
+    Attributes:
+        pose: World placement of the sole frame (centre of the sole, z out of it).
+        force: Sum of the contact forces on the sole box, world frame [N].
+        normal_force: Their component along world z [N] (mean over the cycle).
+        in_contact: ``normal_force >= contact_force``.
+    """
+
+    pose: pin.SE3
+    force: NDArray[np.float64]
+    normal_force: float
+    in_contact: bool
+
+    @property
+    def xy_yaw(self) -> NDArray[np.float64]:
+        """``(x, y, yaw)`` of the sole frame [m, rad] (yaw of its x axis projected on the ground)."""
+        R = self.pose.rotation
+        return np.array([self.pose.translation[0], self.pose.translation[1], math.atan2(R[1, 0], R[0, 0])])
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """The robot's state at one control cycle, from the simulation.
+
+    Attributes:
+        t: Simulation time [s].
+        q: Pinocchio configuration (37,): base frame xyz [m], quaternion xyzw, joints [rad].
+        v: Velocity (36,): base linear and angular velocity in the base frame
+            [m/s, rad/s] (Pinocchio's free-flyer convention), joints [rad/s].
+        com: Centre of mass (3,) [m], world frame.
+        left, right: The soles.
+        zmp: Measured ZMP (2,) [m], or ``None`` when nothing touches the robot.
+        support: Support polygon vertices (k, 2) [m], counter-clockwise; (0, 2) when no sole is in contact.
+        zmp_in_support: ZMP at least ``zmp_margin`` inside the support polygon.
+        fall_reason: Why the robot is considered fallen, or ``None``.
+        obstacle_contact: Some robot link touches a bar or a box.
+    """
+
+    t: float
+    q: NDArray[np.float64]
+    v: NDArray[np.float64]
+    com: NDArray[np.float64]
+    left: SoleState
+    right: SoleState
+    zmp: NDArray[np.float64] | None
+    support: NDArray[np.float64]
+    zmp_in_support: bool
+    fall_reason: str | None
+    obstacle_contact: bool
+
+    @property
+    def fell(self) -> bool:
+        return self.fall_reason is not None
+
+    def sole(self, side: str) -> SoleState:
+        return self.left if side == "left" else self.right
+
+    @property
+    def base(self) -> pin.SE3:
+        """World placement of the base frame."""
+        return pin.XYZQUATToSE3(self.q[:7])
+
+
+def convex_hull(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Convex hull (k, 2) of 2-D points, counter-clockwise (Andrew's monotone chain)."""
+    P = sorted(set(map(tuple, np.round(points, 12))))
+    if len(P) <= 2:
+        return np.array(P, dtype=float).reshape(-1, 2)
+
+    def cross(o: tuple, a: tuple, b: tuple) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list = []
+    for p in P:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    upper: list = []
+    for p in reversed(P):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1], dtype=float)
+
+
+def signed_distance_inside(polygon: NDArray[np.float64], p: NDArray[np.float64]) -> float:
+    """Distance [m] from ``p`` to the boundary of a convex ccw ``polygon``, > 0 inside, < 0 outside.
+
+    Inside it is ``min_e n_e·(p - a_e)`` over the edges ``(a_e, b_e)`` with inward normals
+    ``n_e``; outside, minus the distance to the polygon. Degenerate polygons
+    (fewer than 3 vertices) give ``-inf``.
+    """
+    k = len(polygon)
+    if k < 3:
+        return -math.inf
+    a = polygon
+    b = np.roll(polygon, -1, axis=0)
+    e = b - a
+    L = np.linalg.norm(e, axis=1)
+    n = np.stack([-e[:, 1], e[:, 0]], axis=1) / L[:, None]  # inward for ccw
+    d = np.einsum("ij,ij->i", p[None, :] - a, n)
+    if np.all(d >= 0.0):
+        return float(d.min())
+    # Outside: distance to the nearest edge segment.
+    u = np.clip(np.einsum("ij,ij->i", p[None, :] - a, e) / (L * L), 0.0, 1.0)
+    closest = a + u[:, None] * e
+    return -float(np.min(np.linalg.norm(closest - p[None, :], axis=1)))
+
+
+class Sensors:
+    """Reads a :class:`World`'s robot; one instance per world (it holds the ZMP accumulator).
+
+    Example::
+
+        sensors = Sensors(world)
+        for _ in range(5):
+            world.step()
+            sensors.accumulate()
+        m = sensors.measure(t)
+    """
+
+    def __init__(self, world: World, params: SensorParams = SensorParams()) -> None:
+        self.world = world
+        self.params = params
+        c, b = world.client, world.body
+        n = pb.getNumJoints(b, physicsClientId=c)
+        self._links = list(range(n))
+        self._masses = np.array([pb.getDynamicsInfo(b, j, physicsClientId=c)[0] for j in [-1, *self._links]])
+        self._mass = float(self._masses.sum())
+        self._sole_links = world.sole_links
+        self._obstacles = {o for o in world.obstacle_bodies if o is not None}
+        cfg = world.robot.config
+        hl, hw = 0.5 * cfg.sole_length, 0.5 * cfg.sole_width
+        self._sole_corners = np.array([[hl, hw, 0.0], [-hl, hw, 0.0], [-hl, -hw, 0.0], [hl, -hw, 0.0]])
+        self._reset_accumulator()
+
+    @property
+    def total_mass(self) -> float:
+        """Mass of the robot [kg]."""
+        return self._mass
+
+    def _reset_accumulator(self) -> None:
+        self._n = 0
+        self._fz = 0.0          # Σ f_z [N]
+        self._moment = np.zeros(2)  # Σ f_z p_xy [N m]
+        self._sole_force = np.zeros((2, 3))
+        self._bad_contact = ""
+        self._obstacle_contact = False
+
+    def accumulate(self) -> None:
+        """Add the contacts of the current physics step to the cycle's averages."""
+        w = self.world
+        self._n += 1
+        for cp in pb.getContactPoints(bodyA=w.body, physicsClientId=w.client):
+            fn = cp[_NORMAL_FORCE]
+            # Normal on B points from B to A (towards the robot).
+            f = fn * np.asarray(cp[_NORMAL_ON_B])
+            link, other = cp[_LINK_A], cp[_BODY_B]
+            if link == self._sole_links[0]:
+                self._sole_force[0] += f
+            elif link == self._sole_links[1]:
+                self._sole_force[1] += f
+            elif other in w.floor_bodies and not self._bad_contact:
+                self._bad_contact = self._link_name(link)
+            if other in self._obstacles:
+                self._obstacle_contact = True
+            p = cp[_POS_ON_B]
+            self._fz += f[2]
+            self._moment += f[2] * np.array(p[:2])
+
+    def _link_name(self, link: int) -> str:
+        if link < 0:
+            return self.world.robot.config.root_link
+        return pb.getJointInfo(self.world.body, link, physicsClientId=self.world.client)[12].decode()
+
+    def configuration(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Pinocchio ``q`` (37,) and ``v`` (36,) of the robot now."""
+        w = self.world
+        M = w.base_frame()
+        lin, ang = pb.getBaseVelocity(w.body, physicsClientId=w.client)
+        com_pos = pb.getBasePositionAndOrientation(w.body, physicsClientId=w.client)[0]
+        # Velocity of the base frame origin: v_b = v_c + ω × (p_b - p_c).
+        v_b = np.asarray(lin) + np.cross(ang, M.translation - np.asarray(com_pos))
+        js = pb.getJointStates(w.body, w.joint_indices, physicsClientId=w.client)
+        q = np.concatenate([pin.SE3ToXYZQUAT(M), [s[0] for s in js]])
+        v = np.concatenate([M.rotation.T @ v_b, M.rotation.T @ np.asarray(ang), [s[1] for s in js]])
+        return q, v
+
+    def measure(self, t: float) -> Measurement:
+        """State now, with contact quantities averaged since the last call; resets the averages.
+
+        If :meth:`accumulate` was not called since the last measurement, the
+        contacts of the current physics step are used.
+        """
+        if self._n == 0:
+            self.accumulate()
+        w, P = self.world, self.params
+        q, v = self.configuration()
+        states = pb.getLinkStates(w.body, self._links, computeForwardKinematics=True, physicsClientId=w.client)
+        base_com = np.asarray(pb.getBasePositionAndOrientation(w.body, physicsClientId=w.client)[0])
+        coms = np.vstack([base_com, np.array([s[0] for s in states])])
+        com = self._masses @ coms / self._mass
+        soles = []
+        for k in range(2):
+            s = states[w.sole_frames[k]]
+            pose = pin.XYZQUATToSE3(np.array([*s[4], *s[5]]))
+            force = self._sole_force[k] / self._n
+            fz = float(force[2])
+            soles.append(SoleState(pose, force, fz, fz >= P.contact_force))
+        zmp = self._moment / self._fz if self._fz > 1e-6 else None
+        corners = [(sole.pose.rotation @ self._sole_corners.T).T[:, :2] + sole.pose.translation[:2]
+                   for sole in soles if sole.in_contact]
+        support = convex_hull(np.vstack(corners)) if corners else np.zeros((0, 2))
+        inside = zmp is not None and signed_distance_inside(support, zmp) >= P.zmp_margin
+        reason = None
+        if q[2] < P.fall_height:
+            reason = f"base frame at z = {q[2]:.3f} m, below {P.fall_height} m"
+        elif self._bad_contact:
+            reason = f"link {self._bad_contact} touches the floor"
+        m = Measurement(t=t, q=q, v=v, com=com, left=soles[0], right=soles[1], zmp=zmp, support=support,
+                        zmp_in_support=bool(inside), fall_reason=reason, obstacle_contact=self._obstacle_contact)
+        self._reset_accumulator()
+        return m

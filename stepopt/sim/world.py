@@ -1,0 +1,446 @@
+"""The PyBullet world of a scene: floor with pits, bars, boxes and the robot.
+
+The floor's top is the plane z = 0. Holes of the scene are *pits*: the floor
+is tiled with static boxes of depth ``pit_depth`` [m] everywhere except on the
+grid cells (``floor_cell`` [m] squares) that touch a hole, and a pit bottom
+lies at z = -``pit_depth``. A foot put over a hole therefore finds no support
+and falls in. Bars are static cylinders lying on the floor (axis along the bar,
+centre at z = radius); boxes are static boxes. Bars and boxes can be moved
+while simulating (:meth:`World.move_obstacle`); moving a hole rebuilds the
+floor.
+
+The robot is loaded from its URDF at the reference posture ``q0`` of
+:func:`stepopt.robot.load_robot`, moved in the plane so that its soles lie on
+the scene's start stance. PyBullet places a body by its base *inertial* frame;
+:meth:`World.base_frame` and :meth:`World.set_configuration` convert to and from
+the URDF base frame used by Pinocchio.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+import pybullet as pb
+import shapely
+from numpy.typing import NDArray
+
+from stepopt.errors import StepoptError
+from stepopt.geometry.obstacles import Bar, Box, CircleHole, Obstacle, PolygonHole
+from stepopt.robot import Robot
+from stepopt.scene import HandGoal, Scene, StanceGoal
+
+
+class SimulationError(StepoptError):
+    """The simulation cannot be set up or run as asked."""
+
+
+@dataclass(frozen=True)
+class WorldParams:
+    """Physics and geometry of the simulated world.
+
+    Attributes:
+        time_step: Physics step [s] (1 kHz by default).
+        gravity: Gravity magnitude [m/s^2], along -z.
+        solver_iterations: Iterations of PyBullet's constraint solver per step
+            (the cost of a step grows linearly with it; 30 keeps joint motors
+            and contacts converged for this robot).
+        floor_margin: The floor extends this far around the start stance, the
+            goal and every obstacle [m].
+        floor_cell: Grid resolution of the floor around holes [m]; a pit covers
+            every cell that touches its hole, so it is at most one cell larger.
+        pit_depth: Depth of the pits [m]; also the floor tiles' thickness.
+        friction: Lateral friction coefficient of the floor and obstacles.
+        use_inertia_from_file: Use the URDF inertias (not ones recomputed from
+            the collision shapes).
+    """
+
+    time_step: float = 1e-3
+    gravity: float = 9.81
+    solver_iterations: int = 30
+    floor_margin: float = 2.0
+    floor_cell: float = 0.01
+    pit_depth: float = 0.5
+    friction: float = 1.0
+    use_inertia_from_file: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("time_step", "gravity", "floor_margin", "floor_cell", "pit_depth", "friction"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise SimulationError(f"world.{name}: {v} must be a finite number > 0")
+        if self.solver_iterations < 1:
+            raise SimulationError(f"world.solver_iterations: {self.solver_iterations} must be >= 1")
+
+
+@dataclass(frozen=True)
+class FloorTile:
+    """One floor box: ground rectangle ``[x0, x1] × [y0, y1]`` [m], top at z = 0."""
+
+    x0: float
+    x1: float
+    y0: float
+    y1: float
+
+
+FLOOR_RGBA = (0.75, 0.75, 0.72, 1.0)
+PIT_RGBA = (0.15, 0.15, 0.15, 1.0)
+BAR_RGBA = (0.85, 0.45, 0.1, 1.0)
+BOX_RGBA = (0.55, 0.4, 0.25, 1.0)
+TARGET_RGBA = (0.9, 0.1, 0.1, 1.0)
+
+
+def _scene_bounds(scene: Scene, margin: float) -> tuple[float, float, float, float]:
+    """``(x0, x1, y0, y1)`` [m] covering start, goal and obstacles, plus ``margin``."""
+    pts = [scene.left[:2], scene.right[:2]]
+    if isinstance(scene.goal, StanceGoal):
+        pts.append(np.array([scene.goal.x, scene.goal.y]))
+    elif isinstance(scene.goal, HandGoal):
+        pts.append(np.array(scene.goal.point[:2]))
+    for o in scene.obstacles:
+        x0, y0, x1, y1 = shapely.bounds(o.ground_shape())
+        r = o.ground_radius
+        pts += [np.array([x0 - r, y0 - r]), np.array([x1 + r, y1 + r])]
+    P = np.array(pts)
+    lo, hi = P.min(axis=0) - margin, P.max(axis=0) + margin
+    return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
+
+
+def hole_mask(obstacles: Sequence[Obstacle], x_edges: NDArray[np.float64],
+              y_edges: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Cells of the grid (``x_edges`` × ``y_edges`` [m]) that touch a hole, shape (ny, nx).
+
+    A cell ``[x_i, x_i+1] × [y_j, y_j+1]`` touches a circular hole if the
+    distance from the centre to the cell is below the radius, and a polygonal
+    hole if their interiors intersect.
+    """
+    nx, ny = len(x_edges) - 1, len(y_edges) - 1
+    mask = np.zeros((ny, nx), dtype=bool)
+    for o in obstacles:
+        if not isinstance(o, (CircleHole, PolygonHole)):
+            continue
+        bx0, by0, bx1, by1 = shapely.bounds(o.ground_shape())
+        r = o.ground_radius
+        i0 = max(int(np.searchsorted(x_edges, bx0 - r, side="right")) - 1, 0)
+        i1 = min(int(np.searchsorted(x_edges, bx1 + r, side="left")), nx)
+        j0 = max(int(np.searchsorted(y_edges, by0 - r, side="right")) - 1, 0)
+        j1 = min(int(np.searchsorted(y_edges, by1 + r, side="left")), ny)
+        if i0 >= i1 or j0 >= j1:
+            continue
+        xl, xh = x_edges[i0:i1][None, :], x_edges[i0 + 1:i1 + 1][None, :]
+        yl, yh = y_edges[j0:j1][:, None], y_edges[j0 + 1:j1 + 1][:, None]
+        if isinstance(o, CircleHole):
+            dx = np.maximum(np.maximum(xl - o.x, o.x - xh), 0.0)
+            dy = np.maximum(np.maximum(yl - o.y, o.y - yh), 0.0)
+            touch = dx * dx + dy * dy < o.radius * o.radius
+        else:
+            cells = shapely.box(np.broadcast_to(xl, (j1 - j0, i1 - i0)), np.broadcast_to(yl, (j1 - j0, i1 - i0)),
+                                np.broadcast_to(xh, (j1 - j0, i1 - i0)), np.broadcast_to(yh, (j1 - j0, i1 - i0)))
+            touch = shapely.area(shapely.intersection(cells, o.ground_shape())) > 1e-12
+        mask[j0:j1, i0:i1] |= touch
+    return mask
+
+
+def floor_tiles(scene: Scene, params: WorldParams) -> list[FloorTile]:
+    """Rectangles tiling the floor region minus the holes' cells.
+
+    The grid columns are cut at the edges of each hole's bounding box; in each
+    column interval, rows of cells with the same runs of floor are merged. A
+    floor without holes is one tile, the floor around a hole is four large
+    tiles, and only inside a hole's bounding box is the floor cut into strips
+    one cell high (about two per cell row of the hole).
+    """
+    x0, x1, y0, y1 = _scene_bounds(scene, params.floor_margin)
+    c = params.floor_cell
+    nx, ny = max(int(math.ceil((x1 - x0) / c)), 1), max(int(math.ceil((y1 - y0) / c)), 1)
+    x_edges = x0 + c * np.arange(nx + 1)
+    y_edges = y0 + c * np.arange(ny + 1)
+    floor = ~hole_mask(scene.obstacles, x_edges, y_edges)
+    cuts = {0, nx}
+    if not floor.all():  # interval edges: where a column with hole cells starts or ends
+        d = np.diff(np.concatenate([[0], (~floor.all(axis=0)).astype(np.int8), [0]]))
+        cuts |= set(np.flatnonzero(d != 0).tolist())
+
+    def runs(row: NDArray[np.bool_]) -> list[tuple[int, int]]:
+        d = np.diff(np.concatenate([[0], row.astype(np.int8), [0]]))
+        return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+
+    tiles: list[FloorTile] = []
+    edges = sorted(cuts)
+    for a, b in zip(edges[:-1], edges[1:]):
+        sub = floor[:, a:b]
+        j = 0
+        while j < ny:
+            k = j + 1
+            while k < ny and np.array_equal(sub[k], sub[j]):
+                k += 1
+            tiles += [FloorTile(float(x_edges[a + u]), float(x_edges[a + w]), float(y_edges[j]), float(y_edges[k]))
+                      for u, w in runs(sub[j])]
+            j = k
+    return tiles
+
+
+def _yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
+    return (0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
+
+
+def bar_placement(bar: Bar) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+    """Position [m] and quaternion (xyzw) of a cylinder (axis z) lying along ``bar`` on the floor."""
+    x, y, yaw = bar.pose
+    # Rotate the cylinder axis z onto x (pitch +90°), then yaw about world z.
+    q = pb.multiplyTransforms((0, 0, 0), _yaw_quaternion(float(yaw)),
+                              (0, 0, 0), pb.getQuaternionFromEuler((0.0, 0.5 * math.pi, 0.0)))[1]
+    return (float(x), float(y), bar.radius), tuple(q)  # type: ignore[return-value]
+
+
+def start_configuration(robot: Robot, scene: Scene) -> NDArray[np.float64]:
+    """``q0`` moved in the plane so that its sole midpoint and heading are those of the start stance.
+
+    ``oM_base = SE2(m, θ) · M_base(q0)`` with ``m`` the midpoint of the start
+    soles and ``θ`` their mean heading [m, rad].
+    """
+    mid = 0.5 * (scene.left[:2] + scene.right[:2])
+    th = float(scene.right[2] + 0.5 * math.remainder(scene.left[2] - scene.right[2], 2.0 * math.pi))
+    M = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, th), np.array([mid[0], mid[1], 0.0]))
+    q = np.array(robot.q0, dtype=float)
+    q[:7] = pin.SE3ToXYZQUAT(M * pin.XYZQUATToSE3(q[:7]))
+    return q
+
+
+@dataclass
+class World:
+    """A PyBullet world built from a scene (see :func:`build_world`).
+
+    Attributes:
+        client: PyBullet physics client id.
+        robot: The robot model loaded in it.
+        scene: The scene as currently simulated (updated by :meth:`move_obstacle`).
+        params: World parameters.
+        body: PyBullet body id of the robot.
+        floor_bodies: Body ids of the floor (tiles and pit bottom).
+        obstacle_bodies: Body id of each scene obstacle (``None`` for holes).
+        joint_indices: PyBullet joint index of each of ``robot.joint_names``.
+        link_index: Link name -> PyBullet link index (-1 for the base link).
+        sole_links: PyBullet indices of the links carrying the sole boxes, (left, right).
+        sole_frames: PyBullet indices of the sole frames (``l_sole``, ``r_sole``), (left, right).
+        effort_limits: Joint effort limits [N m], in ``robot.joint_names`` order.
+        floor_tiles: Tiles the floor is made of.
+    """
+
+    client: int
+    robot: Robot
+    scene: Scene
+    params: WorldParams
+    body: int
+    floor_bodies: tuple[int, ...]
+    obstacle_bodies: list[int | None]
+    joint_indices: list[int]
+    link_index: dict[str, int]
+    sole_links: tuple[int, int]
+    sole_frames: tuple[int, int]
+    effort_limits: NDArray[np.float64]
+    floor_tiles: list[FloorTile] = field(default_factory=list)
+    _base_inertial: tuple = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+    _target_body: int | None = None
+
+    # ------------------------------------------------------------------ time
+    def step(self, n: int = 1) -> None:
+        """Advance the physics by ``n`` steps of ``params.time_step`` [s]."""
+        for _ in range(n):
+            pb.stepSimulation(physicsClientId=self.client)
+
+    # ------------------------------------------------------------- robot I/O
+    def base_frame(self) -> pin.SE3:
+        """World placement of the URDF base frame (not PyBullet's base inertial frame)."""
+        com_pos, com_orn = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
+        inv_pos, inv_orn = pb.invertTransform(*self._base_inertial)
+        pos, orn = pb.multiplyTransforms(com_pos, com_orn, inv_pos, inv_orn)
+        return pin.XYZQUATToSE3(np.array([*pos, *orn]))
+
+    def set_configuration(self, q: NDArray[np.float64], v: NDArray[np.float64] | None = None) -> None:
+        """Teleport the robot to the Pinocchio configuration ``q`` (37,) (xyz [m], quat xyzw, joints [rad]).
+
+        Velocities are set to ``v`` (36,) [m/s, rad/s] or zero.
+        """
+        M = pin.XYZQUATToSE3(np.asarray(q[:7], dtype=float))
+        C = M * pin.XYZQUATToSE3(np.array([*self._base_inertial[0], *self._base_inertial[1]]))
+        xyzquat = pin.SE3ToXYZQUAT(C)
+        lin = np.zeros(3) if v is None else M.rotation @ v[:3]
+        ang = np.zeros(3) if v is None else M.rotation @ v[3:6]
+        if v is not None:  # velocity of the inertial origin: v_c = v_b + ω × (p_c - p_b)
+            lin = lin + np.cross(ang, C.translation - M.translation)
+        pb.resetBasePositionAndOrientation(self.body, xyzquat[:3], xyzquat[3:], physicsClientId=self.client)
+        pb.resetBaseVelocity(self.body, lin, ang, physicsClientId=self.client)
+        for k, j in enumerate(self.joint_indices):
+            pb.resetJointState(self.body, j, float(q[7 + k]), 0.0 if v is None else float(v[6 + k]),
+                               physicsClientId=self.client)
+
+    # ------------------------------------------------------------- obstacles
+    def move_obstacle(self, index: int, obstacle: Obstacle) -> None:
+        """Replace obstacle ``index`` of the scene by ``obstacle`` (same kind) in the world.
+
+        Bars and boxes are moved; a changed hole rebuilds the floor.
+
+        Raises:
+            SimulationError: ``index`` is out of range or the kind differs.
+        """
+        obs = list(self.scene.obstacles)
+        if not 0 <= index < len(obs):
+            raise SimulationError(f"move_obstacle: obstacle {index} not in the scene ({len(obs)} obstacles)")
+        if type(obs[index]) is not type(obstacle):
+            raise SimulationError(f"move_obstacle: obstacle {index} is a {obs[index].kind}, not a {obstacle.kind}")
+        obs[index] = obstacle
+        self.scene = self.scene.with_obstacles(tuple(obs))
+        body = self.obstacle_bodies[index]
+        if isinstance(obstacle, Bar):
+            pos, orn = bar_placement(obstacle)
+            pb.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=self.client)
+        elif isinstance(obstacle, Box):
+            pb.resetBasePositionAndOrientation(body, (obstacle.x, obstacle.y, obstacle.z),
+                                               _yaw_quaternion(obstacle.yaw), physicsClientId=self.client)
+        else:
+            for b in self.floor_bodies:
+                pb.removeBody(b, physicsClientId=self.client)
+            self.floor_bodies, self.floor_tiles = _create_floor(self.client, self.scene, self.params)
+
+    def set_scene(self, scene: Scene) -> None:
+        """Apply ``scene`` (same obstacle list, possibly moved; possibly another goal) to the world."""
+        if len(scene.obstacles) != len(self.scene.obstacles):
+            raise SimulationError("set_scene: obstacles cannot be added or removed while simulating; move them")
+        for i, (old, new) in enumerate(zip(self.scene.obstacles, scene.obstacles)):
+            if old != new:
+                self.move_obstacle(i, new)
+        self.scene = scene
+        self._place_target()
+
+    def _place_target(self) -> None:
+        if self._target_body is not None and isinstance(self.scene.goal, HandGoal):
+            pb.resetBasePositionAndOrientation(self._target_body, self.scene.goal.point, (0, 0, 0, 1),
+                                               physicsClientId=self.client)
+
+    def close(self) -> None:
+        """Disconnect the physics client."""
+        if pb.isConnected(self.client):
+            pb.disconnect(self.client)
+
+    def __enter__(self) -> World:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _top_faces(tiles: Sequence[FloorTile]) -> list[list[float]]:
+    """Two counter-clockwise triangles (seen from above) per tile, at z = 0 [m]."""
+    v: list[list[float]] = []
+    for t in tiles:
+        a, b, c, d = [t.x0, t.y0, 0.0], [t.x1, t.y0, 0.0], [t.x1, t.y1, 0.0], [t.x0, t.y1, 0.0]
+        v += [a, b, c, a, c, d]
+    return v
+
+
+MAX_COMPOUND_CHILDREN = 16
+"""PyBullet keeps at most 16 children of a compound collision shape (it drops the rest silently)."""
+
+
+def _create_floor(client: int, scene: Scene, params: WorldParams) -> tuple[tuple[int, ...], list[FloorTile]]:
+    """Static bodies of the floor: tiles (top at z = 0), 16 per compound, and the pit bottom (top at -pit_depth)."""
+    tiles = floor_tiles(scene, params)
+    d = params.pit_depth
+    boxes = [([0.5 * (t.x1 - t.x0), 0.5 * (t.y1 - t.y0), 0.5 * d], [0.5 * (t.x0 + t.x1), 0.5 * (t.y0 + t.y1), -0.5 * d])
+             for t in tiles]
+    bodies = []
+    vis = pb.createVisualShape(pb.GEOM_MESH, vertices=_top_faces(tiles), indices=list(range(6 * len(tiles))),
+                               rgbaColor=FLOOR_RGBA, physicsClientId=client)
+    for k in range(0, len(boxes), MAX_COMPOUND_CHILDREN):
+        chunk = boxes[k:k + MAX_COMPOUND_CHILDREN]
+        col = pb.createCollisionShapeArray([pb.GEOM_BOX] * len(chunk), halfExtents=[h for h, _ in chunk],
+                                           collisionFramePositions=[p for _, p in chunk], physicsClientId=client)
+        # The visual mesh of all tiles rides on the first body.
+        bodies.append(pb.createMultiBody(0.0, col, vis if k == 0 else -1, physicsClientId=client))
+    if any(isinstance(o, (CircleHole, PolygonHole)) for o in scene.obstacles):
+        x0, x1, y0, y1 = _scene_bounds(scene, params.floor_margin)
+        half = [0.5 * (x1 - x0), 0.5 * (y1 - y0), 0.05]
+        col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client)
+        pit = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=PIT_RGBA, physicsClientId=client)
+        bodies.append(pb.createMultiBody(0.0, col, pit, basePosition=[0.5 * (x0 + x1), 0.5 * (y0 + y1), -d - 0.05],
+                                         physicsClientId=client))
+    for b in bodies:
+        pb.changeDynamics(b, -1, lateralFriction=params.friction, physicsClientId=client)
+    return tuple(bodies), tiles
+
+
+def _create_obstacle(client: int, o: Obstacle, params: WorldParams) -> int | None:
+    if isinstance(o, Bar):
+        col = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=o.radius, height=o.length, physicsClientId=client)
+        vis = pb.createVisualShape(pb.GEOM_CYLINDER, radius=o.radius, length=o.length, rgbaColor=BAR_RGBA,
+                                   physicsClientId=client)
+        pos, orn = bar_placement(o)
+    elif isinstance(o, Box):
+        half = [0.5 * o.sx, 0.5 * o.sy, 0.5 * o.sz]
+        col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client)
+        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=BOX_RGBA, physicsClientId=client)
+        pos, orn = (o.x, o.y, o.z), _yaw_quaternion(o.yaw)
+    else:
+        return None
+    body = pb.createMultiBody(0.0, col, vis, basePosition=pos, baseOrientation=orn, physicsClientId=client)
+    pb.changeDynamics(body, -1, lateralFriction=params.friction, physicsClientId=client)
+    return body
+
+
+def build_world(scene: Scene, robot: Robot, params: WorldParams = WorldParams(), gui: bool = False) -> World:
+    """Connect PyBullet (DIRECT, or GUI if ``gui``) and build the world of ``scene``.
+
+    The robot stands at :func:`start_configuration` with its joint motors
+    holding ``q0`` at the URDF effort limits.
+
+    Raises:
+        SimulationError: PyBullet cannot connect or load the robot.
+    """
+    client = pb.connect(pb.GUI if gui else pb.DIRECT)
+    if client < 0:
+        raise SimulationError("cannot connect to PyBullet" + (" GUI: is there a display? drop --gui" if gui else ""))
+    try:
+        pb.setPhysicsEngineParameter(fixedTimeStep=params.time_step, numSolverIterations=params.solver_iterations,
+                                     numSubSteps=0, physicsClientId=client)
+        pb.setGravity(0.0, 0.0, -params.gravity, physicsClientId=client)
+        floor, tiles = _create_floor(client, scene, params)
+        bodies = [_create_obstacle(client, o, params) for o in scene.obstacles]
+        target = None
+        if isinstance(scene.goal, HandGoal):  # a ball to grasp: visual only
+            vis = pb.createVisualShape(pb.GEOM_SPHERE, radius=0.03, rgbaColor=TARGET_RGBA, physicsClientId=client)
+            target = pb.createMultiBody(0.0, -1, vis, basePosition=scene.goal.point, physicsClientId=client)
+        flags = pb.URDF_USE_INERTIA_FROM_FILE if params.use_inertia_from_file else 0
+        body = pb.loadURDF(str(robot.config.urdf_path), flags=flags, physicsClientId=client)
+        if body < 0:
+            raise SimulationError(f"PyBullet cannot load {robot.config.urdf_path}")
+        names = {pb.getJointInfo(body, j, physicsClientId=client)[1].decode(): j
+                 for j in range(pb.getNumJoints(body, physicsClientId=client))}
+        links = {pb.getJointInfo(body, j, physicsClientId=client)[12].decode(): j
+                 for j in range(pb.getNumJoints(body, physicsClientId=client))}
+        links[robot.config.root_link] = -1
+        missing = [n for n in robot.joint_names if n not in names]
+        if missing:
+            raise SimulationError(f"joints {missing} of the Pinocchio model are not in PyBullet's {robot.config.urdf_path.name}")
+        joints = [names[n] for n in robot.joint_names]
+        sole_frames = (links[robot.config.left_sole], links[robot.config.right_sole])
+        # The sole frames are massless fixed children of the links that carry the sole boxes.
+        sole_links = tuple(int(pb.getJointInfo(body, f, physicsClientId=client)[16]) for f in sole_frames)
+        efforts = np.array([pb.getJointInfo(body, j, physicsClientId=client)[10] for j in joints])
+        world = World(client=client, robot=robot, scene=scene, params=params, body=body, floor_bodies=floor,
+                      obstacle_bodies=bodies, joint_indices=joints, link_index=links,
+                      sole_links=sole_links, sole_frames=sole_frames, effort_limits=efforts,  # type: ignore[arg-type]
+                      floor_tiles=tiles,
+                      _base_inertial=tuple(pb.getDynamicsInfo(body, -1, physicsClientId=client)[3:5]),
+                      _target_body=target)
+        q = start_configuration(robot, scene)
+        world.set_configuration(q)
+        pb.setJointMotorControlArray(body, joints, pb.POSITION_CONTROL, targetPositions=q[7:].tolist(),
+                                     forces=efforts.tolist(), physicsClientId=client)
+        return world
+    except BaseException:
+        pb.disconnect(client)
+        raise
