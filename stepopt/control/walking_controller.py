@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import pinocchio as pin
@@ -39,6 +39,9 @@ from stepopt.control.spline import WaypointTrajectory
 from stepopt.control.stack import LevelReport, StackOfTasks
 from stepopt.control.tasks import ComTask, FrameTask, GazeTask, OrientationTask, PositionTask, PostureTask
 from stepopt.robot import Robot
+
+if TYPE_CHECKING:
+    from stepopt.walking import WalkingSample
 
 Side = Literal["left", "right"]
 
@@ -151,7 +154,7 @@ class WalkingController:
         self.stack.add(self.feet[side], PRIORITY_SUPPORT)
         self.stack.add(self.feet[swing], PRIORITY_SWING)
 
-    def _set_targets(self, sample, lead: float) -> None:
+    def _set_targets(self, sample: WalkingSample, lead: float) -> None:
         """Targets from a :class:`~stepopt.walking.WalkingSample`, moved back by ``lead`` [s]."""
         for side in ("left", "right"):
             f = sample.left if side == "left" else sample.right
@@ -168,7 +171,7 @@ class WalkingController:
                 ps = traj(sample.t - lead)
                 self.gripper_tasks[side].set_target(ps.pose, ps.twist)
 
-    def step(self, sample) -> np.ndarray:
+    def step(self, sample: WalkingSample) -> np.ndarray:
         """Joint command for the next control cycle.
 
         Args:
@@ -191,7 +194,7 @@ class WalkingController:
         self.cycle_time = time.perf_counter() - t0
         return self.q.copy()
 
-    def settle(self, sample, max_cycles: int = 2000, tolerance: float = 1e-7) -> np.ndarray:
+    def settle(self, sample: WalkingSample, max_cycles: int = 2000, tolerance: float = 1e-7) -> np.ndarray:
         """Converge the current configuration onto ``sample`` held still (no time advance).
 
         Run before the first :meth:`step` so that the robot starts exactly on
@@ -218,7 +221,7 @@ class WalkingController:
             "the first sample is not reachable from this configuration (check com_height and the start stance)"
         )
 
-    def tracking_errors(self, sample) -> dict[str, float]:
+    def tracking_errors(self, sample: WalkingSample) -> dict[str, float]:
         """Errors of the current ``q`` against ``sample`` (taken at the same instant).
 
         Returns:
