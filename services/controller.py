@@ -1,0 +1,212 @@
+"""``stepopt serve controller``: the walking controller and its PyBullet simulation, on Zenoh.
+
+The process opens its own Zenoh session (peer on loopback by default), waits
+for the planner's liveliness token ``stepopt/alive/planner``, asks
+``stepopt/plan`` for a plan of the scene, and walks it in PyBullet (DIRECT, or
+``--gui``) with the closed loop of :mod:`stepopt.sim.runner`:
+
+- plan requests carry the committed steps (those that have lifted off) and run
+  in a background thread, so the control loop never waits for the planner;
+- plans published on ``stepopt/plan/current`` (e.g. answering a perception
+  target) are followed as well; a plan that would change a started step is
+  rejected and replanning is requested with the current committed steps;
+- ``stepopt/robot/state`` gets a JSON message every ``--state-period`` control
+  cycles: ``{"version", "t", "base": {"position", "orientation"}, "joints":
+  {"names", "positions"}, "phase", "step_index", "com", "zmp", "fell"}``
+  (lengths [m], angles [rad], quaternion xyzw, time [s] of the simulation);
+- scripted events (``--script EVENTS.json``) move obstacles or the goal;
+- the summary (:class:`stepopt.sim.summary.Summary`) is printed on stdout at
+  the end and written with ``--json FILE``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+from collections.abc import Sequence
+from typing import Any
+
+import zenoh
+
+from stepopt.errors import InfeasibleError, SceneError, StepoptError
+from stepopt.footsteps.step import Footstep
+from stepopt.protocol import Keys, encode
+from stepopt.scene import Scene, load_scene
+from stepopt.sim.events import load_events
+from stepopt.sim.measurement import Measurement
+from stepopt.sim.runner import ClosedLoop, PlanUpdate, SimConfig
+from stepopt.zenoh_session import DEFAULT_ENDPOINT, ZenohConfig, open_session
+
+STATE_VERSION = 1
+_JSON = zenoh.Encoding.APPLICATION_JSON
+
+
+class ZenohPlanSource:
+    """Plans from the planner service: requests on ``stepopt/plan``, updates on ``stepopt/plan/current``.
+
+    Args:
+        client: A :class:`stepopt.client.PlannerClient`.
+        timeout: Wall time a request may take [s].
+        follow_current: Also apply the plans published on ``stepopt/plan/current``.
+    """
+
+    def __init__(self, client: Any, timeout: float = 5.0, follow_current: bool = True) -> None:
+        self.client = client
+        self.timeout = timeout
+        self._cv = threading.Condition()
+        self._queue: list[PlanUpdate] = []
+        self._latest: tuple[Scene, list[Footstep]] | None = None
+        self._stop = False
+        self._thread = threading.Thread(target=self._worker, name="plan-requests", daemon=True)
+        self._thread.start()
+        if follow_current:
+            client.subscribe_plans(self._on_current)
+
+    def _push(self, u: PlanUpdate) -> None:
+        with self._cv:
+            self._queue.append(u)
+
+    def _on_current(self, update: dict[str, Any]) -> None:
+        if "plan" in update:
+            self._push(PlanUpdate(plan=update["plan"]))
+
+    def request(self, scene: Scene, committed: Sequence[Footstep]) -> None:
+        """Hand the request to the worker thread; a newer request replaces one not sent yet."""
+        with self._cv:
+            self._latest = (scene, list(committed))
+            self._cv.notify()
+
+    def _worker(self) -> None:
+        from stepopt.client import ServiceError
+
+        while True:
+            with self._cv:
+                self._cv.wait_for(lambda: self._stop or self._latest is not None)
+                if self._stop:
+                    return
+                job, self._latest = self._latest, None
+            scene, committed = job  # type: ignore[misc]
+            try:
+                plan = self.client.plan(scene.to_json(), committed=committed, timeout=self.timeout)
+                self._push(PlanUpdate(plan=plan))
+            except ServiceError as exc:
+                self._push(PlanUpdate(error=str(exc)))
+
+    def poll(self) -> list[PlanUpdate]:
+        with self._cv:
+            out, self._queue = self._queue, []
+        return out
+
+    def close(self) -> None:
+        with self._cv:
+            self._stop = True
+            self._cv.notify()
+        self._thread.join(timeout=self.timeout)
+
+
+def state_message(loop: ClosedLoop, m: Measurement) -> dict[str, Any]:
+    """The ``stepopt/robot/state`` message of one cycle (all from the simulation)."""
+    s = loop.sample
+    return {
+        "version": STATE_VERSION,
+        "t": m.t,
+        "base": {"position": m.q[:3].tolist(), "orientation": m.q[3:7].tolist()},
+        "joints": {"names": list(loop.robot.joint_names), "positions": m.q[7:].tolist()},
+        "phase": getattr(s.phase, "value", str(s.phase)),
+        "step_index": int(s.step_index),
+        "com": m.com.tolist(),
+        "zmp": None if m.zmp is None else m.zmp.tolist(),
+        "fell": m.fell,
+    }
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="stepopt serve controller", description=__doc__.split("\n\n")[0])
+    p.add_argument("scene", metavar="SCENE.json", help="scene to walk (format v1)")
+    p.add_argument("--script", metavar="EVENTS.json", help="scripted scene changes")
+    p.add_argument("--json", metavar="SUMMARY.json", help="write the summary there")
+    p.add_argument("--gui", action="store_true", help="PyBullet GUI (needs a display) instead of DIRECT")
+    p.add_argument("--robot", metavar="NAME", help="robot key prefix stepopt/NAME/...")
+    p.add_argument("--connect", metavar="EP", action="append",
+                   help=f"endpoint of the planner or router (default {DEFAULT_ENDPOINT})")
+    p.add_argument("--mode", choices=("peer", "client"), default="peer", help="Zenoh mode (default peer)")
+    p.add_argument("--timeout", type=float, default=10.0, metavar="S",
+                   help="wait at most S seconds for the planner and each reply (default 10)")
+    p.add_argument("--state-period", type=int, default=1, metavar="N",
+                   help="publish stepopt/robot/state every N control cycles (default 1: 200 Hz)")
+    p.add_argument("--max-time", type=float, default=None, metavar="S", help="stop after S simulated seconds")
+    p.add_argument("--no-follow", action="store_true", help="ignore stepopt/plan/current")
+    return p
+
+
+def run(scene_path: str, script: str | None, config: SimConfig, zenoh_config: ZenohConfig,
+        robot: str | None = None, timeout: float = 10.0, state_period: int = 1, gui: bool = False,
+        follow_current: bool = True) -> dict[str, Any]:
+    """Walk ``scene_path`` with plans from the service; return the summary JSON.
+
+    Raises:
+        SceneError: invalid scene or events; InfeasibleError: no first plan;
+        StepoptError: the planner service is not reachable.
+    """
+    from stepopt.client import PlannerClient
+
+    scene = load_scene(scene_path)
+    events = load_events(script, scene) if script else ()
+    keys = Keys(robot)
+    session = open_session(zenoh_config)
+    try:
+        client = PlannerClient(session=session, robot=robot)
+        if not client.wait_ready(timeout):
+            raise StepoptError(f"no planner service alive on {keys.alive('planner')} after {timeout:g} s; "
+                               "start `stepopt serve planner` or check --connect/--robot")
+        source = ZenohPlanSource(client, timeout=timeout, follow_current=follow_current)
+        pub = session.declare_publisher(keys.robot_state, encoding=_JSON)
+        counter = [0]
+
+        def publish(loop: ClosedLoop, m: Measurement) -> None:
+            counter[0] += 1
+            if counter[0] % state_period == 0:
+                pub.put(encode(state_message(loop, m)))
+
+        try:
+            loop = ClosedLoop(scene, source, events, config, gui=gui, on_cycle=publish, plan_timeout=timeout)
+            summary = loop.run().to_json()
+        finally:
+            source.close()
+            pub.undeclare()
+            client.close()
+        return summary
+    finally:
+        session.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Exit 0 after a run (the summary says whether the robot fell), 2 invalid scene or events,
+    1 infeasible first plan, 3 planner unreachable."""
+    args = build_parser().parse_args(argv)
+    config = SimConfig() if args.max_time is None else SimConfig(max_time=args.max_time)
+    zc = ZenohConfig(mode=args.mode, connect=tuple(args.connect or (DEFAULT_ENDPOINT,)))
+    try:
+        summary = run(args.scene, args.script, config, zc, robot=args.robot, timeout=args.timeout,
+                      state_period=max(args.state_period, 1), gui=args.gui, follow_current=not args.no_follow)
+    except SceneError as exc:
+        print(json.dumps(exc.to_json()), file=sys.stderr)
+        return 2
+    except InfeasibleError as exc:
+        print(json.dumps(exc.to_json()), file=sys.stderr)
+        return 1
+    except StepoptError as exc:
+        print(json.dumps({"error": {"code": "unavailable", "message": str(exc)}}), file=sys.stderr)
+        return 3
+    text = json.dumps(summary, indent=2)
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            fh.write(text + "\n")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,116 @@
+"""``stepopt simulate SCENE.json [--json SUMMARY] [--script EVENTS] [--inprocess]``.
+
+Runs the whole loop headless and prints the summary JSON on stdout
+(:class:`stepopt.sim.summary.Summary`; ``--json`` also writes it to a file):
+
+- default: the planner service is started as a child process listening on a
+  free loopback port, and the controller + PyBullet loop
+  (``services/controller.py``) talks to it over Zenoh;
+- ``--inprocess``: the planner is called in this process (no network).
+
+Exit codes: 0 the run completed (``fell`` in the summary says how it went),
+2 invalid scene or events (JSON error on stderr naming the field), 1 no first
+plan (infeasible), 3 the planner service could not be started or reached.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from stepopt.errors import InfeasibleError, SceneError, StepoptError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="stepopt simulate", description="Walk a scene in PyBullet and summarise.")
+    p.add_argument("scene", metavar="SCENE.json", help="scene, format v1")
+    p.add_argument("--json", metavar="SUMMARY.json", help="also write the summary to this file")
+    p.add_argument("--script", metavar="EVENTS.json", help="scripted scene changes over time")
+    p.add_argument("--inprocess", action="store_true", help="plan in this process instead of the Zenoh service")
+    p.add_argument("--gui", action="store_true", help="PyBullet GUI (needs a display)")
+    p.add_argument("--max-time", type=float, default=None, metavar="S", help="stop after S simulated seconds")
+    p.add_argument("--timeout", type=float, default=30.0, metavar="S",
+                   help="wait at most S seconds for the planner service and each plan (default 30)")
+    return p
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _run_inprocess(args: argparse.Namespace, config: Any) -> dict[str, Any]:
+    from stepopt.scene import load_scene
+    from stepopt.sim.events import load_events
+    from stepopt.sim.runner import ClosedLoop, InProcessPlanner
+
+    scene = load_scene(args.scene)
+    events = load_events(args.script, scene) if args.script else ()
+    loop = ClosedLoop(scene, InProcessPlanner(config.planner), events, config, gui=args.gui)
+    return loop.run().to_json()
+
+
+def _run_with_service(args: argparse.Namespace, config: Any) -> dict[str, Any]:
+    from services.controller import run
+    from stepopt.scene import load_scene
+    from stepopt.sim.events import load_events
+    from stepopt.zenoh_session import ZenohConfig
+
+    scene = load_scene(args.scene)  # fail on a bad scene before starting anything
+    if args.script:
+        load_events(args.script, scene)
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]))
+    cmd = [sys.executable, "-c", "import sys; from services.planner import main; sys.exit(main(sys.argv[1:]))",
+           "--listen", endpoint, "--log-level", "WARNING"]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(0.05)
+        if proc.poll() is not None:
+            raise StepoptError(f"the planner service exited at start: {proc.stderr.read()[-500:] if proc.stderr else ''}")
+        return run(args.scene, args.script, config, ZenohConfig(connect=(endpoint,)), timeout=args.timeout,
+                   gui=args.gui)
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def simulate_main(argv: list[str] | None = None) -> int:
+    """Entry point of ``stepopt simulate``; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    from stepopt.sim.runner import SimConfig
+
+    config = SimConfig() if args.max_time is None else SimConfig(max_time=args.max_time)
+    try:
+        summary = _run_inprocess(args, config) if args.inprocess else _run_with_service(args, config)
+    except SceneError as exc:
+        print(json.dumps(exc.to_json()), file=sys.stderr)
+        return 2
+    except InfeasibleError as exc:
+        print(json.dumps(exc.to_json()), file=sys.stderr)
+        return 1
+    except StepoptError as exc:
+        print(json.dumps({"error": {"code": "unavailable", "message": str(exc)}}), file=sys.stderr)
+        return 3
+    text = json.dumps(summary, indent=2)
+    if args.json:
+        Path(args.json).write_text(text + "\n", encoding="utf-8")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(simulate_main())
