@@ -1,0 +1,181 @@
+"""Configuration of the stepopt services (TOML or JSON file, then command-line flags).
+
+Example ``planner.toml``::
+
+    [zenoh]                        # how to join the network (stepopt.zenoh_session.ZenohConfig)
+    mode = "peer"                  # or "client" (through a router)
+    listen = ["tcp/127.0.0.1:7447"]
+    connect = []
+
+    [service]
+    robots = ["hrp2a", "hrp2b"]    # key prefixes stepopt/<robot>/...; empty: unprefixed stepopt/...
+    workers = 2                    # queries solved at once; more are answered "overloaded"
+    max_clients = 64               # warm-start states kept per robot (least recently used dropped)
+    default_timeout_ms = 5000      # solve deadline when a request gives none [ms]
+    stream_scene = "models/scenes/corridor.json"   # optional base scene of the target stream
+
+    [limits]                       # stepopt.protocol.Limits
+    max_payload_bytes = 262144
+
+    [planner]                      # stepopt.planner.PlannerConfig.from_dict
+    solver = "auto"
+
+Defaults are loopback only: a file is only needed to change that.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import tomllib
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from stepopt.protocol import Limits, check_robot_name
+from stepopt.zenoh_session import ZenohConfig
+
+
+class ConfigError(ValueError):
+    """A configuration file or flag is wrong; the message says which key and what to change."""
+
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    """Configuration of ``stepopt serve planner``.
+
+    Attributes:
+        zenoh: Network configuration (peer on ``tcp/127.0.0.1:7447`` by default).
+        robots: Robot key prefixes served; empty means the unprefixed ``stepopt/...`` keys.
+        workers: Plan queries solved concurrently; a query beyond that is answered
+            ``overloaded`` at once.
+        max_clients: Warm-start states kept per robot; the least recently used is dropped.
+        default_timeout_ms: Solve deadline of a request without ``timeout_ms`` [ms].
+        stream_scene: Optional scene file: the base scene of the target stream, so that
+            target updates need only carry a goal.
+        limits: Request size limits.
+        planner: Options of :class:`stepopt.planner.PlannerConfig` (``from_dict`` form).
+        log_level: ``DEBUG``, ``INFO``, ``WARNING``...
+    """
+
+    zenoh: ZenohConfig = field(default_factory=ZenohConfig.service_default)
+    robots: tuple[str, ...] = ()
+    workers: int = 2
+    max_clients: int = 64
+    default_timeout_ms: float = 5000.0
+    stream_scene: str | None = None
+    limits: Limits = field(default_factory=Limits)
+    planner: dict[str, Any] = field(default_factory=dict)
+    log_level: str = "INFO"
+
+    def __post_init__(self) -> None:
+        if self.workers < 1:
+            raise ConfigError(f"service.workers: must be >= 1, got {self.workers}")
+        if self.max_clients < 1:
+            raise ConfigError(f"service.max_clients: must be >= 1, got {self.max_clients}")
+        if not self.default_timeout_ms > 0:
+            raise ConfigError(f"service.default_timeout_ms: must be > 0 [ms], got {self.default_timeout_ms}")
+        if len(set(self.robots)) != len(self.robots):
+            raise ConfigError(f"service.robots: duplicate robot names in {list(self.robots)}")
+        for r in self.robots:
+            try:
+                check_robot_name(r)
+            except ValueError as e:
+                raise ConfigError(f"service.robots: {e}") from None
+
+
+def read_config_file(path: str | Path) -> dict[str, Any]:
+    """Read a ``.toml`` or ``.json`` file into a dict; raise :class:`ConfigError` with the reason."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as e:
+        raise ConfigError(f"cannot read config file {p}: {e.strerror}") from None
+    try:
+        if p.suffix == ".toml":
+            return tomllib.loads(text)
+        return json.loads(text)
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as e:
+        raise ConfigError(f"config file {p}: {e}") from None
+
+
+def _dataclass_from(cls: type, table: dict[str, Any], section: str) -> Any:
+    known = {f.name for f in fields(cls)}
+    unknown = set(table) - known
+    if unknown:
+        raise ConfigError(f"{section}: unknown key(s) {sorted(unknown)}; known: {sorted(known)}")
+    return cls(**table)
+
+
+def service_config_from_dict(d: dict[str, Any]) -> ServiceConfig:
+    """Build a :class:`ServiceConfig` from the tables ``zenoh``, ``service``, ``limits``, ``planner``."""
+    unknown = set(d) - {"zenoh", "service", "limits", "planner"}
+    if unknown:
+        raise ConfigError(f"unknown table(s) {sorted(unknown)}; known: zenoh, service, limits, planner")
+    try:
+        z = ZenohConfig.from_dict(d.get("zenoh", {}), base=ZenohConfig.service_default())
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    service = dict(d.get("service", {}))
+    if "robots" in service:
+        service["robots"] = tuple(service["robots"])
+    known = {f.name for f in fields(ServiceConfig)} - {"zenoh", "limits", "planner"}
+    bad = set(service) - known
+    if bad:
+        raise ConfigError(f"service: unknown key(s) {sorted(bad)}; known: {sorted(known)}")
+    limits = _dataclass_from(Limits, d.get("limits", {}), "limits")
+    return ServiceConfig(zenoh=z, limits=limits, planner=dict(d.get("planner", {})), **service)
+
+
+def apply_overrides(cfg: ServiceConfig, *, robots: list[str] | None = None, listen: list[str] | None = None,
+                    connect: list[str] | None = None, mode: str | None = None,
+                    workers: int | None = None) -> ServiceConfig:
+    """Apply command-line flags on top of a file configuration (a flag given replaces the file value)."""
+    z = cfg.zenoh
+    try:
+        if mode is not None:
+            z = replace(z, mode=mode)
+            if mode == "client" and listen is None:
+                z = replace(z, listen=())  # a client does not listen
+        if listen is not None:
+            z = replace(z, listen=tuple(listen))
+        if connect is not None:
+            z = replace(z, connect=tuple(connect))
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    cfg = replace(cfg, zenoh=z)
+    if robots is not None:
+        cfg = replace(cfg, robots=tuple(robots))
+    if workers is not None:
+        cfg = replace(cfg, workers=workers)
+    return cfg
+
+
+# ---------------------------------------------------------------- structured logs
+
+
+class JsonFormatter(logging.Formatter):
+    """One JSON object per line: ``ts`` [s, UNIX], ``level``, ``logger``, ``event`` and the record's ``fields``."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        out: dict[str, Any] = {
+            "ts": round(record.created, 6),
+            "level": record.levelname,
+            "logger": record.name,
+            "event": record.getMessage(),
+        }
+        out.update(getattr(record, "fields", {}))
+        if record.exc_info:
+            out["exception"] = self.formatException(record.exc_info)
+        return json.dumps(out, default=str)
+
+
+def setup_logging(level: str = "INFO") -> None:
+    """Send the ``stepopt`` loggers to stderr as JSON lines."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(JsonFormatter())
+    logger = logging.getLogger("stepopt")
+    logger.handlers[:] = [handler]
+    logger.setLevel(level.upper())
+    logger.propagate = False

@@ -1,0 +1,561 @@
+"""``stepopt serve planner``: the footstep planner as a Zenoh service.
+
+Per robot prefix (``stepopt`` or ``stepopt/<robot>``) the service declares
+
+* queryable ``<prefix>/plan``: a :class:`~stepopt.protocol.PlanRequest` is answered
+  with the plan (format v1 + ``request_id``) or an error reply
+  ``{"error": {"code", "message", "field"}}``;
+* subscriber ``<prefix>/target``: each :class:`~stepopt.protocol.TargetUpdate` is
+  replanned warm and the result is put on ``<prefix>/plan/current``; updates that
+  arrive during a solve coalesce (only the newest is solved);
+* liveliness token ``<prefix>/alive/planner``, once all of the above are declared.
+
+Concurrency: at most ``workers`` queries are solved at once; one more is answered
+``overloaded`` immediately. Each client (``client_id``, by default its Zenoh id)
+keeps its own warm-start state, per robot. Shutdown (SIGINT/SIGTERM) withdraws the
+token first, answers the queries in flight, then closes the session.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+import zenoh
+
+from services.config import ConfigError, ServiceConfig, apply_overrides, read_config_file, service_config_from_dict, \
+    setup_logging
+from stepopt.errors import InfeasibleError, SceneError
+from stepopt.footsteps import Footstep
+from stepopt.planner import FootstepPlanner, PlannerConfig
+from stepopt.protocol import (
+    ErrorCode,
+    Keys,
+    Limits,
+    PlanRequest,
+    ProtocolError,
+    TargetUpdate,
+    decode,
+    encode,
+    plan_reply,
+    plan_update,
+)
+from stepopt.scene import Scene, parse_scene
+from stepopt.zenoh_session import open_session
+
+log = logging.getLogger("stepopt.service.planner")
+
+JSON = zenoh.Encoding.APPLICATION_JSON
+_QUEUE_CAPACITY = 256
+"""Queries waiting for a receiver thread (they are taken at once: workers + 1 receivers)."""
+
+
+# ---------------------------------------------------------------- pure request handling
+
+
+def _scene_error(e: SceneError, request_id: str | None, prefix: str) -> ProtocolError:
+    return ProtocolError(ErrorCode.INVALID_REQUEST, e.message, f"{prefix}{e.field}", request_id)
+
+
+def parse_request(payload: bytes, limits: Limits) -> tuple[PlanRequest, Scene, list[Footstep]]:
+    """Decode and validate a plan request: envelope, scene and committed steps.
+
+    Raises:
+        ProtocolError: ``invalid_request`` naming the field (``scene.obstacles[2].radius``).
+    """
+    req = PlanRequest.from_json(decode(payload, limits), limits)
+    try:
+        scene = parse_scene(req.scene)
+    except SceneError as e:
+        raise _scene_error(e, req.request_id, "scene.") from None
+    try:
+        committed = [Footstep.from_json(s, field=f"committed[{i}]") for i, s in enumerate(req.committed)]
+    except SceneError as e:
+        raise _scene_error(e, req.request_id, "") from None
+    return req, scene, committed
+
+
+def solve(planner: FootstepPlanner, scene: Scene, committed: list[Footstep],
+          request_id: str | None, timeout_ms: float) -> dict[str, Any]:
+    """Plan and return the reply payload.
+
+    Raises:
+        ProtocolError: ``infeasible``, ``timeout`` (solve slower than ``timeout_ms`` [ms])
+            or ``internal`` (any other exception of the planner).
+    """
+    t0 = time.perf_counter()
+    try:
+        plan = planner.plan(scene, committed or None)
+    except InfeasibleError as e:
+        raise ProtocolError(ErrorCode.INFEASIBLE, e.reason, "", request_id) from None
+    except SceneError as e:  # the planner may refuse a well-formed request (e.g. bad committed step)
+        raise _scene_error(e, request_id, "scene." if not e.field.startswith("committed") else "") from None
+    except Exception as e:  # noqa: BLE001 - a solver failure must not stop the service
+        log.exception("solver failure", extra={"fields": {"request_id": request_id}})
+        raise ProtocolError(ErrorCode.INTERNAL, f"planner raised {type(e).__name__}: {e}", "", request_id) from e
+    if plan.stats.solve_ms > timeout_ms:
+        raise ProtocolError(
+            ErrorCode.TIMEOUT,
+            f"solve took {plan.stats.solve_ms:.1f} ms, over the deadline of {timeout_ms:g} ms; plan discarded "
+            "(raise timeout_ms or simplify the scene)",
+            "timeout_ms", request_id,
+        )
+    plan_ms = (time.perf_counter() - t0) * 1e3
+    return plan_reply(plan.to_json(), request_id, plan_ms=plan_ms)
+
+
+# ---------------------------------------------------------------- warm-start states
+
+
+class PlannerPool:
+    """Warm-start states of one robot: one :class:`FootstepPlanner` per client id.
+
+    At most ``max_clients`` are kept; the least recently used is dropped. A planner is
+    used by one thread at a time (:meth:`checkout` holds its lock).
+    """
+
+    def __init__(self, make: Callable[[], FootstepPlanner], max_clients: int) -> None:
+        self._make = make
+        self._max = max_clients
+        self._lock = threading.Lock()
+        self._entries: OrderedDict[str, tuple[FootstepPlanner, threading.Lock]] = OrderedDict()
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    @contextmanager
+    def checkout(self, client_id: str) -> Iterator[FootstepPlanner]:
+        """The planner of ``client_id`` (created on first use), locked for the caller."""
+        with self._lock:
+            entry = self._entries.get(client_id)
+            if entry is None:
+                entry = (self._make(), threading.Lock())
+                self._entries[client_id] = entry
+                while len(self._entries) > self._max:
+                    self._entries.popitem(last=False)
+            else:
+                self._entries.move_to_end(client_id)
+        planner, lock = entry
+        with lock:
+            yield planner
+
+
+# ---------------------------------------------------------------- target stream
+
+
+class TargetStream:
+    """Continuous replanning of one robot from ``<prefix>/target`` to ``<prefix>/plan/current``.
+
+    Updates are posted into a one-slot mailbox: a newer update replaces an unsolved
+    older one (coalescing), so the solver always works on the newest target.
+    """
+
+    def __init__(self, keys: Keys, planner: FootstepPlanner, publish: Callable[[dict[str, Any]], None],
+                 limits: Limits, base_scene: dict[str, Any] | None) -> None:
+        self._keys = keys
+        self._planner = planner
+        self._publish = publish
+        self._limits = limits
+        self._base = base_scene
+        self._cond = threading.Condition()
+        self._pending: TargetUpdate | None = None
+        self._skipped = 0
+        self._stopping = False
+        self._thread = threading.Thread(target=self._run, name=f"stream:{keys.prefix}", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        """Finish the solve in progress (its plan is published), then stop."""
+        with self._cond:
+            self._stopping = True
+            self._cond.notify_all()
+        self._thread.join(timeout_s)
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        """Subscriber callback: decode and post; a bad update is answered on ``plan/current`` at once."""
+        payload = sample.payload.to_bytes()
+        try:
+            update = TargetUpdate.from_json(decode(payload, self._limits), self._limits)
+        except ProtocolError as e:
+            log.info("target", extra={"fields": {"robot": self._keys.robot, "status": "error", "code": e.code,
+                                                 "field": e.field, "bytes": len(payload)}})
+            self._publish(plan_update(_peek_seq(payload), None, error=e.to_json()["error"]))
+            return
+        with self._cond:
+            if self._pending is not None:
+                self._skipped += 1
+            self._pending = update
+            self._cond.notify()
+
+    def _take(self) -> tuple[TargetUpdate, int] | None:
+        with self._cond:
+            while self._pending is None and not self._stopping:
+                self._cond.wait()
+            if self._pending is None:
+                return None
+            update, skipped = self._pending, self._skipped
+            self._pending, self._skipped = None, 0
+            return update, skipped
+
+    def _scene_for(self, update: TargetUpdate) -> tuple[Scene, list[Footstep]]:
+        """The scene to solve: base scene (replaced by ``update.scene``), obstacles, then the new goal."""
+        base = self._base
+        if update.scene is not None:
+            try:
+                parse_scene(update.scene)
+            except SceneError as e:
+                raise _scene_error(e, None, "scene.") from None
+            base = dict(update.scene)
+        if base is None:
+            raise ProtocolError(ErrorCode.INVALID_REQUEST,
+                                "no base scene yet: send one target with a \"scene\", or start the service "
+                                "with service.stream_scene", "scene")
+        if update.obstacles is not None:
+            base = {**base, "obstacles": list(update.obstacles)}
+        try:
+            scene = parse_scene({**base, "goal": update.goal})
+            committed = [Footstep.from_json(s, field=f"committed[{i}]") for i, s in enumerate(update.committed)]
+        except SceneError as e:
+            top = e.field.startswith(("committed", "goal", "obstacles"))
+            raise _scene_error(e, None, "" if top else "scene.") from None
+        self._base = base  # the new scene / obstacles hold for the next goals
+        return scene, committed
+
+    def _run(self) -> None:
+        while (item := self._take()) is not None:
+            update, skipped = item
+            t0 = time.perf_counter()
+            fields: dict[str, Any] = {"robot": self._keys.robot, "seq": update.seq, "coalesced": skipped}
+            try:
+                scene, committed = self._scene_for(update)
+                body = solve(self._planner, scene, committed, None, float("inf"))
+                msg = plan_update(update.seq, update.stamp, plan=body, coalesced=skipped)
+                fields.update(status="ok", solve_ms=body.get("stats", {}).get("solve_ms"))
+            except ProtocolError as e:
+                msg = plan_update(update.seq, update.stamp, error=e.to_json()["error"], coalesced=skipped)
+                fields.update(status="error", code=e.code, field=e.field)
+            try:
+                self._publish(msg)
+            except Exception:  # noqa: BLE001 - a closed session must not kill the thread silently
+                log.exception("cannot publish plan", extra={"fields": fields})
+            fields["total_ms"] = round((time.perf_counter() - t0) * 1e3, 3)
+            log.info("target", extra={"fields": fields})
+
+
+# ---------------------------------------------------------------- the service
+
+
+@dataclass
+class _Robot:
+    keys: Keys
+    pool: PlannerPool
+    stream: TargetStream
+    entities: list[Any]
+
+
+class PlannerService:
+    """The planner service: one Zenoh session, one set of keys per robot prefix.
+
+    Usage::
+
+        with PlannerService(ServiceConfig()) as service:   # start() ... stop()
+            ...
+    """
+
+    def __init__(self, config: ServiceConfig) -> None:
+        self.config = config
+        try:
+            self._planner_config = PlannerConfig.from_dict(config.planner)
+        except (SceneError, TypeError) as e:
+            raise ConfigError(f"planner: {e}") from None
+        self._session: zenoh.Session | None = None
+        self._robots: list[_Robot] = []
+        self._tokens: list[Any] = []
+        self._slots = threading.BoundedSemaphore(config.workers)
+        self._threads: list[threading.Thread] = []
+        self._draining = False
+        self._stopped = threading.Event()
+
+    def make_planner(self) -> FootstepPlanner:
+        """A fresh planner (one warm-start state)."""
+        return FootstepPlanner(self._planner_config)
+
+    # -- lifecycle
+
+    def start(self) -> None:
+        """Open the session, declare queryables and subscribers, then the liveliness tokens.
+
+        Raises:
+            ConnectionError: the session cannot be opened (port in use, no router).
+            ConfigError: the stream scene file is unreadable or invalid.
+        """
+        base_scene = self._load_stream_scene()
+        self._session = open_session(self.config.zenoh)
+        names: tuple[str | None, ...] = self.config.robots or (None,)
+        for name in names:
+            keys = Keys(name)
+            pub = self._session.declare_publisher(keys.plan_current, encoding=JSON,
+                                                  congestion_control=zenoh.CongestionControl.BLOCK)
+            stream = TargetStream(keys, self.make_planner(), lambda msg, p=pub: p.put(encode(msg)),
+                                  self.config.limits, base_scene)
+            queryable = self._session.declare_queryable(keys.plan, zenoh.handlers.FifoChannel(_QUEUE_CAPACITY))
+            robot = _Robot(keys, PlannerPool(self.make_planner, self.config.max_clients), stream,
+                           [pub, queryable, self._session.declare_subscriber(keys.target, stream.on_sample)])
+            # workers + 1 receivers: while every worker solves, one more is free to answer "overloaded".
+            for i in range(self.config.workers + 1):
+                t = threading.Thread(target=self._receive, args=(robot, queryable.handler),
+                                     name=f"plan:{keys.prefix}:{i}", daemon=True)
+                t.start()
+                self._threads.append(t)
+            stream.start()
+            self._robots.append(robot)
+        for robot in self._robots:
+            self._tokens.append(self._session.liveliness().declare_token(robot.keys.alive("planner")))
+        log.info("ready", extra={"fields": {
+            "robots": [r.keys.prefix for r in self._robots], "mode": self.config.zenoh.mode,
+            "listen": list(self.config.zenoh.listen), "connect": list(self.config.zenoh.connect),
+            "workers": self.config.workers, "zid": str(self._session.zid())}})
+
+    def stop(self, drain_timeout_s: float = 10.0) -> None:
+        """Withdraw the tokens, answer the queries in flight, stop the streams, close the session."""
+        if self._session is None or self._stopped.is_set():
+            self._stopped.set()
+            return
+        for token in self._tokens:
+            token.undeclare()
+        self._draining = True  # from now on new queries are answered "overloaded: shutting down"
+        deadline = time.monotonic() + drain_timeout_s
+        held = 0
+        while held < self.config.workers and self._slots.acquire(timeout=max(deadline - time.monotonic(), 0.0)):
+            held += 1  # every slot held: no query is being solved any more
+        for robot in self._robots:
+            robot.stream.stop(max(deadline - time.monotonic(), 0.1))
+        for robot in self._robots:
+            for entity in robot.entities:
+                entity.undeclare()  # closes the query channels: the receivers return
+        for t in self._threads:
+            t.join(max(deadline - time.monotonic(), 0.1))
+        self._session.close()
+        log.info("stopped", extra={"fields": {"robots": [r.keys.prefix for r in self._robots],
+                                              "drained": held == self.config.workers}})
+        self._stopped.set()
+
+    def wait(self, timeout_s: float | None = None) -> bool:
+        """Block until :meth:`stop` has completed; return whether it has."""
+        return self._stopped.wait(timeout_s)
+
+    def __enter__(self) -> PlannerService:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def _load_stream_scene(self) -> dict[str, Any] | None:
+        path = self.config.stream_scene
+        if path is None:
+            return None
+        d = read_config_file(path)
+        try:
+            parse_scene(d)
+        except SceneError as e:
+            raise ConfigError(f"service.stream_scene {path}: {e}") from None
+        return d
+
+    # -- queries
+
+    def _receive(self, robot: _Robot, channel: Any) -> None:
+        """Receiver thread: take queries until the channel closes; solve, or refuse at once."""
+        while True:
+            try:
+                query = channel.recv()
+            except zenoh.ZError:  # channel closed: the queryable was undeclared
+                return
+            t_recv = time.perf_counter()
+            if not self._draining and self._slots.acquire(blocking=False):
+                slot = _Slot(self._slots)
+                try:
+                    self._serve(robot, query, t_recv, slot)
+                finally:
+                    slot.release()
+            else:
+                self._refuse(robot, query, t_recv)
+
+    def _refuse(self, robot: _Robot, query: zenoh.Query, t_recv: float) -> None:
+        reason = "service is shutting down" if self._draining else \
+            f"all {self.config.workers} workers are busy; retry later"
+        payload = query.payload.to_bytes() if query.payload is not None else b""
+        err = ProtocolError(ErrorCode.OVERLOADED, reason, "", _peek_request_id(payload))
+        with query:
+            query.reply_err(encode(err.to_json()), encoding=JSON)
+        self._log_request(robot, err.request_id, len(payload), t_recv, t_recv, None, err)
+
+    def _serve(self, robot: _Robot, query: zenoh.Query, t_recv: float, slot: _Slot) -> None:
+        """Parse, solve, reply; always finalizes the query.
+
+        The worker slot is freed as soon as the solve is over, before the reply is sent:
+        a client that sends its next request on receipt of a reply finds it free.
+        """
+        t_start = time.perf_counter()
+        payload = b""
+        request_id: str | None = None
+        solve_ms: float | None = None
+        try:
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            try:
+                req, scene, committed = parse_request(payload, self.config.limits)
+                request_id = req.request_id
+                client = req.client_id or _source_client(query)
+                timeout_ms = req.timeout_ms if req.timeout_ms is not None else self.config.default_timeout_ms
+                try:
+                    with robot.pool.checkout(client) as planner:
+                        body = solve(planner, scene, committed, request_id, timeout_ms)
+                finally:
+                    slot.release()
+                solve_ms = body.get("stats", {}).get("solve_ms")
+                query.reply(robot.keys.plan, encode(body), encoding=JSON)
+                self._log_request(robot, request_id, len(payload), t_recv, t_start, solve_ms, None, client)
+            except ProtocolError as e:
+                e.request_id = e.request_id or request_id or _peek_request_id(payload)
+                query.reply_err(encode(e.to_json()), encoding=JSON)
+                self._log_request(robot, e.request_id, len(payload), t_recv, t_start, solve_ms, e)
+            except Exception as e:  # noqa: BLE001 - never leave a query unanswered
+                log.exception("internal error", extra={"fields": {"request_id": request_id}})
+                err = ProtocolError(ErrorCode.INTERNAL, f"{type(e).__name__}: {e}", "", request_id)
+                query.reply_err(encode(err.to_json()), encoding=JSON)
+                self._log_request(robot, request_id, len(payload), t_recv, t_start, solve_ms, err)
+        finally:
+            query.drop()
+
+    def _log_request(self, robot: _Robot, request_id: str | None, size: int, t_recv: float, t_start: float,
+                     solve_ms: float | None, err: ProtocolError | None, client: str | None = None) -> None:
+        now = time.perf_counter()
+        fields: dict[str, Any] = {
+            "robot": robot.keys.robot, "request_id": request_id, "client": client, "bytes": size,
+            "status": "ok" if err is None else "error", "code": None if err is None else err.code,
+            "solve_ms": solve_ms, "queue_ms": round((t_start - t_recv) * 1e3, 3),
+            "total_ms": round((now - t_recv) * 1e3, 3),
+        }
+        if err is not None and err.field:
+            fields["field"] = err.field
+        log.info("plan", extra={"fields": fields})
+
+
+class _Slot:
+    """One acquired worker slot, released at most once."""
+
+    def __init__(self, semaphore: threading.BoundedSemaphore) -> None:
+        self._semaphore: threading.BoundedSemaphore | None = semaphore
+
+    def release(self) -> None:
+        if self._semaphore is not None:
+            self._semaphore.release()
+            self._semaphore = None
+
+
+def _peek_request_id(payload: bytes) -> str | None:
+    """Best-effort ``request_id`` of a request that could not be parsed (for the error reply)."""
+    if len(payload) > 1 << 20:
+        return None
+    try:
+        obj = decode(payload, Limits(max_payload_bytes=1 << 20))
+    except ProtocolError:
+        return None
+    rid = obj.get("request_id")
+    return rid if isinstance(rid, str) and len(rid) <= 128 else None
+
+
+def _peek_seq(payload: bytes) -> int | None:
+    """Best-effort ``seq`` of a target update that could not be parsed."""
+    rid = None
+    try:
+        obj = decode(payload, Limits(max_payload_bytes=1 << 20))
+        rid = obj.get("seq")
+    except ProtocolError:
+        pass
+    return rid if isinstance(rid, int) and not isinstance(rid, bool) else None
+
+
+def _source_client(query: zenoh.Query) -> str:
+    """Client id of a request without ``client_id``: the querier's Zenoh id when known."""
+    try:
+        info = query.source_info
+        if info is not None and info.source_id is not None:
+            return str(info.source_id.zid)
+    except Exception:  # noqa: BLE001 - source info is an unstable Zenoh API
+        pass
+    return "anonymous"
+
+
+# ---------------------------------------------------------------- command line
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="stepopt serve planner", description=__doc__.split("\n\n")[0])
+    p.add_argument("--config", metavar="FILE", help="TOML or JSON configuration (see services/config.py)")
+    p.add_argument("--robot", metavar="NAME", action="append",
+                   help="serve keys stepopt/NAME/...; repeat for several robots (default: unprefixed stepopt/...)")
+    p.add_argument("--listen", metavar="EP", action="append", help="listen endpoint, e.g. tcp/127.0.0.1:7447")
+    p.add_argument("--connect", metavar="EP", action="append", help="connect endpoint, e.g. tcp/10.0.0.1:7447")
+    p.add_argument("--mode", choices=("peer", "client"), help="Zenoh mode (default peer)")
+    p.add_argument("--workers", type=int, metavar="N", help="queries solved at once (default 2)")
+    p.add_argument("--stream-scene", metavar="SCENE.json", help="base scene of the target stream")
+    p.add_argument("--log-level", default=None, help="DEBUG, INFO (default), WARNING")
+    return p
+
+
+def load_config(args: argparse.Namespace) -> ServiceConfig:
+    """File (if any) then flags."""
+    cfg = service_config_from_dict(read_config_file(args.config)) if args.config else ServiceConfig()
+    cfg = apply_overrides(cfg, robots=args.robot, listen=args.listen, connect=args.connect, mode=args.mode,
+                          workers=args.workers)
+    if args.stream_scene is not None or args.log_level is not None:
+        from dataclasses import replace
+
+        cfg = replace(cfg, stream_scene=args.stream_scene or cfg.stream_scene,
+                      log_level=args.log_level or cfg.log_level)
+    return cfg
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the planner service until SIGINT or SIGTERM. Exit 0 on a clean stop, 2 on a bad configuration,
+    1 if the session cannot be opened."""
+    args = build_parser().parse_args(argv)
+    try:
+        cfg = load_config(args)
+        setup_logging(cfg.log_level)
+        service = PlannerService(cfg)
+    except ConfigError as e:
+        setup_logging("INFO")
+        log.error("bad configuration", extra={"fields": {"message": str(e)}})
+        return 2
+    stop = threading.Event()
+    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        try:
+            service.start()
+        except (ConnectionError, ConfigError) as e:
+            log.error("cannot start", extra={"fields": {"message": str(e)}})
+            service.stop()
+            return 1
+        stop.wait()
+        log.info("stopping", extra={"fields": {}})
+        service.stop()
+        return 0
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

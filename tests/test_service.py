@@ -1,0 +1,382 @@
+"""The planner service on real Zenoh sessions over loopback (services/planner.py).
+
+One in-process service (robots ``alpha`` and ``beta``) serves most tests; the
+signal and crash tests run ``python -m services.planner`` as a separate process.
+Every test picks free ports.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import warnings
+from pathlib import Path
+
+import jsonschema
+import pytest
+import zenoh
+
+from services.config import ServiceConfig
+from services.planner import PlannerService
+from stepopt.client import PlannerClient, ServiceError
+from stepopt.protocol import Keys
+from stepopt.protocol.schemas import validator
+from stepopt.zenoh_session import ZenohConfig, open_session
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENE = json.loads((ROOT / "models/scenes/example.json").read_text())
+
+
+def free_endpoint() -> str:
+    """A loopback TCP endpoint nobody listens on right now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def scene_with_goal(x: float, y: float, theta: float = 0.0) -> dict:
+    s = copy.deepcopy(SCENE)
+    s["goal"] = {"x": x, "y": y, "theta": theta}
+    return s
+
+
+def final_stance(plan: dict) -> tuple[float, float]:
+    """Midpoint of the last two footprints [m]."""
+    a, b = plan["footsteps"][-2:]
+    return (a["x"] + b["x"]) / 2, (a["y"] + b["y"]) / 2
+
+
+def validate(message: str, obj: dict) -> None:
+    """Validate against the protocol schema; the scene/plan schemas it references may not exist yet."""
+    try:
+        validator(message).validate(obj)
+    except jsonschema.exceptions._WrappedReferencingError as e:  # plan/scene schema file not present
+        warnings.warn(f"{message} not fully validated: {e}", stacklevel=2)
+
+
+def wait_for(pred, timeout: float, period: float = 0.005) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(period)
+    return pred()
+
+
+@pytest.fixture(scope="module")
+def endpoint() -> str:
+    return free_endpoint()
+
+
+@pytest.fixture(scope="module")
+def service(endpoint: str):
+    cfg = ServiceConfig(zenoh=ZenohConfig(mode="peer", listen=(endpoint,), connect=()),
+                        robots=("alpha", "beta"), workers=2)
+    with PlannerService(cfg) as svc:
+        yield svc
+
+
+@pytest.fixture(scope="module")
+def alpha(service, endpoint: str):
+    with PlannerClient(ZenohConfig(connect=(endpoint,)), robot="alpha", client_id="test-alpha") as c:
+        assert c.wait_ready(10.0)
+        c.plan(SCENE, timeout=30.0)  # cold: builds the NLP once for this client
+        yield c
+
+
+@pytest.fixture()
+def raw(service, endpoint: str):
+    """A bare Zenoh session, to send payloads the client would never build."""
+    s = open_session(ZenohConfig(connect=(endpoint,)))
+    assert wait_for(lambda: list(s.liveliness().get(Keys("alpha").alive("planner"), timeout=1.0)), 5.0)
+    yield s
+    s.close()
+
+
+def raw_query(session: zenoh.Session, payload: bytes, key: str = "stepopt/alpha/plan") -> tuple[bool, dict]:
+    replies = list(session.get(key, payload=payload, timeout=10.0))
+    assert len(replies) == 1, "exactly one reply per query"
+    r = replies[0]
+    sample = r.ok if r.ok is not None else r.err
+    assert str(sample.encoding).startswith("application/json")
+    return r.ok is not None, json.loads(sample.payload.to_bytes())
+
+
+def test_plan_by_query_is_verified_and_answers_its_request_id(alpha: PlannerClient) -> None:
+    plan = alpha.plan(scene_with_goal(1.9, 0.25, 0.2), request_id="req-1", timeout=10.0)
+    assert plan["request_id"] == "req-1"
+    assert plan["stats"]["verified"] and plan["stats"]["warm"]
+    x, y = final_stance(plan)
+    assert math.hypot(x - 1.9, y - 0.25) < 0.02
+    validate("plan-reply", plan)
+
+
+BAD_PAYLOADS = {
+    "malformed JSON": (b'{"version": 1, "scene": ', ""),
+    "not an object": (b"[1, 2, 3]", ""),
+    "not UTF-8": (b"\xff\xfe{}", ""),
+    "NaN": (json.dumps({"version": 1, "scene": SCENE}).replace('"x": 2.0', '"x": NaN').encode(), ""),
+    "overflowing number": (json.dumps({"version": 1, "scene": SCENE}).replace('"x": 2.0', '"x": 1e999').encode(),
+                           "scene.goal.x"),
+    "wrong type": (json.dumps({"version": 1, "scene": {**SCENE, "obstacles": [{"type": "circle_hole", "x": 1,
+                                                                              "y": 0, "radius": "big"}]}}).encode(),
+                   "scene.obstacles[0].radius"),
+    "missing scene": (json.dumps({"version": 1}).encode(), "scene"),
+    "unknown version": (json.dumps({"version": 7, "scene": SCENE}).encode(), "version"),
+    "huge obstacle array": (json.dumps({"version": 1, "scene": {**SCENE, "obstacles": [
+        {"type": "circle_hole", "x": 5.0 + i, "y": 0.0, "radius": 0.1} for i in range(1000)]}}).encode(),
+        "scene.obstacles"),
+    "huge committed array": (json.dumps({"version": 1, "scene": SCENE, "committed": [
+        {"side": "left", "x": 0.0, "y": 0.1, "theta": 0.0}] * 500}).encode(), "committed"),
+    "oversized payload": (json.dumps({"version": 1, "scene": SCENE, "pad": "x" * 400_000}).encode(), ""),
+    "bad committed step": (json.dumps({"version": 1, "scene": SCENE, "committed": [
+        {"side": "middle", "x": 0.0, "y": 0.1, "theta": 0.0}]}).encode(), "committed[0].side"),
+    "hand goal to the footstep planner": (json.dumps({"version": 1, "scene": {**SCENE, "goal": {
+        "hand": [1.0, 0.0, 0.8]}}}).encode(), "scene.goal"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_PAYLOADS))
+def test_bad_request_gets_invalid_request_then_service_still_plans(case: str, raw: zenoh.Session,
+                                                                   alpha: PlannerClient) -> None:
+    payload, field = BAD_PAYLOADS[case]
+    ok, body = raw_query(raw, payload)
+    assert not ok
+    validate("error", body)
+    assert body["error"]["code"] == "invalid_request"
+    assert body["error"]["field"] == field
+    assert body["error"]["message"]
+    assert alpha.plan(scene_with_goal(2.0, 0.3, 0.3), timeout=10.0)["stats"]["verified"]
+
+
+def test_infeasible_goal_is_answered_infeasible_with_the_reason(alpha: PlannerClient) -> None:
+    too_far = scene_with_goal(30.0, 0.0)
+    with pytest.raises(ServiceError) as e:
+        alpha.plan(too_far, request_id="too-far", timeout=10.0)
+    assert e.value.code == "infeasible" and "intermediate goal" in e.value.message
+    assert e.value.request_id == "too-far"
+    assert alpha.plan(SCENE, timeout=10.0)["stats"]["verified"]
+
+
+def test_solve_over_the_request_deadline_is_answered_timeout(alpha: PlannerClient) -> None:
+    with pytest.raises(ServiceError) as e:
+        alpha.plan(scene_with_goal(2.05, 0.3, 0.3), solve_timeout_ms=1e-6, timeout=10.0)
+    assert e.value.code == "timeout" and e.value.field == "timeout_ms"
+
+
+def test_two_robot_prefixes_are_planned_independently(alpha: PlannerClient, endpoint: str) -> None:
+    with PlannerClient(ZenohConfig(connect=(endpoint,)), robot="beta", client_id="test-alpha") as beta:
+        assert beta.wait_ready(5.0)
+        pb = beta.plan(scene_with_goal(1.6, 0.35, 0.0), timeout=30.0)
+    pa = alpha.plan(scene_with_goal(2.0, 0.3, 0.3), timeout=10.0)
+    assert pa["stats"]["warm"], "beta's request (same client id) must not disturb alpha's warm start"
+    assert not pb["stats"]["warm"], "beta has its own (cold) warm-start state"
+    assert math.hypot(final_stance(pb)[0] - 1.6, final_stance(pb)[1] - 0.35) < 0.02
+    assert math.hypot(final_stance(pa)[0] - 2.0, final_stance(pa)[1] - 0.3) < 0.02
+
+
+def test_queries_beyond_the_workers_are_answered_overloaded_at_once(raw: zenoh.Session,
+                                                                    alpha: PlannerClient) -> None:
+    req = json.dumps({"version": 1, "scene": SCENE, "client_id": "test-alpha"}).encode()
+    t0 = time.perf_counter()
+    pending = [raw.get("stepopt/alpha/plan", payload=req, timeout=10.0) for _ in range(12)]
+    results = []
+    for handler in pending:
+        replies = list(handler)
+        assert len(replies) == 1
+        r = replies[0]
+        results.append("ok" if r.ok is not None else json.loads(r.err.payload.to_bytes())["error"]["code"])
+    assert set(results) <= {"ok", "overloaded"}
+    assert results.count("overloaded") >= 1 and results.count("ok") >= 1
+    assert time.perf_counter() - t0 < 5.0
+    assert alpha.plan(SCENE, timeout=10.0)["stats"]["verified"]
+
+
+def test_target_stream_replans_and_publishes_the_answered_seq(alpha: PlannerClient) -> None:
+    got: list[dict] = []
+    sub = alpha.subscribe_plans(got.append)
+    try:
+        time.sleep(0.2)  # subscription propagation
+        alpha.publish_target({"x": 1.8, "y": 0.2, "theta": 0.1}, seq=1, scene=SCENE)
+        assert wait_for(lambda: any(u["seq"] == 1 for u in got), 30.0)
+        alpha.publish_target({"x": 1.9, "y": 0.25, "theta": 0.1}, seq=2)  # goal only: base scene kept
+        assert wait_for(lambda: any(u["seq"] == 2 for u in got), 10.0)
+    finally:
+        sub.undeclare()
+    update = next(u for u in got if u["seq"] == 2)
+    validate("plan-update", update)
+    assert update["plan"]["stats"]["warm"]
+    x, y = final_stance(update["plan"])
+    assert math.hypot(x - 1.9, y - 0.25) < 0.02
+
+
+def test_burst_of_100_targets_in_100_ms_coalesces_to_the_newest(alpha: PlannerClient) -> None:
+    got: list[dict] = []
+    sub = alpha.subscribe_plans(got.append)
+    try:
+        time.sleep(0.2)
+        alpha.publish_target({"x": 1.8, "y": 0.2, "theta": 0.0}, seq=1000, scene=SCENE)
+        assert wait_for(lambda: any(u["seq"] == 1000 for u in got), 30.0)
+        got.clear()
+        goals = [(1.7 + 0.003 * i, 0.2 + 0.001 * i) for i in range(100)]
+        t0 = time.perf_counter()
+        for i, (x, y) in enumerate(goals):
+            alpha.publish_target({"x": x, "y": y, "theta": 0.0}, seq=2000 + i)
+            time.sleep(max(0.0, t0 + (i + 1) * 0.001 - time.perf_counter()))
+        assert wait_for(lambda: any(u["seq"] == 2099 for u in got), 10.0)
+        time.sleep(0.3)  # nothing may follow the answer to the last target
+    finally:
+        sub.undeclare()
+    seqs = [u["seq"] for u in got]
+    assert seqs[-1] == 2099, "the last published plan answers the last target"
+    assert seqs == sorted(seqs), "answers never go back to an older target"
+    assert len(seqs) < 100, "updates that arrived during a solve were coalesced"
+    assert sum(u["coalesced"] for u in got) + len(seqs) == 100
+    x, y = final_stance(got[-1]["plan"])
+    assert math.hypot(x - goals[-1][0], y - goals[-1][1]) < 0.02
+
+
+def test_four_clients_at_20_hz_get_every_reply_once_matched_to_its_request() -> None:
+    """Short variant of ``services/bench_service.py load`` (4 clients x 20 Hz x 2 s, 4 workers)."""
+    ep = free_endpoint()
+    cfg = ServiceConfig(zenoh=ZenohConfig(mode="peer", listen=(ep,), connect=()), robots=("load",), workers=4)
+    results: dict[int, dict] = {}
+    warm = threading.Barrier(4)
+
+    def run(k: int) -> None:
+        sent, seen, errors = [], [], []
+        with PlannerClient(ZenohConfig(connect=(ep,)), robot="load", client_id=f"load-{k}") as c:
+            assert c.wait_ready(10.0)
+            c.plan(SCENE, timeout=60.0)  # warm up this client's NLP
+            warm.wait(60.0)
+            t0 = time.perf_counter()
+            for i in range(40):
+                rid = f"load-{k}-{i}"
+                sent.append(rid)
+                try:
+                    seen.append(c.plan(scene_with_goal(2.0 + 0.01 * (i % 5), 0.3), request_id=rid,
+                                       timeout=5.0)["request_id"])
+                except ServiceError as e:
+                    errors.append((rid, e.code))
+                time.sleep(max(0.0, t0 + (i + 1) * 0.05 - time.perf_counter()))
+        results[k] = {"sent": sent, "seen": seen, "errors": errors}
+
+    with PlannerService(cfg):
+        threads = [threading.Thread(target=run, args=(k,)) for k in range(4)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(120)
+    assert len(results) == 4
+    for r in results.values():
+        assert r["errors"] == [], "no lost, timed out or refused reply"
+        assert r["seen"] == r["sent"], "every reply once, in order, with its own request id"
+
+
+# ---------------------------------------------------------------- separate processes
+
+
+def start_service(endpoint: str, *extra: str) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    return subprocess.Popen([sys.executable, "-m", "services.planner", "--listen", endpoint, *extra],
+                            cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+def test_internal_solver_failure_is_reported_and_the_service_keeps_serving() -> None:
+    ep = free_endpoint()
+    cfg = ServiceConfig(zenoh=ZenohConfig(mode="peer", listen=(ep,), connect=()),
+                        planner={"max_iter": -1, "solver": "ipopt"})  # IPOPT refuses this option
+    with PlannerService(cfg), PlannerClient(ZenohConfig(connect=(ep,))) as c:
+        for _ in range(2):
+            with pytest.raises(ServiceError) as e:
+                c.plan(SCENE, timeout=30.0)
+            assert e.value.code == "internal" and "RuntimeError" in e.value.message
+
+
+def test_sigterm_answers_the_query_in_flight_withdraws_the_token_and_exits_0() -> None:
+    ep = free_endpoint()
+    proc = start_service(ep)
+    try:
+        with PlannerClient(ZenohConfig(connect=(ep,))) as c:
+            events: list[bool] = []
+            c.on_liveliness(events.append)
+            assert c.wait_ready(20.0)
+            result: dict = {}
+
+            def ask() -> None:
+                try:
+                    result["plan"] = c.plan(SCENE, timeout=30.0)  # cold: ~seconds in flight
+                except ServiceError as e:
+                    result["error"] = e
+
+            t = threading.Thread(target=ask)
+            t.start()
+            time.sleep(0.3)
+            proc.send_signal(signal.SIGTERM)
+            assert wait_for(lambda: False in events, 5.0), "token withdrawn at shutdown"
+            t.join(30)
+            assert "plan" in result, f"the query in flight is answered: {result}"
+            assert proc.wait(30) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    logs = [json.loads(line) for line in proc.stderr.read().decode().splitlines() if line.startswith("{")]
+    plans = [r for r in logs if r["event"] == "plan"]
+    assert plans and plans[0]["status"] == "ok" and plans[0]["solve_ms"] > 0
+    assert {"ready", "stopping", "stopped"} <= {r["event"] for r in logs}
+
+
+def test_sigkill_during_a_stream_is_noticed_within_1_s_and_clients_recover_after_restart(tmp_path: Path) -> None:
+    ep = free_endpoint()
+    scene_file = tmp_path / "scene.json"
+    scene_file.write_text(json.dumps(SCENE))
+    args = ("--stream-scene", str(scene_file))
+    proc = start_service(ep, *args)
+    try:
+        with PlannerClient(ZenohConfig(connect=(ep,))) as c:
+            lost: list[float] = []
+            c.on_liveliness(lambda alive: None if alive else lost.append(time.monotonic()))
+            got: list[dict] = []
+            c.subscribe_plans(got.append)
+            assert c.wait_ready(20.0)
+
+            def stream_until(seq0: int, pred, timeout: float) -> int:
+                seq, deadline = seq0, time.monotonic() + timeout
+                while time.monotonic() < deadline and not pred():
+                    c.publish_target({"x": 1.9 + 0.001 * (seq % 10), "y": 0.3, "theta": 0.3}, seq=seq)
+                    seq += 1
+                    time.sleep(0.05)
+                return seq
+
+            seq = stream_until(0, lambda: any("plan" in u for u in got), 30.0)
+            assert any("plan" in u for u in got)
+            killed_at = time.monotonic()
+            proc.send_signal(signal.SIGKILL)
+            proc.wait(10)
+            assert wait_for(lambda: bool(lost), 2.0)
+            assert lost[0] - killed_at < 1.0, "liveliness token loss noticed within 1 s"
+            assert not c.alive
+
+            proc = start_service(ep, *args)
+            assert c.wait_ready(20.0), "the same client sees the restarted service"
+            n_before = len(got)
+            stream_until(seq, lambda: any("plan" in u for u in got[n_before:]), 30.0)
+            assert any("plan" in u for u in got[n_before:]), "plans flow again on plan/current"
+            assert c.plan(SCENE, timeout=30.0)["stats"]["verified"], "queries work again"
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
