@@ -85,15 +85,20 @@ class StanceTrajectory:
 
 
 def _body_motion(dx: float, dy: float, dth: float, b: StepBounds) -> float:
-    """Steps needed to move the stance by ``(dx, dy)`` in its frame and turn by ``dth``."""
-    fwd = max(dx, 0.0) / (0.85 * b.dx_max) + max(-dx, 0.0) / (0.85 * -b.dx_min)
-    lat = abs(dy) / (0.85 * 0.5 * (b.width_max - b.width_nominal))
-    turn = abs(dth) / (0.85 * 0.5 * (b.dtheta_out + b.dtheta_in))
-    return max(fwd + lat, turn)
+    """Steps needed to move the stance by ``(dx, dy)`` in its frame and turn by ``dth``.
+
+    Each step advances the stance by at most ``dx_max`` (``-dx_min`` backwards),
+    sideways by ``(w_max - w_nom)/2`` and turns it by ``(dθ_out + dθ_in)/2``; the
+    three go on together, so the count is their maximum (a lower bound).
+    """
+    fwd = max(dx, 0.0) / b.dx_max + max(-dx, 0.0) / -b.dx_min
+    lat = abs(dy) / (0.5 * (b.width_max - b.width_nominal))
+    turn = abs(dth) / (0.5 * (b.dtheta_out + b.dtheta_in))
+    return max(fwd, lat, turn)
 
 
 def estimate_steps(traj: StanceTrajectory, bounds: StepBounds) -> int:
-    """Step count the trajectory needs (a generous estimate, +2 for the first and last)."""
+    """Lower estimate of the step count the trajectory needs (+1 for the closing step)."""
     L = traj.length
     if traj.profile == "keeping" or L < 1e-6:
         # Body-frame displacement at the mean heading.
@@ -108,7 +113,7 @@ def estimate_steps(traj: StanceTrajectory, bounds: StepBounds) -> int:
         h1 = traj.tangent_heading(L)
         turn = abs(wrap_angle(h0 - traj.theta_start)) + abs(wrap_angle(traj.theta_goal - h1))
         n = _body_motion(L, 0.0, 0.0, bounds) + _body_motion(0.0, 0.0, turn, bounds)
-    return max(2, int(math.ceil(n)) + 2)
+    return max(2, int(math.ceil(n)) + 1)
 
 
 def trajectory(path: NDArray[np.float64], theta_start: float, theta_goal: float,

@@ -16,7 +16,7 @@ import shapely
 from numpy.typing import NDArray
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
-from shapely.geometry import LineString
+from shapely.geometry import LineString, Point
 from shapely.geometry.base import BaseGeometry
 
 from stepopt.geometry.obstacles import Obstacle
@@ -102,7 +102,9 @@ def _grid_path(start: np.ndarray, goal: np.ndarray, region: BaseGeometry,
     cells.reverse()
     pts = np.column_stack([xs[np.array(cells) // ny], ys[np.array(cells) % ny]])
     pts[0], pts[-1] = start, goal
-    return _shortcut(pts, region)
+    # Start or goal may lie in the inflated zone: do not let that zone block the shortcuts.
+    free_ends = Point(start).buffer(params.inflation + 0.15).union(Point(goal).buffer(params.inflation + 0.15))
+    return _shortcut(pts, region.difference(free_ends))
 
 
 def _shortcut(pts: np.ndarray, region: BaseGeometry) -> np.ndarray:

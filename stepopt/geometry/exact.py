@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
@@ -13,6 +14,16 @@ from stepopt.geometry.se2 import Pose
 def footprint_polygon(pose: Pose, foot: FootSize) -> Polygon:
     """The exact sole rectangle at ``pose`` as a shapely polygon."""
     return Polygon(foot.corners(pose))
+
+
+def footprint_polygons(poses: np.ndarray, foot: FootSize) -> np.ndarray:
+    """Exact sole rectangles at ``poses`` (N×3) as a numpy array of shapely polygons (vectorized)."""
+    poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+    local = foot.corners_local()
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    xs = poses[:, None, 0] + c[:, None] * local[None, :, 0] - s[:, None] * local[None, :, 1]
+    ys = poses[:, None, 1] + s[:, None] * local[None, :, 0] + c[:, None] * local[None, :, 1]
+    return shapely.polygons(np.stack([xs, ys], axis=-1))
 
 
 def footprint_distance(pose_a: Pose, pose_b: Pose, foot: FootSize) -> float:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Union
 
 import numpy as np
@@ -36,9 +37,13 @@ class CircleHole:
 
     kind = "circle_hole"
 
-    def ground_shape(self) -> BaseGeometry:
-        """Exact ground shape (a disc; shapely buffers with 256 segments per quarter)."""
+    @cached_property
+    def _shape(self) -> BaseGeometry:
         return Point(self.x, self.y)
+
+    def ground_shape(self) -> BaseGeometry:
+        """Exact core of the ground region (the centre point; the region is within ``radius`` of it)."""
+        return self._shape
 
     @property
     def ground_radius(self) -> float:
@@ -60,8 +65,13 @@ class PolygonHole:
 
     kind = "polygon_hole"
 
-    def ground_shape(self) -> BaseGeometry:
+    @cached_property
+    def _shape(self) -> BaseGeometry:
         return Polygon(self.vertices)
+
+    def ground_shape(self) -> BaseGeometry:
+        """Exact ground region (the polygon)."""
+        return self._shape
 
     @property
     def ground_radius(self) -> float:
@@ -90,8 +100,13 @@ class Bar:
 
     kind = "bar"
 
-    def ground_shape(self) -> BaseGeometry:
+    @cached_property
+    def _shape(self) -> BaseGeometry:
         return LineString([(self.x0, self.y0), (self.x1, self.y1)])
+
+    def ground_shape(self) -> BaseGeometry:
+        """Exact core of the ground region (the axis segment; the region is within ``radius`` of it)."""
+        return self._shape
 
     @property
     def ground_radius(self) -> float:
@@ -141,8 +156,13 @@ class Box:
         local = np.array([[a, b], [-a, b], [-a, -b], [a, -b]])
         return local @ rotation(self.yaw).T + np.array([self.x, self.y])
 
-    def ground_shape(self) -> BaseGeometry:
+    @cached_property
+    def _shape(self) -> BaseGeometry:
         return Polygon(self.corners())
+
+    def ground_shape(self) -> BaseGeometry:
+        """Exact ground footprint (the rotated rectangle)."""
+        return self._shape
 
     @property
     def ground_radius(self) -> float:

@@ -58,6 +58,9 @@ class PlannerConfig:
         ipopt_tol: IPOPT convergence tolerance.
         sqp_tol: SQP primal/dual tolerance.
         max_iter: Iteration limit of both solvers.
+        compile: Compile the SQP solver's derivatives to C: ``"off"``, ``"sync"`` (on first
+            use, about 10 s per problem size, cached on disk) or ``"background"`` (the
+            uncompiled solver serves meanwhile).
     """
 
     bounds: StepBounds = field(default_factory=StepBounds)
@@ -73,6 +76,7 @@ class PlannerConfig:
     ipopt_tol: float = 1e-8
     sqp_tol: float = 1e-8
     max_iter: int = 200
+    compile: Literal["off", "sync", "background"] = "off"
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "PlannerConfig":
@@ -94,6 +98,8 @@ class PlannerConfig:
         cfg = cls(**kwargs)
         if cfg.self_collision not in ("consecutive", "all"):
             raise SceneError("config.self_collision", "must be 'consecutive' or 'all'")
+        if cfg.compile not in ("off", "sync", "background"):
+            raise SceneError("config.compile", "must be 'off', 'sync' or 'background'")
         if cfg.solver not in ("auto", "sqp", "ipopt"):
             raise SceneError("config.solver", "must be 'auto', 'sqp' or 'ipopt'")
         return cfg

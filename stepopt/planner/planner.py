@@ -72,11 +72,24 @@ class FootstepPlanner:
         self.config = config or PlannerConfig()
         self._solvers: dict[tuple[NlpLayout, FootSize], NlpSolvers] = {}
         self._warm: WarmState | None = None
+        self.last_problem: tuple | None = None
 
     # ------------------------------------------------------------------ public
     def reset(self) -> None:
         """Forget the warm start (the next plan is cold)."""
         self._warm = None
+        self.last_problem = None
+
+    def resolve_last(self, solver: str = "ipopt") -> SolveResult:
+        """Re-solve the last warm problem from the same primal start, without multipliers.
+
+        This is the cold-start baseline of the benchmarks: same NLP, same parameters,
+        same initial point, but no dual warm start (``solver`` ``"ipopt"`` or ``"sqp"``).
+        """
+        if self.last_problem is None:
+            raise RuntimeError("no warm replan yet")
+        solvers, P, lbx, ubx, x0 = self.last_problem
+        return solvers.solve(solver, P, lbx, ubx, x0)
 
     def plan(self, scene: Scene, committed: list[Footstep] | None = None) -> Plan:
         """Plan (or replan) footsteps from ``scene.start`` to the stance goal.
@@ -94,13 +107,22 @@ class FootstepPlanner:
             raise SceneError("goal", "hand goals need the whole-body planner; give a stance goal {x, y, theta}")
         committed = list(committed or [])
         self._check_request(scene, committed)
-        first = committed[0].side if committed else (scene.first or choose_first(scene.left, scene.right,
-                                                                                   scene.goal.pose))
+        if committed:
+            first = committed[0].side
+        elif scene.first:
+            first = scene.first
+        elif self._warm is not None:
+            first = self._warm.layout.first  # keep the foot of the plan being replanned
+        else:
+            first = choose_first(scene.left, scene.right, scene.goal.pose)
         crossings, kept = self._classify_obstacles(scene)
         signature = self._signature(scene, first, crossings)
         counter = [0]
         if self._warm is not None and self._warm.signature == signature and len(committed) < self._warm.layout.n:
             plan = self._replan_warm(scene, committed, crossings, kept, counter, t0)
+            if plan is not None:
+                return plan
+            plan = self._replan_reseeded(scene, committed, first, crossings, kept, signature, counter, t0)
             if plan is not None:
                 return plan
         return self._plan_cold(scene, committed, first, crossings, kept, signature, counter, t0)
@@ -242,6 +264,7 @@ class FootstepPlanner:
         lam_g = w.lam_g
         ng = solvers.nlp.lbg.size
         lam_g = np.concatenate([lam_g, np.zeros(max(0, ng - lam_g.size))])[:ng]
+        self.last_problem = (solvers, P, lbx, ubx, x0)
         for name in self._order(True):
             counter[0] += 1
             res = solvers.solve(name, P, lbx, ubx, x0, w.lam_x, lam_g)
@@ -249,17 +272,33 @@ class FootstepPlanner:
                 continue
             steps, ver, exy, eth = self._check(scene, playout, res, w.crossing_steps)
             if ver.ok and self._reached(exy, eth):
-                self._store(w.signature, playout, res, w.sigmas, w.crossing_steps, w.anchors, steps)
+                self._store(w.signature, playout, res, w.sigmas, w.crossing_steps, w.anchors, steps, scene.foot)
                 return self._make_plan(scene, steps, res, ver, exy, eth, k, crossings, w.sigmas,
                                        counter, t0)
         return None
 
-    # ---------------------------------------------------------------- cold
-    def _plan_cold(self, scene: Scene, committed: list[Footstep], first: Side, crossings: list[Crossing],
-                   kept: list[int], signature: tuple, counter: list[int], t0: float) -> Plan:
-        cfg = self.config
-        support = scene.start_pose(other_side(first))
+    def _replan_reseeded(self, scene: Scene, committed: list[Footstep], first: Side,
+                         crossings: list[Crossing], kept: list[int], signature: tuple, counter: list[int],
+                         t0: float) -> Plan | None:
+        """A warm solve that failed or got stuck: solve the same-size NLP from a fresh laid sequence."""
+        w = self._warm
+        assert w is not None
+        if w.anchors:
+            return None  # a bar crossing is anchored (Algorithm 1): re-plan it from scratch
         k = len(committed)
+        support, traj, goal_th, q_c, next_side = self._cold_setup(scene, committed, first, kept)
+        failures: list[str] = []
+        r = self._solve_cold(scene, w.layout.n, k, committed, q_c, next_side, first, support, traj, goal_th,
+                             w.layout.polygons, kept, crossings, counter, failures)
+        if r is None or not r[5]:
+            return None
+        layout, res, steps, exy, eth, _, ver, sigmas, crossing_steps = r
+        self._store(signature, layout, res, sigmas, crossing_steps, w.anchors, steps, scene.foot)
+        return self._make_plan(scene, steps, res, ver, exy, eth, k, crossings, sigmas, counter, t0)
+
+    def _cold_setup(self, scene: Scene, committed: list[Footstep], first: Side, kept: list[int]):
+        """Support pose, stance trajectory, unwrapped goal heading, committed q and the next foot."""
+        support = scene.start_pose(other_side(first))
         feet = {"left": scene.left, "right": scene.right}
         for c in committed:
             feet[c.side] = c.pose
@@ -269,8 +308,18 @@ class FootstepPlanner:
         goal = scene.goal.pose  # type: ignore[union-attr]
         goal_th = th_mid + wrap_angle(goal[2] - th_mid)
         path = stance_path(mid, goal, [scene.obstacles[i] for i in kept])
-        traj, n_est = trajectory(path, th_mid, goal_th, cfg.bounds)
-        q_c = relative_parameters(support, np.array([c.pose for c in committed])) if k else np.zeros(0)
+        traj, n_est = trajectory(path, th_mid, goal_th, self.config.bounds)
+        q_c = relative_parameters(support, np.array([c.pose for c in committed])) if committed else np.zeros(0)
+        self._n_est = n_est
+        return support, traj, goal_th, q_c, next_side
+
+    # ---------------------------------------------------------------- cold
+    def _plan_cold(self, scene: Scene, committed: list[Footstep], first: Side, crossings: list[Crossing],
+                   kept: list[int], signature: tuple, counter: list[int], t0: float) -> Plan:
+        cfg = self.config
+        k = len(committed)
+        support, traj, goal_th, q_c, next_side = self._cold_setup(scene, committed, first, kept)
+        n_est = self._n_est
         polygons = tuple(len(scene.obstacles[i].rounded_polygon()[0]) for i in kept)
 
         best: tuple | None = None
@@ -285,15 +334,24 @@ class FootstepPlanner:
             tried[m] = out
             return out
 
-        m = max(n_est, 2)
-        hi = None
-        while m <= cfg.max_steps + k:
+        # Fewest steps: from the lower estimate upwards (success is not monotonic in n, as every
+        # size starts from its own laid sequence), then geometrically.
+        candidates = list(range(max(n_est, 2), max(n_est, 2) + 6))
+        while candidates[-1] < cfg.max_steps:
+            candidates.append(min(cfg.max_steps, int(math.ceil(candidates[-1] * 1.4))))
+        best_m = None
+        for m in candidates:
             r = attempt(m + k)
             if r is not None and r[5]:
-                hi = m
+                best_m = m
                 break
-            m = int(math.ceil(m * 1.4)) + 1
-        if hi is None:
+        # The estimate is not a strict lower bound: try fewer while it still works.
+        while best_m is not None and best_m > 1:
+            r = attempt(best_m - 1 + k)
+            if r is None or not r[5]:
+                break
+            best_m -= 1
+        if best_m is None:
             reached = [v for v in tried.values() if v is not None]
             if reached:
                 r = min(reached, key=lambda v: v[3])
@@ -301,19 +359,9 @@ class FootstepPlanner:
                     f"goal not reachable within {cfg.max_steps} steps: the best verified plan ends "
                     f"{r[3]:.3f} m / {r[4]:.3f} rad from the goal (obstacles or step bounds block it)")
             raise InfeasibleError("no verified plan found: " + ("; ".join(failures[-3:]) or "solver failed"))
-        # Fewest steps: bisect down while the goal is still reached.
-        lo = max(1, int(math.floor(0.5 * hi)))
-        best_m = hi
-        while lo < best_m:
-            mid_m = (lo + best_m) // 2
-            r = attempt(mid_m + k)
-            if r is not None and r[5]:
-                best_m = mid_m
-            else:
-                lo = mid_m + 1
         layout, res, steps, exy, eth, _, ver, sigmas, crossing_steps = tried[best_m + k]  # type: ignore[misc]
         anchors = self._anchors(scene, crossings, sigmas, steps)
-        self._store(signature, layout, res, sigmas, crossing_steps, anchors, steps)
+        self._store(signature, layout, res, sigmas, crossing_steps, anchors, steps, scene.foot)
         return self._make_plan(scene, steps, res, ver, exy, eth, k, crossings, sigmas, counter, t0)
 
     def _solve_cold(self, scene: Scene, n: int, k: int, committed: list[Footstep], q_c: np.ndarray,
@@ -378,7 +426,8 @@ class FootstepPlanner:
         return out
 
     def _store(self, signature: tuple, layout: NlpLayout, res: SolveResult, sigmas: list[np.ndarray],
-               crossing_steps: set[int], anchors: dict, steps: list[Footstep]) -> None:
+               crossing_steps: set[int], anchors: dict, steps: list[Footstep], foot: FootSize) -> None:
+        self._solvers_for(layout, foot).request_compiled()
         base = NlpLayout(layout.n, layout.first, layout.polygons, layout.n_bars)
         th = steps[-1].theta if len(steps) < 2 else steps[-2].theta + 0.5 * wrap_angle(
             steps[-1].theta - steps[-2].theta)

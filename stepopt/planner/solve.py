@@ -10,14 +10,20 @@ Both are CasADi ``nlpsol`` instances of the same symbolic problem:
 
 from __future__ import annotations
 
+import logging
+import threading
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from stepopt.planner.compiled import compile_solver_library
 from stepopt.planner.config import PlannerConfig
 from stepopt.planner.nlp import FootstepNlp
+
+log = logging.getLogger("stepopt.planner")
 
 
 @dataclass
@@ -49,26 +55,68 @@ class SolveResult:
 
 
 class NlpSolvers:
-    """The SQP and IPOPT solvers of one :class:`FootstepNlp`, built lazily."""
+    """The SQP and IPOPT solvers of one :class:`FootstepNlp`, built lazily.
+
+    With ``config.compile`` set to ``"sync"`` or ``"background"`` the SQP solver's
+    derivatives are compiled to C (:mod:`stepopt.planner.compiled`); in the
+    background mode the virtual-machine solver serves until the library is ready.
+    """
 
     def __init__(self, nlp: FootstepNlp, config: PlannerConfig) -> None:
         self.nlp = nlp
         self.config = config
         self._solvers: dict[str, ca.Function] = {}
-        self._g = ca.Function("g", [nlp.x, nlp.p], [nlp.g])
+        self._library: Path | None = None
+        self._compiling: threading.Thread | None = None
+        self.compiled = False
+
+    def _sqp_options(self) -> dict:
+        c = self.config
+        return {
+            "qpsol": "qrqp",
+            "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
+            "print_time": False, "print_header": False, "print_iteration": False,
+            "print_status": False, "tol_pr": c.sqp_tol, "tol_du": c.sqp_tol,
+            "max_iter": min(c.max_iter, 60), "error_on_fail": False,
+        }
+
+    def _compile(self, solver: ca.Function) -> None:
+        try:
+            self._library = compile_solver_library(solver)
+        except (RuntimeError, OSError) as exc:
+            log.warning("keeping the uncompiled SQP solver: %s", exc)
+
+    def _maybe_swap(self) -> None:
+        if self._library is not None and not self.compiled:
+            self._solvers["sqp"] = ca.nlpsol("footsteps_sqp_c", "sqpmethod", str(self._library),
+                                             self._sqp_options())
+            self.compiled = True
+
+    def request_compiled(self) -> None:
+        """Compile the SQP solver as ``config.compile`` says (no-op when off or already asked)."""
+        mode = self.config.compile
+        if mode == "off" or self._compiling is not None or self.compiled:
+            return
+        S = self._get("sqp")
+        self._compiling = threading.Thread(target=self._compile, args=(S,), daemon=True,
+                                           name="stepopt-nlp-compile")
+        self._compiling.start()
+        if mode == "sync":
+            self.wait_compiled()
+
+    def wait_compiled(self) -> bool:
+        """Block until a background compilation ends; True when the compiled solver is in use."""
+        if self._compiling is not None:
+            self._compiling.join()
+        self._maybe_swap()
+        return self.compiled
 
     def _get(self, name: str) -> ca.Function:
         if name not in self._solvers:
             c = self.config
             if name == "sqp":
-                opts = {
-                    "qpsol": "qrqp",
-                    "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
-                    "print_time": False, "print_header": False, "print_iteration": False,
-                    "print_status": False, "tol_pr": c.sqp_tol, "tol_du": c.sqp_tol,
-                    "max_iter": min(c.max_iter, 60), "error_on_fail": False,
-                }
-                self._solvers[name] = ca.nlpsol("footsteps_sqp", "sqpmethod", self.nlp.as_dict(), opts)
+                S = ca.nlpsol("footsteps_sqp", "sqpmethod", self.nlp.as_dict(), self._sqp_options())
+                self._solvers[name] = S
             else:
                 opts = {"print_time": False, "error_on_fail": False,
                         "ipopt": {"print_level": 0, "sb": "yes", "tol": c.ipopt_tol,
@@ -80,6 +128,9 @@ class NlpSolvers:
               lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None) -> SolveResult:
         """Run ``solver`` (``"sqp"`` or ``"ipopt"``) from ``x0`` (and multipliers when given)."""
         S = self._get(solver)
+        if solver == "sqp" and self._library is not None and not self.compiled:
+            self._maybe_swap()
+            S = self._solvers["sqp"]
         args = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.nlp.lbg, ubg=self.nlp.ubg)
         warm = lam_x0 is not None and lam_g0 is not None
         if warm:
@@ -89,7 +140,7 @@ class NlpSolvers:
         ms = 1e3 * (time.perf_counter() - t0)
         stats = S.stats()
         x = np.array(r["x"]).reshape(-1)
-        g = np.array(self._g(x, p)).reshape(-1)
+        g = np.array(r["g"]).reshape(-1)
         viol = max(float(np.max(self.nlp.lbg - g, initial=0.0)), float(np.max(g - self.nlp.ubg, initial=0.0)),
                    float(np.max(lbx - x, initial=0.0)), float(np.max(x - ubx, initial=0.0)))
         ok = bool(stats.get("success", False)) and viol <= 1e-6 and np.all(np.isfinite(x))

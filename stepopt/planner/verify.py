@@ -19,10 +19,12 @@ import numpy as np
 
 from stepopt.footsteps.bounds import StepBounds
 from stepopt.footsteps.step import Footstep, other_side
-from stepopt.geometry.exact import footprint_distance, footprint_obstacle_distance
+import shapely
+
+from stepopt.geometry.exact import footprint_polygons
 from stepopt.geometry.footprint import FootSize
 from stepopt.geometry.obstacles import Bar
-from stepopt.geometry.se2 import relative, wrap_angle
+from stepopt.geometry.se2 import wrap_angle
 from stepopt.planner.config import PlannerConfig
 from stepopt.scene import Scene
 
@@ -73,27 +75,38 @@ def verify_plan(footsteps: list[Footstep], scene: Scene, config: PlannerConfig,
         if f.side != side:
             v.append(f"step {i}: side {f.side}, expected {side} (feet alternate)")
         side = other_side(side)
-    for i, f in enumerate(footsteps):
-        q = relative(ground[i], ground[i + 1])
-        lo, hi = bounds.box(f.side, crossing=i in crossing_steps)
-        if np.any(q < lo - TOL) or np.any(q > hi + TOL):
-            v.append(f"step {i}: relative step {np.round(q, 4).tolist()} outside bounds "
-                     f"[{np.round(lo, 3).tolist()}, {np.round(hi, 3).tolist()}]")
-    pairs = [(i, i + 1) for i in range(len(ground) - 1)]
+    G = np.array(ground)
+    c, s = np.cos(G[:-1, 2]), np.sin(G[:-1, 2])
+    d = G[1:, :2] - G[:-1, :2]
+    Q = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1],
+                         np.arctan2(np.sin(G[1:, 2] - G[:-1, 2]), np.cos(G[1:, 2] - G[:-1, 2]))])
+    boxes = {(sd, cr): bounds.box(sd, crossing=cr) for sd in ("left", "right") for cr in (False, True)}
+    LO = np.array([boxes[(f.side, i in crossing_steps)][0] for i, f in enumerate(footsteps)])
+    HI = np.array([boxes[(f.side, i in crossing_steps)][1] for i, f in enumerate(footsteps)])
+    for i in np.nonzero(np.any((Q < LO - TOL) | (Q > HI + TOL), axis=1))[0]:
+        v.append(f"step {i}: relative step {np.round(Q[i], 4).tolist()} outside bounds "
+                 f"[{np.round(LO[i], 3).tolist()}, {np.round(HI[i], 3).tolist()}]")
+    ground = G
+    polys = footprint_polygons(ground, foot)
     if config.self_collision == "all":
-        pairs = [(i, j) for i in range(len(ground)) for j in range(i + 1, len(ground))]
-    dmin = float("inf")
-    for i, j in pairs:
-        d = footprint_distance(ground[i], ground[j], foot)
-        dmin = min(dmin, d)
+        ii, jj = np.triu_indices(len(ground), 1)
+    else:
+        ii = np.arange(len(ground) - 1)
+        jj = ii + 1
+    dfeet = shapely.distance(polys[ii], polys[jj])
+    dmin = float(dfeet.min())
+    for i, j, d in zip(ii, jj, dfeet):
         if d < config.margins.feet - TOL:
             v.append(f"footprints {i - 1} and {j - 1} are {d:.4f} m apart (< {config.margins.feet} m)")
     omin = float("inf")
-    for i, f in enumerate(footsteps):
-        for k, o in enumerate(scene.obstacles):
-            margin = config.margins.bar if isinstance(o, Bar) else config.margins.obstacle
-            d = footprint_obstacle_distance(f.pose, foot, o)
-            omin = min(omin, d)
-            if d < margin - TOL:
-                v.append(f"step {i} is {d:.4f} m from obstacles[{k}] ({o.kind}; margin {margin} m)")
+    if scene.obstacles:
+        cores = np.array([o.ground_shape() for o in scene.obstacles], dtype=object)
+        radii = np.array([o.ground_radius for o in scene.obstacles])
+        margins = np.array([config.margins.bar if isinstance(o, Bar) else config.margins.obstacle
+                            for o in scene.obstacles])
+        dobs = shapely.distance(polys[1:, None], cores[None, :]) - radii[None, :]
+        omin = float(dobs.min())
+        for i, k in zip(*np.nonzero(dobs < margins[None, :] - TOL)):
+            o = scene.obstacles[k]
+            v.append(f"step {i} is {dobs[i, k]:.4f} m from obstacles[{k}] ({o.kind}; margin {margins[k]} m)")
     return Verification(not v, v, dmin, omin)

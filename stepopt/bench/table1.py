@@ -1,0 +1,176 @@
+"""The paper's Table I protocol: CPU time of one warm-started replanning when the goal moves by d.
+
+Scene: start stance at the origin, a goal 2 to 3 m ahead, three holes on the
+way and one in the goal region. The step count is fixed, as in the paper, to the
+fewest steps that reach the farthest corner of the goal region. For each goal modification ``d`` [m] in
+{0.01, 0.02, 0.05, 0.1, 0.2, 0.5}, ``tests`` times: move the goal by exactly
+``d`` in a seeded random direction from the previous goal (redraw the
+direction when the new goal would leave the region ``x ∈ [1.5, 3], |y| ≤ 0.75``
+or put the nominal goal stance on a hole) and replan warm with
+:meth:`FootstepPlanner.plan` (timed whole: parameters, solve, exact
+verification). In the same run each replanning problem is solved again by
+cold-start IPOPT (same NLP, same initial point, no multipliers) as the baseline,
+and the two costs are compared.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from stepopt.bench.machine import machine_note
+from stepopt.errors import InfeasibleError
+from stepopt.geometry.exact import footprint_obstacle_distance
+from stepopt.planner import FootstepPlanner, PlannerConfig
+from stepopt.scene import Scene, StanceGoal, parse_scene
+
+PAPER = {0.01: (10.7, 16, 8), 0.02: (11.4, 38, 7), 0.05: (11.0, 12, 9), 0.1: (15.5, 48, 9),
+         0.2: (20.0, 23, 11), 0.5: (33.6, 117, 15)}  # mean, max, min [ms]
+
+SCENE = {
+    "version": 1,
+    "start": {"left": {"x": 0, "y": 0.095, "theta": 0}, "right": {"x": 0, "y": -0.095, "theta": 0}},
+    "goal": {"x": 2.5, "y": 0.0, "theta": 0.0},
+    "obstacles": [
+        {"type": "circle_hole", "x": 0.9, "y": 0.45, "radius": 0.12},
+        {"type": "circle_hole", "x": 1.1, "y": -0.5, "radius": 0.1},
+        {"type": "polygon_hole", "vertices": [[0.55, -0.12], [0.7, -0.12], [0.7, 0.0], [0.55, 0.0]]},
+        {"type": "circle_hole", "x": 2.3, "y": 0.6, "radius": 0.1},
+    ],
+}
+
+
+@dataclass(frozen=True)
+class Region:
+    """Where the goal may go [m]."""
+
+    x_min: float = 1.5
+    x_max: float = 3.0
+    y_abs: float = 0.75
+
+
+def stance_clear(scene: Scene, goal: np.ndarray, width: float) -> bool:
+    """True when the nominal goal stance (soles ±width/2 beside the goal) touches no obstacle."""
+    c, s = math.cos(goal[2]), math.sin(goal[2])
+    for sgn in (1.0, -1.0):
+        pose = np.array([goal[0] - sgn * 0.5 * width * s, goal[1] + sgn * 0.5 * width * c, goal[2]])
+        for o in scene.obstacles:
+            if footprint_obstacle_distance(pose, scene.foot, o) < 0.03:
+                return False
+    return True
+
+
+def goal_sequence(scene: Scene, d: float, tests: int, rng: np.random.Generator, start: np.ndarray,
+                  region: Region, width: float) -> list[np.ndarray]:
+    """``tests`` goals, each exactly ``d`` from the previous one, in the region and off the holes."""
+    out, g = [], start.copy()
+    for _ in range(tests):
+        for _attempt in range(1000):
+            a = rng.uniform(-math.pi, math.pi)
+            cand = np.array([g[0] + d * math.cos(a), g[1] + d * math.sin(a), g[2]])
+            if (region.x_min <= cand[0] <= region.x_max and abs(cand[1]) <= region.y_abs
+                    and stance_clear(scene, cand, width)):
+                break
+        else:
+            raise RuntimeError("no admissible goal direction found")
+        out.append(cand)
+        g = cand
+    return out
+
+
+def _stats(ms: list[float]) -> dict:
+    a = np.array(ms)
+    return {"min_ms": float(a.min()), "mean_ms": float(a.mean()), "p50_ms": float(np.percentile(a, 50)),
+            "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max())}
+
+
+def run_table1(tests: int = 180, seed: int = 1, progress: bool = True,
+               config: PlannerConfig | None = None) -> dict:
+    """Run the protocol; returns ``{"machine", "rows": [...], "compile_s", "cold_plan_ms"}``."""
+    config = config or PlannerConfig(compile="sync")
+    scene = parse_scene(SCENE)
+    region = Region()
+    planner = FootstepPlanner(config)
+    t0 = time.perf_counter()
+    # As in the paper, the number of steps stays fixed while the goal moves: plan first for the
+    # farthest corner of the region, so that every goal of the region is reachable with that many.
+    first = planner.plan(scene.with_goal(StanceGoal(region.x_max, region.y_abs, 0.0)))
+    prep_s = time.perf_counter() - t0
+    rng = np.random.default_rng(seed)
+    rows = []
+    for d in sorted(PAPER):
+        planner.plan(scene)  # back to the initial goal, warm
+        goals = goal_sequence(scene, d, tests, rng, scene.goal.pose, region, config.bounds.width_nominal)  # type: ignore[union-attr]
+        times, solve_ms, iters, base_ms, dcost = [], [], [], [], []
+        ok = verified = warm = 0
+        for i, g in enumerate(goals):
+            sc = scene.with_goal(StanceGoal(float(g[0]), float(g[1]), float(g[2])))
+            t = time.perf_counter()
+            try:
+                plan = planner.plan(sc)
+            except InfeasibleError:
+                times.append(1e3 * (time.perf_counter() - t))
+                continue
+            times.append(1e3 * (time.perf_counter() - t))
+            ok += 1
+            verified += plan.stats.verified
+            warm += plan.stats.warm
+            solve_ms.append(plan.stats.solve_ms)
+            iters.append(plan.stats.iterations)
+            if plan.stats.warm and planner.last_problem is not None:
+                ref = planner.resolve_last("ipopt")
+                base_ms.append(ref.solve_ms)
+                if ref.success:
+                    dcost.append(abs(ref.f - plan.stats.cost))
+            if progress and (i + 1) % 30 == 0:
+                print(f"  d={d:<5} {i + 1:4d}/{tests} tests, mean {np.mean(times):.2f} ms", file=sys.stderr)
+        row = {"goal_modification_m": d, "tests": tests, **_stats(times),
+               "solve_mean_ms": float(np.mean(solve_ms)) if solve_ms else None,
+               "iterations_mean": float(np.mean(iters)) if iters else None,
+               "success_rate": ok / tests, "verified_rate": verified / tests, "warm_rate": warm / tests,
+               "baseline_mean_ms": float(np.mean(base_ms)) if base_ms else None,
+               "max_cost_difference": float(np.max(dcost)) if dcost else None,
+               "paper_mean_ms": PAPER[d][0], "paper_max_ms": PAPER[d][1]}
+        row["speedup"] = (row["baseline_mean_ms"] / row["mean_ms"]) if row["baseline_mean_ms"] else None
+        rows.append(row)
+    return {"machine": machine_note(), "tests": tests, "seed": seed, "n_steps": len(first.footsteps),
+            "first_plan_s": prep_s, "solver": config.solver, "compile": config.compile, "rows": rows}
+
+
+def format_table(result: dict) -> str:
+    """The table as text, beside the paper's numbers."""
+    m = result["machine"]
+    lines = [f"Table I protocol: {result['tests']} tests per row, {result['n_steps']} steps, seed {result['seed']}, "
+             f"solver {result['solver']} (compile={result['compile']})",
+             f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, CasADi {m['casadi']}",
+             f"{'d [m]':>6} {'min':>6} {'mean':>6} {'p50':>6} {'p99':>6} {'max':>6} {'iter':>5} {'succ':>5} "
+             f"{'verif':>5} {'warm':>5} {'IPOPT':>7} {'speedup':>7} {'|Δcost|':>8} | {'paper mean':>10} {'max':>5}"]
+    for r in result["rows"]:
+        lines.append(
+            f"{r['goal_modification_m']:>6} {r['min_ms']:6.2f} {r['mean_ms']:6.2f} {r['p50_ms']:6.2f} "
+            f"{r['p99_ms']:6.2f} {r['max_ms']:6.2f} {r['iterations_mean'] or 0:5.1f} {r['success_rate']:5.0%} "
+            f"{r['verified_rate']:5.0%} {r['warm_rate']:5.0%} {r['baseline_mean_ms'] or float('nan'):7.2f} "
+            f"{r['speedup'] or float('nan'):6.1f}x {r['max_cost_difference'] or 0:8.1e} | "
+            f"{r['paper_mean_ms']:10.1f} {r['paper_max_ms']:5.0f}")
+    lines.append("times [ms] are whole FootstepPlanner.plan calls (parameters, solve, exact verification); "
+                 "IPOPT = cold-start IPOPT on the same problem")
+    return "\n".join(lines)
+
+
+def main(args: argparse.Namespace) -> int:
+    """``stepopt bench table1`` entry point."""
+    if args.tests < 1:
+        print(json.dumps({"error": {"code": "usage", "message": "--tests must be >= 1"}}), file=sys.stderr)
+        return 2
+    result = run_table1(tests=args.tests, seed=args.seed, progress=not args.quiet)
+    print(format_table(result))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(result, f, indent=2)
+    return 0
