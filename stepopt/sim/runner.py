@@ -35,6 +35,7 @@ import shapely
 from shapely.geometry import LineString, MultiPoint
 
 from stepopt.control import WalkingController, WalkingControllerConfig
+from stepopt.control.stabilizer import Stabilizer, StabilizerParams
 from stepopt.errors import InfeasibleError, SceneError
 from stepopt.footsteps.step import Footstep
 from stepopt.geometry.obstacles import Bar
@@ -107,6 +108,7 @@ class SimConfig:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     motors: MotorParams = field(default_factory=MotorParams)
     arcs: ArcParams = field(default_factory=ArcParams)
+    stabilizer: StabilizerParams = field(default_factory=StabilizerParams)
     settle_time: float = 1.0
     max_time: float = 120.0
     landing_delay: float = 0.1
@@ -263,6 +265,9 @@ class ClosedLoop:
             self.world.set_configuration(self.q_cmd)
             self._command(self.q_cmd[7:], np.zeros(len(self.robot.joint_names)))
             self.measurement = self.sensors.measure(0.0)
+            self.stabilizer = Stabilizer(config.stabilizer, config.gait.com_height, config.gait.dt,
+                                         config.gait.gravity)
+            self._com_prev = self.measurement.com.copy()
         except BaseException:
             self.world.close()
             raise
@@ -347,9 +352,13 @@ class ClosedLoop:
                 self.plan_errors.append(u.error or "")
         c1 = time.perf_counter()
         sample = self.pg.step()
+        m0 = self.measurement
+        com_vel = (m0.com - self._com_prev) / cfg.gait.dt
+        self._com_prev = m0.com.copy()
+        command = self.stabilizer.correct(sample, m0.com, com_vel, m0.zmp, m0.support)
         c2 = time.perf_counter()
         q_prev = self.q_cmd
-        self.q_cmd = self.controller.step(sample)
+        self.q_cmd = self.controller.step(command)
         c3 = time.perf_counter()
         self._command(self.q_cmd[7:], (self.q_cmd[7:] - q_prev[7:]) / cfg.gait.dt)
         for _ in range(cfg.substeps):
