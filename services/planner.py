@@ -31,8 +31,14 @@ from typing import Any
 
 import zenoh
 
-from services.config import ConfigError, ServiceConfig, apply_overrides, read_config_file, service_config_from_dict, \
-    setup_logging
+from services.config import (
+    ConfigError,
+    ServiceConfig,
+    apply_overrides,
+    read_config_file,
+    service_config_from_dict,
+    setup_logging,
+)
 from stepopt.errors import InfeasibleError, SceneError
 from stepopt.footsteps import Footstep
 from stepopt.planner import FootstepPlanner, PlannerConfig

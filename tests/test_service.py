@@ -380,3 +380,29 @@ def test_sigkill_during_a_stream_is_noticed_within_1_s_and_clients_recover_after
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+
+
+def test_config_file_and_flags(tmp_path: Path) -> None:
+    from services.config import ConfigError, apply_overrides, read_config_file, service_config_from_dict
+
+    f = tmp_path / "planner.toml"
+    f.write_text('[zenoh]\nmode = "peer"\nlisten = ["tcp/127.0.0.1:7999"]\n'
+                 '[service]\nrobots = ["a", "b"]\nworkers = 3\n[planner]\nsolver = "ipopt"\n')
+    cfg = service_config_from_dict(read_config_file(f))
+    assert cfg.robots == ("a", "b") and cfg.workers == 3 and cfg.zenoh.listen == ("tcp/127.0.0.1:7999",)
+    assert not cfg.zenoh.multicast_scouting
+    cfg = apply_overrides(cfg, mode="client", connect=["tcp/10.0.0.1:7447"])
+    assert cfg.zenoh.mode == "client" and cfg.zenoh.listen == () and cfg.zenoh.connect == ("tcp/10.0.0.1:7447",)
+    with pytest.raises(ConfigError, match="workerz"):
+        service_config_from_dict({"service": {"workerz": 2}})
+    with pytest.raises(ConfigError, match="robot name"):
+        service_config_from_dict({"service": {"robots": ["a/b"]}})
+
+
+def test_default_session_listens_on_loopback_only() -> None:
+    conf = ServiceConfig().zenoh.to_zenoh()
+    assert json.loads(conf.get_json("listen/endpoints")) == ["tcp/127.0.0.1:7447"]
+    assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
+    client = ZenohConfig().to_zenoh()
+    assert json.loads(client.get_json("listen/endpoints")) == []
+    assert json.loads(client.get_json("connect/endpoints")) == ["tcp/127.0.0.1:7447"]
