@@ -406,3 +406,12 @@ def test_default_session_listens_on_loopback_only() -> None:
     client = ZenohConfig().to_zenoh()
     assert json.loads(client.get_json("listen/endpoints")) == []
     assert json.loads(client.get_json("connect/endpoints")) == ["tcp/127.0.0.1:7447"]
+
+
+def test_messages_the_client_sends_match_their_schemas() -> None:
+    from stepopt.protocol import PlanRequest, TargetUpdate
+
+    step = {"side": "left", "x": 0.2, "y": 0.1, "theta": 0.0}
+    validator("plan-request").validate(PlanRequest(scene=SCENE, committed=(step,), request_id="r").to_json())
+    validator("target").validate(TargetUpdate(seq=3, stamp=1.5, goal={"x": 1.0, "y": 0.0, "theta": 0.0},
+                                              scene=SCENE, obstacles=tuple(SCENE["obstacles"])).to_json())
