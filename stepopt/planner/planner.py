@@ -275,6 +275,8 @@ class FootstepPlanner:
                 self._store(w.signature, playout, res, w.sigmas, w.crossing_steps, w.anchors, steps, scene.foot)
                 return self._make_plan(scene, steps, res, ver, exy, eth, k, crossings, w.sigmas,
                                        counter, t0)
+            if ver.ok:
+                break  # converged to a local minimum short of the goal: another solver from here won't help
         return None
 
     def _replan_reseeded(self, scene: Scene, committed: list[Footstep], first: Side,
@@ -340,11 +342,16 @@ class FootstepPlanner:
         while candidates[-1] < cfg.max_steps:
             candidates.append(min(cfg.max_steps, int(math.ceil(candidates[-1] * 1.4))))
         best_m = None
-        for m in candidates:
+        best_err = float("inf")
+        for i, m in enumerate(candidates):
             r = attempt(m + k)
             if r is not None and r[5]:
                 best_m = m
                 break
+            err = r[3] if r is not None else float("inf")
+            if i >= 6 and not err < 0.8 * best_err:
+                break  # more steps no longer bring the stance closer: the goal is blocked
+            best_err = min(best_err, err)
         # The estimate is not a strict lower bound: try fewer while it still works.
         while best_m is not None and best_m > 1:
             r = attempt(best_m - 1 + k)
@@ -356,7 +363,7 @@ class FootstepPlanner:
             if reached:
                 r = min(reached, key=lambda v: v[3])
                 raise InfeasibleError(
-                    f"goal not reachable within {cfg.max_steps} steps: the best verified plan ends "
+                    f"goal not reachable with up to {max(tried) - k} steps: the best verified plan ends "
                     f"{r[3]:.3f} m / {r[4]:.3f} rad from the goal (obstacles or step bounds block it)")
             raise InfeasibleError("no verified plan found: " + ("; ".join(failures[-3:]) or "solver failed"))
         layout, res, steps, exy, eth, _, ver, sigmas, crossing_steps = tried[best_m + k]  # type: ignore[misc]
