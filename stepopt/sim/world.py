@@ -56,6 +56,12 @@ class WorldParams:
         friction: Lateral friction coefficient of the floor and obstacles.
         use_inertia_from_file: Use the URDF inertias (not ones recomputed from
             the collision shapes).
+        sole_spinning_friction: Torsional friction of the sole boxes [m]: the
+            contact resists a yaw torque up to this times the normal force
+            (Bullet combines it with the floor's lateral friction). A sole's
+            own contact points give little yaw resistance once the foot rolls
+            onto an edge; without it the stance foot slips in yaw when the
+            swing leg turns the body.
     """
 
     time_step: float = 1e-3
@@ -66,12 +72,15 @@ class WorldParams:
     pit_depth: float = 0.5
     friction: float = 1.0
     use_inertia_from_file: bool = True
+    sole_spinning_friction: float = 0.05
 
     def __post_init__(self) -> None:
         for name in ("time_step", "gravity", "floor_margin", "floor_cell", "pit_depth", "friction"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise SimulationError(f"world.{name}: {v} must be a finite number > 0")
+        if not (math.isfinite(self.sole_spinning_friction) and self.sole_spinning_friction >= 0.0):
+            raise SimulationError(f"world.sole_spinning_friction: {self.sole_spinning_friction} must be >= 0")
         if self.solver_iterations < 1:
             raise SimulationError(f"world.solver_iterations: {self.solver_iterations} must be >= 1")
 
@@ -430,6 +439,8 @@ def build_world(scene: Scene, robot: Robot, params: WorldParams = WorldParams(),
         # The sole frames are massless fixed children of the links that carry the sole boxes.
         sole_links = tuple(int(pb.getJointInfo(body, f, physicsClientId=client)[16]) for f in sole_frames)
         efforts = np.array([pb.getJointInfo(body, j, physicsClientId=client)[10] for j in joints])
+        for link in sole_links:
+            pb.changeDynamics(body, link, spinningFriction=params.sole_spinning_friction, physicsClientId=client)
         world = World(client=client, robot=robot, scene=scene, params=params, body=body, floor_bodies=floor,
                       obstacle_bodies=bodies, joint_indices=joints, link_index=links,
                       sole_links=sole_links, sole_frames=sole_frames, effort_limits=efforts,  # type: ignore[arg-type]
