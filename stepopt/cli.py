@@ -132,6 +132,10 @@ def build_parser() -> argparse.ArgumentParser:
     pb.add_argument("--seed", type=int, default=1)
     pb.add_argument("--quiet", action="store_true")
     pb.set_defaults(func=cmd_bench)
+    for name, text in (("serve", "run a process: serve planner|router|controller [--help]"),
+                       ("query", "ask the planner service for a plan: query SCENE.json [--help]"),
+                       ("simulate", "walk a scene in PyBullet: simulate SCENE.json [--help]")):
+        sub.add_parser(name, help=text, add_help=False)
     return p
 
 
