@@ -1,0 +1,127 @@
+"""Parameters of the whole-body planner (frozen dataclasses)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from stepopt.planner.config import PlannerConfig
+
+
+@dataclass(frozen=True)
+class BodySphere:
+    """A sphere fixed to a robot frame: centre ``offset`` [m] in ``frame``, radius [m]."""
+
+    name: str
+    frame: str
+    offset: tuple[float, float, float]
+    radius: float
+
+
+def _s(name: str, frame: str, offset: tuple[float, float, float], radius: float) -> BodySphere:
+    return BodySphere(name, frame, offset, radius)
+
+
+DEFAULT_SPHERES: tuple[BodySphere, ...] = (
+    _s("chest", "chest", (-0.02, 0.0, 0.13), 0.17),
+    _s("head", "head", (0.0, 0.0, 0.095), 0.12),
+    _s("waist", "base_link", (-0.01, 0.0, 0.06), 0.14),
+    _s("l_thigh", "l_thigh", (0.0, 0.0, -0.15), 0.07),
+    _s("r_thigh", "r_thigh", (0.0, 0.0, -0.15), 0.07),
+    _s("l_knee", "l_shank", (0.0, 0.0, 0.0), 0.07),
+    _s("r_knee", "r_shank", (0.0, 0.0, 0.0), 0.07),
+    _s("l_shin", "l_shank", (0.0, 0.0, -0.15), 0.06),
+    _s("r_shin", "r_shank", (0.0, 0.0, -0.15), 0.06),
+    _s("l_elbow", "l_forearm", (0.0, 0.0, 0.0), 0.05),
+    _s("r_elbow", "r_forearm", (0.0, 0.0, 0.0), 0.05),
+    _s("l_hand", "l_hand", (0.0, 0.0, -0.07), 0.06),
+    _s("r_hand", "r_hand", (0.0, 0.0, -0.07), 0.06),
+)
+"""Simple body shapes of the HRP-2-class model (frame names of models/robot/hrp2like.urdf)."""
+
+DEFAULT_BOX_SPHERES: tuple[str, ...] = (
+    "chest", "head", "waist", "l_thigh", "r_thigh", "l_knee", "r_knee", "l_shin", "r_shin",
+    "l_elbow", "r_elbow")
+"""Spheres kept away from boxes (tables); the hands are not, they grasp on them."""
+
+DEFAULT_SELF_PAIRS: tuple[tuple[str, str], ...] = tuple(
+    (a, b) for a in ("l_hand", "r_hand") for b in ("chest", "waist", "l_thigh", "r_thigh")
+) + tuple((a, b) for a in ("l_elbow", "r_elbow") for b in ("chest", "waist"))
+"""Body self-collision pairs (hands and elbows against the torso and thighs)."""
+
+
+@dataclass(frozen=True)
+class WholeBodyWeights:
+    """Weights of the weighted-sum objective
+
+        J = w_hand ‖h(x) - t‖² + w_posture ‖q_j - q_ref‖² + w_step Σ_i ‖q_i - q̄_i‖²
+
+    with ``h`` the gripper position [m], ``t`` the target [m], ``q_j`` the joint angles [rad],
+    ``q_ref`` the half-sitting posture and ``q̄_i`` the step in place.
+    """
+
+    hand: float = 100.0
+    posture: float = 1e-2
+    step: float = 1e-2
+
+
+@dataclass(frozen=True)
+class BodyMargins:
+    """Clearances of the body constraints.
+
+    Attributes:
+        com: The CoM ground projection stays this far inside the support polygon [m].
+        box: Body spheres to box (table) surfaces [m].
+        self: Between two body spheres of a self-collision pair [m].
+    """
+
+    com: float = 0.02
+    box: float = 0.02
+    self: float = 0.01
+
+
+@dataclass(frozen=True)
+class WholeBodyConfig:
+    """Everything that shapes a whole-body plan.
+
+    Attributes:
+        footsteps: The footstep planner's parameters (bounds, margins, smoothness, solver tolerances).
+        weights: Weighted-sum objective weights.
+        margins: Body constraint clearances.
+        spheres: Body spheres (frame, offset, radius).
+        box_spheres: Names of spheres kept away from box obstacles.
+        self_pairs: Sphere pairs kept apart (body self-collision).
+        mode: ``"weighted"`` (one NLP) or ``"cascade"`` (strict priorities, one NLP per level).
+        reach_tolerance: A plan reaches the target when the gripper is this close [m].
+        cascade_tolerance: A later cascade level keeps each hand-residual component of the
+            earlier level within this band [m] (and inequality slacks within it).
+        reach_min_height: Hand targets lower than this are refused [m].
+        stance_reach: Initial guess: target this far ahead of the final stance midpoint [m].
+        max_extra_steps: Step-count search: at most this many steps above the estimate.
+        robot_config: Robot config TOML (``None``: the bundled HRP-2-class model).
+        warm_solver: Solver of warm replans: ``"sqp"`` (qrqp, exact Hessian) or ``"ipopt"``.
+        ipopt_max_iter: IPOPT iteration limit of cold solves.
+    """
+
+    footsteps: PlannerConfig = field(default_factory=PlannerConfig)
+    weights: WholeBodyWeights = field(default_factory=WholeBodyWeights)
+    margins: BodyMargins = field(default_factory=BodyMargins)
+    spheres: tuple[BodySphere, ...] = DEFAULT_SPHERES
+    box_spheres: tuple[str, ...] = DEFAULT_BOX_SPHERES
+    self_pairs: tuple[tuple[str, str], ...] = DEFAULT_SELF_PAIRS
+    mode: Literal["weighted", "cascade"] = "weighted"
+    reach_tolerance: float = 0.005
+    cascade_tolerance: float = 1e-4
+    reach_min_height: float = 0.0
+    stance_reach: float = 0.38
+    max_extra_steps: int = 4
+    robot_config: str | None = None
+    warm_solver: Literal["sqp", "ipopt"] = "sqp"
+    ipopt_max_iter: int = 400
+
+    def sphere(self, name: str) -> BodySphere:
+        """The sphere called ``name``."""
+        for s in self.spheres:
+            if s.name == name:
+                return s
+        raise KeyError(f"no body sphere {name!r} in WholeBodyConfig.spheres")

@@ -1,0 +1,295 @@
+"""The whole-body planner: footsteps and final posture for a hand goal.
+
+``WholeBodyPlanner(config).plan(scene)``: the first call (or one whose scene structure
+changed) plans cold: footsteps are laid towards a stance from which the target is in
+reach, and the number of steps is increased from the estimate minus one until the
+gripper reaches the target within ``reach_tolerance``. Later calls with the same structure
+re-solve the same NLP warm (previous primal and dual solution). Every returned plan passed
+the core planner's exact footprint check and the independent Pinocchio posture check.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from stepopt.errors import InfeasibleError, SceneError
+from stepopt.footsteps.chain import relative_parameters
+from stepopt.footsteps.initial import choose_first, lay_footsteps, trajectory
+from stepopt.footsteps.path import stance_path
+from stepopt.footsteps.step import Footstep, Side, other_side
+from stepopt.geometry.obstacles import Bar, Box
+from stepopt.geometry.se2 import wrap_angle
+from stepopt.kinematics import CasadiKinematics
+from stepopt.planner.plan import Plan, PlanStats
+from stepopt.planner.verify import verify_plan
+from stepopt.robot import Robot, load_robot
+from stepopt.scene import HandGoal, Scene
+from stepopt.wholebody.body import SoleFrameKinematics, reference_side, sole_frame_kinematics
+from stepopt.wholebody.config import WholeBodyConfig
+from stepopt.wholebody.nlp import WholeBodyLayout, WholeBodyNlp, build_wholebody_nlp, footstep_parameters
+from stepopt.wholebody.solve import WholeBodySolution, WholeBodySolvers
+from stepopt.wholebody.verify import PostureVerification, verify_posture
+
+
+@dataclass
+class WholeBodyWarm:
+    """The warm start kept between calls."""
+
+    signature: tuple
+    layout: WholeBodyLayout
+    x: np.ndarray
+    lam_x: np.ndarray | None
+    lam_g: np.ndarray | None
+
+
+@dataclass
+class _Attempt:
+    layout: WholeBodyLayout
+    sol: WholeBodySolution
+    steps: list[Footstep]
+    posture: PostureVerification
+    footprints_ok: bool
+    footprint_violations: list[str]
+    P: np.ndarray
+
+    @property
+    def ok(self) -> bool:
+        return self.sol.success and self.footprints_ok and self.posture.ok
+
+
+class WholeBodyPlanner:
+    """Plans footsteps and the final posture for hand goals; holds the warm start.
+
+    Args:
+        config: Planner parameters.
+        robot: A loaded robot (default: ``config.robot_config`` or the bundled model).
+    """
+
+    def __init__(self, config: WholeBodyConfig | None = None, robot: Robot | None = None) -> None:
+        self.config = config or WholeBodyConfig()
+        self.robot = robot or load_robot(self.config.robot_config)
+        self.kin = CasadiKinematics(self.robot.model)
+        self.q_ref = self.robot.q0_joints
+        self._body: dict[Side, SoleFrameKinematics] = {}
+        self._solvers: dict[tuple, WholeBodySolvers] = {}
+        self._warm: WholeBodyWarm | None = None
+        self.last_problem: tuple | None = None
+
+    # ------------------------------------------------------------------ public
+    def reset(self) -> None:
+        """Forget the warm start."""
+        self._warm = None
+        self.last_problem = None
+
+    def posture_vector(self, posture: dict[str, float]) -> np.ndarray:
+        """Joint vector [rad] from ``{joint name: angle}`` (missing joints: reference posture)."""
+        q = self.q_ref.copy()
+        names = list(self.robot.joint_names)
+        for k, val in posture.items():
+            if k not in names:
+                raise SceneError(f"posture.{k}", f"unknown joint; known: {names}")
+            q[names.index(k)] = float(val)
+        return q
+
+    def plan(self, scene: Scene, frozen_posture: dict[str, float] | None = None) -> Plan:
+        """Plan (or replan warm) footsteps and the final posture for ``scene``'s hand goal.
+
+        Args:
+            scene: A scene with a :class:`~stepopt.scene.HandGoal`.
+            frozen_posture: Fix the posture to these joint angles [rad]; only footsteps move.
+
+        Raises:
+            SceneError: the goal is not a hand goal, or a bar is in the scene.
+            InfeasibleError: no verified plan reaches the target.
+        """
+        t0 = time.perf_counter()
+        goal = scene.goal
+        if not isinstance(goal, HandGoal):
+            raise SceneError("goal", "the whole-body planner needs a hand goal {\"hand\": [x, y, z], \"side\"}")
+        if any(isinstance(o, Bar) for o in scene.obstacles):
+            raise SceneError("obstacles", "bars are not supported by the whole-body planner yet; "
+                                          "plan the crossing with the footstep planner first")
+        target = np.asarray(goal.point, float)
+        if target[2] < self.config.reach_min_height:
+            raise InfeasibleError(f"hand target at z = {target[2]:.2f} m is below the reachable height "
+                                  f"{self.config.reach_min_height} m")
+        qf = None if frozen_posture is None else self.posture_vector(frozen_posture)
+        first = scene.first or self._first(scene, target, goal.side)
+        sig = self._signature(scene, goal.side, first, qf)
+        counter = [0]
+        w = self._warm
+        if w is not None and w.signature == sig:
+            att = self._solve(scene, w.layout, target, qf, w.x, w.lam_x, w.lam_g,
+                              self.config.warm_solver, counter)
+            if att.ok:
+                return self._finish(scene, att, counter, t0, warm=True)
+        return self._plan_cold(scene, target, goal.side, first, qf, sig, counter, t0)
+
+    def resolve_last_cold(self) -> WholeBodySolution:
+        """Re-solve the last problem cold (IPOPT from the laid initial guess): the benchmark baseline."""
+        if self.last_problem is None:
+            raise RuntimeError("no plan yet")
+        solvers, P, lbx, ubx, x0 = self.last_problem
+        return solvers.solve_weighted("ipopt", P, lbx, ubx, x0)
+
+    # ---------------------------------------------------------------- helpers
+    def _first(self, scene: Scene, target: np.ndarray, side: Side) -> Side:
+        return choose_first(scene.left, scene.right, self._stance_goal(scene, target, side))
+
+    def _stance_goal(self, scene: Scene, target: np.ndarray, side: Side) -> np.ndarray:
+        """A stance ``(x, y, θ)`` from which the target is roughly in reach (initial guess only)."""
+        mid = 0.5 * (scene.left[:2] + scene.right[:2])
+        th0 = scene.right[2] + 0.5 * wrap_angle(scene.left[2] - scene.right[2])
+        d = target[:2] - mid
+        th = math.atan2(d[1], d[0]) if np.linalg.norm(d) > 0.6 else th0
+        lat = -0.2 if side == "right" else 0.2
+        r = self.config.stance_reach
+        c, s = math.cos(th), math.sin(th)
+        g = target[:2] - np.array([c * r - s * lat, s * r + c * lat])
+        return np.array([g[0], g[1], th0 + wrap_angle(th - th0)])
+
+    def _signature(self, scene: Scene, side: Side, first: Side, qf: np.ndarray | None) -> tuple:
+        return (tuple(np.round(scene.left, 9)), tuple(np.round(scene.right, 9)), scene.foot, side, first,
+                tuple(type(o).__name__ + str(len(o.rounded_polygon()[0])) for o in scene.obstacles),
+                self.config.mode, None if qf is None else tuple(np.round(qf, 9)))
+
+    def body(self, side: Side) -> SoleFrameKinematics:
+        if side not in self._body:
+            self._body[side] = sole_frame_kinematics(self.robot, self.kin, self.config, side)
+        return self._body[side]
+
+    def solvers(self, layout: WholeBodyLayout, scene: Scene) -> WholeBodySolvers:
+        key = (layout, scene.foot)
+        if key not in self._solvers:
+            ref = reference_side(layout.first, layout.n)
+            nlp = build_wholebody_nlp(layout, scene.foot, self.config, self.body(ref), self.q_ref)
+            self._solvers[key] = WholeBodySolvers(nlp, self.config)
+        return self._solvers[key]
+
+    def _layout(self, scene: Scene, n: int, first: Side, side: Side) -> WholeBodyLayout:
+        polygons = tuple(len(o.rounded_polygon()[0]) for o in scene.obstacles)
+        n_boxes = sum(isinstance(o, Box) for o in scene.obstacles)
+        return WholeBodyLayout(n, first, polygons, n_boxes, side)
+
+    def _bounds(self, nlp: WholeBodyNlp, qf: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        lay = nlp.layout
+        lo, hi = [], []
+        for s in lay.footsteps.sides():
+            a, b = self.config.footsteps.bounds.box(s)
+            lo.append(a)
+            hi.append(b)
+        model = self.robot.model
+        qlo, qhi = model.lowerPositionLimit[7:].copy(), model.upperPositionLimit[7:].copy()
+        if qf is not None:
+            qlo, qhi = qf.copy(), qf.copy()
+        inf = np.full(3 * lay.n, np.inf)
+        lbx = np.concatenate([np.concatenate(lo), -inf, qlo, [0.0]])
+        ubx = np.concatenate([np.concatenate(hi), inf, qhi, [1.0]])
+        return lbx, ubx
+
+    def _parameters(self, nlp: WholeBodyNlp, scene: Scene, target: np.ndarray) -> tuple[np.ndarray, list[Box]]:
+        support = scene.start_pose(other_side(nlp.layout.first))
+        polys = [o.rounded_polygon() for o in scene.obstacles]
+        fsp = footstep_parameters(nlp.layout, support, polys)
+        boxes = [o for o in scene.obstacles if isinstance(o, Box)]
+        return fsp, boxes
+
+    def _solve(self, scene: Scene, layout: WholeBodyLayout, target: np.ndarray, qf: np.ndarray | None,
+               x0: np.ndarray, lam_x: np.ndarray | None, lam_g: np.ndarray | None, solver: str,
+               counter: list[int]) -> _Attempt:
+        solvers = self.solvers(layout, scene)
+        nlp = solvers.nlp
+        fsp, boxes = self._parameters(nlp, scene, target)
+        lbx, ubx = self._bounds(nlp, qf)
+        x0 = np.clip(x0, lbx, ubx)
+        P = nlp.pack(fsp, target, boxes)
+        counter[0] += 1
+        sol = solvers.solve_weighted(solver, P, lbx, ubx, x0, lam_x, lam_g)
+        if self.config.mode == "cascade":
+            # The weighted solution seeds the cascade (levels 2, 3, 4 then warm-start each other).
+            seed = sol.x if sol.success else x0
+            casc = solvers.solve_cascade(lambda w2, e3: nlp.pack(fsp, target, boxes, w2, e3), lbx, ubx, seed)
+            casc.levels.insert(0, sol.levels[0])
+            sol = casc
+        self.last_problem = (solvers, P, lbx, ubx, x0)
+        return self._check(scene, nlp, sol, target, boxes, P)
+
+    def _check(self, scene: Scene, nlp: WholeBodyNlp, sol: WholeBodySolution, target: np.ndarray,
+               boxes: list[Box], P: np.ndarray) -> _Attempt:
+        lay = nlp.layout
+        sl = nlp.slices()
+        poses = sol.x[sl["p"]].reshape(-1, 3)
+        steps = [Footstep(s, float(p[0]), float(p[1]), float(p[2])) for s, p in zip(lay.footsteps.sides(), poses)]
+        fp = verify_plan(steps, scene, self.config.footsteps)
+        ground = [scene.start_pose(other_side(lay.first))] + [p for p in poses]
+        side_a = reference_side(lay.first, lay.n)
+        pv = verify_posture(self.robot, self.config, scene.foot, sol.x[sl["qj"]], side_a, ground[-2],
+                            ground[-1], lay.hand, target, boxes)
+        return _Attempt(lay, sol, steps, pv, fp.ok, fp.violations, P)
+
+    def _plan_cold(self, scene: Scene, target: np.ndarray, side: Side, first: Side, qf: np.ndarray | None,
+                   sig: tuple, counter: list[int], t0: float) -> Plan:
+        cfg = self.config
+        b = cfg.footsteps.bounds
+        stance = self._stance_goal(scene, target, side)
+        mid = 0.5 * (scene.left[:2] + scene.right[:2])
+        th0 = scene.right[2] + 0.5 * wrap_angle(scene.left[2] - scene.right[2])
+        path = stance_path(mid, stance, list(scene.obstacles))
+        traj, n_est = trajectory(path, th0, stance[2], b)
+        support = scene.start_pose(other_side(first))
+        best: _Attempt | None = None
+        failures: list[str] = []
+        for n in range(max(1, n_est - 1), n_est + cfg.max_extra_steps + 1):
+            layout = self._layout(scene, n, first, side)
+            laid = lay_footsteps(traj, n, first, b.width_nominal)
+            q0 = relative_parameters(support, laid)
+            qj0 = self.q_ref if qf is None else qf
+            x0 = np.concatenate([q0, laid.reshape(-1), qj0, [0.5]])
+            att = self._solve(scene, layout, target, qf, x0, None, None, "ipopt", counter)
+            if att.ok:
+                self._warm = WholeBodyWarm(sig, layout, att.sol.x, att.sol.levels[-1].lam_x,
+                                           att.sol.levels[-1].lam_g)
+                return self._finish(scene, att, counter, t0, warm=False)
+            why = (att.sol.status if not att.sol.success else
+                   (att.footprint_violations + att.posture.violations + ["?"])[0])
+            failures.append(f"{n} steps: {why}")
+            if best is None or att.posture.hand_error < best.posture.hand_error:
+                best = att
+        raise InfeasibleError("no verified whole-body plan reaches the target: " + "; ".join(failures[-3:]))
+
+    def _finish(self, scene: Scene, att: _Attempt, counter: list[int], t0: float, warm: bool) -> Plan:
+        sol = att.sol
+        last = sol.levels[-1]
+        if warm:
+            self._warm = replace(self._warm, x=sol.x, lam_x=last.lam_x, lam_g=last.lam_g)  # type: ignore[arg-type]
+        stats = PlanStats(solve_ms=sol.solve_ms, total_ms=1e3 * (time.perf_counter() - t0),
+                          iterations=sol.iterations, solver=last.solver, status=sol.status, warm=warm,
+                          verified=True, cost=last.f, solves=counter[0])
+        nlp = self.solvers(att.layout, scene).nlp
+        qj = sol.x[nlp.slices()["qj"]]
+        pv = att.posture
+        extra = {
+            "posture": {name: float(v) for name, v in zip(self.robot.joint_names, qj)},
+            "hand": pv.hand.tolist(),
+            "hand_side": att.layout.hand,
+            "target": list(map(float, scene.goal.point)),  # type: ignore[union-attr]
+            "com": pv.com.tolist(),
+            "residuals": sol.residuals,
+            "mode": sol.mode,
+            "levels": [{"status": r.status, "iterations": r.iterations, "solve_ms": r.solve_ms}
+                       for r in sol.levels],
+            "posture_check": {"hand_error": pv.hand_error, "com_margin": pv.com_margin,
+                              "min_box_distance": _fin(pv.min_box_distance),
+                              "min_self_distance": _fin(pv.min_self_distance)},
+            "base": pv.q[:7].tolist(),
+        }
+        return Plan(tuple(att.steps), scene.foot, stats, pv.hand_error, 0.0, 0, (), float("nan"),
+                    float("nan"), extra)
+
+
+def _fin(v: float) -> float | None:
+    return v if math.isfinite(v) else None
