@@ -183,3 +183,36 @@ def test_simulate_rejects_an_invalid_scene(tmp_path: Path, capsys: pytest.Captur
     scene.write_text(json.dumps({"version": 1, "start": START}))
     assert simulate_main([str(scene), "--inprocess"]) == 2
     assert json.loads(capsys.readouterr().err)["error"]["field"] == "goal"
+
+
+def test_stabilizer_moves_the_com_reference_against_a_forward_dcm_error() -> None:
+    from stepopt.control.stabilizer import Stabilizer, StabilizerParams
+    from stepopt.walking import PatternGenerator, Stance
+
+    pg = PatternGenerator(Stance(Footprint("left", 0.0, 0.095), Footprint("right", 0.0, -0.095)),
+                          [Footprint("right", 0.2, -0.095), Footprint("left", 0.2, 0.095)])
+    stab = Stabilizer(StabilizerParams(), com_height=0.81, dt=0.005)
+    support = convex_hull(np.array([[0.12, 0.165], [-0.12, 0.165], [-0.12, -0.165], [0.12, -0.165]]))
+    sample = pg.sample()
+    ahead = sample.com + np.array([0.02, 0.0, 0.0])  # measured CoM 2 cm ahead, ZMP where planned
+    for _ in range(20):
+        out = stab.correct(sample, ahead, np.zeros(3), np.array(sample.zmp_ref), support)
+    assert stab.desired_zmp[0] > sample.zmp_ref[0] + 0.02  # push the ZMP forward...
+    assert out.com[0] < sample.com[0] - 5e-4 and out.com_vel[0] < -0.005  # ...by moving the CoM reference back
+    assert out.com[1] == pytest.approx(sample.com[1], abs=1e-6)
+    assert signed_distance_inside(support, stab.desired_zmp) >= 0.0
+
+
+def test_walk_among_holes_with_the_stabilizer_does_not_fall(robot: Robot) -> None:
+    """The planner's ~0.27 m steps among holes (models/scenes/sim_holes.json), the first 6 s."""
+    from stepopt.scene import load_scene
+    from stepopt.sim.runner import SimConfig
+
+    root = Path(__file__).resolve().parents[1]
+    loop = ClosedLoop(load_scene(root / "models/scenes/sim_holes.json"), InProcessPlanner(), robot=robot,
+                      config=SimConfig(max_time=7.0))
+    s = loop.run()
+    assert not s.fell, s.fall_reason
+    assert s.steps_executed >= 6
+    assert s.landing_error_max_m < 0.03
+    assert s.zmp_in_support_ratio >= 0.9
