@@ -99,7 +99,8 @@ class WholeBodyConfig:
         stance_reach: Initial guess: target this far ahead of the final stance midpoint [m].
         max_extra_steps: Step-count search: at most this many steps above the estimate.
         robot_config: Robot config TOML (``None``: the bundled HRP-2-class model).
-        warm_solver: Solver of warm replans: ``"sqp"`` (qrqp, exact Hessian) or ``"ipopt"``.
+        warm_solver: Solver of warm replans: ``"ipopt"`` (warm-start options, primal and dual
+            start) or ``"sqp"`` (qrqp, exact Hessian: it diverges on the nonconvex FK, kept for study).
         ipopt_max_iter: IPOPT iteration limit of cold solves.
     """
 
@@ -116,7 +117,7 @@ class WholeBodyConfig:
     stance_reach: float = 0.38
     max_extra_steps: int = 4
     robot_config: str | None = None
-    warm_solver: Literal["sqp", "ipopt"] = "sqp"
+    warm_solver: Literal["sqp", "ipopt"] = "ipopt"
     ipopt_max_iter: int = 400
 
     def sphere(self, name: str) -> BodySphere:

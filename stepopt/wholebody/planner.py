@@ -118,13 +118,13 @@ class WholeBodyPlanner:
             raise InfeasibleError(f"hand target at z = {target[2]:.2f} m is below the reachable height "
                                   f"{self.config.reach_min_height} m")
         qf = None if frozen_posture is None else self.posture_vector(frozen_posture)
-        first = scene.first or self._first(scene, target, goal.side)
+        w = self._warm
+        first = scene.first or (w.layout.first if w is not None else self._first(scene, target, goal.side))
         sig = self._signature(scene, goal.side, first, qf)
         counter = [0]
-        w = self._warm
         if w is not None and w.signature == sig:
-            att = self._solve(scene, w.layout, target, qf, w.x, w.lam_x, w.lam_g,
-                              self.config.warm_solver, counter)
+            solver = "ipopt_warm" if self.config.warm_solver == "ipopt" else "sqp"
+            att = self._solve(scene, w.layout, target, qf, w.x, w.lam_x, w.lam_g, solver, counter)
             if att.ok:
                 return self._finish(scene, att, counter, t0, warm=True)
         return self._plan_cold(scene, target, goal.side, first, qf, sig, counter, t0)

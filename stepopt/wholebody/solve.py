@@ -92,10 +92,14 @@ class ProblemSolver:
                         "error_on_fail": False}
                 self._s[solver] = ca.nlpsol(f"{self.name}_sqp", "sqpmethod", self.problem.as_dict(), opts)
             else:
-                opts = {"print_time": False, "error_on_fail": False,
+                opts: dict = {"print_time": False, "error_on_fail": False,
                         "ipopt": {"print_level": 0, "sb": "yes", "tol": c.ipopt_tol,
                                   "max_iter": self.config.ipopt_max_iter, "acceptable_iter": 0}}
                 self._s[solver] = ca.nlpsol(f"{self.name}_ipopt", "ipopt", self.problem.as_dict(), opts)
+            if solver == "ipopt_warm":
+                opts["ipopt"].update({"warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
+                                      "warm_start_mult_bound_push": 1e-6, "mu_init": 1e-5})
+                self._s[solver] = ca.nlpsol(f"{self.name}_ipopt_warm", "ipopt", self.problem.as_dict(), opts)
         return self._s[solver]
 
     def solve(self, solver: str, P: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, x0: np.ndarray,
