@@ -46,10 +46,16 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from stepopt.planner import FootstepPlanner
     from stepopt.scene import load_scene
 
+    from stepopt.scene import HandGoal
+
     try:
         scene = load_scene(args.scene)
-        planner = FootstepPlanner(_load_config(args.config))
-        plan = planner.plan(scene)
+        if isinstance(scene.goal, HandGoal):
+            from stepopt.wholebody import WholeBodyConfig, WholeBodyPlanner
+
+            plan = WholeBodyPlanner(WholeBodyConfig()).plan(scene)
+        else:
+            plan = FootstepPlanner(_load_config(args.config)).plan(scene)
     except SceneError as exc:
         return _error(exc.to_json(), 2)
     except InfeasibleError as exc:
@@ -97,6 +103,15 @@ def _repo_file(rel: str) -> Path:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    if args.name == "wholebody":
+        from stepopt.wholebody.bench import format_table, run_wholebody_bench
+
+        result = run_wholebody_bench(args.tests)
+        print(format_table(result))
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(result, f, indent=2, default=float)
+        return 0
     from stepopt.bench.table1 import main as table1_main
 
     return table1_main(args)
@@ -126,7 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
     pd.add_argument("--out", default="out/demo_plan.png")
     pd.set_defaults(func=cmd_demo)
     pb = sub.add_parser("bench", help="benchmarks")
-    pb.add_argument("name", choices=["table1"])
+    pb.add_argument("name", choices=["table1", "wholebody"])
     pb.add_argument("--json", metavar="FILE")
     pb.add_argument("--tests", type=int, default=180)
     pb.add_argument("--seed", type=int, default=1)
