@@ -1,0 +1,228 @@
+"""The footstep planner (stepopt.planner) on real scenes, real CasADi/IPOPT solves.
+
+What a user of the planner relies on: every plan is verified and reaches the goal, a replan after a
+small goal change is warm and cheaper than a cold solve of the same problem, steps already being
+executed never move, and a bar across the way is stepped over by two steps that follow the bar
+when it moves (the paper's Algorithm 1).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+from shapely.geometry import LineString, Polygon
+
+from stepopt.errors import InfeasibleError, SceneError
+from stepopt.footsteps.step import Footstep
+from stepopt.geometry.obstacles import Bar, CircleHole, PolygonHole
+from stepopt.planner import FootstepPlanner, PlannerConfig
+from stepopt.planner.plan import Plan
+from stepopt.protocol.schemas import load_schema
+from stepopt.scene import HandGoal, Scene, StanceGoal, load_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "models/scenes/example.json"
+BAR_SCENE = ROOT / "models/scenes/suite_bar_across.json"
+
+
+def sole(f: Footstep, length: float = 0.24, width: float = 0.14) -> Polygon:
+    a, b = length / 2, width / 2
+    c, s = math.cos(f.theta), math.sin(f.theta)
+    return Polygon([(f.x + c * u - s * v, f.y + s * u + c * v) for u, v in ((a, b), (-a, b), (-a, -b), (a, -b))])
+
+
+def final_stance(plan: Plan) -> np.ndarray:
+    a, b = plan.footsteps[-2], plan.footsteps[-1]
+    return np.array([(a.x + b.x) / 2, (a.y + b.y) / 2, a.theta + 0.5 * math.remainder(b.theta - a.theta, math.tau)])
+
+
+def moved(scene: Scene, dx: float, dy: float, dth: float = 0.0) -> Scene:
+    g = scene.goal.pose  # type: ignore[union-attr]
+    return scene.with_goal(StanceGoal(g[0] + dx, g[1] + dy, g[2] + dth))
+
+
+def assert_reaches(plan: Plan, scene: Scene, xy: float = 0.02, theta: float = 0.05) -> None:
+    st, g = final_stance(plan), scene.goal.pose  # type: ignore[union-attr]
+    assert np.hypot(*(st[:2] - g[:2])) <= xy
+    assert abs(math.remainder(st[2] - g[2], math.tau)) <= theta
+
+
+@pytest.fixture(scope="module")
+def planner() -> FootstepPlanner:
+    """One planner for the module: its NLPs are built once; tests that need a cold start reset it."""
+    return FootstepPlanner()
+
+
+@pytest.fixture(scope="module")
+def example() -> Scene:
+    return load_scene(EXAMPLE)
+
+
+@pytest.fixture
+def cold(planner: FootstepPlanner, example: Scene) -> Plan:
+    """A cold plan of the example scene (the warm start is forgotten first)."""
+    planner.reset()
+    return planner.plan(example)
+
+
+def test_cold_plan_is_verified_and_reaches_the_goal(cold: Plan, example: Scene) -> None:
+    assert cold.stats.verified and not cold.stats.warm
+    assert_reaches(cold, example)
+
+
+def test_plan_json_matches_the_plan_schema(cold: Plan) -> None:
+    schema = load_schema("plan.schema.json")
+    jsonschema.Draft202012Validator.check_schema(schema)
+    jsonschema.validate(cold.to_json(), schema)
+
+
+def test_warm_replan_takes_fewer_iterations_than_a_cold_solve(planner: FootstepPlanner, cold: Plan,
+                                                             example: Scene) -> None:
+    """Goal moved by 5 cm: the replan is warm, and re-solving the same problem cold with IPOPT
+    (same NLP, same parameters, no multipliers) needs more iterations to reach the same optimum."""
+    warm = planner.plan(moved(example, 0.04, -0.03))
+    assert warm.stats.warm and warm.stats.verified
+    base = planner.resolve_last("ipopt")
+    assert base.success and not base.warm
+    assert warm.stats.iterations < base.iterations
+    assert warm.stats.cost == pytest.approx(base.f, abs=1e-6)
+
+
+def test_a_sequence_of_goal_changes_is_replanned_warm(planner: FootstepPlanner, cold: Plan, example: Scene) -> None:
+    """Twelve goal moves of 1 to 10 cm, one after the other: every replan is warm, verified and
+    reaches its goal."""
+    rng = np.random.default_rng(4)
+    scene = example
+    for d in np.tile([0.01, 0.02, 0.05, 0.1], 3):
+        ang = rng.uniform(-math.pi, math.pi)
+        scene = moved(scene, d * math.cos(ang), d * math.sin(ang))
+        plan = planner.plan(scene)
+        assert plan.stats.warm and plan.stats.verified
+        assert_reaches(plan, scene)
+
+
+def test_committed_steps_stay_fixed(planner: FootstepPlanner, cold: Plan, example: Scene) -> None:
+    """The robot is executing the first three steps; the goal moves: those steps do not move."""
+    plan = planner.plan(moved(example, 0.12, -0.08, 0.1), committed=list(cold.footsteps[:3]))
+    assert plan.committed == 3
+    for a, b in zip(cold.footsteps[:3], plan.footsteps[:3]):
+        assert a.side == b.side
+        assert b.pose == pytest.approx(a.pose, abs=1e-9)
+
+
+def test_replan_with_committed_steps_reaches_the_moved_goal(planner: FootstepPlanner, cold: Plan,
+                                                            example: Scene) -> None:
+    scene = moved(example, 0.12, -0.08, 0.1)
+    plan = planner.plan(scene, committed=list(cold.footsteps[:3]))
+    assert plan.stats.verified
+    assert_reaches(plan, scene)
+    assert plan.footsteps[3].side != plan.footsteps[2].side
+
+
+def test_committed_steps_must_alternate(planner: FootstepPlanner, cold: Plan, example: Scene) -> None:
+    bad = [cold.footsteps[0], replace(cold.footsteps[1], side=cold.footsteps[0].side)]
+    with pytest.raises(SceneError) as err:
+        planner.plan(example, committed=bad)
+    assert err.value.field == "committed[1].side"
+
+
+# ------------------------------------------------------------------------------ Algorithm 1
+@pytest.fixture(scope="module")
+def bar_planner() -> FootstepPlanner:
+    return FootstepPlanner()
+
+
+@pytest.fixture(scope="module")
+def bar_scene() -> Scene:
+    return load_scene(BAR_SCENE)
+
+
+@pytest.fixture
+def bar_plan(bar_planner: FootstepPlanner, bar_scene: Scene) -> Plan:
+    bar_planner.reset()
+    return bar_planner.plan(bar_scene)
+
+
+def _signed(bar: Bar, f: Footstep) -> float:
+    """Signed distance [m] of a sole centre to the bar's line (left of x0,y0 → x1,y1 positive)."""
+    d = np.array([bar.x1 - bar.x0, bar.y1 - bar.y0]) / bar.length
+    return float(-d[1] * (f.x - bar.x0) + d[0] * (f.y - bar.y0))
+
+
+def test_bar_is_crossed_with_one_step_on_each_side(bar_plan: Plan, bar_scene: Scene) -> None:
+    """One crossing of obstacle 0 by consecutive steps; before it every step is on the start side,
+    from it on the goal side, and no sole touches the bar."""
+    bar = bar_scene.obstacles[0]
+    assert isinstance(bar, Bar)
+    assert bar_plan.stats.verified
+    assert len(bar_plan.crossings) == 1 and bar_plan.crossings[0]["obstacle"] == 0
+    i, j = bar_plan.crossings[0]["steps"]
+    assert j == i + 1
+    side = np.sign([_signed(bar, f) for f in bar_plan.footsteps])
+    start_side = np.sign(_signed(bar, Footstep("left", *bar_scene.left)))
+    assert np.all(side[:j] == start_side) and np.all(side[j:] == -start_side)
+    axis = LineString([(bar.x0, bar.y0), (bar.x1, bar.y1)])
+    assert all(sole(f).distance(axis) > bar.radius for f in bar_plan.footsteps)
+
+
+def test_moved_bar_carries_the_crossing_steps(bar_planner: FootstepPlanner, bar_plan: Plan,
+                                               bar_scene: Scene) -> None:
+    """Algorithm 1: the bar moves by (0.1, 0.05) m: the two crossing steps move by exactly that
+    (x = x0 + y - y0), the rest is re-solved warm and the plan is verified."""
+    bar = bar_scene.obstacles[0]
+    assert isinstance(bar, Bar)
+    shift = np.array([0.1, 0.05, 0.0])
+    scene2 = bar_scene.with_obstacles((Bar(bar.x0 + 0.1, bar.y0 + 0.05, bar.x1 + 0.1, bar.y1 + 0.05, bar.radius),))
+    plan2 = bar_planner.plan(scene2)
+    assert plan2.stats.warm and plan2.stats.verified
+    assert plan2.crossings == bar_plan.crossings
+    for k in bar_plan.crossings[0]["steps"]:
+        assert plan2.footsteps[k].pose - bar_plan.footsteps[k].pose == pytest.approx(shift, abs=1e-6)
+    assert_reaches(plan2, scene2)
+
+
+# --------------------------------------------------------------------------- refused requests
+@pytest.mark.parametrize("obstacle", [CircleHole(2.0, 0.3, 0.3),
+                                      PolygonHole(((1.7, 0.0), (2.3, 0.0), (2.3, 0.6), (1.7, 0.6)))],
+                         ids=["circle", "polygon"])
+def test_goal_inside_a_hole_is_infeasible(planner: FootstepPlanner, example: Scene, obstacle) -> None:
+    scene = example.with_obstacles(example.obstacles + (obstacle,))
+    with pytest.raises(InfeasibleError) as err:
+        planner.plan(scene)
+    assert f"obstacles[{len(example.obstacles)}]" in err.value.reason
+
+
+def test_goal_kilometres_away_is_infeasible(planner: FootstepPlanner, example: Scene) -> None:
+    with pytest.raises(InfeasibleError) as err:
+        planner.plan(example.with_goal(StanceGoal(3000.0, 4000.0, 0.0)))
+    assert "5000.0 m" in err.value.reason
+
+
+def test_hand_goal_is_refused_by_the_footstep_planner(planner: FootstepPlanner, example: Scene) -> None:
+    with pytest.raises(SceneError) as err:
+        planner.plan(example.with_goal(HandGoal((2.0, 0.0, 0.8))))
+    assert err.value.field == "goal"
+
+
+# ---------------------------------------------------------------------------- all-pairs option
+def test_all_pairs_self_collision_keeps_every_pair_of_footprints_apart() -> None:
+    """``self_collision="all"`` (the paper's eq. 8): walking 2 m, no two footprints of the plan (nor
+    the start support) come closer than the feet margin, not only consecutive ones.
+
+    (Not a turn on the spot: there the final soles must overlap earlier footprints, which the
+    all-pairs formulation forbids by construction.)"""
+    cfg = PlannerConfig(self_collision="all")
+    scene = load_scene(ROOT / "models/scenes/suite_straight.json")
+    plan = FootstepPlanner(cfg).plan(scene)
+    assert plan.stats.verified
+    first = plan.footsteps[0].side
+    support = Footstep("right" if first == "left" else "left", *scene.start_pose("right" if first == "left" else "left"))
+    soles = [sole(f) for f in (support, *plan.footsteps)]
+    dmin = min(soles[i].distance(soles[j]) for i in range(len(soles)) for j in range(i + 1, len(soles)))
+    assert dmin >= cfg.margins.feet - 1e-6
+    assert_reaches(plan, scene)
