@@ -2,7 +2,8 @@
 
 Scene: start stance at the origin, a goal 2 to 3 m ahead, three holes on the
 way and one in the goal region. The step count is fixed, as in the paper, to the
-fewest steps that reach the farthest corner of the goal region. For each goal modification ``d`` [m] in
+fewest steps that reach the farthest corner of the goal region plus three (room for
+detours around the holes), so every replanning re-solves the same NLP. For each goal modification ``d`` [m] in
 {0.01, 0.02, 0.05, 0.1, 0.2, 0.5}, ``tests`` times: move the goal by exactly
 ``d`` in a seeded random direction from the previous goal (redraw the
 direction when the new goal would leave the region ``x ∈ [1.5, 3], |y| ≤ 0.75``
@@ -44,6 +45,9 @@ SCENE = {
         {"type": "circle_hole", "x": 2.3, "y": 0.6, "radius": 0.1},
     ],
 }
+
+
+EXTRA_STEPS = 3  # margin over the far corner's step count, for detours around the holes
 
 
 @dataclass(frozen=True)
@@ -93,14 +97,17 @@ def _stats(ms: list[float]) -> dict:
 def run_table1(tests: int = 180, seed: int = 1, progress: bool = True,
                config: PlannerConfig | None = None) -> dict:
     """Run the protocol; returns ``{"machine", "rows": [...], "compile_s", "cold_plan_ms"}``."""
-    config = config or PlannerConfig(compile="sync")
+    config = config or PlannerConfig(compile="background")
     scene = parse_scene(SCENE)
     region = Region()
     planner = FootstepPlanner(config)
     t0 = time.perf_counter()
     # As in the paper, the number of steps stays fixed while the goal moves: plan first for the
     # farthest corner of the region, so that every goal of the region is reachable with that many.
-    first = planner.plan(scene.with_goal(StanceGoal(region.x_max, region.y_abs, 0.0)))
+    far = planner.plan(scene.with_goal(StanceGoal(region.x_max, region.y_abs, 0.0)))
+    planner.reset()
+    first = planner.plan(scene, min_steps=len(far.footsteps) + EXTRA_STEPS)
+    planner.wait_compiled()  # the first problem's compiled solvers; later sizes compile in the background
     prep_s = time.perf_counter() - t0
     rng = np.random.default_rng(seed)
     rows = []

@@ -57,10 +57,14 @@ class PlannerConfig:
         solver: ``"auto"`` (fastest verified: SQP, IPOPT fallback), ``"sqp"`` or ``"ipopt"``.
         ipopt_tol: IPOPT convergence tolerance.
         sqp_tol: SQP primal/dual tolerance.
-        max_iter: Iteration limit of both solvers.
+        max_iter: Iteration limit of IPOPT.
+        sqp_max_iter: Iteration limit of the SQP (a warm solve needing more falls back to IPOPT).
+        qp_max_iter: Iteration limit of each QP (qrqp) inside the SQP.
         compile: Compile the SQP solver's derivatives to C: ``"off"``, ``"sync"`` (on first
             use, about 10 s per problem size, cached on disk) or ``"background"`` (the
             uncompiled solver serves meanwhile).
+        deform_warm_start: Spread the goal displacement along the previous steps before a
+            warm solve (elastic band), instead of starting exactly at the previous solution.
     """
 
     bounds: StepBounds = field(default_factory=StepBounds)
@@ -76,7 +80,10 @@ class PlannerConfig:
     ipopt_tol: float = 1e-8
     sqp_tol: float = 1e-8
     max_iter: int = 200
+    sqp_max_iter: int = 12
+    qp_max_iter: int = 80
     compile: Literal["off", "sync", "background"] = "off"
+    deform_warm_start: bool = True
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "PlannerConfig":

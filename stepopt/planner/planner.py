@@ -63,6 +63,7 @@ class WarmState:
     crossing_steps: set[int]
     anchors: dict[int, tuple[np.ndarray, list[tuple[int, np.ndarray]]]] = field(default_factory=dict)
     final_heading: float = 0.0
+    final_mid: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
 
 class FootstepPlanner:
@@ -73,12 +74,19 @@ class FootstepPlanner:
         self._solvers: dict[tuple[NlpLayout, FootSize], NlpSolvers] = {}
         self._warm: WarmState | None = None
         self.last_problem: tuple | None = None
+        self._foot = FootSize()
 
     # ------------------------------------------------------------------ public
     def reset(self) -> None:
         """Forget the warm start (the next plan is cold)."""
         self._warm = None
         self.last_problem = None
+
+    def wait_compiled(self) -> bool:
+        """Block until the compiled solvers of the current plan's problem are in use (if asked for)."""
+        if self._warm is None:
+            return False
+        return self._solvers_for(self._warm.layout, self._foot).wait_compiled()
 
     def resolve_last(self, solver: str = "ipopt") -> SolveResult:
         """Re-solve the last warm problem from the same primal start, without multipliers.
@@ -91,12 +99,14 @@ class FootstepPlanner:
         solvers, P, lbx, ubx, x0 = self.last_problem
         return solvers.solve(solver, P, lbx, ubx, x0)
 
-    def plan(self, scene: Scene, committed: list[Footstep] | None = None) -> Plan:
+    def plan(self, scene: Scene, committed: list[Footstep] | None = None, min_steps: int | None = None) -> Plan:
         """Plan (or replan) footsteps from ``scene.start`` to the stance goal.
 
         Args:
             scene: A validated scene with a stance goal.
             committed: Steps already being executed (held fixed), the first ``k`` of the plan.
+            min_steps: Plan at least this many steps (the paper fixes ``n``); by default the fewest
+                steps that reach the goal are searched on a cold plan, and a replan keeps its count.
 
         Raises:
             SceneError: the request is not a footstep-planning request (hand goal, bad committed steps).
@@ -125,7 +135,13 @@ class FootstepPlanner:
             plan = self._replan_reseeded(scene, committed, first, crossings, kept, signature, counter, t0)
             if plan is not None:
                 return plan
-        return self._plan_cold(scene, committed, first, crossings, kept, signature, counter, t0)
+        # Replanning keeps at least the current number of steps (a changing step count would
+        # rebuild the NLP and make the robot's plan jump); a fresh plan searches the fewest.
+        keep = (self._warm.layout.n - len(committed)
+                if self._warm is not None and self._warm.signature == signature else None)
+        if min_steps is not None:
+            keep = max(keep or 0, min_steps - len(committed))
+        return self._plan_cold(scene, committed, first, crossings, kept, signature, counter, t0, keep)
 
     # ------------------------------------------------------------ validation
     def _check_request(self, scene: Scene, committed: list[Footstep]) -> None:
@@ -258,6 +274,9 @@ class FootstepPlanner:
                     targets.append(compose(bar_pose, rel))
         playout = NlpLayout(layout.n, first, layout.polygons, layout.n_bars, tuple(pinned))
         goal_th = w.final_heading + wrap_angle(scene.goal.pose[2] - w.final_heading)  # type: ignore[union-attr]
+        if self.config.deform_warm_start:
+            x0 = self._deformed(x0, layout.n, k, support, scene.goal.pose[:2] - w.final_mid,  # type: ignore[union-attr]
+                                goal_th - w.final_heading)
         P = self._parameters(playout, scene, support, goal_th, kept, crossings, w.sigmas, targets)
         lbx, ubx = self._bounds(playout, w.crossing_steps, q_c)
         solvers = self._solvers_for(playout, scene.foot)
@@ -315,9 +334,30 @@ class FootstepPlanner:
         self._n_est = n_est
         return support, traj, goal_th, q_c, next_side
 
+    @staticmethod
+    def _deformed(x: np.ndarray, n: int, k: int, support: np.ndarray, dxy: np.ndarray, dth: float
+                  ) -> np.ndarray:
+        """Elastic-band warm start: spread the goal displacement along the free steps.
+
+        ``p_i ← p_i + w_i (Δx, Δy, Δθ)`` with ``w_i = (i - k + 1)/(n - k)`` for the
+        uncommitted steps ``i ≥ k``, then ``q`` recomputed from the chain so the lifted
+        poses and the links agree. The multipliers are kept as they are.
+        """
+        if n <= k:
+            return x
+        poses = x[3 * n:].reshape(n, 3).copy()
+        w = np.clip((np.arange(n) - k + 1) / (n - k), 0.0, 1.0)
+        poses[:, 0] += w * dxy[0]
+        poses[:, 1] += w * dxy[1]
+        poses[:, 2] += w * dth
+        q = relative_parameters(support, poses)
+        # keep the unwrapped relative angles of the chain (relative() wraps them)
+        return np.concatenate([q, poses.reshape(-1)])
+
     # ---------------------------------------------------------------- cold
     def _plan_cold(self, scene: Scene, committed: list[Footstep], first: Side, crossings: list[Crossing],
-                   kept: list[int], signature: tuple, counter: list[int], t0: float) -> Plan:
+                   kept: list[int], signature: tuple, counter: list[int], t0: float,
+                   min_steps: int | None = None) -> Plan:
         cfg = self.config
         k = len(committed)
         support, traj, goal_th, q_c, next_side = self._cold_setup(scene, committed, first, kept)
@@ -338,7 +378,8 @@ class FootstepPlanner:
 
         # Fewest steps: from the lower estimate upwards (success is not monotonic in n, as every
         # size starts from its own laid sequence), then geometrically.
-        candidates = list(range(max(n_est, 2), max(n_est, 2) + 6))
+        n0 = max(n_est, 2) if min_steps is None else max(min_steps, 2)
+        candidates = list(range(n0, n0 + 6))
         while candidates[-1] < cfg.max_steps:
             candidates.append(min(cfg.max_steps, int(math.ceil(candidates[-1] * 1.4))))
         best_m = None
@@ -353,7 +394,7 @@ class FootstepPlanner:
                 break  # more steps no longer bring the stance closer: the goal is blocked
             best_err = min(best_err, err)
         # The estimate is not a strict lower bound: try fewer while it still works.
-        while best_m is not None and best_m > 1:
+        while best_m is not None and best_m > 1 and min_steps is None:
             r = attempt(best_m - 1 + k)
             if r is None or not r[5]:
                 break
@@ -434,12 +475,14 @@ class FootstepPlanner:
 
     def _store(self, signature: tuple, layout: NlpLayout, res: SolveResult, sigmas: list[np.ndarray],
                crossing_steps: set[int], anchors: dict, steps: list[Footstep], foot: FootSize) -> None:
+        self._foot = foot
         self._solvers_for(layout, foot).request_compiled()
         base = NlpLayout(layout.n, layout.first, layout.polygons, layout.n_bars)
         th = steps[-1].theta if len(steps) < 2 else steps[-2].theta + 0.5 * wrap_angle(
             steps[-1].theta - steps[-2].theta)
+        mid = 0.5 * (steps[-1].pose[:2] + (steps[-2].pose[:2] if len(steps) > 1 else steps[-1].pose[:2]))
         self._warm = WarmState(signature, base, res.x, res.lam_x, res.lam_g, sigmas, crossing_steps,
-                               anchors, th)
+                               anchors, th, mid)
 
     def _make_plan(self, scene: Scene, steps: list[Footstep], res: SolveResult, ver: Verification,
                    exy: float, eth: float, k: int, crossings: list[Crossing], sigmas: list[np.ndarray],

@@ -19,7 +19,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from stepopt.planner.compiled import compile_solver_library
+from stepopt.planner.compiled import build_library, generate_source
 from stepopt.planner.config import PlannerConfig
 from stepopt.planner.nlp import FootstepNlp
 
@@ -67,6 +67,7 @@ class NlpSolvers:
         self.config = config
         self._solvers: dict[str, ca.Function] = {}
         self._library: Path | None = None
+        self._ipopt_library: Path | None = None
         self._compiling: threading.Thread | None = None
         self.compiled = False
 
@@ -74,31 +75,42 @@ class NlpSolvers:
         c = self.config
         return {
             "qpsol": "qrqp",
-            "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
+            "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False,
+                              "max_iter": c.qp_max_iter},
             "print_time": False, "print_header": False, "print_iteration": False,
             "print_status": False, "tol_pr": c.sqp_tol, "tol_du": c.sqp_tol,
-            "max_iter": min(c.max_iter, 60), "error_on_fail": False,
+            "max_iter": c.sqp_max_iter, "error_on_fail": False,
         }
 
-    def _compile(self, solver: ca.Function) -> None:
+    def _ipopt_options(self) -> dict:
+        c = self.config
+        return {"print_time": False, "error_on_fail": False,
+                "ipopt": {"print_level": 0, "sb": "yes", "tol": c.ipopt_tol,
+                          "max_iter": c.max_iter, "acceptable_iter": 0}}
+
+    def _compile(self, sqp_code: bytes, ipopt_code: bytes) -> None:
         try:
-            self._library = compile_solver_library(solver)
+            self._library = build_library(sqp_code)
+            self._ipopt_library = build_library(ipopt_code)
         except (RuntimeError, OSError) as exc:
-            log.warning("keeping the uncompiled SQP solver: %s", exc)
+            log.warning("keeping the uncompiled solvers: %s", exc)
 
     def _maybe_swap(self) -> None:
         if self._library is not None and not self.compiled:
             self._solvers["sqp"] = ca.nlpsol("footsteps_sqp_c", "sqpmethod", str(self._library),
                                              self._sqp_options())
             self.compiled = True
+        if self._ipopt_library is not None and "ipopt_c" not in self._solvers:
+            self._solvers["ipopt"] = self._solvers["ipopt_c"] = ca.nlpsol(
+                "footsteps_ipopt_c", "ipopt", str(self._ipopt_library), self._ipopt_options())
 
     def request_compiled(self) -> None:
         """Compile the SQP solver as ``config.compile`` says (no-op when off or already asked)."""
         mode = self.config.compile
         if mode == "off" or self._compiling is not None or self.compiled:
             return
-        S = self._get("sqp")
-        self._compiling = threading.Thread(target=self._compile, args=(S,), daemon=True,
+        codes = (generate_source(self._get("sqp")), generate_source(self._get("ipopt")))
+        self._compiling = threading.Thread(target=self._compile, args=codes, daemon=True,
                                            name="stepopt-nlp-compile")
         self._compiling.start()
         if mode == "sync":
@@ -118,19 +130,16 @@ class NlpSolvers:
                 S = ca.nlpsol("footsteps_sqp", "sqpmethod", self.nlp.as_dict(), self._sqp_options())
                 self._solvers[name] = S
             else:
-                opts = {"print_time": False, "error_on_fail": False,
-                        "ipopt": {"print_level": 0, "sb": "yes", "tol": c.ipopt_tol,
-                                  "max_iter": c.max_iter, "acceptable_iter": 0}}
-                self._solvers[name] = ca.nlpsol("footsteps_ipopt", "ipopt", self.nlp.as_dict(), opts)
+                self._solvers[name] = ca.nlpsol("footsteps_ipopt", "ipopt", self.nlp.as_dict(),
+                                                self._ipopt_options())
         return self._solvers[name]
 
     def solve(self, solver: str, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, x0: np.ndarray,
               lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None) -> SolveResult:
         """Run ``solver`` (``"sqp"`` or ``"ipopt"``) from ``x0`` (and multipliers when given)."""
-        S = self._get(solver)
-        if solver == "sqp" and self._library is not None and not self.compiled:
+        if self._compiling is not None and not self._compiling.is_alive():
             self._maybe_swap()
-            S = self._solvers["sqp"]
+        S = self._get(solver)
         args = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.nlp.lbg, ubg=self.nlp.ubg)
         warm = lam_x0 is not None and lam_g0 is not None
         if warm:
