@@ -83,7 +83,7 @@ class PlannerConfig:
     sqp_max_iter: int = 12
     qp_max_iter: int = 80
     compile: Literal["off", "sync", "background"] = "off"
-    deform_warm_start: bool = True
+    deform_warm_start: bool = False
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "PlannerConfig":
