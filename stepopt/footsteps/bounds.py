@@ -28,6 +28,10 @@ class StepBounds:
         dtheta_out: Largest outward turn (left foot to the left) [rad].
         dtheta_in: Largest inward turn (left foot to the right) [rad].
         dx_max_crossing: Longest forward step when stepping over a bar [m].
+        coupled: Also require ``dx/dx_max + (|dy| - w_nom)/(w_max - w_nom) ≤ 1``: a leg does
+            not reach full length and full width at once (no zig-zag along the box corner),
+            and ``dx/dx_max + |dθ|/dθ_out ≤ turn_coupling``: turning shortens the stride.
+        turn_coupling: Right-hand side of the stride-turn coupling.
     """
 
     dx_max: float = 0.25
@@ -38,6 +42,8 @@ class StepBounds:
     dtheta_out: float = 0.40
     dtheta_in: float = 0.15
     dx_max_crossing: float = 0.42
+    coupled: bool = True
+    turn_coupling: float = 1.25
 
     def box(self, side: Side, crossing: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bounds of ``(dx, dy, dθ)`` for a step of foot ``side``."""
@@ -47,6 +53,17 @@ class StepBounds:
                     np.array([dx_max, self.width_max, self.dtheta_out]))
         return (np.array([self.dx_min, -self.width_max, -self.dtheta_out]),
                 np.array([dx_max, -self.width_min, self.dtheta_in]))
+
+    def coupling(self, side: Side, q: np.ndarray, crossing: bool = False) -> float:
+        """``dx/dx_max + (σ dy - w_nom)/(w_max - w_nom)`` of a step ``q`` (must be ≤ 1 when coupled)."""
+        sgn = 1.0 if side == "left" else -1.0
+        reach = self.dx_max_crossing if crossing else self.dx_max
+        return float(q[0] / reach + (sgn * q[1] - self.width_nominal) / (self.width_max - self.width_nominal))
+
+    def turn_coupling_value(self, q: np.ndarray, crossing: bool = False) -> float:
+        """``dx/dx_max + |dθ|/dθ_out`` of a step ``q`` (must be ≤ ``turn_coupling`` when coupled)."""
+        reach = self.dx_max_crossing if crossing else self.dx_max
+        return float(q[0] / reach + abs(q[2]) / self.dtheta_out)
 
     def nominal(self, side: Side) -> np.ndarray:
         """Step in place: ``(0, ±width_nominal, 0)``."""

@@ -80,8 +80,8 @@ class PlannerConfig:
     ipopt_tol: float = 1e-8
     sqp_tol: float = 1e-8
     max_iter: int = 200
-    sqp_max_iter: int = 12
-    qp_max_iter: int = 80
+    sqp_max_iter: int = 10
+    qp_max_iter: int = 30
     compile: Literal["off", "sync", "background"] = "off"
     deform_warm_start: bool = False
 

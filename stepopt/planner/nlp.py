@@ -13,6 +13,8 @@ goal or obstacle only changes ``P`` and the same solver is re-run warm.
             sep(F_i, F_j) ≥ margin_feet                       (self-collision, eq. 8)
             sep(F_i, O_k) ≥ margin_obstacle                   (holes, boxes, free bars, eq. 9)
             σ_ik (n_k·(c_i - a_k)) - h_i(n_k) - ρ_k ≥ margin_bar   (side of a crossed bar)
+            dx_i/dx_max + (σ_i dy_i - w_nom)/(w_max - w_nom) ≤ 1  (coupled reach, linear)
+            dx_i/dx_max + |dθ_i|/dθ_out ≤ c_turn                 (turning shortens the stride)
             p_i(q) = T_k ⊕ r_i                                (Algorithm 1: steps pinned to a bar)
 
 ``sep`` are the conservative smooth separations of :mod:`stepopt.geometry.smooth`,
@@ -48,6 +50,7 @@ class NlpLayout:
         polygons: Vertex count of every obstacle kept at a distance (1 circle, 2 bar, m polygon).
         n_bars: Number of bars the plan crosses (side constraints on every step).
         pinned: Indices (0-based) of steps pinned to a bar (Algorithm 1), one bar index each.
+        long_steps: Indices of the steps that stride over a bar (longer reach ``dx_max_crossing``).
     """
 
     n: int
@@ -55,6 +58,7 @@ class NlpLayout:
     polygons: tuple[int, ...] = ()
     n_bars: int = 0
     pinned: tuple[tuple[int, int], ...] = ()
+    long_steps: tuple[int, ...] = ()
 
     def sides(self) -> list[Side]:
         """Side of each step ``1 … n``."""
@@ -157,6 +161,22 @@ def build_nlp(layout: NlpLayout, foot: FootSize, config: PlannerConfig) -> Foots
         g_list.append(expr)
         lb.append(low)
         ub.append(np.inf)
+
+    # Coupled reach: a step cannot be at full length and full width at once,
+    #   dx / dx_max + (σ dy - w_nom) / (w_max - w_nom) ≤ 1   (σ = +1 left step, -1 right step).
+    b = config.bounds
+    if b.coupled:
+        for i, sd in enumerate(sides):
+            sgn = 1.0 if sd == "left" else -1.0
+            reach = b.dx_max_crossing if i in layout.long_steps else b.dx_max
+            g_list.append(q[3 * i] / reach + (sgn * q[3 * i + 1] - b.width_nominal) / (b.width_max - b.width_nominal))
+            lb.append(-np.inf)
+            ub.append(1.0)
+            # dx / dx_max + |dθ| / dθ_out ≤ c_turn, as two linear rows.
+            for s_th in (1.0, -1.0):
+                g_list.append(q[3 * i] / reach + s_th * q[3 * i + 2] / b.dtheta_out)
+                lb.append(-np.inf)
+                ub.append(b.turn_coupling)
 
     # Self-collision (eq. 8): consecutive feet share the ground; "all" adds every pair.
     ground = [p0] + poses

@@ -233,8 +233,10 @@ class FootstepPlanner:
         exy, eth = goal_error(steps, scene)
         return steps, ver, exy, eth
 
-    def _reached(self, exy: float, eth: float) -> bool:
-        return exy <= self.config.goal_tolerance_xy and eth <= self.config.goal_tolerance_theta
+    def _reached(self, exy: float, eth: float, slack: float = 1.0) -> bool:
+        """Goal reached within ``slack`` × the tolerances."""
+        return (exy <= slack * self.config.goal_tolerance_xy
+                and eth <= slack * self.config.goal_tolerance_theta)
 
     def _order(self, warm: bool) -> list[str]:
         s = self.config.solver
@@ -272,7 +274,7 @@ class FootstepPlanner:
                 if step >= k:
                     pinned.append((step, ci))
                     targets.append(compose(bar_pose, rel))
-        playout = NlpLayout(layout.n, first, layout.polygons, layout.n_bars, tuple(pinned))
+        playout = NlpLayout(layout.n, first, layout.polygons, layout.n_bars, tuple(pinned), layout.long_steps)
         goal_th = w.final_heading + wrap_angle(scene.goal.pose[2] - w.final_heading)  # type: ignore[union-attr]
         if self.config.deform_warm_start:
             x0 = self._deformed(x0, layout.n, k, support, scene.goal.pose[:2] - w.final_mid,  # type: ignore[union-attr]
@@ -284,9 +286,15 @@ class FootstepPlanner:
         ng = solvers.nlp.lbg.size
         lam_g = np.concatenate([lam_g, np.zeros(max(0, ng - lam_g.size))])[:ng]
         self.last_problem = (solvers, P, lbx, ubx, x0)
-        for name in self._order(True):
+        # SQP from the previous primal and dual solution; if its first QP is degenerate, SQP from
+        # the primal solution alone; then IPOPT warm.
+        attempts = [(name, True) for name in self._order(True)]
+        if attempts and attempts[0][0] == "sqp":
+            attempts.insert(1, ("sqp", False))
+        for name, duals in attempts:
             counter[0] += 1
-            res = solvers.solve(name, P, lbx, ubx, x0, w.lam_x, lam_g)
+            res = solvers.solve(name, P, lbx, ubx, x0, w.lam_x if duals else None, lam_g if duals else None)
+            res.warm = True
             if not res.success:
                 continue
             steps, ver, exy, eth = self._check(scene, playout, res, w.crossing_steps)
@@ -417,10 +425,10 @@ class FootstepPlanner:
                     goal_th: float, polygons: tuple[int, ...], kept: list[int], crossings: list[Crossing],
                     counter: list[int], failures: list[str]) -> tuple | None:
         cfg = self.config
-        layout = NlpLayout(n, first, polygons, len(crossings))
         laid = lay_footsteps(traj, n - k, next_side, cfg.bounds.width_nominal)
         poses = np.vstack([np.array([c.pose for c in committed]).reshape(-1, 3), laid])
         sigmas, crossing_steps, poses = self._assign_sides(scene, crossings, poses, k)
+        layout = NlpLayout(n, first, polygons, len(crossings), (), tuple(sorted(crossing_steps)))
         q0 = relative_parameters(support, poses)
         x0 = np.concatenate([q0, poses.reshape(-1)])
         P = self._parameters(layout, scene, support, goal_th, kept, crossings, sigmas, [])
@@ -436,7 +444,9 @@ class FootstepPlanner:
             if not ver.ok:
                 failures.append(f"{name} plan with {n} steps failed verification: {ver.violations[0]}")
                 continue
-            return layout, res, steps, exy, eth, self._reached(exy, eth), ver, sigmas, crossing_steps
+            # A fresh plan must reach the goal with room to spare (a quarter of the tolerance),
+            # so that the next replanning, with the goal moved a little, is not at the edge.
+            return layout, res, steps, exy, eth, self._reached(exy, eth, 0.25), ver, sigmas, crossing_steps
         return None
 
     def _assign_sides(self, scene: Scene, crossings: list[Crossing], poses: np.ndarray, k: int
@@ -477,7 +487,7 @@ class FootstepPlanner:
                crossing_steps: set[int], anchors: dict, steps: list[Footstep], foot: FootSize) -> None:
         self._foot = foot
         self._solvers_for(layout, foot).request_compiled()
-        base = NlpLayout(layout.n, layout.first, layout.polygons, layout.n_bars)
+        base = NlpLayout(layout.n, layout.first, layout.polygons, layout.n_bars, (), layout.long_steps)
         th = steps[-1].theta if len(steps) < 2 else steps[-2].theta + 0.5 * wrap_angle(
             steps[-1].theta - steps[-2].theta)
         mid = 0.5 * (steps[-1].pose[:2] + (steps[-2].pose[:2] if len(steps) > 1 else steps[-1].pose[:2]))

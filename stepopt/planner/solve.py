@@ -25,6 +25,8 @@ from stepopt.planner.nlp import FootstepNlp
 
 log = logging.getLogger("stepopt.planner")
 
+MULTIPLIER_FLOOR = 1e-7  # smaller inequality/bound multipliers are taken as inactive in a warm start
+
 
 @dataclass
 class SolveResult:
@@ -143,7 +145,12 @@ class NlpSolvers:
         args = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.nlp.lbg, ubg=self.nlp.ubg)
         warm = lam_x0 is not None and lam_g0 is not None
         if warm:
-            args.update(lam_x0=lam_x0, lam_g0=lam_g0)
+            # qrqp takes every nonzero multiplier as an active constraint: drop the small ones of
+            # inequalities and bounds (an interior point leaves 1e-9 on inactive ones, qrqp ±1e-308),
+            # or the first QP is singular. Equality multipliers are kept as they are.
+            eq = self.nlp.lbg == self.nlp.ubg
+            lam_g0 = np.where(eq | (np.abs(lam_g0) >= MULTIPLIER_FLOOR), lam_g0, 0.0)
+            args.update(lam_x0=np.where(np.abs(lam_x0) < MULTIPLIER_FLOOR, 0.0, lam_x0), lam_g0=lam_g0)
         t0 = time.perf_counter()
         r = S(**args)
         ms = 1e3 * (time.perf_counter() - t0)

@@ -3,7 +3,8 @@
 A plan passes when:
 
 1. sides alternate, starting with the foot that is not the start support;
-2. every step ``q_i = p_{i-1}⁻¹ ⊕ p_i`` lies in its box bounds (tolerance 1e-6);
+2. every step ``q_i = p_{i-1}⁻¹ ⊕ p_i`` lies in its box bounds and, when coupled, satisfies
+   the coupled reach (tolerance 1e-6);
 3. footprints on the ground together (consecutive ones; every pair with
    ``self_collision = "all"``) are at least ``margins.feet`` apart;
 4. every footprint is at least its margin away from every obstacle's exact ground region.
@@ -86,6 +87,16 @@ def verify_plan(footsteps: list[Footstep], scene: Scene, config: PlannerConfig,
     for i in np.nonzero(np.any((Q < LO - TOL) | (Q > HI + TOL), axis=1))[0]:
         v.append(f"step {i}: relative step {np.round(Q[i], 4).tolist()} outside bounds "
                  f"[{np.round(LO[i], 3).tolist()}, {np.round(HI[i], 3).tolist()}]")
+    if bounds.coupled:
+        for i, f in enumerate(footsteps):
+            c = bounds.coupling(f.side, Q[i], crossing=i in crossing_steps)
+            if c > 1.0 + TOL:
+                v.append(f"step {i}: relative step {np.round(Q[i], 4).tolist()} is too long and too wide "
+                         f"at once (coupled reach {c:.3f} > 1)")
+            t = bounds.turn_coupling_value(Q[i], crossing=i in crossing_steps)
+            if t > bounds.turn_coupling + TOL:
+                v.append(f"step {i}: relative step {np.round(Q[i], 4).tolist()} turns too much for its "
+                         f"length ({t:.3f} > {bounds.turn_coupling})")
     ground = G
     polys = footprint_polygons(ground, foot)
     if config.self_collision == "all":
