@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from stepopt.errors import SceneError
-from stepopt.footsteps.step import Side, pose_from_json
+from stepopt.footsteps.step import Side, number_field, pose_from_json
 from stepopt.geometry.exact import footprint_distance
 from stepopt.geometry.footprint import FootSize
 from stepopt.geometry.obstacles import Bar, Box, CircleHole, Obstacle, PolygonHole
@@ -106,16 +106,11 @@ def _pose_json(p: np.ndarray) -> dict:
 
 
 def _num(obj: dict, key: str, field: str, positive: bool = False) -> float:
-    if key not in obj:
-        raise SceneError(f"{field}.{key}", "missing number")
-    v = obj[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise SceneError(f"{field}.{key}", f"expected a number, got {type(v).__name__}")
-    if not math.isfinite(v):
-        raise SceneError(f"{field}.{key}", f"must be finite, got {v}")
+    """A finite number ``obj[key]`` (strictly positive if asked); :class:`SceneError` otherwise."""
+    v = number_field(obj, key, field)
     if positive and v <= 0:
         raise SceneError(f"{field}.{key}", f"must be > 0, got {v}")
-    return float(v)
+    return v
 
 
 def _obj(v: Any, field: str) -> dict:

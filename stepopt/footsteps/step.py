@@ -23,7 +23,8 @@ def side_sign(side: Side) -> float:
     return 1.0 if side == "left" else -1.0
 
 
-def _number(obj: dict, key: str, field: str) -> float:
+def number_field(obj: dict, key: str, field: str) -> float:
+    """The finite number ``obj[key]``; :class:`SceneError` naming ``field.key`` otherwise."""
     if not isinstance(obj, dict):
         raise SceneError(field, f"expected an object with x, y, theta, got {type(obj).__name__}")
     if key not in obj:
@@ -61,11 +62,11 @@ class Footstep:
         side = obj.get("side")
         if side not in ("left", "right"):
             raise SceneError(f"{field}.side", f"must be 'left' or 'right', got {side!r}")
-        return cls(side, *(_number(obj, k, field) for k in ("x", "y", "theta")))
+        return cls(side, *(number_field(obj, k, field) for k in ("x", "y", "theta")))
 
 
 def pose_from_json(obj: object, field: str) -> np.ndarray:
     """Parse ``{"x", "y", "theta"}`` [m, m, rad] into an array; raise :class:`SceneError`."""
     if not isinstance(obj, dict):
         raise SceneError(field, f"expected an object with x, y, theta, got {type(obj).__name__}")
-    return np.array([_number(obj, k, field) for k in ("x", "y", "theta")])
+    return np.array([number_field(obj, k, field) for k in ("x", "y", "theta")])
