@@ -3,15 +3,15 @@
 Scene: start stance at the origin, a goal 2 to 3 m ahead, three holes on the
 way and one in the goal region. The step count is fixed, as in the paper, to the
 fewest steps that reach the farthest corner of the goal region plus three (room for
-detours around the holes), so every replanning re-solves the same NLP. For each goal modification ``d`` [m] in
-{0.01, 0.02, 0.05, 0.1, 0.2, 0.5}, ``tests`` times: move the goal by exactly
+detours around the holes), so every replanning re-solves the same NLP. For each
+goal modification ``d`` [m] in {0.01, 0.02, 0.05, 0.1, 0.2, 0.5}, ``tests`` times: move the goal by exactly
 ``d`` in a seeded random direction from the previous goal (redraw the
 direction when the new goal would leave the region ``x ∈ [1.5, 3], |y| ≤ 0.75``
 or put the nominal goal stance on a hole) and replan warm with
 :meth:`FootstepPlanner.plan` (timed whole: parameters, solve, exact
-verification). In the same run each replanning problem is solved again by
-cold-start IPOPT (same NLP, same initial point, no multipliers) as the baseline,
-and the two costs are compared.
+verification). In the same run, after each row's timed replans, each replanning
+problem is solved again by cold-start IPOPT (same NLP, same initial point, no
+multipliers) as the baseline, and the two costs are compared.
 """
 
 from __future__ import annotations
@@ -115,6 +115,7 @@ def run_table1(tests: int = 180, seed: int = 1, progress: bool = True,
         planner.plan(scene)  # back to the initial goal, warm
         goals = goal_sequence(scene, d, tests, rng, scene.goal.pose, region, config.bounds.width_nominal)  # type: ignore[union-attr]
         times, solve_ms, iters, base_ms, dcost = [], [], [], [], []
+        baseline: list[tuple[tuple, float]] = []
         ok = verified = warm = 0
         for i, g in enumerate(goals):
             sc = scene.with_goal(StanceGoal(float(g[0]), float(g[1]), float(g[2])))
@@ -131,12 +132,15 @@ def run_table1(tests: int = 180, seed: int = 1, progress: bool = True,
             solve_ms.append(plan.stats.solve_ms)
             iters.append(plan.stats.iterations)
             if plan.stats.warm and planner.last_problem is not None:
-                ref = planner.resolve_last("ipopt")
-                base_ms.append(ref.solve_ms)
-                if ref.success:
-                    dcost.append(abs(ref.f - plan.stats.cost))
+                baseline.append((planner.last_problem, plan.stats.cost))
             if progress and (i + 1) % 30 == 0:
                 print(f"  d={d:<5} {i + 1:4d}/{tests} tests, mean {np.mean(times):.2f} ms", file=sys.stderr)
+        # Baseline pass, after the timed replans so it does not disturb their caches.
+        for (solvers, P, lbx, ubx, x0), cost in baseline:
+            ref = solvers.solve("ipopt", P, lbx, ubx, x0)
+            base_ms.append(ref.solve_ms)
+            if ref.success:
+                dcost.append(abs(ref.f - cost))
         row = {"goal_modification_m": d, "tests": tests, **_stats(times),
                "solve_mean_ms": float(np.mean(solve_ms)) if solve_ms else None,
                "iterations_mean": float(np.mean(iters)) if iters else None,

@@ -25,6 +25,7 @@ from stepopt.planner.nlp import FootstepNlp
 
 log = logging.getLogger("stepopt.planner")
 
+FEASIBLE_STOPS = frozenset({"Maximum_Iterations_Exceeded", "Solved_To_Acceptable_Level"})
 MULTIPLIER_FLOOR = 1e-7  # smaller inequality/bound multipliers are taken as inactive in a warm start
 
 
@@ -36,7 +37,8 @@ class SolveResult:
         x: Primal solution (q then lifted poses).
         lam_x, lam_g: Multipliers of the bounds and constraints (for the next warm start).
         f: Objective value.
-        success: The solver reported convergence and the constraints hold to 1e-6.
+        success: The solver converged (or stopped at its iteration limit) and the constraints
+            hold to 1e-6.
         status: Solver return status.
         iterations: Solver iterations.
         solve_ms: Wall time of the solver call [ms].
@@ -159,9 +161,13 @@ class NlpSolvers:
         g = np.array(r["g"]).reshape(-1)
         viol = max(float(np.max(self.nlp.lbg - g, initial=0.0)), float(np.max(g - self.nlp.ubg, initial=0.0)),
                    float(np.max(lbx - x, initial=0.0)), float(np.max(x - ubx, initial=0.0)))
-        ok = bool(stats.get("success", False)) and viol <= 1e-6 and np.all(np.isfinite(x))
+        status = str(stats.get("return_status", "unknown"))
+        iters = int(stats.get("iter_count", -1))
+        # An iteration limit reached at a feasible point is usable: the plan is verified exactly
+        # afterwards and must reach the goal; only optimality is approximate (the status says so).
+        usable = bool(stats.get("success", False)) or (status in FEASIBLE_STOPS and iters >= 1)
+        ok = usable and viol <= 1e-6 and bool(np.all(np.isfinite(x)))
         return SolveResult(
             x=x, lam_x=np.array(r["lam_x"]).reshape(-1), lam_g=np.array(r["lam_g"]).reshape(-1),
-            f=float(r["f"]), success=ok, status=str(stats.get("return_status", "unknown")),
-            iterations=int(stats.get("iter_count", -1)), solve_ms=ms, solver=solver, warm=warm,
+            f=float(r["f"]), success=ok, status=status, iterations=iters, solve_ms=ms, solver=solver, warm=warm,
         )
