@@ -35,7 +35,7 @@ class Weights:
 
     goal_xy: float = 1.0
     goal_theta: float = 0.25
-    step: float = 1e-3
+    step: float = 5e-3
     final_stance: float = 1e-2
 
 

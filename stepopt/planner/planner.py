@@ -491,7 +491,10 @@ class FootstepPlanner:
         th = steps[-1].theta if len(steps) < 2 else steps[-2].theta + 0.5 * wrap_angle(
             steps[-1].theta - steps[-2].theta)
         mid = 0.5 * (steps[-1].pose[:2] + (steps[-2].pose[:2] if len(steps) > 1 else steps[-1].pose[:2]))
-        self._warm = WarmState(signature, base, res.x, res.lam_x, res.lam_g, sigmas, crossing_steps,
+        converged = res.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+        # Multipliers of a run stopped at its iteration limit are not trusted for the next warm start.
+        lam_x, lam_g = (res.lam_x, res.lam_g) if converged else (np.zeros_like(res.lam_x), np.zeros_like(res.lam_g))
+        self._warm = WarmState(signature, base, res.x, lam_x, lam_g, sigmas, crossing_steps,
                                anchors, th, mid)
 
     def _make_plan(self, scene: Scene, steps: list[Footstep], res: SolveResult, ver: Verification,
