@@ -28,6 +28,8 @@ class StepBounds:
         dtheta_out: Largest outward turn (left foot to the left) [rad].
         dtheta_in: Largest inward turn (left foot to the right) [rad].
         dx_max_crossing: Longest forward step when stepping over a bar [m].
+        dx_max_beside_bar: Longest forward step just before and just after the stride over a
+            bar (the feet come together on each side) [m].
         coupled: Also require ``dx/dx_max + (|dy| - w_nom)/(w_max - w_nom) ≤ 1``: a leg does
             not reach full length and full width at once (no zig-zag along the box corner),
             and ``dx/dx_max + |dθ|/dθ_out ≤ turn_coupling``: turning shortens the stride.
@@ -42,6 +44,7 @@ class StepBounds:
     dtheta_out: float = 0.40
     dtheta_in: float = 0.15
     dx_max_crossing: float = 0.42
+    dx_max_beside_bar: float = 0.08
     coupled: bool = True
     turn_coupling: float = 1.25
 

@@ -200,18 +200,31 @@ class FootstepPlanner:
             self._solvers[key] = NlpSolvers(build_nlp(layout, foot, self.config), self.config)
         return self._solvers[key]
 
-    def _bounds(self, layout: NlpLayout, crossing_steps: set[int], q_committed: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
+    def _bounds(self, layout: NlpLayout, crossing_steps: set[int], q_committed: np.ndarray,
+                pinned: bool = False) -> tuple[np.ndarray, np.ndarray]:
         lo, hi = [], []
         for i, s in enumerate(layout.sides()):
             a, b = self.config.bounds.box(s, crossing=i in crossing_steps)
             lo.append(a)
             hi.append(b)
         lbx, ubx = np.concatenate(lo), np.concatenate(hi)
+        # Stepping over a bar: the feet come together before the stride (step j-1 lands beside
+        # j-2) and after it (step j+1 lands beside j), so no swing foot travels two strides.
+        for j in crossing_steps:
+            for i in self._beside_bar_steps(j, pinned):
+                if 0 <= i < layout.n:
+                    ubx[3 * i] = min(ubx[3 * i], self.config.bounds.dx_max_beside_bar)
         k = q_committed.size
         lbx[:k] = ubx[:k] = q_committed
         inf = np.full(3 * layout.n, np.inf)
         return np.concatenate([lbx, -inf]), np.concatenate([ubx, inf])
+
+    @staticmethod
+    def _beside_bar_steps(j: int, pinned: bool) -> tuple[int, ...]:
+        """Steps held beside their support around the stride ``j`` over a bar: the one before and
+        the one after; once the crossing is pinned to a moving bar (Algorithm 1) only the one
+        after, or a bar moved forward would leave the approach no room."""
+        return (j + 1,) if pinned else (j - 1, j + 1)
 
     def _parameters(self, layout: NlpLayout, scene: Scene, support: np.ndarray, goal_th: float,
                     kept: list[int], crossings: list[Crossing], sigmas: list[np.ndarray],
@@ -280,7 +293,7 @@ class FootstepPlanner:
             x0 = self._deformed(x0, layout.n, k, support, scene.goal.pose[:2] - w.final_mid,  # type: ignore[union-attr]
                                 goal_th - w.final_heading)
         P = self._parameters(playout, scene, support, goal_th, kept, crossings, w.sigmas, targets)
-        lbx, ubx = self._bounds(playout, w.crossing_steps, q_c)
+        lbx, ubx = self._bounds(playout, w.crossing_steps, q_c, pinned=bool(pinned))
         solvers = self._solvers_for(playout, scene.foot)
         lam_g = w.lam_g
         ng = solvers.nlp.lbg.size
