@@ -22,7 +22,6 @@ for the planner's liveliness token ``stepopt/alive/planner``, asks
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import threading
 from collections.abc import Sequence
@@ -30,13 +29,14 @@ from typing import Any
 
 import zenoh
 
-from stepopt.errors import InfeasibleError, SceneError, StepoptError
+from stepopt.errors import StepoptError
 from stepopt.footsteps.step import Footstep
 from stepopt.protocol import Keys, encode
 from stepopt.scene import Scene, load_scene
 from stepopt.sim.events import load_events
 from stepopt.sim.measurement import Measurement
 from stepopt.sim.runner import ClosedLoop, PlanUpdate, SimConfig
+from stepopt.sim.summary import run_and_report
 from stepopt.zenoh_session import DEFAULT_ENDPOINT, ZenohConfig, open_session
 
 STATE_VERSION = 1
@@ -188,24 +188,10 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     config = SimConfig() if args.max_time is None else SimConfig(max_time=args.max_time)
     zc = ZenohConfig(mode=args.mode, connect=tuple(args.connect or (DEFAULT_ENDPOINT,)))
-    try:
-        summary = run(args.scene, args.script, config, zc, robot=args.robot, timeout=args.timeout,
-                      state_period=max(args.state_period, 1), gui=args.gui, follow_current=not args.no_follow)
-    except SceneError as exc:
-        print(json.dumps(exc.to_json()), file=sys.stderr)
-        return 2
-    except InfeasibleError as exc:
-        print(json.dumps(exc.to_json()), file=sys.stderr)
-        return 1
-    except StepoptError as exc:
-        print(json.dumps({"error": {"code": "unavailable", "message": str(exc)}}), file=sys.stderr)
-        return 3
-    text = json.dumps(summary, indent=2)
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            fh.write(text + "\n")
-    print(text)
-    return 0
+    return run_and_report(
+        lambda: run(args.scene, args.script, config, zc, robot=args.robot, timeout=args.timeout,
+                    state_period=max(args.state_period, 1), gui=args.gui, follow_current=not args.no_follow),
+        args.json)
 
 
 if __name__ == "__main__":

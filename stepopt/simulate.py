@@ -16,7 +16,6 @@ plan (infeasible), 3 the planner service could not be started or reached.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import socket
 import subprocess
@@ -25,7 +24,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from stepopt.errors import InfeasibleError, SceneError, StepoptError
+from stepopt.errors import StepoptError
+from stepopt.sim.summary import run_and_report
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -94,22 +94,8 @@ def simulate_main(argv: list[str] | None = None) -> int:
     from stepopt.sim.runner import SimConfig
 
     config = SimConfig() if args.max_time is None else SimConfig(max_time=args.max_time)
-    try:
-        summary = _run_inprocess(args, config) if args.inprocess else _run_with_service(args, config)
-    except SceneError as exc:
-        print(json.dumps(exc.to_json()), file=sys.stderr)
-        return 2
-    except InfeasibleError as exc:
-        print(json.dumps(exc.to_json()), file=sys.stderr)
-        return 1
-    except StepoptError as exc:
-        print(json.dumps({"error": {"code": "unavailable", "message": str(exc)}}), file=sys.stderr)
-        return 3
-    text = json.dumps(summary, indent=2)
-    if args.json:
-        Path(args.json).write_text(text + "\n", encoding="utf-8")
-    print(text)
-    return 0
+    return run_and_report(
+        lambda: _run_inprocess(args, config) if args.inprocess else _run_with_service(args, config), args.json)
 
 
 if __name__ == "__main__":

@@ -385,7 +385,6 @@ class FootstepPlanner:
         n_est = self._n_est
         polygons = tuple(len(scene.obstacles[i].rounded_polygon()[0]) for i in kept)
 
-        best: tuple | None = None
         failures: list[str] = []
         tried: dict[int, tuple | None] = {}
 

@@ -129,7 +129,6 @@ class NlpSolvers:
 
     def _get(self, name: str) -> ca.Function:
         if name not in self._solvers:
-            c = self.config
             if name == "sqp":
                 S = ca.nlpsol("footsteps_sqp", "sqpmethod", self.nlp.as_dict(), self._sqp_options())
                 self._solvers[name] = S

@@ -29,11 +29,17 @@ each part of the control cycle (median, p99, max [ms]).
 
 from __future__ import annotations
 
+import json
 import math
+import sys
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from stepopt.errors import InfeasibleError, SceneError, StepoptError
 
 from stepopt.sim.measurement import Measurement
 from stepopt.walking.footprint import Footprint
@@ -228,3 +234,27 @@ class SummaryRecorder:
             timing={k: Timing.of(v) for k, v in self.timings.items()},
             landings=tuple(landed),
         )
+
+
+def run_and_report(run: Callable[[], dict], json_path: str | None) -> int:
+    """Run a simulation, print its summary (and write it to ``json_path``); return the exit code.
+
+    Exit codes: 0 the run completed (``fell`` says how it went), 2 invalid scene or events,
+    1 infeasible first plan, 3 planner unreachable or another stepopt error.
+    """
+    try:
+        summary = run()
+    except SceneError as exc:
+        print(json.dumps(exc.to_json()), file=sys.stderr)
+        return 2
+    except InfeasibleError as exc:
+        print(json.dumps(exc.to_json()), file=sys.stderr)
+        return 1
+    except StepoptError as exc:
+        print(json.dumps({"error": {"code": "unavailable", "message": str(exc)}}), file=sys.stderr)
+        return 3
+    text = json.dumps(summary, indent=2)
+    if json_path:
+        Path(json_path).write_text(text + "\n", encoding="utf-8")
+    print(text)
+    return 0
