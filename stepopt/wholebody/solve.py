@@ -12,13 +12,16 @@ levels above as constraints, so a lower level cannot degrade a higher one by mor
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable
 
 import casadi as ca
 import numpy as np
 
+from stepopt.planner.compiled import build_library, generate_source
 from stepopt.wholebody.config import WholeBodyConfig
 from stepopt.wholebody.nlp import Problem, WholeBodyNlp
 
@@ -80,6 +83,8 @@ class ProblemSolver:
         self.config = config
         self.name = name
         self._s: dict[str, ca.Function] = {}
+        self._library: Path | None = None
+        self._warm_opts: dict = {}
 
     def _get(self, solver: str) -> ca.Function:
         if solver not in self._s:
@@ -100,7 +105,31 @@ class ProblemSolver:
                 opts["ipopt"].update({"warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
                                       "warm_start_mult_bound_push": 1e-6, "mu_init": 1e-5})
                 self._s[solver] = ca.nlpsol(f"{self.name}_ipopt_warm", "ipopt", self.problem.as_dict(), opts)
+                self._compile_warm(opts)
+        if solver == "ipopt_warm" and self._library is not None and "ipopt_warm_c" not in self._s:
+            self._s[solver] = self._s["ipopt_warm_c"] = ca.nlpsol(
+                f"{self.name}_ipopt_warm_c", "ipopt", str(self._library), self._warm_opts)
         return self._s[solver]
+
+    def _compile_warm(self, opts: dict) -> None:
+        """Compile the warm IPOPT's derivatives to C as ``config.footsteps.compile`` says
+        (see :mod:`stepopt.planner.compiled`); the uncompiled solver serves meanwhile."""
+        mode = self.config.footsteps.compile
+        if mode == "off":
+            return
+        self._warm_opts = opts
+        code = generate_source(self._s["ipopt_warm"])
+
+        def build() -> None:
+            try:
+                self._library = build_library(code)
+            except (RuntimeError, OSError):
+                self._library = None
+
+        thread = threading.Thread(target=build, daemon=True, name="stepopt-wholebody-compile")
+        thread.start()
+        if mode == "sync":
+            thread.join()
 
     def solve(self, solver: str, P: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, x0: np.ndarray,
               lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None) -> LevelResult:
