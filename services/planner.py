@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import threading
 import time
 from collections import OrderedDict
@@ -38,6 +37,7 @@ from services.config import (
     read_config_file,
     service_config_from_dict,
     setup_logging,
+    stop_on_signals,
 )
 from stepopt.errors import InfeasibleError, SceneError
 from stepopt.footsteps import Footstep
@@ -545,9 +545,7 @@ def main(argv: list[str] | None = None) -> int:
         setup_logging("INFO")
         log.error("bad configuration", extra={"fields": {"message": str(e)}})
         return 2
-    stop = threading.Event()
-    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with stop_on_signals() as stop:
         try:
             service.start()
         except (ConnectionError, ConfigError) as e:
@@ -558,9 +556,6 @@ def main(argv: list[str] | None = None) -> int:
         log.info("stopping", extra={"fields": {}})
         service.stop()
         return 0
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
 
 
 if __name__ == "__main__":

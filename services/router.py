@@ -14,10 +14,8 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
-import threading
 
-from services.config import ConfigError, read_config_file, setup_logging
+from services.config import ConfigError, read_config_file, setup_logging, stop_on_signals
 from stepopt.zenoh_session import ZenohConfig, open_session
 
 log = logging.getLogger("stepopt.service.router")
@@ -56,9 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as e:
         log.error("bad configuration", extra={"fields": {"message": str(e)}})
         return 2
-    stop = threading.Event()
-    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with stop_on_signals() as stop:
         try:
             session = open_session(cfg)
         except ConnectionError as e:
@@ -70,9 +66,6 @@ def main(argv: list[str] | None = None) -> int:
         session.close()
         log.info("stopped", extra={"fields": {}})
         return 0
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ import numpy as np
 
 from stepopt.bench.machine import machine_note
 from stepopt.errors import InfeasibleError
-from stepopt.scene import HandGoal, Scene, parse_scene
+from stepopt.scene import Scene, parse_scene
 from stepopt.wholebody.config import WholeBodyConfig
 from stepopt.wholebody.planner import WholeBodyPlanner
 

@@ -22,6 +22,7 @@ import casadi as ca
 import numpy as np
 
 from stepopt.planner.compiled import build_library, generate_source
+from stepopt.planner.solve import SolveResult
 from stepopt.wholebody.config import WholeBodyConfig
 from stepopt.wholebody.nlp import Problem, WholeBodyNlp
 
@@ -29,20 +30,10 @@ FEAS_TOL = 1e-6
 
 
 @dataclass
-class LevelResult:
-    """One solver run on one problem (``x`` without the level's slacks)."""
+class LevelResult(SolveResult):
+    """One solver run on one problem (``x`` without the level's slacks), with its constraint violation."""
 
-    x: np.ndarray
-    lam_x: np.ndarray
-    lam_g: np.ndarray
-    f: float
-    success: bool
-    status: str
-    iterations: int
-    solve_ms: float
-    solver: str
-    warm: bool
-    violation: float
+    violation: float = 0.0
 
 
 @dataclass
