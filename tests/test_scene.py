@@ -92,6 +92,10 @@ BAD = [
     ("unsupported version", _set(["version"], 2), "version", True),
     ("bad first foot", _set(["first"], "middle"), "first", True),
     ("overlapping start feet", _set(["start", "left", "y"], -0.05), "start", False),
+    ("zero-area polygon", _set(["obstacles", 1, "vertices"], [[0.9, 0.0], [1.1, 0.0], [1.3, 0.0]]),
+     "obstacles[1].vertices", False),
+    ("repeated polygon vertex", _set(["obstacles", 1, "vertices"], [[0.9, -0.3], [1.3, -0.3], [1.3, -0.3],
+                                                                   [1.1, 0.2]]), "obstacles[1].vertices", False),
     ("non-convex polygon", _set(["obstacles", 1, "vertices"], [[0.9, -0.35], [1.4, -0.3], [1.0, 0.0], [1.35, 0.25],
                                                               [0.95, 0.3]]), "obstacles[1].vertices", False),
 ]

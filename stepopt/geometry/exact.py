@@ -28,7 +28,8 @@ def footprint_polygons(poses: np.ndarray, foot: FootSize) -> np.ndarray:
 
 def footprint_distance(pose_a: Pose, pose_b: Pose, foot: FootSize) -> float:
     """Exact distance [m] between two sole rectangles (0 when they touch or overlap)."""
-    return float(shapely.distance(footprint_polygon(pose_a, foot), footprint_polygon(pose_b, foot)))
+    a, b = footprint_polygons(np.array([pose_a, pose_b], dtype=float), foot)
+    return float(shapely.distance(a, b))
 
 
 def footprint_overlap_area(pose_a: Pose, pose_b: Pose, foot: FootSize) -> float:
