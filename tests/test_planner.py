@@ -9,6 +9,7 @@ when it moves (the paper's Algorithm 1).
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import replace
 from pathlib import Path
 
@@ -20,7 +21,7 @@ from shapely.geometry import LineString, Polygon
 from stepopt.errors import InfeasibleError, SceneError
 from stepopt.footsteps.step import Footstep
 from stepopt.geometry.obstacles import Bar, CircleHole, PolygonHole
-from stepopt.planner import FootstepPlanner, PlannerConfig
+from stepopt.planner import FootstepPlanner, PlannerConfig, SolverCache
 from stepopt.planner.plan import Plan
 from stepopt.protocol.schemas import load_schema
 from stepopt.scene import HandGoal, Scene, StanceGoal, load_scene
@@ -226,3 +227,35 @@ def test_all_pairs_self_collision_keeps_every_pair_of_footprints_apart() -> None
     dmin = min(soles[i].distance(soles[j]) for i in range(len(soles)) for j in range(i + 1, len(soles)))
     assert dmin >= cfg.margins.feet - 1e-6
     assert_reaches(plan, scene)
+
+
+def test_planners_sharing_a_solver_cache_build_each_nlp_once(example: Scene) -> None:
+    """A second planner on a shared cache plans cold without building, and finds the same plan."""
+    cache = SolverCache(PlannerConfig())
+    first = FootstepPlanner(solvers=cache).plan(example)
+    built = len(cache)
+    assert built >= 1
+    second = FootstepPlanner(solvers=cache).plan(example)
+    assert len(cache) == built  # nothing rebuilt for the second client
+    np.testing.assert_allclose([[s.x, s.y, s.theta] for s in second.footsteps],
+                               [[s.x, s.y, s.theta] for s in first.footsteps], atol=1e-9)
+
+
+def test_concurrent_requests_for_a_new_layout_build_it_once(example: Scene) -> None:
+    cache = SolverCache(PlannerConfig())
+    planners = [FootstepPlanner(solvers=cache) for _ in range(3)]
+    plans: list[Plan] = []
+    threads = [threading.Thread(target=lambda p=p: plans.append(p.plan(example))) for p in planners]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(120)
+    assert len(plans) == 3 and all(p.stats.verified for p in plans)
+    solo = SolverCache(PlannerConfig())
+    FootstepPlanner(solvers=solo).plan(example)
+    assert len(cache) == len(solo)  # the same layouts, each built once
+
+
+def test_a_solver_cache_of_another_config_is_refused() -> None:
+    with pytest.raises(ValueError, match="another PlannerConfig"):
+        FootstepPlanner(PlannerConfig(sqp_max_iter=3), SolverCache(PlannerConfig()))

@@ -30,6 +30,7 @@ from stepopt.footsteps.step import Footstep, Side, other_side
 from stepopt.geometry.footprint import FootSize
 from stepopt.geometry.obstacles import Bar
 from stepopt.geometry.se2 import compose, relative, wrap_angle
+from stepopt.planner.cache import SolverCache
 from stepopt.planner.config import PlannerConfig
 from stepopt.planner.nlp import NlpLayout, build_nlp, pack_parameters
 from stepopt.planner.plan import Plan, PlanStats
@@ -69,9 +70,16 @@ class WarmState:
 class FootstepPlanner:
     """Plans footsteps for stance goals; one instance per robot (it holds the warm start)."""
 
-    def __init__(self, config: PlannerConfig | None = None) -> None:
-        self.config = config or PlannerConfig()
-        self._solvers: dict[tuple[NlpLayout, FootSize], NlpSolvers] = {}
+    def __init__(self, config: PlannerConfig | None = None, solvers: SolverCache | None = None) -> None:
+        """``solvers``: a cache shared with other planners of the same config (default: a private one).
+
+        Raises:
+            ValueError: ``solvers`` was made for another configuration.
+        """
+        if solvers is not None and config is not None and solvers.config != config:
+            raise ValueError("solvers: this SolverCache was built for another PlannerConfig")
+        self.config = config or (solvers.config if solvers is not None else PlannerConfig())
+        self._solvers = solvers if solvers is not None else SolverCache(self.config)
         self._warm: WarmState | None = None
         self.last_problem: tuple | None = None
         self._foot = FootSize()
@@ -195,10 +203,7 @@ class FootstepPlanner:
 
     # --------------------------------------------------------------- helpers
     def _solvers_for(self, layout: NlpLayout, foot: FootSize) -> NlpSolvers:
-        key = (layout, foot)
-        if key not in self._solvers:
-            self._solvers[key] = NlpSolvers(build_nlp(layout, foot, self.config), self.config)
-        return self._solvers[key]
+        return self._solvers.get(layout, foot)
 
     def _bounds(self, layout: NlpLayout, crossing_steps: set[int], q_committed: np.ndarray,
                 pinned: bool = False) -> tuple[np.ndarray, np.ndarray]:

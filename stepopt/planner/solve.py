@@ -74,6 +74,8 @@ class NlpSolvers:
         self._ipopt_library: Path | None = None
         self._compiling: threading.Thread | None = None
         self.compiled = False
+        self._lock = threading.RLock()
+        """Held by :meth:`solve`: a CasADi function's ``stats()`` belong to its last call."""
 
     def _sqp_options(self) -> dict:
         c = self.config
@@ -111,12 +113,13 @@ class NlpSolvers:
     def request_compiled(self) -> None:
         """Compile the SQP solver as ``config.compile`` says (no-op when off or already asked)."""
         mode = self.config.compile
-        if mode == "off" or self._compiling is not None or self.compiled:
-            return
-        codes = (generate_source(self._get("sqp")), generate_source(self._get("ipopt")))
-        self._compiling = threading.Thread(target=self._compile, args=codes, daemon=True,
-                                           name="stepopt-nlp-compile")
-        self._compiling.start()
+        with self._lock:
+            if mode == "off" or self._compiling is not None or self.compiled:
+                return
+            codes = (generate_source(self._get("sqp")), generate_source(self._get("ipopt")))
+            self._compiling = threading.Thread(target=self._compile, args=codes, daemon=True,
+                                               name="stepopt-nlp-compile")
+            self._compiling.start()
         if mode == "sync":
             self.wait_compiled()
 
@@ -124,7 +127,8 @@ class NlpSolvers:
         """Block until a background compilation ends; True when the compiled solver is in use."""
         if self._compiling is not None:
             self._compiling.join()
-        self._maybe_swap()
+        with self._lock:
+            self._maybe_swap()
         return self.compiled
 
     def _get(self, name: str) -> ca.Function:
@@ -140,9 +144,6 @@ class NlpSolvers:
     def solve(self, solver: str, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, x0: np.ndarray,
               lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None) -> SolveResult:
         """Run ``solver`` (``"sqp"`` or ``"ipopt"``) from ``x0`` (and multipliers when given)."""
-        if self._compiling is not None and not self._compiling.is_alive():
-            self._maybe_swap()
-        S = self._get(solver)
         args = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.nlp.lbg, ubg=self.nlp.ubg)
         warm = lam_x0 is not None and lam_g0 is not None
         if warm:
@@ -152,10 +153,14 @@ class NlpSolvers:
             eq = self.nlp.lbg == self.nlp.ubg
             lam_g0 = np.where(eq | (np.abs(lam_g0) >= MULTIPLIER_FLOOR), lam_g0, 0.0)
             args.update(lam_x0=np.where(np.abs(lam_x0) < MULTIPLIER_FLOOR, 0.0, lam_x0), lam_g0=lam_g0)
-        t0 = time.perf_counter()
-        r = S(**args)
-        ms = 1e3 * (time.perf_counter() - t0)
-        stats = S.stats()
+        with self._lock:
+            if self._compiling is not None and not self._compiling.is_alive():
+                self._maybe_swap()
+            S = self._get(solver)
+            t0 = time.perf_counter()
+            r = S(**args)
+            ms = 1e3 * (time.perf_counter() - t0)
+            stats = S.stats()
         x = np.array(r["x"]).reshape(-1)
         g = np.array(r["g"]).reshape(-1)
         viol = max(float(np.max(self.nlp.lbg - g, initial=0.0)), float(np.max(g - self.nlp.ubg, initial=0.0)),
