@@ -10,9 +10,12 @@ Both start ``python -m services.planner`` on a free loopback port (or use
 latency: one client, a cold plan of ``models/scenes/example.json`` first, then
 ``n`` warm replans, each with the goal moved by ``N(0, 2 cm)`` in x and y. For each
 reply: round trip ``rt`` [ms] at the client, ``solve_ms`` (solver time, plan stats),
-``plan_ms`` (the service's wall time of the whole ``planner.plan`` call). It reports
-``rt - solve_ms`` (the issue's "overhead of the service": includes the planner's own
-search and verification) and ``rt - plan_ms`` (transport + decoding + encoding only).
+``plan_ms`` (the service's wall time of the whole ``planner.plan`` call), ``handled_ms``
+(arrival of the query to encoding of the reply). It reports ``rt - solve_ms``
+(includes the planner's own search and verification), ``rt - plan_ms`` (the service's
+overhead: transport, decoding, encoding), split into ``handled_ms - plan_ms`` (decoding
+and hand-over inside the service) and ``rt - handled_ms`` (Zenoh both ways, reply
+encoding, the client's own encoding and decoding).
 
 load: every client warms up (its cold plan builds its NLP), then all send at
 ``rate`` Hz for ``duration`` s (a period already over is skipped, not caught up;
@@ -115,7 +118,7 @@ def run_latency(n: int = 1000, connect: str | None = None, seed: int = 0) -> dic
         t0 = time.perf_counter()
         client.plan(scene, timeout=60.0)
         cold_ms = (time.perf_counter() - t0) * 1e3
-        rt, solve, plan_ms, warm = [], [], [], 0
+        rt, solve, plan_ms, handled, warm = [], [], [], [], 0
         for _ in range(n):
             s = moved_goal(scene, rng)
             t0 = time.perf_counter()
@@ -123,13 +126,16 @@ def run_latency(n: int = 1000, connect: str | None = None, seed: int = 0) -> dic
             rt.append((time.perf_counter() - t0) * 1e3)
             solve.append(p["stats"]["solve_ms"])
             plan_ms.append(p["service"]["plan_ms"])
+            handled.append(p["service"]["handled_ms"])
             warm += bool(p["stats"]["warm"])
-    rt_a, solve_a, plan_a = np.array(rt), np.array(solve), np.array(plan_ms)
+    rt_a, solve_a, plan_a, handled_a = np.array(rt), np.array(solve), np.array(plan_ms), np.array(handled)
     return {
         "n": n, "warm": warm, "cold_ms": cold_ms, "machine": machine(),
         "round_trip_ms": percentiles(rt_a), "solve_ms": percentiles(solve_a), "plan_call_ms": percentiles(plan_a),
         "overhead_vs_solve_ms": percentiles(rt_a - solve_a),
         "overhead_vs_plan_call_ms": percentiles(rt_a - plan_a),
+        "service_decode_ms": percentiles(handled_a - plan_a),
+        "transport_ms": percentiles(rt_a - handled_a),
     }
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import queue
 import threading
 import time
 from collections import OrderedDict
@@ -41,7 +42,7 @@ from services.config import (
 )
 from stepopt.errors import InfeasibleError, SceneError
 from stepopt.footsteps import Footstep
-from stepopt.planner import FootstepPlanner, PlannerConfig
+from stepopt.planner import FootstepPlanner, PlannerConfig, SolverCache
 from stepopt.protocol import (
     ErrorCode,
     Keys,
@@ -60,8 +61,6 @@ from stepopt.zenoh_session import open_session
 log = logging.getLogger("stepopt.service.planner")
 
 JSON = zenoh.Encoding.APPLICATION_JSON
-_QUEUE_CAPACITY = 256
-"""Queries waiting for a receiver thread (they are taken at once: workers + 1 receivers)."""
 
 
 # ---------------------------------------------------------------- pure request handling
@@ -266,6 +265,8 @@ class _Robot:
     keys: Keys
     pool: PlannerPool
     stream: TargetStream
+    inbox: queue.SimpleQueue[tuple[zenoh.Query, float] | None]
+    """Admitted queries (each holds a worker slot) with their receipt time [perf_counter s]."""
     entities: list[Any]
 
 
@@ -284,6 +285,7 @@ class PlannerService:
             self._planner_config = PlannerConfig.from_dict(config.planner)
         except (SceneError, TypeError) as e:
             raise ConfigError(f"planner: {e}") from None
+        self._solver_cache = SolverCache(self._planner_config)
         self._session: zenoh.Session | None = None
         self._robots: list[_Robot] = []
         self._tokens: list[Any] = []
@@ -293,8 +295,8 @@ class PlannerService:
         self._stopped = threading.Event()
 
     def make_planner(self) -> FootstepPlanner:
-        """A fresh planner (one warm-start state)."""
-        return FootstepPlanner(self._planner_config)
+        """A fresh planner (one warm-start state); every planner of the service shares the NLPs built so far."""
+        return FootstepPlanner(self._planner_config, self._solver_cache)
 
     # -- lifecycle
 
@@ -314,13 +316,14 @@ class PlannerService:
                                                   congestion_control=zenoh.CongestionControl.BLOCK)
             stream = TargetStream(keys, self.make_planner(), lambda msg, p=pub: p.put(encode(msg)),
                                   self.config.limits, base_scene)
-            queryable = self._session.declare_queryable(keys.plan, zenoh.handlers.FifoChannel(_QUEUE_CAPACITY))
-            robot = _Robot(keys, PlannerPool(self.make_planner, self.config.max_clients), stream,
-                           [pub, queryable, self._session.declare_subscriber(keys.target, stream.on_sample)])
-            # workers + 1 receivers: while every worker solves, one more is free to answer "overloaded".
-            for i in range(self.config.workers + 1):
-                t = threading.Thread(target=self._receive, args=(robot, queryable.handler),
-                                     name=f"plan:{keys.prefix}:{i}", daemon=True)
+            inbox: queue.SimpleQueue[tuple[zenoh.Query, float] | None] = queue.SimpleQueue()
+            robot = _Robot(keys, PlannerPool(self.make_planner, self.config.max_clients), stream, inbox, [])
+            # The queryable's callback admits or refuses on Zenoh's thread and hands admitted
+            # queries to the workers (a FIFO channel polled by Python threads costs ~0.1 ms more).
+            robot.entities += [pub, self._session.declare_queryable(keys.plan, lambda q, r=robot: self._admit(r, q)),
+                               self._session.declare_subscriber(keys.target, stream.on_sample)]
+            for i in range(self.config.workers):
+                t = threading.Thread(target=self._work, args=(robot,), name=f"plan:{keys.prefix}:{i}", daemon=True)
                 t.start()
                 self._threads.append(t)
             stream.start()
@@ -348,7 +351,9 @@ class PlannerService:
             robot.stream.stop(max(deadline - time.monotonic(), 0.1))
         for robot in self._robots:
             for entity in robot.entities:
-                entity.undeclare()  # closes the query channels: the receivers return
+                entity.undeclare()
+            for _ in range(self.config.workers):
+                robot.inbox.put(None)  # one stop mark per worker
         for t in self._threads:
             t.join(max(deadline - time.monotonic(), 0.1))
         self._session.close()
@@ -380,22 +385,23 @@ class PlannerService:
 
     # -- queries
 
-    def _receive(self, robot: _Robot, channel: Any) -> None:
-        """Receiver thread: take queries until the channel closes; solve, or refuse at once."""
-        while True:
+    def _admit(self, robot: _Robot, query: zenoh.Query) -> None:
+        """Queryable callback (Zenoh's thread): take a worker slot and hand the query over, or refuse at once."""
+        t_recv = time.perf_counter()
+        if not self._draining and self._slots.acquire(blocking=False):
+            robot.inbox.put((query, t_recv))
+        else:
+            self._refuse(robot, query, t_recv)
+
+    def _work(self, robot: _Robot) -> None:
+        """Worker thread: serve the admitted queries of ``robot`` until the stop mark."""
+        while (item := robot.inbox.get()) is not None:
+            query, t_recv = item
+            slot = _Slot(self._slots)
             try:
-                query = channel.recv()
-            except zenoh.ZError:  # channel closed: the queryable was undeclared
-                return
-            t_recv = time.perf_counter()
-            if not self._draining and self._slots.acquire(blocking=False):
-                slot = _Slot(self._slots)
-                try:
-                    self._serve(robot, query, t_recv, slot)
-                finally:
-                    slot.release()
-            else:
-                self._refuse(robot, query, t_recv)
+                self._serve(robot, query, t_recv, slot)
+            finally:
+                slot.release()
 
     def _refuse(self, robot: _Robot, query: zenoh.Query, t_recv: float) -> None:
         reason = "service is shutting down" if self._draining else \
@@ -429,6 +435,7 @@ class PlannerService:
                 finally:
                     slot.release()
                 solve_ms = body.get("stats", {}).get("solve_ms")
+                body["service"]["handled_ms"] = (time.perf_counter() - t_recv) * 1e3
                 query.reply(robot.keys.plan, encode(body), encoding=JSON)
                 self._log_request(robot, request_id, len(payload), t_recv, t_start, solve_ms, None, client)
             except ProtocolError as e:

@@ -316,6 +316,9 @@ def plan_reply(plan: dict[str, Any], request_id: str | None, plan_ms: float | No
 
     ``plan_ms`` [ms], when given, is the service's wall time of the planning call
     (``service.plan_ms``): round trip minus it is the cost of the service and network.
+    The service adds ``service.handled_ms`` [ms], from the query's arrival to the reply
+    being encoded (waiting for a worker, decoding, planning); round trip minus it is
+    the cost of Zenoh, encoding and the client.
     """
     out = dict(plan)
     if request_id is not None:
