@@ -7,6 +7,7 @@ The stack, from the highest priority down (joint limits above everything)::
     3  CoM, 3D or xy          (ComTask)
     4  waist orientation      (OrientationTask on the root link: upright, mean feet yaw)
     5  grippers (optional)    (FrameTask or PositionTask following a WaypointTrajectory)
+                              (the waist may follow a trajectory too, e.g. bending for a grasp)
     6  gaze (optional)        (GazeTask, a head camera toward a point)
     7  posture                (PostureTask toward the reference posture)
 
@@ -105,6 +106,7 @@ class WalkingController:
             "right": grip_cls(model, names.right_gripper, g.gripper, name="right_gripper"),
         }
         self._gripper_traj: dict[str, WaypointTrajectory | None] = {"left": None, "right": None}
+        self._waist_traj: WaypointTrajectory | None = None
         self.stack.add(self.com_task, PRIORITY_COM)
         self.stack.add(self.waist_task, PRIORITY_WAIST)
         self.stack.add(self.posture_task, PRIORITY_POSTURE)
@@ -126,6 +128,22 @@ class WalkingController:
             self.stack.remove(task)
         else:
             self.stack.add(task, PRIORITY_GRIPPER)
+
+    def gripper_trajectory(self, side: Side) -> WaypointTrajectory | None:
+        """The trajectory the ``side`` gripper follows (``None``: no gripper task)."""
+        return self._gripper_traj[side]
+
+    def set_waist_trajectory(self, trajectory: WaypointTrajectory | None) -> None:
+        """Waist orientation from ``trajectory`` (its rotation; sample clock) instead of upright with the feet.
+
+        ``None`` returns to the walking reference (upright, heading the mean sole yaw).
+        """
+        self._waist_traj = trajectory
+
+    def waist_reference(self, sample: WalkingSample) -> np.ndarray:
+        """Waist orientation reference (3, 3) of the walk at ``sample`` (upright, mean sole yaw)."""
+        yl, yr = sample.left.yaw, sample.right.yaw
+        return _yaw_rotation(yl + 0.5 * math.remainder(yr - yl, 2.0 * math.pi))
 
     def set_gaze_target(self, point: np.ndarray | None) -> None:
         """Look at ``point`` (3,) [m, world] with the head camera; ``None`` drops the task."""
@@ -161,11 +179,15 @@ class WalkingController:
             twist = np.array([*f.velocity, 0.0, 0.0, f.yaw_rate])
             self.feet[side].set_target(_back(f.pose, f.velocity, f.yaw, f.yaw_rate, lead), twist)
         self.com_task.set_target(sample.com - lead * sample.com_vel, sample.com_vel)
-        # Waist: upright, heading = circular mean of the sole yaws.
-        yl, yr = sample.left.yaw, sample.right.yaw
-        yaw = yl + 0.5 * math.remainder(yr - yl, 2.0 * math.pi)
-        rate = 0.5 * (sample.left.yaw_rate + sample.right.yaw_rate)
-        self.waist_task.set_target(pin.SE3(_yaw_rotation(yaw - lead * rate), np.zeros(3)), np.array([0, 0, 0, 0, 0, rate]))
+        if self._waist_traj is not None:
+            ws = self._waist_traj(sample.t - lead)
+            self.waist_task.set_target(ws.pose, ws.twist)
+        else:  # upright, heading = circular mean of the sole yaws
+            yl, yr = sample.left.yaw, sample.right.yaw
+            yaw = yl + 0.5 * math.remainder(yr - yl, 2.0 * math.pi)
+            rate = 0.5 * (sample.left.yaw_rate + sample.right.yaw_rate)
+            self.waist_task.set_target(pin.SE3(_yaw_rotation(yaw - lead * rate), np.zeros(3)),
+                                       np.array([0, 0, 0, 0, 0, rate]))
         for side, traj in self._gripper_traj.items():
             if traj is not None:
                 ps = traj(sample.t - lead)

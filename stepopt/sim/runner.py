@@ -15,10 +15,19 @@ Every control period ``T = gait.dt`` (5 ms, 200 Hz)::
     measurement (base, joints, soles, ZMP, fall) → summary
 
 Plans come from a :class:`PlanSource`: :class:`InProcessPlanner` (a
-:class:`~stepopt.planner.FootstepPlanner` called synchronously, the plan
-applies in the same cycle) or the Zenoh client of ``services/controller.py``
+:class:`~stepopt.sim.planning.GoalPlanner`, footstep or whole-body planner by
+goal kind, called synchronously, the plan applies in the same cycle) or the Zenoh client of ``services/controller.py``
 (plans arrive asynchronously, a few cycles later). Steps whose swing passes
 over a bar get a high swing arc (:func:`assign_arcs`).
+
+Hand goals (a ball to grasp): the target is the ball's *measured* centre. At the
+start, and whenever the ball has come to rest more than
+``grasp.retarget_distance`` away from the current goal (an event moved it), the
+goal becomes the measured centre and a plan is requested (while steps remain),
+and the hand's spline is retargeted. Requests for hand goals also commit the
+steps that lift off within ``commit_ahead`` [s] (the whole-body planner replans
+cold, in about 0.2-1 s), so its answer still applies to steps not started.
+The grasp itself is :class:`~stepopt.sim.grasp.GraspPhase`.
 """
 
 from __future__ import annotations
@@ -35,15 +44,18 @@ import shapely
 from shapely.geometry import LineString, MultiPoint
 
 from stepopt.control import WalkingController, WalkingControllerConfig
+from stepopt.control.grasp import GraspParams
 from stepopt.control.stabilizer import Stabilizer, StabilizerParams
 from stepopt.errors import InfeasibleError, SceneError
 from stepopt.footsteps.step import Footstep
 from stepopt.geometry.obstacles import Bar
-from stepopt.planner import FootstepPlanner, PlannerConfig
+from stepopt.planner import PlannerConfig
 from stepopt.robot import Robot, load_robot
 from stepopt.scene import HandGoal, Scene, StanceGoal
 from stepopt.sim.events import Event, EventScript, apply_event
+from stepopt.sim.grasp import GraspPhase
 from stepopt.sim.measurement import Measurement, SensorParams, Sensors
+from stepopt.sim.planning import GoalPlanner
 from stepopt.sim.summary import Summary, SummaryRecorder
 from stepopt.sim.world import SimulationError, World, WorldParams, build_world, start_configuration
 from stepopt.walking import CommittedStepError, Footprint, GaitParams, PatternGenerator, Stance, SwingArc
@@ -99,6 +111,11 @@ class SimConfig:
         max_time: Simulated time after which the run ends regardless [s].
         landing_delay: A landed sole is measured this long after touch-down [s].
         fall_grace: Simulated time kept after a fall is detected [s].
+        grasp: Reach of a hand goal (timing, way-point, retargeting).
+        commit_ahead: Requests for hand goals also commit the steps lifting off
+            within this time [s] (covers the whole-body planner's latency).
+        ball_rest_speed: The ball counts as at rest (its place is taken as the
+            target) below this speed [m/s].
     """
 
     world: WorldParams = field(default_factory=WorldParams)
@@ -113,6 +130,9 @@ class SimConfig:
     max_time: float = 120.0
     landing_delay: float = 0.1
     fall_grace: float = 0.0
+    grasp: GraspParams = field(default_factory=GraspParams)
+    commit_ahead: float = 1.0
+    ball_rest_speed: float = 0.01
 
     def __post_init__(self) -> None:
         if abs(self.controller.dt - self.gait.dt) > 1e-12:
@@ -152,10 +172,10 @@ class PlanSource(Protocol):
 
 
 class InProcessPlanner:
-    """A :class:`FootstepPlanner` in this process: each request is planned at once (warm after the first)."""
+    """A :class:`GoalPlanner` in this process: each request is planned at once (warm when it can)."""
 
     def __init__(self, config: PlannerConfig = PlannerConfig()) -> None:
-        self.planner = FootstepPlanner(config)
+        self.planner = GoalPlanner(config)
         self._queue: list[PlanUpdate] = []
         self.solve_ms: list[float] = []
 
@@ -254,6 +274,15 @@ class ClosedLoop:
         self.start = start_stance(scene)
         self.world: World = build_world(scene, self.robot, config.world, gui=gui)
         try:
+            self.grasp: GraspPhase | None = None
+            if isinstance(scene.goal, HandGoal):
+                # The target is where the ball is (it has settled on its support).
+                ball = self.world.ball_position()
+                assert ball is not None
+                if float(np.linalg.norm(ball - np.asarray(scene.goal.point))) > 1e-3:
+                    self.scene = scene = scene.with_goal(HandGoal(tuple(map(float, ball)), scene.goal.side))
+                    self.world.scene = scene
+                self.grasp = GraspPhase(self.robot, scene.goal.side, ball, config.grasp)
             self.sensors = Sensors(self.world, config.sensors)
             self.plans.request(scene, [])
             first = self._wait_first_plan(plan_timeout)
@@ -301,8 +330,18 @@ class ClosedLoop:
             velocityGains=[m.velocity_gain] * n, physicsClientId=w.client)
 
     def committed(self) -> list[Footstep]:
-        """Steps that have lifted off, as the planner wants them."""
-        return [Footstep(f.side, f.x, f.y, f.theta) for f in self.pg.committed_steps()]
+        """Steps that have lifted off, as the planner wants them.
+
+        For a hand goal, also those lifting off within ``commit_ahead`` [s] (they will have
+        started by the time the whole-body plan arrives).
+        """
+        if isinstance(self.scene.goal, HandGoal):
+            sched = self.pg.schedule
+            k = sched.n_started(self.t + self.config.commit_ahead)
+            steps = list(sched.steps[:k])
+        else:
+            steps = self.pg.committed_steps()
+        return [Footstep(f.side, f.x, f.y, f.theta) for f in steps]
 
     def request_plan(self) -> None:
         """Ask for a plan of the current scene with the committed steps."""
@@ -350,8 +389,12 @@ class ClosedLoop:
                 self._apply_plan(u.plan)
             else:
                 self.plan_errors.append(u.error or "")
+        if self.grasp is not None:
+            self._track_ball()
         c1 = time.perf_counter()
         sample = self.pg.step()
+        if self.grasp is not None:
+            sample = self.grasp.apply(sample, self.pg.schedule, self.current_plan, self.controller)
         m0 = self.measurement
         com_vel = (m0.com - self._com_prev) / cfg.gait.dt
         self._com_prev = m0.com.copy()
@@ -381,14 +424,31 @@ class ClosedLoop:
             self.on_cycle(self, m)
         return m
 
+    def _track_ball(self) -> None:
+        """The ball at rest away from the goal: it becomes the goal (replan while steps remain, retarget)."""
+        assert self.grasp is not None and isinstance(self.scene.goal, HandGoal)
+        ball = self.world.ball_position()
+        if ball is None or self.world.ball_speed() > self.config.ball_rest_speed:
+            return
+        goal = np.asarray(self.scene.goal.point)
+        if float(np.linalg.norm(ball - goal)) <= self.config.grasp.retarget_distance:
+            return
+        self.scene = self.scene.with_goal(HandGoal(tuple(map(float, ball)), self.scene.goal.side))
+        self.world.scene = self.scene  # the ball stays where it is
+        self.recorder.retargets += 1
+        self.grasp.retarget(self.t, ball)
+        if self.pg.n_committed < self.pg.schedule.n:
+            self.request_plan()
+
     def finished(self) -> bool:
-        """The walk is over, no event is pending and ``settle_time`` has passed; or fallen; or ``max_time``."""
+        """The walk (and reach) is over, no event is pending and ``settle_time`` has passed; or fallen; or ``max_time``."""
         cfg = self.config
         if self.t >= cfg.max_time - 1e-9:
             return True
         if self.recorder.fell:
             return self.t >= (self.recorder.fall_time or 0.0) + cfg.fall_grace - 1e-9
-        if self.pg.finished and self.script.pending == 0:
+        reach_done = self.grasp is None or (self.grasp.finished_at is not None and self.t >= self.grasp.finished_at)
+        if self.pg.finished and self.script.pending == 0 and reach_done:
             if self._done_at is None:
                 self._done_at = self.t
             return self.t >= self._done_at + cfg.settle_time - 1e-9
@@ -416,8 +476,8 @@ class ClosedLoop:
         mid = 0.5 * (m.left.xy_yaw[:2] + m.right.xy_yaw[:2])
         return float(math.hypot(mid[0] - g.x, mid[1] - g.y))
 
-    def grasp_error(self) -> float | None:
-        """Distance [m] between the measured gripper and a hand target; ``None`` without a hand goal."""
+    def gripper_position(self) -> np.ndarray | None:
+        """Measured position [m] of the grasping gripper frame (PyBullet), ``None`` without a hand goal."""
         g = self.scene.goal
         if not isinstance(g, HandGoal):
             return None
@@ -425,10 +485,18 @@ class ClosedLoop:
         frame = cfg.left_gripper if g.side == "left" else cfg.right_gripper
         link = self.world.link_index[frame]
         s = pb.getLinkState(self.world.body, link, computeForwardKinematics=True, physicsClientId=self.world.client)
-        return float(np.linalg.norm(np.asarray(s[4]) - np.asarray(g.point)))
+        return np.asarray(s[4], dtype=float)
+
+    def grasp_error(self) -> float | None:
+        """Distance [m] between the measured gripper frame and the measured ball centre; ``None`` without a hand goal."""
+        hand, ball = self.gripper_position(), self.world.ball_position()
+        if hand is None or ball is None:
+            return None
+        return float(np.linalg.norm(hand - ball))
 
     def summary(self, wall_time_s: float) -> Summary:
         """The summary now, for a loop that ran ``wall_time_s`` [s]."""
         return self.recorder.summary(schedule=self.pg.schedule, sim_time_s=self.t, wall_time_s=wall_time_s,
                                      grasp_error_m=self.grasp_error(), goal_error_m=self.goal_error(),
-                                     setup_time_s=self.setup_time_s, plan_errors=len(self.plan_errors))
+                                     setup_time_s=self.setup_time_s, plan_errors=len(self.plan_errors),
+                                     grasp_restarts=self.grasp.restarts if self.grasp is not None else 0)

@@ -15,15 +15,16 @@ the end :meth:`SummaryRecorder.summary` gives a :class:`Summary`:
   step); ``landing_yaw_error_max_rad`` likewise for the heading;
 - ``zmp_in_support_ratio``: fraction of control cycles whose measured ZMP lies
   at least the sensor margin inside the support polygon of the soles in contact;
-- ``grasp_error_m``: distance of the measured gripper to the hand target at the
-  end, ``null`` without a hand goal;
+- ``grasp_error_m``: distance between the gripper frame measured in PyBullet and
+  the ball's measured centre at the end, ``null`` without a hand goal;
 - ``sim_time_s``, ``wall_time_s`` (the loop, replanning included; building the
   world and the first plan are ``setup_time_s``),
   ``real_time_factor = sim_time_s / wall_time_s``.
 
 Extra fields: the goal error of the measured final stance, plan counts (received,
 applied to steps not started, rejected because they changed a started step),
-events applied, cycles with a link touching a bar or box, and the wall time of
+events applied, times the target was moved to the ball's measured place
+(``retargets``) and reaches started again after a replan (``grasp_restarts``), cycles with a link touching a bar or box, and the wall time of
 each part of the control cycle (median, p99, max [ms]).
 """
 
@@ -107,6 +108,8 @@ class Summary:
     plan_changes_rejected: int = 0
     events_applied: int = 0
     plan_errors: int = 0
+    retargets: int = 0
+    grasp_restarts: int = 0
     setup_time_s: float | None = None
     obstacle_contact_cycles: int = 0
     control_cycles: int = 0
@@ -150,6 +153,7 @@ class SummaryRecorder:
         self.plan_changes_applied = 0
         self.plan_changes_rejected = 0
         self.events_applied = 0
+        self.retargets = 0
         self.timings: dict[str, list[float]] = {}
 
     def time(self, name: str, seconds: float) -> None:
@@ -203,7 +207,7 @@ class SummaryRecorder:
 
     def summary(self, *, schedule: Schedule, sim_time_s: float, wall_time_s: float,
                 grasp_error_m: float | None = None, goal_error_m: float | None = None,
-                setup_time_s: float | None = None, plan_errors: int = 0) -> Summary:
+                setup_time_s: float | None = None, plan_errors: int = 0, grasp_restarts: int = 0) -> Summary:
         """The summary of the run so far."""
         self.finish(schedule)
         landed = [self._landings[i] for i in sorted(self._landings)]
@@ -228,6 +232,8 @@ class SummaryRecorder:
             plan_changes_rejected=self.plan_changes_rejected,
             events_applied=self.events_applied,
             plan_errors=plan_errors,
+            retargets=self.retargets,
+            grasp_restarts=grasp_restarts,
             setup_time_s=setup_time_s,
             obstacle_contact_cycles=self._obstacle,
             control_cycles=self._cycles,

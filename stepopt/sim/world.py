@@ -9,6 +9,12 @@ centre at z = radius); boxes are static boxes. Bars and boxes can be moved
 while simulating (:meth:`World.move_obstacle`); moving a hole rebuilds the
 floor.
 
+The ball of a hand goal is a dynamic sphere (``ball_radius``, ``ball_mass``) put
+at the goal point and left to settle on what is under it (the floor or a
+table box) before the robot is loaded; it does not collide with the hand and
+finger links of the grasping side (the fingers' closure is not simulated), every
+other link touches it. :meth:`World.ball_position` measures it.
+
 The robot is loaded from its URDF at the reference posture ``q0`` of
 :func:`stepopt.robot.load_robot`, moved in the plane so that its soles lie on
 the scene's start stance. PyBullet places a body by its base *inertial* frame;
@@ -56,6 +62,10 @@ class WorldParams:
         friction: Lateral friction coefficient of the floor and obstacles.
         use_inertia_from_file: Use the URDF inertias (not ones recomputed from
             the collision shapes).
+        ball_radius: Radius of the ball of a hand goal [m] (0.05: a 10 cm ball).
+        ball_mass: Its mass [kg].
+        ball_settle_time: Longest the ball is simulated alone at build time to come to rest [s].
+        ball_rolling_friction: Rolling friction of the ball [m] (a ball on a flat top stays put).
         sole_spinning_friction: Torsional friction of the sole boxes [m]: the
             contact resists a yaw torque up to this times the normal force
             (Bullet combines it with the floor's lateral friction). A sole's
@@ -73,14 +83,23 @@ class WorldParams:
     friction: float = 1.0
     use_inertia_from_file: bool = True
     sole_spinning_friction: float = 0.05
+    ball_radius: float = 0.05
+    ball_mass: float = 0.1
+    ball_settle_time: float = 1.0
+    ball_rolling_friction: float = 1e-3
 
     def __post_init__(self) -> None:
-        for name in ("time_step", "gravity", "floor_margin", "floor_cell", "pit_depth", "friction"):
+        for name in ("time_step", "gravity", "floor_margin", "floor_cell", "pit_depth", "friction",
+                     "ball_radius", "ball_mass"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise SimulationError(f"world.{name}: {v} must be a finite number > 0")
         if not (math.isfinite(self.sole_spinning_friction) and self.sole_spinning_friction >= 0.0):
             raise SimulationError(f"world.sole_spinning_friction: {self.sole_spinning_friction} must be >= 0")
+        for name in ("ball_settle_time", "ball_rolling_friction"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise SimulationError(f"world.{name}: {v} must be a finite number >= 0")
         if self.solver_iterations < 1:
             raise SimulationError(f"world.solver_iterations: {self.solver_iterations} must be >= 1")
 
@@ -99,7 +118,9 @@ FLOOR_RGBA = (0.75, 0.75, 0.72, 1.0)
 PIT_RGBA = (0.15, 0.15, 0.15, 1.0)
 BAR_RGBA = (0.85, 0.45, 0.1, 1.0)
 BOX_RGBA = (0.55, 0.4, 0.25, 1.0)
-TARGET_RGBA = (0.9, 0.1, 0.1, 1.0)
+BALL_RGBA = (0.9, 0.1, 0.1, 1.0)
+BALL_REST_SPEED = 1e-3
+"""[m/s] the ball counts as at rest below this speed."""
 
 
 def _scene_bounds(scene: Scene, margin: float) -> tuple[float, float, float, float]:
@@ -253,7 +274,7 @@ class World:
     effort_limits: NDArray[np.float64]
     floor_tiles: list[FloorTile] = field(default_factory=list)
     _base_inertial: tuple = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
-    _target_body: int | None = None
+    ball_body: int | None = None
 
     # ------------------------------------------------------------------ time
     def step(self, n: int = 1) -> None:
@@ -322,13 +343,35 @@ class World:
         for i, (old, new) in enumerate(zip(self.scene.obstacles, scene.obstacles)):
             if old != new:
                 self.move_obstacle(i, new)
+        goal_changed = scene.goal != self.scene.goal
         self.scene = scene
-        self._place_target()
+        if goal_changed and isinstance(scene.goal, HandGoal):
+            self.place_ball(np.asarray(scene.goal.point, dtype=float))
 
-    def _place_target(self) -> None:
-        if self._target_body is not None and isinstance(self.scene.goal, HandGoal):
-            pb.resetBasePositionAndOrientation(self._target_body, self.scene.goal.point, (0, 0, 0, 1),
-                                               physicsClientId=self.client)
+    # ------------------------------------------------------------------ ball
+    def place_ball(self, point: NDArray[np.float64]) -> None:
+        """Put the ball (centre) at ``point`` [m], at rest; it then falls onto what is under it.
+
+        Raises:
+            SimulationError: the scene has no hand goal, so there is no ball.
+        """
+        if self.ball_body is None:
+            raise SimulationError("place_ball: the scene has no hand goal, so the world has no ball")
+        pb.resetBasePositionAndOrientation(self.ball_body, [float(v) for v in point], (0, 0, 0, 1),
+                                           physicsClientId=self.client)
+        pb.resetBaseVelocity(self.ball_body, (0, 0, 0), (0, 0, 0), physicsClientId=self.client)
+
+    def ball_position(self) -> NDArray[np.float64] | None:
+        """Measured centre of the ball [m] (``None`` without a ball)."""
+        if self.ball_body is None:
+            return None
+        return np.asarray(pb.getBasePositionAndOrientation(self.ball_body, physicsClientId=self.client)[0])
+
+    def ball_speed(self) -> float:
+        """Measured speed of the ball's centre [m/s] (0 without a ball)."""
+        if self.ball_body is None:
+            return 0.0
+        return float(np.linalg.norm(pb.getBaseVelocity(self.ball_body, physicsClientId=self.client)[0]))
 
     def close(self) -> None:
         """Disconnect the physics client."""
@@ -400,6 +443,37 @@ def _create_obstacle(client: int, o: Obstacle, params: WorldParams) -> int | Non
     return body
 
 
+def _create_ball(client: int, scene: Scene, params: WorldParams) -> int:
+    """The ball of a hand goal: a dynamic sphere at the goal point, simulated alone until at rest.
+
+    Settling runs before the robot exists (at most ``ball_settle_time``), so a
+    goal point a little above its support gives the ball's resting place.
+    """
+    assert isinstance(scene.goal, HandGoal)
+    r = params.ball_radius
+    col = pb.createCollisionShape(pb.GEOM_SPHERE, radius=r, physicsClientId=client)
+    vis = pb.createVisualShape(pb.GEOM_SPHERE, radius=r, rgbaColor=BALL_RGBA, physicsClientId=client)
+    ball = pb.createMultiBody(params.ball_mass, col, vis, basePosition=scene.goal.point, physicsClientId=client)
+    pb.changeDynamics(ball, -1, lateralFriction=params.friction, rollingFriction=params.ball_rolling_friction,
+                      spinningFriction=params.ball_rolling_friction, physicsClientId=client)
+    for k in range(int(round(params.ball_settle_time / params.time_step))):
+        pb.stepSimulation(physicsClientId=client)
+        v = np.linalg.norm(pb.getBaseVelocity(ball, physicsClientId=client)[0])
+        if k > 10 and v < BALL_REST_SPEED:
+            break
+    return ball
+
+
+def _hand_links(body: int, links: dict[str, int], gripper: str, client: int) -> list[int]:
+    """PyBullet links of the hand that carries ``gripper``: its parent link and that link's children."""
+    hand = int(pb.getJointInfo(body, links[gripper], physicsClientId=client)[16])
+    out = [hand]
+    for j in range(pb.getNumJoints(body, physicsClientId=client)):
+        if int(pb.getJointInfo(body, j, physicsClientId=client)[16]) == hand:
+            out.append(j)
+    return out
+
+
 def build_world(scene: Scene, robot: Robot, params: WorldParams = WorldParams(), gui: bool = False) -> World:
     """Connect PyBullet (DIRECT, or GUI if ``gui``) and build the world of ``scene``.
 
@@ -418,10 +492,7 @@ def build_world(scene: Scene, robot: Robot, params: WorldParams = WorldParams(),
         pb.setGravity(0.0, 0.0, -params.gravity, physicsClientId=client)
         floor, tiles = _create_floor(client, scene, params)
         bodies = [_create_obstacle(client, o, params) for o in scene.obstacles]
-        target = None
-        if isinstance(scene.goal, HandGoal):  # a ball to grasp: visual only
-            vis = pb.createVisualShape(pb.GEOM_SPHERE, radius=0.03, rgbaColor=TARGET_RGBA, physicsClientId=client)
-            target = pb.createMultiBody(0.0, -1, vis, basePosition=scene.goal.point, physicsClientId=client)
+        ball = _create_ball(client, scene, params) if isinstance(scene.goal, HandGoal) else None
         flags = pb.URDF_USE_INERTIA_FROM_FILE if params.use_inertia_from_file else 0
         body = pb.loadURDF(str(robot.config.urdf_path), flags=flags, physicsClientId=client)
         if body < 0:
@@ -446,7 +517,12 @@ def build_world(scene: Scene, robot: Robot, params: WorldParams = WorldParams(),
                       sole_links=sole_links, sole_frames=sole_frames, effort_limits=efforts,  # type: ignore[arg-type]
                       floor_tiles=tiles,
                       _base_inertial=tuple(pb.getDynamicsInfo(body, -1, physicsClientId=client)[3:5]),
-                      _target_body=target)
+                      ball_body=ball)
+        if ball is not None and isinstance(scene.goal, HandGoal):
+            cfg = robot.config
+            hand = cfg.left_gripper if scene.goal.side == "left" else cfg.right_gripper
+            for link in _hand_links(body, links, hand, client):
+                pb.setCollisionFilterPair(body, ball, link, -1, 0, physicsClientId=client)
         q = start_configuration(robot, scene)
         world.set_configuration(q)
         pb.setJointMotorControlArray(body, joints, pb.POSITION_CONTROL, targetPositions=q[7:].tolist(),

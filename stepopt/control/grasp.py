@@ -1,0 +1,223 @@
+"""The reach of a grasp: from the end of the walk to the planned whole-body posture.
+
+A whole-body plan gives the final posture ``q_p`` (base pose and joints) with
+which the gripper reaches the target from the final stance. Over ``[t0, t1]``
+(``t1 = t0 + duration``) the controller's references move there:
+
+- gripper (6D): the cubic spline of :class:`~stepopt.control.spline.WaypointTrajectory`
+  from its pose at ``t0`` through the way-point
+  ``w = t + lift e_z - approach u`` (``u``: horizontal unit vector from the
+  gripper at ``t0`` to the target ``t``; at ``t0 + waypoint_fraction (t1 - t0)``)
+  to ``(R_g(q_p), t)``, ``R_g`` the planned gripper orientation;
+- waist orientation: geodesic from its reference at ``t0`` to the planned base
+  orientation ``R_b(q_p)``, smoothstep timing;
+- CoM: the pattern generator's CoM ``c_pg(t)`` blended into the planned CoM
+  ``c_p = c(q_p)`` with the smoothstep ``σ(t)`` (``σ = 3τ² - 2τ³``, ``τ = (t - t0)/(t1 - t0)``)::
+
+      c* = (1 - σ) c_pg + σ c_p,    ċ* = (1 - σ) ċ_pg + σ̇ (c_p - c_pg)
+
+  and the reference ZMP with it, ``p* = (1 - σ) p_pg + σ c_p,xy`` (quasi-static:
+  the motion is slow, so the ZMP stays under the CoM);
+- posture (lowest priority): from ``t_prep`` (the lift-off of the last step, so the
+  arm is prepared before the last step lands) the reference moves from the
+  walking posture to the planned joints with the same smoothstep over ``[t_prep, t1]``.
+
+All positions [m], times [s], world frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+
+from stepopt.control.errors import ControlError
+from stepopt.control.spline import WaypointTrajectory
+from stepopt.robot import Robot
+
+if TYPE_CHECKING:
+    from stepopt.walking import WalkingSample
+
+
+@dataclass(frozen=True)
+class GraspParams:
+    """Timing and shape of the reach.
+
+    Attributes:
+        duration: ``t1 - t0``: hand, waist and CoM motion [s].
+        waypoint_fraction: When the hand passes the way-point, as a fraction of ``duration``, in (0, 1).
+        approach: The way-point is this far back from the target, horizontally [m].
+        lift: ... and this far above it [m].
+        retarget_distance: A target that moves more than this is followed [m] (new spline,
+            and a new plan while steps remain).
+        min_retarget_time: A retargeted hand spline lasts at least this long [s].
+    """
+
+    duration: float = 3.0
+    waypoint_fraction: float = 0.6
+    approach: float = 0.08
+    lift: float = 0.10
+    retarget_distance: float = 0.01
+    min_retarget_time: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("duration", "approach", "lift", "retarget_distance", "min_retarget_time"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ControlError(f"grasp.{name}: {v} must be a finite number >= 0")
+        if self.duration <= 0.0:
+            raise ControlError(f"grasp.duration: {self.duration} s must be > 0")
+        if not 0.0 < self.waypoint_fraction < 1.0:
+            raise ControlError(f"grasp.waypoint_fraction: {self.waypoint_fraction} must be in (0, 1)")
+
+
+def smoothstep(t: float, t0: float, t1: float) -> tuple[float, float]:
+    """``(σ, σ̇)`` of ``σ = 3τ² - 2τ³``, ``τ = clip((t - t0)/(t1 - t0), 0, 1)`` [-, 1/s]."""
+    if t <= t0:
+        return 0.0, 0.0
+    if t >= t1:
+        return 1.0, 0.0
+    T = t1 - t0
+    tau = (t - t0) / T
+    return tau * tau * (3.0 - 2.0 * tau), 6.0 * tau * (1.0 - tau) / T
+
+
+@dataclass(frozen=True)
+class PlannedPosture:
+    """The final whole-body configuration of a plan and what it implies.
+
+    Attributes:
+        q: Configuration (nq,): base xyz [m] + quaternion xyzw, joints [rad] in ``robot.joint_names`` order.
+        gripper: Placement of the grasping gripper at ``q``.
+        base_rotation: Orientation of the base (root link) at ``q``.
+        com: CoM at ``q`` [m].
+    """
+
+    q: np.ndarray
+    gripper: pin.SE3
+    base_rotation: np.ndarray
+    com: np.ndarray
+
+    @classmethod
+    def from_plan(cls, robot: Robot, plan: dict[str, Any], side: str) -> PlannedPosture:
+        """From a whole-body plan (format v1 with ``posture`` and ``base``).
+
+        Raises:
+            ControlError: the plan has no final posture, or names unknown joints.
+        """
+        if "posture" not in plan or "base" not in plan:
+            raise ControlError("grasp: the plan has no final posture ('posture', 'base'); "
+                               "hand goals need a plan from the whole-body planner")
+        posture = plan["posture"]
+        unknown = sorted(set(posture) - set(robot.joint_names))
+        if unknown:
+            raise ControlError(f"grasp: plan.posture names unknown joints {unknown}")
+        joints = robot.q0_joints.copy()
+        for k, name in enumerate(robot.joint_names):
+            if name in posture:
+                joints[k] = float(posture[name])
+        base = np.asarray(plan["base"], dtype=float)
+        if base.shape != (7,):
+            raise ControlError(f"grasp: plan.base has {base.size} values, expected 7 (xyz, quaternion xyzw)")
+        q = np.concatenate([base, joints])
+        model = robot.model
+        data = model.createData()
+        com = pin.centerOfMass(model, data, q)
+        pin.updateFramePlacements(model, data)
+        frame = robot.config.left_gripper if side == "left" else robot.config.right_gripper
+        gripper = data.oMf[model.getFrameId(frame)].copy()
+        return cls(q, gripper, pin.XYZQUATToSE3(base).rotation.copy(), np.asarray(com).copy())
+
+
+class GraspMotion:
+    """References of the reach over ``[t0, t1]`` (see the module docstring).
+
+    Created at ``t_prep`` (the posture starts moving); :meth:`start` at ``t0`` gives the
+    gripper and waist trajectories, from the controller's state then.
+
+    Args:
+        planned: The plan's final posture.
+        target: Position to bring the gripper to [m] (the measured ball centre).
+        t0: Start of the reach [s].
+        t_prep: Start of the posture preparation [s] (``<= t0``).
+        posture0: Posture reference of the walk (nq - 7,) [rad].
+        params: Timing and shape.
+    """
+
+    def __init__(self, planned: PlannedPosture, target: np.ndarray, t0: float, t_prep: float,
+                 posture0: np.ndarray, params: GraspParams = GraspParams()) -> None:
+        if t_prep > t0 + 1e-9:
+            raise ControlError(f"grasp: preparation start {t_prep} s is after the reach start {t0} s")
+        self.params = params
+        self.planned = planned
+        self.t0, self.t_prep = float(t0), float(t_prep)
+        self.t1 = self.t0 + params.duration  # end of the body motion (waist, CoM, posture) [s]
+        self.posture0 = np.asarray(posture0, dtype=float).copy()
+        self.target = np.asarray(target, dtype=float).reshape(3).copy()
+        self.hand: WaypointTrajectory | None = None
+        self.waist: WaypointTrajectory | None = None
+
+    @property
+    def started(self) -> bool:
+        """The reach (hand and waist trajectories) has started."""
+        return self.hand is not None
+
+    def start(self, gripper0: pin.SE3, waist0: np.ndarray) -> None:
+        """Begin the reach at ``t0`` from the gripper placement and the waist orientation (3, 3) then."""
+        self.hand = self._hand_path(gripper0, self.target, self.t0, self.t1)
+        self.waist = WaypointTrajectory(pin.SE3(np.asarray(waist0), np.zeros(3)),
+                                        pin.SE3(self.planned.base_rotation, np.zeros(3)), self.t0, self.t1)
+
+    def _hand_path(self, start: pin.SE3, target: np.ndarray, t0: float, t1: float) -> WaypointTrajectory:
+        P = self.params
+        goal = pin.SE3(self.planned.gripper.rotation, target)
+        d = target[:2] - start.translation[:2]
+        dist = float(np.linalg.norm(d))
+        tw = t0 + P.waypoint_fraction * (t1 - t0)
+        if dist < 1e-3 or P.approach + P.lift <= 0.0:
+            return WaypointTrajectory(start, goal, t0, t1)
+        u = np.array([d[0] / dist, d[1] / dist, 0.0])
+        waypoint = target + np.array([0.0, 0.0, P.lift]) - min(P.approach, dist) * u
+        return WaypointTrajectory(start, goal, t0, t1, [waypoint], [tw])
+
+    def retarget(self, t: float, target: np.ndarray) -> None:
+        """Follow a target that moved [m]: a new spline from the hand reference at ``t`` [s].
+
+        The waist, CoM and posture keep their timing; the hand's end moves to at least
+        ``t + min_retarget_time``.
+        """
+        self.target = np.asarray(target, dtype=float).reshape(3).copy()
+        if self.hand is None:
+            return
+        if t <= self.t0:
+            self.hand = self._hand_path(self.hand.start, self.target, self.t0, self.hand.t1)
+            return
+        t1 = max(self.hand.t1, t + self.params.min_retarget_time)
+        self.hand = self._hand_path(self.hand(t).pose, self.target, t, t1)
+
+    def posture_reference(self, t: float) -> np.ndarray:
+        """Posture reference at ``t`` [s]: walking posture → planned joints over ``[t_prep, t1]``."""
+        s, _ = smoothstep(t, self.t_prep, self.t1)
+        return self.posture0 + s * (self.planned.q[7:] - self.posture0)
+
+    def blend(self, sample: WalkingSample) -> WalkingSample:
+        """``sample`` with its CoM and ZMP references moved towards the planned CoM at ``sample.t``."""
+        s, ds = smoothstep(sample.t, self.t0, self.t1)
+        if s == 0.0 and ds == 0.0:
+            return sample
+        cp = self.planned.com
+        c = np.asarray(sample.com, dtype=float)
+        com = (1.0 - s) * c + s * cp
+        vel = (1.0 - s) * np.asarray(sample.com_vel, dtype=float) + ds * (cp - c)
+        acc = (1.0 - s) * np.asarray(sample.com_acc, dtype=float)
+        zmp_ref = (1.0 - s) * np.asarray(sample.zmp_ref, dtype=float) + s * cp[:2]
+        zmp = (1.0 - s) * np.asarray(sample.zmp, dtype=float) + s * cp[:2]
+        return replace(sample, com=com, com_vel=vel, com_acc=acc, zmp_ref=zmp_ref, zmp=zmp)
+
+    @property
+    def finished_at(self) -> float:
+        """End of the reach (hand and body) [s]."""
+        return self.t1 if self.hand is None else max(self.t1, self.hand.t1)
