@@ -55,14 +55,15 @@ def free_endpoint() -> str:
 
 
 @contextmanager
-def planner_process(connect: str | None, workers: int) -> Iterator[str]:
-    """Yield the endpoint of a planner service: ``connect`` as given, or a fresh subprocess."""
+def planner_process(connect: str | None, workers: int, processes: bool = False) -> Iterator[str]:
+    """Yield the endpoint of a planner service: ``connect`` as given, or a fresh subprocess
+    (with worker processes if ``processes``)."""
     if connect is not None:
         yield connect
         return
     ep = free_endpoint()
     proc = subprocess.Popen([sys.executable, "-m", "services.planner", "--listen", ep, "--workers", str(workers),
-                             "--log-level", "WARNING"], cwd=ROOT)
+                             "--log-level", "WARNING", *(["--processes"] if processes else [])], cwd=ROOT)
     try:
         yield ep
     finally:
@@ -105,14 +106,14 @@ def moved_goal(scene: dict[str, Any], rng: np.random.Generator, sigma: float = 0
     return s
 
 
-def run_latency(n: int = 1000, connect: str | None = None, seed: int = 0) -> dict[str, Any]:
+def run_latency(n: int = 1000, connect: str | None = None, seed: int = 0, processes: bool = False) -> dict[str, Any]:
     """``n`` warm replans by query from this process; return the figures (see module doc)."""
     from stepopt.client import PlannerClient
     from stepopt.zenoh_session import ZenohConfig
 
     scene = json.loads(SCENE_FILE.read_text())
     rng = np.random.default_rng(seed)
-    with planner_process(connect, workers=2) as ep, PlannerClient(ZenohConfig(connect=(ep,))) as client:
+    with planner_process(connect, workers=2, processes=processes) as ep, PlannerClient(ZenohConfig(connect=(ep,))) as client:
         if not client.wait_ready(60.0):
             raise RuntimeError(f"no planner service on {ep}")
         t0 = time.perf_counter()
@@ -130,7 +131,7 @@ def run_latency(n: int = 1000, connect: str | None = None, seed: int = 0) -> dic
             warm += bool(p["stats"]["warm"])
     rt_a, solve_a, plan_a, handled_a = np.array(rt), np.array(solve), np.array(plan_ms), np.array(handled)
     return {
-        "n": n, "warm": warm, "cold_ms": cold_ms, "machine": machine(),
+        "n": n, "warm": warm, "worker_processes": processes, "cold_ms": cold_ms, "machine": machine(),
         "round_trip_ms": percentiles(rt_a), "solve_ms": percentiles(solve_a), "plan_call_ms": percentiles(plan_a),
         "overhead_vs_solve_ms": percentiles(rt_a - solve_a),
         "overhead_vs_plan_call_ms": percentiles(rt_a - plan_a),
@@ -189,10 +190,10 @@ def _load_client(k: int, clients: int, ep: str, rate: float, duration: float, st
 
 
 def run_load(clients: int = 4, rate: float = 20.0, duration: float = 60.0, workers: int = 4,
-             connect: str | None = None, stagger: bool = False) -> dict[str, Any]:
+             connect: str | None = None, stagger: bool = False, processes: bool = False) -> dict[str, Any]:
     """``clients`` processes at ``rate`` Hz each for ``duration`` s; return the figures (see module doc)."""
     ctx = mp.get_context("spawn")
-    with planner_process(connect, workers=workers) as ep:
+    with planner_process(connect, workers=workers, processes=processes) as ep:
         out = ctx.Queue()
         ready = ctx.Barrier(clients)  # every client warm (cold plan done) before the measured phase
         procs = [ctx.Process(target=_load_client, args=(k, clients, ep, rate, duration, stagger, ready, out))
@@ -209,6 +210,7 @@ def run_load(clients: int = 4, rate: float = 20.0, duration: float = 60.0, worke
             errors[code] = errors.get(code, 0) + n
     return {
         "clients": clients, "rate_hz": rate, "duration_s": duration, "workers": workers, "stagger": stagger,
+        "worker_processes": processes,
         "machine": machine(),
         "sent": sum(r["sent"] for r in results), "answered": sum(r["answered"] for r in results),
         "lost": sum(r["lost"] for r in results), "duplicated": sum(r["duplicated"] for r in results),
@@ -232,11 +234,13 @@ def main(argv: list[str] | None = None) -> int:
     for sp in (lat, load):
         sp.add_argument("--connect", metavar="EP", help="measure a running service instead of starting one")
         sp.add_argument("--json", metavar="FILE", help="also write the figures to FILE")
+        sp.add_argument("--processes", action="store_true", help="the service solves in worker processes")
     args = p.parse_args(argv)
     if args.what == "latency":
-        res = run_latency(args.n, args.connect)
+        res = run_latency(args.n, args.connect, processes=args.processes)
     else:
-        res = run_load(args.clients, args.rate, args.duration, args.workers, args.connect, args.stagger)
+        res = run_load(args.clients, args.rate, args.duration, args.workers, args.connect, args.stagger,
+                       args.processes)
     text = json.dumps(res, indent=2)
     print(text)
     if args.json:

@@ -10,6 +10,7 @@ Example ``planner.toml``::
     [service]
     robots = ["hrp2a", "hrp2b"]    # key prefixes stepopt/<robot>/...; empty: unprefixed stepopt/...
     workers = 2                    # queries solved at once; more are answered "overloaded"
+    worker_processes = false       # true: each worker is a process (solves in parallel; CasADi holds the GIL)
     max_clients = 64               # warm-start states kept per robot (least recently used dropped)
     default_timeout_ms = 5000      # solve deadline when a request gives none [ms]
     stream_scene = "models/scenes/corridor.json"   # optional base scene of the target stream
@@ -54,6 +55,11 @@ class ServiceConfig:
         robots: Robot key prefixes served; empty means the unprefixed ``stepopt/...`` keys.
         workers: Plan queries solved concurrently; a query beyond that is answered
             ``overloaded`` at once.
+        worker_processes: Solve in ``workers`` child processes (:mod:`services.workers`)
+            instead of threads of the service process. CasADi holds the GIL while it
+            solves, so only processes solve in parallel; each costs a Python process
+            (~150 MB) and ~0.1 ms more per request (the pipe), and a client's warm start
+            lives in the process that first served it.
         max_clients: Warm-start states kept per robot; the least recently used is dropped.
         default_timeout_ms: Solve deadline of a request without ``timeout_ms`` [ms].
         stream_scene: Optional scene file: the base scene of the target stream, so that
@@ -66,6 +72,7 @@ class ServiceConfig:
     zenoh: ZenohConfig = field(default_factory=ZenohConfig.service_default)
     robots: tuple[str, ...] = ()
     workers: int = 2
+    worker_processes: bool = False
     max_clients: int = 64
     default_timeout_ms: float = 5000.0
     stream_scene: str | None = None
@@ -134,7 +141,7 @@ def service_config_from_dict(d: dict[str, Any]) -> ServiceConfig:
 
 def apply_overrides(cfg: ServiceConfig, *, robots: list[str] | None = None, listen: list[str] | None = None,
                     connect: list[str] | None = None, mode: str | None = None,
-                    workers: int | None = None) -> ServiceConfig:
+                    workers: int | None = None, worker_processes: bool | None = None) -> ServiceConfig:
     """Apply command-line flags on top of a file configuration (a flag given replaces the file value)."""
     z = cfg.zenoh
     try:
@@ -153,6 +160,8 @@ def apply_overrides(cfg: ServiceConfig, *, robots: list[str] | None = None, list
         cfg = replace(cfg, robots=tuple(robots))
     if workers is not None:
         cfg = replace(cfg, workers=workers)
+    if worker_processes is not None:
+        cfg = replace(cfg, worker_processes=worker_processes)
     return cfg
 
 

@@ -23,9 +23,7 @@ import logging
 import queue
 import threading
 import time
-from collections import OrderedDict
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -40,19 +38,28 @@ from services.config import (
     setup_logging,
     stop_on_signals,
 )
-from stepopt.errors import InfeasibleError, SceneError
+from services.requests import (
+    Outcome,
+    PlannerPool,
+    handle_plan_request,
+    parse_request,
+    peek_client_id,
+    peek_request_id,
+    scene_error,
+    solve,
+)
+from services.workers import Affinity, WorkerDied, WorkerProcess, WorkerSetup, worker_died_error
+from stepopt.errors import SceneError
 from stepopt.footsteps import Footstep
 from stepopt.planner import FootstepPlanner, PlannerConfig, SolverCache
 from stepopt.protocol import (
     ErrorCode,
     Keys,
     Limits,
-    PlanRequest,
     ProtocolError,
     TargetUpdate,
     decode,
     encode,
-    plan_reply,
     plan_update,
 )
 from stepopt.scene import Scene, parse_scene
@@ -61,96 +68,6 @@ from stepopt.zenoh_session import open_session
 log = logging.getLogger("stepopt.service.planner")
 
 JSON = zenoh.Encoding.APPLICATION_JSON
-
-
-# ---------------------------------------------------------------- pure request handling
-
-
-def _scene_error(e: SceneError, request_id: str | None, prefix: str) -> ProtocolError:
-    return ProtocolError(ErrorCode.INVALID_REQUEST, e.message, f"{prefix}{e.field}", request_id)
-
-
-def parse_request(payload: bytes, limits: Limits) -> tuple[PlanRequest, Scene, list[Footstep]]:
-    """Decode and validate a plan request: envelope, scene and committed steps.
-
-    Raises:
-        ProtocolError: ``invalid_request`` naming the field (``scene.obstacles[2].radius``).
-    """
-    req = PlanRequest.from_json(decode(payload, limits), limits)
-    try:
-        scene = parse_scene(req.scene)
-    except SceneError as e:
-        raise _scene_error(e, req.request_id, "scene.") from None
-    try:
-        committed = [Footstep.from_json(s, field=f"committed[{i}]") for i, s in enumerate(req.committed)]
-    except SceneError as e:
-        raise _scene_error(e, req.request_id, "") from None
-    return req, scene, committed
-
-
-def solve(planner: FootstepPlanner, scene: Scene, committed: list[Footstep],
-          request_id: str | None, timeout_ms: float) -> dict[str, Any]:
-    """Plan and return the reply payload.
-
-    Raises:
-        ProtocolError: ``infeasible``, ``timeout`` (solve slower than ``timeout_ms`` [ms])
-            or ``internal`` (any other exception of the planner).
-    """
-    t0 = time.perf_counter()
-    try:
-        plan = planner.plan(scene, committed or None)
-    except InfeasibleError as e:
-        raise ProtocolError(ErrorCode.INFEASIBLE, e.reason, "", request_id) from None
-    except SceneError as e:  # the planner may refuse a well-formed request (e.g. bad committed step)
-        raise _scene_error(e, request_id, "scene." if not e.field.startswith("committed") else "") from None
-    except Exception as e:  # noqa: BLE001 - a solver failure must not stop the service
-        log.exception("solver failure", extra={"fields": {"request_id": request_id}})
-        raise ProtocolError(ErrorCode.INTERNAL, f"planner raised {type(e).__name__}: {e}", "", request_id) from e
-    if plan.stats.solve_ms > timeout_ms:
-        raise ProtocolError(
-            ErrorCode.TIMEOUT,
-            f"solve took {plan.stats.solve_ms:.1f} ms, over the deadline of {timeout_ms:g} ms; plan discarded "
-            "(raise timeout_ms or simplify the scene)",
-            "timeout_ms", request_id,
-        )
-    plan_ms = (time.perf_counter() - t0) * 1e3
-    return plan_reply(plan.to_json(), request_id, plan_ms=plan_ms)
-
-
-# ---------------------------------------------------------------- warm-start states
-
-
-class PlannerPool:
-    """Warm-start states of one robot: one :class:`FootstepPlanner` per client id.
-
-    At most ``max_clients`` are kept; the least recently used is dropped. A planner is
-    used by one thread at a time (:meth:`checkout` holds its lock).
-    """
-
-    def __init__(self, make: Callable[[], FootstepPlanner], max_clients: int) -> None:
-        self._make = make
-        self._max = max_clients
-        self._lock = threading.Lock()
-        self._entries: OrderedDict[str, tuple[FootstepPlanner, threading.Lock]] = OrderedDict()
-
-    def __len__(self) -> int:
-        return len(self._entries)
-
-    @contextmanager
-    def checkout(self, client_id: str) -> Iterator[FootstepPlanner]:
-        """The planner of ``client_id`` (created on first use), locked for the caller."""
-        with self._lock:
-            entry = self._entries.get(client_id)
-            if entry is None:
-                entry = (self._make(), threading.Lock())
-                self._entries[client_id] = entry
-                while len(self._entries) > self._max:
-                    self._entries.popitem(last=False)
-            else:
-                self._entries.move_to_end(client_id)
-        planner, lock = entry
-        with lock:
-            yield planner
 
 
 # ---------------------------------------------------------------- target stream
@@ -219,7 +136,7 @@ class TargetStream:
             try:
                 parse_scene(update.scene)
             except SceneError as e:
-                raise _scene_error(e, None, "scene.") from None
+                raise scene_error(e, None, "scene.") from None
             base = dict(update.scene)
         if base is None:
             raise ProtocolError(ErrorCode.INVALID_REQUEST,
@@ -232,7 +149,7 @@ class TargetStream:
             committed = [Footstep.from_json(s, field=f"committed[{i}]") for i, s in enumerate(update.committed)]
         except SceneError as e:
             top = e.field.startswith(("committed", "goal", "obstacles"))
-            raise _scene_error(e, None, "" if top else "scene.") from None
+            raise scene_error(e, None, "" if top else "scene.") from None
         self._base = base  # the new scene / obstacles hold for the next goals
         return scene, committed
 
@@ -265,9 +182,11 @@ class _Robot:
     keys: Keys
     pool: PlannerPool
     stream: TargetStream
-    inbox: queue.SimpleQueue[tuple[zenoh.Query, float] | None]
-    """Admitted queries (each holds a worker slot) with their receipt time [perf_counter s]."""
     entities: list[Any]
+
+
+_Item = tuple[_Robot, zenoh.Query, float] | None
+"""An admitted query (it holds a worker slot), its robot and receipt time [perf_counter s]; None stops."""
 
 
 class PlannerService:
@@ -291,6 +210,10 @@ class PlannerService:
         self._tokens: list[Any] = []
         self._slots = threading.BoundedSemaphore(config.workers)
         self._threads: list[threading.Thread] = []
+        self._processes: list[WorkerProcess] = []
+        self._affinity: Affinity | None = None
+        self._inboxes: list[queue.SimpleQueue[_Item]] = []
+        """Thread workers: one inbox for all; process workers: one per process."""
         self._draining = False
         self._stopped = threading.Event()
 
@@ -308,7 +231,12 @@ class PlannerService:
             ConfigError: the stream scene file is unreadable or invalid.
         """
         base_scene = self._load_stream_scene()
-        self._session = open_session(self.config.zenoh)
+        self._start_workers()
+        try:
+            self._session = open_session(self.config.zenoh)
+        except Exception:
+            self._stop_workers()
+            raise
         names: tuple[str | None, ...] = self.config.robots or (None,)
         for name in names:
             keys = Keys(name)
@@ -316,16 +244,11 @@ class PlannerService:
                                                   congestion_control=zenoh.CongestionControl.BLOCK)
             stream = TargetStream(keys, self.make_planner(), lambda msg, p=pub: p.put(encode(msg)),
                                   self.config.limits, base_scene)
-            inbox: queue.SimpleQueue[tuple[zenoh.Query, float] | None] = queue.SimpleQueue()
-            robot = _Robot(keys, PlannerPool(self.make_planner, self.config.max_clients), stream, inbox, [])
+            robot = _Robot(keys, PlannerPool(self.make_planner, self.config.max_clients), stream, [])
             # The queryable's callback admits or refuses on Zenoh's thread and hands admitted
             # queries to the workers (a FIFO channel polled by Python threads costs ~0.1 ms more).
             robot.entities += [pub, self._session.declare_queryable(keys.plan, lambda q, r=robot: self._admit(r, q)),
                                self._session.declare_subscriber(keys.target, stream.on_sample)]
-            for i in range(self.config.workers):
-                t = threading.Thread(target=self._work, args=(robot,), name=f"plan:{keys.prefix}:{i}", daemon=True)
-                t.start()
-                self._threads.append(t)
             stream.start()
             self._robots.append(robot)
         for robot in self._robots:
@@ -333,7 +256,35 @@ class PlannerService:
         log.info("ready", extra={"fields": {
             "robots": [r.keys.prefix for r in self._robots], "mode": self.config.zenoh.mode,
             "listen": list(self.config.zenoh.listen), "connect": list(self.config.zenoh.connect),
-            "workers": self.config.workers, "zid": str(self._session.zid())}})
+            "workers": self.config.workers, "worker_processes": [w.pid for w in self._processes],
+            "zid": str(self._session.zid())}})
+
+    def _start_workers(self) -> None:
+        """Worker threads, and their processes when ``worker_processes`` is set (ready before any query)."""
+        n = self.config.workers
+        if self.config.worker_processes:
+            setup = WorkerSetup(self.config.planner, self.config.limits, self.config.max_clients,
+                                self.config.default_timeout_ms, self.config.log_level)
+            self._processes = [WorkerProcess(i, setup) for i in range(n)]
+            for w in self._processes:
+                w.start()
+            self._affinity = Affinity(self._processes)
+            self._inboxes = [queue.SimpleQueue() for _ in range(n)]
+            targets = [(self._inboxes[i], self._processes[i]) for i in range(n)]
+        else:
+            self._inboxes = [queue.SimpleQueue()]
+            targets = [(self._inboxes[0], None)] * n
+        for i, (inbox, worker) in enumerate(targets):
+            t = threading.Thread(target=self._work, args=(inbox, worker), name=f"plan-worker:{i}", daemon=True)
+            t.start()
+            self._threads.append(t)
+
+    def _stop_workers(self) -> None:
+        for inbox in self._inboxes:
+            for _ in range(self.config.workers):
+                inbox.put(None)  # stop marks (extra ones are never read)
+        for w in self._processes:
+            w.stop()
 
     def stop(self, drain_timeout_s: float = 10.0) -> None:
         """Withdraw the tokens, answer the queries in flight, stop the streams, close the session."""
@@ -352,8 +303,7 @@ class PlannerService:
         for robot in self._robots:
             for entity in robot.entities:
                 entity.undeclare()
-            for _ in range(self.config.workers):
-                robot.inbox.put(None)  # one stop mark per worker
+        self._stop_workers()
         for t in self._threads:
             t.join(max(deadline - time.monotonic(), 0.1))
         self._session.close()
@@ -388,18 +338,23 @@ class PlannerService:
     def _admit(self, robot: _Robot, query: zenoh.Query) -> None:
         """Queryable callback (Zenoh's thread): take a worker slot and hand the query over, or refuse at once."""
         t_recv = time.perf_counter()
-        if not self._draining and self._slots.acquire(blocking=False):
-            robot.inbox.put((query, t_recv))
-        else:
+        if self._draining or not self._slots.acquire(blocking=False):
             self._refuse(robot, query, t_recv)
+            return
+        inbox = self._inboxes[0]
+        if self._affinity is not None:  # the process holding this client's warm start
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            client = peek_client_id(payload) or _source_client(query)
+            inbox = self._inboxes[self._affinity.worker_for(robot.keys.prefix, client).index]
+        inbox.put((robot, query, t_recv))
 
-    def _work(self, robot: _Robot) -> None:
-        """Worker thread: serve the admitted queries of ``robot`` until the stop mark."""
-        while (item := robot.inbox.get()) is not None:
-            query, t_recv = item
+    def _work(self, inbox: queue.SimpleQueue[_Item], worker: WorkerProcess | None) -> None:
+        """Worker thread: serve the admitted queries of ``inbox`` (in ``worker`` if given) until a stop mark."""
+        while (item := inbox.get()) is not None:
+            robot, query, t_recv = item
             slot = _Slot(self._slots)
             try:
-                self._serve(robot, query, t_recv, slot)
+                self._serve(robot, query, t_recv, slot, worker)
             finally:
                 slot.release()
 
@@ -407,60 +362,63 @@ class PlannerService:
         reason = "service is shutting down" if self._draining else \
             f"all {self.config.workers} workers are busy; retry later"
         payload = query.payload.to_bytes() if query.payload is not None else b""
-        err = ProtocolError(ErrorCode.OVERLOADED, reason, "", _peek_request_id(payload))
+        err = ProtocolError(ErrorCode.OVERLOADED, reason, "", peek_request_id(payload))
         with query:
             query.reply_err(encode(err.to_json()), encoding=JSON)
-        self._log_request(robot, err.request_id, len(payload), t_recv, t_recv, None, err)
+        self._log_request(robot, err.request_id, len(payload), t_recv, t_recv, None, err.code)
 
-    def _serve(self, robot: _Robot, query: zenoh.Query, t_recv: float, slot: _Slot) -> None:
-        """Parse, solve, reply; always finalizes the query.
+    def _serve(self, robot: _Robot, query: zenoh.Query, t_recv: float, slot: _Slot,
+               worker: WorkerProcess | None) -> None:
+        """Solve (here or in ``worker``) and reply; always finalizes the query.
 
         The worker slot is freed as soon as the solve is over, before the reply is sent:
         a client that sends its next request on receipt of a reply finds it free.
         """
         t_start = time.perf_counter()
         payload = b""
-        request_id: str | None = None
-        solve_ms: float | None = None
+        out = Outcome(None, None, None)
         try:
             payload = query.payload.to_bytes() if query.payload is not None else b""
-            try:
-                req, scene, committed = parse_request(payload, self.config.limits)
-                request_id = req.request_id
-                client = req.client_id or _source_client(query)
-                timeout_ms = req.timeout_ms if req.timeout_ms is not None else self.config.default_timeout_ms
+            source = _source_client(query)
+            if worker is None:
+                out = handle_plan_request(robot.pool, payload, source, self.config.limits,
+                                          self.config.default_timeout_ms, solved=slot.release)
+            else:
                 try:
-                    with robot.pool.checkout(client) as planner:
-                        body = solve(planner, scene, committed, request_id, timeout_ms)
+                    out = worker.call(robot.keys.prefix, payload, source)
+                    if out.body is not None:
+                        out.body["service"]["worker"] = worker.index
+                except WorkerDied as e:
+                    rid = peek_request_id(payload)
+                    out = Outcome(None, worker_died_error(e, rid), rid)
                 finally:
                     slot.release()
-                solve_ms = body.get("stats", {}).get("solve_ms")
-                body["service"]["handled_ms"] = (time.perf_counter() - t_recv) * 1e3
-                query.reply(robot.keys.plan, encode(body), encoding=JSON)
-                self._log_request(robot, request_id, len(payload), t_recv, t_start, solve_ms, None, client)
-            except ProtocolError as e:
-                e.request_id = e.request_id or request_id or _peek_request_id(payload)
-                query.reply_err(encode(e.to_json()), encoding=JSON)
-                self._log_request(robot, e.request_id, len(payload), t_recv, t_start, solve_ms, e)
-            except Exception as e:  # noqa: BLE001 - never leave a query unanswered
-                log.exception("internal error", extra={"fields": {"request_id": request_id}})
-                err = ProtocolError(ErrorCode.INTERNAL, f"{type(e).__name__}: {e}", "", request_id)
-                query.reply_err(encode(err.to_json()), encoding=JSON)
-                self._log_request(robot, request_id, len(payload), t_recv, t_start, solve_ms, err)
+            if out.body is not None:
+                out.body["service"]["handled_ms"] = (time.perf_counter() - t_recv) * 1e3
+                query.reply(robot.keys.plan, encode(out.body), encoding=JSON)
+            else:
+                query.reply_err(encode(out.error or {}), encoding=JSON)
+        except Exception as e:  # noqa: BLE001 - never leave a query unanswered
+            log.exception("internal error", extra={"fields": {"request_id": out.request_id}})
+            err = ProtocolError(ErrorCode.INTERNAL, f"{type(e).__name__}: {e}", "", out.request_id)
+            out = Outcome(None, err.to_json(), out.request_id)
+            query.reply_err(encode(err.to_json()), encoding=JSON)
         finally:
             query.drop()
+        self._log_request(robot, out.request_id, len(payload), t_recv, t_start, out.solve_ms, out.code,
+                          out.field, out.client)
 
     def _log_request(self, robot: _Robot, request_id: str | None, size: int, t_recv: float, t_start: float,
-                     solve_ms: float | None, err: ProtocolError | None, client: str | None = None) -> None:
+                     solve_ms: float | None, code: str | None, field: str = "", client: str | None = None) -> None:
         now = time.perf_counter()
         fields: dict[str, Any] = {
             "robot": robot.keys.robot, "request_id": request_id, "client": client, "bytes": size,
-            "status": "ok" if err is None else "error", "code": None if err is None else err.code,
+            "status": "ok" if code is None else "error", "code": code,
             "solve_ms": solve_ms, "queue_ms": round((t_start - t_recv) * 1e3, 3),
             "total_ms": round((now - t_recv) * 1e3, 3),
         }
-        if err is not None and err.field:
-            fields["field"] = err.field
+        if field:
+            fields["field"] = field
         log.info("plan", extra={"fields": fields})
 
 
@@ -474,18 +432,6 @@ class _Slot:
         if self._semaphore is not None:
             self._semaphore.release()
             self._semaphore = None
-
-
-def _peek_request_id(payload: bytes) -> str | None:
-    """Best-effort ``request_id`` of a request that could not be parsed (for the error reply)."""
-    if len(payload) > 1 << 20:
-        return None
-    try:
-        obj = decode(payload, Limits(max_payload_bytes=1 << 20))
-    except ProtocolError:
-        return None
-    rid = obj.get("request_id")
-    return rid if isinstance(rid, str) and len(rid) <= 128 else None
 
 
 def _peek_seq(payload: bytes) -> int | None:
@@ -522,6 +468,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--connect", metavar="EP", action="append", help="connect endpoint, e.g. tcp/10.0.0.1:7447")
     p.add_argument("--mode", choices=("peer", "client"), help="Zenoh mode (default peer)")
     p.add_argument("--workers", type=int, metavar="N", help="queries solved at once (default 2)")
+    p.add_argument("--processes", action="store_true", default=None,
+                   help="solve in worker processes, in parallel (default: threads; CasADi holds the GIL)")
     p.add_argument("--stream-scene", metavar="SCENE.json", help="base scene of the target stream")
     p.add_argument("--log-level", default=None, help="DEBUG, INFO (default), WARNING")
     return p
@@ -531,7 +479,7 @@ def load_config(args: argparse.Namespace) -> ServiceConfig:
     """File (if any) then flags."""
     cfg = service_config_from_dict(read_config_file(args.config)) if args.config else ServiceConfig()
     cfg = apply_overrides(cfg, robots=args.robot, listen=args.listen, connect=args.connect, mode=args.mode,
-                          workers=args.workers)
+                          workers=args.workers, worker_processes=args.processes)
     if args.stream_scene is not None or args.log_level is not None:
         from dataclasses import replace
 

@@ -19,6 +19,7 @@ import threading
 import time
 import warnings
 from pathlib import Path
+from typing import Any
 
 import jsonschema
 import pytest
@@ -33,6 +34,7 @@ from stepopt.zenoh_session import ZenohConfig, open_session
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = json.loads((ROOT / "models/scenes/example.json").read_text())
+LONG_SCENE = json.loads((ROOT / "models/scenes/suite_holes_on_path.json").read_text())
 
 
 def free_endpoint() -> str:
@@ -415,3 +417,60 @@ def test_messages_the_client_sends_match_their_schemas() -> None:
     validator("plan-request").validate(PlanRequest(scene=SCENE, committed=(step,), request_id="r").to_json())
     validator("target").validate(TargetUpdate(seq=3, stamp=1.5, goal={"x": 1.0, "y": 0.0, "theta": 0.0},
                                               scene=SCENE, obstacles=tuple(SCENE["obstacles"])).to_json())
+
+
+# ---------------------------------------------------------------- worker processes
+
+
+@pytest.fixture(scope="module")
+def process_service():
+    ep = free_endpoint()
+    cfg = ServiceConfig(zenoh=ZenohConfig(mode="peer", listen=(ep,), connect=()), workers=2, worker_processes=True,
+                        log_level="WARNING")
+    with PlannerService(cfg) as svc:
+        yield svc, ep
+
+
+def test_worker_processes_serve_clients_in_separate_processes_and_keep_warm_starts(process_service) -> None:
+    svc, ep = process_service
+    with PlannerClient(ZenohConfig(connect=(ep,)), client_id="proc-a") as a, \
+            PlannerClient(ZenohConfig(connect=(ep,)), client_id="proc-b") as b:
+        assert a.wait_ready(10.0) and b.wait_ready(10.0)
+        plans: dict[str, dict] = {}
+        threads = [threading.Thread(target=lambda c=c, k=k: plans.__setitem__(k, c.plan(SCENE, timeout=60.0)))
+                   for k, c in (("a", a), ("b", b))]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(90)
+        assert plans["a"]["stats"]["verified"] and plans["b"]["stats"]["verified"]
+        assert {plans["a"]["service"]["worker"], plans["b"]["service"]["worker"]} == {0, 1}
+        again = a.plan(scene_with_goal(SCENE["goal"]["x"] + 0.02, SCENE["goal"]["y"]), timeout=30.0)
+        assert again["service"]["worker"] == plans["a"]["service"]["worker"]  # sticks to its process
+        assert again["stats"]["warm"]  # whose warm start it reuses
+        validate("plan-reply", again)
+
+
+def test_a_worker_process_killed_while_solving_is_answered_internal_and_restarted(process_service) -> None:
+    svc, ep = process_service
+    with PlannerClient(ZenohConfig(connect=(ep,)), client_id="proc-victim") as c:
+        assert c.wait_ready(10.0)
+        result: dict[str, Any] = {}
+
+        def ask() -> None:
+            try:
+                result["plan"] = c.plan(LONG_SCENE, timeout=60.0)  # new layouts: NLP builds take > 0.5 s
+            except ServiceError as e:
+                result["error"] = e
+
+        t = threading.Thread(target=ask)
+        t.start()
+        victim = svc._affinity.worker_for(Keys(None).prefix, "proc-victim")  # where the request went
+        time.sleep(0.15)
+        os.kill(victim.pid, signal.SIGKILL)
+        t.join(90)
+        if "plan" in result:
+            pytest.skip("the cold plan finished before the kill landed (machine too fast for this race)")
+        assert result["error"].code == "internal" and "exited" in result["error"].message
+        p = c.plan(SCENE, timeout=60.0)  # served again by the restarted process
+        assert p["stats"]["verified"]
