@@ -18,6 +18,12 @@ which the gripper reaches the target from the final stance. Over ``[t0, t1]``
 
   and the reference ZMP with it, ``p* = (1 - σ) p_pg + σ c_p,xy`` (quasi-static:
   the motion is slow, so the ZMP stays under the CoM);
+- hand-eye correction: the controller integrates its own kinematics, and the
+  robot in the world (compliant joints, soles rolled on an edge) puts the hand
+  elsewhere by ``d = h_measured - h_model``. During the reach the gripper target
+  is shifted by ``-d̂``, ``d̂`` the first-order low-pass of ``d``
+  (``servo_time_constant``, at most ``servo_max``), so the measured gripper goes
+  to the target (what a camera seeing hand and ball gives on a robot);
 - posture (lowest priority): from ``t_prep`` (the lift-off of the last step, so the
   arm is prepared before the last step lands) the reference moves from the
   walking posture to the planned joints with the same smoothstep over ``[t_prep, t1]``.
@@ -54,6 +60,9 @@ class GraspParams:
         retarget_distance: A target that moves more than this is followed [m] (new spline,
             and a new plan while steps remain).
         min_retarget_time: A retargeted hand spline lasts at least this long [s].
+        servo: Apply the hand-eye correction.
+        servo_time_constant: Its low-pass time constant [s].
+        servo_max: Its largest norm [m].
     """
 
     duration: float = 3.0
@@ -62,9 +71,13 @@ class GraspParams:
     lift: float = 0.10
     retarget_distance: float = 0.01
     min_retarget_time: float = 1.0
+    servo: bool = True
+    servo_time_constant: float = 0.3
+    servo_max: float = 0.06
 
     def __post_init__(self) -> None:
-        for name in ("duration", "approach", "lift", "retarget_distance", "min_retarget_time"):
+        for name in ("duration", "approach", "lift", "retarget_distance", "min_retarget_time",
+                     "servo_time_constant", "servo_max"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ControlError(f"grasp.{name}: {v} must be a finite number >= 0")
@@ -159,6 +172,7 @@ class GraspMotion:
         self.target = np.asarray(target, dtype=float).reshape(3).copy()
         self.hand: WaypointTrajectory | None = None
         self.waist: WaypointTrajectory | None = None
+        self.correction = np.zeros(3)  # d̂ [m]
 
     @property
     def started(self) -> bool:
@@ -197,6 +211,22 @@ class GraspMotion:
             return
         t1 = max(self.hand.t1, t + self.params.min_retarget_time)
         self.hand = self._hand_path(self.hand(t).pose, self.target, t, t1)
+
+    def observe(self, measured: np.ndarray, model: np.ndarray, dt: float) -> np.ndarray:
+        """Update ``d̂`` from the measured and the model gripper positions [m] over ``dt`` [s].
+
+        ``d̂ ← d̂ + dt / (τ + dt) (d - d̂)``, ``|d̂| <= servo_max``. Returns the target
+        offset ``-d̂`` (zeros when ``servo`` is off or before the reach).
+        """
+        P = self.params
+        if not P.servo or not self.started:
+            return np.zeros(3)
+        d = np.asarray(measured, dtype=float) - np.asarray(model, dtype=float)
+        self.correction = self.correction + dt / (P.servo_time_constant + dt) * (d - self.correction)
+        n = float(np.linalg.norm(self.correction))
+        if n > P.servo_max:
+            self.correction *= P.servo_max / n
+        return -self.correction
 
     def posture_reference(self, t: float) -> np.ndarray:
         """Posture reference at ``t`` [s]: walking posture → planned joints over ``[t_prep, t1]``."""

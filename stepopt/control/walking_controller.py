@@ -107,6 +107,7 @@ class WalkingController:
         }
         self._gripper_traj: dict[str, WaypointTrajectory | None] = {"left": None, "right": None}
         self._waist_traj: WaypointTrajectory | None = None
+        self._gripper_offset: dict[str, np.ndarray] = {"left": np.zeros(3), "right": np.zeros(3)}
         self.stack.add(self.com_task, PRIORITY_COM)
         self.stack.add(self.waist_task, PRIORITY_WAIST)
         self.stack.add(self.posture_task, PRIORITY_POSTURE)
@@ -128,6 +129,10 @@ class WalkingController:
             self.stack.remove(task)
         else:
             self.stack.add(task, PRIORITY_GRIPPER)
+
+    def set_gripper_offset(self, side: Side, offset: np.ndarray) -> None:
+        """Shift the ``side`` gripper's target position by ``offset`` (3,) [m, world] (e.g. a hand-eye correction)."""
+        self._gripper_offset[side] = np.asarray(offset, dtype=float).reshape(3).copy()
 
     def gripper_trajectory(self, side: Side) -> WaypointTrajectory | None:
         """The trajectory the ``side`` gripper follows (``None``: no gripper task)."""
@@ -191,7 +196,9 @@ class WalkingController:
         for side, traj in self._gripper_traj.items():
             if traj is not None:
                 ps = traj(sample.t - lead)
-                self.gripper_tasks[side].set_target(ps.pose, ps.twist)
+                pose = ps.pose
+                pose.translation = pose.translation + self._gripper_offset[side]
+                self.gripper_tasks[side].set_target(pose, ps.twist)
 
     def step(self, sample: WalkingSample) -> np.ndarray:
         """Joint command for the next control cycle.

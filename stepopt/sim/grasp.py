@@ -10,7 +10,8 @@ With ``n`` planned steps, lift-off ``t_lo`` and touch-down ``t_td`` of the last 
 - when the footsteps change after ``t_lo`` (a replan after the ball moved), drops the
   motion (gripper task removed, walking references back) and starts again with the
   new last step;
-- when the target moves (the measured ball, :meth:`retarget`), moves the hand's end.
+- when the target moves (the measured ball, :meth:`retarget`), moves the hand's end;
+- :meth:`observe` feeds the hand-eye correction (measured versus model gripper).
 """
 
 from __future__ import annotations
@@ -59,11 +60,19 @@ class GraspPhase:
         if self.motion is not None:
             self.motion.retarget(t, self.target)
 
+    def observe(self, measured: np.ndarray, controller: WalkingController, dt: float) -> None:
+        """Hand-eye correction from the measured gripper position [m] and the controller's model."""
+        if self.motion is None or not self.motion.started:
+            return
+        model = controller.gripper_pose(self.side).translation  # type: ignore[arg-type]
+        controller.set_gripper_offset(self.side, self.motion.observe(measured, model, dt))  # type: ignore[arg-type]
+
     def cancel(self, controller: WalkingController) -> None:
         """Drop the motion: gripper task removed, walking waist and posture references back."""
         if self.motion is None:
             return
         controller.set_gripper_trajectory(self.side, None)  # type: ignore[arg-type]
+        controller.set_gripper_offset(self.side, np.zeros(3))  # type: ignore[arg-type]
         controller.set_waist_trajectory(None)
         controller.set_posture_reference(self.motion.posture0)
         self.motion = None

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from stepopt.footsteps.step import Footstep, other_side
-from stepopt.planner import FootstepPlanner, PlannerConfig
+from stepopt.planner import FootstepPlanner, PlannerConfig, SolverCache
 from stepopt.planner.plan import Plan
 from stepopt.scene import HandGoal, Scene
 
@@ -44,11 +44,14 @@ class GoalPlanner:
 
     Args:
         config: Footstep planner parameters (stance goals).
+        solvers: A footstep solver cache shared with other planners (as ``FootstepPlanner``).
         wholebody: Whole-body planner parameters (hand goals; default ``WholeBodyConfig()``).
     """
 
-    def __init__(self, config: PlannerConfig = PlannerConfig(), wholebody: WholeBodyConfig | None = None) -> None:
-        self.footsteps = FootstepPlanner(config)
+    def __init__(self, config: PlannerConfig | None = None, solvers: SolverCache | None = None,
+                 wholebody: WholeBodyConfig | None = None) -> None:
+        self.footsteps = FootstepPlanner(config, solvers)
+        self.config = self.footsteps.config
         self._wb_config = wholebody
         self._wb: WholeBodyPlanner | None = None
 

@@ -410,6 +410,8 @@ class ClosedLoop:
         c4 = time.perf_counter()
         m = self.sensors.measure(sample.t)
         rec.record(m, self.pg.schedule)
+        if self.grasp is not None:
+            self.grasp.observe(self.gripper_position(), self.controller, cfg.gait.dt)  # type: ignore[arg-type]
         c5 = time.perf_counter()
         self.sample = sample
         self.measurement = m
@@ -425,20 +427,20 @@ class ClosedLoop:
         return m
 
     def _track_ball(self) -> None:
-        """The ball at rest away from the goal: it becomes the goal (replan while steps remain, retarget)."""
+        """The ball at rest away from the goal becomes the goal (replan while steps remain); the reach follows the goal."""
         assert self.grasp is not None and isinstance(self.scene.goal, HandGoal)
         ball = self.world.ball_position()
-        if ball is None or self.world.ball_speed() > self.config.ball_rest_speed:
-            return
-        goal = np.asarray(self.scene.goal.point)
-        if float(np.linalg.norm(ball - goal)) <= self.config.grasp.retarget_distance:
-            return
-        self.scene = self.scene.with_goal(HandGoal(tuple(map(float, ball)), self.scene.goal.side))
-        self.world.scene = self.scene  # the ball stays where it is
-        self.recorder.retargets += 1
-        self.grasp.retarget(self.t, ball)
-        if self.pg.n_committed < self.pg.schedule.n:
-            self.request_plan()
+        goal = np.asarray(self.scene.goal.point, dtype=float)
+        if (ball is not None and self.world.ball_speed() <= self.config.ball_rest_speed
+                and float(np.linalg.norm(ball - goal)) > self.config.grasp.retarget_distance):
+            self.scene = self.scene.with_goal(HandGoal(tuple(map(float, ball)), self.scene.goal.side))
+            self.world.scene = self.scene  # the ball stays where it is
+            self.recorder.retargets += 1
+            goal = ball
+            if self.pg.n_committed < self.pg.schedule.n:
+                self.request_plan()
+        if not np.array_equal(goal, self.grasp.target):  # moved by an event or just seen elsewhere
+            self.grasp.retarget(self.t, goal)
 
     def finished(self) -> bool:
         """The walk (and reach) is over, no event is pending and ``settle_time`` has passed; or fallen; or ``max_time``."""
