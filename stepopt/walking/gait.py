@@ -10,6 +10,21 @@ A walk is timed as follows (``T = step_period``, ``T_ds = double_support_fractio
                        next support sole (step i's footprint)
     t_n-1 + T_ss       touch-down of the last step; ZMP moves to the final stance
                        midpoint over ``final_double_support``, then stays there.
+
+Steps that cross an obstacle (their :class:`SwingArc` has a clearance hold) are
+slower: their single support lasts ``crossing_single_support`` and the double
+supports just before and just after them last ``crossing_double_support``. The
+swing foot's horizontal acceleration, and with it the moment the swing leg's
+inertia puts on the stance foot (the ZMP offset the cart-table model ignores),
+scales with ``1 / T_ss²``: a 0.47 m stride over a bar in the ordinary 0.64 s
+moves the multibody ZMP ~15 cm, past the toe of the stance sole.
+During their single support the ZMP reference rolls from ``crossing_zmp_back``
+behind the support-sole centre to ``crossing_zmp_front`` ahead of it (along the
+swing direction): the CoM is further back at lift-off (the trailing leg less
+stretched) and further forward at touch-down (the leading leg less stretched)
+than with the ZMP held at the centre; and the CoM is lowered by
+``crossing_com_lowering`` around them (:mod:`stepopt.walking.com_height`), so
+neither knee straightens on a long stride.
 """
 
 from __future__ import annotations
@@ -73,6 +88,17 @@ class GaitParams:
         dt: Control period [s].
         q_zmp: Weight ``Q_e`` on the ZMP tracking error [1/m^2].
         r_jerk: Weight ``R`` on the CoM jerk input [s^6/m^2].
+        crossing_single_support: Single-support duration of a step whose arc has a
+            clearance hold (it crosses an obstacle) [s].
+        crossing_double_support: Double support just before and just after such a step [s].
+        crossing_zmp_back: ZMP reference behind the support-sole centre at the lift-off of
+            such a step, along its swing direction [m], >= 0 (keep it inside the sole).
+        crossing_zmp_front: ZMP reference ahead of the support-sole centre at its
+            touch-down [m], >= 0.
+        crossing_com_lowering: CoM height reduction [m] from the lift-off of the first to
+            the touch-down of the last of consecutive crossing steps, in [0, com_height).
+        replan_height_hold: After a replan changes the CoM height under way, it reaches
+            the new profile over at least this time [s].
     """
 
     step_period: float = 0.8
@@ -86,6 +112,12 @@ class GaitParams:
     dt: float = 0.005
     q_zmp: float = 1.0
     r_jerk: float = 1e-6
+    crossing_single_support: float = 1.2
+    crossing_double_support: float = 0.4
+    crossing_zmp_back: float = 0.03
+    crossing_zmp_front: float = 0.05
+    crossing_com_lowering: float = 0.03
+    replan_height_hold: float = 0.5
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -93,10 +125,17 @@ class GaitParams:
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise WalkingError(f"gait.{f.name}: {v!r} is not a finite number")
         positive = ("step_period", "initial_double_support", "final_double_support", "step_height",
-                    "com_height", "gravity", "preview_horizon", "dt", "q_zmp", "r_jerk")
+                    "com_height", "gravity", "preview_horizon", "dt", "q_zmp", "r_jerk",
+                    "crossing_single_support", "crossing_double_support")
         for name in positive:
             if getattr(self, name) <= 0.0:
                 raise WalkingError(f"gait.{name}: {getattr(self, name)} must be > 0")
+        if not (0.0 <= self.crossing_com_lowering < self.com_height):
+            raise WalkingError(f"gait.crossing_com_lowering: {self.crossing_com_lowering} must be in "
+                               f"[0, com_height={self.com_height}) [m]")
+        for name in ("crossing_zmp_back", "crossing_zmp_front", "replan_height_hold"):
+            if getattr(self, name) < 0.0:
+                raise WalkingError(f"gait.{name}: {getattr(self, name)} must be >= 0 [m]")
         if not (0.0 < self.double_support_fraction < 1.0):
             raise WalkingError(
                 f"gait.double_support_fraction: {self.double_support_fraction} must be in (0, 1)"
@@ -106,6 +145,9 @@ class GaitParams:
         if self.single_support < 2 * self.dt or self.double_support < self.dt:
             raise WalkingError("gait: single and double support must each last at least a few dt; "
                                "lengthen step_period or shorten dt")
+        if self.crossing_single_support < 2 * self.dt or self.crossing_double_support < self.dt:
+            raise WalkingError("gait: crossing_single_support must last at least two dt and "
+                               "crossing_double_support at least one dt")
 
     @property
     def double_support(self) -> float:
@@ -116,6 +158,22 @@ class GaitParams:
     def single_support(self) -> float:
         """Single-support (swing) duration ``T_ss = T - T_ds`` [s]."""
         return self.step_period - self.double_support
+
+    @staticmethod
+    def is_crossing(arc: SwingArc | None) -> bool:
+        """True for the arc of a step over an obstacle: it holds a clearance while moving."""
+        return arc is not None and arc.clearance > 0.0
+
+    def single_support_for(self, arc: SwingArc | None) -> float:
+        """Single-support duration [s] of a step with swing ``arc`` (``None``: an ordinary step)."""
+        return self.crossing_single_support if self.is_crossing(arc) else self.single_support
+
+    def double_support_between(self, before: SwingArc | None, after: SwingArc | None) -> float:
+        """Double support [s] between the touch-down of a step with arc ``before`` and the
+        lift-off of the next one, with arc ``after``: longer if either crosses an obstacle."""
+        if self.is_crossing(before) or self.is_crossing(after):
+            return self.crossing_double_support
+        return self.double_support
 
     @property
     def preview_steps(self) -> int:

@@ -20,11 +20,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stepopt.walking.com_height import build_com_height
 from stepopt.walking.errors import CommittedStepError, WalkingError
 from stepopt.walking.footprint import Footprint, Side, Stance, as_stance, parse_footprints
 from stepopt.walking.gait import GaitParams
 from stepopt.walking.preview import PreviewController
-from stepopt.walking.schedule import Schedule, SupportPhase
+from stepopt.walking.schedule import Schedule, SupportPhase, chain_lift_offs
 from stepopt.walking.swing import FootState, swing_state
 from stepopt.walking.zmp_reference import ZmpReference, build_zmp_reference
 
@@ -38,9 +39,10 @@ class WalkingSample:
 
     Attributes:
         t: Time since the start of the walk [s].
-        com: CoM position ``(x, y, z_c)`` [m].
-        com_vel: CoM velocity [m/s] (z component 0).
-        com_acc: CoM acceleration [m/s^2] (z component 0).
+        com: CoM position ``(x, y, z)`` [m]; ``z = z_c`` except around steps that
+            cross an obstacle (:mod:`stepopt.walking.com_height`).
+        com_vel: CoM velocity [m/s].
+        com_acc: CoM acceleration [m/s^2].
         zmp_ref: Reference ZMP ``(x, y)`` [m].
         zmp: ZMP of the cart-table model ``c - (z_c/g) c''`` [m].
         left: Left sole state.
@@ -96,6 +98,7 @@ class PatternGenerator:
         start = as_stance(start)
         self._schedule = Schedule.nominal(params, start, tuple(parse_footprints(footsteps)))
         self._ref = build_zmp_reference(self._schedule)
+        self._height = build_com_height(self._schedule, self._ref.end_time)
         self._N = params.preview_steps
         self._offsets = np.arange(1, self._N + 1)
         window = self._ref((self._offsets - 1) * params.dt)
@@ -162,13 +165,13 @@ class PatternGenerator:
         """State at the current time (no side effect)."""
         t = self.t
         x = self._ctrl.x
-        zc = self.params.com_height
+        z, dz, ddz = self._height(t)
         sched = self._schedule
         return WalkingSample(
             t=t,
-            com=np.array([x[0, 0], x[0, 1], zc]),
-            com_vel=np.array([x[1, 0], x[1, 1], 0.0]),
-            com_acc=np.array([x[2, 0], x[2, 1], 0.0]),
+            com=np.array([x[0, 0], x[0, 1], z]),
+            com_vel=np.array([x[1, 0], x[1, 1], dz]),
+            com_acc=np.array([x[2, 0], x[2, 1], ddz]),
             zmp_ref=self._ref(t),
             zmp=self._ctrl.zmp.copy(),
             left=self.foot_state("left", t),
@@ -186,7 +189,7 @@ class PatternGenerator:
             end = sched.steps[i]
             arc = end.arc or self.params.default_arc
             return swing_state(
-                sched.foot_before(i, side), end, arc, t - float(sched.lift_off[i]), self.params.single_support
+                sched.foot_before(i, side), end, arc, t - float(sched.lift_off[i]), float(sched.single_support[i])
             )
         return FootState.standing(sched.foot_before(sched.n_started(t), side))
 
@@ -206,11 +209,15 @@ class PatternGenerator:
             CommittedStepError: a step that has started is changed.
             WalkingError: ``start_index`` leaves a gap, or sides do not alternate.
 
-        The first new step keeps its nominal lift-off time if the old plan had a
-        step of the same side there (the ZMP is already heading to the right sole);
-        otherwise (the walk was ending, or the side changed) the ZMP reference is
-        re-anchored at its current value and the step lifts off no earlier than
-        ``initial_double_support`` from now.
+        The first new step keeps its nominal lift-off time (previous touch-down plus
+        the double support, see :meth:`GaitParams.double_support_between`) if the old
+        plan had a step of the same side there (the ZMP is already heading to the
+        right sole); otherwise (the walk was ending, or the side changed) the ZMP
+        reference is re-anchored at its current value and the step lifts off no
+        earlier than ``initial_double_support`` from now. If the double support under
+        way changes length (the next step's crossing status changed), the reference
+        is re-anchored too and the step lifts off no earlier than ``double_support``
+        from now.
         """
         t = self.t
         old = self._schedule
@@ -252,13 +259,27 @@ class PatternGenerator:
         min_end = 0.0
         continues = bool(future) and nc < old.n and old.steps[nc].side == future[0].side
         last_td = float(old.touch_down[nc - 1]) if nc else 0.0
+        in_ds = t > last_td  # the ZMP has left the support sole of the last step (or never stood on one)
+        retimed = False
         if future:
-            nominal = lo[-1] + P.step_period if lo else P.initial_double_support
-            in_air = nc > 0 and t <= last_td  # ZMP has not left the support sole yet
-            first = nominal if (continues or in_air) else max(nominal, t + P.initial_double_support)
-            lo += [first + P.step_period * j for j in range(len(future))]
-        if not continues and t > last_td:
+            if nc:
+                nominal = last_td + P.double_support_between(committed[-1].arc, future[0].arc)
+            else:
+                nominal = P.initial_double_support
+            first = nominal if (continues or not in_ds) else max(nominal, t + P.initial_double_support)
+            if continues and in_ds and abs(first - float(old.lift_off[nc])) > 1e-9:
+                # The double support under way changes length (the next step now crosses a bar,
+                # or no longer does): keep at least T_ds to shift the ZMP, from where it is now.
+                first = max(first, t + P.double_support)
+                retimed = True
+            lo += list(chain_lift_offs(P, tuple(future), first))
+        if (not continues or retimed) and in_ds:
             anchor = (t, self._ref(t))
             min_end = t + P.double_support
         self._schedule = Schedule(P, old.start, tuple(committed) + tuple(future), np.array(lo, dtype=float))
         self._ref = build_zmp_reference(self._schedule, anchor=anchor, min_end=min_end)
+        lam_now = self._height.lam_at(t)
+        height = build_com_height(self._schedule, self._ref.end_time)
+        if abs(height.lam_at(t) - lam_now) > 1e-9:
+            height = height.with_anchor(t, lam_now, P.replan_height_hold)
+        self._height = height

@@ -1,7 +1,9 @@
 """ZMP reference of a walk: a smooth path through knots at the sole centres.
 
 Knots ``(t_k, p_k)`` [s, m]: the start-stance midpoint at t = 0; the support sole
-centre ``s_i`` of step i held from its lift-off to its touch-down; the final
+centre ``s_i`` of step i held from its lift-off to its touch-down (for a step
+crossing an obstacle, rolling from ``s_i - b u`` to ``s_i + f u`` along its swing
+direction ``u``, see :class:`~stepopt.walking.gait.GaitParams`); the final
 stance midpoint ``final_double_support`` after the last touch-down. Between two
 knots the reference moves on the straight segment with a cubic smoothstep::
 
@@ -48,6 +50,23 @@ class ZmpReference:
         return float(self.t[-1])
 
 
+def _rolling_offsets(schedule: Schedule, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """ZMP offsets (2,) [m] from the support-sole centre at lift-off (subtracted) and at
+    touch-down (added) of step ``i``: ``b u`` and ``f u`` for a step crossing an obstacle,
+    ``u`` the unit swing direction, ``b, f`` = ``crossing_zmp_back``, ``crossing_zmp_front``; zero otherwise."""
+    P = schedule.params
+    f = schedule.steps[i]
+    zero = np.zeros(2)
+    if not P.is_crossing(f.arc):
+        return zero, zero
+    d = f.xy - schedule.foot_before(i, f.side).xy
+    n = float(np.linalg.norm(d))
+    if n < 1e-9:
+        return zero, zero
+    u = d / n
+    return P.crossing_zmp_back * u, P.crossing_zmp_front * u
+
+
 def build_zmp_reference(
     schedule: Schedule,
     anchor: tuple[float, np.ndarray] | None = None,
@@ -68,8 +87,9 @@ def build_zmp_reference(
     lo, td = schedule.lift_off, schedule.touch_down
     for i in range(schedule.n):
         s = schedule.support_foot(i).xy
-        knots.append((float(lo[i]), s))
-        knots.append((float(td[i]), s))
+        back, front = _rolling_offsets(schedule, i)
+        knots.append((float(lo[i]), s - back))
+        knots.append((float(td[i]), s + front))
     t_end = max(schedule.last_touch_down + P.final_double_support, min_end)
     knots.append((t_end, schedule.final_stance.midpoint))
     if anchor is not None:
