@@ -40,6 +40,7 @@ from services.config import (
 )
 from services.requests import (
     Outcome,
+    Planner,
     PlannerPool,
     handle_plan_request,
     parse_request,
@@ -51,7 +52,7 @@ from services.requests import (
 from services.workers import Affinity, WorkerDied, WorkerProcess, WorkerSetup, worker_died_error
 from stepopt.errors import SceneError
 from stepopt.footsteps import Footstep
-from stepopt.planner import FootstepPlanner, PlannerConfig, SolverCache
+from stepopt.planner import PlannerConfig, SolverCache
 from stepopt.protocol import (
     ErrorCode,
     Keys,
@@ -63,6 +64,7 @@ from stepopt.protocol import (
     plan_update,
 )
 from stepopt.scene import Scene, parse_scene
+from stepopt.sim.planning import GoalPlanner
 from stepopt.zenoh_session import open_session
 
 log = logging.getLogger("stepopt.service.planner")
@@ -80,7 +82,7 @@ class TargetStream:
     older one (coalescing), so the solver always works on the newest target.
     """
 
-    def __init__(self, keys: Keys, planner: FootstepPlanner, publish: Callable[[dict[str, Any]], None],
+    def __init__(self, keys: Keys, planner: Planner, publish: Callable[[dict[str, Any]], None],
                  limits: Limits, base_scene: dict[str, Any] | None) -> None:
         self._keys = keys
         self._planner = planner
@@ -217,9 +219,12 @@ class PlannerService:
         self._draining = False
         self._stopped = threading.Event()
 
-    def make_planner(self) -> FootstepPlanner:
-        """A fresh planner (one warm-start state); every planner of the service shares the NLPs built so far."""
-        return FootstepPlanner(self._planner_config, self._solver_cache)
+    def make_planner(self) -> GoalPlanner:
+        """A fresh planner (one warm-start state): footsteps for stance goals, whole body for hand goals.
+
+        Every footstep planner of the service shares the NLPs built so far.
+        """
+        return GoalPlanner(self._planner_config, self._solver_cache)
 
     # -- lifecycle
 

@@ -14,15 +14,22 @@ from collections import OrderedDict
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 from stepopt.errors import InfeasibleError, SceneError
 from stepopt.footsteps import Footstep
-from stepopt.planner import FootstepPlanner
+from stepopt.planner.plan import Plan
 from stepopt.protocol import ErrorCode, Limits, PlanRequest, ProtocolError, decode, plan_reply
 from stepopt.scene import Scene, parse_scene
 
 log = logging.getLogger("stepopt.service.planner")
+
+
+class Planner(Protocol):
+    """What the service plans with: :class:`stepopt.sim.planning.GoalPlanner` (footstep planner for
+    stance goals, whole-body planner for hand goals) or a bare :class:`stepopt.planner.Planner`."""
+
+    def plan(self, scene: Scene, committed: list[Footstep] | None = None) -> Plan: ...
 
 
 def scene_error(e: SceneError, request_id: str | None, prefix: str) -> ProtocolError:
@@ -48,7 +55,7 @@ def parse_request(payload: bytes, limits: Limits) -> tuple[PlanRequest, Scene, l
     return req, scene, committed
 
 
-def solve(planner: FootstepPlanner, scene: Scene, committed: list[Footstep],
+def solve(planner: Planner, scene: Scene, committed: list[Footstep],
           request_id: str | None, timeout_ms: float) -> dict[str, Any]:
     """Plan and return the reply payload.
 
@@ -78,23 +85,23 @@ def solve(planner: FootstepPlanner, scene: Scene, committed: list[Footstep],
 
 
 class PlannerPool:
-    """Warm-start states of one robot: one :class:`FootstepPlanner` per client id.
+    """Warm-start states of one robot: one :class:`Planner` per client id.
 
     At most ``max_clients`` are kept; the least recently used is dropped. A planner is
     used by one thread at a time (:meth:`checkout` holds its lock).
     """
 
-    def __init__(self, make: Callable[[], FootstepPlanner], max_clients: int) -> None:
+    def __init__(self, make: Callable[[], Planner], max_clients: int) -> None:
         self._make = make
         self._max = max_clients
         self._lock = threading.Lock()
-        self._entries: OrderedDict[str, tuple[FootstepPlanner, threading.Lock]] = OrderedDict()
+        self._entries: OrderedDict[str, tuple[Planner, threading.Lock]] = OrderedDict()
 
     def __len__(self) -> int:
         return len(self._entries)
 
     @contextmanager
-    def checkout(self, client_id: str) -> Iterator[FootstepPlanner]:
+    def checkout(self, client_id: str) -> Iterator[Planner]:
         """The planner of ``client_id`` (created on first use), locked for the caller."""
         with self._lock:
             entry = self._entries.get(client_id)

@@ -54,7 +54,8 @@ def _child_main(conn: Connection, setup: WorkerSetup) -> None:
     """Worker process: answer ``(prefix, payload, source_client)`` with an Outcome until ``None``."""
     from services.config import setup_logging
     from services.requests import PlannerPool, handle_plan_request
-    from stepopt.planner import FootstepPlanner, PlannerConfig, SolverCache
+    from stepopt.planner import PlannerConfig, SolverCache
+    from stepopt.sim.planning import GoalPlanner
 
     setup_logging(setup.log_level)
     cache = SolverCache(PlannerConfig.from_dict(setup.planner))
@@ -70,7 +71,7 @@ def _child_main(conn: Connection, setup: WorkerSetup) -> None:
         prefix, payload, source_client = msg
         pool = pools.get(prefix)
         if pool is None:
-            pool = pools[prefix] = PlannerPool(lambda: FootstepPlanner(cache.config, cache), setup.max_clients)
+            pool = pools[prefix] = PlannerPool(lambda: GoalPlanner(cache.config, cache), setup.max_clients)
         conn.send(handle_plan_request(pool, payload, source_client, setup.limits, setup.default_timeout_ms))
 
 

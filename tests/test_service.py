@@ -141,8 +141,8 @@ BAD_PAYLOADS = {
     "oversized payload": (json.dumps({"version": 1, "scene": SCENE, "pad": "x" * 400_000}).encode(), ""),
     "bad committed step": (json.dumps({"version": 1, "scene": SCENE, "committed": [
         {"side": "middle", "x": 0.0, "y": 0.1, "theta": 0.0}]}).encode(), "committed[0].side"),
-    "hand goal to the footstep planner": (json.dumps({"version": 1, "scene": {**SCENE, "goal": {
-        "hand": [1.0, 0.0, 0.8]}}}).encode(), "scene.goal"),
+    "hand goal with a bad side": (json.dumps({"version": 1, "scene": {**SCENE, "goal": {
+        "hand": [1.0, 0.0, 0.8], "side": "middle"}}}).encode(), "scene.goal.side"),
 }
 
 
@@ -474,3 +474,22 @@ def test_a_worker_process_killed_while_solving_is_answered_internal_and_restarte
         assert result["error"].code == "internal" and "exited" in result["error"].message
         p = c.plan(SCENE, timeout=60.0)  # served again by the restarted process
         assert p["stats"]["verified"]
+
+
+def test_hand_goal_is_planned_whole_body_by_query_and_by_stream(alpha: PlannerClient) -> None:
+    """A hand goal gets footsteps plus the final posture, by query and on the target stream."""
+    scene = json.loads((ROOT / "models/scenes/grasp_table_front.json").read_text())
+    plan = alpha.plan(scene, timeout=120.0)
+    assert plan["stats"]["verified"] and plan["posture"] and plan["hand_side"] == scene["goal"]["side"]
+    assert math.dist(plan["hand"], scene["goal"]["hand"]) <= 0.005
+    got: list[dict] = []
+    sub = alpha.subscribe_plans(got.append)
+    try:
+        moved = [scene["goal"]["hand"][0] + 0.02, *scene["goal"]["hand"][1:]]
+        alpha.publish_target({"hand": moved, "side": scene["goal"]["side"]}, seq=9001, scene=scene)
+        assert wait_for(lambda: any(u.get("seq") == 9001 for u in got), 120.0)
+    finally:
+        sub.undeclare()
+    update = next(u for u in got if u.get("seq") == 9001)
+    assert "plan" in update, update.get("error")
+    assert math.dist(update["plan"]["hand"], moved) <= 0.005
