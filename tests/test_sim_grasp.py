@@ -1,0 +1,164 @@
+"""Grasp scenarios: whole-body plans with committed steps, the reach, the ball in PyBullet, one closed-loop run."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pybullet as pb
+import pytest
+
+from stepopt.control import ControlError, WalkingController
+from stepopt.control.grasp import GraspParams, PlannedPosture
+from stepopt.robot import Robot, load_robot
+from stepopt.scene import HandGoal, Scene, load_scene, parse_scene
+from stepopt.sim.grasp import GraspPhase
+from stepopt.sim.measurement import Measurement
+from stepopt.sim.planning import GoalPlanner
+from stepopt.sim.runner import ClosedLoop, InProcessPlanner, SimConfig, start_stance
+from stepopt.sim.world import build_world
+from stepopt.walking import Footprint, PatternGenerator
+
+SCENES = Path(__file__).resolve().parents[1] / "models" / "scenes"
+START = {"left": {"x": 0.0, "y": 0.095, "theta": 0.0}, "right": {"x": 0.0, "y": -0.095, "theta": 0.0}}
+
+
+@pytest.fixture(scope="module")
+def robot() -> Robot:
+    return load_robot()
+
+
+@pytest.fixture(scope="module")
+def planner() -> GoalPlanner:
+    return GoalPlanner()
+
+
+def ground_scene(x: float = 0.9, y: float = -0.25) -> Scene:
+    return parse_scene({"version": 1, "start": START, "goal": {"hand": [x, y, 0.05], "side": "right"},
+                        "obstacles": []})
+
+
+def _gripper(robot: Robot, q: np.ndarray) -> pin.SE3:
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    return data.oMf[robot.model.getFrameId("r_gripper")]
+
+
+def test_goal_planner_keeps_committed_steps_and_reaches_the_ball(planner: GoalPlanner, robot: Robot) -> None:
+    scene = ground_scene()
+    first = planner.plan(scene)
+    committed = list(first.footsteps[:2])
+    moved = scene.with_goal(HandGoal((1.0, -0.05, 0.05), "right"))
+    plan = planner.plan(moved, committed)
+    assert plan.committed == 2 and list(plan.footsteps[:2]) == committed
+    sides = [s.side for s in plan.footsteps]
+    assert all(a != b for a, b in zip(sides, sides[1:])), sides
+    posture = PlannedPosture.from_plan(robot, plan.to_json(), "right")
+    assert np.linalg.norm(posture.gripper.translation - [1.0, -0.05, 0.05]) < 0.01
+    # The planned posture stands on the plan's last two footprints.
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, posture.q)
+    last = {s.side: s for s in plan.footsteps}
+    for side, frame in (("left", "l_sole"), ("right", "r_sole")):
+        p = data.oMf[robot.model.getFrameId(frame)].translation
+        assert np.allclose(p[:2], [last[side].x, last[side].y], atol=5e-3) and abs(p[2]) < 5e-3
+    # A stance goal still goes to the footstep planner.
+    stance = parse_scene({"version": 1, "start": START, "goal": {"x": 0.5, "y": 0.0, "theta": 0.0}})
+    assert "posture" not in planner.plan(stance).to_json()
+
+
+def test_reach_brings_the_model_gripper_to_the_planned_grasp(planner: GoalPlanner, robot: Robot) -> None:
+    """Kinematic run (no physics) of the walk and the reach: way-point, target, planned CoM, feet undisturbed."""
+    scene = ground_scene()
+    plan = planner.plan(scene).to_json()
+    steps = [Footprint.from_dict(s, f"footsteps[{i}]") for i, s in enumerate(plan["footsteps"])]
+    pg = PatternGenerator(start_stance(scene), steps)
+    ctrl = WalkingController(robot)
+    ctrl.settle(pg.sample())
+    params = GraspParams(duration=2.0)
+    target = np.array(scene.goal.point)
+    phase = GraspPhase(robot, "right", target, params)
+    planned = PlannedPosture.from_plan(robot, plan, "right")
+    closest = np.inf  # of the model gripper to the way-point
+    feet = 0.0
+    t_end = pg.schedule.last_touch_down + params.duration + 0.5
+    while pg.t < t_end:
+        sample = phase.apply(pg.step(), pg.schedule, plan, ctrl)
+        q = ctrl.step(sample)
+        feet = max(feet, *(ctrl.tracking_errors(sample)[k] for k in ("left_sole", "right_sole")))
+        m = phase.motion
+        if m is not None and m.started:
+            waypoint = m.hand(m.t0 + params.waypoint_fraction * params.duration).pose.translation
+            closest = min(closest, float(np.linalg.norm(_gripper(robot, q).translation - waypoint)))
+    assert waypoint[2] == pytest.approx(target[2] + params.lift, abs=1e-9)
+    assert np.linalg.norm(waypoint[:2] - target[:2]) == pytest.approx(params.approach, abs=1e-9)
+    assert closest < 0.03  # the hand lags the spline while joints (elbow, chest) sit on their limits
+    assert feet < 1e-3
+    M = _gripper(robot, q)
+    assert np.linalg.norm(M.translation - target) < 1e-3
+    assert np.linalg.norm(pin.log3(M.rotation.T @ planned.gripper.rotation)) < 0.02
+    com = pin.centerOfMass(robot.model, robot.model.createData(), q)
+    assert np.linalg.norm(com - planned.com) < 5e-3
+
+
+def test_grasp_params_and_plan_errors_name_the_problem(robot: Robot) -> None:
+    with pytest.raises(ControlError, match="waypoint_fraction"):
+        GraspParams(waypoint_fraction=1.0)
+    with pytest.raises(ControlError, match="duration"):
+        GraspParams(duration=0.0)
+    with pytest.raises(ControlError, match="whole-body planner"):
+        PlannedPosture.from_plan(robot, {"footsteps": []}, "right")
+
+
+def test_the_ball_rests_on_the_table_and_the_hand_passes_through_it(robot: Robot) -> None:
+    scene = load_scene(SCENES / "sim_grasp_table.json")
+    with build_world(scene, robot) as world:
+        ball = world.ball_position()
+        top = scene.obstacles[0].z + 0.5 * scene.obstacles[0].sz
+        assert ball[2] == pytest.approx(top + world.params.ball_radius, abs=2e-3)
+        assert world.ball_speed() < 0.01
+        # The right hand and finger do not collide with it; the other links do.
+        hand = world.link_index["r_hand"]
+        arm = world.link_index["r_forearm"]
+        world.place_ball(np.array([1.7, -0.5, 0.9]))
+        for _ in range(800):
+            world.step()
+        moved = world.ball_position()
+        assert moved[:2] == pytest.approx([1.7, -0.5], abs=5e-3) and moved[2] == pytest.approx(ball[2], abs=2e-3)
+        pos = world.ball_position()
+        world.set_configuration(robot.q0)
+        for link, touches in ((hand, False), (arm, True)):
+            s = pb.getLinkState(world.body, link, physicsClientId=world.client)
+            pb.resetBasePositionAndOrientation(world.ball_body, s[0], (0, 0, 0, 1), physicsClientId=world.client)
+            pb.performCollisionDetection(physicsClientId=world.client)
+            contacts = pb.getContactPoints(world.body, world.ball_body, link, -1, physicsClientId=world.client)
+            assert bool(contacts) == touches, (link, contacts)
+        world.place_ball(pos)
+
+
+def test_grasp_on_the_ground_meets_the_done_criteria_and_the_error_is_measured() -> None:
+    """One closed-loop run in PyBullet: the ball on the floor, whole-body plan, walk, reach."""
+    scene = load_scene(SCENES / "sim_grasp_ground.json")
+    last: dict[str, np.ndarray] = {}
+
+    def spy(loop: ClosedLoop, m: Measurement) -> None:  # read PyBullet directly, apart from the summary code
+        w = loop.world
+        link = w.link_index[loop.robot.config.right_gripper]
+        last["hand"] = np.array(pb.getLinkState(w.body, link, computeForwardKinematics=True,
+                                                physicsClientId=w.client)[4])
+        last["ball"] = np.array(pb.getBasePositionAndOrientation(w.ball_body, physicsClientId=w.client)[0])
+
+    config = SimConfig()
+    loop = ClosedLoop(scene, InProcessPlanner(config.planner), (), config, on_cycle=spy)
+    s = loop.run().to_json()
+    assert json.dumps(s)  # plain JSON
+    assert s["fell"] is False, s["fall_reason"]
+    assert s["steps_executed"] == s["steps_planned"] >= 2
+    assert s["landing_error_max_m"] <= 0.03
+    assert s["zmp_in_support_ratio"] >= 0.95
+    assert s["grasp_error_m"] == pytest.approx(float(np.linalg.norm(last["hand"] - last["ball"])), abs=1e-9)
+    assert s["grasp_error_m"] <= 0.02
+    assert np.linalg.norm(last["ball"] - scene.goal.point) < 0.01  # the ball was not knocked away
+    assert s["sim_time_s"] > loop.pg.schedule.last_touch_down + config.grasp.duration
