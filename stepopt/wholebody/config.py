@@ -102,6 +102,19 @@ class WholeBodyConfig:
         warm_solver: Solver of warm replans: ``"ipopt"`` (warm-start options, primal and dual
             start) or ``"sqp"`` (qrqp, exact Hessian: it diverges on the nonconvex FK, kept for study).
         ipopt_max_iter: IPOPT iteration limit of cold solves.
+        warm_mu_strategy: Barrier update of warm IPOPT replans: ``"adaptive"`` (Mehrotra
+            probing-free quality function: about 3x fewer iterations than ``"monotone"`` on small
+            target moves, where the monotone rule walks ``μ`` down from ``warm_mu_init``).
+        warm_mu_init: Initial barrier parameter of warm replans.
+        warm_bound_push: IPOPT ``warm_start_bound_push`` and ``warm_start_mult_bound_push``.
+        warm_acceptable_tol: Warm replans stop at the first iterate whose scaled KKT error is
+            below this (IPOPT ``acceptable_tol``, ``acceptable_iter = 1``) with constraints met to
+            ``1e-7``: the last iterations only polish the lowest-priority regularisation, and the
+            plan is verified exactly anyway. ``0`` disables it.
+        warm_shift: Warm start of replans: shift the previous footprints by the target's
+            horizontal displacement ``Δ``, ``p_i ← p_i + min(1, i/(n-1)) Δ`` (the final stance and
+            posture move rigidly with the target, so the hand starts on it) instead of starting
+            exactly at the previous solution.
     """
 
     footsteps: PlannerConfig = field(default_factory=PlannerConfig)
@@ -119,6 +132,22 @@ class WholeBodyConfig:
     robot_config: str | None = None
     warm_solver: Literal["sqp", "ipopt"] = "ipopt"
     ipopt_max_iter: int = 400
+    warm_mu_strategy: Literal["adaptive", "monotone"] = "adaptive"
+    warm_mu_init: float = 1e-5
+    warm_bound_push: float = 1e-6
+    warm_acceptable_tol: float = 1e-3
+    warm_shift: bool = True
+
+    def warm_ipopt_options(self) -> dict[str, str | float]:
+        """IPOPT options of warm replans (start from the previous primal and dual solution)."""
+        opts: dict[str, str | float] = {
+            "warm_start_init_point": "yes", "warm_start_bound_push": self.warm_bound_push,
+            "warm_start_mult_bound_push": self.warm_bound_push, "mu_init": self.warm_mu_init,
+            "mu_strategy": self.warm_mu_strategy}
+        if self.warm_acceptable_tol > 0.0:
+            opts.update({"acceptable_tol": self.warm_acceptable_tol, "acceptable_iter": 1,
+                         "acceptable_constr_viol_tol": 1e-7})
+        return opts
 
     def sphere(self, name: str) -> BodySphere:
         """The sphere called ``name``."""

@@ -44,6 +44,7 @@ class WholeBodyWarm:
     x: np.ndarray
     lam_x: np.ndarray | None
     lam_g: np.ndarray | None
+    target: np.ndarray
 
 
 @dataclass
@@ -124,7 +125,8 @@ class WholeBodyPlanner:
         counter = [0]
         if w is not None and w.signature == sig:
             solver = "ipopt_warm" if self.config.warm_solver == "ipopt" else "sqp"
-            att = self._solve(scene, w.layout, target, qf, w.x, w.lam_x, w.lam_g, solver, counter)
+            x0 = self._shifted(scene, w, target) if self.config.warm_shift else w.x
+            att = self._solve(scene, w.layout, target, qf, x0, w.lam_x, w.lam_g, solver, counter)
             if att.ok:
                 return self._finish(scene, att, counter, t0, warm=True)
         return self._plan_cold(scene, target, goal.side, first, qf, sig, counter, t0)
@@ -137,6 +139,28 @@ class WholeBodyPlanner:
         return solvers.solve_weighted("ipopt", P, lbx, ubx, x0)
 
     # ---------------------------------------------------------------- helpers
+    @staticmethod
+    def _shifted(scene: Scene, w: WholeBodyWarm, target: np.ndarray) -> np.ndarray:
+        """Warm start moved with the target: ``p_i ← p_i + min(1, i/(n-1)) Δ`` (``i = 1..n``).
+
+        ``Δ`` is the horizontal displacement [m] of the target since the warm solution. The last
+        two footprints (the final stance) move by the whole ``Δ``, so the posture, expressed in
+        the frame of the last-but-one sole, puts the gripper on the new target; earlier steps
+        take a linearly growing share (elastic band). ``q`` is recomputed from the chain; the
+        joint angles and multipliers are kept.
+        """
+        n = w.layout.n
+        if n < 2:
+            return w.x
+        x = w.x.copy()
+        poses = x[3 * n: 6 * n].reshape(n, 3).copy()
+        share = np.minimum(1.0, np.arange(1, n + 1) / (n - 1))
+        delta = np.asarray(target, float)[:2] - w.target[:2]
+        poses[:, :2] += share[:, None] * delta[None, :]
+        x[: 3 * n] = relative_parameters(scene.start_pose(other_side(w.layout.first)), poses)
+        x[3 * n: 6 * n] = poses.reshape(-1)
+        return x
+
     def _first(self, scene: Scene, target: np.ndarray, side: Side) -> Side:
         return choose_first(scene.left, scene.right, self._stance_goal(scene, target, side))
 
@@ -252,7 +276,7 @@ class WholeBodyPlanner:
             att = self._solve(scene, layout, target, qf, x0, None, None, "ipopt", counter)
             if att.ok:
                 self._warm = WholeBodyWarm(sig, layout, att.sol.x, att.sol.levels[-1].lam_x,
-                                           att.sol.levels[-1].lam_g)
+                                           att.sol.levels[-1].lam_g, target.copy())
                 return self._finish(scene, att, counter, t0, warm=False)
             why = (att.sol.status if not att.sol.success else
                    (att.footprint_violations + att.posture.violations + ["?"])[0])
@@ -265,7 +289,8 @@ class WholeBodyPlanner:
         sol = att.sol
         last = sol.levels[-1]
         if warm:
-            self._warm = replace(self._warm, x=sol.x, lam_x=last.lam_x, lam_g=last.lam_g)  # type: ignore[arg-type]
+            self._warm = replace(self._warm, x=sol.x, lam_x=last.lam_x, lam_g=last.lam_g,  # type: ignore[arg-type]
+                                 target=np.asarray(scene.goal.point, float))  # type: ignore[union-attr]
         stats = PlanStats(solve_ms=sol.solve_ms, total_ms=1e3 * (time.perf_counter() - t0),
                           iterations=sol.iterations, solver=last.solver, status=sol.status, warm=warm,
                           verified=True, cost=last.f, solves=counter[0])

@@ -89,14 +89,13 @@ class ProblemSolver:
                 self._s[solver] = ca.nlpsol(f"{self.name}_sqp", "sqpmethod", self.problem.as_dict(), opts)
             else:
                 opts: dict = {"print_time": False, "error_on_fail": False,
-                        "ipopt": {"print_level": 0, "sb": "yes", "tol": c.ipopt_tol,
-                                  "max_iter": self.config.ipopt_max_iter, "acceptable_iter": 0}}
-                self._s[solver] = ca.nlpsol(f"{self.name}_ipopt", "ipopt", self.problem.as_dict(), opts)
-            if solver == "ipopt_warm":
-                opts["ipopt"].update({"warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
-                                      "warm_start_mult_bound_push": 1e-6, "mu_init": 1e-5})
-                self._s[solver] = ca.nlpsol(f"{self.name}_ipopt_warm", "ipopt", self.problem.as_dict(), opts)
-                self._compile_warm(opts)
+                              "ipopt": {"print_level": 0, "sb": "yes", "tol": c.ipopt_tol,
+                                        "max_iter": self.config.ipopt_max_iter, "acceptable_iter": 0}}
+                if solver == "ipopt_warm":
+                    opts["ipopt"].update(self.config.warm_ipopt_options())
+                self._s[solver] = ca.nlpsol(f"{self.name}_{solver}", "ipopt", self.problem.as_dict(), opts)
+                if solver == "ipopt_warm":
+                    self._compile_warm(opts)
         if solver == "ipopt_warm" and self._library is not None and "ipopt_warm_c" not in self._s:
             self._s[solver] = self._s["ipopt_warm_c"] = ca.nlpsol(
                 f"{self.name}_ipopt_warm_c", "ipopt", str(self._library), self._warm_opts)
