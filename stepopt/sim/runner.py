@@ -60,6 +60,7 @@ from stepopt.sim.summary import Summary, SummaryRecorder
 from stepopt.sim.world import SimulationError, World, WorldParams, build_world, start_configuration
 from stepopt.walking import CommittedStepError, Footprint, GaitParams, PatternGenerator, Stance, SwingArc
 from stepopt.walking.errors import WalkingError
+from stepopt.walking.foothold import FootholdCorrection, FootholdParams
 
 
 @dataclass(frozen=True)
@@ -116,6 +117,7 @@ class SimConfig:
             within this time [s] (covers the whole-body planner's latency).
         ball_rest_speed: The ball counts as at rest (its place is taken as the
             target) below this speed [m/s].
+        foothold: Correction of the stance-foot slip (the swing foot lands on the planned footprint).
     """
 
     world: WorldParams = field(default_factory=WorldParams)
@@ -133,6 +135,7 @@ class SimConfig:
     grasp: GraspParams = field(default_factory=GraspParams)
     commit_ahead: float = 1.0
     ball_rest_speed: float = 0.01
+    foothold: FootholdParams = field(default_factory=FootholdParams)
 
     def __post_init__(self) -> None:
         if abs(self.controller.dt - self.gait.dt) > 1e-12:
@@ -296,6 +299,7 @@ class ClosedLoop:
             self.measurement = self.sensors.measure(0.0)
             self.stabilizer = Stabilizer(config.stabilizer, config.gait.com_height, config.gait.dt,
                                          config.gait.gravity)
+            self.foothold = FootholdCorrection(config.foothold, config.gait.dt)
             self._com_prev = self.measurement.com.copy()
         except BaseException:
             self.world.close()
@@ -399,6 +403,7 @@ class ClosedLoop:
         com_vel = (m0.com - self._com_prev) / cfg.gait.dt
         self._com_prev = m0.com.copy()
         command = self.stabilizer.correct(sample, m0.com, com_vel, m0.zmp, m0.support)
+        command = self.foothold.correct(command, m0.left.xy_yaw, m0.right.xy_yaw)
         c2 = time.perf_counter()
         q_prev = self.q_cmd
         self.q_cmd = self.controller.step(command)
