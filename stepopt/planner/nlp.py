@@ -24,6 +24,7 @@ so every constraint implies the exact one.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -129,6 +130,40 @@ def pack_parameters(
     return out
 
 
+@lru_cache(maxsize=64)
+def _polygon_separation_fn(m: int, half_extents: tuple[float, float], k: float) -> ca.Function:
+    """``sep(pose (3), [v_1 … v_m, r] (2m+1)) ->`` :func:`rect_polygon_separation` as one SX function.
+
+    Built once per vertex count and calling it on every step's symbols inlines the
+    same expression (in C++), instead of rebuilding it in Python for every step.
+    """
+    pose, par = ca.SX.sym("pose", 3), ca.SX.sym("poly", 2 * m + 1)
+    verts = [(par[2 * v], par[2 * v + 1]) for v in range(m)]
+    return ca.Function(f"sep_poly{m}", [pose, par], [rect_polygon_separation(pose, half_extents, verts, par[2 * m], k)])
+
+
+@lru_cache(maxsize=16)
+def _consecutive_separation_fn(half_extents: tuple[float, float], side: float, k: float) -> ca.Function:
+    """``sep(prev (3), next (3)) ->`` :func:`consecutive_feet_separation` as one SX function."""
+    a, b = ca.SX.sym("prev", 3), ca.SX.sym("next", 3)
+    return ca.Function("sep_feet", [a, b], [consecutive_feet_separation(a, b, half_extents, side, k)])
+
+
+@lru_cache(maxsize=16)
+def _rect_separation_fn(half_extents: tuple[float, float], k: float) -> ca.Function:
+    """``sep(a (3), b (3)) ->`` :func:`rect_rect_separation` as one SX function."""
+    a, b = ca.SX.sym("a", 3), ca.SX.sym("b", 3)
+    return ca.Function("sep_rects", [a, b], [rect_rect_separation(a, b, half_extents, k)])
+
+
+@lru_cache(maxsize=16)
+def _half_plane_fn(half_extents: tuple[float, float]) -> ca.Function:
+    """``clear(pose (3), point (2), normal (2)) ->`` :func:`half_plane_clearance` as one SX function."""
+    pose, pt, nrm = ca.SX.sym("pose", 3), ca.SX.sym("a", 2), ca.SX.sym("n", 2)
+    return ca.Function("bar_side", [pose, pt, nrm],
+                       [half_plane_clearance(pose, half_extents, (pt[0], pt[1]), (nrm[0], nrm[1]))])
+
+
 def build_nlp(layout: NlpLayout, foot: FootSize, config: PlannerConfig) -> FootstepNlp:
     """Build the symbolic NLP of ``layout`` (pure; the caller caches it)."""
     n = layout.n
@@ -181,33 +216,32 @@ def build_nlp(layout: NlpLayout, foot: FootSize, config: PlannerConfig) -> Foots
     # Self-collision (eq. 8): consecutive feet share the ground; "all" adds every pair.
     ground = [p0] + poses
     if config.self_collision == "all":
+        sep_rects = _rect_separation_fn(he, k)
         for i in range(n + 1):
             for j in range(i + 1, n + 1):
-                ineq(rect_rect_separation(ground[i], ground[j], he, k), config.margins.feet)
+                ineq(sep_rects(ground[i], ground[j]), config.margins.feet)
     else:
         for i in range(1, n + 1):
-            sign = 1.0 if sides[i - 1] == "left" else -1.0
-            ineq(consecutive_feet_separation(ground[i - 1], ground[i], he, sign, k), config.margins.feet)
+            sep_feet = _consecutive_separation_fn(he, 1.0 if sides[i - 1] == "left" else -1.0, k)
+            ineq(sep_feet(ground[i - 1], ground[i]), config.margins.feet)
 
     # Obstacles kept at a distance (eq. 9).
     for m in layout.polygons:
-        verts = [(P[off + 2 * v], P[off + 2 * v + 1]) for v in range(m)]
-        radius = P[off + 2 * m]
+        poly = P[off: off + 2 * m + 1]  # vertices then radius
         off += 2 * m + 1
         margin = config.margins.bar if m == 2 else config.margins.obstacle
+        sep_poly = _polygon_separation_fn(m, he, k)
         for pi in poses:
-            ineq(rect_polygon_separation(pi, he, verts, radius, k), margin)
+            ineq(sep_poly(pi, poly), margin)
 
     # Crossed bars: every footprint wholly on its assigned side.
+    bar_side = _half_plane_fn(he)
     for _ in range(layout.n_bars):
-        a = (P[off], P[off + 1])
-        nrm = (P[off + 2], P[off + 3])
-        rho = P[off + 4]
+        a, nrm, rho = P[off: off + 2], P[off + 2: off + 4], P[off + 4]
         sig = P[off + 5: off + 5 + n]
         off += 5 + n
         for i, pi in enumerate(poses):
-            sx, sy = sig[i] * nrm[0], sig[i] * nrm[1]
-            ineq(half_plane_clearance(pi, he, a, (sx, sy)) - rho, config.margins.bar)
+            ineq(bar_side(pi, a, sig[i] * nrm) - rho, config.margins.bar)
 
     # Algorithm 1: steps pinned to the bar they cross.
     for step, _bar in layout.pinned:
