@@ -1,4 +1,4 @@
-"""Configuration of the stepopt services (TOML or JSON file, then command-line flags).
+"""Configuration of the stepopt services (TOML, JSON5 or JSON file, then command-line flags).
 
 Example ``planner.toml``::
 
@@ -37,6 +37,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
+
+import json5
 
 from stepopt.protocol import Limits, check_robot_name
 from stepopt.zenoh_session import ZenohConfig
@@ -97,7 +99,11 @@ class ServiceConfig:
 
 
 def read_config_file(path: str | Path) -> dict[str, Any]:
-    """Read a ``.toml`` or ``.json`` file into a dict; raise :class:`ConfigError` with the reason."""
+    """Read a ``.toml``, ``.json5`` or ``.json`` file into a dict; raise :class:`ConfigError` with the reason.
+
+    JSON5 (comments, trailing commas, unquoted keys) is read with the ``json5`` package;
+    a ``.json`` file must be strict JSON.
+    """
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
@@ -105,10 +111,16 @@ def read_config_file(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"cannot read config file {p}: {e.strerror}") from None
     try:
         if p.suffix == ".toml":
-            return tomllib.loads(text)
-        return json.loads(text)
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as e:
+            out = tomllib.loads(text)
+        elif p.suffix == ".json5":
+            out = json5.loads(text)
+        else:
+            out = json.loads(text)
+    except (tomllib.TOMLDecodeError, ValueError) as e:  # JSONDecodeError and json5's errors are ValueErrors
         raise ConfigError(f"config file {p}: {e}") from None
+    if not isinstance(out, dict):
+        raise ConfigError(f"config file {p}: expected an object of tables, got {type(out).__name__}")
+    return out
 
 
 def _dataclass_from(cls: type, table: dict[str, Any], section: str) -> Any:

@@ -466,7 +466,7 @@ def _source_client(query: zenoh.Query) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="stepopt serve planner", description=__doc__.split("\n\n")[0])
-    p.add_argument("--config", metavar="FILE", help="TOML or JSON configuration (see services/config.py)")
+    p.add_argument("--config", metavar="FILE", help="TOML, JSON5 or JSON configuration (see services/config.py)")
     p.add_argument("--robot", metavar="NAME", action="append",
                    help="serve keys stepopt/NAME/...; repeat for several robots (default: unprefixed stepopt/...)")
     p.add_argument("--listen", metavar="EP", action="append", help="listen endpoint, e.g. tcp/127.0.0.1:7447")

@@ -23,7 +23,7 @@ log = logging.getLogger("stepopt.service.router")
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="stepopt serve router", description="Run a Zenoh router for stepopt.")
-    p.add_argument("--config", metavar="FILE", help="TOML/JSON file with a [zenoh] table")
+    p.add_argument("--config", metavar="FILE", help="TOML, JSON5 or JSON file with a [zenoh] table")
     p.add_argument("--listen", metavar="EP", action="append",
                    help="listen endpoint (default tcp/127.0.0.1:7447); repeat for several")
     p.add_argument("--connect", metavar="EP", action="append", help="another router to connect to")

@@ -399,6 +399,15 @@ def test_config_file_and_flags(tmp_path: Path) -> None:
         service_config_from_dict({"service": {"workerz": 2}})
     with pytest.raises(ConfigError, match="robot name"):
         service_config_from_dict({"service": {"robots": ["a/b"]}})
+    j = tmp_path / "planner.json5"
+    j.write_text('// JSON5: comments, unquoted keys, trailing commas\n'
+                 '{service: {robots: ["c"], workers: 1, worker_processes: true,}, zenoh: {listen: []},}\n')
+    cfg = service_config_from_dict(read_config_file(j))
+    assert cfg.robots == ("c",) and cfg.workers == 1 and cfg.worker_processes and cfg.zenoh.listen == ()
+    bad = tmp_path / "bad.json5"
+    bad.write_text("{service: {workers: 2,,}}")
+    with pytest.raises(ConfigError, match="bad.json5"):
+        read_config_file(bad)
 
 
 def test_default_session_listens_on_loopback_only() -> None:
