@@ -19,6 +19,7 @@ from stepopt.sim.measurement import Measurement
 from stepopt.sim.planning import GoalPlanner
 from stepopt.sim.runner import ClosedLoop, InProcessPlanner, SimConfig, start_stance
 from stepopt.sim.world import build_world
+from stepopt.simulate import simulate_main
 from stepopt.walking import Footprint, PatternGenerator
 
 SCENES = Path(__file__).resolve().parents[1] / "models" / "scenes"
@@ -162,3 +163,21 @@ def test_grasp_on_the_ground_meets_the_done_criteria_and_the_error_is_measured()
     assert s["grasp_error_m"] <= 0.02
     assert np.linalg.norm(last["ball"] - scene.goal.point) < 0.01  # the ball was not knocked away
     assert s["sim_time_s"] > loop.pg.schedule.last_touch_down + config.grasp.duration
+
+
+def test_ball_moved_while_walking_through_the_planner_service(tmp_path: Path) -> None:
+    """`stepopt simulate` (planner service over Zenoh on loopback): the ball moves at 2.5 s, the walk is replanned
+    with the committed steps kept, and the hand ends on the ball where it was put."""
+    out = tmp_path / "summary.json"
+    scene, script = SCENES / "sim_grasp_moved.json", SCENES / "sim_grasp_moved.events.json"
+    assert simulate_main([str(scene), "--script", str(script), "--json", str(out)]) == 0
+    s = json.loads(out.read_text())
+    assert s["fell"] is False, s["fall_reason"]
+    assert s["events_applied"] == 1 and s["plan_changes_applied"] >= 1
+    assert s["steps_executed"] == s["steps_planned"]
+    assert s["landing_error_max_m"] <= 0.03
+    assert s["zmp_in_support_ratio"] >= 0.95
+    assert s["grasp_error_m"] <= 0.02
+    # The final stance followed the ball 35 cm to the left (it stands around y = 0.08 for the first place).
+    y = [landing["measured"][1] for landing in s["landings"][-2:]]
+    assert np.mean(y) > 0.25
