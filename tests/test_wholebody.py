@@ -18,6 +18,7 @@ from stepopt.planner.verify import verify_plan
 from stepopt.scene import HandGoal, Scene, load_scene
 from stepopt.wholebody import WholeBodyConfig, WholeBodyPlanner
 from stepopt.wholebody.config import WholeBodyWeights
+from stepopt.wholebody.collision import BodyCollisionModel
 from stepopt.wholebody.verify import box_distance
 
 SCENES = sorted((Path(__file__).resolve().parents[1] / "models" / "scenes").glob("grasp_*.json"))
@@ -61,6 +62,11 @@ def _check_independently(planner: WholeBodyPlanner, scene: Scene, plan_json: dic
                 assert box_distance(c, o) - s.radius >= cfg.margins.box - 1e-6
     steps = [Footstep(f["side"], f["x"], f["y"], f["theta"]) for f in plan_json["footsteps"]]
     assert verify_plan(steps, scene, cfg.footsteps).ok
+    # The real URDF shapes (coal), placed from the plan's base and posture.
+    assert planner.collision is not None
+    rep = planner.collision.report(q, [o for o in scene.obstacles if isinstance(o, Box)])
+    assert rep.self_contacts() == [] and rep.box_contacts() == []
+    assert plan_json["posture_check"]["exact_min_self_distance"] == pytest.approx(rep.min_self)
 
 
 @pytest.mark.parametrize("path", SCENES, ids=[p.stem for p in SCENES])
@@ -114,3 +120,79 @@ def test_frozen_posture_moves_only_footsteps(planner: WholeBodyPlanner) -> None:
     assert plan["posture"] == pytest.approx(posture, abs=1e-9)
     assert plan["posture_check"]["hand_error"] <= 0.005
     assert plan["footsteps"] != base["footsteps"]
+
+
+# ----------------------------------------------------------------- exact collision shapes (coal)
+@pytest.fixture(scope="module")
+def shapes(planner: WholeBodyPlanner) -> BodyCollisionModel:
+    assert planner.collision is not None
+    return planner.collision
+
+
+def _posture(planner: WholeBodyPlanner, **angles: float) -> np.ndarray:
+    q = planner.robot.q0.copy()
+    q[7:] = planner.posture_vector(angles)
+    return q
+
+
+def test_collision_pairs_skip_adjacent_links(shapes: BodyCollisionModel) -> None:
+    """Non-adjacent link shapes are all checked, adjacent ones (joined by a joint) are not;
+    the half-sitting posture itself has no contact."""
+    pairs = set(shapes.pairs)
+    assert ("l_foot_0", "r_foot_0") in pairs and ("chest_0", "r_hand_0") in pairs
+    assert ("chest_0", "l_shoulder_pitch_link_0") not in pairs  # the shoulder sits on the chest
+    assert ("l_thigh_0", "l_shank_0") not in pairs  # the knee
+    n = len(shapes.shape_names)
+    assert len(pairs) + len(shapes.reference_contacts) >= n * (n - 1) // 2 - 2 * n
+    assert shapes.reference_contacts == ()
+
+
+def test_box_distance_matches_sphere_shape_analytically(planner: WholeBodyPlanner,
+                                                        shapes: BodyCollisionModel) -> None:
+    """A box 0.1 m in front of the shoulder sphere's centre: distance = 0.1 - radius."""
+    q = planner.robot.q0
+    model, data = planner.robot.model, planner.robot.model.createData()
+    gm = shapes.geom
+    gd = gm.createData()
+    pin.updateGeometryPlacements(model, data, gm, gd, q)
+    k = shapes.shape_names.index("r_shoulder_pitch_link_0")
+    c = gd.oMg[k].translation
+    radius = gm.geometryObjects[k].geometry.radius
+    box = Box(c[0] + 0.1 + 0.25, c[1], c[2], 0.5, 0.4, 0.3)
+    rep = shapes.report(q, [box])
+    d = {p.a: p.distance for p in rep.box_pairs}
+    assert d["r_shoulder_pitch_link_0"] == pytest.approx(0.1 - radius, abs=1e-6)
+    assert rep.min_box < 0.1 - radius + 1e-9
+
+
+def test_colliding_posture_is_detected(planner: WholeBodyPlanner, shapes: BodyCollisionModel) -> None:
+    """Crossed thighs and a forearm in the chest are reported by name, and a plan standing in
+    such a posture fails the verification; a box through the shins too."""
+    crossed = _posture(planner, l_hip_roll=-0.3, r_hip_roll=0.3)
+    rep = shapes.report(crossed, [])
+    contacts = {(p.a, p.b) for p in rep.self_contacts()}
+    assert ("l_thigh_0", "r_thigh_0") in contacts
+    arm = _posture(planner, r_shoulder_yaw=1.0, r_elbow=-2.2)  # forearm and hand folded into the chest
+    assert {("chest_0", "r_forearm_0"), ("chest_0", "r_hand_0")} <= {
+        (p.a, p.b) for p in shapes.report(arm, []).self_contacts()}
+    assert shapes.report(planner.robot.q0, []).self_contacts() == []
+    shin_box = Box(0.0, 0.0, 0.25, 0.1, 0.6, 0.1)
+    touched = {p.a for p in shapes.report(planner.robot.q0, [shin_box]).box_contacts()}
+    assert {"l_shank_0", "r_shank_0"} <= touched
+
+    # The same posture through the plan verification (standing on its own soles).
+    from stepopt.wholebody.verify import verify_posture
+
+    model, data = planner.robot.model, planner.robot.model.createData()
+    pin.framesForwardKinematics(model, data, planner.robot.q0)
+    scene = load_scene(SCENES[0].parent / "grasp_table_front.json")
+    pl, pr = (data.oMf[f].translation for f in (planner.robot.frames.left_sole, planner.robot.frames.right_sole))
+    gid = planner.robot.frames.right_gripper
+    pin.framesForwardKinematics(model, data, crossed)
+    target = data.oMf[gid].translation.copy()
+    kw = dict(foot=scene.foot, side_a="left", pose_a=np.array([pl[0], pl[1], 0.0]),
+              pose_b=np.array([pr[0], pr[1], 0.0]), hand_side="right", target=target, boxes=[])
+    v = verify_posture(planner.robot, planner.config, q_joints=crossed[7:], collision=shapes, **kw)
+    assert not v.ok
+    assert any("l_thigh_0 and r_thigh_0" in s for s in v.violations)
+    assert v.exact is not None and v.exact.min_self < 0.0

@@ -81,6 +81,22 @@ class BodyMargins:
 
 
 @dataclass(frozen=True)
+class ExactCollisionCheck:
+    """The verification's exact collision check on the URDF's collision shapes (coal).
+
+    Attributes:
+        enabled: Check every plan with the real link shapes (:mod:`stepopt.wholebody.collision`).
+        self_clearance: Smallest distance between two non-adjacent link shapes [m]
+            (0: touching is allowed, penetration is not).
+        box_clearance: Smallest distance between any link shape and a box obstacle [m].
+    """
+
+    enabled: bool = True
+    self_clearance: float = 0.0
+    box_clearance: float = 0.0
+
+
+@dataclass(frozen=True)
 class WholeBodyConfig:
     """Everything that shapes a whole-body plan.
 
@@ -111,6 +127,7 @@ class WholeBodyConfig:
             below this (IPOPT ``acceptable_tol``, ``acceptable_iter = 1``) with constraints met to
             ``1e-7``: the last iterations only polish the lowest-priority regularisation, and the
             plan is verified exactly anyway. ``0`` disables it.
+        exact_collision: The verification's exact collision check (URDF shapes, coal).
         warm_shift: Warm start of replans: shift the previous footprints by the target's
             horizontal displacement ``Δ``, ``p_i ← p_i + min(1, i/(n-1)) Δ`` (the final stance and
             posture move rigidly with the target, so the hand starts on it) instead of starting
@@ -137,6 +154,7 @@ class WholeBodyConfig:
     warm_bound_push: float = 1e-6
     warm_acceptable_tol: float = 1e-3
     warm_shift: bool = True
+    exact_collision: ExactCollisionCheck = field(default_factory=ExactCollisionCheck)
 
     def warm_ipopt_options(self) -> dict[str, str | float]:
         """IPOPT options of warm replans (start from the previous primal and dual solution)."""

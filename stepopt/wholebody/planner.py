@@ -29,6 +29,7 @@ from stepopt.planner.verify import verify_plan
 from stepopt.robot import Robot, load_robot
 from stepopt.scene import HandGoal, Scene
 from stepopt.wholebody.body import SoleFrameKinematics, reference_side, sole_frame_kinematics
+from stepopt.wholebody.collision import BodyCollisionModel
 from stepopt.wholebody.config import WholeBodyConfig
 from stepopt.wholebody.nlp import WholeBodyLayout, WholeBodyNlp, build_wholebody_nlp, footstep_parameters
 from stepopt.wholebody.solve import WholeBodySolution, WholeBodySolvers
@@ -79,6 +80,7 @@ class WholeBodyPlanner:
         self._solvers: dict[tuple, WholeBodySolvers] = {}
         self._warm: WholeBodyWarm | None = None
         self.last_problem: tuple | None = None
+        self.collision = BodyCollisionModel(self.robot) if self.config.exact_collision.enabled else None
 
     # ------------------------------------------------------------------ public
     def reset(self) -> None:
@@ -252,7 +254,7 @@ class WholeBodyPlanner:
         ground = [scene.start_pose(other_side(lay.first))] + [p for p in poses]
         side_a = reference_side(lay.first, lay.n)
         pv = verify_posture(self.robot, self.config, scene.foot, sol.x[sl["qj"]], side_a, ground[-2],
-                            ground[-1], lay.hand, target, boxes)
+                            ground[-1], lay.hand, target, boxes, self.collision)
         return _Attempt(lay, sol, steps, pv, fp.ok, fp.violations, P)
 
     def _plan_cold(self, scene: Scene, target: np.ndarray, side: Side, first: Side, qf: np.ndarray | None,
@@ -309,11 +311,22 @@ class WholeBodyPlanner:
                        for r in sol.levels],
             "posture_check": {"hand_error": pv.hand_error, "com_margin": pv.com_margin,
                               "min_box_distance": _fin(pv.min_box_distance),
-                              "min_self_distance": _fin(pv.min_self_distance)},
+                              "min_self_distance": _fin(pv.min_self_distance),
+                              **_exact_json(pv)},
             "base": pv.q[:7].tolist(),
         }
         return Plan(tuple(att.steps), scene.foot, stats, pv.hand_error, 0.0, 0, (), float("nan"),
                     float("nan"), extra)
+
+
+def _exact_json(pv: PostureVerification) -> dict:
+    """The exact (URDF shapes) distances of a verified posture, for the plan JSON [m]."""
+    if pv.exact is None:
+        return {}
+    closest = min(pv.exact.self_pairs, key=lambda p: p.distance, default=None)
+    return {"exact_min_self_distance": _fin(pv.exact.min_self),
+            "exact_closest_self_pair": None if closest is None else [closest.a, closest.b],
+            "exact_min_box_distance": _fin(pv.exact.min_box)}
 
 
 def _fin(v: float) -> float | None:

@@ -12,7 +12,11 @@ Pinocchio's forward kinematics of that full configuration:
    least ``margins.com`` (minus 1e-6 m);
 4. every joint is within its URDF limits;
 5. every box-sphere is at least ``margins.box`` from every box (exact point-box distance
-   minus radius) and every self-collision pair of spheres at least ``margins.self`` apart.
+   minus radius) and every self-collision pair of spheres at least ``margins.self`` apart;
+6. with the URDF's real collision shapes (coal, :mod:`stepopt.wholebody.collision`), when a
+   :class:`~stepopt.wholebody.collision.BodyCollisionModel` is given: every non-adjacent pair
+   of link shapes at least ``exact_collision.self_clearance`` apart and every link shape at
+   least ``exact_collision.box_clearance`` from every box.
 
 The footprints themselves are checked by :func:`stepopt.planner.verify.verify_plan`.
 """
@@ -30,6 +34,7 @@ from stepopt.geometry.exact import footprint_polygon
 from stepopt.geometry.footprint import FootSize
 from stepopt.geometry.obstacles import Box
 from stepopt.robot import Robot
+from stepopt.wholebody.collision import BodyCollisionModel, CollisionReport
 from stepopt.wholebody.config import WholeBodyConfig
 
 POSE_TOL = 1e-4  # [m], [rad]
@@ -49,6 +54,7 @@ class PostureVerification:
     min_box_distance: float = float("inf")
     min_self_distance: float = float("inf")
     q: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    exact: CollisionReport | None = None
 
 
 def box_distance(point: np.ndarray, box: Box) -> float:
@@ -78,8 +84,13 @@ def full_configuration(robot: Robot, q_joints: np.ndarray, side_a: Side, pose_a:
 
 def verify_posture(robot: Robot, config: WholeBodyConfig, foot: FootSize, q_joints: np.ndarray,
                    side_a: Side, pose_a: np.ndarray, pose_b: np.ndarray, hand_side: Side,
-                   target: np.ndarray, boxes: list[Box]) -> PostureVerification:
-    """Check the final posture standing on footprints ``pose_a`` (foot ``side_a``) and ``pose_b``."""
+                   target: np.ndarray, boxes: list[Box],
+                   collision: BodyCollisionModel | None = None) -> PostureVerification:
+    """Check the final posture standing on footprints ``pose_a`` (foot ``side_a``) and ``pose_b``.
+
+    Args:
+        collision: The URDF's collision shapes; ``None`` skips the exact check (6).
+    """
     model = robot.model
     data = model.createData()
     v: list[str] = []
@@ -126,4 +137,13 @@ def verify_posture(robot: Robot, config: WholeBodyConfig, foot: FootSize, q_join
         dself = min(dself, d)
         if d < config.margins.self - 1e-6:
             v.append(f"self-collision: spheres {a} and {b} are {d * 1e3:.1f} mm apart")
-    return PostureVerification(not v, v, hand, com, herr, margin, dbox, dself, q)
+    exact = None
+    if collision is not None:
+        cc = config.exact_collision
+        exact = collision.report(q, boxes)
+        for p in exact.self_contacts(cc.self_clearance):
+            v.append(f"self-collision of the link shapes {p.a} and {p.b}: distance {p.distance * 1e3:.1f} mm "
+                     f"(< {cc.self_clearance * 1e3:.0f} mm)")
+        for p in exact.box_contacts(cc.box_clearance):
+            v.append(f"link shape {p.a} is {p.distance * 1e3:.1f} mm from {p.b} (< {cc.box_clearance * 1e3:.0f} mm)")
+    return PostureVerification(not v, v, hand, com, herr, margin, dbox, dself, q, exact)

@@ -1,0 +1,158 @@
+"""Exact collision distances of the robot's URDF collision shapes (coal, through Pinocchio).
+
+Independent of the whole-body NLP, which keeps simple spheres apart: here the real link
+shapes of the URDF (boxes, cylinders, spheres) are placed by Pinocchio's forward
+kinematics of the full configuration ``q`` and their distances computed by coal
+(GJK/EPA; negative: minus the penetration depth) [m].
+
+Self-collision pairs are all pairs of shapes on different links except
+
+- *adjacent* links: link ``b``'s nearest ancestor that carries a shape is link ``a`` (a
+  joint, possibly through bodies without shapes such as a 3-axis shoulder, connects them;
+  their shapes touch by construction);
+- pairs already in contact in the reference (half-sitting) posture: the model's own
+  overlaps, listed in :attr:`BodyCollisionModel.reference_contacts`.
+
+Box obstacles (tables, shelves) are coal boxes; every robot shape is checked against them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from stepopt.geometry.obstacles import Box
+from stepopt.robot import Robot
+
+
+@dataclass(frozen=True)
+class PairDistance:
+    """Distance [m] between two named shapes (negative: penetration depth)."""
+
+    a: str
+    b: str
+    distance: float
+
+
+@dataclass(frozen=True)
+class CollisionReport:
+    """Exact distances of one configuration.
+
+    Attributes:
+        self_pairs: Every checked self-collision pair, in model order.
+        box_pairs: Every (robot shape, ``box k``) pair.
+    """
+
+    self_pairs: tuple[PairDistance, ...]
+    box_pairs: tuple[PairDistance, ...]
+
+    @property
+    def min_self(self) -> float:
+        return min((p.distance for p in self.self_pairs), default=float("inf"))
+
+    @property
+    def min_box(self) -> float:
+        return min((p.distance for p in self.box_pairs), default=float("inf"))
+
+    def self_contacts(self, clearance: float = 0.0) -> list[PairDistance]:
+        """Self pairs closer than ``clearance`` [m]."""
+        return [p for p in self.self_pairs if p.distance < clearance]
+
+    def box_contacts(self, clearance: float = 0.0) -> list[PairDistance]:
+        """Robot shape / box pairs closer than ``clearance`` [m]."""
+        return [p for p in self.box_pairs if p.distance < clearance]
+
+
+def _transform(M: pin.SE3) -> coal.Transform3s:
+    return coal.Transform3s(np.asarray(M.rotation), np.asarray(M.translation))
+
+
+class BodyCollisionModel:
+    """The URDF's collision shapes with the self-collision pairs to check.
+
+    Args:
+        robot: The loaded robot (its URDF is read again for the collision geometry).
+    """
+
+    def __init__(self, robot: Robot) -> None:
+        self.robot = robot
+        self.geom = pin.buildGeomFromUrdf(robot.model, str(robot.config.urdf_path), pin.COLLISION)
+        if self.geom.ngeoms == 0:
+            raise ValueError(f"{robot.config.urdf_path} has no <collision> geometry to check")
+        model = robot.model
+        self.shape_names: tuple[str, ...] = tuple(o.name for o in self.geom.geometryObjects)
+        self.shape_links: tuple[str, ...] = tuple(model.frames[o.parentFrame].name
+                                                  for o in self.geom.geometryObjects)
+        candidates = [(i, j) for i in range(self.geom.ngeoms) for j in range(i + 1, self.geom.ngeoms)
+                      if not self._adjacent(i, j)]
+        self.geom.removeAllCollisionPairs()
+        for i, j in candidates:
+            self.geom.addCollisionPair(pin.CollisionPair(i, j))
+        ref = self._self_distances(robot.q0)
+        self.reference_contacts: tuple[PairDistance, ...] = tuple(p for p in ref if p.distance <= 0.0)
+        keep = [pair for pair, p in zip(candidates, ref) if p.distance > 0.0]
+        self.geom.removeAllCollisionPairs()
+        for i, j in keep:
+            self.geom.addCollisionPair(pin.CollisionPair(i, j))
+        self.pairs: tuple[tuple[str, str], ...] = tuple((self.shape_names[i], self.shape_names[j])
+                                                        for i, j in keep)
+        self._gdata = self.geom.createData()
+        self._data = model.createData()
+        self._request = coal.DistanceRequest()
+
+    def _adjacent(self, i: int, j: int) -> bool:
+        """Same body, or one body is the nearest shape-carrying ancestor of the other."""
+        model = self.robot.model
+        ji, jj = self.geom.geometryObjects[i].parentJoint, self.geom.geometryObjects[j].parentJoint
+        if ji == jj:
+            return True
+        with_shape = {o.parentJoint for o in self.geom.geometryObjects}
+
+        def shape_parent(joint: int) -> int:
+            p = model.parents[joint]
+            while p > 0 and p not in with_shape:
+                p = model.parents[p]
+            return p
+
+        return shape_parent(ji) == jj or shape_parent(jj) == ji
+
+    def _self_distances(self, q: np.ndarray) -> list[PairDistance]:
+        model = self.robot.model
+        data, gdata = model.createData(), self.geom.createData()
+        return self._distances(model, data, gdata, q)
+
+    def _distances(self, model: pin.Model, data: pin.Data, gdata: pin.GeometryData,
+                   q: np.ndarray) -> list[PairDistance]:
+        pin.computeDistances(model, data, self.geom, gdata, q)
+        out = []
+        for cp, res in zip(self.geom.collisionPairs, gdata.distanceResults):
+            out.append(PairDistance(self.shape_names[cp.first], self.shape_names[cp.second],
+                                    float(res.min_distance)))
+        return out
+
+    def pairs_between(self, links_a: set[str], links_b: set[str]) -> list[tuple[str, str]]:
+        """Checked pairs with one shape on a link of ``links_a`` and the other on ``links_b``."""
+        link = dict(zip(self.shape_names, self.shape_links))
+        return [(a, b) for a, b in self.pairs
+                if (link[a] in links_a and link[b] in links_b) or (link[a] in links_b and link[b] in links_a)]
+
+    def report(self, q: np.ndarray, boxes: list[Box]) -> CollisionReport:
+        """Exact distances [m] of configuration ``q`` (Pinocchio ``nq``, free-flyer first)."""
+        q = np.asarray(q, float)
+        if q.shape != (self.robot.model.nq,):
+            raise ValueError(f"configuration of size {q.size}, the model needs nq = {self.robot.model.nq}")
+        self_pairs = self._distances(self.robot.model, self._data, self._gdata, q)
+        # computeDistances placed the shapes (oMg) for q.
+        box_pairs = []
+        for k, b in enumerate(boxes):
+            shape = coal.Box(float(b.sx), float(b.sy), float(b.sz))
+            Mb = pin.SE3(pin.utils.rpyToMatrix(0.0, 0.0, float(b.yaw)), np.array([b.x, b.y, b.z], float))
+            Tb = _transform(Mb)
+            for g, obj in enumerate(self.geom.geometryObjects):
+                res = coal.DistanceResult()
+                d = coal.distance(obj.geometry, _transform(self._gdata.oMg[g]), shape, Tb, self._request, res)
+                box_pairs.append(PairDistance(self.shape_names[g], f"box {k}", float(d)))
+        return CollisionReport(tuple(self_pairs), tuple(box_pairs))
