@@ -104,9 +104,12 @@ def _repo_file(rel: str) -> Path:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.name == "wholebody":
-        from stepopt.wholebody.bench import format_table, run_wholebody_bench
+        from stepopt.wholebody.bench import BenchConfig, format_table, run_wholebody_bench
 
-        result = run_wholebody_bench(args.tests)
+        if args.tests < 1:
+            return _error({"error": {"code": "usage", "message": "--tests must be >= 1"}}, 2)
+        progress = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+        result = run_wholebody_bench(BenchConfig(tests=args.tests, seed=args.seed), progress=progress)
         print(format_table(result))
         if args.json:
             with open(args.json, "w") as f:

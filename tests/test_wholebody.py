@@ -196,3 +196,20 @@ def test_colliding_posture_is_detected(planner: WholeBodyPlanner, shapes: BodyCo
     assert not v.ok
     assert any("l_thigh_0 and r_thigh_0" in s for s in v.violations)
     assert v.exact is not None and v.exact.min_self < 0.0
+
+
+def test_bench_reports_table_columns_and_baseline() -> None:
+    """One base grasp, one small move: the row has Table I's columns, a cold baseline on the same
+    problem (more iterations than the warm replan) and IPOPT's own time split."""
+    from stepopt.wholebody.bench import BenchConfig, format_table, run_wholebody_bench
+
+    res = run_wholebody_bench(BenchConfig(tests=1, distances=(0.02,), compile="off", timing_samples=1,
+                                          walk_repeats=1))
+    (row,) = res["rows"]
+    assert row["success_rate"] == 1.0 and row["verified_rate"] == 1.0
+    assert row["max_hand_error_m"] <= 0.005
+    assert row["iterations_mean"] < row["baseline"]["iterations_mean"]
+    assert 0.0 < row["ipopt_split"]["linear_algebra"] < 1.0
+    assert 0.0 < row["eval_mean_ms"] < row["solve_mean_ms"] <= row["mean_ms"]
+    assert res["walk_and_grasp"]["p50"] > 0.0
+    assert "p99" in format_table(res)

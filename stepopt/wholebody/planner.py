@@ -133,12 +133,28 @@ class WholeBodyPlanner:
                 return self._finish(scene, att, counter, t0, warm=True)
         return self._plan_cold(scene, target, goal.side, first, qf, sig, counter, t0)
 
+    @property
+    def warm_start(self) -> WholeBodyWarm | None:
+        """The warm start the next :meth:`plan` call starts from (``None``: plan cold).
+
+        Assign a value read earlier to replan again from the same solution (benchmarks).
+        """
+        return self._warm
+
+    @warm_start.setter
+    def warm_start(self, value: WholeBodyWarm | None) -> None:
+        self._warm = value
+
     def resolve_last_cold(self) -> WholeBodySolution:
-        """Re-solve the last problem cold (IPOPT from the laid initial guess): the benchmark baseline."""
+        """Re-solve the last problem cold: the benchmark baseline.
+
+        Same NLP, parameters and initial point as the last solve, no multipliers, IPOPT's default
+        (cold) options, on the same compiled derivatives as the warm solver when it has some.
+        """
         if self.last_problem is None:
             raise RuntimeError("no plan yet")
         solvers, P, lbx, ubx, x0 = self.last_problem
-        return solvers.solve_weighted("ipopt", P, lbx, ubx, x0)
+        return solvers.solve_weighted("ipopt_baseline", P, lbx, ubx, x0)
 
     # ---------------------------------------------------------------- helpers
     @staticmethod
@@ -307,7 +323,8 @@ class WholeBodyPlanner:
             "com": pv.com.tolist(),
             "residuals": sol.residuals,
             "mode": sol.mode,
-            "levels": [{"status": r.status, "iterations": r.iterations, "solve_ms": r.solve_ms}
+            "levels": [{"status": r.status, "iterations": r.iterations, "solve_ms": r.solve_ms,
+                        "eval_ms": r.eval_ms}
                        for r in sol.levels],
             "posture_check": {"hand_error": pv.hand_error, "com_margin": pv.com_margin,
                               "min_box_distance": _fin(pv.min_box_distance),

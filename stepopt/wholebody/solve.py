@@ -31,9 +31,11 @@ FEAS_TOL = 1e-6
 
 @dataclass
 class LevelResult(SolveResult):
-    """One solver run on one problem (``x`` without the level's slacks), with its constraint violation."""
+    """One solver run on one problem (``x`` without the level's slacks), with its constraint violation
+    and the wall time [ms] spent in the NLP function evaluations (FK, derivatives, Hessian)."""
 
     violation: float = 0.0
+    eval_ms: float = 0.0
 
 
 @dataclass
@@ -95,11 +97,33 @@ class ProblemSolver:
                     opts["ipopt"].update(self.config.warm_ipopt_options())
                 self._s[solver] = ca.nlpsol(f"{self.name}_{solver}", "ipopt", self.problem.as_dict(), opts)
                 if solver == "ipopt_warm":
+                    self._warm_opts = opts
                     self._compile_warm(opts)
         if solver == "ipopt_warm" and self._library is not None and "ipopt_warm_c" not in self._s:
             self._s[solver] = self._s["ipopt_warm_c"] = ca.nlpsol(
                 f"{self.name}_ipopt_warm_c", "ipopt", str(self._library), self._warm_opts)
+        if solver == "ipopt_baseline":
+            # Cold IPOPT (default options, no multipliers) on the same compiled derivatives as the
+            # warm solver when there are some: the benchmark's baseline.
+            if self._library is None:
+                return self._get("ipopt")
+            if "ipopt_baseline" not in self._s:
+                opts = {"print_time": False, "error_on_fail": False,
+                        "ipopt": {"print_level": 0, "sb": "yes", "tol": self.config.footsteps.ipopt_tol,
+                                  "max_iter": self.config.ipopt_max_iter, "acceptable_iter": 0}}
+                self._s[solver] = ca.nlpsol(f"{self.name}_ipopt_baseline", "ipopt", str(self._library), opts)
         return self._s[solver]
+
+    @property
+    def library(self) -> Path | None:
+        """The compiled warm solver's shared library, once built."""
+        return self._library
+
+    @property
+    def warm_options(self) -> dict:
+        """``nlpsol`` options of the warm IPOPT."""
+        self._get("ipopt_warm")
+        return self._warm_opts
 
     def _compile_warm(self, opts: dict) -> None:
         """Compile the warm IPOPT's derivatives to C as ``config.footsteps.compile`` says
@@ -144,11 +168,12 @@ class ProblemSolver:
                    float(np.max(lbx_f - x, initial=0.0)), float(np.max(x - ubx_f, initial=0.0)))
         status = str(st.get("return_status", "unknown"))
         converged = bool(st.get("success", False)) or status == "Solved_To_Acceptable_Level"
+        eval_ms = 1e3 * sum(float(v) for k, v in st.items() if k.startswith("t_wall_nlp_"))
         ok = converged and viol <= FEAS_TOL and bool(np.all(np.isfinite(x)))
         return LevelResult(x[: x.size - ns] if ns else x, np.array(r["lam_x"]).reshape(-1)[: x.size - ns],
                            np.array(r["lam_g"]).reshape(-1), float(r["f"]), ok,
                            status, int(st.get("iter_count", -1)), ms,
-                           solver, warm, viol)
+                           solver, warm, viol, eval_ms)
 
 
 class WholeBodySolvers:
@@ -160,6 +185,7 @@ class WholeBodySolvers:
         self._weighted: ProblemSolver | None = None
         self._levels: dict[int, ProblemSolver] = {}
         self._g1: ca.Function | None = None
+        self._e4 = ca.Function("e4", [nlp.x], [nlp.e_post, nlp.e_step])
 
     def weighted(self) -> ProblemSolver:
         if self._weighted is None:
@@ -188,8 +214,7 @@ class WholeBodySolvers:
         g2 = np.array(out[2]).reshape(-1)
         e3 = np.array(out[3]).reshape(-1)
         sl = self.nlp.slices()
-        e_post = ca.Function("e_post", [self.nlp.x], [self.nlp.e_post])(x)
-        e_step = ca.Function("e_step", [self.nlp.x], [self.nlp.e_step])(x)
+        e_post, e_step = self._e4(x)
         return {"level2": float(max(0.0, -g2.min(initial=0.0))), "hand": float(np.linalg.norm(e3)),
                 "posture": float(np.linalg.norm(np.array(e_post))),
                 "steps": float(np.linalg.norm(np.array(e_step))),

@@ -69,9 +69,14 @@ def box_distance(point: np.ndarray, box: Box) -> float:
     return float(np.linalg.norm(np.maximum(out, 0.0)))
 
 
-def full_configuration(robot: Robot, q_joints: np.ndarray, side_a: Side, pose_a: np.ndarray) -> np.ndarray:
-    """Pinocchio ``q`` with sole ``side_a`` lying flat on the footprint ``pose_a = (x, y, θ)``."""
-    model, data = robot.model, robot.model.createData()
+def full_configuration(robot: Robot, q_joints: np.ndarray, side_a: Side, pose_a: np.ndarray,
+                       data: pin.Data | None = None) -> np.ndarray:
+    """Pinocchio ``q`` with sole ``side_a`` lying flat on the footprint ``pose_a = (x, y, θ)``.
+
+    ``data``: scratch Pinocchio data (default: a new one).
+    """
+    model = robot.model
+    data = model.createData() if data is None else data
     q = pin.neutral(model)
     q[7:] = q_joints
     fid = robot.frames.left_sole if side_a == "left" else robot.frames.right_sole
@@ -94,7 +99,7 @@ def verify_posture(robot: Robot, config: WholeBodyConfig, foot: FootSize, q_join
     model = robot.model
     data = model.createData()
     v: list[str] = []
-    q = full_configuration(robot, q_joints, side_a, pose_a)
+    q = full_configuration(robot, q_joints, side_a, pose_a, data)
     pin.framesForwardKinematics(model, data, q)
     com = pin.centerOfMass(model, data, q).copy()
     fid_b = robot.frames.right_sole if side_a == "left" else robot.frames.left_sole
