@@ -312,3 +312,139 @@ def test_plot_draws_a_walk(trajectories, tmp_path):
     fig.savefig(out)
     assert out.stat().st_size > 10_000
     assert len(fig.axes[0].patches) == 2 + len(WALKS["turning"])
+
+
+# --- steps that cross a bar ---------------------------------------------------------------
+
+BAR_ARC = {"step_height": 0.13, "clearance": 0.10}
+
+
+def crossing_walk() -> list[dict]:
+    """Feet together, a 0.38 m stride over a bar with each foot (high arcs), feet together again."""
+    steps = footprints_from_centres([("right", 0.05, 0.0, 0.0), ("left", 0.05, 0.0, 0.0), ("right", 0.25, 0.0, 0.0),
+                                     ("left", 0.45, 0.0, 0.0), ("right", 0.45, 0.0, 0.0), ("left", 0.5, 0.0, 0.0)])
+    # centres 0.05 -> 0.45: the sole centres move 0.40 m; steps 3 (left) and 4 (right) swing over x = 0.3
+    steps[2] = {**steps[2], "x": 0.1}
+    for i in (3, 4):
+        steps[i] = {**steps[i], **BAR_ARC}
+    return steps
+
+
+@pytest.fixture(scope="module")
+def crossing() -> WalkTrajectory:
+    return generate_walk(Stance.from_pose(), crossing_walk(), PARAMS)
+
+
+def test_crossing_steps_are_slower_and_ordinary_steps_keep_the_period(crossing):
+    pg = PatternGenerator(Stance.from_pose(), crossing_walk(), PARAMS)
+    sched = pg.schedule
+    ss = sched.touch_down - sched.lift_off
+    np.testing.assert_allclose(ss, [PARAMS.single_support] * 3 + [PARAMS.crossing_single_support] * 2
+                               + [PARAMS.single_support])
+    ds = sched.lift_off[1:] - sched.touch_down[:-1]
+    np.testing.assert_allclose(ds, [PARAMS.double_support, PARAMS.double_support] + [PARAMS.crossing_double_support] * 3)
+    # the swing foot still lands on its footprint, at rest, at the (later) touch-down
+    for i in (3, 4):
+        f = Footprint.from_dict(crossing_walk()[i])
+        k = int(np.argmin(np.abs(crossing.t - sched.touch_down[i])))
+        pose, vel = (crossing.left, crossing.left_vel) if f.side == "left" else (crossing.right, crossing.right_vel)
+        np.testing.assert_allclose(pose[k], [f.x, f.y, 0.0, f.theta], atol=1e-12)
+        np.testing.assert_allclose(vel[k], 0.0, atol=1e-12)
+
+
+def test_crossing_zmp_rolls_forward_inside_the_support_sole(crossing):
+    assert all(inside(support_hull(crossing, k), crossing.zmp_ref[k], 1e-6) for k in range(len(crossing.t)))
+    for i in (3, 4):
+        k = (crossing.step_index == i) & (crossing.phase != PHASE_CODES[SupportPhase.DOUBLE])
+        x = crossing.zmp_ref[k, 0]
+        assert x[-1] - x[0] == pytest.approx(PARAMS.crossing_zmp_front, abs=2e-3)
+        assert np.all(np.diff(x) >= -1e-12)
+    err = np.linalg.norm(crossing.zmp - crossing.zmp_ref, axis=1)[crossing.t >= crossing.lift_off[1]]
+    assert np.sqrt(np.mean(err**2)) < 0.01
+
+
+def test_com_is_lowered_smoothly_around_crossing_steps_only(crossing, trajectories):
+    z = crossing.com[:, 2]
+    low = PARAMS.com_height - PARAMS.crossing_com_lowering
+    for i in (3, 4):
+        k = (crossing.step_index == i) & (crossing.phase != PHASE_CODES[SupportPhase.DOUBLE])
+        np.testing.assert_allclose(z[k], low, atol=1e-12)
+    assert z[0] == z[-1] == PARAMS.com_height
+    dz = np.diff(z) / PARAMS.dt
+    np.testing.assert_allclose(dz, 0.5 * (crossing.com_vel[1:, 2] + crossing.com_vel[:-1, 2]), atol=2e-3)
+    assert np.max(np.abs(crossing.com_acc[:, 2])) < 1.0  # [m/s²]: a slow bend of the knees
+    assert np.all(trajectories["straight"].com[:, 2] == PARAMS.com_height)
+
+
+@pytest.mark.parametrize("ahead", [0.05, 2.0])
+def test_a_replan_that_adds_a_crossing_keeps_the_com_continuous(ahead):
+    """A step that now crosses a bar is slowed down only if its lift-off is beyond the preview
+    window; inside it (here: in the double support just before it) its timing is kept."""
+    steps = straight_walk(10)
+    pg = PatternGenerator(Stance.from_pose(), steps, PARAMS)
+    t_change = float(pg.schedule.touch_down[2]) + 0.05
+    samples = run(pg, until=t_change)
+    assert pg.n_committed == 3
+    i = 3 if ahead < 1.0 else 6  # the step that gets a high arc
+    assert (pg.schedule.lift_off[i] - pg.t > PARAMS.preview_horizon) == (ahead > 1.0)
+    new = [dict(d) for d in steps]
+    new[i] = {**new[i], **BAR_ARC}
+    before = pg.schedule
+    pg.update_footprints(new, start_index=0)
+    sched = pg.schedule
+    np.testing.assert_array_equal(sched.lift_off[:i], before.lift_off[:i])
+    expected = PARAMS.single_support if ahead < 1.0 else PARAMS.crossing_single_support
+    assert sched.touch_down[i] - sched.lift_off[i] == pytest.approx(expected)
+    k_change = len(samples) - 1
+    samples += run(pg)[1:]
+    for attr in ("com", "com_vel"):
+        d = increments(samples, attr)
+        assert d[k_change - 2: k_change + 3].max() <= 1.05 * np.delete(d, np.arange(k_change - 10, k_change + 10)).max()
+    assert samples[-1].foot(new[i]["side"]).position[2] == 0.0
+
+
+def test_gait_params_refuse_nonsense_crossing_timing():
+    with pytest.raises(WalkingError, match="crossing_single_support"):
+        GaitParams(crossing_single_support=0.0)
+    with pytest.raises(WalkingError, match="crossing_com_lowering"):
+        GaitParams(crossing_com_lowering=1.0)
+    with pytest.raises(WalkingError, match="crossing_zmp_front"):
+        GaitParams(crossing_zmp_front=-0.01)
+
+
+# --- foothold correction --------------------------------------------------------------------
+
+def _pose(f) -> np.ndarray:
+    return np.array([f.position[0], f.position[1], f.yaw])
+
+
+def test_foothold_correction_lands_the_swing_foot_on_the_plan_despite_a_slipping_stance():
+    """The 'robot' is the commanded model shifted by a slip that grows while a sole stands:
+    the measured soles are S(t) ∘ command. Uncorrected, each landing would be off by the
+    slip so far; corrected, every landing is on its planned footprint."""
+    from stepopt.walking.foothold import FootholdCorrection, FootholdParams, compose
+
+    steps = straight_walk(8, 0.25)
+    pg = PatternGenerator(Stance.from_pose(), steps, PARAMS)
+    fh = FootholdCorrection(FootholdParams(), PARAMS.dt)
+    slip_rate = np.array([0.004, 0.006, 0.004])  # [m/s, m/s, rad/s] of the standing robot
+    S = np.zeros(3)
+    cmd = pg.sample()
+    real = {s: _pose(cmd.foot(s)) for s in ("left", "right")}
+    landed = {}
+    sched = pg.schedule
+    while not pg.finished:
+        s = pg.step()
+        cmd = fh.correct(s, real["left"], real["right"])
+        phase = s.phase.value
+        if phase != "double":
+            S = S + PARAMS.dt * slip_rate
+        for side in ("left", "right"):
+            real[side] = compose(S, _pose(cmd.foot(side)))
+        i = sched.n_started(s.t) - 1
+        if i >= 0 and s.t >= sched.touch_down[i] + 0.1 and i not in landed:
+            landed[i] = real[steps[i]["side"]].copy()
+    assert np.linalg.norm(S[:2]) > 0.03  # 3.7 cm of slip in total
+    for i, d in enumerate(steps):
+        assert math.hypot(landed[i][0] - d["x"], landed[i][1] - d["y"]) < 3e-3, i
+        assert abs(landed[i][2] - d["theta"]) < 1e-3, i

@@ -92,11 +92,11 @@ def build_com_height(schedule: Schedule, end_time: float) -> ComHeight:
     """Knots of the CoM height of ``schedule`` (see the module docstring).
 
     Args:
-        schedule: Step timing and footprints (their arcs tell the crossing steps).
+        schedule: Step timing, footprints and crossing flags.
         end_time: Time [s] of the final knot, when the ZMP reaches the final stance midpoint.
     """
     P = schedule.params
-    cross = [P.is_crossing(f.arc) for f in schedule.steps]
+    cross = [bool(c) for c in schedule.crossing]
     n = schedule.n
     knots: list[tuple[float, float]] = [(0.0, 0.0)]
     for i in range(n):

@@ -18,11 +18,10 @@ swing foot's horizontal acceleration, and with it the moment the swing leg's
 inertia puts on the stance foot (the ZMP offset the cart-table model ignores),
 scales with ``1 / T_ss²``: a 0.47 m stride over a bar in the ordinary 0.64 s
 moves the multibody ZMP ~15 cm, past the toe of the stance sole.
-During their single support the ZMP reference rolls from ``crossing_zmp_back``
-behind the support-sole centre to ``crossing_zmp_front`` ahead of it (along the
-swing direction): the CoM is further back at lift-off (the trailing leg less
-stretched) and further forward at touch-down (the leading leg less stretched)
-than with the ZMP held at the centre; and the CoM is lowered by
+During their single support the ZMP reference rolls from the support-sole centre
+to ``crossing_zmp_front`` ahead of it (along the swing direction): the CoM is
+further forward at touch-down (the leading leg less stretched) than with the ZMP
+held at the centre; and the CoM is lowered by
 ``crossing_com_lowering`` around them (:mod:`stepopt.walking.com_height`), so
 neither knee straightens on a long stride.
 """
@@ -91,10 +90,8 @@ class GaitParams:
         crossing_single_support: Single-support duration of a step whose arc has a
             clearance hold (it crosses an obstacle) [s].
         crossing_double_support: Double support just before and just after such a step [s].
-        crossing_zmp_back: ZMP reference behind the support-sole centre at the lift-off of
-            such a step, along its swing direction [m], >= 0 (keep it inside the sole).
-        crossing_zmp_front: ZMP reference ahead of the support-sole centre at its
-            touch-down [m], >= 0.
+        crossing_zmp_front: ZMP reference ahead of the support-sole centre at the touch-down
+            of such a step, along its swing direction [m], >= 0 (keep it inside the sole).
         crossing_com_lowering: CoM height reduction [m] from the lift-off of the first to
             the touch-down of the last of consecutive crossing steps, in [0, com_height).
         replan_height_hold: After a replan changes the CoM height under way, it reaches
@@ -114,7 +111,6 @@ class GaitParams:
     r_jerk: float = 1e-6
     crossing_single_support: float = 1.2
     crossing_double_support: float = 0.4
-    crossing_zmp_back: float = 0.03
     crossing_zmp_front: float = 0.05
     crossing_com_lowering: float = 0.03
     replan_height_hold: float = 0.5
@@ -133,7 +129,7 @@ class GaitParams:
         if not (0.0 <= self.crossing_com_lowering < self.com_height):
             raise WalkingError(f"gait.crossing_com_lowering: {self.crossing_com_lowering} must be in "
                                f"[0, com_height={self.com_height}) [m]")
-        for name in ("crossing_zmp_back", "crossing_zmp_front", "replan_height_hold"):
+        for name in ("crossing_zmp_front", "replan_height_hold"):
             if getattr(self, name) < 0.0:
                 raise WalkingError(f"gait.{name}: {getattr(self, name)} must be >= 0 [m]")
         if not (0.0 < self.double_support_fraction < 1.0):
@@ -164,16 +160,14 @@ class GaitParams:
         """True for the arc of a step over an obstacle: it holds a clearance while moving."""
         return arc is not None and arc.clearance > 0.0
 
-    def single_support_for(self, arc: SwingArc | None) -> float:
-        """Single-support duration [s] of a step with swing ``arc`` (``None``: an ordinary step)."""
-        return self.crossing_single_support if self.is_crossing(arc) else self.single_support
+    def single_support_of(self, crossing: bool) -> float:
+        """Single-support duration [s] of a crossing step or of an ordinary one."""
+        return self.crossing_single_support if crossing else self.single_support
 
-    def double_support_between(self, before: SwingArc | None, after: SwingArc | None) -> float:
-        """Double support [s] between the touch-down of a step with arc ``before`` and the
-        lift-off of the next one, with arc ``after``: longer if either crosses an obstacle."""
-        if self.is_crossing(before) or self.is_crossing(after):
-            return self.crossing_double_support
-        return self.double_support
+    def double_support_of(self, before: bool, after: bool) -> float:
+        """Double support [s] between the touch-down of a step and the lift-off of the next one,
+        given whether each crosses an obstacle: longer if either does."""
+        return self.crossing_double_support if (before or after) else self.double_support
 
     @property
     def preview_steps(self) -> int:

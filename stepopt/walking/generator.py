@@ -25,7 +25,7 @@ from stepopt.walking.errors import CommittedStepError, WalkingError
 from stepopt.walking.footprint import Footprint, Side, Stance, as_stance, parse_footprints
 from stepopt.walking.gait import GaitParams
 from stepopt.walking.preview import PreviewController
-from stepopt.walking.schedule import Schedule, SupportPhase, chain_lift_offs
+from stepopt.walking.schedule import Schedule, SupportPhase
 from stepopt.walking.swing import FootState, swing_state
 from stepopt.walking.zmp_reference import ZmpReference, build_zmp_reference
 
@@ -210,14 +210,16 @@ class PatternGenerator:
             WalkingError: ``start_index`` leaves a gap, or sides do not alternate.
 
         The first new step keeps its nominal lift-off time (previous touch-down plus
-        the double support, see :meth:`GaitParams.double_support_between`) if the old
+        the double support, see :meth:`GaitParams.double_support_of`) if the old
         plan had a step of the same side there (the ZMP is already heading to the
         right sole); otherwise (the walk was ending, or the side changed) the ZMP
         reference is re-anchored at its current value and the step lifts off no
-        earlier than ``initial_double_support`` from now. If the double support under
-        way changes length (the next step's crossing status changed), the reference
-        is re-anchored too and the step lifts off no earlier than ``double_support``
-        from now.
+        earlier than ``initial_double_support`` from now. Steps that keep their side
+        and lift off within ``preview_horizon`` keep their timing and crossing flag
+        (single support, the double support before them, ZMP roll, CoM height) even
+        if they now cross a bar or no longer do:
+        the preview controller has already acted on it, and retiming them would jolt
+        the CoM; so does a double support under way.
         """
         t = self.t
         old = self._schedule
@@ -260,23 +262,40 @@ class PatternGenerator:
         continues = bool(future) and nc < old.n and old.steps[nc].side == future[0].side
         last_td = float(old.touch_down[nc - 1]) if nc else 0.0
         in_ds = t > last_td  # the ZMP has left the support sole of the last step (or never stood on one)
-        retimed = False
+        cross = [bool(c) for c in old.crossing[:nc]]
         if future:
+            horizon = t + P.preview_horizon
+
+            def frozen(j: int) -> bool:
+                """Step j keeps its timing: the preview controller has already acted on it."""
+                return continues and j < old.n and float(old.lift_off[j]) < horizon
+
+            # sides alternate from the same committed step, so step j keeps its side when frozen
+            for m, f in enumerate(future):
+                cross.append(bool(old.crossing[nc + m]) if frozen(nc + m) else P.is_crossing(f.arc))
             if nc:
-                nominal = last_td + P.double_support_between(committed[-1].arc, future[0].arc)
+                nominal = last_td + P.double_support_of(cross[nc - 1], cross[nc])
             else:
                 nominal = P.initial_double_support
-            first = nominal if (continues or not in_ds) else max(nominal, t + P.initial_double_support)
-            if continues and in_ds and abs(first - float(old.lift_off[nc])) > 1e-9:
-                # The double support under way changes length (the next step now crosses a bar,
-                # or no longer does): keep at least T_ds to shift the ZMP, from where it is now.
-                first = max(first, t + P.double_support)
-                retimed = True
-            lo += list(chain_lift_offs(P, tuple(future), first))
-        if (not continues or retimed) and in_ds:
+            if continues and (in_ds or frozen(nc)):
+                first = float(old.lift_off[nc])
+            elif continues or not in_ds:
+                first = nominal
+            else:
+                first = max(nominal, t + P.initial_double_support)
+            for m in range(len(future)):
+                j = nc + m
+                if m == 0:
+                    lo.append(first)
+                elif frozen(j):
+                    lo.append(float(old.lift_off[j]))
+                else:
+                    lo.append(lo[-1] + P.single_support_of(cross[j - 1]) + P.double_support_of(cross[j - 1], cross[j]))
+        if not continues and in_ds:
             anchor = (t, self._ref(t))
             min_end = t + P.double_support
-        self._schedule = Schedule(P, old.start, tuple(committed) + tuple(future), np.array(lo, dtype=float))
+        self._schedule = Schedule(P, old.start, tuple(committed) + tuple(future), np.array(lo, dtype=float),
+                                  np.array(cross, dtype=bool))
         self._ref = build_zmp_reference(self._schedule, anchor=anchor, min_end=min_end)
         lam_now = self._height.lam_at(t)
         height = build_com_height(self._schedule, self._ref.end_time)

@@ -6,10 +6,11 @@ Step ``i`` (the i-th footprint of the plan, 0-based) lifts off at ``lift_off[i]`
 
     lift_off[i] = touch_down[i-1] + T_ds(i-1, i)
 
-with ``T_ss,i`` and ``T_ds`` from :meth:`GaitParams.single_support_for` and
-:meth:`GaitParams.double_support_between` (``step_period`` per step, slower
-around a step that crosses an obstacle). Its swing foot leaves the previous
-footprint of the same side (or the start stance) and the other sole supports the robot.
+with ``T_ss,i`` and ``T_ds`` from :meth:`GaitParams.single_support_of` and
+:meth:`GaitParams.double_support_of` (``step_period`` per step, slower around a
+step executed as a crossing step, ``crossing[i]``). Its swing foot leaves the
+previous footprint of the same side (or the start stance) and the other sole
+supports the robot.
 """
 
 from __future__ import annotations
@@ -44,35 +45,44 @@ class Schedule:
         steps: Steps to take, sides alternating.
         lift_off: Lift-off time of each step [s], (n,), increasing; each lift-off is after
             the previous touch-down.
-        single_support: Single-support (swing) duration of each step [s], (n,); default
-            ``params.single_support_for(step.arc)``.
+        crossing: Which steps are executed as steps over an obstacle (slower, ZMP rolling
+            forward, CoM lowered), (n,) bool; default ``params.is_crossing(step.arc)``.
+            Kept apart from the arcs so a replan can keep the timing of a step the
+            preview controller has already acted on.
     """
 
     params: GaitParams
     start: Stance
     steps: tuple[Footprint, ...]
     lift_off: np.ndarray
-    single_support: np.ndarray | None = None
+    crossing: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         lo = np.asarray(self.lift_off, dtype=float)
-        ss = self.single_support
-        if ss is None:
-            ss = [self.params.single_support_for(f.arc) for f in self.steps]
-        ss = np.asarray(ss, dtype=float)
-        if lo.shape != (len(self.steps),) or ss.shape != lo.shape:
+        cr = self.crossing
+        if cr is None:
+            cr = [self.params.is_crossing(f.arc) for f in self.steps]
+        cr = np.asarray(cr, dtype=bool)
+        if lo.shape != (len(self.steps),) or cr.shape != lo.shape:
             raise WalkingError(f"schedule: {len(self.steps)} steps but {lo.size} lift-off times and "
-                               f"{ss.size} single-support durations")
-        if np.any(lo[1:] < lo[:-1] + ss[:-1] - _EPS):
-            raise WalkingError("schedule: a step lifts off before the previous one has landed")
+                               f"{cr.size} crossing flags")
         object.__setattr__(self, "lift_off", lo)
-        object.__setattr__(self, "single_support", ss)
+        object.__setattr__(self, "crossing", cr)
+        if np.any(lo[1:] < self.touch_down[:-1] - _EPS):
+            raise WalkingError("schedule: a step lifts off before the previous one has landed")
 
     @classmethod
     def nominal(cls, params: GaitParams, start: Stance, steps: tuple[Footprint, ...]) -> Schedule:
         """``lift_off[0] = initial_double_support``, ``lift_off[i] = touch_down[i-1] + T_ds(i-1, i)``."""
         steps = tuple(steps)
-        return cls(params, start, steps, chain_lift_offs(params, steps, params.initial_double_support))
+        crossing = np.array([params.is_crossing(f.arc) for f in steps], dtype=bool)
+        return cls(params, start, steps, chain_lift_offs(params, crossing, params.initial_double_support), crossing)
+
+    @property
+    def single_support(self) -> np.ndarray:
+        """Single-support (swing) duration ``T_ss,i`` of each step [s], (n,)."""
+        P = self.params
+        return np.where(self.crossing, P.crossing_single_support, P.single_support)
 
     @property
     def n(self) -> int:
@@ -124,20 +134,14 @@ class Schedule:
         return SupportPhase(other_side(self.steps[i].side))
 
 
-def chain_lift_offs(params: GaitParams, steps: tuple[Footprint, ...], first: float) -> np.ndarray:
-    """Lift-off times [s] of ``steps``: ``first`` for ``steps[0]``, then
-    ``lift_off[i] = lift_off[i-1] + T_ss,i-1 + T_ds(i-1, i)``.
-
-    Args:
-        params: Gait parameters (durations per step).
-        steps: The steps, in order.
-        first: Lift-off time of ``steps[0]`` [s].
-    """
-    lo = np.empty(len(steps))
+def chain_lift_offs(params: GaitParams, crossing: np.ndarray, first: float) -> np.ndarray:
+    """Lift-off times [s] of steps with crossing flags ``crossing`` (n,): ``first`` for the
+    first one, then ``lift_off[i] = lift_off[i-1] + T_ss,i-1 + T_ds(i-1, i)``."""
+    lo = np.empty(len(crossing))
     t = first
-    for i, f in enumerate(steps):
+    for i in range(len(crossing)):
         if i:
-            prev = steps[i - 1]
-            t += params.single_support_for(prev.arc) + params.double_support_between(prev.arc, f.arc)
+            a, b = bool(crossing[i - 1]), bool(crossing[i])
+            t += params.single_support_of(a) + params.double_support_of(a, b)
         lo[i] = t
     return lo

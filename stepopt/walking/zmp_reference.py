@@ -2,7 +2,7 @@
 
 Knots ``(t_k, p_k)`` [s, m]: the start-stance midpoint at t = 0; the support sole
 centre ``s_i`` of step i held from its lift-off to its touch-down (for a step
-crossing an obstacle, rolling from ``s_i - b u`` to ``s_i + f u`` along its swing
+crossing an obstacle, rolling from ``s_i`` to ``s_i + f u`` along its swing
 direction ``u``, see :class:`~stepopt.walking.gait.GaitParams`); the final
 stance midpoint ``final_double_support`` after the last touch-down. Between two
 knots the reference moves on the straight segment with a cubic smoothstep::
@@ -51,20 +51,22 @@ class ZmpReference:
 
 
 def _rolling_offsets(schedule: Schedule, i: int) -> tuple[np.ndarray, np.ndarray]:
-    """ZMP offsets (2,) [m] from the support-sole centre at lift-off (subtracted) and at
-    touch-down (added) of step ``i``: ``b u`` and ``f u`` for a step crossing an obstacle,
-    ``u`` the unit swing direction, ``b, f`` = ``crossing_zmp_back``, ``crossing_zmp_front``; zero otherwise."""
+    """ZMP offsets (2,) [m] from the support-sole centre at lift-off and at touch-down of
+    step ``i``: ``0`` and ``f u`` for a step crossing an obstacle (``u`` the unit swing
+    direction, ``f = crossing_zmp_front``), both zero otherwise. The lift-off knot stays at
+    the centre, so a replan in the double support before the step does not move the
+    reference just ahead."""
     P = schedule.params
     f = schedule.steps[i]
     zero = np.zeros(2)
-    if not P.is_crossing(f.arc):
+    if not schedule.crossing[i]:
         return zero, zero
     d = f.xy - schedule.foot_before(i, f.side).xy
     n = float(np.linalg.norm(d))
     if n < 1e-9:
         return zero, zero
     u = d / n
-    return P.crossing_zmp_back * u, P.crossing_zmp_front * u
+    return zero, P.crossing_zmp_front * u
 
 
 def build_zmp_reference(
@@ -88,7 +90,7 @@ def build_zmp_reference(
     for i in range(schedule.n):
         s = schedule.support_foot(i).xy
         back, front = _rolling_offsets(schedule, i)
-        knots.append((float(lo[i]), s - back))
+        knots.append((float(lo[i]), s + back))
         knots.append((float(td[i]), s + front))
     t_end = max(schedule.last_touch_down + P.final_double_support, min_end)
     knots.append((t_end, schedule.final_stance.midpoint))
