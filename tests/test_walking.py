@@ -418,33 +418,38 @@ def _pose(f) -> np.ndarray:
     return np.array([f.position[0], f.position[1], f.yaw])
 
 
-def test_foothold_correction_lands_the_swing_foot_on_the_plan_despite_a_slipping_stance():
-    """The 'robot' is the commanded model shifted by a slip that grows while a sole stands:
-    the measured soles are S(t) ∘ command. Uncorrected, each landing would be off by the
-    slip so far; corrected, every landing is on its planned footprint."""
+def _landings_under_slip(enabled: bool) -> tuple[np.ndarray, list[dict], np.ndarray]:
+    """Walk 8 steps with a 'robot' that is the commanded model shifted by a slip S growing while
+    a sole stands alone (measured soles = S ∘ command); the soles' poses 0.1 s after each touch-down."""
     from stepopt.walking.foothold import FootholdCorrection, FootholdParams, compose
 
     steps = straight_walk(8, 0.25)
     pg = PatternGenerator(Stance.from_pose(), steps, PARAMS)
-    fh = FootholdCorrection(FootholdParams(), PARAMS.dt)
-    slip_rate = np.array([0.004, 0.006, 0.004])  # [m/s, m/s, rad/s] of the standing robot
+    fh = FootholdCorrection(FootholdParams(enabled=enabled), PARAMS.dt)
+    slip_rate = np.array([0.004, 0.006, 0.004])  # [m/s, m/s, rad/s]
     S = np.zeros(3)
     cmd = pg.sample()
     real = {s: _pose(cmd.foot(s)) for s in ("left", "right")}
-    landed = {}
+    landed: dict[int, np.ndarray] = {}
     sched = pg.schedule
     while not pg.finished:
         s = pg.step()
         cmd = fh.correct(s, real["left"], real["right"])
-        phase = s.phase.value
-        if phase != "double":
+        if s.phase is not SupportPhase.DOUBLE:
             S = S + PARAMS.dt * slip_rate
         for side in ("left", "right"):
             real[side] = compose(S, _pose(cmd.foot(side)))
         i = sched.n_started(s.t) - 1
         if i >= 0 and s.t >= sched.touch_down[i] + 0.1 and i not in landed:
             landed[i] = real[steps[i]["side"]].copy()
+    return np.array([landed[i] for i in range(len(steps))]), steps, S
+
+
+def test_foothold_correction_lands_the_swing_foot_on_the_plan_despite_a_slipping_stance():
+    landed, steps, S = _landings_under_slip(enabled=True)
     assert np.linalg.norm(S[:2]) > 0.03  # 3.7 cm of slip in total
-    for i, d in enumerate(steps):
-        assert math.hypot(landed[i][0] - d["x"], landed[i][1] - d["y"]) < 3e-3, i
-        assert abs(landed[i][2] - d["theta"]) < 1e-3, i
+    planned = np.array([[d["x"], d["y"], d["theta"]] for d in steps])
+    assert np.max(np.linalg.norm(landed[:, :2] - planned[:, :2], axis=1)) < 3e-3
+    assert np.max(np.abs(landed[:, 2] - planned[:, 2])) < 1e-3
+    uncorrected, _, _ = _landings_under_slip(enabled=False)
+    assert np.max(np.linalg.norm(uncorrected[:, :2] - planned[:, :2], axis=1)) > 0.02
