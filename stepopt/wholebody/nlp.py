@@ -185,6 +185,14 @@ def footstep_parameters(layout: WholeBodyLayout, p0: np.ndarray, polygons: list[
     return pack_parameters(layout.footsteps, p0, np.zeros(3), polygons, [], [])
 
 
+def _footstep_blocks_sx(x: ca.SX | ca.MX, p: ca.SX | ca.MX, g: ca.SX | ca.MX) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """The footstep NLP's ``x``, ``P`` and ``g`` as SX (an MX graph of SX functions is expanded)."""
+    if isinstance(x, ca.SX):
+        return x, p, g
+    xs, ps = ca.SX.sym("x_fs", x.numel()), ca.SX.sym("p_fs", p.numel())
+    return xs, ps, ca.Function("footstep_g", [x, p], [g]).expand()(xs, ps)
+
+
 def build_wholebody_nlp(layout: WholeBodyLayout, foot: FootSize, config: WholeBodyConfig,
                         body: SoleFrameKinematics, q_ref: np.ndarray) -> WholeBodyNlp:
     """Build the symbolic blocks of ``layout`` (pure; the caller caches it).
@@ -196,21 +204,22 @@ def build_wholebody_nlp(layout: WholeBodyLayout, foot: FootSize, config: WholeBo
     n = layout.n
     fcfg = config.footsteps
     fs = build_nlp(layout.footsteps, foot, fcfg)
+    fs_x, fs_p, fs_g = _footstep_blocks_sx(fs.x, fs.p, fs.g)
     nj = int(q_ref.size)
-    q = fs.x[: 3 * n]
-    pw = fs.x[3 * n:]
+    q = fs_x[: 3 * n]
+    pw = fs_x[3 * n:]
     qj = ca.SX.sym("q_joints", nj)
     lam = ca.SX.sym("lambda", 1)
-    x = ca.vertcat(fs.x, qj, lam)
+    x = ca.vertcat(fs_x, qj, lam)
     target = ca.SX.sym("target", 3)
     boxes = ca.SX.sym("boxes", 7 * layout.n_boxes)
     n_box_spheres = len(config.box_spheres)
     n2 = 1 + n_box_spheres * layout.n_boxes + len(config.self_pairs)
     w2s = ca.SX.sym("w2_star", n2)
     e3s = ca.SX.sym("e3_star", 3)
-    P = ca.vertcat(fs.p, target, boxes, w2s, e3s)
+    P = ca.vertcat(fs_p, target, boxes, w2s, e3s)
 
-    p0 = fs.p[0:3]
+    p0 = fs_p[0:3]
     poses = [pw[3 * i: 3 * i + 3] for i in range(n)]
     ground = [p0] + poses
     A = ground[n - 1]
@@ -220,7 +229,7 @@ def build_wholebody_nlp(layout: WholeBodyLayout, foot: FootSize, config: WholeBo
     # Level 1: the other sole on its footprint.
     g_sole = ca.vertcat(p_o[0] - qn[0], p_o[1] - qn[1], p_o[2], R_o[2, 0], R_o[2, 1],
                         R_o[1, 0] * ca.cos(qn[2]) - R_o[0, 0] * ca.sin(qn[2]))
-    g1 = ca.vertcat(fs.g, g_sole)
+    g1 = ca.vertcat(fs_g, g_sole)
     lbg1 = np.concatenate([fs.lbg, np.zeros(6)])
     ubg1 = np.concatenate([fs.ubg, np.zeros(6)])
 
@@ -260,4 +269,4 @@ def build_wholebody_nlp(layout: WholeBodyLayout, foot: FootSize, config: WholeBo
     outputs = ca.Function("wholebody_outputs", [x, P], [hand, com_w, g2v, e3],
                           ["x", "p"], ["hand", "com", "g2", "e3"])
     return WholeBodyNlp(layout, x, P, g1, lbg1, ubg1, g2v, e3, e_post, e_step,
-                        int(fs.p.numel()), nj, outputs)
+                        int(fs_p.numel()), nj, outputs)
