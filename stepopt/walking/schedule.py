@@ -68,7 +68,11 @@ class Schedule:
                                f"{cr.size} crossing flags")
         object.__setattr__(self, "lift_off", lo)
         object.__setattr__(self, "crossing", cr)
-        if np.any(lo[1:] < self.touch_down[:-1] - _EPS):
+        P = self.params
+        ss = np.where(cr, P.crossing_single_support, P.single_support)
+        object.__setattr__(self, "_single_support", ss)
+        object.__setattr__(self, "_touch_down", lo + ss)
+        if np.any(lo[1:] < self._touch_down[:-1] - _EPS):
             raise WalkingError("schedule: a step lifts off before the previous one has landed")
 
     @classmethod
@@ -81,8 +85,7 @@ class Schedule:
     @property
     def single_support(self) -> np.ndarray:
         """Single-support (swing) duration ``T_ss,i`` of each step [s], (n,)."""
-        P = self.params
-        return np.where(self.crossing, P.crossing_single_support, P.single_support)
+        return self._single_support
 
     @property
     def n(self) -> int:
@@ -92,7 +95,7 @@ class Schedule:
     @property
     def touch_down(self) -> np.ndarray:
         """Touch-down time of each step ``lift_off + T_ss,i`` [s], (n,)."""
-        return self.lift_off + self.single_support
+        return self._touch_down
 
     def n_started(self, t: float) -> int:
         """Number of steps whose lift-off time is ``<= t`` [s] (they are committed)."""
