@@ -60,6 +60,7 @@ class GraspParams:
         retarget_distance: A target that moves more than this is followed [m] (new spline,
             and a new plan while steps remain).
         min_retarget_time: A retargeted hand spline lasts at least this long [s].
+        start_delay: The reach starts this long after the last touch-down [s].
         servo: Apply the hand-eye correction.
         servo_time_constant: Its low-pass time constant [s].
         servo_max: Its largest norm [m].
@@ -71,12 +72,13 @@ class GraspParams:
     lift: float = 0.10
     retarget_distance: float = 0.01
     min_retarget_time: float = 1.0
+    start_delay: float = 0.0
     servo: bool = True
     servo_time_constant: float = 0.3
     servo_max: float = 0.06
 
     def __post_init__(self) -> None:
-        for name in ("duration", "approach", "lift", "retarget_distance", "min_retarget_time",
+        for name in ("duration", "approach", "lift", "retarget_distance", "min_retarget_time", "start_delay",
                      "servo_time_constant", "servo_max"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):

@@ -86,7 +86,7 @@ class GraspPhase:
         if self.motion is not None and steps != self._steps:
             self.cancel(controller)
         t_lo = float(schedule.lift_off[-1]) if schedule.n else 0.0
-        t_td = schedule.last_touch_down
+        t_td = schedule.last_touch_down + self.params.start_delay
         if self.motion is None and t >= t_lo - 1e-9:
             self.motion = GraspMotion(self._planned_of(plan), self.target, t_td, min(t_lo, t_td),
                                       controller.posture_task.reference, self.params)

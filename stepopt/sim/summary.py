@@ -13,6 +13,9 @@ the end :meth:`SummaryRecorder.summary` gives a :class:`Summary`:
   settled (``landing_delay_s`` after touch-down, or at the end of the run), and
   the footprint it was planned to land on (the committed footprint of that
   step); ``landing_yaw_error_max_rad`` likewise for the heading;
+- ``sole_slip_max_m``: the largest horizontal drift of a standing, loaded sole
+  from where it was when it settled (``landing_delay_s`` after its touch-down,
+  or the start), i.e. slipping that the landing error does not see;
 - ``zmp_in_support_ratio``: fraction of control cycles whose measured ZMP lies
   at least the sensor margin inside the support polygon of the soles in contact;
 - ``grasp_error_m``: distance between the gripper frame measured in PyBullet and
@@ -101,6 +104,7 @@ class Summary:
     fall_reason: str | None = None
     fall_time_s: float | None = None
     landing_yaw_error_max_rad: float | None = None
+    sole_slip_max_m: float | None = None
     steps_planned: int = 0
     goal_error_m: float | None = None
     plans_received: int = 0
@@ -154,6 +158,8 @@ class SummaryRecorder:
         self.plan_changes_rejected = 0
         self.events_applied = 0
         self.retargets = 0
+        self._anchor: dict[str, np.ndarray | None] = {"left": None, "right": None}
+        self._slip: float | None = None
         self.timings: dict[str, list[float]] = {}
 
     def time(self, name: str, seconds: float) -> None:
@@ -182,10 +188,32 @@ class SummaryRecorder:
         if m.fall_reason is not None and self._fall is None:
             self._fall = (m.fall_reason, m.t)
         td = schedule.touch_down
+        self._track_slip(m, schedule, td)
         for i in range(schedule.n):
             if i in self._landings or m.t < td[i] + self.landing_delay_s - 1e-9:
                 continue
             self._land(i, schedule.steps[i], m)
+
+    def _track_slip(self, m: Measurement, schedule: Schedule, td: np.ndarray) -> None:
+        """Drift of each standing, loaded sole from its place once settled (see ``sole_slip_max_m``)."""
+        if self._fall is not None:
+            return
+        n_started = schedule.n_started(m.t)
+        i = schedule.swinging(m.t)
+        swinging = schedule.steps[i].side if i >= 0 else None
+        for side in ("left", "right"):
+            sole = m.sole(side)
+            last = next((j for j in range(n_started - 1, -1, -1) if schedule.steps[j].side == side), None)
+            settling = last is not None and m.t < td[last] + self.landing_delay_s - 1e-9
+            if side == swinging or settling or not sole.in_contact:
+                self._anchor[side] = None
+                continue
+            xy = sole.xy_yaw[:2]
+            anchor = self._anchor[side]
+            if anchor is None:
+                self._anchor[side] = xy.copy()
+            else:
+                self._slip = max(self._slip or 0.0, float(np.linalg.norm(xy - anchor)))
 
     def _land(self, i: int, f: Footprint, m: Measurement) -> None:
         sole = m.sole(f.side)
@@ -225,6 +253,7 @@ class SummaryRecorder:
             fall_reason=self._fall[0] if self._fall else None,
             fall_time_s=self._fall[1] if self._fall else None,
             landing_yaw_error_max_rad=max((s.yaw_error_rad for s in landed), default=None),
+            sole_slip_max_m=self._slip,
             steps_planned=schedule.n,
             goal_error_m=goal_error_m,
             plans_received=self.plans_received,

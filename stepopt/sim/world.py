@@ -62,6 +62,10 @@ class WorldParams:
         friction: Lateral friction coefficient of the floor and obstacles.
         use_inertia_from_file: Use the URDF inertias (not ones recomputed from
             the collision shapes).
+        sole_friction_anchor: Bullet friction anchors on the sole boxes (positional
+            friction-drift correction): without them a loaded sole creeps when its
+            contact points change (the CoP moving along the sole), by up to ~3 cm
+            while the robot bends to a ball on the ground.
         ball_radius: Radius of the ball of a hand goal [m] (0.05: a 10 cm ball).
         ball_mass: Its mass [kg].
         ball_settle_time: Longest the ball is simulated alone at build time to come to rest [s].
@@ -83,6 +87,7 @@ class WorldParams:
     friction: float = 1.0
     use_inertia_from_file: bool = True
     sole_spinning_friction: float = 0.05
+    sole_friction_anchor: bool = True
     ball_radius: float = 0.05
     ball_mass: float = 0.1
     ball_settle_time: float = 1.0
@@ -511,7 +516,8 @@ def build_world(scene: Scene, robot: Robot, params: WorldParams = WorldParams(),
         sole_links = tuple(int(pb.getJointInfo(body, f, physicsClientId=client)[16]) for f in sole_frames)
         efforts = np.array([pb.getJointInfo(body, j, physicsClientId=client)[10] for j in joints])
         for link in sole_links:
-            pb.changeDynamics(body, link, spinningFriction=params.sole_spinning_friction, physicsClientId=client)
+            pb.changeDynamics(body, link, spinningFriction=params.sole_spinning_friction,
+                              frictionAnchor=int(params.sole_friction_anchor), physicsClientId=client)
         world = World(client=client, robot=robot, scene=scene, params=params, body=body, floor_bodies=floor,
                       obstacle_bodies=bodies, joint_indices=joints, link_index=links,
                       sole_links=sole_links, sole_frames=sole_frames, effort_limits=efforts,  # type: ignore[arg-type]
