@@ -10,6 +10,7 @@ Modules, one concept each:
 - ``limits``: joint position and velocity limits as a velocity box
 - ``stack``: :class:`StackOfTasks` (strict hierarchy under joint limits)
 - ``spline``: :class:`WaypointTrajectory` (hand path through a way-point)
+- ``grasp``: :class:`~stepopt.control.grasp.GraspMotion` (the reach to a planned whole-body posture)
 - ``walking_controller``: :class:`WalkingController` (pattern generator -> joint commands)
 """
 
