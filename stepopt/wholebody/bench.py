@@ -153,7 +153,7 @@ def run_wholebody_bench(bench: BenchConfig | None = None, config: WholeBodyConfi
     cfg = replace(cfg, footsteps=replace(cfg.footsteps, compile=b.compile))  # type: ignore[arg-type]
     rng = np.random.default_rng(b.seed)
     planner = WholeBodyPlanner(cfg)
-    acc = {d: {"ms": [], "solve": [], "eval": [], "it": [], "ok": 0, "verified": 0, "err": [],
+    acc = {d: {"ms": [], "cpu": [], "solve": [], "eval": [], "it": [], "ok": 0, "verified": 0, "err": [],
                "cold": [], "cold_it": [], "cold_ok": 0, "split": []} for d in b.distances}
     base_ms: list[float] = []
     infeasible_bases = 0
@@ -184,15 +184,16 @@ def run_wholebody_bench(bench: BenchConfig | None = None, config: WholeBodyConfi
             row = acc[d]
             planner.warm_start = warm0
             moved = base + d * np.array([math.cos(a), math.sin(a), 0.0])
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             try:
                 plan = planner.plan(_scene(moved))
             except InfeasibleError:
                 row["ms"].append(1e3 * (time.perf_counter() - t0))
+                row["cpu"].append(1e3 * (time.process_time() - c0))
                 continue
-            ms = 1e3 * (time.perf_counter() - t0)
+            row["ms"].append(1e3 * (time.perf_counter() - t0))
+            row["cpu"].append(1e3 * (time.process_time() - c0))
             st = plan.stats
-            row["ms"].append(ms)
             row["verified"] += int(st.verified)
             row["err"].append(float(plan.extra["posture_check"]["hand_error"]))
             if not st.warm:
@@ -218,6 +219,8 @@ def run_wholebody_bench(bench: BenchConfig | None = None, config: WholeBodyConfi
         split = a["split"]
         overall = sum(s["overall"] for s in split)
         row = {"d": d, "replans": len(a["ms"]), **{f"{k}_ms": v for k, v in _summary(a["ms"]).items()},
+               "cpu_mean_ms": float(np.mean(a["cpu"])) if a["cpu"] else math.nan,
+               "cpu_p50_ms": float(np.median(a["cpu"])) if a["cpu"] else math.nan,
                "iterations_mean": float(np.mean(a["it"])) if a["it"] else math.nan,
                "success_rate": a["ok"] / max(n_ok, 1), "verified_rate": a["verified"] / max(n_ok, 1),
                "solve_mean_ms": float(np.mean(a["solve"])) if a["solve"] else math.nan,
@@ -247,19 +250,19 @@ def format_table(result: dict) -> str:
              f"compile={result['compile']}, {result['infeasible_bases']} bases infeasible",
              f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, CasADi {m['casadi']}, "
              f"load average at the end {la}",
-             f"{'d [m]':>6} {'mean':>6} {'p50':>6} {'p99':>6} {'max':>6} {'iter':>5} {'succ':>5} {'verif':>5} "
+             f"{'d [m]':>6} {'mean':>6} {'p50':>6} {'p99':>6} {'max':>6} {'cpu':>5} {'iter':>5} {'succ':>5} {'verif':>5} "
              f"| {'solve':>6} {'eval':>5} {'LA%':>4} | {'cold mean':>9} {'p50':>6} {'iter':>5} {'succ':>5} {'x':>5} "
              f"| {'paper':>5}"]
     for r in result["rows"]:
         c, s = r["baseline"], r["ipopt_split"]
         lines.append(
-            f"{r['d']:>6} {r['mean_ms']:6.1f} {r['p50_ms']:6.1f} {r['p99_ms']:6.1f} {r['max_ms']:6.1f} "
+            f"{r['d']:>6} {r['mean_ms']:6.1f} {r['p50_ms']:6.1f} {r['p99_ms']:6.1f} {r['max_ms']:6.1f} {r['cpu_mean_ms']:5.1f} "
             f"{r['iterations_mean']:5.1f} {r['success_rate']:5.0%} {r['verified_rate']:5.0%} "
             f"| {r['solve_mean_ms']:6.1f} {r['eval_mean_ms']:5.1f} {100 * s['linear_algebra']:4.0f} "
             f"| {c['mean']:9.1f} {c['p50']:6.1f} {c['iterations_mean']:5.1f} {c['success_rate']:5.0%} "
             f"{c['speedup']:4.1f}x | {r['paper_mean_ms'] or math.nan:5.1f}")
-    lines.append("mean/p50/p99/max [ms]: whole WholeBodyPlanner.plan replans (parameters, IPOPT, exact "
-                 "verification incl. coal); solve: IPOPT alone; eval: NLP function evaluations inside it; "
+    lines.append("mean/p50/p99/max [ms]: wall time of whole WholeBodyPlanner.plan replans (parameters, IPOPT, exact "
+                 "verification incl. coal); cpu: their mean CPU time of this process; solve: IPOPT alone; eval: NLP function evaluations inside it; "
                  "LA%: share of IPOPT CPU time in the linear algebra (MUMPS), from IPOPT's timing statistics; "
                  "cold: cold-start IPOPT on the same problem; x: cold/warm solve time")
     bp, w = result["base_plan_ms"], result["walk_and_grasp"]

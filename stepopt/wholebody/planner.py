@@ -81,6 +81,7 @@ class WholeBodyPlanner:
         self._warm: WholeBodyWarm | None = None
         self.last_problem: tuple | None = None
         self.collision = BodyCollisionModel(self.robot) if self.config.exact_collision.enabled else None
+        self._data = self.robot.model.createData()  # scratch data of the verification
 
     # ------------------------------------------------------------------ public
     def reset(self) -> None:
@@ -270,7 +271,7 @@ class WholeBodyPlanner:
         ground = [scene.start_pose(other_side(lay.first))] + [p for p in poses]
         side_a = reference_side(lay.first, lay.n)
         pv = verify_posture(self.robot, self.config, scene.foot, sol.x[sl["qj"]], side_a, ground[-2],
-                            ground[-1], lay.hand, target, boxes, self.collision)
+                            ground[-1], lay.hand, target, boxes, self.collision, self._data)
         return _Attempt(lay, sol, steps, pv, fp.ok, fp.violations, P)
 
     def _plan_cold(self, scene: Scene, target: np.ndarray, side: Side, first: Side, qf: np.ndarray | None,

@@ -90,14 +90,16 @@ def full_configuration(robot: Robot, q_joints: np.ndarray, side_a: Side, pose_a:
 def verify_posture(robot: Robot, config: WholeBodyConfig, foot: FootSize, q_joints: np.ndarray,
                    side_a: Side, pose_a: np.ndarray, pose_b: np.ndarray, hand_side: Side,
                    target: np.ndarray, boxes: list[Box],
-                   collision: BodyCollisionModel | None = None) -> PostureVerification:
+                   collision: BodyCollisionModel | None = None,
+                   data: pin.Data | None = None) -> PostureVerification:
     """Check the final posture standing on footprints ``pose_a`` (foot ``side_a``) and ``pose_b``.
 
     Args:
         collision: The URDF's collision shapes; ``None`` skips the exact check (6).
+        data: Scratch Pinocchio data of ``robot.model`` (default: a new one, about 0.3 ms).
     """
     model = robot.model
-    data = model.createData()
+    data = model.createData() if data is None else data
     v: list[str] = []
     q = full_configuration(robot, q_joints, side_a, pose_a, data)
     pin.framesForwardKinematics(model, data, q)
