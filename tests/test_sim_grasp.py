@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +12,7 @@ import pybullet as pb
 import pytest
 
 from stepopt.control import ControlError, WalkingController
-from stepopt.control.grasp import GraspParams, PlannedPosture
+from stepopt.control.grasp import GraspMotion, GraspParams, GraspRelease, PlannedPosture
 from stepopt.robot import Robot, load_robot
 from stepopt.scene import HandGoal, Scene, load_scene, parse_scene
 from stepopt.sim.grasp import GraspPhase
@@ -102,6 +103,35 @@ def test_reach_brings_the_model_gripper_to_the_planned_grasp(planner: GoalPlanne
     assert np.linalg.norm(pin.log3(M.rotation.T @ planned.gripper.rotation)) < 0.02
     com = pin.centerOfMass(robot.model, robot.model.createData(), q)
     assert np.linalg.norm(com - planned.com) < 5e-3
+
+
+def test_a_reach_given_up_returns_continuously_to_the_walk(robot: Robot) -> None:
+    """CoM blend and posture reference are continuous when the reach is given up, and back to the walk after."""
+    q = robot.q0.copy()
+    q[7:] += 0.2  # some other final posture
+    plan = {"posture": dict(zip(robot.joint_names, q[7:].tolist())), "base": q[:7].tolist()}
+    planned = PlannedPosture.from_plan(robot, plan, "right")
+    pg = PatternGenerator(start_stance(ground_scene()), [])
+    ctrl = WalkingController(robot)
+    ctrl.settle(pg.sample())
+    params = GraspParams(duration=2.0, release_time=0.5)
+    motion = GraspMotion(planned, np.array([0.4, -0.2, 0.6]), 0.0, 0.0, robot.q0_joints, params)
+    motion.start(ctrl.gripper_pose("right"), np.eye(3))
+    sample = pg.step()
+    for _ in range(199):  # to t = 1 s, mid-reach
+        sample = pg.step()
+    mid = motion.blend(sample)
+    joints = motion.posture_reference(sample.t)
+    release = GraspRelease(motion, sample.t, joints, np.eye(3), np.eye(3))
+    back = release.blend(sample)
+    assert np.allclose(back.com, mid.com) and np.allclose(back.com_vel, mid.com_vel)  # C1 at the switch
+    assert np.allclose(back.zmp_ref, mid.zmp_ref)
+    assert np.allclose(release.posture_reference(sample.t), joints)
+    assert not release.done(sample.t)
+    later = replace(sample, t=sample.t + 0.5)
+    assert release.done(later.t)
+    assert np.allclose(release.blend(later).com, later.com) and np.allclose(release.posture_reference(later.t),
+                                                                            robot.q0_joints)
 
 
 def test_grasp_params_and_plan_errors_name_the_problem(robot: Robot) -> None:

@@ -61,6 +61,8 @@ class GraspParams:
             and a new plan while steps remain).
         min_retarget_time: A retargeted hand spline lasts at least this long [s].
         start_delay: The reach starts this long after the last touch-down [s].
+        release_time: A reach given up (the footsteps changed) returns to the walking
+            references over this time [s] (:class:`GraspRelease`).
         servo: Apply the hand-eye correction.
         servo_time_constant: Its low-pass time constant [s].
         servo_max: Its largest norm [m].
@@ -73,12 +75,14 @@ class GraspParams:
     retarget_distance: float = 0.01
     min_retarget_time: float = 1.0
     start_delay: float = 0.0
+    release_time: float = 0.8
     servo: bool = True
     servo_time_constant: float = 0.3
     servo_max: float = 0.06
 
     def __post_init__(self) -> None:
         for name in ("duration", "approach", "lift", "retarget_distance", "min_retarget_time", "start_delay",
+                     "release_time",
                      "servo_time_constant", "servo_max"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
@@ -235,21 +239,76 @@ class GraspMotion:
         s, _ = smoothstep(t, self.t_prep, self.t1)
         return self.posture0 + s * (self.planned.q[7:] - self.posture0)
 
+    def com_weight(self, t: float) -> tuple[float, float]:
+        """``(σ, σ̇)`` of the CoM blend at ``t`` [s]."""
+        return smoothstep(t, self.t0, self.t1)
+
     def blend(self, sample: WalkingSample) -> WalkingSample:
         """``sample`` with its CoM and ZMP references moved towards the planned CoM at ``sample.t``."""
-        s, ds = smoothstep(sample.t, self.t0, self.t1)
-        if s == 0.0 and ds == 0.0:
-            return sample
-        cp = self.planned.com
-        c = np.asarray(sample.com, dtype=float)
-        com = (1.0 - s) * c + s * cp
-        vel = (1.0 - s) * np.asarray(sample.com_vel, dtype=float) + ds * (cp - c)
-        acc = (1.0 - s) * np.asarray(sample.com_acc, dtype=float)
-        zmp_ref = (1.0 - s) * np.asarray(sample.zmp_ref, dtype=float) + s * cp[:2]
-        zmp = (1.0 - s) * np.asarray(sample.zmp, dtype=float) + s * cp[:2]
-        return replace(sample, com=com, com_vel=vel, com_acc=acc, zmp_ref=zmp_ref, zmp=zmp)
+        return blend_com(sample, self.planned.com, *self.com_weight(sample.t))
 
     @property
     def finished_at(self) -> float:
         """End of the reach (hand and body) [s]."""
         return self.t1 if self.hand is None else max(self.t1, self.hand.t1)
+
+
+def blend_com(sample: WalkingSample, cp: np.ndarray, s: float, ds: float) -> WalkingSample:
+    """``sample`` with ``c* = (1-σ) c_pg + σ c_p``, ``ċ* = (1-σ) ċ_pg + σ̇ (c_p - c_pg)``, ZMP to ``c_p,xy``."""
+    if s == 0.0 and ds == 0.0:
+        return sample
+    c = np.asarray(sample.com, dtype=float)
+    com = (1.0 - s) * c + s * cp
+    vel = (1.0 - s) * np.asarray(sample.com_vel, dtype=float) + ds * (cp - c)
+    acc = (1.0 - s) * np.asarray(sample.com_acc, dtype=float)
+    zmp_ref = (1.0 - s) * np.asarray(sample.zmp_ref, dtype=float) + s * cp[:2]
+    zmp = (1.0 - s) * np.asarray(sample.zmp, dtype=float) + s * cp[:2]
+    return replace(sample, com=com, com_vel=vel, com_acc=acc, zmp_ref=zmp_ref, zmp=zmp)
+
+
+class GraspRelease:
+    """Return from a reach given up at ``t_c`` to the walking references over ``[t_c, t_c + T]``.
+
+    The CoM blend weight goes from its value and rate ``(σ_c, σ̇_c)`` to ``(0, 0)`` along
+    the cubic Hermite ``σ = (2τ³ - 3τ² + 1) σ_c + (τ³ - 2τ² + τ) T σ̇_c``,
+    ``τ = (t - t_c)/T`` (so the CoM reference keeps its position and velocity); with
+    ``ρ = smoothstep(t; t_c, t_c + T)`` the posture reference goes from the configuration
+    at ``t_c`` to the walking posture and the waist from its reference at ``t_c`` to the
+    walking one. The gripper task is dropped at ``t_c`` (the arm then follows the posture).
+
+    Args:
+        motion: The reach given up.
+        t: ``t_c`` [s].
+        joints: Joint configuration of the controller at ``t_c`` (nq - 7,) [rad].
+        waist: Waist orientation reference at ``t_c`` (3, 3).
+        waist_walk: Walking waist orientation reference (3, 3) (upright, heading of the feet).
+    """
+
+    def __init__(self, motion: GraspMotion, t: float, joints: np.ndarray, waist: np.ndarray,
+                 waist_walk: np.ndarray) -> None:
+        self.t0 = float(t)
+        self.t1 = self.t0 + motion.params.release_time
+        self.sigma, self.sigma_rate = motion.com_weight(t)
+        self.com = motion.planned.com.copy()
+        self.posture_start = np.asarray(joints, dtype=float).copy()
+        self.posture0 = motion.posture0.copy()
+        self.waist = WaypointTrajectory(pin.SE3(np.asarray(waist), np.zeros(3)),
+                                        pin.SE3(np.asarray(waist_walk), np.zeros(3)), self.t0, self.t1)
+
+    def done(self, t: float) -> bool:
+        """The walking references are back at ``t`` [s]."""
+        return t >= self.t1 - 1e-9
+
+    def posture_reference(self, t: float) -> np.ndarray:
+        """Posture reference at ``t`` [s]."""
+        r, _ = smoothstep(t, self.t0, self.t1)
+        return self.posture_start + r * (self.posture0 - self.posture_start)
+
+    def blend(self, sample: WalkingSample) -> WalkingSample:
+        """``sample`` with the CoM blend fading out."""
+        T = self.t1 - self.t0
+        tau = min(max((sample.t - self.t0) / T, 0.0), 1.0)
+        a, b = self.sigma, T * self.sigma_rate
+        s = (2 * tau**3 - 3 * tau**2 + 1) * a + (tau**3 - 2 * tau**2 + tau) * b
+        ds = ((6 * tau**2 - 6 * tau) * a + (3 * tau**2 - 4 * tau + 1) * b) / T if tau < 1.0 else 0.0
+        return blend_com(sample, self.com, s, ds)

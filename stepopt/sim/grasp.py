@@ -7,9 +7,10 @@ With ``n`` planned steps, lift-off ``t_lo`` and touch-down ``t_td`` of the last 
   of the current plan: the posture task's reference starts moving to the planned joints;
 - at ``t_td`` starts the reach: the gripper task (6D) follows the spline through the
   way-point, the waist the planned base orientation, the CoM the planned CoM;
-- when the footsteps change after ``t_lo`` (a replan after the ball moved), drops the
-  motion (gripper task removed, walking references back) and starts again with the
-  new last step;
+- when the footsteps change after ``t_lo`` (a replan after the ball moved), gives the
+  motion up: the gripper task is removed and a :class:`~stepopt.control.grasp.GraspRelease`
+  brings the CoM, waist and posture references back to the walk's smoothly; it starts
+  again with the new last step;
 - when the target moves (the measured ball, :meth:`retarget`), moves the hand's end;
 - :meth:`observe` feeds the hand-eye correction (measured versus model gripper).
 """
@@ -21,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from stepopt.control import WalkingController
-from stepopt.control.grasp import GraspMotion, GraspParams, PlannedPosture
+from stepopt.control.grasp import GraspMotion, GraspParams, GraspRelease, PlannedPosture
 from stepopt.robot import Robot
 from stepopt.walking import WalkingSample
 from stepopt.walking.schedule import Schedule
@@ -43,6 +44,7 @@ class GraspPhase:
         self.params = params
         self.target = np.asarray(target, dtype=float).reshape(3).copy()
         self.motion: GraspMotion | None = None
+        self.release: GraspRelease | None = None
         self.restarts = 0
         self._plan_id: int | None = None
         self._planned: PlannedPosture | None = None
@@ -67,14 +69,16 @@ class GraspPhase:
         model = controller.gripper_pose(self.side).translation  # type: ignore[arg-type]
         controller.set_gripper_offset(self.side, self.motion.observe(measured, model, dt))  # type: ignore[arg-type]
 
-    def cancel(self, controller: WalkingController) -> None:
-        """Drop the motion: gripper task removed, walking waist and posture references back."""
-        if self.motion is None:
+    def cancel(self, sample: WalkingSample, controller: WalkingController) -> None:
+        """Give the motion up at ``sample.t``: gripper task removed, a release back to the walking references."""
+        m = self.motion
+        if m is None:
             return
         controller.set_gripper_trajectory(self.side, None)  # type: ignore[arg-type]
         controller.set_gripper_offset(self.side, np.zeros(3))  # type: ignore[arg-type]
-        controller.set_waist_trajectory(None)
-        controller.set_posture_reference(self.motion.posture0)
+        waist = controller.waist_task.target.rotation if m.started else controller.waist_reference(sample)
+        self.release = GraspRelease(m, sample.t, controller.q[7:], waist, controller.waist_reference(sample))
+        controller.set_waist_trajectory(self.release.waist)
         self.motion = None
         self.restarts += 1
 
@@ -84,7 +88,15 @@ class GraspPhase:
         t = sample.t
         steps = tuple((f.side, f.x, f.y, f.theta) for f in schedule.steps)
         if self.motion is not None and steps != self._steps:
-            self.cancel(controller)
+            self.cancel(sample, controller)
+        if self.release is not None:
+            if self.release.done(t):
+                controller.set_waist_trajectory(None)
+                controller.set_posture_reference(self.release.posture0)
+                self.release = None
+            else:
+                controller.set_posture_reference(self.release.posture_reference(t))
+                return self.release.blend(sample)
         t_lo = float(schedule.lift_off[-1]) if schedule.n else 0.0
         t_td = schedule.last_touch_down + self.params.start_delay
         if self.motion is None and t >= t_lo - 1e-9:
