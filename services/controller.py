@@ -15,6 +15,9 @@ for the planner's liveliness token ``stepopt/alive/planner``, asks
   {"names", "positions"}, "phase", "step_index", "com", "zmp", "fell"}``
   (lengths [m], angles [rad], quaternion xyzw, time [s] of the simulation);
 - scripted events (``--script EVENTS.json``) move obstacles or the goal;
+- hand goals: the ball is a PyBullet body, the goal follows its measured place, the
+  planner service answers with whole-body plans and the reach is
+  :class:`stepopt.sim.grasp.GraspPhase`;
 - the summary (:class:`stepopt.sim.summary.Summary`) is printed on stdout at
   the end and written with ``--json FILE``.
 """
