@@ -117,6 +117,7 @@ class WalkingController:
         if self.q.shape != (model.nq,):
             raise ControlError(f"WalkingController: q has shape {self.q.shape}, the model needs ({model.nq},)")
         self.qd = np.zeros(model.nv)
+        self._fk_data = model.createData()  # for gripper_pose only
         self.reports: tuple[LevelReport, ...] = ()
         self.cycle_time = 0.0
 
@@ -164,9 +165,10 @@ class WalkingController:
 
     def gripper_pose(self, side: Side, q: np.ndarray | None = None) -> pin.SE3:
         """Placement of the ``side`` gripper at ``q`` (default: the current configuration)."""
-        data = self.robot.model.createData()
-        pin.framesForwardKinematics(self.robot.model, data, self.q if q is None else q)
-        return data.oMf[self.gripper_tasks[side].frame_id].copy()
+        frame = self.gripper_tasks[side].frame_id
+        data = self._fk_data
+        pin.forwardKinematics(self.robot.model, data, self.q if q is None else q)
+        return pin.updateFramePlacement(self.robot.model, data, frame).copy()
 
     # --- control cycle ---------------------------------------------------------------
     def _set_support(self, side: Side) -> None:
