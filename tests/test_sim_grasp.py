@@ -160,12 +160,17 @@ def test_the_ball_rests_on_the_table_and_the_hand_passes_through_it(robot: Robot
         assert moved[:2] == pytest.approx([1.7, -0.5], abs=5e-3) and moved[2] == pytest.approx(ball[2], abs=2e-3)
         pos = world.ball_position()
         world.set_configuration(robot.q0)
-        for link, touches in ((hand, False), (arm, True)):
+
+        def touches(link: int) -> bool:
             s = pb.getLinkState(world.body, link, physicsClientId=world.client)
             pb.resetBasePositionAndOrientation(world.ball_body, s[0], (0, 0, 0, 1), physicsClientId=world.client)
             pb.performCollisionDetection(physicsClientId=world.client)
-            contacts = pb.getContactPoints(world.body, world.ball_body, link, -1, physicsClientId=world.client)
-            assert bool(contacts) == touches, (link, contacts)
+            return bool(pb.getContactPoints(world.body, world.ball_body, link, -1, physicsClientId=world.client))
+
+        left = world.link_index["l_hand"]
+        assert not touches(hand) and touches(arm) and touches(left)
+        world.set_grasping_hand("left")  # an event gave the ball to the left hand
+        assert touches(hand) and not touches(left)
         world.place_ball(pos)
 
 

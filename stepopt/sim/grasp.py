@@ -62,6 +62,14 @@ class GraspPhase:
         if self.motion is not None:
             self.motion.retarget(t, self.target)
 
+    def switch_side(self, side: str, sample: WalkingSample, controller: WalkingController) -> None:
+        """Grasp with the ``side`` hand from now on (a motion of the other hand is given up)."""
+        if side == self.side:
+            return
+        self.cancel(sample, controller)
+        self.side = side
+        self._plan_id = None
+
     def observe(self, measured: np.ndarray, controller: WalkingController, dt: float) -> None:
         """Hand-eye correction from the measured gripper position [m] and the controller's model."""
         if self.motion is None or not self.motion.started:

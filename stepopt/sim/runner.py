@@ -291,6 +291,7 @@ class ClosedLoop:
             first = self._wait_first_plan(plan_timeout)
             self.pg = PatternGenerator(self.start, self._footprints(first), config.gait)
             self.current_plan = first
+            self.sample = self.pg.sample()
             self.recorder.plans_received += 1
             self.controller = WalkingController(self.robot, config.controller, q=start_configuration(self.robot, scene))
             self.q_cmd = self.controller.settle(self.pg.sample())
@@ -393,6 +394,9 @@ class ClosedLoop:
                 self._apply_plan(u.plan)
             else:
                 self.plan_errors.append(u.error or "")
+        if self.grasp is not None and not isinstance(self.scene.goal, HandGoal):  # an event gave a stance goal
+            self.grasp.cancel(self.sample, self.controller)
+            self.grasp = None
         if self.grasp is not None:
             self._track_ball()
         c1 = time.perf_counter()
@@ -434,6 +438,8 @@ class ClosedLoop:
     def _track_ball(self) -> None:
         """The ball at rest away from the goal becomes the goal (replan while steps remain); the reach follows the goal."""
         assert self.grasp is not None and isinstance(self.scene.goal, HandGoal)
+        if self.scene.goal.side != self.grasp.side:  # an event gave the ball to the other hand
+            self.grasp.switch_side(self.scene.goal.side, self.sample, self.controller)
         ball = self.world.ball_position()
         goal = np.asarray(self.scene.goal.point, dtype=float)
         if (ball is not None and self.world.ball_speed() <= self.config.ball_rest_speed

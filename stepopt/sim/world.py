@@ -348,9 +348,11 @@ class World:
         for i, (old, new) in enumerate(zip(self.scene.obstacles, scene.obstacles)):
             if old != new:
                 self.move_obstacle(i, new)
-        goal_changed = scene.goal != self.scene.goal
+        old = self.scene.goal
         self.scene = scene
-        if goal_changed and isinstance(scene.goal, HandGoal):
+        if scene.goal != old and isinstance(scene.goal, HandGoal) and self.ball_body is not None:
+            if not isinstance(old, HandGoal) or old.side != scene.goal.side:
+                self.set_grasping_hand(scene.goal.side)
             self.place_ball(np.asarray(scene.goal.point, dtype=float))
 
     # ------------------------------------------------------------------ ball
@@ -365,6 +367,16 @@ class World:
         pb.resetBasePositionAndOrientation(self.ball_body, [float(v) for v in point], (0, 0, 0, 1),
                                            physicsClientId=self.client)
         pb.resetBaseVelocity(self.ball_body, (0, 0, 0), (0, 0, 0), physicsClientId=self.client)
+
+    def set_grasping_hand(self, side: str) -> None:
+        """The ball passes through the ``side`` hand and fingers only (the other hand collides again)."""
+        if self.ball_body is None:
+            raise SimulationError("set_grasping_hand: the scene has no hand goal, so the world has no ball")
+        cfg = self.robot.config
+        for s, frame in (("left", cfg.left_gripper), ("right", cfg.right_gripper)):
+            for link in _hand_links(self.body, self.link_index, frame, self.client):
+                pb.setCollisionFilterPair(self.body, self.ball_body, link, -1, int(s != side),
+                                          physicsClientId=self.client)
 
     def ball_position(self) -> NDArray[np.float64] | None:
         """Measured centre of the ball [m] (``None`` without a ball)."""
@@ -525,10 +537,7 @@ def build_world(scene: Scene, robot: Robot, params: WorldParams = WorldParams(),
                       _base_inertial=tuple(pb.getDynamicsInfo(body, -1, physicsClientId=client)[3:5]),
                       ball_body=ball)
         if ball is not None and isinstance(scene.goal, HandGoal):
-            cfg = robot.config
-            hand = cfg.left_gripper if scene.goal.side == "left" else cfg.right_gripper
-            for link in _hand_links(body, links, hand, client):
-                pb.setCollisionFilterPair(body, ball, link, -1, 0, physicsClientId=client)
+            world.set_grasping_hand(scene.goal.side)
         q = start_configuration(robot, scene)
         world.set_configuration(q)
         pb.setJointMotorControlArray(body, joints, pb.POSITION_CONTROL, targetPositions=q[7:].tolist(),
