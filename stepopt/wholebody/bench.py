@@ -66,7 +66,7 @@ class BenchConfig:
     distances: tuple[float, ...] = DISTANCES
     seed: int = 1
     compile: str = "sync"
-    timing_samples: int = 5
+    timing_samples: int = 20
     walk_repeats: int = 10
 
 
