@@ -26,8 +26,7 @@ import numpy as np
 
 from stepopt.errors import SceneError
 from stepopt.footsteps.step import Side, number_field, pose_from_json
-from stepopt.geometry.exact import footprint_distance
-from stepopt.geometry.footprint import FootSize
+from stepopt.geometry.footprint import FootSize, footprints_overlap
 from stepopt.geometry.obstacles import Bar, Box, CircleHole, Obstacle, PolygonHole
 
 SCENE_VERSION = 1
@@ -228,7 +227,7 @@ def parse_scene(obj: Any) -> Scene:
     first = obj.get("first")
     if first is not None and first not in ("left", "right"):
         raise SceneError("first", f"must be 'left' or 'right', got {first!r}")
-    if footprint_distance(left, right, foot) <= 0.0:
+    if footprints_overlap(left, right, foot):
         raise SceneError("start", "start feet overlap: place the left and right soles apart")
     rel_y = -math.sin(right[2]) * (left[0] - right[0]) + math.cos(right[2]) * (left[1] - right[1])
     if rel_y <= 0:

@@ -17,8 +17,8 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Point, Polygon
 
-from stepopt.geometry.exact import footprint_distance, footprint_obstacle_distance, footprint_polygons
-from stepopt.geometry.footprint import FootSize
+from stepopt.geometry.exact import footprint_distance, footprint_overlap_area, footprint_obstacle_distance, footprint_polygons
+from stepopt.geometry.footprint import FootSize, footprints_overlap
 from stepopt.geometry.obstacles import Bar, Box, CircleHole, PolygonHole
 from stepopt.geometry.smooth import (
     consecutive_feet_separation,
@@ -242,3 +242,19 @@ def test_box_ground_footprint_turns_with_yaw() -> None:
     xs, ys = box.corners()[:, 0], box.corners()[:, 1]
     assert np.ptp(xs) == pytest.approx(0.4) and np.ptp(ys) == pytest.approx(0.8)
     assert Polygon(box.corners()).exterior.is_ccw
+
+
+def test_separating_axis_overlap_test_agrees_with_shapely() -> None:
+    """footprints_overlap (plain-Python SAT) says 'touch or overlap' exactly when shapely's distance is 0."""
+    rng = np.random.default_rng(21)
+    both = 0
+    for _ in range(3000):
+        a = np.array([0.0, 0.0, rng.uniform(-math.pi, math.pi)])
+        b = np.array([*rng.uniform(-0.35, 0.35, 2), rng.uniform(-math.pi, math.pi)])
+        apart = footprint_distance(a, b, FOOT) > 1e-9
+        overlapping = footprint_overlap_area(a, b, FOOT) > 1e-12
+        if not apart and not overlapping:
+            continue  # touching within rounding: either answer is right
+        assert footprints_overlap(a, b, FOOT) == overlapping, (a, b)
+        both += overlapping
+    assert 300 < both < 2700  # both outcomes were exercised

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,3 +39,29 @@ class FootSize:
 
     def to_json(self) -> dict:
         return {"length": self.length, "width": self.width}
+
+
+def footprints_overlap(pose_a: Pose, pose_b: Pose, size: FootSize) -> bool:
+    """Whether two sole rectangles at ``pose_a`` and ``pose_b`` touch or overlap (exact).
+
+    Separating-axis test: two convex polygons are apart (distance > 0) exactly when
+    the projections of their corners on one of their edge normals — here the sole
+    axes ``u = (cos θ, sin θ)`` and ``v = (-sin θ, cos θ)`` of either sole — leave a
+    gap. Plain Python, for single checks (request validation); the verification of
+    whole plans uses shapely (:mod:`stepopt.geometry.exact`).
+    """
+    a, b = size.half_extents
+
+    def corners(p: Pose) -> list[tuple[float, float]]:
+        c, s = math.cos(p[2]), math.sin(p[2])
+        return [(p[0] + c * x - s * y, p[1] + s * x + c * y) for x, y in ((a, b), (-a, b), (-a, -b), (a, -b))]
+
+    ca_, cb_ = corners(pose_a), corners(pose_b)
+    for th in (pose_a[2], pose_b[2]):
+        c, s = math.cos(th), math.sin(th)
+        for nx, ny in ((c, s), (-s, c)):
+            pa = [nx * x + ny * y for x, y in ca_]
+            pb = [nx * x + ny * y for x, y in cb_]
+            if max(pa) < min(pb) or max(pb) < min(pa):
+                return False
+    return True

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import json
 import math
+
+import orjson
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any
@@ -99,12 +101,23 @@ def decode(payload: bytes, limits: Limits) -> dict[str, Any]:
     UTF-8, invalid JSON, ``NaN``/``Infinity``, nesting too deep, and anything that
     is not a JSON object. A number that overflows a double (``1e999``) decodes to
     ``inf`` and is refused by the field's own check (every number must be finite).
+
+    orjson decodes the payload (strict JSON, about ten times faster than the standard
+    library: the service's overhead per request is mostly JSON); a payload it refuses
+    is decoded again by the standard library, whose errors name line and column and
+    which lets the field checks name an overflowing number.
     """
     if len(payload) > limits.max_payload_bytes:
         raise ProtocolError(
             ErrorCode.INVALID_REQUEST,
             f"payload of {len(payload)} bytes exceeds the limit of {limits.max_payload_bytes} bytes",
         )
+    try:
+        obj = orjson.loads(payload)
+        if isinstance(obj, dict):
+            return obj
+    except orjson.JSONDecodeError:
+        pass  # the standard decoder below says precisely what is wrong
     try:
         text = payload.decode("utf-8")
     except UnicodeDecodeError as e:
@@ -123,8 +136,13 @@ def decode(payload: bytes, limits: Limits) -> dict[str, Any]:
 
 
 def encode(obj: dict[str, Any]) -> bytes:
-    """Encode a message as compact UTF-8 JSON (``NaN`` refused: it is not JSON)."""
-    return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode("utf-8")
+    """Encode a message as compact UTF-8 JSON (orjson; numpy scalars and arrays as numbers and lists).
+
+    orjson writes a non-finite float as ``null`` rather than refusing it: the messages
+    built in stepopt hold only finite numbers (a plan is verified before it is sent,
+    which needs finite poses), and the schemas' ``"type": "number"`` would flag a null.
+    """
+    return orjson.dumps(obj, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
 # ---------------------------------------------------------------- field checks
