@@ -64,7 +64,7 @@ from stepopt.protocol import (
     plan_update,
 )
 from stepopt.scene import Scene, parse_scene
-from stepopt.sim.planning import GoalPlanner
+from stepopt.planning import GoalPlanner
 from stepopt.zenoh_session import open_session
 
 log = logging.getLogger("stepopt.service.planner")

@@ -26,7 +26,7 @@ log = logging.getLogger("stepopt.service.planner")
 
 
 class Planner(Protocol):
-    """What the service plans with: :class:`stepopt.sim.planning.GoalPlanner` (footstep planner for
+    """What the service plans with: :class:`stepopt.planning.GoalPlanner` (footstep planner for
     stance goals, whole-body planner for hand goals) or a bare :class:`stepopt.planner.Planner`."""
 
     def plan(self, scene: Scene, committed: list[Footstep] | None = None) -> Plan: ...

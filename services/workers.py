@@ -55,7 +55,7 @@ def _child_main(conn: Connection, setup: WorkerSetup) -> None:
     from services.config import setup_logging
     from services.requests import PlannerPool, handle_plan_request
     from stepopt.planner import PlannerConfig, SolverCache
-    from stepopt.sim.planning import GoalPlanner
+    from stepopt.planning import GoalPlanner
 
     setup_logging(setup.log_level)
     cache = SolverCache(PlannerConfig.from_dict(setup.planner))

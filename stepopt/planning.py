@@ -1,4 +1,4 @@
-"""One planner for every goal kind, with committed steps: what the walking loop asks for.
+"""One planner for every goal kind, with committed steps: what the walking loop and the service ask for.
 
 - a stance goal goes to the :class:`~stepopt.planner.FootstepPlanner` (committed
   steps held fixed inside its NLP, warm replans);

@@ -17,7 +17,7 @@ from stepopt.robot import Robot, load_robot
 from stepopt.scene import HandGoal, Scene, load_scene, parse_scene
 from stepopt.sim.grasp import GraspPhase
 from stepopt.sim.measurement import Measurement
-from stepopt.sim.planning import GoalPlanner
+from stepopt.planning import GoalPlanner
 from stepopt.sim.runner import ClosedLoop, InProcessPlanner, SimConfig, start_stance
 from stepopt.sim.world import build_world
 from stepopt.simulate import simulate_main

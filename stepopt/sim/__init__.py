@@ -6,7 +6,6 @@ Modules, one concept each:
 - ``measurement``: what the robot's sensors tell (pose, joints, soles, ZMP, falls)
 - ``events``: scripted scene changes (a goal or an obstacle moved at time t)
 - ``summary``: the summary of a run, computed from the measurements
-- ``planning``: one planner for every goal kind, with committed steps (:class:`GoalPlanner`)
 - ``grasp``: the grasp of a hand goal inside the loop (:class:`GraspPhase`)
 - ``runner``: the closed loop planner → pattern generator → controller → PyBullet
 """

@@ -15,7 +15,7 @@ Every control period ``T = gait.dt`` (5 ms, 200 Hz)::
     measurement (base, joints, soles, ZMP, fall) → summary
 
 Plans come from a :class:`PlanSource`: :class:`InProcessPlanner` (a
-:class:`~stepopt.sim.planning.GoalPlanner`, footstep or whole-body planner by
+:class:`~stepopt.planning.GoalPlanner`, footstep or whole-body planner by
 goal kind, called synchronously, the plan applies in the same cycle) or the Zenoh client of ``services/controller.py``
 (plans arrive asynchronously, a few cycles later). Steps whose swing passes
 over a bar get a high swing arc (:func:`assign_arcs`).
@@ -55,7 +55,7 @@ from stepopt.scene import HandGoal, Scene, StanceGoal
 from stepopt.sim.events import Event, EventScript, apply_event
 from stepopt.sim.grasp import GraspPhase
 from stepopt.sim.measurement import Measurement, SensorParams, Sensors
-from stepopt.sim.planning import GoalPlanner
+from stepopt.planning import GoalPlanner
 from stepopt.sim.summary import Summary, SummaryRecorder
 from stepopt.sim.world import SimulationError, World, WorldParams, build_world, start_configuration
 from stepopt.walking import CommittedStepError, Footprint, GaitParams, PatternGenerator, Stance, SwingArc
