@@ -34,6 +34,10 @@ DEFAULT_SPHERES: tuple[BodySphere, ...] = (
     _s("r_shin", "r_shank", (0.0, 0.0, -0.15), 0.06),
     _s("l_elbow", "l_forearm", (0.0, 0.0, 0.0), 0.05),
     _s("r_elbow", "r_forearm", (0.0, 0.0, 0.0), 0.05),
+    _s("l_forearm", "l_forearm", (0.0, 0.0, -0.14), 0.05),
+    _s("r_forearm", "r_forearm", (0.0, 0.0, -0.14), 0.05),
+    _s("l_palm", "l_hand", (0.0, 0.0, -0.04), 0.04),
+    _s("r_palm", "r_hand", (0.0, 0.0, -0.04), 0.04),
     _s("l_hand", "l_hand", (0.0, 0.0, -0.07), 0.06),
     _s("r_hand", "r_hand", (0.0, 0.0, -0.07), 0.06),
 )
@@ -41,8 +45,11 @@ DEFAULT_SPHERES: tuple[BodySphere, ...] = (
 
 DEFAULT_BOX_SPHERES: tuple[str, ...] = (
     "chest", "head", "waist", "l_thigh", "r_thigh", "l_knee", "r_knee", "l_shin", "r_shin",
-    "l_elbow", "r_elbow")
-"""Spheres kept away from boxes (tables); the hands are not, they grasp on them."""
+    "l_elbow", "r_elbow", "l_forearm", "r_forearm", "l_palm", "r_palm")
+"""Spheres kept away from boxes (tables, shelves). The palms too: their sphere covers the upper
+two thirds of the hand 5 to 13 cm above the grasp point, so an object lying on a box stays
+reachable while the hand and forearm shapes stay out of the box (the exact check on the URDF
+shapes found them 17 mm inside a shelf when only the torso, legs and elbows were kept out)."""
 
 DEFAULT_SELF_PAIRS: tuple[tuple[str, str], ...] = tuple(
     (a, b) for a in ("l_hand", "r_hand") for b in ("chest", "waist", "l_thigh", "r_thigh")
