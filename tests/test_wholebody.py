@@ -66,7 +66,9 @@ def _check_independently(planner: WholeBodyPlanner, scene: Scene, plan_json: dic
     assert planner.collision is not None
     rep = planner.collision.report(q, [o for o in scene.obstacles if isinstance(o, Box)])
     assert rep.self_contacts() == [] and rep.box_contacts() == []
-    assert plan_json["posture_check"]["exact_min_self_distance"] == pytest.approx(rep.min_self)
+    check = plan_json["posture_check"]
+    assert check["exact_min_self_distance"] == pytest.approx(rep.min_self)
+    assert check["exact_min_selected_self_distance"] >= check["exact_min_self_distance"]
 
 
 @pytest.mark.parametrize("path", SCENES, ids=[p.stem for p in SCENES])
@@ -145,6 +147,8 @@ def test_collision_pairs_skip_adjacent_links(shapes: BodyCollisionModel) -> None
     n = len(shapes.shape_names)
     assert len(pairs) + len(shapes.reference_contacts) >= n * (n - 1) // 2 - 2 * n
     assert shapes.reference_contacts == ()
+    # The NLP's hand/torso sphere pair maps to the link shapes of the hand and chest.
+    assert ("chest_0", "r_hand_0") in shapes.pairs_between({"r_hand"}, {"chest"})
 
 
 def test_box_distance_matches_sphere_shape_analytically(planner: WholeBodyPlanner,

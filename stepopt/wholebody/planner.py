@@ -82,6 +82,10 @@ class WholeBodyPlanner:
         self.last_problem: tuple | None = None
         self.collision = BodyCollisionModel(self.robot) if self.config.exact_collision.enabled else None
         self._data = self.robot.model.createData()  # scratch data of the verification
+        # Link-shape pairs of the NLP's self-collision sphere pairs (reported apart in the plan).
+        self._selected_pairs: frozenset[tuple[str, str]] = frozenset() if self.collision is None else frozenset(
+            pair for a, b in self.config.self_pairs
+            for pair in self.collision.pairs_between({self.config.sphere(a).frame}, {self.config.sphere(b).frame}))
 
     # ------------------------------------------------------------------ public
     def reset(self) -> None:
@@ -330,19 +334,22 @@ class WholeBodyPlanner:
             "posture_check": {"hand_error": pv.hand_error, "com_margin": pv.com_margin,
                               "min_box_distance": _fin(pv.min_box_distance),
                               "min_self_distance": _fin(pv.min_self_distance),
-                              **_exact_json(pv)},
+                              **_exact_json(pv, self._selected_pairs)},
             "base": pv.q[:7].tolist(),
         }
         return Plan(tuple(att.steps), scene.foot, stats, pv.hand_error, 0.0, 0, (), float("nan"),
                     float("nan"), extra)
 
 
-def _exact_json(pv: PostureVerification) -> dict:
-    """The exact (URDF shapes) distances of a verified posture, for the plan JSON [m]."""
+def _exact_json(pv: PostureVerification, selected: frozenset[tuple[str, str]]) -> dict:
+    """The exact (URDF shapes) distances of a verified posture, for the plan JSON [m]:
+    all checked self pairs, the pairs of the NLP's selected sphere pairs, the boxes."""
     if pv.exact is None:
         return {}
     closest = min(pv.exact.self_pairs, key=lambda p: p.distance, default=None)
+    sel = [p.distance for p in pv.exact.self_pairs if (p.a, p.b) in selected]
     return {"exact_min_self_distance": _fin(pv.exact.min_self),
+            "exact_min_selected_self_distance": _fin(min(sel, default=float("inf"))),
             "exact_closest_self_pair": None if closest is None else [closest.a, closest.b],
             "exact_min_box_distance": _fin(pv.exact.min_box)}
 
