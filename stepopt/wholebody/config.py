@@ -134,6 +134,9 @@ class WholeBodyConfig:
             below this (IPOPT ``acceptable_tol``, ``acceptable_iter = 1``) with constraints met to
             ``1e-7``: the last iterations only polish the lowest-priority regularisation, and the
             plan is verified exactly anyway. ``0`` disables it.
+        warm_fast_steps: Warm replans skip IPOPT's residual check of each linear solve
+            (``fast_step_computation``) and its second-order corrections (``max_soc = 0``):
+            about 10 % less CPU a replan, the same iteration counts.
         exact_collision: The verification's exact collision check (URDF shapes, coal).
         warm_shift: Warm start of replans: shift the previous footprints by the target's
             horizontal displacement ``Δ``, ``p_i ← p_i + min(1, i/(n-1)) Δ`` (the final stance and
@@ -161,6 +164,7 @@ class WholeBodyConfig:
     warm_bound_push: float = 1e-6
     warm_acceptable_tol: float = 1e-3
     warm_shift: bool = True
+    warm_fast_steps: bool = True
     exact_collision: ExactCollisionCheck = field(default_factory=ExactCollisionCheck)
 
     def warm_ipopt_options(self) -> dict[str, str | float]:
@@ -169,6 +173,8 @@ class WholeBodyConfig:
             "warm_start_init_point": "yes", "warm_start_bound_push": self.warm_bound_push,
             "warm_start_mult_bound_push": self.warm_bound_push, "mu_init": self.warm_mu_init,
             "mu_strategy": self.warm_mu_strategy}
+        if self.warm_fast_steps:
+            opts.update({"fast_step_computation": "yes", "max_soc": 0})
         if self.warm_acceptable_tol > 0.0:
             opts.update({"acceptable_tol": self.warm_acceptable_tol, "acceptable_iter": 1,
                          "acceptable_constr_viol_tol": 1e-7})
