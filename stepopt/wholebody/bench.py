@@ -154,7 +154,7 @@ def run_wholebody_bench(bench: BenchConfig | None = None, config: WholeBodyConfi
     rng = np.random.default_rng(b.seed)
     planner = WholeBodyPlanner(cfg)
     acc = {d: {"ms": [], "cpu": [], "solve": [], "eval": [], "it": [], "ok": 0, "verified": 0, "err": [],
-               "cold": [], "cold_it": [], "cold_ok": 0, "split": []} for d in b.distances}
+               "cold": [], "cold_it": [], "cold_ok": 0, "split": [], "fallbacks": []} for d in b.distances}
     base_ms: list[float] = []
     infeasible_bases = 0
     warmup_s = 0.0
@@ -197,6 +197,7 @@ def run_wholebody_bench(bench: BenchConfig | None = None, config: WholeBodyConfi
             row["verified"] += int(st.verified)
             row["err"].append(float(plan.extra["posture_check"]["hand_error"]))
             if not st.warm:
+                row["fallbacks"].append(planner.last_warm_failure or "?")
                 continue
             row["ok"] += 1
             row["solve"].append(st.solve_ms)
@@ -226,6 +227,7 @@ def run_wholebody_bench(bench: BenchConfig | None = None, config: WholeBodyConfi
                "solve_mean_ms": float(np.mean(a["solve"])) if a["solve"] else math.nan,
                "eval_mean_ms": float(np.mean(a["eval"])) if a["eval"] else math.nan,
                "max_hand_error_m": float(max(a["err"], default=math.nan)),
+               "fallbacks": a["fallbacks"],
                "baseline": {**_summary(a["cold"]),
                             "iterations_mean": float(np.mean(a["cold_it"])) if a["cold_it"] else math.nan,
                             "success_rate": a["cold_ok"] / max(len(a["cold"]), 1)},
@@ -265,6 +267,9 @@ def format_table(result: dict) -> str:
                  "verification incl. coal); cpu: their mean CPU time of this process; solve: IPOPT alone; eval: NLP function evaluations inside it; "
                  "LA%: share of IPOPT CPU time in the linear algebra (MUMPS), from IPOPT's timing statistics; "
                  "cold: cold-start IPOPT on the same problem; x: cold/warm solve time")
+    for r in result["rows"]:
+        for why in r["fallbacks"]:
+            lines.append(f"d = {r['d']} m: warm replan fell back to a cold plan: {why}")
     bp, w = result["base_plan_ms"], result["walk_and_grasp"]
     lines.append(f"cold base plans (step-count search, verified): p50 {bp['p50']:.0f} ms, mean {bp['mean']:.0f} ms, "
                  f"max {bp['max']:.0f} ms")

@@ -62,6 +62,13 @@ class _Attempt:
     def ok(self) -> bool:
         return self.sol.success and self.footprints_ok and self.posture.ok
 
+    @property
+    def why(self) -> str:
+        """Why the attempt was refused: the solver status, else the first violation."""
+        if not self.sol.success:
+            return f"solver: {self.sol.status}"
+        return (self.footprint_violations + self.posture.violations + ["?"])[0]
+
 
 class WholeBodyPlanner:
     """Plans footsteps and the final posture for hand goals; holds the warm start.
@@ -80,6 +87,7 @@ class WholeBodyPlanner:
         self._solvers: dict[tuple, WholeBodySolvers] = {}
         self._warm: WholeBodyWarm | None = None
         self.last_problem: tuple | None = None
+        self.last_warm_failure: str | None = None  # why the last warm attempt fell back to a cold plan
         self.collision = BodyCollisionModel(self.robot) if self.config.exact_collision.enabled else None
         self._data = self.robot.model.createData()  # scratch data of the verification
         # Link-shape pairs of the NLP's self-collision sphere pairs (reported apart in the plan).
@@ -130,12 +138,14 @@ class WholeBodyPlanner:
         first = scene.first or (w.layout.first if w is not None else self._first(scene, target, goal.side))
         sig = self._signature(scene, goal.side, first, qf)
         counter = [0]
+        self.last_warm_failure = None
         if w is not None and w.signature == sig:
             solver = "ipopt_warm" if self.config.warm_solver == "ipopt" else "sqp"
             x0 = self._shifted(scene, w, target) if self.config.warm_shift else w.x
             att = self._solve(scene, w.layout, target, qf, x0, w.lam_x, w.lam_g, solver, counter)
             if att.ok:
                 return self._finish(scene, att, counter, t0, warm=True)
+            self.last_warm_failure = att.why
         return self._plan_cold(scene, target, goal.side, first, qf, sig, counter, t0)
 
     @property
@@ -301,9 +311,7 @@ class WholeBodyPlanner:
                 self._warm = WholeBodyWarm(sig, layout, att.sol.x, att.sol.levels[-1].lam_x,
                                            att.sol.levels[-1].lam_g, target.copy())
                 return self._finish(scene, att, counter, t0, warm=False)
-            why = (att.sol.status if not att.sol.success else
-                   (att.footprint_violations + att.posture.violations + ["?"])[0])
-            failures.append(f"{n} steps: {why}")
+            failures.append(f"{n} steps: {att.why}")
             if best is None or att.posture.hand_error < best.posture.hand_error:
                 best = att
         raise InfeasibleError("no verified whole-body plan reaches the target: " + "; ".join(failures[-3:]))
