@@ -10,18 +10,34 @@
   The whole-body extras (final posture, predicted hand and CoM, base pose) are
   those of the new final stance.
 
+Walking clearance of tall boxes (hand goals): the whole-body planner keeps the
+*final* posture off boxes, but of the walk before it only the soles (2 cm off a
+box's ground footprint). The hanging arms of the walking posture reach 0.39 m
+to the side of the feet's midline, 0.23 m beyond the outer sole edge, down to
+0.54 m above the floor (PyBullet AABBs of the hand and finger links at ``q0``),
+so a walk that passes beside a table within that distance hits its edge with a
+hand (``sim_grasp_behind``: the robot walked backwards round to the ball with
+its left side 0.17 m from a table and fell). :class:`WalkClearance` therefore
+plans hand goals with each box whose top is above ``min_height`` widened, for
+the footprints only, into a :class:`~stepopt.geometry.obstacles.PolygonHole`
+``distance`` larger on every side; the box itself stays for the posture. When
+no plan keeps that clearance (a ball on the floor next to a table) the plan is
+made without it.
+
 ``plan(scene, committed)`` has the signature of ``FootstepPlanner.plan``, so the
 planner service and the in-process loop use it in its place.
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from stepopt.errors import InfeasibleError
 from stepopt.footsteps.step import Footstep, other_side
+from stepopt.geometry.obstacles import Box, PolygonHole
 from stepopt.planner import FootstepPlanner, PlannerConfig, SolverCache
 from stepopt.planner.plan import Plan
 from stepopt.scene import HandGoal, Scene
@@ -39,6 +55,36 @@ def stance_after(scene: Scene, committed: list[Footstep]) -> Scene:
     return Scene(poses["left"], poses["right"], scene.goal, scene.obstacles, scene.foot, first)
 
 
+@dataclass(frozen=True)
+class WalkClearance:
+    """Footprints of hand-goal plans keep the walking arms off tall boxes (see the module docstring).
+
+    Attributes:
+        enabled: Widen the tall boxes for the footprints.
+        distance: Widening of a box's ground rectangle on every side [m] (the footstep
+            planner's obstacle margin comes on top of it).
+        min_height: Only boxes whose top is above this are widened [m] (the hanging hands'
+            lowest point is 0.54 m above the floor).
+    """
+
+    enabled: bool = True
+    distance: float = 0.25
+    min_height: float = 0.5
+
+
+def keep_out(box: Box, distance: float) -> PolygonHole:
+    """``box``'s ground rectangle widened by ``distance`` [m] on every side (corners kept square)."""
+    widened = Box(box.x, box.y, box.z, box.sx + 2.0 * distance, box.sy + 2.0 * distance, box.sz, box.yaw)
+    return PolygonHole(tuple((float(x), float(y)) for x, y in widened.corners()))
+
+
+def with_walk_clearance(scene: Scene, params: WalkClearance) -> Scene:
+    """``scene`` with a keep-out :func:`keep_out` added for every box taller than ``params.min_height``."""
+    extra = tuple(keep_out(o, params.distance) for o in scene.obstacles
+                  if isinstance(o, Box) and o.z + 0.5 * o.sz > params.min_height)
+    return scene.with_obstacles(scene.obstacles + extra) if extra else scene
+
+
 class GoalPlanner:
     """Footstep planner for stance goals, whole-body planner for hand goals (built on first use).
 
@@ -46,12 +92,15 @@ class GoalPlanner:
         config: Footstep planner parameters (stance goals).
         solvers: A footstep solver cache shared with other planners (as ``FootstepPlanner``).
         wholebody: Whole-body planner parameters (hand goals; default ``WholeBodyConfig()``).
+        clearance: Walking clearance of tall boxes (hand goals).
     """
 
     def __init__(self, config: PlannerConfig | None = None, solvers: SolverCache | None = None,
-                 wholebody: WholeBodyConfig | None = None) -> None:
+                 wholebody: WholeBodyConfig | None = None, clearance: WalkClearance = WalkClearance()) -> None:
         self.footsteps = FootstepPlanner(config, solvers)
         self.config = self.footsteps.config
+        self.clearance = clearance
+        self.clearance_dropped = 0  # hand-goal plans made without the walking clearance
         self._wb_config = wholebody
         self._wb: WholeBodyPlanner | None = None
 
@@ -74,7 +123,15 @@ class GoalPlanner:
         committed = list(committed or [])
         if not isinstance(scene.goal, HandGoal):
             return self.footsteps.plan(scene, committed or None)
-        plan = self.wholebody.plan(stance_after(scene, committed))
+        start = stance_after(scene, committed)
+        wide = with_walk_clearance(start, self.clearance) if self.clearance.enabled else start
+        try:
+            plan = self.wholebody.plan(wide)
+        except InfeasibleError:
+            if wide is start:
+                raise
+            self.clearance_dropped += 1
+            plan = self.wholebody.plan(start)
         if not committed:
             return plan
         return replace(plan, footsteps=tuple(committed) + tuple(plan.footsteps), committed=len(committed))
