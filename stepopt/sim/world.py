@@ -68,7 +68,9 @@ class WorldParams:
             while the robot bends to a ball on the ground.
         ball_radius: Radius of the ball of a hand goal [m] (0.05: a 10 cm ball).
         ball_mass: Its mass [kg].
-        ball_settle_time: Longest the ball is simulated alone at build time to come to rest [s].
+        ball_settle_time: Longest the ball is simulated alone at build time to come to rest [s]
+            (a ball put on a table's edge falls off and rolls on the floor for about 3 s; the
+            first plan then goes to where it stops, not to where it still rolls).
         ball_rolling_friction: Rolling friction of the ball [m] (a ball on a flat top stays put).
         sole_spinning_friction: Torsional friction of the sole boxes [m]: the
             contact resists a yaw torque up to this times the normal force
@@ -90,7 +92,7 @@ class WorldParams:
     sole_friction_anchor: bool = True
     ball_radius: float = 0.05
     ball_mass: float = 0.1
-    ball_settle_time: float = 1.0
+    ball_settle_time: float = 5.0
     ball_rolling_friction: float = 1e-3
 
     def __post_init__(self) -> None:
