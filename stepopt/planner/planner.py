@@ -32,7 +32,7 @@ from stepopt.geometry.obstacles import Bar
 from stepopt.geometry.se2 import compose, relative, wrap_angle
 from stepopt.planner.cache import SolverCache
 from stepopt.planner.config import PlannerConfig
-from stepopt.planner.nlp import NlpLayout, build_nlp, pack_parameters
+from stepopt.planner.nlp import NlpLayout, pack_parameters
 from stepopt.planner.plan import Plan, PlanStats
 from stepopt.planner.solve import NlpSolvers, SolveResult
 from stepopt.planner.verify import Verification, goal_error, verify_plan
