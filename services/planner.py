@@ -1,4 +1,4 @@
-"""``stepopt serve planner``: the footstep planner as a Zenoh service.
+"""``stepopt serve planner``: the planner (footsteps for stance goals, whole body for hand goals) as a Zenoh service.
 
 Per robot prefix (``stepopt`` or ``stepopt/<robot>``) the service declares
 
@@ -10,10 +10,13 @@ Per robot prefix (``stepopt`` or ``stepopt/<robot>``) the service declares
   arrive during a solve coalesce (only the newest is solved);
 * liveliness token ``<prefix>/alive/planner``, once all of the above are declared.
 
-Concurrency: at most ``workers`` queries are solved at once; one more is answered
-``overloaded`` immediately. Each client (``client_id``, by default its Zenoh id)
-keeps its own warm-start state, per robot. Shutdown (SIGINT/SIGTERM) withdraws the
-token first, answers the queries in flight, then closes the session.
+Concurrency: at most ``workers`` queries are solved at once (threads, or worker
+processes with ``worker_processes``: :mod:`services.workers`); one more is answered
+``overloaded`` immediately by the queryable's callback. Each client (``client_id``, by
+default its Zenoh id) keeps its own warm-start state, per robot; the footstep NLPs are
+shared by all. Request handling itself is in :mod:`services.requests`, the target
+stream in :mod:`services.stream`. Shutdown (SIGINT/SIGTERM) withdraws the token first,
+answers the queries in flight, then closes the session.
 """
 
 from __future__ import annotations
