@@ -15,7 +15,8 @@ reply: round trip ``rt`` [ms] at the client, ``solve_ms`` (solver time, plan sta
 (includes the planner's own search and verification), ``rt - plan_ms`` (the service's
 overhead: transport, decoding, encoding), split into ``handled_ms - plan_ms`` (decoding
 and hand-over inside the service) and ``rt - handled_ms`` (Zenoh both ways, reply
-encoding, the client's own encoding and decoding).
+encoding, the client's own encoding and decoding). Last, a second client's first plan
+(``second_client_cold_ms``): cold for that client, on the NLPs the service already built.
 
 load: every client warms up (its cold plan builds its NLP), then all send at
 ``rate`` Hz for ``duration`` s (a period already over is skipped, not caught up;
@@ -129,9 +130,15 @@ def run_latency(n: int = 1000, connect: str | None = None, seed: int = 0, proces
             plan_ms.append(p["service"]["plan_ms"])
             handled.append(p["service"]["handled_ms"])
             warm += bool(p["stats"]["warm"])
+        with PlannerClient(ZenohConfig(connect=(ep,)), client_id="second-client") as second:
+            second.wait_ready(10.0)
+            t0 = time.perf_counter()
+            second.plan(scene, timeout=60.0)  # cold for this client, but the NLPs are the service's
+            second_cold_ms = (time.perf_counter() - t0) * 1e3
     rt_a, solve_a, plan_a, handled_a = np.array(rt), np.array(solve), np.array(plan_ms), np.array(handled)
     return {
-        "n": n, "warm": warm, "worker_processes": processes, "cold_ms": cold_ms, "machine": machine(),
+        "n": n, "warm": warm, "worker_processes": processes, "cold_ms": cold_ms,
+        "second_client_cold_ms": second_cold_ms, "machine": machine(),
         "round_trip_ms": percentiles(rt_a), "solve_ms": percentiles(solve_a), "plan_call_ms": percentiles(plan_a),
         "overhead_vs_solve_ms": percentiles(rt_a - solve_a),
         "overhead_vs_plan_call_ms": percentiles(rt_a - plan_a),
