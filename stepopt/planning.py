@@ -13,11 +13,13 @@
 Walking clearance of tall boxes (hand goals): the whole-body planner keeps the
 *final* posture off boxes, but of the walk before it only the soles (2 cm off a
 box's ground footprint). The hanging arms of the walking posture reach 0.39 m
-to the side of the feet's midline, 0.23 m beyond the outer sole edge, down to
-0.54 m above the floor (PyBullet AABBs of the hand and finger links at ``q0``),
-so a walk that passes beside a table within that distance hits its edge with a
-hand (``sim_grasp_behind``: the robot walked backwards round to the ball with
-its left side 0.17 m from a table and fell). :class:`WalkClearance` therefore
+to the side of the base, down to 0.54 m above the floor (PyBullet AABBs of the
+hand and finger links at ``q0``); in single support the base is over the stance
+sole, so a hand then sticks out up to ~0.32 m beyond that sole's outer edge,
+and a walk that passes beside a table closer than that hits its edge with a
+hand (the ball rolled off a table behind the robot, which walked backwards round
+to it with its left sole 0.17 m from the table and fell; with the sole 0.27 m
+off, the hand still touched the table while the base was over that sole). :class:`WalkClearance` therefore
 plans hand goals with each box whose top is above ``min_height`` widened, for
 the footprints only, into a :class:`~stepopt.geometry.obstacles.PolygonHole`
 ``distance`` larger on every side; the box itself stays for the posture. When
@@ -68,7 +70,7 @@ class WalkClearance:
     """
 
     enabled: bool = True
-    distance: float = 0.25
+    distance: float = 0.33
     min_height: float = 0.5
 
 
