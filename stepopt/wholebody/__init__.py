@@ -5,8 +5,9 @@
 - :mod:`~stepopt.wholebody.nlp`: the augmented NLP (footstep chain + posture), by task level;
 - :mod:`~stepopt.wholebody.solve`: weighted-sum and strict-cascade solves;
 - :mod:`~stepopt.wholebody.verify`: independent check with Pinocchio;
+- :mod:`~stepopt.wholebody.collision`: exact distances of the URDF's collision shapes (coal);
 - :mod:`~stepopt.wholebody.planner`: :class:`WholeBodyPlanner`;
-- :mod:`~stepopt.wholebody.bench`: warm vs cold replanning benchmark.
+- :mod:`~stepopt.wholebody.bench`: warm vs cold replanning benchmark (Table I columns).
 """
 
 from stepopt.wholebody.config import WholeBodyConfig
