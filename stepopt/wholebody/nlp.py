@@ -185,14 +185,6 @@ def footstep_parameters(layout: WholeBodyLayout, p0: np.ndarray, polygons: list[
     return pack_parameters(layout.footsteps, p0, np.zeros(3), polygons, [], [])
 
 
-def _footstep_blocks_sx(x: ca.SX | ca.MX, p: ca.SX | ca.MX, g: ca.SX | ca.MX) -> tuple[ca.SX, ca.SX, ca.SX]:
-    """The footstep NLP's ``x``, ``P`` and ``g`` as SX (an MX graph of SX functions is expanded)."""
-    if isinstance(x, ca.SX):
-        return x, p, g
-    xs, ps = ca.SX.sym("x_fs", x.numel()), ca.SX.sym("p_fs", p.numel())
-    return xs, ps, ca.Function("footstep_g", [x, p], [g]).expand()(xs, ps)
-
-
 def build_wholebody_nlp(layout: WholeBodyLayout, foot: FootSize, config: WholeBodyConfig,
                         body: SoleFrameKinematics, q_ref: np.ndarray) -> WholeBodyNlp:
     """Build the symbolic blocks of ``layout`` (pure; the caller caches it).
@@ -204,7 +196,7 @@ def build_wholebody_nlp(layout: WholeBodyLayout, foot: FootSize, config: WholeBo
     n = layout.n
     fcfg = config.footsteps
     fs = build_nlp(layout.footsteps, foot, fcfg)
-    fs_x, fs_p, fs_g = _footstep_blocks_sx(fs.x, fs.p, fs.g)
+    fs_x, fs_p, fs_g = fs.x, fs.p, fs.g  # SX: the whole-body NLP extends the footstep NLP's graph
     nj = int(q_ref.size)
     q = fs_x[: 3 * n]
     pw = fs_x[3 * n:]
