@@ -69,7 +69,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """Plan the example scene, print a summary, write a PNG."""
+    """The main job, on the embedded loopback default: plan, serve, walk.
+
+    1. plan the example scene in this process, replan warm, write a PNG;
+    2. start the planner service in this process (Zenoh peer on a free loopback port,
+       no scouting) and query it: a warm replan and a hand goal (whole body);
+    3. walk a scene whose goal moves while walking, in PyBullet (DIRECT), the
+       controller asking that service for plans (skip with ``--no-walk``).
+    """
     from stepopt.planner import FootstepPlanner
     from stepopt.plot import plot_plan
     from stepopt.scene import load_scene
@@ -93,6 +100,54 @@ def cmd_demo(args: argparse.Namespace) -> int:
     print(f"warm replan after a 7 cm goal move: {warm.stats.total_ms:.2f} ms "
           f"({warm.stats.solver}, {warm.stats.iterations} it, warm={warm.stats.warm}, verified={warm.stats.verified})")
     print(f"plot       {out}")
+    if args.no_service:
+        return 0
+    return _demo_service(scene_path, walk=not args.no_walk)
+
+
+def _demo_service(scene_path: Path, walk: bool) -> int:
+    """Parts 2 and 3 of the demo: the planner service on loopback, queried, then walked with."""
+    import socket
+    import time
+
+    from services.config import ServiceConfig
+    from services.controller import run
+    from services.planner import PlannerService
+    from stepopt.client import PlannerClient
+    from stepopt.sim.runner import SimConfig
+    from stepopt.zenoh_session import ZenohConfig
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        endpoint = f"tcp/127.0.0.1:{sock.getsockname()[1]}"
+    service_cfg = ServiceConfig(zenoh=ZenohConfig(mode="peer", listen=(endpoint,), connect=()), log_level="WARNING")
+    with PlannerService(service_cfg), PlannerClient(ZenohConfig(connect=(endpoint,))) as client:
+        if not client.wait_ready(10.0):
+            return _error({"error": {"code": "unavailable", "message": f"planner service on {endpoint} not ready"}}, 3)
+        scene = json.loads(scene_path.read_text())
+        client.plan(scene, timeout=60.0)
+        scene["goal"]["x"] += 0.05
+        t0 = time.perf_counter()
+        p = client.plan(scene, timeout=10.0)
+        print(f"service    {endpoint}: warm replan by query {1e3 * (time.perf_counter() - t0):.2f} ms round trip "
+              f"(planning {p['service']['plan_ms']:.2f} ms, warm={p['stats']['warm']})")
+        grasp_path = _repo_file("models/scenes/grasp_table_front.json")
+        t0 = time.perf_counter()
+        g = client.plan(json.loads(grasp_path.read_text()), timeout=120.0)
+        err = sum((a - b) ** 2 for a, b in zip(g["hand"], g["target"], strict=True)) ** 0.5
+        print(f"hand goal  {grasp_path.name}: {len(g['footsteps'])} steps and a posture of {len(g['posture'])} joints "
+              f"in {1e3 * (time.perf_counter() - t0):.0f} ms, hand {1e3 * err:.2f} mm from the ball, "
+              f"verified={g['stats']['verified']}")
+        if not walk:
+            return 0
+        walk_scene = _repo_file("models/scenes/sim_goal_moving.json")
+        events = _repo_file("models/scenes/sim_goal_moving.events.json")
+        summary = run(str(walk_scene), str(events), SimConfig(), ZenohConfig(connect=(endpoint,)), timeout=30.0)
+        print(f"walk       {walk_scene.name} (goal moved at 3 s and 5.5 s), PyBullet DIRECT, plans over Zenoh: "
+              f"fell={summary['fell']}, {summary['steps_executed']} steps, "
+              f"landing error max {1e3 * summary['landing_error_max_m']:.1f} mm, "
+              f"ZMP in support {100 * summary['zmp_in_support_ratio']:.1f} %, "
+              f"{summary['plan_changes_applied']} plan changes, real-time factor {summary['real_time_factor']:.2f}")
     return 0
 
 
@@ -139,9 +194,11 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--config", metavar="PLANNER.toml", help="planner parameters (see docs/scene.md)")
     pp.add_argument("--compact", action="store_true", help="one-line JSON")
     pp.set_defaults(func=cmd_plan)
-    pd = sub.add_parser("demo", help="plan the example scene and write a PNG")
+    pd = sub.add_parser("demo", help="plan the example scene (PNG), query the planner service on loopback, walk in PyBullet")
     pd.add_argument("--scene", default=None)
     pd.add_argument("--out", default="out/demo_plan.png")
+    pd.add_argument("--no-service", action="store_true", help="only plan in this process (no Zenoh, no walk)")
+    pd.add_argument("--no-walk", action="store_true", help="skip the PyBullet walk")
     pd.set_defaults(func=cmd_demo)
     pb = sub.add_parser("bench", help="benchmarks")
     pb.add_argument("name", choices=["table1", "wholebody"])

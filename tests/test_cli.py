@@ -113,3 +113,15 @@ def test_plan_json_is_strict_even_without_obstacles(tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr
     plan = json.loads(proc.stdout, parse_constant=lambda c: pytest.fail(f"{c} in the plan JSON"))
     assert all(math.isfinite(f[k]) for f in plan["footsteps"] for k in ("x", "y", "theta"))
+
+
+def test_demo_plans_then_queries_the_loopback_service(tmp_path: Path) -> None:
+    """`stepopt demo --no-walk`: a plan and its PNG, then a warm replan and a hand goal through Zenoh."""
+    png = tmp_path / "demo.png"
+    proc = run("demo", "--no-walk", "--out", png)
+    assert proc.returncode == 0, proc.stderr
+    assert png.stat().st_size > 1000
+    lines = {line.split()[0]: line for line in proc.stdout.splitlines() if line.strip()}
+    assert "verified=True" in lines["cold"] and "warm=True" in lines["warm"]
+    assert "tcp/127.0.0.1:" in lines["service"] and "warm=True" in lines["service"]
+    assert "verified=True" in lines["hand"] and "walk" not in lines
