@@ -17,7 +17,8 @@ from stepopt.robot import Robot, load_robot
 from stepopt.scene import HandGoal, Scene, load_scene, parse_scene
 from stepopt.sim.grasp import GraspPhase
 from stepopt.sim.measurement import Measurement
-from stepopt.planning import GoalPlanner
+from stepopt.geometry.obstacles import Box, PolygonHole
+from stepopt.planning import GoalPlanner, WalkClearance, keep_out, with_walk_clearance
 from stepopt.sim.runner import ClosedLoop, InProcessPlanner, SimConfig, start_stance
 from stepopt.sim.world import build_world
 from stepopt.simulate import simulate_main
@@ -139,8 +140,50 @@ def test_grasp_params_and_plan_errors_name_the_problem(robot: Robot) -> None:
         GraspParams(waypoint_fraction=1.0)
     with pytest.raises(ControlError, match="duration"):
         GraspParams(duration=0.0)
+    with pytest.raises(ControlError, match="rise_fraction"):
+        GraspParams(rise_fraction=0.7)
     with pytest.raises(ControlError, match="whole-body planner"):
         PlannedPosture.from_plan(robot, {"footsteps": []}, "right")
+
+
+def test_tall_boxes_get_a_walking_keep_out_for_the_footprints_only() -> None:
+    table = Box(-1.8, 0.0, 0.375, 0.6, 1.0, 0.75)
+    crate = Box(1.0, 1.0, 0.15, 0.4, 0.4, 0.3)  # top at 0.3 m: the hanging hands pass over it
+    scene = load_scene(SCENES / "sim_grasp_behind.json").with_obstacles((table, crate))
+    wide = with_walk_clearance(scene, WalkClearance(distance=0.3))
+    assert wide.obstacles[:2] == (table, crate)  # the boxes stay (the posture keeps off them)
+    (hole,) = wide.obstacles[2:]
+    assert isinstance(hole, PolygonHole)
+    xs, ys = zip(*hole.vertices)
+    assert (min(xs), max(xs), min(ys), max(ys)) == pytest.approx((-2.4, -1.2, -0.8, 0.8))
+    assert keep_out(table, 0.0).ground_shape().equals(table.ground_shape())
+
+
+def test_a_hand_below_a_raised_way_point_rises_first(robot: Robot) -> None:
+    """A ball on a table beside the hanging hand: the hand goes up before it goes sideways over the edge."""
+    planned = PlannedPosture(robot.q0.copy(), pin.SE3.Identity(), np.eye(3), np.zeros(3))
+    params = GraspParams()
+    start = pin.SE3(np.eye(3), np.array([0.0, -0.35, 0.65]))
+    table_ball = np.array([0.0, -0.6, 0.8])
+    motion = GraspMotion(planned, table_ball, 0.0, 0.0, robot.q0_joints, params)
+    motion.start(start, np.eye(3))
+    p = motion.hand(params.rise_fraction * params.duration).pose.translation
+    assert p[:2] == pytest.approx(start.translation[:2], abs=1e-9)
+    assert p[2] == pytest.approx(table_ball[2] + params.lift, abs=1e-9)
+    assert motion.hand(params.duration).pose.translation == pytest.approx(table_ball)
+    ground = GraspMotion(planned, np.array([0.3, -0.3, 0.05]), 0.0, 0.0, robot.q0_joints, params)
+    ground.start(start, np.eye(3))  # the way-point is below the hand: no rise
+    assert ground.hand(params.rise_fraction * params.duration).pose.translation[2] < start.translation[2]
+
+
+def test_a_ball_put_on_a_table_edge_falls_and_rests_on_the_floor_before_the_first_plan(robot: Robot) -> None:
+    scene = parse_scene({"version": 1, "start": START, "goal": {"hand": [-1.5, 0.1, 0.78], "side": "right"},
+                         "obstacles": [{"type": "box", "x": -1.8, "y": 0.0, "z": 0.375, "sx": 0.6, "sy": 1.0,
+                                        "sz": 0.75}]})
+    with build_world(scene, robot) as world:
+        ball = world.ball_position()
+        assert world.ball_speed() < 0.01
+        assert ball[2] == pytest.approx(world.params.ball_radius, abs=2e-3) and ball[0] > -1.45
 
 
 def test_the_ball_rests_on_the_table_and_the_hand_passes_through_it(robot: Robot) -> None:
@@ -216,3 +259,16 @@ def test_ball_moved_while_walking_through_the_planner_service(tmp_path: Path) ->
     # The final stance followed the ball 35 cm to the left (it stands around y = 0.08 for the first place).
     y = [landing["measured"][1] for landing in s["landings"][-2:]]
     assert np.mean(y) > 0.25
+
+
+def test_ball_on_a_table_behind_the_robot_is_grasped_without_touching_the_table() -> None:
+    """The robot turns round to a table behind it and grasps the ball on it, in process."""
+    scene = load_scene(SCENES / "sim_grasp_behind.json")
+    config = SimConfig()
+    s = ClosedLoop(scene, InProcessPlanner(config.planner), (), config).run().to_json()
+    assert s["fell"] is False, s["fall_reason"]
+    assert s["steps_executed"] == s["steps_planned"]
+    assert s["landing_error_max_m"] <= 0.03
+    assert s["zmp_in_support_ratio"] >= 0.95
+    assert s["grasp_error_m"] <= 0.02
+    assert s["obstacle_contact_cycles"] == 0  # neither the walk nor the reach brushes the table

@@ -5,10 +5,15 @@ which the gripper reaches the target from the final stance. Over ``[t0, t1]``
 (``t1 = t0 + duration``) the controller's references move there:
 
 - gripper (6D): the cubic spline of :class:`~stepopt.control.spline.WaypointTrajectory`
-  from its pose at ``t0`` through the way-point
+  from its pose ``h0`` at ``t0`` through the way-point
   ``w = t + lift e_z - approach u`` (``u``: horizontal unit vector from the
   gripper at ``t0`` to the target ``t``; at ``t0 + waypoint_fraction (t1 - t0)``)
-  to ``(R_g(q_p), t)``, ``R_g`` the planned gripper orientation;
+  to ``(R_g(q_p), t)``, ``R_g`` the planned gripper orientation. When ``w`` is
+  above ``h0`` (an object on a table) the hand first rises: a way-point
+  ``(h0,x, h0,y, w_z)`` at ``t0 + rise_fraction (t1 - t0)`` (``rise_first``), so it
+  crosses a table's edge above the top; without it the spline moved the hand
+  sideways while still below the top, and a hand hanging beside a table slid up
+  its side;
 - waist orientation: geodesic from its reference at ``t0`` to the planned base
   orientation ``R_b(q_p)``, smoothstep timing;
 - CoM: the pattern generator's CoM ``c_pg(t)`` blended into the planned CoM
@@ -55,6 +60,9 @@ class GraspParams:
     Attributes:
         duration: ``t1 - t0``: hand, waist and CoM motion [s].
         waypoint_fraction: When the hand passes the way-point, as a fraction of ``duration``, in (0, 1).
+        rise_first: A hand below the way-point first rises straight up to its height.
+        rise_fraction: When it is there, as a fraction of ``duration``, in (0, ``waypoint_fraction``).
+        rise_min: The rise way-point is used when the way-point is this much above the hand [m].
         approach: The way-point is this far back from the target, horizontally [m].
         lift: ... and this far above it [m].
         retarget_distance: A target that moves more than this is followed [m] (new spline,
@@ -70,6 +78,9 @@ class GraspParams:
 
     duration: float = 3.0
     waypoint_fraction: float = 0.6
+    rise_first: bool = True
+    rise_fraction: float = 0.3
+    rise_min: float = 0.03
     approach: float = 0.08
     lift: float = 0.10
     retarget_distance: float = 0.01
@@ -91,6 +102,11 @@ class GraspParams:
             raise ControlError(f"grasp.duration: {self.duration} s must be > 0")
         if not 0.0 < self.waypoint_fraction < 1.0:
             raise ControlError(f"grasp.waypoint_fraction: {self.waypoint_fraction} must be in (0, 1)")
+        if not 0.0 < self.rise_fraction < self.waypoint_fraction:
+            raise ControlError(f"grasp.rise_fraction: {self.rise_fraction} must be in (0, waypoint_fraction = "
+                               f"{self.waypoint_fraction})")
+        if not (math.isfinite(self.rise_min) and self.rise_min >= 0.0):
+            raise ControlError(f"grasp.rise_min: {self.rise_min} must be a finite number >= 0")
 
 
 def smoothstep(t: float, t0: float, t1: float) -> tuple[float, float]:
@@ -201,6 +217,11 @@ class GraspMotion:
             return WaypointTrajectory(start, goal, t0, t1)
         u = np.array([d[0] / dist, d[1] / dist, 0.0])
         waypoint = target + np.array([0.0, 0.0, P.lift]) - min(P.approach, dist) * u
+        h0 = start.translation
+        if P.rise_first and waypoint[2] > h0[2] + P.rise_min:
+            rise = np.array([h0[0], h0[1], waypoint[2]])
+            tr = t0 + P.rise_fraction * (t1 - t0)
+            return WaypointTrajectory(start, goal, t0, t1, [rise, waypoint], [tr, tw])
         return WaypointTrajectory(start, goal, t0, t1, [waypoint], [tw])
 
     def retarget(self, t: float, target: np.ndarray) -> None:
