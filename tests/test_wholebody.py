@@ -16,7 +16,7 @@ from stepopt.geometry.exact import footprint_polygon
 from stepopt.geometry.obstacles import Box
 from stepopt.planner.verify import verify_plan
 from stepopt.scene import HandGoal, Scene, load_scene
-from stepopt.wholebody import WholeBodyConfig, WholeBodyPlanner
+from stepopt.wholebody import WholeBodyConfig, WholeBodyPlanner, WholeBodySolverCache
 from stepopt.wholebody.config import WholeBodyWeights
 from stepopt.wholebody.collision import BodyCollisionModel
 from stepopt.wholebody.verify import box_distance
@@ -217,3 +217,19 @@ def test_bench_reports_table_columns_and_baseline() -> None:
     assert 0.0 < row["eval_mean_ms"] < row["solve_mean_ms"] <= row["mean_ms"]
     assert res["walk_and_grasp"]["p50"] > 0.0
     assert "p99" in format_table(res)
+
+
+def test_planners_sharing_a_solver_cache_build_each_nlp_once() -> None:
+    """A second client's planner on a shared cache plans its first hand goal without building an NLP."""
+    scene = load_scene(SCENES[0].parent / "grasp_table_front.json")
+    cache = WholeBodySolverCache(WholeBodyConfig())
+    first = WholeBodyPlanner(solvers=cache).plan(scene)
+    built = len(cache)
+    assert built >= 1
+    second = WholeBodyPlanner(solvers=cache).plan(scene)
+    assert len(cache) == built
+    assert second.stats.verified and len(second.footsteps) == len(first.footsteps)
+    np.testing.assert_allclose([[f.x, f.y, f.theta] for f in second.footsteps],
+                               [[f.x, f.y, f.theta] for f in first.footsteps], atol=1e-9)
+    with pytest.raises(ValueError, match="another WholeBodyConfig"):
+        WholeBodyPlanner(replace(WholeBodyConfig(), ipopt_max_iter=7), solvers=cache)

@@ -11,6 +11,6 @@
 """
 
 from stepopt.wholebody.config import WholeBodyConfig
-from stepopt.wholebody.planner import WholeBodyPlanner
+from stepopt.wholebody.planner import WholeBodyPlanner, WholeBodySolverCache
 
-__all__ = ["WholeBodyConfig", "WholeBodyPlanner"]
+__all__ = ["WholeBodyConfig", "WholeBodyPlanner", "WholeBodySolverCache"]

@@ -11,7 +11,9 @@ the core planner's exact footprint check and the independent Pinocchio posture c
 from __future__ import annotations
 
 import math
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -70,21 +72,64 @@ class _Attempt:
         return (self.footprint_violations + self.posture.violations + ["?"])[0]
 
 
+class WholeBodySolverCache:
+    """Whole-body solvers shared by several planners: one NLP build per layout (0.8 s), whoever asks first.
+
+    Thread-safe map ``(layout, foot) -> WholeBodySolvers`` for one :class:`WholeBodyConfig`
+    (and the robot it names); the solvers serialize their own calls. The planner service
+    gives one to every client's :class:`WholeBodyPlanner`, so that a new client's first
+    hand goal does not rebuild the NLPs another client built.
+    """
+
+    def __init__(self, config: WholeBodyConfig) -> None:
+        self.config = config
+        self._lock = threading.Lock()
+        self._entries: dict[tuple, WholeBodySolvers] = {}
+        self._building: dict[tuple, threading.Lock] = {}
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def get(self, key: tuple, build: Callable[[], WholeBodySolvers]) -> WholeBodySolvers:
+        """The solvers of ``key``, made by ``build()`` on first use (once, even if asked from two threads)."""
+        solvers = self._entries.get(key)
+        if solvers is not None:
+            return solvers
+        with self._lock:
+            build_lock = self._building.setdefault(key, threading.Lock())
+        with build_lock:
+            solvers = self._entries.get(key)
+            if solvers is None:
+                solvers = build()
+                with self._lock:
+                    self._entries[key] = solvers
+                    self._building.pop(key, None)
+        return solvers
+
+
 class WholeBodyPlanner:
     """Plans footsteps and the final posture for hand goals; holds the warm start.
 
     Args:
         config: Planner parameters.
         robot: A loaded robot (default: ``config.robot_config`` or the bundled model).
+        solvers: A solver cache shared with other planners of the same config (default: a private one).
+
+    Raises:
+        ValueError: ``solvers`` was made for another configuration.
     """
 
-    def __init__(self, config: WholeBodyConfig | None = None, robot: Robot | None = None) -> None:
+    def __init__(self, config: WholeBodyConfig | None = None, robot: Robot | None = None,
+                 solvers: WholeBodySolverCache | None = None) -> None:
+        if solvers is not None and config is not None and solvers.config != config:
+            raise ValueError("solvers: this WholeBodySolverCache was built for another WholeBodyConfig")
+        config = config or (solvers.config if solvers is not None else None)
         self.config = config or WholeBodyConfig()
         self.robot = robot or load_robot(self.config.robot_config)
         self.kin = CasadiKinematics(self.robot.model)
         self.q_ref = self.robot.q0_joints
         self._body: dict[Side, SoleFrameKinematics] = {}
-        self._solvers: dict[tuple, WholeBodySolvers] = {}
+        self._solvers = solvers if solvers is not None else WholeBodySolverCache(self.config)
         self._warm: WholeBodyWarm | None = None
         self.last_problem: tuple | None = None
         self.last_warm_failure: str | None = None  # why the last warm attempt fell back to a cold plan
@@ -220,12 +265,12 @@ class WholeBodyPlanner:
         return self._body[side]
 
     def solvers(self, layout: WholeBodyLayout, scene: Scene) -> WholeBodySolvers:
-        key = (layout, scene.foot)
-        if key not in self._solvers:
+        def build() -> WholeBodySolvers:
             ref = reference_side(layout.first, layout.n)
             nlp = build_wholebody_nlp(layout, scene.foot, self.config, self.body(ref), self.q_ref)
-            self._solvers[key] = WholeBodySolvers(nlp, self.config)
-        return self._solvers[key]
+            return WholeBodySolvers(nlp, self.config)
+
+        return self._solvers.get((layout, scene.foot), build)
 
     def _layout(self, scene: Scene, n: int, first: Side, side: Side) -> WholeBodyLayout:
         polygons = tuple(len(o.rounded_polygon()[0]) for o in scene.obstacles)

@@ -78,6 +78,10 @@ class ProblemSolver:
         self._s: dict[str, ca.Function] = {}
         self._library: Path | None = None
         self._warm_opts: dict = {}
+        self._lock = threading.RLock()
+        """Held by :meth:`solve`: planners of several clients may share these solvers
+        (:class:`~stepopt.wholebody.planner.WholeBodySolverCache`), and a CasADi
+        function's ``stats()`` belong to its last call."""
 
     def _get(self, solver: str) -> ca.Function:
         if solver not in self._s:
@@ -153,15 +157,16 @@ class ProblemSolver:
         lbx_f = np.concatenate([lbx, np.zeros(ns)])
         ubx_f = np.concatenate([ubx, np.full(ns, np.inf)])
         x0_f = np.concatenate([x0, np.zeros(ns)])
-        S = self._get(solver)
         args = dict(x0=x0_f, p=P, lbx=lbx_f, ubx=ubx_f, lbg=pr.lbg, ubg=pr.ubg)
         warm = lam_x0 is not None and lam_g0 is not None
         if warm:
             args.update(lam_x0=np.concatenate([lam_x0, np.zeros(ns)])[: x0_f.size], lam_g0=lam_g0)
-        t0 = time.perf_counter()
-        r = S(**args)
-        ms = 1e3 * (time.perf_counter() - t0)
-        st = S.stats()
+        with self._lock:
+            S = self._get(solver)
+            t0 = time.perf_counter()
+            r = S(**args)
+            ms = 1e3 * (time.perf_counter() - t0)
+            st = S.stats()
         x = np.array(r["x"]).reshape(-1)
         g = np.array(r["g"]).reshape(-1)
         viol = max(float(np.max(pr.lbg - g, initial=0.0)), float(np.max(g - pr.ubg, initial=0.0)),
