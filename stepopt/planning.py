@@ -23,8 +23,8 @@ off, the hand still touched the table while the base was over that sole). :class
 plans hand goals with each box whose top is above ``min_height`` widened, for
 the footprints only, into a :class:`~stepopt.geometry.obstacles.PolygonHole`
 ``distance`` larger on every side; the box itself stays for the posture. When
-no plan keeps that clearance (a ball on the floor next to a table) the plan is
-made without it.
+no plan keeps that clearance (a ball far in on a table, or on the floor next
+to it) the plan is made without it, and so are the replans of that goal.
 
 ``plan(scene, committed)`` has the signature of ``FootstepPlanner.plan``, so the
 planner service and the in-process loop use it in its place.
@@ -103,6 +103,7 @@ class GoalPlanner:
         self.config = self.footsteps.config
         self.clearance = clearance
         self.clearance_dropped = 0  # hand-goal plans made without the walking clearance
+        self._dropped_for: tuple | None = None  # (goal, obstacles) of the last plan made without it
         self._wb_config = wholebody
         self._wb: WholeBodyPlanner | None = None
 
@@ -126,13 +127,18 @@ class GoalPlanner:
         if not isinstance(scene.goal, HandGoal):
             return self.footsteps.plan(scene, committed or None)
         start = stance_after(scene, committed)
-        wide = with_walk_clearance(start, self.clearance) if self.clearance.enabled else start
+        key = (scene.goal, scene.obstacles)
+        # A replan of a goal that had no plan with the clearance skips that attempt (~2.5 s):
+        # it would arrive after the steps it plans have started.
+        use = self.clearance.enabled and key != self._dropped_for
+        wide = with_walk_clearance(start, self.clearance) if use else start
         try:
             plan = self.wholebody.plan(wide)
         except InfeasibleError:
             if wide is start:
                 raise
             self.clearance_dropped += 1
+            self._dropped_for = key
             plan = self.wholebody.plan(start)
         if not committed:
             return plan

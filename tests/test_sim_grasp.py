@@ -10,6 +10,7 @@ import numpy as np
 import pinocchio as pin
 import pybullet as pb
 import pytest
+from shapely.geometry import Polygon
 
 from stepopt.control import ControlError, WalkingController
 from stepopt.control.grasp import GraspMotion, GraspParams, GraspRelease, PlannedPosture
@@ -157,6 +158,22 @@ def test_tall_boxes_get_a_walking_keep_out_for_the_footprints_only() -> None:
     xs, ys = zip(*hole.vertices)
     assert (min(xs), max(xs), min(ys), max(ys)) == pytest.approx((-2.4, -1.2, -0.8, 0.8))
     assert keep_out(table, 0.0).ground_shape().equals(table.ground_shape())
+
+
+def test_a_ball_far_in_on_a_table_is_planned_without_the_walking_clearance() -> None:
+    """0.6 m in from the edge it is out of reach from 0.35 m off the table: the plan (and its replan) goes closer."""
+    scene = parse_scene({"version": 1, "start": START, "goal": {"hand": [2.15, -0.15, 0.8], "side": "right"},
+                         "obstacles": [{"type": "box", "x": 2.15, "y": 0.0, "z": 0.375, "sx": 1.2, "sy": 1.2,
+                                        "sz": 0.75}]})
+    planner = GoalPlanner()
+    plan = planner.plan(scene)
+    assert planner.clearance_dropped == 1
+    assert float(np.linalg.norm(np.asarray(plan.to_json()["hand"]) - scene.goal.point)) <= 0.005
+    box = scene.obstacles[0].ground_shape()
+    gaps = [box.distance(Polygon(scene.foot.corners(np.array([f.x, f.y, f.theta])))) for f in plan.footsteps[-2:]]
+    assert min(gaps) < WalkClearance().distance
+    replan = planner.plan(scene, list(plan.footsteps[:2]))  # same goal: the clearance is not tried again
+    assert planner.clearance_dropped == 1 and replan.committed == 2
 
 
 def test_a_hand_below_a_raised_way_point_rises_first(robot: Robot) -> None:
