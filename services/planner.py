@@ -27,7 +27,7 @@ import queue
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import zenoh
 
@@ -53,6 +53,9 @@ from stepopt.errors import SceneError
 from stepopt.planner import PlannerConfig, SolverCache
 from stepopt.protocol import ErrorCode, Keys, ProtocolError, encode
 from stepopt.planning import GoalPlanner
+
+if TYPE_CHECKING:
+    from stepopt.wholebody import WholeBodySolverCache
 from stepopt.scene import parse_scene
 from stepopt.zenoh_session import open_session
 
@@ -92,6 +95,7 @@ class PlannerService:
         except (SceneError, TypeError) as e:
             raise ConfigError(f"planner: {e}") from None
         self._solver_cache = SolverCache(self._planner_config)
+        self._wholebody_cache: WholeBodySolverCache | None = None  # made on the first hand goal's planner
         self._session: zenoh.Session | None = None
         self._robots: list[_Robot] = []
         self._tokens: list[Any] = []
@@ -107,9 +111,13 @@ class PlannerService:
     def make_planner(self) -> GoalPlanner:
         """A fresh planner (one warm-start state): footsteps for stance goals, whole body for hand goals.
 
-        Every footstep planner of the service shares the NLPs built so far.
+        Every planner of the service shares the footstep and whole-body NLPs built so far.
         """
-        return GoalPlanner(self._planner_config, self._solver_cache)
+        if self._wholebody_cache is None:
+            from stepopt.wholebody import WholeBodyConfig, WholeBodySolverCache
+
+            self._wholebody_cache = WholeBodySolverCache(WholeBodyConfig())
+        return GoalPlanner(self._planner_config, self._solver_cache, wholebody_solvers=self._wholebody_cache)
 
     # -- lifecycle
 

@@ -59,6 +59,15 @@ def _child_main(conn: Connection, setup: WorkerSetup) -> None:
 
     setup_logging(setup.log_level)
     cache = SolverCache(PlannerConfig.from_dict(setup.planner))
+    wholebody: list[Any] = []  # this process's WholeBodySolverCache, made with the first planner
+
+    def make() -> GoalPlanner:
+        if not wholebody:
+            from stepopt.wholebody import WholeBodyConfig, WholeBodySolverCache
+
+            wholebody.append(WholeBodySolverCache(WholeBodyConfig()))
+        return GoalPlanner(cache.config, cache, wholebody_solvers=wholebody[0])
+
     pools: dict[str, PlannerPool] = {}
     conn.send("ready")
     while True:
@@ -71,7 +80,7 @@ def _child_main(conn: Connection, setup: WorkerSetup) -> None:
         prefix, payload, source_client = msg
         pool = pools.get(prefix)
         if pool is None:
-            pool = pools[prefix] = PlannerPool(lambda: GoalPlanner(cache.config, cache), setup.max_clients)
+            pool = pools[prefix] = PlannerPool(make, setup.max_clients)
         conn.send(handle_plan_request(pool, payload, source_client, setup.limits, setup.default_timeout_ms))
 
 

@@ -42,20 +42,13 @@ def _load_config(path: str | None):
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    """Plan one scene file."""
-    from stepopt.planner import FootstepPlanner
+    """Plan one scene file: footsteps for a stance goal, the whole body for a hand goal (as the service does)."""
+    from stepopt.planning import GoalPlanner
     from stepopt.scene import load_scene
-
-    from stepopt.scene import HandGoal
 
     try:
         scene = load_scene(args.scene)
-        if isinstance(scene.goal, HandGoal):
-            from stepopt.wholebody import WholeBodyConfig, WholeBodyPlanner
-
-            plan = WholeBodyPlanner(WholeBodyConfig()).plan(scene)
-        else:
-            plan = FootstepPlanner(_load_config(args.config)).plan(scene)
+        plan = GoalPlanner(_load_config(args.config)).plan(scene)
     except SceneError as exc:
         return _error(exc.to_json(), 2)
     except InfeasibleError as exc:

@@ -45,7 +45,7 @@ from stepopt.planner.plan import Plan
 from stepopt.scene import HandGoal, Scene
 
 if TYPE_CHECKING:
-    from stepopt.wholebody import WholeBodyConfig, WholeBodyPlanner
+    from stepopt.wholebody import WholeBodyConfig, WholeBodyPlanner, WholeBodySolverCache
 
 
 def stance_after(scene: Scene, committed: list[Footstep]) -> Scene:
@@ -95,16 +95,20 @@ class GoalPlanner:
         solvers: A footstep solver cache shared with other planners (as ``FootstepPlanner``).
         wholebody: Whole-body planner parameters (hand goals; default ``WholeBodyConfig()``).
         clearance: Walking clearance of tall boxes (hand goals).
+        wholebody_solvers: A whole-body solver cache shared with other planners (its
+            config is used when ``wholebody`` is not given).
     """
 
     def __init__(self, config: PlannerConfig | None = None, solvers: SolverCache | None = None,
-                 wholebody: WholeBodyConfig | None = None, clearance: WalkClearance = WalkClearance()) -> None:
+                 wholebody: WholeBodyConfig | None = None, clearance: WalkClearance = WalkClearance(),
+                 wholebody_solvers: WholeBodySolverCache | None = None) -> None:
         self.footsteps = FootstepPlanner(config, solvers)
         self.config = self.footsteps.config
         self.clearance = clearance
         self.clearance_dropped = 0  # hand-goal plans made without the walking clearance
         self._dropped_for: tuple | None = None  # (goal, obstacles) of the last plan made without it
         self._wb_config = wholebody
+        self._wb_solvers = wholebody_solvers
         self._wb: WholeBodyPlanner | None = None
 
     @property
@@ -113,7 +117,8 @@ class GoalPlanner:
         if self._wb is None:
             from stepopt.wholebody import WholeBodyConfig, WholeBodyPlanner
 
-            self._wb = WholeBodyPlanner(self._wb_config or WholeBodyConfig())
+            config = self._wb_config or (self._wb_solvers.config if self._wb_solvers else WholeBodyConfig())
+            self._wb = WholeBodyPlanner(config, solvers=self._wb_solvers)
         return self._wb
 
     def plan(self, scene: Scene, committed: list[Footstep] | None = None) -> Plan:

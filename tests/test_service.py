@@ -502,3 +502,15 @@ def test_hand_goal_is_planned_whole_body_by_query_and_by_stream(alpha: PlannerCl
     update = next(u for u in got if u.get("seq") == 9001)
     assert "plan" in update, update.get("error")
     assert math.dist(update["plan"]["hand"], moved) <= 0.005
+
+
+def test_a_second_client_plans_its_first_hand_goal_on_the_nlps_already_built(service, alpha: PlannerClient,
+                                                                               endpoint: str) -> None:
+    scene = json.loads((ROOT / "models/scenes/grasp_table_front.json").read_text())
+    alpha.plan(scene, timeout=120.0)
+    built = len(service._wholebody_cache)
+    with PlannerClient(ZenohConfig(connect=(endpoint,)), robot="alpha", client_id="test-second-hand") as c:
+        assert c.wait_ready(10.0)
+        plan = c.plan(scene, timeout=120.0)
+    assert plan["stats"]["verified"] and not plan["stats"]["warm"]  # cold for this client ...
+    assert len(service._wholebody_cache) == built  # ... but no whole-body NLP was built for it
