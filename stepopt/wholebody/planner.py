@@ -11,7 +11,6 @@ the core planner's exact footprint check and the independent Pinocchio posture c
 from __future__ import annotations
 
 import math
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -26,6 +25,7 @@ from stepopt.footsteps.step import Footstep, Side, other_side
 from stepopt.geometry.obstacles import Bar, Box
 from stepopt.geometry.se2 import wrap_angle
 from stepopt.kinematics import CasadiKinematics
+from stepopt.planner.cache import BuildOnce
 from stepopt.planner.plan import Plan, PlanStats
 from stepopt.planner.verify import verify_plan
 from stepopt.robot import Robot, load_robot
@@ -76,35 +76,22 @@ class WholeBodySolverCache:
     """Whole-body solvers shared by several planners: one NLP build per layout (0.8 s), whoever asks first.
 
     Thread-safe map ``(layout, foot) -> WholeBodySolvers`` for one :class:`WholeBodyConfig`
-    (and the robot it names); the solvers serialize their own calls. The planner service
-    gives one to every client's :class:`WholeBodyPlanner`, so that a new client's first
-    hand goal does not rebuild the NLPs another client built.
+    (and the robot it names), built once per key (:class:`~stepopt.planner.cache.BuildOnce`);
+    the solvers serialize their own calls. The planner service gives one to every
+    client's :class:`WholeBodyPlanner`, so that a new client's first hand goal does not
+    rebuild the NLPs another client built.
     """
 
     def __init__(self, config: WholeBodyConfig) -> None:
         self.config = config
-        self._lock = threading.Lock()
-        self._entries: dict[tuple, WholeBodySolvers] = {}
-        self._building: dict[tuple, threading.Lock] = {}
+        self._built: BuildOnce[tuple, WholeBodySolvers] = BuildOnce()
 
     def __len__(self) -> int:
-        return len(self._entries)
+        return len(self._built)
 
     def get(self, key: tuple, build: Callable[[], WholeBodySolvers]) -> WholeBodySolvers:
         """The solvers of ``key``, made by ``build()`` on first use (once, even if asked from two threads)."""
-        solvers = self._entries.get(key)
-        if solvers is not None:
-            return solvers
-        with self._lock:
-            build_lock = self._building.setdefault(key, threading.Lock())
-        with build_lock:
-            solvers = self._entries.get(key)
-            if solvers is None:
-                solvers = build()
-                with self._lock:
-                    self._entries[key] = solvers
-                    self._building.pop(key, None)
-        return solvers
+        return self._built.get(key, build)
 
 
 class WholeBodyPlanner:
