@@ -114,10 +114,10 @@ def decode(payload: bytes, limits: Limits) -> dict[str, Any]:
         )
     try:
         obj = orjson.loads(payload)
-        if isinstance(obj, dict):
-            return obj
     except orjson.JSONDecodeError:
-        pass  # the standard decoder below says precisely what is wrong
+        obj = None  # the standard decoder below says precisely what is wrong
+    if isinstance(obj, dict):
+        return obj
     try:
         text = payload.decode("utf-8")
     except UnicodeDecodeError as e:
