@@ -71,4 +71,4 @@ class SolverCache:
     def get(self, layout: NlpLayout, foot: FootSize) -> NlpSolvers:
         """The solvers of ``layout`` with soles ``foot``, built on first use."""
         return self._built.get((layout, foot),
-                               lambda: NlpSolvers(build_nlp(layout, foot, self.config), self.config))
+                               lambda: NlpSolvers(build_nlp(layout, foot, self.config), self.config, foot))

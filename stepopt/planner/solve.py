@@ -10,7 +10,11 @@ Both are CasADi ``nlpsol`` instances of the same symbolic problem:
 
 from __future__ import annotations
 
+import json
 import logging
+import pickle
+import subprocess
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -19,6 +23,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from stepopt.geometry.footprint import FootSize
 from stepopt.planner.compiled import build_library, generate_source
 from stepopt.planner.config import PlannerConfig
 from stepopt.planner.nlp import FootstepNlp
@@ -63,12 +68,16 @@ class NlpSolvers:
 
     With ``config.compile`` set to ``"sync"`` or ``"background"`` the SQP solver's
     derivatives are compiled to C (:mod:`stepopt.planner.compiled`); in the
-    background mode the virtual-machine solver serves until the library is ready.
+    background mode the virtual-machine solver serves until the library is ready,
+    and when the soles' size ``foot`` is given the whole compilation, code generation
+    included, runs in another process (:mod:`stepopt.planner.compile_worker`), so that
+    it never holds this process's GIL.
     """
 
-    def __init__(self, nlp: FootstepNlp, config: PlannerConfig) -> None:
+    def __init__(self, nlp: FootstepNlp, config: PlannerConfig, foot: FootSize | None = None) -> None:
         self.nlp = nlp
         self.config = config
+        self.foot = foot
         self._solvers: dict[str, ca.Function] = {}
         self._library: Path | None = None
         self._ipopt_library: Path | None = None
@@ -110,15 +119,33 @@ class NlpSolvers:
             self._solvers["ipopt"] = self._solvers["ipopt_c"] = ca.nlpsol(
                 "footsteps_ipopt_c", "ipopt", str(self._ipopt_library), self._ipopt_options())
 
+    def _compile_elsewhere(self) -> None:
+        """Background compilation in a child process (see :mod:`stepopt.planner.compile_worker`)."""
+        job = pickle.dumps((self.nlp.layout, self.foot, self.config))
+        try:
+            proc = subprocess.run([sys.executable, "-m", "stepopt.planner.compile_worker"], input=job,
+                                  capture_output=True, timeout=600)
+            out = json.loads(proc.stdout.decode().strip().splitlines()[-1])
+        except (OSError, subprocess.TimeoutExpired, ValueError, IndexError) as exc:
+            log.warning("keeping the uncompiled solvers: the compile worker failed (%s)", exc)
+            return
+        if "error" in out:
+            log.warning("keeping the uncompiled solvers: %s", out["error"])
+            return
+        self._library, self._ipopt_library = Path(out["sqp"]), Path(out["ipopt"])
+
     def request_compiled(self) -> None:
         """Compile the SQP solver as ``config.compile`` says (no-op when off or already asked)."""
         mode = self.config.compile
         with self._lock:
             if mode == "off" or self._compiling is not None or self.compiled:
                 return
-            codes = (generate_source(self._get("sqp")), generate_source(self._get("ipopt")))
-            self._compiling = threading.Thread(target=self._compile, args=codes, daemon=True,
-                                               name="stepopt-nlp-compile")
+            if mode == "background" and self.foot is not None:
+                target, args = self._compile_elsewhere, ()
+            else:
+                target = self._compile
+                args = (generate_source(self._get("sqp")), generate_source(self._get("ipopt")))
+            self._compiling = threading.Thread(target=target, args=args, daemon=True, name="stepopt-nlp-compile")
             self._compiling.start()
         if mode == "sync":
             self.wait_compiled()
@@ -130,6 +157,11 @@ class NlpSolvers:
         with self._lock:
             self._maybe_swap()
         return self.compiled
+
+    def solver(self, name: str) -> ca.Function:
+        """The (uncompiled or compiled) solver ``name``: ``"sqp"`` or ``"ipopt"``."""
+        with self._lock:
+            return self._get(name)
 
     def _get(self, name: str) -> ca.Function:
         if name not in self._solvers:
