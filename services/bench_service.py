@@ -2,6 +2,7 @@
 
     python -m services.bench_service latency [-n 1000] [--json FILE]
     python -m services.bench_service load [--clients 4] [--rate 20] [--duration 60] [--json FILE]
+    python -m services.bench_service echo [-n 2000] [--work-ms 0 3] [--json FILE]
 
 Both start ``python -m services.planner`` on a free loopback port (or use
 ``--connect EP`` to measure a running service) and query it from this process
@@ -17,6 +18,11 @@ overhead: transport, decoding, encoding), split into ``handled_ms - plan_ms`` (d
 and hand-over inside the service) and ``rt - handled_ms`` (Zenoh both ways, reply
 encoding, the client's own encoding and decoding). Last, a second client's first plan
 (``second_client_cold_ms``): cold for that client, on the NLPs the service already built.
+
+echo: the floor under the latency figures. A bare Zenoh echo in another process (a
+queryable whose callback busy-waits ``--work-ms`` and replies with a 1.7 kB payload,
+as big as a plan) is queried with a 400-byte payload, as big as a request; reports the
+round trip minus the work, per ``--work-ms`` value.
 
 load: every client warms up (its cold plan builds its NLP), then all send at
 ``rate`` Hz for ``duration`` s (a period already over is skipped, not caught up;
@@ -147,6 +153,57 @@ def run_latency(n: int = 1000, connect: str | None = None, seed: int = 0, proces
     }
 
 
+def echo_server(listen: str) -> None:
+    """A queryable ``bench/echo`` that busy-waits the float in the payload [ms], then replies (run as a child)."""
+    from stepopt.zenoh_session import ZenohConfig, open_session
+
+    session = open_session(ZenohConfig(mode="peer", listen=(listen,), connect=()))
+    reply = b"x" * 1700
+
+    def on_query(query: Any) -> None:
+        with query:
+            work_s = float(query.payload.to_bytes().split(b":")[0]) / 1e3
+            t0 = time.perf_counter()
+            while time.perf_counter() - t0 < work_s:
+                pass
+            query.reply("bench/echo", reply)
+
+    queryable = session.declare_queryable("bench/echo", on_query)
+    token = session.liveliness().declare_token("bench/alive/echo")  # both kept alive by these names
+    while queryable is not None and token is not None:
+        time.sleep(3600)
+
+
+def run_echo(n: int = 2000, work_ms: tuple[float, ...] = (0.0, 3.0)) -> dict[str, Any]:
+    """Round trips to :func:`echo_server` in a child process, minus its work, for each ``work_ms``."""
+    from stepopt.zenoh_session import ZenohConfig, open_session
+
+    ep = free_endpoint()
+    proc = subprocess.Popen([sys.executable, "-m", "services.bench_service", "echo-server", ep], cwd=ROOT)
+    try:
+        session = open_session(ZenohConfig(connect=(ep,)))
+        deadline = time.monotonic() + 30
+        while not list(session.liveliness().get("bench/alive/echo", timeout=1.0)):
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"no echo server on {ep}")
+        querier = session.declare_querier("bench/echo", timeout=2.0)
+        out: dict[str, Any] = {"n": n, "machine": machine(), "rows": []}
+        for w in work_ms:
+            payload = f"{w}:".encode() + b"x" * 400
+            rts = []
+            for _ in range(n + 100):
+                t0 = time.perf_counter()
+                reply = querier.get(payload=payload).recv()
+                reply.ok.payload.to_bytes()
+                rts.append((time.perf_counter() - t0) * 1e3 - w)
+            out["rows"].append({"work_ms": w, "round_trip_minus_work_ms": percentiles(rts[100:])})
+        session.close()
+        return out
+    finally:
+        proc.terminate()
+        proc.wait(10)
+
+
 def _load_client(k: int, clients: int, ep: str, rate: float, duration: float, stagger: bool, ready: Any,
                  out: Any) -> None:
     """One load client (own process): warm up, wait for the others (``ready`` barrier), then query
@@ -238,12 +295,24 @@ def main(argv: list[str] | None = None) -> int:
     load.add_argument("--workers", type=int, default=4)
     load.add_argument("--stagger", action="store_true",
                       help="spread the clients' phases over one period (default: all in phase, the worst case)")
+    echo = sub.add_parser("echo", help="the floor: a bare Zenoh echo in another process")
+    echo.add_argument("-n", type=int, default=2000)
+    echo.add_argument("--work-ms", type=float, nargs="+", default=[0.0, 3.0],
+                      help="server busy time before replying [ms] (a replan's planning call is about 3 ms)")
+    echo.add_argument("--json", metavar="FILE", help="also write the figures to FILE")
+    srv = sub.add_parser("echo-server", help=argparse.SUPPRESS)
+    srv.add_argument("listen")
     for sp in (lat, load):
         sp.add_argument("--connect", metavar="EP", help="measure a running service instead of starting one")
         sp.add_argument("--json", metavar="FILE", help="also write the figures to FILE")
         sp.add_argument("--processes", action="store_true", help="the service solves in worker processes")
     args = p.parse_args(argv)
-    if args.what == "latency":
+    if args.what == "echo-server":
+        echo_server(args.listen)
+        return 0
+    if args.what == "echo":
+        res = run_echo(args.n, tuple(args.work_ms))
+    elif args.what == "latency":
         res = run_latency(args.n, args.connect, processes=args.processes)
     else:
         res = run_load(args.clients, args.rate, args.duration, args.workers, args.connect, args.stagger,
