@@ -277,3 +277,51 @@ def test_config_is_frozen() -> None:
         config.sole_length = 0.3  # type: ignore[misc]
     with pytest.raises(TypeError):
         config.reference_posture["l_knee"] = 0.0  # type: ignore[index]
+
+
+def test_a_second_humanoid_with_other_names_and_soles_works_through_its_config(tmp_path: Path, client: int) -> None:
+    """Nothing depends on the bundled model's names or sizes: a humanoid whose every link and joint
+    is renamed ("kid_…") and whose soles are 0.18 × 0.10 m loads from its own robot config, stands on
+    its soles, matches PyBullet's joint order, and its CasADi kinematics match Pinocchio's."""
+    import re
+
+    from stepopt.kinematics import CasadiKinematics
+
+    params = tmp_path / "kid.toml"
+    text = (ROBOT_DIR / "hrp2like.toml").read_text()
+    text = text.replace('name = "hrp2like"', 'name = "kid"').replace("length = 0.24 ", "length = 0.18 ")
+    params.write_text(text.replace("width = 0.14 ", "width = 0.10 "))
+    subprocess.run([sys.executable, str(ROBOT_DIR / "generate.py"), "--params", str(params), "--out-dir",
+                    str(tmp_path)], check=True, capture_output=True)
+    urdf = re.sub(r'(name|link)="([^"]+)"', lambda m: f'{m[1]}="kid_{m[2]}"', (tmp_path / "kid.urdf").read_text())
+    urdf = urdf.replace('<robot name="kid_kid"', '<robot name="kid"')
+    (tmp_path / "kid.urdf").write_text(urdf)
+    config = (tmp_path / "kid.robot.toml").read_text()
+    config = re.sub(r'^(\w+) = "([^"]+)"', lambda m: m[0] if m[1] == "urdf" else f'{m[1]} = "kid_{m[2]}"', config,
+                    flags=re.M)
+    config = re.sub(r"^(\w+) = (-?[0-9.e-]+)", lambda m: m[0] if m[1] in ("length", "width") else f"kid_{m[1]} = {m[2]}",
+                    config, flags=re.M)
+    (tmp_path / "kid.robot.toml").write_text(config)
+
+    kid = load_robot(tmp_path / "kid.robot.toml")
+    assert kid.config.sole_length == pytest.approx(0.18) and kid.config.sole_width == pytest.approx(0.10)
+    assert all(name.startswith("kid_") for name in kid.joint_names) and len(kid.joint_names) == 30
+    pin.framesForwardKinematics(kid.model, kid.data, kid.q0)
+    left, right = kid.data.oMf[kid.frames.left_sole], kid.data.oMf[kid.frames.right_sole]
+    assert abs(left.translation[2]) < 1e-9 and abs(right.translation[2]) < 1e-9  # standing on z = 0
+    body = pb.loadURDF(str(tmp_path / "kid.urdf"), physicsClientId=client)
+    revolute = [n for n, j in sorted(pb_joints(body, client).items(), key=lambda kv: kv[1])
+                if pb.getJointInfo(body, j, physicsClientId=client)[2] == pb.JOINT_REVOLUTE]
+    assert revolute == list(kid.joint_names)
+    kin = CasadiKinematics(kid.model)
+    rng = np.random.default_rng(5)
+    for name in ("kid_l_sole", "kid_r_gripper", "kid_head_cam_left"):
+        f = kin.frame_placement(name)
+        for _ in range(5):
+            q = pin.randomConfiguration(kid.model, -np.ones(kid.model.nq), np.ones(kid.model.nq))
+            q[:3] = rng.uniform(-1, 1, 3)
+            pin.framesForwardKinematics(kid.model, kid.data, q)
+            p, R = f(q)
+            expected = kid.data.oMf[kid.model.getFrameId(name)]
+            assert np.abs(np.array(p).ravel() - expected.translation).max() < 1e-9
+            assert np.abs(np.array(R) - expected.rotation).max() < 1e-9
