@@ -32,7 +32,7 @@ __all__ = [
     "PHASE_CODES", "CartTable", "ComHeight", "CommittedStepError", "FootState", "FootholdCorrection",
     "FootholdParams", "Footprint", "GaitParams",
     "PatternGenerator", "PreviewController", "PreviewGains", "Schedule", "SoleSize", "Stance",
-    "SupportPhase", "SwingArc", "WalkTrajectory", "WalkingError", "WalkingSample",
+    "SupportPhase", "SwingArc", "WalkTrajectory", "WalkingError", "WalkingSample", "ZmpReference",
     "build_com_height", "build_zmp_reference", "generate_walk", "parse_footprints", "preview_gains", "run",
     "sole_corners", "swing_state",
 ]
