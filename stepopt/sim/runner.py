@@ -50,12 +50,12 @@ from stepopt.errors import InfeasibleError, SceneError
 from stepopt.footsteps.step import Footstep
 from stepopt.geometry.obstacles import Bar
 from stepopt.planner import PlannerConfig
+from stepopt.planning import GoalPlanner
 from stepopt.robot import Robot, load_robot
 from stepopt.scene import HandGoal, Scene, StanceGoal
 from stepopt.sim.events import Event, EventScript, apply_event
 from stepopt.sim.grasp import GraspPhase
 from stepopt.sim.measurement import Measurement, SensorParams, Sensors
-from stepopt.planning import GoalPlanner
 from stepopt.sim.summary import Summary, SummaryRecorder
 from stepopt.sim.world import SimulationError, World, WorldParams, build_world, start_configuration
 from stepopt.walking import CommittedStepError, Footprint, GaitParams, PatternGenerator, Stance, SwingArc
@@ -281,7 +281,8 @@ class ClosedLoop:
             if isinstance(scene.goal, HandGoal):
                 # The target is where the ball is (it has settled on its support).
                 ball = self.world.ball_position()
-                assert ball is not None
+                if ball is None:
+                    raise SimulationError("a hand goal needs the ball in the world; build_world made none")
                 if float(np.linalg.norm(ball - np.asarray(scene.goal.point))) > 1e-3:
                     self.scene = scene = scene.with_goal(HandGoal(tuple(map(float, ball)), scene.goal.side))
                     self.world.scene = scene
