@@ -72,6 +72,7 @@ class WorldParams:
             (a ball put on a table's edge falls off and rolls on the floor for about 3 s; the
             first plan then goes to where it stops, not to where it still rolls).
         ball_rolling_friction: Rolling friction of the ball [m] (a ball on a flat top stays put).
+        ball_settled_speed: Settling at build time ends once the ball is slower than this [m/s].
         sole_spinning_friction: Torsional friction of the sole boxes [m]: the
             contact resists a yaw torque up to this times the normal force
             (Bullet combines it with the floor's lateral friction). A sole's
@@ -94,6 +95,7 @@ class WorldParams:
     ball_mass: float = 0.1
     ball_settle_time: float = 5.0
     ball_rolling_friction: float = 1e-3
+    ball_settled_speed: float = 1e-3
 
     def __post_init__(self) -> None:
         for name in ("time_step", "gravity", "floor_margin", "floor_cell", "pit_depth", "friction",
@@ -103,7 +105,7 @@ class WorldParams:
                 raise SimulationError(f"world.{name}: {v} must be a finite number > 0")
         if not (math.isfinite(self.sole_spinning_friction) and self.sole_spinning_friction >= 0.0):
             raise SimulationError(f"world.sole_spinning_friction: {self.sole_spinning_friction} must be >= 0")
-        for name in ("ball_settle_time", "ball_rolling_friction"):
+        for name in ("ball_settle_time", "ball_rolling_friction", "ball_settled_speed"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise SimulationError(f"world.{name}: {v} must be a finite number >= 0")
@@ -126,8 +128,6 @@ PIT_RGBA = (0.15, 0.15, 0.15, 1.0)
 BAR_RGBA = (0.85, 0.45, 0.1, 1.0)
 BOX_RGBA = (0.55, 0.4, 0.25, 1.0)
 BALL_RGBA = (0.9, 0.1, 0.1, 1.0)
-BALL_REST_SPEED = 1e-3
-"""[m/s] the ball counts as at rest below this speed."""
 
 
 def _scene_bounds(scene: Scene, margin: float) -> tuple[float, float, float, float]:
@@ -478,7 +478,7 @@ def _create_ball(client: int, scene: Scene, params: WorldParams) -> int:
     for k in range(int(round(params.ball_settle_time / params.time_step))):
         pb.stepSimulation(physicsClientId=client)
         v = np.linalg.norm(pb.getBaseVelocity(ball, physicsClientId=client)[0])
-        if k > 10 and v < BALL_REST_SPEED:
+        if k > 10 and v < params.ball_settled_speed:
             break
     return ball
 
