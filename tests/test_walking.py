@@ -421,7 +421,8 @@ def _pose(f) -> np.ndarray:
 def _landings_under_slip(enabled: bool) -> tuple[np.ndarray, list[dict], np.ndarray]:
     """Walk 8 steps with a 'robot' that is the commanded model shifted by a slip S growing while
     a sole stands alone (measured soles = S ∘ command); the soles' poses 0.1 s after each touch-down."""
-    from stepopt.walking.foothold import FootholdCorrection, FootholdParams, compose
+    from stepopt.geometry.se2 import compose
+    from stepopt.walking.foothold import FootholdCorrection, FootholdParams
 
     steps = straight_walk(8, 0.25)
     pg = PatternGenerator(Stance.from_pose(), steps, PARAMS)

@@ -29,6 +29,12 @@ def compose(a: Pose, b: Pose) -> Pose:
     return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2]])
 
 
+def inverse(a: Pose) -> Pose:
+    """Return ``a⁻¹``, so that ``a ⊕ a⁻¹ = 0``: ``(-R(θ)ᵀ p, -θ)`` (θ not wrapped)."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return np.array([-(c * a[0] + s * a[1]), s * a[0] - c * a[1], -a[2]])
+
+
 def relative(a: Pose, b: Pose) -> Pose:
     """Return ``a⁻¹ ⊕ b``: world pose ``b`` expressed in the frame of ``a`` (θ wrapped)."""
     c, s = math.cos(a[2]), math.sin(a[2])

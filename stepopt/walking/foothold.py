@@ -30,6 +30,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from stepopt.geometry.se2 import compose, inverse
 from stepopt.walking.errors import WalkingError
 from stepopt.walking.generator import WalkingSample
 from stepopt.walking.schedule import SupportPhase
@@ -60,18 +61,6 @@ class FootholdParams:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise WalkingError(f"foothold.{name}: {v} must be a finite number > 0")
-
-
-def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a ∘ b`` for planar poses ``(x, y, θ)``: ``(R(θ_a) p_b + p_a, θ_a + θ_b)``."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2]])
-
-
-def inverse(a: np.ndarray) -> np.ndarray:
-    """``a⁻¹`` for a planar pose ``(x, y, θ)``."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return np.array([-(c * a[0] + s * a[1]), s * a[0] - c * a[1], -a[2]])
 
 
 def _rotate(theta: float, v: np.ndarray) -> np.ndarray:
