@@ -65,8 +65,11 @@ def _run(sot: StackOfTasks, q: np.ndarray, cycles: int) -> tuple[np.ndarray, lis
 
 
 def _perturbed_q0(robot) -> np.ndarray:
+    """``q0`` with every joint moved by ``0.05 sin(k)`` [rad], ``k`` its rank in name order (away from any
+    symmetry, and the same perturbation whatever order the Pinocchio version gives the joints)."""
     q = robot.q0.copy()
-    q[7:] += 0.05 * np.sin(np.arange(q.size - 7))  # away from any symmetry
+    rank = {name: k for k, name in enumerate(sorted(robot.joint_names))}
+    q[7:] += 0.05 * np.sin([rank[name] for name in robot.joint_names])
     return q
 
 
