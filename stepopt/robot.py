@@ -33,6 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from stepopt.errors import StepoptError
+from stepopt.geometry.se2 import midpose
 
 FRAME_KEYS: tuple[str, ...] = (
     "left_sole",
@@ -157,6 +158,18 @@ class Robot:
     def q0_joints(self) -> np.ndarray:
         """Joint part ``q0[7:]`` of the reference posture [rad]."""
         return self.q0[7:].copy()
+
+    def standing_at(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        """``q0`` moved in the plane so that its sole midpoint and heading are those of the stance
+        ``(left, right)`` (sole poses ``(x, y, θ)`` [m, rad]).
+
+        ``oM_base = SE2(m, θ) · M_base(q0)`` with ``(m, θ) = midpose(left, right)``.
+        """
+        m = midpose(np.asarray(left, dtype=float), np.asarray(right, dtype=float))
+        M = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, float(m[2])), np.array([m[0], m[1], 0.0]))
+        q = np.array(self.q0, dtype=float)
+        q[:7] = pin.SE3ToXYZQUAT(M * pin.XYZQUATToSE3(q[:7]))
+        return q
 
 
 def default_config_path() -> Path:

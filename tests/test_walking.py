@@ -10,10 +10,8 @@ from scipy.spatial import ConvexHull
 
 from stepopt.walking import (
     CommittedStepError,
-    Footprint,
     GaitParams,
     PatternGenerator,
-    SoleSize,
     Stance,
     SupportPhase,
     SwingArc,
@@ -22,13 +20,25 @@ from stepopt.walking import (
     generate_walk,
     preview_gains,
     run,
-    sole_corners,
 )
+from stepopt.footsteps.step import Footstep
+from stepopt.geometry.footprint import FootSize
 from stepopt.walking.batch import PHASE_CODES
 from stepopt.walking.plot import plot_walk
 
 HALF_WIDTH = 0.095  # [m] half of the 0.19 m feet separation
-SOLE = SoleSize(0.24, 0.14)
+
+
+def _step(d: dict) -> Footstep:
+    """The footstep of a plan dict (theta defaults to 0)."""
+    return Footstep(d["side"], float(d["x"]), float(d["y"]), float(d.get("theta", 0.0)))
+
+
+def arcs_of(steps: list[dict]) -> list[SwingArc | None]:
+    """The swing arcs that plan dicts ask for with ``step_height`` [m] and ``clearance`` [m]."""
+    return [SwingArc(height=d["step_height"], clearance=d.get("clearance", 0.0)) if "step_height" in d else None
+            for d in steps]
+SOLE = FootSize(0.24, 0.14)
 PARAMS = GaitParams()
 
 
@@ -91,7 +101,7 @@ def support_hull(traj: WalkTrajectory, k: int) -> ConvexHull:
     phase = traj.phase[k]
     on_ground = [s for s in feet if phase == PHASE_CODES[SupportPhase.DOUBLE]
                  or phase == PHASE_CODES[SupportPhase(s)]]
-    pts = np.vstack([sole_corners(feet[s][0], feet[s][1], feet[s][3], SOLE) for s in on_ground])
+    pts = np.vstack([SOLE.corners(np.array([feet[s][0], feet[s][1], feet[s][3]])) for s in on_ground])
     return ConvexHull(pts)
 
 
@@ -133,7 +143,7 @@ def test_com_ends_at_rest_over_final_stance_midpoint(trajectories, name):
 @pytest.mark.parametrize("name", list(WALKS))
 def test_swing_feet_leave_and_land_on_footprints_at_rest(trajectories, name):
     traj = trajectories[name]
-    steps = [Footprint.from_dict(d) for d in WALKS[name]]
+    steps = [_step(d) for d in WALKS[name]]
     for i, f in enumerate(steps):
         pose, vel = (traj.left, traj.left_vel) if f.side == "left" else (traj.right, traj.right_vel)
         k_lo = int(np.argmin(np.abs(traj.t - traj.lift_off[i])))
@@ -162,7 +172,7 @@ def test_swing_velocity_is_the_derivative_of_the_pose(trajectories):
 def test_high_arc_reaches_its_height_and_holds_clearance_while_moving():
     steps = straight_walk(4, 0.3)
     steps[1] = {**steps[1], "step_height": 0.25, "clearance": 0.2}
-    traj = generate_walk(Stance.from_pose(), steps, PARAMS)
+    traj = generate_walk(Stance.from_pose(), steps, PARAMS, arcs_of(steps))
     k = (traj.step_index == 1) & (traj.phase == PHASE_CODES[SupportPhase.RIGHT])
     left = traj.left[k]
     start, end = left[0, :2], left[-1, :2]
@@ -204,14 +214,14 @@ def test_replacing_future_footprints_keeps_com_continuous(t_change):
     pg.update_footprints(new)
     k_change = len(samples) - 1
     samples += run(pg)[1:]
-    assert pg.footsteps[nc:] == tuple(Footprint.from_dict(d) for d in new)
+    assert pg.footsteps[nc:] == tuple(_step(d) for d in new)
     for attr in ("com", "com_vel"):
         d = increments(samples, attr)
         around = d[k_change - 2: k_change + 3]
         rest = np.delete(d, np.arange(k_change - 10, k_change + 10))
         assert around.max() <= 1.05 * rest.max(), attr
     # the new plan is walked: the swing foot lands on the new footprints
-    last = Footprint.from_dict(new[-1])
+    last = _step(new[-1])
     foot = samples[-1].foot(last.side)
     np.testing.assert_allclose(foot.as_array(), [last.x, last.y, 0.0, last.theta], atol=1e-12)
 
@@ -222,7 +232,7 @@ def test_resending_committed_steps_unchanged_is_accepted():
     run(pg, until=2.5)
     nc = pg.n_committed
     assert nc >= 2
-    assert pg.committed_steps() == [Footprint.from_dict(d) for d in steps[:nc]]
+    assert pg.committed_steps() == [_step(d) for d in steps[:nc]]
     new = steps[:nc] + [{**d, "y": d["y"] + 0.02} for d in steps[nc:]]
     pg.update_footprints({"footsteps": new}, start_index=0)
     assert pg.footsteps[nc].y == pytest.approx(steps[nc]["y"] + 0.02)
@@ -290,7 +300,7 @@ def test_plan_json_and_scene_stance_are_accepted():
     plan = {"footsteps": straight_walk(4)}
     start = {"left": {"x": 0.0, "y": HALF_WIDTH, "theta": 0.0}, "right": {"x": 0.0, "y": -HALF_WIDTH, "theta": 0.0}}
     a = generate_walk(start, plan, PARAMS)
-    b = generate_walk(Stance.from_pose(), [Footprint.from_dict(d) for d in plan["footsteps"]], PARAMS)
+    b = generate_walk(Stance.from_pose(), [_step(d) for d in plan["footsteps"]], PARAMS)
     np.testing.assert_array_equal(a.com, b.com)
     with pytest.raises(WalkingError, match=r"footsteps\[0\]\.side"):
         generate_walk(start, [{"side": "middle", "x": 0.0, "y": 0.0}], PARAMS)
@@ -332,11 +342,11 @@ def crossing_walk() -> list[dict]:
 
 @pytest.fixture(scope="module")
 def crossing() -> WalkTrajectory:
-    return generate_walk(Stance.from_pose(), crossing_walk(), PARAMS)
+    return generate_walk(Stance.from_pose(), crossing_walk(), PARAMS, arcs_of(crossing_walk()))
 
 
 def test_crossing_steps_are_slower_and_ordinary_steps_keep_the_period(crossing):
-    pg = PatternGenerator(Stance.from_pose(), crossing_walk(), PARAMS)
+    pg = PatternGenerator(Stance.from_pose(), crossing_walk(), PARAMS, arcs_of(crossing_walk()))
     sched = pg.schedule
     ss = sched.touch_down - sched.lift_off
     np.testing.assert_allclose(ss, [PARAMS.single_support] * 3 + [PARAMS.crossing_single_support] * 2
@@ -345,7 +355,7 @@ def test_crossing_steps_are_slower_and_ordinary_steps_keep_the_period(crossing):
     np.testing.assert_allclose(ds, [PARAMS.double_support, PARAMS.double_support] + [PARAMS.crossing_double_support] * 3)
     # the swing foot still lands on its footprint, at rest, at the (later) touch-down
     for i in (3, 4):
-        f = Footprint.from_dict(crossing_walk()[i])
+        f = _step(crossing_walk()[i])
         k = int(np.argmin(np.abs(crossing.t - sched.touch_down[i])))
         pose, vel = (crossing.left, crossing.left_vel) if f.side == "left" else (crossing.right, crossing.right_vel)
         np.testing.assert_allclose(pose[k], [f.x, f.y, 0.0, f.theta], atol=1e-12)
@@ -390,7 +400,7 @@ def test_a_replan_that_adds_a_crossing_keeps_the_com_continuous(ahead):
     new = [dict(d) for d in steps]
     new[i] = {**new[i], **BAR_ARC}
     before = pg.schedule
-    pg.update_footprints(new, start_index=0)
+    pg.update_footprints(new, start_index=0, arcs=arcs_of(new))
     sched = pg.schedule
     np.testing.assert_array_equal(sched.lift_off[:i], before.lift_off[:i])
     expected = PARAMS.single_support if ahead < 1.0 else PARAMS.crossing_single_support

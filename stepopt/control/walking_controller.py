@@ -39,12 +39,12 @@ from stepopt.control.errors import ControlError
 from stepopt.control.spline import WaypointTrajectory
 from stepopt.control.stack import LevelReport, StackOfTasks
 from stepopt.control.tasks import ComTask, FrameTask, GazeTask, OrientationTask, PositionTask, PostureTask
+from stepopt.footsteps.step import Side, other_side
+from stepopt.geometry.se2 import mean_angle
 from stepopt.robot import Robot
 
 if TYPE_CHECKING:
     from stepopt.walking import WalkingSample
-
-Side = Literal["left", "right"]
 
 PRIORITY_SUPPORT, PRIORITY_SWING, PRIORITY_COM, PRIORITY_WAIST = 1, 2, 3, 4
 PRIORITY_GRIPPER, PRIORITY_GAZE, PRIORITY_POSTURE = 5, 6, 7
@@ -148,8 +148,7 @@ class WalkingController:
 
     def waist_reference(self, sample: WalkingSample) -> np.ndarray:
         """Waist orientation reference (3, 3) of the walk at ``sample`` (upright, mean sole yaw)."""
-        yl, yr = sample.left.yaw, sample.right.yaw
-        return _yaw_rotation(yl + 0.5 * math.remainder(yr - yl, 2.0 * math.pi))
+        return _yaw_rotation(mean_angle(sample.right.yaw, sample.left.yaw))
 
     def set_gaze_target(self, point: np.ndarray | None) -> None:
         """Look at ``point`` (3,) [m, world] with the head camera; ``None`` drops the task."""
@@ -172,7 +171,7 @@ class WalkingController:
 
     # --- control cycle ---------------------------------------------------------------
     def _set_support(self, side: Side) -> None:
-        swing: Side = "right" if side == "left" else "left"
+        swing = other_side(side)
         self.support = side
         self.feet[side].gain = self.config.gains.support_foot
         self.feet[swing].gain = self.config.gains.swing_foot
@@ -190,8 +189,7 @@ class WalkingController:
             ws = self._waist_traj(sample.t - lead)
             self.waist_task.set_target(ws.pose, ws.twist)
         else:  # upright, heading = circular mean of the sole yaws
-            yl, yr = sample.left.yaw, sample.right.yaw
-            yaw = yl + 0.5 * math.remainder(yr - yl, 2.0 * math.pi)
+            yaw = mean_angle(sample.right.yaw, sample.left.yaw)
             rate = 0.5 * (sample.left.yaw_rate + sample.right.yaw_rate)
             self.waist_task.set_target(pin.SE3(_yaw_rotation(yaw - lead * rate), np.zeros(3)),
                                        np.array([0, 0, 0, 0, 0, rate]))

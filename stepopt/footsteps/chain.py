@@ -20,12 +20,10 @@ from stepopt.geometry.se2 import compose, relative
 def chain_poses_sym(p0: ca.SX, q: ca.SX, n: int) -> list[ca.SX]:
     """Symbolic world poses ``[p_1, …, p_n]`` (each 3×1) from ``p0`` (3×1) and ``q`` (3n×1)."""
     poses = []
-    x, y, th = p0[0], p0[1], p0[2]
+    p = p0
     for i in range(n):
-        dx, dy, dth = q[3 * i], q[3 * i + 1], q[3 * i + 2]
-        c, s = ca.cos(th), ca.sin(th)
-        x, y, th = x + c * dx - s * dy, y + s * dx + c * dy, th + dth
-        poses.append(ca.vertcat(x, y, th))
+        p = compose(p, q[3 * i: 3 * i + 3])
+        poses.append(p)
     return poses
 
 

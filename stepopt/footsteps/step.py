@@ -11,6 +11,7 @@ import numpy as np
 from stepopt.errors import SceneError
 
 Side = Literal["left", "right"]
+SIDES: tuple[Side, Side] = ("left", "right")
 
 
 def other_side(side: Side) -> Side:
@@ -44,12 +45,28 @@ class Footstep:
     side: Side
     x: float
     y: float
-    theta: float
+    theta: float = 0.0
 
     @property
     def pose(self) -> np.ndarray:
         """``(x, y, theta)`` as an array."""
         return np.array([self.x, self.y, self.theta])
+
+    @property
+    def xy(self) -> np.ndarray:
+        """Sole centre ``(x, y)`` [m] as a (2,) array."""
+        return np.array([self.x, self.y])
+
+    @classmethod
+    def at(cls, side: Side, pose: np.ndarray) -> "Footstep":
+        """The footstep of ``side`` at ``pose = (x, y, θ)`` [m, m, rad]."""
+        return cls(side, float(pose[0]), float(pose[1]), float(pose[2]))
+
+    def same_pose(self, other: "Footstep", tol: float = 1e-9) -> bool:
+        """Same side, and position and heading equal within ``tol`` [m, rad] (heading modulo 2π)."""
+        dtheta = math.remainder(self.theta - other.theta, 2.0 * math.pi)
+        return (self.side == other.side and abs(self.x - other.x) <= tol and abs(self.y - other.y) <= tol
+                and abs(dtheta) <= tol)
 
     def to_json(self) -> dict:
         return {"side": self.side, "x": self.x, "y": self.y, "theta": self.theta}

@@ -5,7 +5,7 @@ come out, online (:class:`PatternGenerator`, one call per control cycle) or for 
 whole walk (:func:`generate_walk`). Modules, one concept each:
 
 - ``gait``: :class:`GaitParams` (timing, heights, weights), :class:`SwingArc`
-- ``footprint``: :class:`Footprint`, :class:`Stance`, plan parsing, sole corners
+- ``stance``: :class:`Stance` and step-list parsing (steps are :class:`stepopt.footsteps.Footstep`)
 - ``schedule``: lift-off / touch-down times, support phases
 - ``zmp_reference``: the ZMP reference through the support soles
 - ``com_height``: the CoM lowered around steps that cross an obstacle
@@ -19,7 +19,7 @@ whole walk (:func:`generate_walk`). Modules, one concept each:
 from stepopt.walking.batch import PHASE_CODES, WalkTrajectory, generate_walk, run
 from stepopt.walking.com_height import ComHeight, build_com_height
 from stepopt.walking.errors import CommittedStepError, WalkingError
-from stepopt.walking.footprint import Footprint, SoleSize, Stance, parse_footprints, sole_corners
+from stepopt.walking.stance import Stance, parse_footsteps
 from stepopt.walking.gait import GaitParams, SwingArc
 from stepopt.walking.generator import PatternGenerator, WalkingSample
 from stepopt.walking.foothold import FootholdCorrection, FootholdParams
@@ -30,9 +30,9 @@ from stepopt.walking.zmp_reference import ZmpReference, build_zmp_reference
 
 __all__ = [
     "PHASE_CODES", "CartTable", "ComHeight", "CommittedStepError", "FootState", "FootholdCorrection",
-    "FootholdParams", "Footprint", "GaitParams",
-    "PatternGenerator", "PreviewController", "PreviewGains", "Schedule", "SoleSize", "Stance",
+    "FootholdParams", "GaitParams",
+    "PatternGenerator", "PreviewController", "PreviewGains", "Schedule", "Stance",
     "SupportPhase", "SwingArc", "WalkTrajectory", "WalkingError", "WalkingSample", "ZmpReference",
-    "build_com_height", "build_zmp_reference", "generate_walk", "parse_footprints", "preview_gains", "run",
-    "sole_corners", "swing_state",
+    "build_com_height", "build_zmp_reference", "generate_walk", "parse_footsteps", "preview_gains", "run",
+    "swing_state",
 ]

@@ -7,8 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stepopt.walking.footprint import Footprint, Stance
-from stepopt.walking.gait import GaitParams
+from stepopt.footsteps.step import Footstep
+from stepopt.walking.stance import Stance
+from stepopt.walking.gait import GaitParams, SwingArc
 from stepopt.walking.generator import PatternGenerator, WalkingSample
 from stepopt.walking.schedule import SupportPhase
 
@@ -46,7 +47,7 @@ class WalkTrajectory:
     phase: np.ndarray
     step_index: np.ndarray
     start: Stance
-    footsteps: tuple[Footprint, ...]
+    footsteps: tuple[Footstep, ...]
     lift_off: np.ndarray
 
     @classmethod
@@ -84,12 +85,14 @@ def run(pg: PatternGenerator, until: float | None = None) -> list[WalkingSample]
 
 def generate_walk(
     start: Stance | Mapping,
-    footsteps: Iterable[Footprint | Mapping] | Mapping,
+    footsteps: Iterable[Footstep | Mapping] | Mapping,
     params: GaitParams = GaitParams(),
+    arcs: Sequence[SwingArc | None] | None = None,
 ) -> WalkTrajectory:
     """Whole trajectory of a walk from ``start`` through ``footsteps`` until the CoM has settled.
 
-    Runs :class:`PatternGenerator` from t = 0 to ``end_time + preview_horizon``.
+    Runs :class:`PatternGenerator` from t = 0 to ``end_time + preview_horizon``; ``arcs`` are the
+    steps' swing-arc overrides (``None``: the gait's default arc).
     """
-    pg = PatternGenerator(start, footsteps, params)
+    pg = PatternGenerator(start, footsteps, params, arcs)
     return WalkTrajectory.from_samples(run(pg), pg)

@@ -15,15 +15,16 @@ repeats the committed steps unchanged is accepted.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from stepopt.walking.com_height import build_com_height
 from stepopt.walking.errors import CommittedStepError, WalkingError
-from stepopt.walking.footprint import Footprint, Side, Stance, as_stance, parse_footprints
-from stepopt.walking.gait import GaitParams
+from stepopt.footsteps.step import Footstep, Side
+from stepopt.walking.stance import Stance, as_stance, parse_footsteps
+from stepopt.walking.gait import GaitParams, SwingArc
 from stepopt.walking.preview import PreviewController
 from stepopt.walking.schedule import Schedule, SupportPhase
 from stepopt.walking.swing import FootState, swing_state
@@ -82,21 +83,24 @@ class PatternGenerator:
     def __init__(
         self,
         start: Stance | Mapping,
-        footsteps: Iterable[Footprint | Mapping] | Mapping = (),
+        footsteps: Iterable[Footstep | Mapping] | Mapping = (),
         params: GaitParams = GaitParams(),
+        arcs: Sequence[SwingArc | None] | None = None,
     ) -> None:
         """Start standing on ``start`` with the CoM at rest above its midpoint.
 
         Args:
             start: Start stance (or ``{"left": {x, y, theta}, "right": {...}}``).
-            footsteps: Steps to take, in order, sides alternating (Footprints,
+            footsteps: Steps to take, in order, sides alternating (footsteps,
                 plan dicts ``{"side", "x", "y", "theta"}``, or a plan ``{"footsteps": [...]}``).
             params: Gait parameters.
+            arcs: Swing-arc override of each step (``None``: the gait's default arc).
         """
         self.params = params
         self._k = 0
         start = as_stance(start)
-        self._schedule = Schedule.nominal(params, start, tuple(parse_footprints(footsteps)))
+        steps = tuple(parse_footsteps(footsteps))
+        self._schedule = Schedule.nominal(params, start, steps, None if arcs is None else tuple(arcs))
         self._ref = build_zmp_reference(self._schedule)
         self._height = build_com_height(self._schedule, self._ref.end_time)
         self._N = params.preview_steps
@@ -126,7 +130,7 @@ class PatternGenerator:
         return self._ref
 
     @property
-    def footsteps(self) -> tuple[Footprint, ...]:
+    def footsteps(self) -> tuple[Footstep, ...]:
         """All steps of the current plan, committed ones first."""
         return self._schedule.steps
 
@@ -140,7 +144,7 @@ class PatternGenerator:
         """True once ``end_time + preview_horizon`` has passed (the CoM has settled)."""
         return self.t >= self.end_time + self.params.preview_horizon - 1e-9
 
-    def committed_steps(self) -> list[Footprint]:
+    def committed_steps(self) -> list[Footstep]:
         """Steps that have started (lifted off); they can no longer change."""
         return list(self._schedule.steps[: self._schedule.n_started(self.t)])
 
@@ -186,16 +190,14 @@ class PatternGenerator:
         sched = self._schedule
         i = sched.swinging(t)
         if i >= 0 and sched.steps[i].side == side:
-            end = sched.steps[i]
-            arc = end.arc or self.params.default_arc
-            return swing_state(
-                sched.foot_before(i, side), end, arc, t - float(sched.lift_off[i]), float(sched.single_support[i])
-            )
+            return swing_state(sched.foot_before(i, side), sched.steps[i], sched.arc(i),
+                               t - float(sched.lift_off[i]), float(sched.single_support[i]))
         return FootState.standing(sched.foot_before(sched.n_started(t), side))
 
     # --- replanning -----------------------------------------------------------
     def update_footprints(
-        self, footsteps: Iterable[Footprint | Mapping] | Mapping, start_index: int | None = None
+        self, footsteps: Iterable[Footstep | Mapping] | Mapping, start_index: int | None = None,
+        arcs: Sequence[SwingArc | None] | None = None,
     ) -> None:
         """Replace the steps that have not started.
 
@@ -204,6 +206,8 @@ class PatternGenerator:
             start_index: Walk index of ``footsteps[0]``. Default: the number of
                 committed steps (``footsteps`` are then only the future steps).
                 Pass 0 to send a whole plan; the committed prefix must then be unchanged.
+            arcs: Swing-arc override of each of ``footsteps`` (default: none); the arcs of
+                started steps are kept.
 
         Raises:
             CommittedStepError: a step that has started is changed.
@@ -231,7 +235,10 @@ class PatternGenerator:
                 f"update_footprints: start_index {start_index} must be in [0, {nc}] "
                 f"({nc} steps have started); resend the steps from index {nc} or earlier"
             )
-        new = parse_footprints(footsteps, first_index=start_index)
+        new = parse_footsteps(footsteps, first_index=start_index)
+        new_arcs: tuple[SwingArc | None, ...] = (None,) * len(new) if arcs is None else tuple(arcs)
+        if len(new_arcs) != len(new):
+            raise WalkingError(f"update_footprints: {len(new)} steps but {len(new_arcs)} swing arcs")
         overlap = min(nc - start_index, len(new))
         if nc - start_index > len(new):
             raise CommittedStepError(
@@ -245,10 +252,11 @@ class PatternGenerator:
                 raise CommittedStepError(
                     i,
                     f"update_footprints: step {i} has started (lifted off at {old.lift_off[i]:.3f} s, "
-                    f"now {t:.3f} s) and cannot change from {old.steps[i].to_dict()} to "
-                    f"{new[j].to_dict()}; keep it, or send only the steps from index {nc}",
+                    f"now {t:.3f} s) and cannot change from {old.steps[i].to_json()} to "
+                    f"{new[j].to_json()}; keep it, or send only the steps from index {nc}",
                 )
         future = new[overlap:]
+        future_arcs = new_arcs[overlap:]
         committed = old.steps[:nc]
         if future and committed and future[0].side == committed[-1].side:
             raise WalkingError(
@@ -271,8 +279,8 @@ class PatternGenerator:
                 return continues and j < old.n and float(old.lift_off[j]) < horizon
 
             # sides alternate from the same committed step, so step j keeps its side when frozen
-            for m, f in enumerate(future):
-                cross.append(bool(old.crossing[nc + m]) if frozen(nc + m) else P.is_crossing(f.arc))
+            for m in range(len(future)):
+                cross.append(bool(old.crossing[nc + m]) if frozen(nc + m) else P.is_crossing(future_arcs[m]))
             if nc:
                 nominal = last_td + P.double_support_of(cross[nc - 1], cross[nc])
             else:
@@ -294,8 +302,9 @@ class PatternGenerator:
         if not continues and in_ds:
             anchor = (t, self._ref(t))
             min_end = t + P.double_support
+        assert old.arcs is not None
         self._schedule = Schedule(P, old.start, tuple(committed) + tuple(future), np.array(lo, dtype=float),
-                                  np.array(cross, dtype=bool))
+                                  np.array(cross, dtype=bool), tuple(old.arcs[:nc]) + tuple(future_arcs))
         self._ref = build_zmp_reference(self._schedule, anchor=anchor, min_end=min_end)
         lam_now = self._height.lam_at(t)
         height = build_com_height(self._schedule, self._ref.end_time)

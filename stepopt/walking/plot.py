@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from stepopt.walking.batch import WalkTrajectory
-from stepopt.walking.footprint import SoleSize, sole_corners
+from stepopt.geometry.footprint import FootSize
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -16,7 +16,7 @@ if TYPE_CHECKING:
 SIDE_COLOURS = {"left": "tab:blue", "right": "tab:red"}
 
 
-def plot_walk(traj: WalkTrajectory, ax: Axes | None = None, sole: SoleSize = SoleSize()) -> Figure:
+def plot_walk(traj: WalkTrajectory, ax: Axes | None = None, sole: FootSize = FootSize()) -> Figure:
     """Draw the walk from above on ``ax`` (a new Agg figure if ``None``) and return its figure.
 
     Start stance dashed, footprints filled and numbered, ZMP reference dashed,
@@ -30,17 +30,17 @@ def plot_walk(traj: WalkTrajectory, ax: Axes | None = None, sole: SoleSize = Sol
         ax = fig.add_subplot(1, 1, 1)
     fig = ax.figure
     for f in (traj.start.left, traj.start.right):
-        ax.add_patch(Polygon(sole_corners(f.x, f.y, f.theta, sole), closed=True, fill=False,
+        ax.add_patch(Polygon(sole.corners(f.pose), closed=True, fill=False,
                              ls="--", ec=SIDE_COLOURS[f.side]))
     for i, f in enumerate(traj.footsteps):
-        ax.add_patch(Polygon(sole_corners(f.x, f.y, f.theta, sole), closed=True, alpha=0.25,
+        ax.add_patch(Polygon(sole.corners(f.pose), closed=True, alpha=0.25,
                              fc=SIDE_COLOURS[f.side], ec=SIDE_COLOURS[f.side]))
         ax.annotate(str(i), (f.x, f.y), ha="center", va="center", fontsize=8)
     ax.plot(traj.zmp_ref[:, 0], traj.zmp_ref[:, 1], "k--", lw=1, label="ZMP reference")
     ax.plot(traj.zmp[:, 0], traj.zmp[:, 1], "g-", lw=1, label="ZMP")
     ax.plot(traj.com[:, 0], traj.com[:, 1], "m-", lw=2, label="CoM")
     pts = np.vstack([traj.zmp_ref, traj.com[:, :2],
-                     *[sole_corners(f.x, f.y, f.theta, sole) for f in traj.footsteps]])
+                     *[sole.corners(f.pose) for f in traj.footsteps]])
     lo, hi = pts.min(axis=0) - 0.1, pts.max(axis=0) + 0.1
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])

@@ -21,8 +21,9 @@ from enum import Enum
 import numpy as np
 
 from stepopt.walking.errors import WalkingError
-from stepopt.walking.footprint import Footprint, Side, Stance, other_side
-from stepopt.walking.gait import GaitParams
+from stepopt.footsteps.step import Footstep, Side, other_side
+from stepopt.walking.gait import GaitParams, SwingArc
+from stepopt.walking.stance import Stance
 
 _EPS = 1e-9  # [s] tolerance on time comparisons
 
@@ -46,22 +47,29 @@ class Schedule:
         lift_off: Lift-off time of each step [s], (n,), increasing; each lift-off is after
             the previous touch-down.
         crossing: Which steps are executed as steps over an obstacle (slower, ZMP rolling
-            forward, CoM lowered), (n,) bool; default ``params.is_crossing(step.arc)``.
+            forward, CoM lowered), (n,) bool; default ``params.is_crossing(arcs[i])``.
             Kept apart from the arcs so a replan can keep the timing of a step the
             preview controller has already acted on.
+        arcs: Swing-arc override of each step (e.g. a high arc over a bar), ``None`` for the
+            gait's default arc; default: no override.
     """
 
     params: GaitParams
     start: Stance
-    steps: tuple[Footprint, ...]
+    steps: tuple[Footstep, ...]
     lift_off: np.ndarray
     crossing: np.ndarray | None = None
+    arcs: tuple[SwingArc | None, ...] | None = None
 
     def __post_init__(self) -> None:
         lo = np.asarray(self.lift_off, dtype=float)
+        arcs = tuple(self.arcs) if self.arcs is not None else (None,) * len(self.steps)
+        if len(arcs) != len(self.steps):
+            raise WalkingError(f"schedule: {len(self.steps)} steps but {len(arcs)} swing arcs")
+        object.__setattr__(self, "arcs", arcs)
         cr = self.crossing
         if cr is None:
-            cr = [self.params.is_crossing(f.arc) for f in self.steps]
+            cr = [self.params.is_crossing(a) for a in arcs]
         cr = np.asarray(cr, dtype=bool)
         if lo.shape != (len(self.steps),) or cr.shape != lo.shape:
             raise WalkingError(f"schedule: {len(self.steps)} steps but {lo.size} lift-off times and "
@@ -76,11 +84,19 @@ class Schedule:
             raise WalkingError("schedule: a step lifts off before the previous one has landed")
 
     @classmethod
-    def nominal(cls, params: GaitParams, start: Stance, steps: tuple[Footprint, ...]) -> Schedule:
+    def nominal(cls, params: GaitParams, start: Stance, steps: tuple[Footstep, ...],
+                arcs: tuple[SwingArc | None, ...] | None = None) -> Schedule:
         """``lift_off[0] = initial_double_support``, ``lift_off[i] = touch_down[i-1] + T_ds(i-1, i)``."""
         steps = tuple(steps)
-        crossing = np.array([params.is_crossing(f.arc) for f in steps], dtype=bool)
-        return cls(params, start, steps, chain_lift_offs(params, crossing, params.initial_double_support), crossing)
+        arcs = tuple(arcs) if arcs is not None else (None,) * len(steps)
+        crossing = np.array([params.is_crossing(a) for a in arcs], dtype=bool)
+        return cls(params, start, steps, chain_lift_offs(params, crossing, params.initial_double_support), crossing,
+                   arcs)
+
+    def arc(self, i: int) -> SwingArc:
+        """Swing arc of step ``i``: its override or the gait's default arc."""
+        assert self.arcs is not None
+        return self.arcs[i] or self.params.default_arc
 
     @property
     def single_support(self) -> np.ndarray:
@@ -101,14 +117,14 @@ class Schedule:
         """Number of steps whose lift-off time is ``<= t`` [s] (they are committed)."""
         return int(np.searchsorted(self.lift_off, t + _EPS, side="right"))
 
-    def foot_before(self, i: int, side: Side) -> Footprint:
+    def foot_before(self, i: int, side: Side) -> Footstep:
         """Pose of the ``side`` sole before step ``i`` starts: its last footprint among steps < i."""
         for j in range(min(i, self.n) - 1, -1, -1):
             if self.steps[j].side == side:
                 return self.steps[j]
         return self.start.foot(side)
 
-    def support_foot(self, i: int) -> Footprint:
+    def support_foot(self, i: int) -> Footstep:
         """Sole that supports the robot while step ``i`` swings."""
         return self.foot_before(i, other_side(self.steps[i].side))
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stepopt.walking.footprint import Footprint
+from stepopt.footsteps.step import Footstep
 from stepopt.walking.gait import SwingArc
 
 
@@ -86,12 +86,12 @@ class FootState:
         return np.array([*self.velocity, self.yaw_rate])
 
     @classmethod
-    def standing(cls, f: Footprint) -> FootState:
+    def standing(cls, f: Footstep) -> FootState:
         """Sole at rest on footprint ``f`` (z = 0)."""
         return cls(np.array([f.x, f.y, 0.0]), f.theta, np.zeros(3), 0.0)
 
 
-def swing_state(start: Footprint, end: Footprint, arc: SwingArc, t: float, duration: float) -> FootState:
+def swing_state(start: Footstep, end: Footstep, arc: SwingArc, t: float, duration: float) -> FootState:
     """Sole pose and velocity ``t`` [s] after lift-off of a swing lasting ``duration`` [s].
 
     Args:

@@ -60,13 +60,6 @@ def sole_frame_kinematics(robot: Robot, kin: CasadiKinematics, config: WholeBody
     return SoleFrameKinematics(reference, fn, tuple(s.name for s in config.spheres))
 
 
-def planar_to_world(pose: ca.SX, p: ca.SX) -> ca.SX:
-    """World point of ``p`` (3, frame of a sole lying at ``pose = (x, y, θ)``):
-    ``(x + c p_x - s p_y, y + s p_x + c p_y, p_z)`` [m]."""
-    c, s = ca.cos(pose[2]), ca.sin(pose[2])
-    return ca.vertcat(pose[0] + c * p[0] - s * p[1], pose[1] + s * p[0] + c * p[1], p[2])
-
-
 def reference_side(first: Side, n: int) -> Side:
     """Foot of the last-but-one footprint of an ``n``-step plan starting with ``first``.
 

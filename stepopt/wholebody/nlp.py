@@ -42,7 +42,8 @@ from stepopt.geometry.footprint import FootSize
 from stepopt.geometry.obstacles import Box
 from stepopt.geometry.smooth import smooth_max_lower
 from stepopt.planner.nlp import NlpLayout, build_nlp, pack_parameters
-from stepopt.wholebody.body import SoleFrameKinematics, planar_to_world
+from stepopt.geometry.se2 import transform_point
+from stepopt.wholebody.body import SoleFrameKinematics
 from stepopt.wholebody.config import WholeBodyConfig
 
 COM_EPS = 1e-4  # [m] smoothing of the CoM distance (conservative: sqrt(d² + ε²) ≥ d)
@@ -236,7 +237,7 @@ def build_wholebody_nlp(layout: WholeBodyLayout, foot: FootSize, config: WholeBo
         c, s = ca.cos(yaw), ca.sin(yaw)
         for name in config.box_spheres:
             sph = config.sphere(name)
-            wpt = planar_to_world(A, S[:, idx[name]])
+            wpt = transform_point(A, S[:, idx[name]])
             dx, dy = wpt[0] - bx, wpt[1] - by
             lx, ly, lz = c * dx + s * dy, -s * dx + c * dy, wpt[2] - bz
             gaps = [lx - hx, -lx - hx, ly - hy, -ly - hy, lz - hz, -lz - hz]
@@ -250,14 +251,14 @@ def build_wholebody_nlp(layout: WholeBodyLayout, foot: FootSize, config: WholeBo
 
     # Level 3: the hand.
     grip = p_r if layout.hand == "right" else p_l
-    hand = planar_to_world(A, grip)
+    hand = transform_point(A, grip)
     e3 = hand - target
     # Level 4.
     e_post = qj - ca.DM(q_ref)
     nominal = ca.vertcat(*[ca.DM([0.0, fcfg.bounds.width_nominal * (1 if sd == "left" else -1), 0.0])
                            for sd in layout.footsteps.sides()])
     e_step = q - nominal
-    com_w = planar_to_world(A, com)
+    com_w = transform_point(A, com)
     outputs = ca.Function("wholebody_outputs", [x, P], [hand, com_w, g2v, e3],
                           ["x", "p"], ["hand", "com", "g2", "e3"])
     return WholeBodyNlp(layout, x, P, g1, lbg1, ubg1, g2v, e3, e_post, e_step,
