@@ -32,7 +32,7 @@ planner service and the in-process loop use it in its place.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -147,4 +147,4 @@ class GoalPlanner:
             plan = self.wholebody.plan(start)
         if not committed:
             return plan
-        return replace(plan, footsteps=tuple(committed) + tuple(plan.footsteps), committed=len(committed))
+        return plan.with_committed(tuple(committed))

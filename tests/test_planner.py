@@ -23,7 +23,7 @@ from stepopt.footsteps.step import Footstep
 from stepopt.geometry.obstacles import Bar, CircleHole, PolygonHole
 from stepopt.planner import FootstepPlanner, PlannerConfig, SolverCache
 from stepopt.planner.plan import Plan
-from stepopt.protocol.schemas import load_schema
+from services.protocol.schemas import load_schema
 from stepopt.scene import HandGoal, Scene, StanceGoal, load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -161,8 +161,8 @@ def test_bar_is_crossed_with_one_step_on_each_side(bar_plan: Plan, bar_scene: Sc
     bar = bar_scene.obstacles[0]
     assert isinstance(bar, Bar)
     assert bar_plan.stats.verified
-    assert len(bar_plan.crossings) == 1 and bar_plan.crossings[0]["obstacle"] == 0
-    i, j = bar_plan.crossings[0]["steps"]
+    assert len(bar_plan.crossings) == 1 and bar_plan.crossings[0].obstacle == 0
+    i, j = bar_plan.crossings[0].steps
     assert j == i + 1
     side = np.sign([_signed(bar, f) for f in bar_plan.footsteps])
     start_side = np.sign(_signed(bar, Footstep("left", *bar_scene.left)))
@@ -182,7 +182,7 @@ def test_moved_bar_carries_the_crossing_steps(bar_planner: FootstepPlanner, bar_
     plan2 = bar_planner.plan(scene2)
     assert plan2.stats.warm and plan2.stats.verified
     assert plan2.crossings == bar_plan.crossings
-    for k in bar_plan.crossings[0]["steps"]:
+    for k in bar_plan.crossings[0].steps:
         assert plan2.footsteps[k].pose - bar_plan.footsteps[k].pose == pytest.approx(shift, abs=1e-6)
     assert_reaches(plan2, scene2)
 

@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
@@ -50,6 +50,7 @@ from stepopt.control.spline import WaypointTrajectory
 from stepopt.robot import Robot
 
 if TYPE_CHECKING:
+    from stepopt.planner.plan import Plan
     from stepopt.walking import WalkingSample
 
 
@@ -137,26 +138,24 @@ class PlannedPosture:
     com: np.ndarray
 
     @classmethod
-    def from_plan(cls, robot: Robot, plan: dict[str, Any], side: str) -> PlannedPosture:
-        """From a whole-body plan (format v1 with ``posture`` and ``base``).
+    def from_plan(cls, robot: Robot, plan: Plan, side: str) -> PlannedPosture:
+        """From a whole-body plan (its :class:`~stepopt.planner.plan.WholeBodyResult`).
 
         Raises:
             ControlError: the plan has no final posture, or names unknown joints.
         """
-        if "posture" not in plan or "base" not in plan:
-            raise ControlError("grasp: the plan has no final posture ('posture', 'base'); "
+        wb = plan.wholebody
+        if wb is None:
+            raise ControlError("grasp: the plan has no final posture; "
                                "hand goals need a plan from the whole-body planner")
-        posture = plan["posture"]
-        unknown = sorted(set(posture) - set(robot.joint_names))
+        unknown = sorted(set(wb.posture) - set(robot.joint_names))
         if unknown:
             raise ControlError(f"grasp: plan.posture names unknown joints {unknown}")
         joints = robot.q0_joints.copy()
         for k, name in enumerate(robot.joint_names):
-            if name in posture:
-                joints[k] = float(posture[name])
-        base = np.asarray(plan["base"], dtype=float)
-        if base.shape != (7,):
-            raise ControlError(f"grasp: plan.base has {base.size} values, expected 7 (xyz, quaternion xyzw)")
+            if name in wb.posture:
+                joints[k] = float(wb.posture[name])
+        base = np.asarray(wb.base, dtype=float)
         q = np.concatenate([base, joints])
         model = robot.model
         data = model.createData()

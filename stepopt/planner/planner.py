@@ -33,7 +33,7 @@ from stepopt.geometry.se2 import compose, relative, wrap_angle
 from stepopt.planner.cache import SolverCache
 from stepopt.planner.config import PlannerConfig
 from stepopt.planner.nlp import NlpLayout, pack_parameters
-from stepopt.planner.plan import Plan, PlanStats
+from stepopt.planner.plan import Plan, PlanCrossing, PlanStats
 from stepopt.planner.solve import NlpSolvers, SolveResult
 from stepopt.planner.verify import Verification, goal_error, verify_plan
 from stepopt.scene import Scene, StanceGoal
@@ -525,7 +525,7 @@ class FootstepPlanner:
         cross = []
         for c, sig in zip(crossings, sigmas, strict=True):
             j = int(np.argmax(sig == c.sg))
-            cross.append({"obstacle": c.index, "steps": [j - 1, j]})
+            cross.append(PlanCrossing(c.index, (j - 1, j)))
         return Plan(tuple(steps), scene.foot, stats, exy, eth, k, tuple(cross),
                     ver.min_feet_distance, ver.min_obstacle_distance)
 

@@ -195,7 +195,7 @@ def run_wholebody_bench(bench: BenchConfig | None = None, config: WholeBodyConfi
             row["cpu"].append(1e3 * (time.process_time() - c0))
             st = plan.stats
             row["verified"] += int(st.verified)
-            row["err"].append(float(plan.extra["posture_check"]["hand_error"]))
+            row["err"].append(float(plan.wholebody.posture_check["hand_error"]))  # type: ignore[union-attr]
             if not st.warm:
                 row["fallbacks"].append(planner.last_warm_failure or "?")
                 continue
@@ -206,7 +206,7 @@ def run_wholebody_bench(bench: BenchConfig | None = None, config: WholeBodyConfi
                 fn, args = _timing_solver(planner)
                 args.update(lam_x0=warm0.lam_x, lam_g0=warm0.lam_g)  # type: ignore[union-attr]
                 row["split"].append(ipopt_timing_split(fn, args))
-            row["eval"].append(sum(lv["eval_ms"] for lv in plan.extra["levels"]))
+            row["eval"].append(sum(lv.eval_ms for lv in plan.wholebody.levels))  # type: ignore[union-attr]
             cold = planner.resolve_last_cold()
             row["cold"].append(cold.solve_ms)
             row["cold_it"].append(cold.iterations)

@@ -26,7 +26,7 @@ from stepopt.geometry.obstacles import Bar, Box
 from stepopt.geometry.se2 import wrap_angle
 from stepopt.kinematics import CasadiKinematics
 from stepopt.planner.cache import BuildOnce
-from stepopt.planner.plan import Plan, PlanStats
+from stepopt.planner.plan import LevelStats, Plan, PlanStats, WholeBodyResult
 from stepopt.planner.verify import verify_plan
 from stepopt.robot import Robot, load_robot
 from stepopt.scene import HandGoal, Scene
@@ -59,6 +59,8 @@ class _Attempt:
     footprints_ok: bool
     footprint_violations: list[str]
     P: np.ndarray
+    min_feet_distance: float = float("inf")
+    min_obstacle_distance: float = float("inf")
 
     @property
     def ok(self) -> bool:
@@ -318,7 +320,7 @@ class WholeBodyPlanner:
         side_a = reference_side(lay.first, lay.n)
         pv = verify_posture(self.robot, self.config, scene.foot, sol.x[sl["qj"]], side_a, ground[-2],
                             ground[-1], lay.hand, target, boxes, self.collision, self._data)
-        return _Attempt(lay, sol, steps, pv, fp.ok, fp.violations, P)
+        return _Attempt(lay, sol, steps, pv, fp.ok, fp.violations, P, fp.min_feet_distance, fp.min_obstacle_distance)
 
     def _plan_cold(self, scene: Scene, target: np.ndarray, side: Side, first: Side, qf: np.ndarray | None,
                    sig: tuple, counter: list[int], t0: float) -> Plan:
@@ -360,25 +362,23 @@ class WholeBodyPlanner:
         nlp = self.solvers(att.layout, scene).nlp
         qj = sol.x[nlp.slices()["qj"]]
         pv = att.posture
-        extra = {
-            "posture": {name: float(v) for name, v in zip(self.robot.joint_names, qj)},
-            "hand": pv.hand.tolist(),
-            "hand_side": att.layout.hand,
-            "target": list(map(float, scene.goal.point)),  # type: ignore[union-attr]
-            "com": pv.com.tolist(),
-            "residuals": sol.residuals,
-            "mode": sol.mode,
-            "levels": [{"status": r.status, "iterations": r.iterations, "solve_ms": r.solve_ms,
-                        "eval_ms": r.eval_ms}
-                       for r in sol.levels],
-            "posture_check": {"hand_error": pv.hand_error, "com_margin": pv.com_margin,
-                              "min_box_distance": _fin(pv.min_box_distance),
-                              "min_self_distance": _fin(pv.min_self_distance),
-                              **_exact_json(pv, self._selected_pairs)},
-            "base": pv.q[:7].tolist(),
-        }
-        return Plan(tuple(att.steps), scene.foot, stats, pv.hand_error, 0.0, 0, (), float("nan"),
-                    float("nan"), extra)
+        result = WholeBodyResult(
+            posture={name: float(v) for name, v in zip(self.robot.joint_names, qj, strict=True)},
+            base=tuple(float(v) for v in pv.q[:7]),
+            hand=tuple(float(v) for v in pv.hand),  # type: ignore[arg-type]
+            hand_side=att.layout.hand,
+            target=tuple(float(v) for v in scene.goal.point),  # type: ignore[arg-type,union-attr]
+            com=tuple(float(v) for v in pv.com),  # type: ignore[arg-type]
+            residuals=dict(sol.residuals),
+            mode=sol.mode,
+            levels=tuple(LevelStats(r.status, r.iterations, r.solve_ms, r.eval_ms) for r in sol.levels),
+            posture_check={"hand_error": pv.hand_error, "com_margin": pv.com_margin,
+                           "min_box_distance": _fin(pv.min_box_distance),
+                           "min_self_distance": _fin(pv.min_self_distance),
+                           **_exact_json(pv, self._selected_pairs)},
+        )
+        return Plan(tuple(att.steps), scene.foot, stats, pv.hand_error, 0.0, 0, (), att.min_feet_distance,
+                    att.min_obstacle_distance, result)
 
 
 def _exact_json(pv: PostureVerification, selected: frozenset[tuple[str, str]]) -> dict:
