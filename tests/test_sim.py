@@ -12,12 +12,15 @@ import pytest
 
 from stepopt.robot import Robot, load_robot
 from stepopt.scene import Scene, parse_scene
-from stepopt.sim.events import EventsError, EventScript, apply_event, parse_events
-from stepopt.sim.measurement import Sensors, convex_hull, signed_distance_inside
-from stepopt.sim.runner import ClosedLoop, InProcessPlanner, assign_arcs, start_stance
+from services.commands.simulate import simulate_main
+from stepopt.footsteps.step import Footstep
+from stepopt.loop import InProcessPlanner
+from stepopt.loop.arcs import assign_arcs
+from stepopt.loop.events import EventsError, EventScript, apply_event, parse_events
+from stepopt.sim.runner import Simulation
+from stepopt.sim.sensors import Sensors, signed_distance_inside, support_polygon
 from stepopt.sim.world import World, build_world
-from stepopt.simulate import simulate_main
-from stepopt.walking import Footprint
+from stepopt.walking import Stance
 
 START = {"left": {"x": 0.0, "y": 0.095, "theta": 0.0}, "right": {"x": 0.0, "y": -0.095, "theta": 0.0}}
 SUMMARY_FIELDS = ("fell", "steps_executed", "landing_error_max_m", "zmp_in_support_ratio", "grasp_error_m",
@@ -106,7 +109,7 @@ def test_a_pushed_robot_is_detected_as_fallen(robot: Robot) -> None:
 
 
 def test_zmp_inside_polygon_geometry() -> None:
-    square = convex_hull(np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5]], dtype=float))
+    square = support_polygon(np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5]], dtype=float))
     assert len(square) == 4
     assert signed_distance_inside(square, np.array([0.5, 0.5])) == pytest.approx(0.5)
     assert signed_distance_inside(square, np.array([1.5, 0.5])) == pytest.approx(-0.5)
@@ -133,17 +136,16 @@ def test_events_move_obstacles_in_the_scene_and_the_world(holes_world: World) ->
 
 def test_steps_over_a_bar_get_a_high_arc() -> None:
     scene = scene_of([{"type": "bar", "x0": 0.4, "y0": -1.0, "x1": 0.4, "y1": 1.0, "radius": 0.03}])
-    steps = [Footprint("right", 0.2, -0.095), Footprint("left", 0.7, 0.095), Footprint("right", 0.7, -0.095),
-             Footprint("left", 1.0, 0.095)]
-    arcs = [f.arc for f in assign_arcs(start_stance(scene), steps, scene)]
+    steps = [Footstep("right", 0.2, -0.095), Footstep("left", 0.7, 0.095), Footstep("right", 0.7, -0.095),
+             Footstep("left", 1.0, 0.095)]
+    arcs = assign_arcs(Stance.of(scene.left, scene.right), steps, scene)
     assert arcs[0] is None and arcs[3] is None
     assert arcs[1] is not None and arcs[2] is not None and arcs[1].clearance > 0.06
 
 
 @pytest.fixture(scope="module")
 def short_walk(robot: Robot):
-    loop = ClosedLoop(scene_of([]), InProcessPlanner(), robot=robot)
-    return loop.run()
+    return Simulation(scene_of([]), InProcessPlanner(), robot=robot).run()
 
 
 def test_a_short_walk_lands_every_step_within_3_cm(short_walk) -> None:
@@ -187,12 +189,12 @@ def test_simulate_rejects_an_invalid_scene(tmp_path: Path, capsys: pytest.Captur
 
 def test_stabilizer_moves_the_com_reference_against_a_forward_dcm_error() -> None:
     from stepopt.control.stabilizer import Stabilizer, StabilizerParams
-    from stepopt.walking import PatternGenerator, Stance
+    from stepopt.walking import PatternGenerator
 
-    pg = PatternGenerator(Stance(Footprint("left", 0.0, 0.095), Footprint("right", 0.0, -0.095)),
-                          [Footprint("right", 0.2, -0.095), Footprint("left", 0.2, 0.095)])
+    pg = PatternGenerator(Stance(Footstep("left", 0.0, 0.095), Footstep("right", 0.0, -0.095)),
+                          [Footstep("right", 0.2, -0.095), Footstep("left", 0.2, 0.095)])
     stab = Stabilizer(StabilizerParams(), com_height=0.81, dt=0.005)
-    support = convex_hull(np.array([[0.12, 0.165], [-0.12, 0.165], [-0.12, -0.165], [0.12, -0.165]]))
+    support = support_polygon(np.array([[0.12, 0.165], [-0.12, 0.165], [-0.12, -0.165], [0.12, -0.165]]))
     sample = pg.sample()
     ahead = sample.com + np.array([0.02, 0.0, 0.0])  # measured CoM 2 cm ahead, ZMP where planned
     for _ in range(20):
@@ -209,9 +211,8 @@ def test_walk_among_holes_with_the_stabilizer_does_not_fall(robot: Robot) -> Non
     from stepopt.sim.runner import SimConfig
 
     root = Path(__file__).resolve().parents[1]
-    loop = ClosedLoop(load_scene(root / "models/scenes/sim_holes.json"), InProcessPlanner(), robot=robot,
-                      config=SimConfig(max_time=7.0))
-    s = loop.run()
+    s = Simulation(load_scene(root / "models/scenes/sim_holes.json"), InProcessPlanner(), robot=robot,
+                   config=SimConfig(max_time=7.0)).run()
     assert not s.fell, s.fall_reason
     assert s.steps_executed >= 6
     assert s.landing_error_max_m < 0.03

@@ -16,14 +16,15 @@ from stepopt.control import ControlError, WalkingController
 from stepopt.control.grasp import GraspMotion, GraspParams, GraspRelease, PlannedPosture
 from stepopt.robot import Robot, load_robot
 from stepopt.scene import HandGoal, Scene, load_scene, parse_scene
-from stepopt.sim.grasp import GraspPhase
-from stepopt.sim.measurement import Measurement
+from stepopt.loop import InProcessPlanner, Observation
+from stepopt.loop.grasp import GraspPhase
+from stepopt.planner.plan import Plan
 from stepopt.geometry.obstacles import Box, PolygonHole
 from stepopt.planning import GoalPlanner, WalkClearance, keep_out, with_walk_clearance
-from stepopt.sim.runner import ClosedLoop, InProcessPlanner, SimConfig, start_stance
+from stepopt.sim.runner import SimConfig, Simulation
 from stepopt.sim.world import build_world
-from stepopt.simulate import simulate_main
-from stepopt.walking import Footprint, PatternGenerator
+from services.commands.simulate import simulate_main
+from stepopt.walking import PatternGenerator, Stance
 
 SCENES = Path(__file__).resolve().parents[1] / "models" / "scenes"
 START = {"left": {"x": 0.0, "y": 0.095, "theta": 0.0}, "right": {"x": 0.0, "y": -0.095, "theta": 0.0}}
@@ -59,7 +60,7 @@ def test_goal_planner_keeps_committed_steps_and_reaches_the_ball(planner: GoalPl
     assert plan.committed == 2 and list(plan.footsteps[:2]) == committed
     sides = [s.side for s in plan.footsteps]
     assert all(a != b for a, b in zip(sides, sides[1:])), sides
-    posture = PlannedPosture.from_plan(robot, plan.to_json(), "right")
+    posture = PlannedPosture.from_plan(robot, plan, "right")
     assert np.linalg.norm(posture.gripper.translation - [1.0, -0.05, 0.05]) < 0.01
     # The planned posture stands on the plan's last two footprints.
     data = robot.model.createData()
@@ -76,9 +77,8 @@ def test_goal_planner_keeps_committed_steps_and_reaches_the_ball(planner: GoalPl
 def test_reach_brings_the_model_gripper_to_the_planned_grasp(planner: GoalPlanner, robot: Robot) -> None:
     """Kinematic run (no physics) of the walk and the reach: way-point, target, planned CoM, feet undisturbed."""
     scene = ground_scene()
-    plan = planner.plan(scene).to_json()
-    steps = [Footprint.from_dict(s, f"footsteps[{i}]") for i, s in enumerate(plan["footsteps"])]
-    pg = PatternGenerator(start_stance(scene), steps)
+    plan = planner.plan(scene)
+    pg = PatternGenerator(Stance.of(scene.left, scene.right), plan.footsteps)
     ctrl = WalkingController(robot)
     ctrl.settle(pg.sample())
     params = GraspParams(duration=2.0)
@@ -111,9 +111,12 @@ def test_a_reach_given_up_returns_continuously_to_the_walk(robot: Robot) -> None
     """CoM blend and posture reference are continuous when the reach is given up, and back to the walk after."""
     q = robot.q0.copy()
     q[7:] += 0.2  # some other final posture
-    plan = {"posture": dict(zip(robot.joint_names, q[7:].tolist())), "base": q[:7].tolist()}
+    plan = Plan.from_json({"footsteps": [], "posture": dict(zip(robot.joint_names, q[7:].tolist())),
+                           "base": q[:7].tolist(), "hand": [0.0, 0.0, 0.0], "target": [0.0, 0.0, 0.0],
+                           "com": [0.0, 0.0, 0.0]})
     planned = PlannedPosture.from_plan(robot, plan, "right")
-    pg = PatternGenerator(start_stance(ground_scene()), [])
+    scene = ground_scene()
+    pg = PatternGenerator(Stance.of(scene.left, scene.right), [])
     ctrl = WalkingController(robot)
     ctrl.settle(pg.sample())
     params = GraspParams(duration=2.0, release_time=0.5)
@@ -144,7 +147,7 @@ def test_grasp_params_and_plan_errors_name_the_problem(robot: Robot) -> None:
     with pytest.raises(ControlError, match="rise_fraction"):
         GraspParams(rise_fraction=0.7)
     with pytest.raises(ControlError, match="whole-body planner"):
-        PlannedPosture.from_plan(robot, {"footsteps": []}, "right")
+        PlannedPosture.from_plan(robot, Plan.from_json({"footsteps": []}), "right")
 
 
 def test_tall_boxes_get_a_walking_keep_out_for_the_footprints_only() -> None:
@@ -239,16 +242,16 @@ def test_grasp_on_the_ground_meets_the_done_criteria_and_the_error_is_measured()
     scene = load_scene(SCENES / "sim_grasp_ground.json")
     last: dict[str, np.ndarray] = {}
 
-    def spy(loop: ClosedLoop, m: Measurement) -> None:  # read PyBullet directly, apart from the summary code
-        w = loop.world
-        link = w.link_index[loop.robot.config.right_gripper]
+    def spy(sim: Simulation, m: Observation) -> None:  # read PyBullet directly, apart from the summary code
+        w = sim.world
+        link = w.link_index[sim.robot.config.right_gripper]
         last["hand"] = np.array(pb.getLinkState(w.body, link, computeForwardKinematics=True,
                                                 physicsClientId=w.client)[4])
         last["ball"] = np.array(pb.getBasePositionAndOrientation(w.ball_body, physicsClientId=w.client)[0])
 
     config = SimConfig()
-    loop = ClosedLoop(scene, InProcessPlanner(config.planner), (), config, on_cycle=spy)
-    s = loop.run().to_json()
+    sim = Simulation(scene, InProcessPlanner(config.loop.planner), (), config, on_cycle=spy)
+    s = sim.run().to_json()
     assert json.dumps(s)  # plain JSON
     assert s["fell"] is False, s["fall_reason"]
     assert s["steps_executed"] == s["steps_planned"] >= 2
@@ -257,7 +260,8 @@ def test_grasp_on_the_ground_meets_the_done_criteria_and_the_error_is_measured()
     assert s["grasp_error_m"] == pytest.approx(float(np.linalg.norm(last["hand"] - last["ball"])), abs=1e-9)
     assert s["grasp_error_m"] <= 0.02
     assert np.linalg.norm(last["ball"] - scene.goal.point) < 0.01  # the ball was not knocked away
-    assert s["sim_time_s"] > loop.pg.schedule.last_touch_down + config.grasp.duration
+    assert sim.loop.pg is not None
+    assert s["sim_time_s"] > sim.loop.pg.schedule.last_touch_down + config.loop.grasp.duration
 
 
 def test_ball_moved_while_walking_through_the_planner_service(tmp_path: Path) -> None:
@@ -282,7 +286,7 @@ def test_ball_on_a_table_behind_the_robot_is_grasped_without_touching_the_table(
     """The robot turns round to a table behind it and grasps the ball on it, in process."""
     scene = load_scene(SCENES / "sim_grasp_behind.json")
     config = SimConfig()
-    s = ClosedLoop(scene, InProcessPlanner(config.planner), (), config).run().to_json()
+    s = Simulation(scene, InProcessPlanner(config.loop.planner), (), config).run().to_json()
     assert s["fell"] is False, s["fall_reason"]
     assert s["steps_executed"] == s["steps_planned"]
     assert s["landing_error_max_m"] <= 0.03

@@ -17,12 +17,11 @@ With ``n`` planned steps, lift-off ``t_lo`` and touch-down ``t_td`` of the last 
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from stepopt.control import WalkingController
 from stepopt.control.grasp import GraspMotion, GraspParams, GraspRelease, PlannedPosture
+from stepopt.planner.plan import Plan
 from stepopt.robot import Robot
 from stepopt.walking import WalkingSample
 from stepopt.walking.schedule import Schedule
@@ -50,7 +49,7 @@ class GraspPhase:
         self._planned: PlannedPosture | None = None
         self._steps: tuple | None = None
 
-    def _planned_of(self, plan: dict[str, Any]) -> PlannedPosture:
+    def _planned_of(self, plan: Plan) -> PlannedPosture:
         if self._plan_id != id(plan) or self._planned is None:
             self._planned = PlannedPosture.from_plan(self.robot, plan, self.side)
             self._plan_id = id(plan)
@@ -90,7 +89,7 @@ class GraspPhase:
         self.motion = None
         self.restarts += 1
 
-    def apply(self, sample: WalkingSample, schedule: Schedule, plan: dict[str, Any],
+    def apply(self, sample: WalkingSample, schedule: Schedule, plan: Plan,
               controller: WalkingController) -> WalkingSample:
         """Update the controller's grasp tasks for ``sample`` (at ``sample.t``); return the sample to track."""
         t = sample.t

@@ -1,6 +1,6 @@
 """The summary of a simulated walk, computed from what the simulation measured.
 
-:class:`SummaryRecorder` is fed one :class:`~stepopt.sim.measurement.Measurement`
+:class:`SummaryRecorder` is fed one :class:`~stepopt.loop.observation.Observation`
 per control cycle, the pattern generator's schedule, and the plan changes; at
 the end :meth:`SummaryRecorder.summary` gives a :class:`Summary`:
 
@@ -33,20 +33,14 @@ each part of the control cycle (median, p99, max [ms]).
 
 from __future__ import annotations
 
-import json
 import math
-import sys
-from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from stepopt.errors import InfeasibleError, SceneError, StepoptError
-
-from stepopt.sim.measurement import Measurement
-from stepopt.walking.footprint import Footprint
+from stepopt.footsteps.step import Footstep
+from stepopt.loop.observation import Observation
 from stepopt.walking.schedule import Schedule
 
 
@@ -151,7 +145,7 @@ class SummaryRecorder:
         self._inside = 0
         self._obstacle = 0
         self._landings: dict[int, StepLanding] = {}
-        self._last: Measurement | None = None
+        self._last: Observation | None = None
         self._fall: tuple[str, float] | None = None
         self.plans_received = 0
         self.plan_changes_applied = 0
@@ -175,7 +169,7 @@ class SummaryRecorder:
         """Time the fall was detected [s], or ``None``."""
         return self._fall[1] if self._fall else None
 
-    def record(self, m: Measurement, schedule: Schedule) -> None:
+    def record(self, m: Observation, schedule: Schedule) -> None:
         """Take one control cycle's measurement; land the steps whose landing time has come.
 
         The planned footprint of step ``i`` is ``schedule.steps[i]``: a step
@@ -194,7 +188,7 @@ class SummaryRecorder:
                 continue
             self._land(i, schedule.steps[i], m)
 
-    def _track_slip(self, m: Measurement, schedule: Schedule, td: np.ndarray) -> None:
+    def _track_slip(self, m: Observation, schedule: Schedule, td: np.ndarray) -> None:
         """Drift of each standing, loaded sole from its place once settled (see ``sole_slip_max_m``)."""
         if self._fall is not None:
             return
@@ -215,7 +209,7 @@ class SummaryRecorder:
             else:
                 self._slip = max(self._slip or 0.0, float(np.linalg.norm(xy - anchor)))
 
-    def _land(self, i: int, f: Footprint, m: Measurement) -> None:
+    def _land(self, i: int, f: Footstep, m: Observation) -> None:
         sole = m.sole(f.side)
         x, y, yaw = sole.xy_yaw
         err = math.hypot(x - f.x, y - f.y)
@@ -269,27 +263,3 @@ class SummaryRecorder:
             timing={k: Timing.of(v) for k, v in self.timings.items()},
             landings=tuple(landed),
         )
-
-
-def run_and_report(run: Callable[[], dict], json_path: str | None) -> int:
-    """Run a simulation, print its summary (and write it to ``json_path``); return the exit code.
-
-    Exit codes: 0 the run completed (``fell`` says how it went), 2 invalid scene or events,
-    1 infeasible first plan, 3 planner unreachable or another stepopt error.
-    """
-    try:
-        summary = run()
-    except SceneError as exc:
-        print(json.dumps(exc.to_json()), file=sys.stderr)
-        return 2
-    except InfeasibleError as exc:
-        print(json.dumps(exc.to_json()), file=sys.stderr)
-        return 1
-    except StepoptError as exc:
-        print(json.dumps({"error": {"code": "unavailable", "message": str(exc)}}), file=sys.stderr)
-        return 3
-    text = json.dumps(summary, indent=2)
-    if json_path:
-        Path(json_path).write_text(text + "\n", encoding="utf-8")
-    print(text)
-    return 0

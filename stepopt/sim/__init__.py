@@ -1,11 +1,9 @@
-"""Simulation of the walking robot in PyBullet.
+"""The PyBullet plant of the walking robot, and the runner that joins it to the walking loop.
 
 Modules, one concept each:
 
-- ``world``: the PyBullet world of a scene (floor with pits, bars, boxes, robot)
-- ``measurement``: what the robot's sensors tell (pose, joints, soles, ZMP, falls)
-- ``events``: scripted scene changes (a goal or an obstacle moved at time t)
-- ``summary``: the summary of a run, computed from the measurements
-- ``grasp``: the grasp of a hand goal inside the loop (:class:`GraspPhase`)
-- ``runner``: the closed loop planner → pattern generator → controller → PyBullet
+- ``world``: the PyBullet world of a scene (floor with pits, bars, boxes, ball, robot)
+- ``sensors``: what the robot's sensors tell (pose, joints, soles, ZMP, falls) as an Observation
+- ``plant``: world + sensors + joint motors: observations out, joint commands in
+- ``runner``: :class:`Simulation`, the walking loop (:mod:`stepopt.loop`) joined to the plant
 """

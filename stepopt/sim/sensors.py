@@ -1,4 +1,5 @@
-"""What the simulated robot's sensors tell: pose, joints, contact forces, ZMP, falls.
+"""What the simulated robot's sensors tell: pose, joints, contact forces, ZMP, falls, as an
+:class:`~stepopt.loop.observation.Observation`.
 
 Everything here is read from PyBullet, never from the plan:
 
@@ -13,7 +14,9 @@ Everything here is read from PyBullet, never from the plan:
 - support polygon: convex hull of the sole rectangles (measured sole poses)
   of the soles that carry at least ``contact_force`` [N];
 - fall: the base frame below ``fall_height`` [m], or any robot link other than
-  the soles touching the floor (including pit walls and bottoms).
+  the soles touching the floor (including pit walls and bottoms);
+- the gripper frames' positions and the ball (ground truth: a motion-capture system's view;
+  the cameras' view is :mod:`stepopt.perception`).
 
 The ZMP is averaged over the physics steps of a control cycle
 (:meth:`Sensors.accumulate` after each physics step, :meth:`Sensors.measure`
@@ -31,6 +34,10 @@ import pinocchio as pin
 import pybullet as pb
 from numpy.typing import NDArray
 
+import shapely
+import shapely.geometry
+
+from stepopt.loop.observation import ObjectObservation, Observation, SoleState
 from stepopt.sim.world import World
 
 _NORMAL_FORCE = 9  # index of the normal force in a getContactPoints tuple
@@ -57,116 +64,26 @@ class SensorParams:
     zmp_margin: float = 0.005
 
 
-@dataclass(frozen=True)
-class SoleState:
-    """One sole, measured.
-
-    Attributes:
-        pose: World placement of the sole frame (centre of the sole, z out of it).
-        force: Sum of the contact forces on the sole box, world frame [N].
-        normal_force: Their component along world z [N] (mean over the cycle).
-        in_contact: ``normal_force >= contact_force``.
-    """
-
-    pose: pin.SE3
-    force: NDArray[np.float64]
-    normal_force: float
-    in_contact: bool
-
-    @property
-    def xy_yaw(self) -> NDArray[np.float64]:
-        """``(x, y, yaw)`` of the sole frame [m, rad] (yaw of its x axis projected on the ground)."""
-        R = self.pose.rotation
-        return np.array([self.pose.translation[0], self.pose.translation[1], math.atan2(R[1, 0], R[0, 0])])
-
-
-@dataclass(frozen=True)
-class Measurement:
-    """The robot's state at one control cycle, from the simulation.
-
-    Attributes:
-        t: Simulation time [s].
-        q: Pinocchio configuration (37,): base frame xyz [m], quaternion xyzw, joints [rad].
-        v: Velocity (36,): base linear and angular velocity in the base frame
-            [m/s, rad/s] (Pinocchio's free-flyer convention), joints [rad/s].
-        com: Centre of mass (3,) [m], world frame.
-        left, right: The soles.
-        zmp: Measured ZMP (2,) [m], or ``None`` when nothing touches the robot.
-        support: Support polygon vertices (k, 2) [m], counter-clockwise; (0, 2) when no sole is in contact.
-        zmp_in_support: ZMP at least ``zmp_margin`` inside the support polygon.
-        fall_reason: Why the robot is considered fallen, or ``None``.
-        obstacle_contact: Some robot link touches a bar or a box.
-    """
-
-    t: float
-    q: NDArray[np.float64]
-    v: NDArray[np.float64]
-    com: NDArray[np.float64]
-    left: SoleState
-    right: SoleState
-    zmp: NDArray[np.float64] | None
-    support: NDArray[np.float64]
-    zmp_in_support: bool
-    fall_reason: str | None
-    obstacle_contact: bool
-
-    @property
-    def fell(self) -> bool:
-        return self.fall_reason is not None
-
-    def sole(self, side: str) -> SoleState:
-        return self.left if side == "left" else self.right
-
-    @property
-    def base(self) -> pin.SE3:
-        """World placement of the base frame."""
-        return pin.XYZQUATToSE3(self.q[:7])
-
-
-def convex_hull(points: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Convex hull (k, 2) of 2-D points, counter-clockwise (Andrew's monotone chain)."""
-    P = sorted(set(map(tuple, np.round(points, 12))))
-    if len(P) <= 2:
-        return np.array(P, dtype=float).reshape(-1, 2)
-
-    def cross(o: tuple, a: tuple, b: tuple) -> float:
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower: list = []
-    for p in P:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    upper: list = []
-    for p in reversed(P):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1], dtype=float)
+def support_polygon(corners: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Convex hull (k, 2) [m] of the sole corners in contact, counter-clockwise (shapely); (0, 2) for none."""
+    if len(corners) == 0:
+        return np.zeros((0, 2))
+    hull = shapely.convex_hull(shapely.multipoints(corners))
+    if hull.geom_type != "Polygon":
+        return np.asarray(shapely.get_coordinates(hull), dtype=float).reshape(-1, 2)
+    ring = shapely.geometry.polygon.orient(hull, 1.0).exterior
+    return np.asarray(ring.coords, dtype=float)[:-1]
 
 
 def signed_distance_inside(polygon: NDArray[np.float64], p: NDArray[np.float64]) -> float:
-    """Distance [m] from ``p`` to the boundary of a convex ccw ``polygon``, > 0 inside, < 0 outside.
-
-    Inside it is ``min_e n_e·(p - a_e)`` over the edges ``(a_e, b_e)`` with inward normals
-    ``n_e``; outside, minus the distance to the polygon. Degenerate polygons
-    (fewer than 3 vertices) give ``-inf``.
-    """
-    k = len(polygon)
-    if k < 3:
+    """Distance [m] from ``p`` to the boundary of ``polygon``: > 0 inside, < 0 outside (shapely);
+    ``-inf`` for a degenerate polygon (fewer than 3 vertices)."""
+    if len(polygon) < 3:
         return -math.inf
-    a = polygon
-    b = np.roll(polygon, -1, axis=0)
-    e = b - a
-    L = np.linalg.norm(e, axis=1)
-    n = np.stack([-e[:, 1], e[:, 0]], axis=1) / L[:, None]  # inward for ccw
-    d = np.einsum("ij,ij->i", p[None, :] - a, n)
-    if np.all(d >= 0.0):
-        return float(d.min())
-    # Outside: distance to the nearest edge segment.
-    u = np.clip(np.einsum("ij,ij->i", p[None, :] - a, e) / (L * L), 0.0, 1.0)
-    closest = a + u[:, None] * e
-    return -float(np.min(np.linalg.norm(closest - p[None, :], axis=1)))
+    poly = shapely.Polygon(polygon)
+    pt = shapely.Point(float(p[0]), float(p[1]))
+    d = float(shapely.distance(poly.exterior, pt))
+    return d if poly.contains(pt) else -d
 
 
 class Sensors:
@@ -194,6 +111,7 @@ class Sensors:
         cfg = world.robot.config
         hl, hw = 0.5 * cfg.sole_length, 0.5 * cfg.sole_width
         self._sole_corners = np.array([[hl, hw, 0.0], [-hl, hw, 0.0], [-hl, -hw, 0.0], [hl, -hw, 0.0]])
+        self._grippers = {"left": cfg.left_gripper, "right": cfg.right_gripper}
         self._reset_accumulator()
 
     @property
@@ -248,7 +166,7 @@ class Sensors:
         v = np.concatenate([M.rotation.T @ v_b, M.rotation.T @ np.asarray(ang), [s[1] for s in js]])
         return q, v
 
-    def measure(self, t: float) -> Measurement:
+    def measure(self, t: float) -> Observation:
         """State now, with contact quantities averaged since the last call; resets the averages.
 
         If :meth:`accumulate` was not called since the last measurement, the
@@ -272,14 +190,20 @@ class Sensors:
         zmp = self._moment / self._fz if self._fz > 1e-6 else None
         corners = [(sole.pose.rotation @ self._sole_corners.T).T[:, :2] + sole.pose.translation[:2]
                    for sole in soles if sole.in_contact]
-        support = convex_hull(np.vstack(corners)) if corners else np.zeros((0, 2))
+        support = support_polygon(np.vstack(corners)) if corners else np.zeros((0, 2))
         inside = zmp is not None and signed_distance_inside(support, zmp) >= P.zmp_margin
         reason = None
         if q[2] < P.fall_height:
             reason = f"base frame at z = {q[2]:.3f} m, below {P.fall_height} m"
         elif self._bad_contact:
             reason = f"link {self._bad_contact} touches the floor"
-        m = Measurement(t=t, q=q, v=v, com=com, left=soles[0], right=soles[1], zmp=zmp, support=support,
-                        zmp_in_support=bool(inside), fall_reason=reason, obstacle_contact=self._obstacle_contact)
+        grippers = {side: np.asarray(states[w.link_index[frame]][4], dtype=float)
+                    for side, frame in self._grippers.items()}
+        ball = None
+        if w.ball_body is not None:
+            ball = ObjectObservation(np.asarray(w.ball_position(), dtype=float), w.ball_speed())
+        m = Observation(t=t, q=q, v=v, com=com, left=soles[0], right=soles[1], zmp=zmp, support=support,
+                        zmp_in_support=bool(inside), fall_reason=reason, obstacle_contact=self._obstacle_contact,
+                        grippers=grippers, ball=ball)
         self._reset_accumulator()
         return m

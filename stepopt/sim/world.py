@@ -233,20 +233,6 @@ def bar_placement(bar: Bar) -> tuple[tuple[float, float, float], tuple[float, fl
     return (float(x), float(y), bar.radius), tuple(q)  # type: ignore[return-value]
 
 
-def start_configuration(robot: Robot, scene: Scene) -> NDArray[np.float64]:
-    """``q0`` moved in the plane so that its sole midpoint and heading are those of the start stance.
-
-    ``oM_base = SE2(m, θ) · M_base(q0)`` with ``m`` the midpoint of the start
-    soles and ``θ`` their mean heading [m, rad].
-    """
-    mid = 0.5 * (scene.left[:2] + scene.right[:2])
-    th = float(scene.right[2] + 0.5 * math.remainder(scene.left[2] - scene.right[2], 2.0 * math.pi))
-    M = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, th), np.array([mid[0], mid[1], 0.0]))
-    q = np.array(robot.q0, dtype=float)
-    q[:7] = pin.SE3ToXYZQUAT(M * pin.XYZQUATToSE3(q[:7]))
-    return q
-
-
 @dataclass
 class World:
     """A PyBullet world built from a scene (see :func:`build_world`).
@@ -496,7 +482,7 @@ def _hand_links(body: int, links: dict[str, int], gripper: str, client: int) -> 
 def build_world(scene: Scene, robot: Robot, params: WorldParams = WorldParams(), gui: bool = False) -> World:
     """Connect PyBullet (DIRECT, or GUI if ``gui``) and build the world of ``scene``.
 
-    The robot stands at :func:`start_configuration` with its joint motors
+    The robot stands at ``robot.standing_at(scene.left, scene.right)`` with its joint motors
     holding ``q0`` at the URDF effort limits.
 
     Raises:
@@ -540,7 +526,7 @@ def build_world(scene: Scene, robot: Robot, params: WorldParams = WorldParams(),
                       ball_body=ball)
         if ball is not None and isinstance(scene.goal, HandGoal):
             world.set_grasping_hand(scene.goal.side)
-        q = start_configuration(robot, scene)
+        q = robot.standing_at(scene.left, scene.right)
         world.set_configuration(q)
         pb.setJointMotorControlArray(body, joints, pb.POSITION_CONTROL, targetPositions=q[7:].tolist(),
                                      forces=efforts.tolist(), physicsClientId=client)

@@ -1,0 +1,48 @@
+"""Parameters of the walking loop (frozen dataclasses)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from stepopt.control import WalkingControllerConfig
+from stepopt.control.errors import ControlError
+from stepopt.control.grasp import GraspParams
+from stepopt.control.stabilizer import StabilizerParams
+from stepopt.loop.arcs import ArcParams
+from stepopt.planner import PlannerConfig
+from stepopt.walking import FootholdParams, GaitParams
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Everything the walking loop needs besides the robot, the scene and a plan source.
+
+    Attributes:
+        gait: Pattern generator (its ``dt`` is the control period).
+        controller: Stack of tasks (its ``dt`` must equal ``gait.dt``).
+        planner: Footstep planner (in-process planning).
+        arcs: Swing arcs over bars.
+        stabilizer: ZMP/DCM feedback on the CoM reference.
+        foothold: Correction of the stance-foot slip (the swing foot lands on the planned footprint).
+        grasp: Reach of a hand goal (timing, way-point, retargeting).
+        landing_delay: A landed sole is measured this long after touch-down [s].
+        commit_ahead: Requests for hand goals also commit the steps lifting off
+            within this time [s] (covers the whole-body planner's latency).
+        ball_rest_speed: The ball counts as at rest (its place is taken as the
+            target) below this speed [m/s].
+    """
+
+    gait: GaitParams = field(default_factory=GaitParams)
+    controller: WalkingControllerConfig = field(default_factory=WalkingControllerConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    arcs: ArcParams = field(default_factory=ArcParams)
+    stabilizer: StabilizerParams = field(default_factory=StabilizerParams)
+    foothold: FootholdParams = field(default_factory=FootholdParams)
+    grasp: GraspParams = field(default_factory=GraspParams)
+    landing_delay: float = 0.1
+    commit_ahead: float = 1.0
+    ball_rest_speed: float = 0.01
+
+    def __post_init__(self) -> None:
+        if abs(self.controller.dt - self.gait.dt) > 1e-12:
+            raise ControlError(f"controller.dt {self.controller.dt} s must equal gait.dt {self.gait.dt} s")
