@@ -115,8 +115,8 @@ def moved_goal(scene: dict[str, Any], rng: np.random.Generator, sigma: float = 0
 
 def run_latency(n: int = 1000, connect: str | None = None, seed: int = 0, processes: bool = False) -> dict[str, Any]:
     """``n`` warm replans by query from this process; return the figures (see module doc)."""
-    from stepopt.client import PlannerClient
-    from stepopt.zenoh_session import ZenohConfig
+    from services.client import PlannerClient
+    from services.zenoh_session import ZenohConfig
 
     scene = json.loads(SCENE_FILE.read_text())
     rng = np.random.default_rng(seed)
@@ -155,7 +155,7 @@ def run_latency(n: int = 1000, connect: str | None = None, seed: int = 0, proces
 
 def echo_server(listen: str) -> None:
     """A queryable ``bench/echo`` that busy-waits the float in the payload [ms], then replies (run as a child)."""
-    from stepopt.zenoh_session import ZenohConfig, open_session
+    from services.zenoh_session import ZenohConfig, open_session
 
     session = open_session(ZenohConfig(mode="peer", listen=(listen,), connect=()))
     reply = b"x" * 1700
@@ -176,7 +176,7 @@ def echo_server(listen: str) -> None:
 
 def run_echo(n: int = 2000, work_ms: tuple[float, ...] = (0.0, 3.0)) -> dict[str, Any]:
     """Round trips to :func:`echo_server` in a child process, minus its work, for each ``work_ms``."""
-    from stepopt.zenoh_session import ZenohConfig, open_session
+    from services.zenoh_session import ZenohConfig, open_session
 
     ep = free_endpoint()
     proc = subprocess.Popen([sys.executable, "-m", "services.bench_service", "echo-server", ep], cwd=ROOT)
@@ -208,8 +208,8 @@ def _load_client(k: int, clients: int, ep: str, rate: float, duration: float, st
                  out: Any) -> None:
     """One load client (own process): warm up, wait for the others (``ready`` barrier), then query
     at ``rate`` Hz. Like a controller, a period that is already over is skipped, not caught up."""
-    from stepopt.client import PlannerClient, ServiceError
-    from stepopt.zenoh_session import ZenohConfig
+    from services.client import PlannerClient, ServiceError
+    from services.zenoh_session import ZenohConfig
 
     scene = json.loads(SCENE_FILE.read_text())
     rng = np.random.default_rng(k)

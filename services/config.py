@@ -2,7 +2,7 @@
 
 Example ``planner.toml``::
 
-    [zenoh]                        # how to join the network (stepopt.zenoh_session.ZenohConfig)
+    [zenoh]                        # how to join the network (services.zenoh_session.ZenohConfig)
     mode = "peer"                  # or "client" (through a router)
     listen = ["tcp/127.0.0.1:7447"]
     connect = []
@@ -15,7 +15,7 @@ Example ``planner.toml``::
     default_timeout_ms = 5000      # solve deadline when a request gives none [ms]
     stream_scene = "models/scenes/corridor.json"   # optional base scene of the target stream
 
-    [limits]                       # stepopt.protocol.Limits
+    [limits]                       # services.protocol.Limits
     max_payload_bytes = 262144
 
     [planner]                      # stepopt.planner.PlannerConfig.from_dict
@@ -40,8 +40,8 @@ from typing import Any
 
 import json5
 
-from stepopt.protocol import Limits, check_robot_name
-from stepopt.zenoh_session import ZenohConfig
+from services.protocol import Limits, check_robot_name
+from services.zenoh_session import ZenohConfig
 
 
 class ConfigError(ValueError):

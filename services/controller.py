@@ -3,7 +3,8 @@
 The process opens its own Zenoh session (peer on loopback by default), waits
 for the planner's liveliness token ``stepopt/alive/planner``, asks
 ``stepopt/plan`` for a plan of the scene, and walks it in PyBullet (DIRECT, or
-``--gui``) with the closed loop of :mod:`stepopt.sim.runner`:
+``--gui``): the walking loop (:mod:`stepopt.loop`) joined to the PyBullet plant by
+:class:`stepopt.sim.runner.Simulation`:
 
 - plan requests carry the committed steps (those that have lifted off) and run
   in a background thread, so the control loop never waits for the planner;
@@ -17,8 +18,8 @@ for the planner's liveliness token ``stepopt/alive/planner``, asks
 - scripted events (``--script EVENTS.json``) move obstacles or the goal;
 - hand goals: the ball is a PyBullet body, the goal follows its measured place, the
   planner service answers with whole-body plans and the reach is
-  :class:`stepopt.sim.grasp.GraspPhase`;
-- the summary (:class:`stepopt.sim.summary.Summary`) is printed on stdout at
+  :class:`stepopt.loop.grasp.GraspPhase`;
+- the summary (:class:`stepopt.loop.summary.Summary`) is printed on stdout at
   the end and written with ``--json FILE``.
 """
 
@@ -32,15 +33,16 @@ from typing import Any
 
 import zenoh
 
-from stepopt.errors import StepoptError
+from services.commands.output import run_and_report
+from services.protocol import Keys, encode
+from services.zenoh_session import DEFAULT_ENDPOINT, ZenohConfig, open_session
+from stepopt.errors import SceneError, StepoptError
 from stepopt.footsteps.step import Footstep
-from stepopt.protocol import Keys, encode
+from stepopt.loop import Observation, PlanUpdate
+from stepopt.loop.events import load_events
+from stepopt.planner.plan import Plan
 from stepopt.scene import Scene, load_scene
-from stepopt.sim.events import load_events
-from stepopt.sim.measurement import Measurement
-from stepopt.sim.runner import ClosedLoop, PlanUpdate, SimConfig
-from stepopt.sim.summary import run_and_report
-from stepopt.zenoh_session import DEFAULT_ENDPOINT, ZenohConfig, open_session
+from stepopt.sim.runner import SimConfig, Simulation
 
 STATE_VERSION = 1
 _JSON = zenoh.Encoding.APPLICATION_JSON
@@ -50,7 +52,7 @@ class ZenohPlanSource:
     """Plans from the planner service: requests on ``stepopt/plan``, updates on ``stepopt/plan/current``.
 
     Args:
-        client: A :class:`stepopt.client.PlannerClient`.
+        client: A :class:`services.client.PlannerClient`.
         timeout: Wall time a request may take [s].
         follow_current: Also apply the plans published on ``stepopt/plan/current``.
     """
@@ -70,10 +72,18 @@ class ZenohPlanSource:
     def _push(self, u: PlanUpdate) -> None:
         with self._cv:
             self._queue.append(u)
+            self._cv.notify_all()
+
+    def _push_plan(self, obj: dict[str, Any]) -> None:
+        """A plan from the wire, typed (a malformed one is an error update, not a crash)."""
+        try:
+            self._push(PlanUpdate(plan=Plan.from_json(obj)))
+        except SceneError as exc:
+            self._push(PlanUpdate(error=f"malformed plan from the service: {exc}"))
 
     def _on_current(self, update: dict[str, Any]) -> None:
         if "plan" in update:
-            self._push(PlanUpdate(plan=update["plan"]))
+            self._push_plan(update["plan"])
 
     def request(self, scene: Scene, committed: Sequence[Footstep]) -> None:
         """Hand the request to the worker thread; a newer request replaces one not sent yet."""
@@ -82,7 +92,7 @@ class ZenohPlanSource:
             self._cv.notify()
 
     def _worker(self) -> None:
-        from stepopt.client import ServiceError
+        from services.client import ServiceError
 
         while True:
             with self._cv:
@@ -93,7 +103,7 @@ class ZenohPlanSource:
             scene, committed = job  # type: ignore[misc]
             try:
                 plan = self.client.plan(scene.to_json(), committed=committed, timeout=self.timeout)
-                self._push(PlanUpdate(plan=plan))
+                self._push_plan(plan)
             except ServiceError as exc:
                 self._push(PlanUpdate(error=str(exc)))
 
@@ -102,6 +112,11 @@ class ZenohPlanSource:
             out, self._queue = self._queue, []
         return out
 
+    def wait(self, timeout: float) -> bool:
+        """Block until an update can be polled, at most ``timeout`` [s]."""
+        with self._cv:
+            return self._cv.wait_for(lambda: bool(self._queue), timeout)
+
     def close(self) -> None:
         with self._cv:
             self._stop = True
@@ -109,9 +124,11 @@ class ZenohPlanSource:
         self._thread.join(timeout=self.timeout)
 
 
-def state_message(loop: ClosedLoop, m: Measurement) -> dict[str, Any]:
+def state_message(sim: Simulation, m: Observation) -> dict[str, Any]:
     """The ``stepopt/robot/state`` message of one cycle (all from the simulation)."""
+    loop = sim.loop
     s = loop.sample
+    assert s is not None
     return {
         "version": STATE_VERSION,
         "t": m.t,
@@ -153,7 +170,7 @@ def run(scene_path: str, script: str | None, config: SimConfig, zenoh_config: Ze
         SceneError: invalid scene or events; InfeasibleError: no first plan;
         StepoptError: the planner service is not reachable.
     """
-    from stepopt.client import PlannerClient
+    from services.client import PlannerClient
 
     scene = load_scene(scene_path)
     events = load_events(script, scene) if script else ()
@@ -168,14 +185,14 @@ def run(scene_path: str, script: str | None, config: SimConfig, zenoh_config: Ze
         pub = session.declare_publisher(keys.robot_state, encoding=_JSON)
         counter = [0]
 
-        def publish(loop: ClosedLoop, m: Measurement) -> None:
+        def publish(sim: Simulation, m: Observation) -> None:
             counter[0] += 1
             if counter[0] % state_period == 0:
-                pub.put(encode(state_message(loop, m)))
+                pub.put(encode(state_message(sim, m)))
 
         try:
-            loop = ClosedLoop(scene, source, events, config, gui=gui, on_cycle=publish, plan_timeout=timeout)
-            summary = loop.run().to_json()
+            sim = Simulation(scene, source, events, config, gui=gui, on_cycle=publish, plan_timeout=timeout)
+            summary = sim.run().to_json()
         finally:
             source.close()
             pub.undeclare()

@@ -2,10 +2,10 @@
 
 Per robot prefix (``stepopt`` or ``stepopt/<robot>``) the service declares
 
-* queryable ``<prefix>/plan``: a :class:`~stepopt.protocol.PlanRequest` is answered
+* queryable ``<prefix>/plan``: a :class:`~services.protocol.PlanRequest` is answered
   with the plan (format v1 + ``request_id``) or an error reply
   ``{"error": {"code", "message", "field"}}``;
-* subscriber ``<prefix>/target``: each :class:`~stepopt.protocol.TargetUpdate` is
+* subscriber ``<prefix>/target``: each :class:`~services.protocol.TargetUpdate` is
   replanned warm and the result is put on ``<prefix>/plan/current``; updates that
   arrive during a solve coalesce (only the newest is solved);
 * liveliness token ``<prefix>/alive/planner``, once all of the above are declared.
@@ -51,13 +51,13 @@ from services.stream import TargetStream
 from services.workers import Affinity, WorkerDied, WorkerProcess, WorkerSetup, worker_died_error
 from stepopt.errors import SceneError
 from stepopt.planner import PlannerConfig, SolverCache
-from stepopt.protocol import ErrorCode, Keys, ProtocolError, encode
+from services.protocol import ErrorCode, Keys, ProtocolError, encode
 from stepopt.planning import GoalPlanner
 
 if TYPE_CHECKING:
     from stepopt.wholebody import WholeBodySolverCache
 from stepopt.scene import parse_scene
-from stepopt.zenoh_session import open_session
+from services.zenoh_session import open_session
 
 log = logging.getLogger("stepopt.service.planner")
 

@@ -19,7 +19,7 @@ from typing import Any, Protocol
 from stepopt.errors import InfeasibleError, SceneError
 from stepopt.footsteps import Footstep
 from stepopt.planner.plan import Plan
-from stepopt.protocol import ErrorCode, Limits, PlanRequest, ProtocolError, decode, plan_reply
+from services.protocol import ErrorCode, Limits, PlanRequest, ProtocolError, decode, plan_reply
 from stepopt.scene import Scene, parse_scene
 
 log = logging.getLogger("stepopt.service.planner")

@@ -16,7 +16,7 @@ import argparse
 import logging
 
 from services.config import ConfigError, read_config_file, setup_logging, stop_on_signals
-from stepopt.zenoh_session import ZenohConfig, open_session
+from services.zenoh_session import ZenohConfig, open_session
 
 log = logging.getLogger("stepopt.service.router")
 

@@ -1,6 +1,6 @@
 """Continuous replanning from a target stream: ``<prefix>/target`` to ``<prefix>/plan/current``.
 
-Target updates (:class:`~stepopt.protocol.TargetUpdate`) are posted into a one-slot
+Target updates (:class:`~services.protocol.TargetUpdate`) are posted into a one-slot
 mailbox: a newer update replaces an unsolved older one, so the solver always works on
 the newest target and a burst never builds a backlog.
 """
@@ -18,7 +18,7 @@ import zenoh
 from services.requests import Planner, scene_error, solve
 from stepopt.errors import SceneError
 from stepopt.footsteps import Footstep
-from stepopt.protocol import ErrorCode, Keys, Limits, ProtocolError, TargetUpdate, decode, plan_update
+from services.protocol import ErrorCode, Keys, Limits, ProtocolError, TargetUpdate, decode, plan_update
 from stepopt.scene import Scene, parse_scene
 
 log = logging.getLogger("stepopt.service.planner")

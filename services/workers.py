@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
-from stepopt.protocol import ErrorCode, Limits, ProtocolError
+from services.protocol import ErrorCode, Limits, ProtocolError
 
 log = logging.getLogger("stepopt.service.workers")
 

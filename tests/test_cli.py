@@ -15,12 +15,12 @@ from pathlib import Path
 import jsonschema
 import pytest
 
-from stepopt.protocol.schemas import load_schema
+from services.protocol.schemas import load_schema
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "models/scenes/example.json"
 _SCRIPT = Path(sys.executable).with_name("stepopt")
-STEPOPT = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "stepopt.cli"]
+STEPOPT = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "services.cli"]
 
 START = {"left": {"x": 0, "y": 0.095, "theta": 0}, "right": {"x": 0, "y": -0.095, "theta": 0}}
 

@@ -1,4 +1,4 @@
-"""stepopt.client: PlannerClient and ``stepopt query`` against a real service on loopback."""
+"""services.client: PlannerClient and ``stepopt query`` against a real service on loopback."""
 
 from __future__ import annotations
 
@@ -11,8 +11,9 @@ import pytest
 
 from services.config import ServiceConfig
 from services.planner import PlannerService
-from stepopt.client import PlannerClient, ServiceError, query_main
-from stepopt.zenoh_session import ZenohConfig
+from services.client import PlannerClient, ServiceError
+from services.commands.query import main as query_main
+from services.zenoh_session import ZenohConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE_FILE = ROOT / "models/scenes/example.json"

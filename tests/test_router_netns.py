@@ -79,8 +79,8 @@ def test_query_from_another_namespace_is_planned_through_the_router(two_hosts) -
         time.sleep(0.5)
         procs.append(_in_ns(ns_a, "-m", "services.planner", "--mode", "client", "--connect", router_ep,
                             "--robot", "far", stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        code = ("import sys; from stepopt.client import query_main; "
-                "sys.exit(query_main(sys.argv[1:]))")
+        code = ("import sys; from services.commands.query import main; "
+                "sys.exit(main(sys.argv[1:]))")
         q = _in_ns(ns_b, "-c", code, str(SCENE_FILE), "--mode", "client", "--connect", router_ep,
                    "--robot", "far", "--timeout", "60", stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         out, err = q.communicate(timeout=120)

@@ -19,7 +19,7 @@ import pytest
 
 from stepopt.errors import SceneError
 from stepopt.geometry.obstacles import Bar, Box, CircleHole, PolygonHole
-from stepopt.protocol.schemas import load_schema
+from services.protocol.schemas import load_schema
 from stepopt.scene import StanceGoal, load_scene, parse_scene
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -19,7 +19,7 @@ from shapely.geometry import LineString, Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
 from stepopt.planner import FootstepPlanner
-from stepopt.protocol.schemas import load_schema
+from services.protocol.schemas import load_schema
 from stepopt.scene import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -27,10 +27,10 @@ import zenoh
 
 from services.config import ServiceConfig
 from services.planner import PlannerService
-from stepopt.client import PlannerClient, ServiceError
-from stepopt.protocol import Keys
-from stepopt.protocol.schemas import validator
-from stepopt.zenoh_session import ZenohConfig, open_session
+from services.client import PlannerClient, ServiceError
+from services.protocol import Keys
+from services.protocol.schemas import validator
+from services.zenoh_session import ZenohConfig, open_session
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = json.loads((ROOT / "models/scenes/example.json").read_text())
@@ -420,7 +420,7 @@ def test_default_session_listens_on_loopback_only() -> None:
 
 
 def test_messages_the_client_sends_match_their_schemas() -> None:
-    from stepopt.protocol import PlanRequest, TargetUpdate
+    from services.protocol import PlanRequest, TargetUpdate
 
     step = {"side": "left", "x": 0.2, "y": 0.1, "theta": 0.0}
     validator("plan-request").validate(PlanRequest(scene=SCENE, committed=(step,), request_id="r").to_json())

@@ -1,7 +1,7 @@
 """``stepopt simulate SCENE.json [--json SUMMARY] [--script EVENTS] [--inprocess]``.
 
 Runs the whole loop headless and prints the summary JSON on stdout
-(:class:`stepopt.sim.summary.Summary`; ``--json`` also writes it to a file):
+(:class:`stepopt.loop.summary.Summary`; ``--json`` also writes it to a file):
 
 - default: the planner service is started as a child process listening on a
   free loopback port, and the controller + PyBullet loop
@@ -16,16 +16,11 @@ plan (infeasible), 3 the planner service could not be started or reached.
 from __future__ import annotations
 
 import argparse
-import os
-import socket
-import subprocess
 import sys
-import time
-from pathlib import Path
 from typing import Any
 
 from stepopt.errors import StepoptError
-from stepopt.sim.summary import run_and_report
+from services.commands.output import run_and_report
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -41,51 +36,30 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _run_inprocess(args: argparse.Namespace, config: Any) -> dict[str, Any]:
+    from stepopt.loop import InProcessPlanner
+    from stepopt.loop.events import load_events
     from stepopt.scene import load_scene
-    from stepopt.sim.events import load_events
-    from stepopt.sim.runner import ClosedLoop, InProcessPlanner
+    from stepopt.sim.runner import Simulation
 
     scene = load_scene(args.scene)
     events = load_events(args.script, scene) if args.script else ()
-    loop = ClosedLoop(scene, InProcessPlanner(config.planner), events, config, gui=args.gui)
-    return loop.run().to_json()
+    return Simulation(scene, InProcessPlanner(config.loop.planner), events, config, gui=args.gui).run().to_json()
 
 
 def _run_with_service(args: argparse.Namespace, config: Any) -> dict[str, Any]:
     from services.controller import run
+    from services.launch import ChildService
+    from services.zenoh_session import ZenohConfig
+    from stepopt.loop.events import load_events
     from stepopt.scene import load_scene
-    from stepopt.sim.events import load_events
-    from stepopt.zenoh_session import ZenohConfig
 
     scene = load_scene(args.scene)  # fail on a bad scene before starting anything
     if args.script:
         load_events(args.script, scene)
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    root = Path(__file__).resolve().parents[1]
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]))
-    cmd = [sys.executable, "-c", "import sys; from services.planner import main; sys.exit(main(sys.argv[1:]))",
-           "--listen", endpoint, "--log-level", "WARNING"]
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    try:
-        time.sleep(0.05)
-        if proc.poll() is not None:
-            raise StepoptError(f"the planner service exited at start: {proc.stderr.read()[-500:] if proc.stderr else ''}")
-        return run(args.scene, args.script, config, ZenohConfig(connect=(endpoint,)), timeout=args.timeout,
+    with ChildService("planner", "planner", ["--log-level", "WARNING"], ready_timeout=args.timeout) as planner:
+        return run(args.scene, args.script, config, ZenohConfig(connect=(planner.endpoint,)), timeout=args.timeout,
                    gui=args.gui)
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=5.0)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
 
 
 def simulate_main(argv: list[str] | None = None) -> int:

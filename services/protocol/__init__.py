@@ -1,7 +1,7 @@
 """The planner service's wire protocol: key expressions, versioned messages, JSON Schemas."""
 
-from stepopt.protocol.keys import Keys, check_robot_name
-from stepopt.protocol.messages import (
+from services.protocol.keys import Keys, check_robot_name
+from services.protocol.messages import (
     PROTOCOL_VERSION,
     ErrorCode,
     Limits,

@@ -46,7 +46,7 @@ class Keys:
 
     @property
     def plan(self) -> str:
-        """Queryable: plan requests (:mod:`stepopt.protocol.messages`)."""
+        """Queryable: plan requests (:mod:`services.protocol.messages`)."""
         return f"{self.prefix}/plan"
 
     @property

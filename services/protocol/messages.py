@@ -2,7 +2,7 @@
 
 Every payload is one JSON object, UTF-8, Zenoh encoding ``application/json``.
 Documented in ``docs/protocol.md``; JSON Schemas in
-``stepopt/schemas/protocol-*.schema.json``.
+``services/protocol/schemas/protocol-*.schema.json``.
 
 ========================  =====================  ==========================================
 key                       direction              message

@@ -1,8 +1,9 @@
 """JSON Schemas of the wire messages, and validators that resolve references between them.
 
-The schemas are files ``stepopt/schemas/*.schema.json``. They reference each
-other by file name (``"$ref": "scene.schema.json"``); :func:`validator` resolves
-those names inside the package, never over the network. The service checks
+The protocol's schemas are the files ``services/protocol/schemas/protocol-*.schema.json``;
+they reference the library's formats (``stepopt/schemas/scene.schema.json``,
+``plan.schema.json``) by file name (``"$ref": "scene.schema.json"``), and
+:func:`validator` resolves those names inside the two packages, never over the network. The service checks
 requests by hand (faster than schema validation); these validators are for
 tests and for tools in other languages.
 """
@@ -31,17 +32,32 @@ SCHEMAS = {
 """Message name -> schema file name."""
 
 
+SCHEMA_DIRS = (("services.protocol", "schemas"), ("stepopt", "schemas"))
+"""Packages and folders holding the schema files: the protocol's, then the library's formats."""
+
+
+def _schema_files() -> dict[str, Any]:
+    """File name -> traversable, over :data:`SCHEMA_DIRS` (names are unique across them)."""
+    out: dict[str, Any] = {}
+    for package, folder in SCHEMA_DIRS:
+        for entry in resources.files(package).joinpath(folder).iterdir():
+            if entry.name.endswith(".json"):
+                out.setdefault(entry.name, entry)
+    return out
+
+
 def load_schema(file_name: str) -> dict[str, Any]:
-    """Read one schema file of ``stepopt/schemas``."""
-    return json.loads(resources.files("stepopt").joinpath("schemas", file_name).read_text(encoding="utf-8"))
+    """Read one schema file (protocol or library format) by its file name."""
+    files = _schema_files()
+    if file_name not in files:
+        raise KeyError(f"no schema file {file_name!r}; known: {sorted(files)}")
+    return json.loads(files[file_name].read_text(encoding="utf-8"))
 
 
 def registry() -> Registry:
-    """All schema files of ``stepopt/schemas``, each under ``BASE_URI + file name`` and its own ``$id``."""
+    """All schema files, each under ``BASE_URI + file name`` and its own ``$id``."""
     reg: Registry = Registry()
-    for entry in resources.files("stepopt").joinpath("schemas").iterdir():
-        if not entry.name.endswith(".json"):
-            continue
+    for entry in _schema_files().values():
         contents = json.loads(entry.read_text(encoding="utf-8"))
         resource = Resource.from_contents(contents, default_specification=DRAFT202012)
         reg = reg.with_resource(BASE_URI + entry.name, resource)

@@ -16,11 +16,9 @@ multipliers) as the baseline, and the two costs are compared.
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -94,9 +92,13 @@ def _stats(ms: list[float]) -> dict:
             "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max())}
 
 
-def run_table1(tests: int = 180, seed: int = 1, progress: bool = True,
+def run_table1(tests: int = 180, seed: int = 1, progress: Callable[[str], None] | None = None,
                config: PlannerConfig | None = None) -> dict:
-    """Run the protocol; returns ``{"machine", "rows": [...], "compile_s", "cold_plan_ms"}``."""
+    """Run the protocol; returns ``{"machine", "rows": [...], "compile_s", "cold_plan_ms"}``.
+
+    Args:
+        progress: Called with a line of progress every 30 tests.
+    """
     config = config or PlannerConfig(compile="background")
     scene = parse_scene(SCENE)
     region = Region()
@@ -133,8 +135,8 @@ def run_table1(tests: int = 180, seed: int = 1, progress: bool = True,
             iters.append(plan.stats.iterations)
             if plan.stats.warm and planner.last_problem is not None:
                 baseline.append((planner.last_problem, plan.stats.cost))
-            if progress and (i + 1) % 30 == 0:
-                print(f"  d={d:<5} {i + 1:4d}/{tests} tests, mean {np.mean(times):.2f} ms", file=sys.stderr)
+            if progress is not None and (i + 1) % 30 == 0:
+                progress(f"  d={d:<5} {i + 1:4d}/{tests} tests, mean {np.mean(times):.2f} ms")
         # Baseline pass, after the timed replans so it does not disturb their caches.
         for (solvers, P, lbx, ubx, x0), cost in baseline:
             ref = solvers.solve("ipopt", P, lbx, ubx, x0)
@@ -172,16 +174,3 @@ def format_table(result: dict) -> str:
     lines.append("times [ms] are whole FootstepPlanner.plan calls (parameters, solve, exact verification); "
                  "IPOPT = cold-start IPOPT on the same problem")
     return "\n".join(lines)
-
-
-def main(args: argparse.Namespace) -> int:
-    """``stepopt bench table1`` entry point."""
-    if args.tests < 1:
-        print(json.dumps({"error": {"code": "usage", "message": "--tests must be >= 1"}}), file=sys.stderr)
-        return 2
-    result = run_table1(tests=args.tests, seed=args.seed, progress=not args.quiet)
-    print(format_table(result))
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(result, f, indent=2)
-    return 0

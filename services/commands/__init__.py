@@ -1,0 +1,1 @@
+"""The ``stepopt`` commands, one module each; :mod:`services.cli` dispatches to them."""
