@@ -41,11 +41,8 @@ from typing import Any
 import json5
 
 from services.protocol import Limits, check_robot_name
+from stepopt.config import ConfigError, check_keys, from_dict
 from services.zenoh_session import ZenohConfig
-
-
-class ConfigError(ValueError):
-    """A configuration file or flag is wrong; the message says which key and what to change."""
 
 
 @dataclass(frozen=True)
@@ -123,19 +120,9 @@ def read_config_file(path: str | Path) -> dict[str, Any]:
     return out
 
 
-def _dataclass_from(cls: type, table: dict[str, Any], section: str) -> Any:
-    known = {f.name for f in fields(cls)}
-    unknown = set(table) - known
-    if unknown:
-        raise ConfigError(f"{section}: unknown key(s) {sorted(unknown)}; known: {sorted(known)}")
-    return cls(**table)
-
-
 def service_config_from_dict(d: dict[str, Any]) -> ServiceConfig:
     """Build a :class:`ServiceConfig` from the tables ``zenoh``, ``service``, ``limits``, ``planner``."""
-    unknown = set(d) - {"zenoh", "service", "limits", "planner"}
-    if unknown:
-        raise ConfigError(f"unknown table(s) {sorted(unknown)}; known: zenoh, service, limits, planner")
+    check_keys(d, ("zenoh", "service", "limits", "planner"), "")
     try:
         z = ZenohConfig.from_dict(d.get("zenoh", {}), base=ZenohConfig.service_default())
     except ValueError as e:
@@ -143,11 +130,8 @@ def service_config_from_dict(d: dict[str, Any]) -> ServiceConfig:
     service = dict(d.get("service", {}))
     if "robots" in service:
         service["robots"] = tuple(service["robots"])
-    known = {f.name for f in fields(ServiceConfig)} - {"zenoh", "limits", "planner"}
-    bad = set(service) - known
-    if bad:
-        raise ConfigError(f"service: unknown key(s) {sorted(bad)}; known: {sorted(known)}")
-    limits = _dataclass_from(Limits, d.get("limits", {}), "limits")
+    check_keys(service, {f.name for f in fields(ServiceConfig)} - {"zenoh", "limits", "planner"}, "service")
+    limits = from_dict(Limits, d.get("limits", {}), "limits")
     return ServiceConfig(zenoh=z, limits=limits, planner=dict(d.get("planner", {})), **service)
 
 

@@ -90,10 +90,7 @@ class PlannerService:
 
     def __init__(self, config: ServiceConfig) -> None:
         self.config = config
-        try:
-            self._planner_config = PlannerConfig.from_dict(config.planner)
-        except (SceneError, TypeError) as e:
-            raise ConfigError(f"planner: {e}") from None
+        self._planner_config = PlannerConfig.from_dict(config.planner, "planner")
         self._solver_cache = SolverCache(self._planner_config)
         self._wholebody_cache: WholeBodySolverCache | None = None  # made on the first hand goal's planner
         self._session: zenoh.Session | None = None

@@ -32,6 +32,7 @@ from typing import Any, Mapping
 import numpy as np
 import pinocchio as pin
 
+from stepopt.config import check_keys
 from stepopt.errors import StepoptError
 from stepopt.geometry.se2 import midpose
 
@@ -97,6 +98,9 @@ class RobotConfig:
     def from_dict(cls, raw: Mapping[str, Any], path: Path) -> RobotConfig:
         """Build a config from the parsed TOML ``raw`` of the file ``path``."""
         where = f"robot config {path}"
+        check_keys(raw, ("urdf", "root_link", "frames", "sole", "reference_posture"), where)
+        check_keys(raw.get("frames", {}), FRAME_KEYS, f"{where}: frames")
+        check_keys(raw.get("sole", {}), ("length", "width"), f"{where}: sole")
         try:
             frames = raw["frames"]
             names = {key: str(frames[key]) for key in FRAME_KEYS}

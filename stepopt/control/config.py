@@ -1,21 +1,19 @@
 """Parameters of the stack of tasks and of the walking controller (frozen dataclasses).
 
-All can be loaded from a mapping (e.g. a TOML table) with :func:`from_mapping`;
-unknown keys are rejected with a :class:`ControlError` naming the known ones.
+All load from a mapping (e.g. a TOML table) with :func:`stepopt.config.from_dict`;
+unknown keys are rejected with a :class:`~stepopt.config.ConfigError` naming the nearest known one.
 """
 
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
+from stepopt.config import from_dict, from_toml
 from stepopt.control.errors import ControlError
-
-T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -122,36 +120,18 @@ class WalkingControllerConfig:
 
     @classmethod
     def from_mapping(cls, raw: Mapping[str, Any]) -> WalkingControllerConfig:
-        """Build from ``{"dt", "com_axes", ..., "gains": {...}, "solver": {...}}``."""
-        raw = dict(raw)
-        gains = from_mapping(WalkingGains, raw.pop("gains", {}), "gains")
-        solver = from_mapping(SolverConfig, raw.pop("solver", {}), "solver")
-        top = from_mapping(_Top, raw, "controller")
-        return cls(gains=gains, solver=solver, **{f.name: getattr(top, f.name) for f in fields(top)})
+        """Build from ``{"dt", "com_axes", ..., "gains": {...}, "solver": {...}}``.
+
+        Raises:
+            ConfigError: an unknown key (named, with a suggestion).
+            ControlError: a value the controller refuses.
+        """
+        return from_dict(cls, raw, "controller")
 
     @classmethod
     def from_toml(cls, path: str | Path, table: str = "controller") -> WalkingControllerConfig:
         """Load from ``[table]`` of a TOML file (the whole file if the table is absent)."""
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-        return cls.from_mapping(data.get(table, data))
-
-
-@dataclass(frozen=True)
-class _Top:
-    dt: float = 0.005
-    com_axes: str = "xyz"
-    gripper_orientation: bool = True
-    gaze_camera: str = "left"
-
-
-def from_mapping(cls: type[T], raw: Mapping[str, Any], where: str) -> T:
-    """``cls(**raw)`` with unknown keys reported as a :class:`ControlError`."""
-    names = {f.name for f in fields(cls)}  # type: ignore[arg-type]
-    unknown = sorted(set(raw) - names)
-    if unknown:
-        raise ControlError(f"{where}: unknown parameter(s) {unknown}; known: {sorted(names)}")
-    return cls(**raw)
+        return from_toml(cls, path, table)
 
 
 def _finite(obj: object) -> None:

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import tomllib
-from dataclasses import dataclass, field, fields, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
-from stepopt.errors import SceneError
+from stepopt.config import from_dict, from_toml
 from stepopt.footsteps.bounds import StepBounds
 
 
@@ -86,36 +86,18 @@ class PlannerConfig:
     deform_warm_start: bool = False
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "PlannerConfig":
-        """Build from a nested dict (``[bounds]``, ``[margins]``, ``[weights]`` tables)."""
-        sub = {"bounds": StepBounds, "margins": Margins, "weights": Weights}
-        kwargs: dict[str, Any] = {}
-        known = {f.name for f in fields(cls)}
-        for key, value in d.items():
-            if key not in known:
-                raise SceneError(f"config.{key}", f"unknown planner option; known: {sorted(known)}")
-            if key in sub:
-                sub_known = {f.name for f in fields(sub[key])}
-                bad = set(value) - sub_known
-                if bad:
-                    raise SceneError(f"config.{key}.{sorted(bad)[0]}", f"unknown option; known: {sorted(sub_known)}")
-                kwargs[key] = sub[key](**value)
-            else:
-                kwargs[key] = value
-        cfg = cls(**kwargs)
-        if cfg.self_collision not in ("consecutive", "all"):
-            raise SceneError("config.self_collision", "must be 'consecutive' or 'all'")
-        if cfg.compile not in ("off", "sync", "background"):
-            raise SceneError("config.compile", "must be 'off', 'sync' or 'background'")
-        if cfg.solver not in ("auto", "sqp", "ipopt"):
-            raise SceneError("config.solver", "must be 'auto', 'sqp' or 'ipopt'")
-        return cfg
+    def from_dict(cls, d: Mapping[str, Any], where: str = "config") -> PlannerConfig:
+        """Build from a nested mapping (``[bounds]``, ``[margins]``, ``[weights]`` tables).
+
+        Raises:
+            ConfigError: an unknown option (named, with a suggestion) or a value of the wrong type.
+        """
+        return from_dict(cls, d, where)
 
     @classmethod
-    def from_toml(cls, path: str | Path) -> "PlannerConfig":
+    def from_toml(cls, path: str | Path) -> PlannerConfig:
         """Load from a TOML file."""
-        with open(path, "rb") as f:
-            return cls.from_dict(tomllib.load(f))
+        return from_toml(cls, path)
 
     def with_solver(self, solver: Literal["auto", "sqp", "ipopt"]) -> "PlannerConfig":
         return replace(self, solver=solver)

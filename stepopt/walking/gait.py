@@ -29,11 +29,12 @@ neither knee straightens on a long stride.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Any
 
+from stepopt.config import from_dict, from_toml
 from stepopt.walking.errors import WalkingError
 
 
@@ -180,21 +181,16 @@ class GaitParams:
         return SwingArc(height=self.step_height, clearance=0.0, rise_fraction=0.5)
 
     @classmethod
-    def from_dict(cls, d: Mapping) -> GaitParams:
+    def from_dict(cls, d: Mapping[str, Any]) -> GaitParams:
         """Build from a mapping of field names (e.g. a TOML ``[gait]`` table).
 
         Raises:
-            WalkingError: an unknown key is given.
+            ConfigError: an unknown key (named, with a suggestion).
+            WalkingError: a value the gait cannot walk.
         """
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise WalkingError(f"gait: unknown parameter(s) {unknown}; known: {sorted(names)}")
-        return cls(**{k: float(v) for k, v in d.items()})
+        return from_dict(cls, d, "gait")
 
     @classmethod
     def from_toml(cls, path: str | Path, table: str = "gait") -> GaitParams:
         """Load from ``[table]`` of a TOML file (the whole file if the table is absent)."""
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-        return cls.from_dict(data.get(table, data))
+        return from_toml(cls, path, table)

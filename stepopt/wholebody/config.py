@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Literal
+from pathlib import Path
+from typing import Any, Literal
 
+from stepopt.config import from_dict, from_toml
 from stepopt.planner.config import PlannerConfig
 
 
@@ -179,6 +182,21 @@ class WholeBodyConfig:
             opts.update({"acceptable_tol": self.warm_acceptable_tol, "acceptable_iter": 1,
                          "acceptable_constr_viol_tol": 1e-7})
         return opts
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], where: str = "wholebody") -> WholeBodyConfig:
+        """Build from a nested mapping (a TOML ``[wholebody]`` table: ``[footsteps]``, ``[weights]``,
+        ``[[spheres]]``, ...).
+
+        Raises:
+            ConfigError: an unknown option (named, with a suggestion) or a value of the wrong type.
+        """
+        return from_dict(cls, d, where)
+
+    @classmethod
+    def from_toml(cls, path: str | Path, table: str = "wholebody") -> WholeBodyConfig:
+        """Load from ``[table]`` of a TOML file (the whole file if the table is absent)."""
+        return from_toml(cls, path, table)
 
     def sphere(self, name: str) -> BodySphere:
         """The sphere called ``name``."""
