@@ -23,10 +23,10 @@ from typing import Any
 
 import zenoh
 
+from services.protocol import PROTOCOL_VERSION, ErrorCode, Keys, Limits, PlanRequest, TargetUpdate, decode, encode
+from services.zenoh_session import ZenohConfig, open_session
 from stepopt.errors import StepoptError
 from stepopt.footsteps import Footstep
-from services.protocol import PROTOCOL_VERSION, ErrorCode, Keys, Limits, PlanRequest, TargetUpdate, decode, encode
-from services.zenoh_session import DEFAULT_ENDPOINT, ZenohConfig, open_session
 
 _JSON = zenoh.Encoding.APPLICATION_JSON
 _REPLY_LIMITS = Limits(max_payload_bytes=16 << 20)
@@ -235,4 +235,4 @@ def _unwrap(reply: zenoh.Reply, request_id: str) -> dict[str, Any]:
 
 # ---------------------------------------------------------------- stepopt query
 
-__all__ = ["PlannerClient", "ServiceError", "PROTOCOL_VERSION"]
+__all__ = ["PROTOCOL_VERSION", "PlannerClient", "ServiceError"]

@@ -41,8 +41,8 @@ from typing import Any
 import json5
 
 from services.protocol import Limits, check_robot_name
-from stepopt.config import ConfigError, check_keys, from_dict
 from services.zenoh_session import ZenohConfig
+from stepopt.config import ConfigError, check_keys, from_dict
 
 
 @dataclass(frozen=True)

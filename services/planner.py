@@ -40,6 +40,7 @@ from services.config import (
     setup_logging,
     stop_on_signals,
 )
+from services.protocol import ErrorCode, Keys, ProtocolError, encode
 from services.requests import (
     Outcome,
     PlannerPool,
@@ -51,13 +52,12 @@ from services.stream import TargetStream
 from services.workers import Affinity, WorkerDied, WorkerProcess, WorkerSetup, worker_died_error
 from stepopt.errors import SceneError
 from stepopt.planner import PlannerConfig, SolverCache
-from services.protocol import ErrorCode, Keys, ProtocolError, encode
 from stepopt.planning import GoalPlanner
 
 if TYPE_CHECKING:
     from stepopt.wholebody import WholeBodySolverCache
-from stepopt.scene import parse_scene
 from services.zenoh_session import open_session
+from stepopt.scene import parse_scene
 
 log = logging.getLogger("stepopt.service.planner")
 
@@ -293,7 +293,7 @@ class PlannerService:
                 query.reply(robot.keys.plan, encode(out.body), encoding=JSON)
             else:
                 query.reply_err(encode(out.error or {}), encoding=JSON)
-        except Exception as e:  # noqa: BLE001 - never leave a query unanswered
+        except Exception as e:
             log.exception("internal error", extra={"fields": {"request_id": out.request_id}})
             err = ProtocolError(ErrorCode.INTERNAL, f"{type(e).__name__}: {e}", "", out.request_id)
             out = Outcome(None, err.to_json(), out.request_id)
@@ -335,7 +335,7 @@ def _source_client(query: zenoh.Query) -> str:
         info = query.source_info
         if info is not None and info.source_id is not None:
             return str(info.source_id.zid)
-    except Exception:  # noqa: BLE001 - source info is an unstable Zenoh API
+    except Exception:
         pass
     return "anonymous"
 

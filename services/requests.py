@@ -16,10 +16,10 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+from services.protocol import ErrorCode, Limits, PlanRequest, ProtocolError, decode, plan_reply
 from stepopt.errors import InfeasibleError, SceneError
 from stepopt.footsteps import Footstep
 from stepopt.planner.plan import Plan
-from services.protocol import ErrorCode, Limits, PlanRequest, ProtocolError, decode, plan_reply
 from stepopt.scene import Scene, parse_scene
 
 log = logging.getLogger("stepopt.service.planner")
@@ -70,7 +70,7 @@ def solve(planner: Planner, scene: Scene, committed: list[Footstep],
         raise ProtocolError(ErrorCode.INFEASIBLE, e.reason, "", request_id) from None
     except SceneError as e:  # the planner may refuse a well-formed request (e.g. bad committed step)
         raise scene_error(e, request_id, "scene." if not e.field.startswith("committed") else "") from None
-    except Exception as e:  # noqa: BLE001 - a solver failure must not stop the service
+    except Exception as e:
         log.exception("solver failure", extra={"fields": {"request_id": request_id}})
         raise ProtocolError(ErrorCode.INTERNAL, f"planner raised {type(e).__name__}: {e}", "", request_id) from e
     if plan.stats.solve_ms > timeout_ms:
@@ -171,7 +171,7 @@ def handle_plan_request(pool: PlannerPool, payload: bytes, source_client: str, l
     except ProtocolError as e:
         e.request_id = e.request_id or request_id or peek_request_id(payload)
         return Outcome(None, e.to_json(), e.request_id)
-    except Exception as e:  # noqa: BLE001 - never leave a query unanswered
+    except Exception as e:
         log.exception("internal error", extra={"fields": {"request_id": request_id}})
         err = ProtocolError(ErrorCode.INTERNAL, f"{type(e).__name__}: {e}", "", request_id)
         return Outcome(None, err.to_json(), request_id)

@@ -15,10 +15,10 @@ from typing import Any
 
 import zenoh
 
+from services.protocol import ErrorCode, Keys, Limits, ProtocolError, TargetUpdate, decode, plan_update
 from services.requests import Planner, scene_error, solve
 from stepopt.errors import SceneError
 from stepopt.footsteps import Footstep
-from services.protocol import ErrorCode, Keys, Limits, ProtocolError, TargetUpdate, decode, plan_update
 from stepopt.scene import Scene, parse_scene
 
 log = logging.getLogger("stepopt.service.planner")
@@ -119,7 +119,7 @@ class TargetStream:
                 fields.update(status="error", code=e.code, field=e.field)
             try:
                 self._publish(msg)
-            except Exception:  # noqa: BLE001 - a closed session must not kill the thread silently
+            except Exception:
                 log.exception("cannot publish plan", extra={"fields": fields})
             fields["total_ms"] = round((time.perf_counter() - t0) * 1e3, 3)
             log.info("target", extra={"fields": fields})

@@ -24,10 +24,11 @@ Any humanoid URDF with such a config can be used by :func:`load_robot`.
 from __future__ import annotations
 
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 import pinocchio as pin

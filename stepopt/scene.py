@@ -79,11 +79,11 @@ class Scene:
         """Start pose of foot ``side``."""
         return self.left if side == "left" else self.right
 
-    def with_goal(self, goal: Goal) -> "Scene":
+    def with_goal(self, goal: Goal) -> Scene:
         """The same scene with another goal."""
         return Scene(self.left, self.right, goal, self.obstacles, self.foot, self.first)
 
-    def with_obstacles(self, obstacles: tuple[Obstacle, ...]) -> "Scene":
+    def with_obstacles(self, obstacles: tuple[Obstacle, ...]) -> Scene:
         """The same scene with other obstacles."""
         return Scene(self.left, self.right, self.goal, tuple(obstacles), self.foot, self.first)
 

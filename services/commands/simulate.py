@@ -19,7 +19,6 @@ import argparse
 import sys
 from typing import Any
 
-from stepopt.errors import StepoptError
 from services.commands.output import run_and_report
 
 

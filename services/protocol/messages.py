@@ -19,11 +19,11 @@ from __future__ import annotations
 
 import json
 import math
-
-import orjson
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any
+
+import orjson
 
 from stepopt.errors import StepoptError
 

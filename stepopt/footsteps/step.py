@@ -58,11 +58,11 @@ class Footstep:
         return np.array([self.x, self.y])
 
     @classmethod
-    def at(cls, side: Side, pose: np.ndarray) -> "Footstep":
+    def at(cls, side: Side, pose: np.ndarray) -> Footstep:
         """The footstep of ``side`` at ``pose = (x, y, θ)`` [m, m, rad]."""
         return cls(side, float(pose[0]), float(pose[1]), float(pose[2]))
 
-    def same_pose(self, other: "Footstep", tol: float = 1e-9) -> bool:
+    def same_pose(self, other: Footstep, tol: float = 1e-9) -> bool:
         """Same side, and position and heading equal within ``tol`` [m, rad] (heading modulo 2π)."""
         dtheta = math.remainder(self.theta - other.theta, 2.0 * math.pi)
         return (self.side == other.side and abs(self.x - other.x) <= tol and abs(self.y - other.y) <= tol
@@ -72,7 +72,7 @@ class Footstep:
         return {"side": self.side, "x": self.x, "y": self.y, "theta": self.theta}
 
     @classmethod
-    def from_json(cls, obj: object, field: str = "footstep") -> "Footstep":
+    def from_json(cls, obj: object, field: str = "footstep") -> Footstep:
         """Parse ``{"side", "x", "y", "theta"}``; raise :class:`SceneError` naming the field."""
         if not isinstance(obj, dict):
             raise SceneError(field, f"expected an object, got {type(obj).__name__}")

@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Union
 
 import numpy as np
 import shapely
@@ -176,7 +175,7 @@ class Box:
                 "sy": self.sy, "sz": self.sz, "yaw": self.yaw}
 
 
-Obstacle = Union[CircleHole, PolygonHole, Bar, Box]
+Obstacle = CircleHole | PolygonHole | Bar | Box
 
 
 def exact_distance(obstacle: Obstacle, shape: BaseGeometry) -> float:

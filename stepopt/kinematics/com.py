@@ -10,8 +10,8 @@ in some frame ``F``, the CoM in ``F`` is
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 import pinocchio as pin

@@ -27,7 +27,8 @@ from ``SX`` graphs; call them on ``MX`` symbols to embed them in an NLP.
 from __future__ import annotations
 
 import re
-from typing import Literal, Sequence
+from collections.abc import Sequence
+from typing import Literal
 
 import casadi as ca
 import pinocchio as pin

@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-Expr = Union[ca.SX, ca.MX, ca.DM]
+Expr = ca.SX | ca.MX | ca.DM
 
 
 class Transform(NamedTuple):

@@ -99,5 +99,5 @@ class PlannerConfig:
         """Load from a TOML file."""
         return from_toml(cls, path)
 
-    def with_solver(self, solver: Literal["auto", "sqp", "ipopt"]) -> "PlannerConfig":
+    def with_solver(self, solver: Literal["auto", "sqp", "ipopt"]) -> PlannerConfig:
         return replace(self, solver=solver)

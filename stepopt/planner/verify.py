@@ -17,11 +17,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import shapely
 
 from stepopt.footsteps.bounds import StepBounds
 from stepopt.footsteps.step import Footstep, other_side
-import shapely
-
 from stepopt.geometry.exact import footprint_polygons
 from stepopt.geometry.footprint import FootSize
 from stepopt.geometry.obstacles import Bar

@@ -104,7 +104,7 @@ class Simulation:
         return self.loop.t
 
     @property
-    def world(self):  # noqa: ANN201 - the plant's World, for tests and tools that read PyBullet
+    def world(self):
         return self.plant.world
 
     def start(self) -> None:

@@ -32,10 +32,9 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 import pybullet as pb
-from numpy.typing import NDArray
-
 import shapely
 import shapely.geometry
+from numpy.typing import NDArray
 
 from stepopt.loop.observation import ObjectObservation, Observation, SoleState
 from stepopt.sim.world import World

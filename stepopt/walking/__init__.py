@@ -19,12 +19,12 @@ whole walk (:func:`generate_walk`). Modules, one concept each:
 from stepopt.walking.batch import PHASE_CODES, WalkTrajectory, generate_walk, run
 from stepopt.walking.com_height import ComHeight, build_com_height
 from stepopt.walking.errors import CommittedStepError, WalkingError
-from stepopt.walking.stance import Stance, parse_footsteps
+from stepopt.walking.foothold import FootholdCorrection, FootholdParams
 from stepopt.walking.gait import GaitParams, SwingArc
 from stepopt.walking.generator import PatternGenerator, WalkingSample
-from stepopt.walking.foothold import FootholdCorrection, FootholdParams
 from stepopt.walking.preview import CartTable, PreviewController, PreviewGains, preview_gains
 from stepopt.walking.schedule import Schedule, SupportPhase
+from stepopt.walking.stance import Stance, parse_footsteps
 from stepopt.walking.swing import FootState, swing_state
 from stepopt.walking.zmp_reference import ZmpReference, build_zmp_reference
 

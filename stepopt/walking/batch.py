@@ -8,10 +8,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from stepopt.footsteps.step import Footstep
-from stepopt.walking.stance import Stance
 from stepopt.walking.gait import GaitParams, SwingArc
 from stepopt.walking.generator import PatternGenerator, WalkingSample
 from stepopt.walking.schedule import SupportPhase
+from stepopt.walking.stance import Stance
 
 PHASE_CODES: dict[SupportPhase, int] = {SupportPhase.DOUBLE: 0, SupportPhase.LEFT: 1, SupportPhase.RIGHT: 2}
 """Integer code of each support phase in :attr:`WalkTrajectory.phase`."""

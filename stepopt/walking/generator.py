@@ -20,13 +20,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stepopt.footsteps.step import Footstep, Side
 from stepopt.walking.com_height import build_com_height
 from stepopt.walking.errors import CommittedStepError, WalkingError
-from stepopt.footsteps.step import Footstep, Side
-from stepopt.walking.stance import Stance, as_stance, parse_footsteps
 from stepopt.walking.gait import GaitParams, SwingArc
 from stepopt.walking.preview import PreviewController
 from stepopt.walking.schedule import Schedule, SupportPhase
+from stepopt.walking.stance import Stance, as_stance, parse_footsteps
 from stepopt.walking.swing import FootState, swing_state
 from stepopt.walking.zmp_reference import ZmpReference, build_zmp_reference
 

@@ -6,8 +6,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from stepopt.walking.batch import WalkTrajectory
 from stepopt.geometry.footprint import FootSize
+from stepopt.walking.batch import WalkTrajectory
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

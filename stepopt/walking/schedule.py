@@ -20,8 +20,8 @@ from enum import Enum
 
 import numpy as np
 
-from stepopt.walking.errors import WalkingError
 from stepopt.footsteps.step import Footstep, Side, other_side
+from stepopt.walking.errors import WalkingError
 from stepopt.walking.gait import GaitParams, SwingArc
 from stepopt.walking.stance import Stance
 

@@ -40,9 +40,9 @@ import numpy as np
 from stepopt.footsteps.step import Side
 from stepopt.geometry.footprint import FootSize
 from stepopt.geometry.obstacles import Box
+from stepopt.geometry.se2 import transform_point
 from stepopt.geometry.smooth import smooth_max_lower
 from stepopt.planner.nlp import NlpLayout, build_nlp, pack_parameters
-from stepopt.geometry.se2 import transform_point
 from stepopt.wholebody.body import SoleFrameKinematics
 from stepopt.wholebody.config import WholeBodyConfig
 
