@@ -163,3 +163,21 @@ def choose_first(p_left: NDArray[np.float64], p_right: NDArray[np.float64],
     turn = wrap_angle(goal[2] - th)
     score = lateral + 0.3 * turn
     return "left" if score > 0.02 else "right"
+
+
+def elastic_band(poses: NDArray[np.float64], k: int, support: NDArray[np.float64], dxy: NDArray[np.float64],
+                 dth: float) -> NDArray[np.float64]:
+    """Warm start moved with the goal: spread the goal displacement along the free steps.
+
+    ``p_i ← p_i + w_i (Δx, Δy, Δθ)`` with ``w_i = (i - k + 1)/(n - k)`` for the uncommitted
+    steps ``i ≥ k`` of ``n`` (the final stance moves by the whole displacement), then
+    ``q = relative_parameters(support, p)``. Returns ``(q, p)`` flattened (6n).
+    """
+    n = len(poses)
+    P = np.array(poses, dtype=float).reshape(n, 3)
+    if n > k:
+        w = np.clip((np.arange(n) - k + 1) / (n - k), 0.0, 1.0)
+        P[:, 0] += w * dxy[0]
+        P[:, 1] += w * dxy[1]
+        P[:, 2] += w * dth
+    return np.concatenate([relative_parameters(support, P), P.reshape(-1)])

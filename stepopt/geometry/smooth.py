@@ -159,3 +159,80 @@ def consecutive_feet_separation(
         gaps.append(nx * dx + ny * dy - rect_support(nx, ny, c1, s1, a, b, eps)
                     - rect_support(nx, ny, c2, s2, a, b, eps))
     return smooth_max_lower(gaps, k)
+
+
+PAD_DROP = 10.0
+"""[m] A padded candidate of an obstacle slot is moved this far below the real ones, so that the
+maximum ``m`` of :func:`weighted_smooth_max_lower` is always a real candidate's."""
+
+
+def weighted_smooth_max_lower(values: Sym, weights: Sym, k: float) -> Sym:
+    """Lower bound of ``max_i v_i`` over the candidates of positive weight:
+
+        smax_w(v) = m + (1/k) log Σ_i w_i exp(k (v_i - m)) - (1/k) log Σ_i w_i,   m = max_i v_i
+
+    ``w_i = 0`` removes candidate ``i`` (a padded slot); with every weight 1 it is
+    :func:`smooth_max_lower`. Since ``v_i ≤ m``, the log-sum is at most ``log Σ w_i``:
+    ``smax_w ≤ m``. (``m`` is taken over all candidates, so a zero-weight candidate must
+    not exceed the weighted ones by more than a few ``1/k``; padded candidates are made
+    small by construction.)
+    """
+    m = ca.mmax(values)
+    return m + ca.log(ca.sum1(weights * ca.exp(k * (values - m)))) / k - ca.log(ca.sum1(weights)) / k
+
+
+def weighted_smooth_min_lower(values: Sym, weights: Sym, k: float) -> Sym:
+    """Lower bound of ``min_j v_j`` when every distinct value's copies weigh 1 in total:
+
+        smin_w(v) = m - (1/k) log Σ_j w_j exp(-k (v_j - m)),   m = min_j v_j
+
+    The minimiser's copies contribute at least ``Σ w_j exp(0) = 1``, so the log-sum is
+    ``≥ 0`` and ``smin_w ≤ m``. A vertex repeated ``r`` times with weight ``1/r`` each
+    gives exactly :func:`smooth_min_lower` of the distinct vertices.
+    """
+    m = ca.mmin(values)
+    return m - ca.log(ca.sum1(weights * ca.exp(-k * (values - m)))) / k
+
+
+def rect_slot_separation(
+    pose: Sym, half_extents: tuple[Sym, Sym] | tuple[float, float], slot: Sym, n_vertices: int, k: float,
+    eps: float = 1e-4, edge_eps: float = 1e-9,
+) -> Sym:
+    """Conservative separation [m] of a rectangle and an obstacle *slot*: a rounded convex
+    polygon of at most ``M = n_vertices`` vertices, all of it parameters.
+
+    ``slot = (v_1 … v_M (2M), r, e_1 … e_M, w_1 … w_M)`` (``4M + 1`` values): vertices
+    counter-clockwise, rounding radius ``r`` [m], edge weights ``e_i`` (1 for a real edge
+    ``v_i → v_{i+1}``, 0 for a padded one) and vertex weights ``w_j`` (a distinct vertex
+    repeated ``r`` times weighs ``1/r`` per copy). A circle is its centre repeated, a bar
+    capsule its two ends, a polygon of fewer vertices its last vertex repeated. The gaps
+    are those of :func:`rect_polygon_separation` — edge normals ``n_e`` with
+    ``s_e = n_e·(c - v_e) - h_rect(n_e)``, rectangle half-axes ``w`` with
+    ``s_w = smin_j(w·(v_j - c)) - h_w`` — combined with the weighted bounds
+    :func:`weighted_smooth_max_lower` and :func:`weighted_smooth_min_lower`, so a slot
+    gives the same value as the polygon it holds (up to the regularised edge length
+    ``sqrt(|e|² + edge_eps²)``, which only shortens the normals: still a lower bound).
+    """
+    M = n_vertices
+    x, y, th = pose[0], pose[1], pose[2]
+    c, s = ca.cos(th), ca.sin(th)
+    a, b = half_extents
+    vx = [slot[2 * i] for i in range(M)]
+    vy = [slot[2 * i + 1] for i in range(M)]
+    radius = slot[2 * M]
+    e_w = slot[2 * M + 1: 3 * M + 1]
+    v_w = slot[3 * M + 1: 4 * M + 1]
+    gaps: list[Sym] = []
+    for i in range(M):
+        j = (i + 1) % M
+        ex, ey = vx[j] - vx[i], vy[j] - vy[i]
+        norm = ca.sqrt(ex * ex + ey * ey + edge_eps * edge_eps)
+        nx, ny = ey / norm, -ex / norm  # outward normal of a CCW edge (0 for a padded one)
+        gap = nx * (x - vx[i]) + ny * (y - vy[i]) - rect_support(nx, ny, c, s, a, b, eps)
+        gaps.append(gap - PAD_DROP * (1.0 - e_w[i]))  # a padded edge drops far below the real gaps
+    weights: list[Sym] = [e_w[i] for i in range(M)]
+    for wx, wy, h in ((c, s, a), (-c, -s, a), (-s, c, b), (s, -c, b)):
+        proj = ca.vertcat(*[wx * (vx[j] - x) + wy * (vy[j] - y) for j in range(M)])
+        gaps.append(weighted_smooth_min_lower(proj, v_w, k) - h)
+        weights.append(1.0)
+    return weighted_smooth_max_lower(ca.vertcat(*gaps), ca.vertcat(*weights), k) - radius

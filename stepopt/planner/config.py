@@ -9,6 +9,7 @@ from typing import Any, Literal
 
 from stepopt.config import from_dict, from_toml
 from stepopt.footsteps.bounds import StepBounds
+from stepopt.nlp.capacity import CapacityClasses
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,11 @@ class PlannerConfig:
             uncompiled solver serves meanwhile).
         deform_warm_start: Spread the goal displacement along the previous steps before a
             warm solve (elastic band), instead of starting exactly at the previous solution.
+        capacity: The prebuilt NLP capacities (step slots, obstacle slots per step, ...).
+        slot_radius: An obstacle goes into a step's slots when it comes within this of the
+            step's seed [m].
+        timeout_ms: Time budget of one planning call [ms]: within it the best verified plan
+            that reaches the goal is returned, else a clear status.
     """
 
     bounds: StepBounds = field(default_factory=StepBounds)
@@ -84,6 +90,9 @@ class PlannerConfig:
     qp_max_iter: int = 30
     compile: Literal["off", "sync", "background"] = "off"
     deform_warm_start: bool = False
+    capacity: CapacityClasses = field(default_factory=CapacityClasses)
+    slot_radius: float = 1.0
+    timeout_ms: float = 50.0
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], where: str = "config") -> PlannerConfig:
