@@ -242,19 +242,17 @@ class _Checker:
             else:
                 self.reply_ids[rid] += 1
 
-    def record(self, r: Any, in_summary: bool) -> None:
+    def record(self, r: Any) -> None:
         if isinstance(r, Chunk):
             self.chunks += 1
             if r.uncompressed_crc == 0:
                 self.error("crc", f"chunk {self.chunks}", "has no CRC (uncompressed_crc = 0)")
             for inner in breakup_chunk(r, validate_crc=True):
-                self.record(inner, in_summary)
+                self.record(inner)
         elif isinstance(r, Schema):
-            if not in_summary:
-                self.schema(r)
+            self.schema(r)  # once per id, wherever first seen (a channel without messages is only in the summary)
         elif isinstance(r, Channel):
-            if not in_summary:
-                self.channel(r)
+            self.channel(r)
         elif isinstance(r, Message):
             self.message(r)
         elif isinstance(r, Metadata):
@@ -279,7 +277,7 @@ class _Checker:
                     if first and not isinstance(r, Header):
                         self.error("structure", "file", f"first record is {type(r).__name__}, not Header")
                     first = False
-                    self.record(r, in_summary=self.data_end is not None)
+                    self.record(r)
             except (EndOfFile, struct.error):
                 self.error("structure", "file", "ends before its footer: the recorder was not closed (process "
                                                 "killed?); the records up to the last complete chunk were checked")
@@ -287,6 +285,8 @@ class _Checker:
                 self.error("crc", type(e.record).__name__, str(e))
             except McapError as e:
                 self.error("structure", "file", f"unreadable record: {e}")
+            except Exception as e:  # noqa: BLE001 - e.g. zstandard.ZstdError on a corrupt chunk: a finding, not a crash
+                self.error("structure", "file", f"unreadable record ({type(e).__name__}: {e})")
 
     def summary(self) -> None:
         if self.footer is None:
@@ -319,7 +319,9 @@ class _Checker:
         if st.chunk_count != self.chunks:
             self.error("summary", "Statistics", f"chunk_count {st.chunk_count}, but {self.chunks} chunks read")
 
-    def conclude(self) -> CheckReport:
+    def conclude(self, readable: bool = True) -> CheckReport:
+        if not readable:
+            return CheckReport(self.path, tuple(self.errors), (), False, {}, 0, 0, 0)
         if SESSION_METADATA not in self.metadata:
             self.error("metadata", "file", f"no {SESSION_METADATA} metadata (version, commit, robot, config hash)")
         if CONFIG_ATTACHMENT not in self.attachments:
@@ -363,7 +365,7 @@ def check_session(path: str | Path, max_per_topic: int = 20) -> CheckReport:
     checker = _Checker(p, max_per_topic)
     if magic != b"\x89MCAP0\r\n":
         checker.error("structure", "file", f"not an MCAP file (magic {magic!r})")
-        return checker.conclude()
+        return checker.conclude(readable=False)
     checker.read()
     checker.summary()
     return checker.conclude()

@@ -150,8 +150,8 @@ class SessionFile:
                         self._metadata[record.name] = dict(record.metadata)
                     elif isinstance(record, Attachment):
                         self._attachments[record.name] = bytes(record.data)
-            except McapError:
-                pass  # a corrupt record ends what can be recovered (the check reports it)
+            except Exception:  # noqa: BLE001, S110 - a corrupt record (McapError, ZstdError...) ends what
+                pass  # can be recovered (the session check reports it)
 
     # ------------------------------------------------------------ contents
 
@@ -210,9 +210,15 @@ class SessionFile:
         wanted = {topics} if isinstance(topics, str) else (set(topics) if topics is not None else None)
         with open(self.path, "rb") as fh:
             if self.complete:
-                for schema, channel, message in make_reader(fh).iter_messages(
-                        topics=sorted(wanted) if wanted is not None else None, log_time_order=True):
-                    yield self._decoded(schema, channel, message)
+                try:
+                    for schema, channel, message in make_reader(fh).iter_messages(
+                            topics=sorted(wanted) if wanted is not None else None, log_time_order=True):
+                        yield self._decoded(schema, channel, message)
+                except RecordingError:
+                    raise
+                except Exception as e:  # noqa: BLE001 - McapError, ZstdError, struct.error: a corrupt file
+                    raise RecordingError(f"{self.path}: corrupt record ({type(e).__name__}: {e}); run the session "
+                                         "check") from None
                 return
             schemas: dict[int, Schema] = {}
             channels: dict[int, Channel] = {}
@@ -227,7 +233,9 @@ class SessionFile:
                         if channel is None or (wanted is not None and channel.topic not in wanted):
                             continue
                         yield self._decoded(schemas.get(channel.schema_id), channel, record)
-            except McapError:
+            except RecordingError:
+                raise
+            except Exception:  # noqa: BLE001 - a corrupt record ends what can be recovered
                 return
 
     def _decoded(self, schema: Schema | None, channel: Channel, message: Message) -> RecordedMessage:

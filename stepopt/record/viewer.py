@@ -50,6 +50,8 @@ def _field_problems(field: Any, path: str) -> list[str]:
             return []
         return [f"{path}: oneOf alternatives must all have numeric const values"]
     kind = field.get("type")
+    if not isinstance(kind, str):
+        return [f"{path}: unsupported type {kind!r} (give a single type; no $ref or type lists in properties)"]
     if kind in _SCALARS:
         return []
     if kind == "string":
@@ -62,7 +64,7 @@ def _field_problems(field: Any, path: str) -> list[str]:
         if not isinstance(items, dict):
             return [f"{path}: an array needs an \"items\" schema"]
         item_kind = items.get("type")
-        if item_kind in _SCALARS:
+        if isinstance(item_kind, str) and item_kind in _SCALARS:
             return []
         if item_kind == "string":
             return [] if items.get("contentEncoding") is None else [f"{path}[]: contentEncoding on array items"]

@@ -95,6 +95,7 @@ class RecorderStats:
         dropped: Messages dropped because the queue was full, per topic.
         payload_bytes: JSON bytes of the messages written.
         chunks: Chunks finished so far (each flushed to the OS).
+        flushed: Messages in those chunks: what a killed process would leave readable.
         queue_high_water: Largest queue content seen [bytes].
     """
 
@@ -102,6 +103,7 @@ class RecorderStats:
     dropped: Mapping[str, int] = field(default_factory=dict)
     payload_bytes: int = 0
     chunks: int = 0
+    flushed: int = 0
     queue_high_water: int = 0
 
     def metadata(self) -> dict[str, str]:
@@ -109,7 +111,8 @@ class RecorderStats:
         return {"written": orjson.dumps(dict(self.written)).decode(),
                 "dropped": orjson.dumps(dict(self.dropped)).decode(),
                 "dropped_total": str(sum(self.dropped.values())), "payload_bytes": str(self.payload_bytes),
-                "chunks": str(self.chunks), "queue_high_water": str(self.queue_high_water)}
+                "chunks": str(self.chunks), "flushed": str(self.flushed),
+                "queue_high_water": str(self.queue_high_water)}
 
 
 @dataclass(frozen=True)
@@ -163,8 +166,23 @@ class Recorder:
         self._written: dict[str, int] = {}
         self._payload = 0
         self._chunks = 0
+        self._flushed = 0
+        self._in_chunk = 0  # writer thread only: messages in the open chunk
         self._high_water = 0
         self._chunk_opened: float | None = None  # writer thread only: monotonic time of the open chunk's first message
+        try:  # header, session metadata and config: on disk before the first message, even if killed
+            self._writer = Writer(self._file, chunk_size=params.chunk_size, compression=_COMPRESSION[params.compression],
+                                  enable_crcs=True, enable_data_crcs=True)
+            self._writer.start(profile="", library=f"stepopt {session.stepopt_version}, "
+                                                   f"mcap-python {importlib.metadata.version('mcap')}")
+            self._writer.add_metadata(SESSION_METADATA, session.metadata())
+            self._writer.add_attachment(create_time=session.started_ns, log_time=session.started_ns,
+                                        name=CONFIG_ATTACHMENT, media_type="application/json",
+                                        data=session.config_json)
+            self._file.flush()
+        except OSError as e:
+            self._file.close()
+            raise RecordingError(f"cannot write {self.path}: {e.strerror}") from None
         self._thread = threading.Thread(target=self._run, name=f"stepopt-recorder:{self.path.name}", daemon=True)
         self._thread.start()
 
@@ -244,7 +262,7 @@ class Recorder:
         """Counts so far (a snapshot)."""
         with self._cond:
             return RecorderStats(dict(self._written), dict(self._dropped), self._payload, self._chunks,
-                                 self._high_water)
+                                 self._flushed, self._high_water)
 
     @property
     def error(self) -> BaseException | None:
@@ -294,15 +312,8 @@ class Recorder:
 
     def _run(self) -> None:
         fh = self._file
+        writer = self._writer
         try:
-            writer = Writer(fh, chunk_size=self.params.chunk_size, compression=_COMPRESSION[self.params.compression],
-                            enable_crcs=True, enable_data_crcs=True)
-            writer.start(profile="", library=f"stepopt {self.session.stepopt_version}, "
-                                             f"mcap-python {importlib.metadata.version('mcap')}")
-            writer.add_metadata(SESSION_METADATA, self.session.metadata())
-            writer.add_attachment(create_time=self.session.started_ns, log_time=self.session.started_ns,
-                                  name=CONFIG_ATTACHMENT, media_type="application/json", data=self.session.config_json)
-            fh.flush()
             schema_ids: dict[str, int] = {}
             channels: dict[str, int] = {}
             sequence: dict[str, int] = {}
@@ -326,6 +337,7 @@ class Recorder:
                         sequence[name] = seq + 1
                         writer.add_message(channels[name], log_time=item.log_time, data=item.data,
                                            publish_time=item.publish_time, sequence=seq)
+                        self._in_chunk += 1
                         if fh.tell() != before:  # the chunk (this message the last in it) went out: to the OS now
                             self._chunk_done(fh)
                         elif self._chunk_opened is None:
@@ -354,3 +366,5 @@ class Recorder:
         self._chunk_opened = None
         with self._cond:
             self._chunks += 1
+            self._flushed += self._in_chunk
+        self._in_chunk = 0
