@@ -319,6 +319,8 @@ class Recorder:
             sequence: dict[str, int] = {}
             while True:
                 batch = self._take()
+                written: dict[str, int] = {}
+                payload = 0
                 for item in batch:
                     if isinstance(item, _Attachment):
                         writer.add_attachment(create_time=item.log_time, log_time=item.log_time, name=item.name,
@@ -342,9 +344,12 @@ class Recorder:
                             self._chunk_done(fh)
                         elif self._chunk_opened is None:
                             self._chunk_opened = time.monotonic()
-                        with self._cond:
-                            self._written[name] = self._written.get(name, 0) + 1
-                            self._payload += len(item.data)
+                        written[name] = written.get(name, 0) + 1
+                        payload += len(item.data)
+                with self._cond:  # once per batch: the producers contend for this lock
+                    for name, n in written.items():
+                        self._written[name] = self._written.get(name, 0) + n
+                    self._payload += payload
                 if (self._chunk_opened is not None
                         and time.monotonic() - self._chunk_opened >= self.params.flush_interval):
                     writer.flush()  # finishes the open chunk early and flushes the file
