@@ -58,3 +58,8 @@ def test_the_3d_panel_shows_every_scene_topic_and_the_plots_name_real_fields() -
         assert schema["properties"][field]["type"] in ("number", "integer"), path
     (image,) = _panels(layout, "Image")
     assert topic_named(image["imageMode"]["imageTopic"]).schema == "foxglove.CompressedImage"
+
+
+def test_the_docs_list_every_topic_of_the_contract() -> None:
+    text = (LAYOUT.parent / "recording.md").read_text()
+    assert [t.name for t in TOPICS if f"`{t.name}`" not in text] == []
