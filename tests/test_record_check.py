@@ -12,6 +12,7 @@ from record_session import BuiltSession, build_session
 from stepopt.record import topics as T
 from stepopt.record.check import check_session
 from stepopt.record.foxglove import stamp
+from stepopt.record.layout import layout_topics, load_layout
 from stepopt.record.reader import open_session
 from stepopt.record.schemas import encode_schema, load_schema, recorded_schema, validator
 from stepopt.record.session import SessionInfo
@@ -48,10 +49,8 @@ def test_every_message_validates_with_the_reference_validator_too(built: BuiltSe
 
 
 def test_the_layout_topics_exist_in_the_session(built: BuiltSession) -> None:
-    from test_record_layout import layout_topics
-
     present = set(open_session(built.path).topics)
-    assert layout_topics(json.loads((ROOT / "docs" / "foxglove_layout.json").read_text())) <= present
+    assert layout_topics(load_layout(ROOT / "docs" / "foxglove_layout.json")) <= present
 
 
 def _session(path: Path, write, compression: str = "zstd") -> Path:
@@ -193,3 +192,22 @@ def test_files_without_crcs_are_flagged(tmp_path: Path) -> None:
     report = check_session(path)
     assert report.kinds() == {"crc"}
     assert {e.where for e in report.errors} >= {"chunk 1", "DataEnd", "Footer"}
+
+
+def test_a_summary_without_indexes_is_flagged(tmp_path: Path) -> None:
+    from mcap.writer import IndexType
+
+    path = tmp_path / "noindex.mcap"
+    with open(path, "wb") as fh:
+        w = Writer(fh, index_types=IndexType.NONE, enable_data_crcs=True)
+        w.start()
+        w.add_metadata("stepopt.session", SessionInfo.create("r").metadata())
+        w.add_attachment(0, 0, "config.json", "application/json", b"{}")
+        sid = w.register_schema("foxglove.Log", "jsonschema", recorded_schema("foxglove.Log"))
+        cid = w.register_channel(T.LOG.name, "json", sid)
+        w.add_message(cid, 0, json.dumps({"timestamp": stamp(0), "level": 2, "message": "m", "name": "n",
+                                          "file": "", "line": 0}).encode(), 0)
+        w.finish()
+    report = check_session(path)
+    assert report.kinds() == {"summary"}
+    assert {e.where for e in report.errors} == {"ChunkIndex", "MetadataIndex", "AttachmentIndex"}

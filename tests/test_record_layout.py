@@ -2,32 +2,14 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
+from stepopt.record.layout import layout_topics, load_layout
 from stepopt.record.schemas import load_schema
 from stepopt.record.topics import TOPICS, topic_named
 
 LAYOUT = Path(__file__).resolve().parents[1] / "docs" / "foxglove_layout.json"
-
-
-def _panel_topics(config: dict[str, Any]) -> set[str]:
-    out: set[str] = set(config.get("topics", {}))
-    image = config.get("imageMode", {})
-    if image.get("imageTopic"):
-        out.add(image["imageTopic"])
-    out |= set(image.get("annotations", {}))
-    for key in ("topicToRender", "topicPath"):
-        if config.get(key):
-            out.add(config[key].split(".", 1)[0])
-    out |= {p["value"].split(".", 1)[0] for p in config.get("paths", [])}
-    return out
-
-
-def layout_topics(layout: dict[str, Any]) -> set[str]:
-    """Every topic a layout's panels name (3D topics, image and annotation topics, plot and log paths)."""
-    return set().union(*(_panel_topics(c) for c in layout["configById"].values()))
 
 
 def _panels(layout: dict[str, Any], kind: str) -> list[dict[str, Any]]:
@@ -39,14 +21,14 @@ def _leaves(node: Any) -> set[str]:
 
 
 def test_every_topic_the_layout_names_is_in_the_contract() -> None:
-    layout = json.loads(LAYOUT.read_text())
+    layout = load_layout(LAYOUT)
     contract = {t.name for t in TOPICS}
     assert layout_topics(layout) <= contract, layout_topics(layout) - contract
     assert _leaves(layout["layout"]) == set(layout["configById"])  # every panel is placed, none dangles
 
 
 def test_the_3d_panel_shows_every_scene_topic_and_the_plots_name_real_fields() -> None:
-    layout = json.loads(LAYOUT.read_text())
+    layout = load_layout(LAYOUT)
     (three_d,) = _panels(layout, "3D")
     scene_topics = {t.name for t in TOPICS if t.schema == "foxglove.SceneUpdate"}
     assert {k for k, v in three_d["topics"].items() if v.get("visible")} == scene_topics  # hidden by default otherwise

@@ -6,8 +6,8 @@ validated) and reports, as :class:`Issue` s a test can assert on (by ``kind``):
 - ``structure``: not MCAP, a corrupt record, or a file that ends before its footer
   (the process was killed: what precedes is still read and checked);
 - ``crc``: a chunk, the data section or the summary without a CRC, or with a wrong one;
-- ``summary``: no summary, no statistics, statistics or chunk indexes that disagree
-  with the records;
+- ``summary``: no summary, no statistics, or statistics, chunk, metadata or attachment
+  indexes that disagree with the records;
 - ``metadata``: no ``stepopt.session`` metadata or ``config.json`` attachment;
 - ``schema``: a schema that is not ``jsonschema``, not JSON, not a valid JSON Schema, or
   whose ``$ref`` does not resolve inside it (a missing referenced schema is an error);
@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from mcap.exceptions import EndOfFile, McapError
+from mcap.reader import make_reader
 from mcap.records import (
     Attachment,
     Channel,
@@ -141,6 +142,8 @@ class _Checker:
         self.counts: Counter[int] = Counter()
         self.metadata: dict[str, dict[str, str]] = {}
         self.attachments: set[str] = set()
+        self.metadata_records: list[str] = []
+        self.attachment_records = 0
         self.request_ids: Counter[str] = Counter()
         self.reply_ids: Counter[str] = Counter()
         self.chunks = 0
@@ -257,8 +260,10 @@ class _Checker:
             self.message(r)
         elif isinstance(r, Metadata):
             self.metadata[r.name] = dict(r.metadata)
+            self.metadata_records.append(r.name)
         elif isinstance(r, Attachment):
             self.attachments.add(r.name)
+            self.attachment_records += 1
         elif isinstance(r, DataEnd):
             self.data_end = r
         elif isinstance(r, Statistics):
@@ -318,6 +323,22 @@ class _Checker:
                                                     f"{st.channel_message_counts.get(cid, 0)} counted, {n} read")
         if st.chunk_count != self.chunks:
             self.error("summary", "Statistics", f"chunk_count {st.chunk_count}, but {self.chunks} chunks read")
+        try:
+            with open(self.path, "rb") as fh:
+                summary = make_reader(fh).get_summary()
+        except Exception as e:  # noqa: BLE001 - an unreadable summary is a finding
+            self.error("summary", "Footer", f"the summary cannot be read ({type(e).__name__}: {e})")
+            return
+        if summary is None:
+            return
+        if len(summary.chunk_indexes) != self.chunks:
+            self.error("summary", "ChunkIndex", f"{len(summary.chunk_indexes)} chunk indexes for {self.chunks} chunks")
+        if len(summary.metadata_indexes) != len(self.metadata_records):
+            self.error("summary", "MetadataIndex", f"{len(summary.metadata_indexes)} metadata indexes for "
+                                                   f"{len(self.metadata_records)} metadata records")
+        if len(summary.attachment_indexes) != self.attachment_records:
+            self.error("summary", "AttachmentIndex", f"{len(summary.attachment_indexes)} attachment indexes for "
+                                                     f"{self.attachment_records} attachments")
 
     def conclude(self, readable: bool = True) -> CheckReport:
         if not readable:
