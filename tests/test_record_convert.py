@@ -243,3 +243,24 @@ def test_foxglove_time_stamps() -> None:
     assert stamp(T0) == {"sec": 1_700_000_000, "nsec": 123_456_789}
     with pytest.raises(ValueError):
         stamp(-1)
+
+
+def test_robot_state_from_a_real_pybullet_measurement(robot) -> None:
+    from stepopt.record.convert.state import robot_state_from_measurement
+    from stepopt.sim.measurement import Sensors
+    from stepopt.sim.world import build_world
+    from stepopt.walking import PatternGenerator
+
+    scene = load_scene(ROOT / "models" / "scenes" / "sim_bar_moved.json")
+    pg = PatternGenerator(scene.to_json()["start"])
+    with build_world(scene, robot) as world:
+        sensors = Sensors(world)
+        for _ in range(5):
+            world.step()
+            sensors.accumulate()
+        m = sensors.measure(0.005)
+    msg = robot_state_from_measurement(T0, m, robot.joint_names, pg.sample())
+    assert_valid(T.ROBOT_STATE, msg)
+    assert msg["zmp_valid"] and msg["soles"]["left"]["in_contact"] and msg["soles"]["right"]["in_contact"]
+    assert len(msg["support"]) >= 4 and msg["zmp_error"] < 0.05  # standing: the ZMP is where it was planned
+    assert msg["joint_positions"] == pytest.approx(list(m.q[7:]))
