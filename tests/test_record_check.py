@@ -41,8 +41,9 @@ def test_a_recorded_session_passes_and_holds_every_topic(built: BuiltSession) ->
 def test_every_message_validates_with_the_reference_validator_too(built: BuiltSession) -> None:
     """The check compiles schemas with jsonschema-rs; python-jsonschema must agree on the first and last messages."""
     by_topic = open_session(built.path).by_topic()
+    validators = {name: validator(json.loads(recorded_schema(name))) for name in {t.schema for t in T.TOPICS}}
     for topic, msgs in by_topic.items():
-        v = validator(json.loads(recorded_schema(T.topic_named(topic).schema)))
+        v = validators[T.topic_named(topic).schema]
         for m in (msgs[0], msgs[-1]):
             errors = [e.message for e in v.iter_errors(m.data)]
             assert not errors, (topic, errors[:3])
