@@ -59,6 +59,8 @@ class Formulation:
         slot_active: Which slots hold an obstacle (N, K).
         slot_margin: Clearance of each slot's obstacle [m] (N, K).
         slot_obstacle: Scene index of each slot's obstacle, -1 for an empty one (N, K).
+        slot_piece: Which obstacle piece each slot holds, -1 for an empty one (N, K) (kept by a warm
+            start, so the slots keep their pieces and the multipliers their rows).
         bars: The bars crossed (at most ``cap.bars``).
         long_steps: Steps allowed the longer crossing stride ``dx_max_crossing``.
         step_dx_max: Tighter forward bound of some steps (beside a bar) [m].
@@ -78,6 +80,7 @@ class Formulation:
     slot_active: NDArray[np.bool_]
     slot_margin: NDArray[np.float64]
     slot_obstacle: NDArray[np.int_]
+    slot_piece: NDArray[np.int_]
     bars: tuple[BarCrossing, ...] = ()
     long_steps: frozenset[int] = frozenset()
     step_dx_max: Mapping[int, float] = field(default_factory=dict)

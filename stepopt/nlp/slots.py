@@ -96,12 +96,14 @@ def pieces_of(obstacles: Sequence[Obstacle], indices: Sequence[int], M: int, mar
 
 @dataclass(frozen=True)
 class SlotAssignment:
-    """Every step's slots: values (N, K, 4M+1), active (N, K), margin (N, K), obstacle index (N, K)."""
+    """Every step's slots: values (N, K, 4M+1), active (N, K), margin (N, K), obstacle index (N, K)
+    and the piece in each slot (index into the pieces given to :func:`assign`, -1 empty)."""
 
     values: NDArray[np.float64]
     active: NDArray[np.bool_]
     margin: NDArray[np.float64]
     obstacle: NDArray[np.int_]
+    piece: NDArray[np.int_]
 
 
 EMPTY_SLOT_CENTRE = 1e3
@@ -113,18 +115,21 @@ def empty_slot(M: int) -> NDArray[np.float64]:
     return slot_values(np.array([[EMPTY_SLOT_CENTRE, EMPTY_SLOT_CENTRE]]), 0.0, M)
 
 
-def assign(cap: Capacity, poses: NDArray[np.float64], n: int, pieces: Sequence[Piece],
-           radius: float) -> SlotAssignment:
+def assign(cap: Capacity, poses: NDArray[np.float64], n: int, pieces: Sequence[Piece], radius: float,
+           previous: SlotAssignment | None = None) -> SlotAssignment:
     """Put in the slots of each active step the pieces nearest to its pose ``poses[i]`` (N×3).
 
     A piece is a candidate for step ``i`` when its bounding circle comes within ``radius`` [m]
-    of the step's centre; the nearest ``K`` are kept.
+    of the step's centre; the nearest ``K`` are kept. With a ``previous`` assignment (of the same
+    pieces), a piece still kept stays in the slot it had, so that a warm start's multipliers
+    still belong to the same rows; new pieces take the free slots.
     """
     N, K, Z = cap.steps, cap.obstacles, cap.slot_size
     values = np.tile(empty_slot(cap.vertices), (N, K, 1))
     active = np.zeros((N, K), dtype=bool)
     margin = np.zeros((N, K))
     obstacle = np.full((N, K), -1, dtype=int)
+    piece_of = np.full((N, K), -1, dtype=int)
     if pieces and K:
         C = np.array([p.centre for p in pieces])
         R = np.array([p.reach for p in pieces])
@@ -132,11 +137,24 @@ def assign(cap: Capacity, poses: NDArray[np.float64], n: int, pieces: Sequence[P
         gap = np.linalg.norm(P[:, None, :] - C[None, :, :], axis=2) - R[None, :]
         for i in range(min(n, N)):
             near = np.nonzero(gap[i] < radius)[0]
-            for j, p in enumerate(near[np.argsort(gap[i, near])][:K]):
-                piece = pieces[int(p)]
+            chosen = [int(p) for p in near[np.argsort(gap[i, near])][:K]]
+            slots: list[int] = [-1] * K
+            if previous is not None and i < len(previous.piece):
+                for j, p in enumerate(previous.piece[i]):
+                    if p in chosen:
+                        slots[j] = int(p)
+            free = [j for j in range(K) if slots[j] < 0]
+            for p in chosen:
+                if p not in slots:
+                    slots[free.pop(0)] = p
+            for j, p in enumerate(slots):
+                if p < 0:
+                    continue
+                piece = pieces[p]
                 values[i, j] = piece.values
                 active[i, j] = True
                 margin[i, j] = piece.margin
                 obstacle[i, j] = piece.obstacle
+                piece_of[i, j] = p
     assert values.shape == (N, K, Z)
-    return SlotAssignment(values, active, margin, obstacle)
+    return SlotAssignment(values, active, margin, obstacle, piece_of)

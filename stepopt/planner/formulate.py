@@ -24,7 +24,7 @@ from stepopt.geometry.obstacles import Bar, Obstacle
 from stepopt.geometry.se2 import midpose, wrap_angle
 from stepopt.nlp.capacity import Capacity
 from stepopt.nlp.formulation import BarCrossing, Formulation
-from stepopt.nlp.slots import Piece, assign, pieces_of
+from stepopt.nlp.slots import Piece, SlotAssignment, assign, pieces_of
 from stepopt.planner.config import PlannerConfig
 from stepopt.scene import Scene, StanceGoal
 
@@ -152,7 +152,7 @@ def sides_of(first: Side, n: int) -> tuple[Side, ...]:
 def formulation(req: Request, config: PlannerConfig, cap: Capacity, n: int, seed: NDArray[np.float64],
                 goal: NDArray[np.float64], bar_sides: Sequence[NDArray[np.float64]] = (),
                 strides: Sequence[int] = (), pins: Mapping[int, NDArray[np.float64]] | None = None,
-                slot_poses: NDArray[np.float64] | None = None) -> Formulation:
+                slot_poses: NDArray[np.float64] | None = None, previous: Formulation | None = None) -> Formulation:
     """The numbers of one solve of ``n`` active steps in capacity ``cap``.
 
     Args:
@@ -166,11 +166,16 @@ def formulation(req: Request, config: PlannerConfig, cap: Capacity, n: int, seed
         strides: Per crossed bar, its stride step.
         pins: Steps pinned to a pose (Algorithm 1).
         slot_poses: Poses to fill the obstacle slots from (default: ``seed``).
+        previous: The formulation of the solve being warm-started (its pieces keep their slots).
     """
     N = cap.steps
     sides = sides_of(req.first, N)
     b = config.bounds
-    slots = assign(cap, seed if slot_poses is None else slot_poses, n, req.pieces, config.slot_radius)
+    prev = None
+    if previous is not None and previous.cap == cap:
+        prev = SlotAssignment(previous.slots, previous.slot_active, previous.slot_margin, previous.slot_obstacle,
+                              previous.slot_piece)
+    slots = assign(cap, seed if slot_poses is None else slot_poses, n, req.pieces, config.slot_radius, prev)
     long_steps = frozenset(strides)
     dx_max: dict[int, float] = {}
     for j in strides:
@@ -184,5 +189,6 @@ def formulation(req: Request, config: PlannerConfig, cap: Capacity, n: int, seed
         bars.append(BarCrossing(c.obstacle, c.point, c.normal, c.radius, c.goal_side, full, j))
     return Formulation(cap=cap, scene=req.scene, foot=req.scene.foot, n=n, sides=sides, support=req.support,
                        committed=req.committed_poses, goal=goal, slots=slots.values, slot_active=slots.active,
-                       slot_margin=slots.margin, slot_obstacle=slots.obstacle, bars=tuple(bars),
+                       slot_margin=slots.margin, slot_obstacle=slots.obstacle, slot_piece=slots.piece,
+                       bars=tuple(bars),
                        long_steps=long_steps, step_dx_max=dx_max, pins=dict(pins or {}))
