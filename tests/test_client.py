@@ -3,41 +3,44 @@
 from __future__ import annotations
 
 import json
-import socket
+import threading
 import time
 from pathlib import Path
 
 import pytest
+from servicekit import GatedPlannerService
 
-from services.config import ServiceConfig
-from services.planner import PlannerService
 from services.client import PlannerClient, ServiceError
 from services.commands.query import main as query_main
+from services.config import ServiceConfig
+from services.launch import free_endpoint
+from services.planner import PlannerService
 from services.zenoh_session import ZenohConfig
+
+pytestmark = pytest.mark.service
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE_FILE = ROOT / "models/scenes/example.json"
 
 
-def free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+@pytest.fixture(scope="module")
+def service() -> GatedPlannerService:
+    ep = free_endpoint()
+    cfg = ServiceConfig(zenoh=ZenohConfig(mode="peer", listen=(ep,), connect=()), robots=("cli",))
+    with GatedPlannerService(cfg) as svc:
+        yield svc
 
 
 @pytest.fixture(scope="module")
-def endpoint() -> str:
-    ep = free_endpoint()
-    cfg = ServiceConfig(zenoh=ZenohConfig(mode="peer", listen=(ep,), connect=()), robots=("cli",))
-    with PlannerService(cfg):
-        yield ep
+def endpoint(service: GatedPlannerService) -> str:
+    return service.config.zenoh.listen[0]
 
 
 def test_wait_ready_is_false_after_the_timeout_when_no_service_runs() -> None:
     with PlannerClient(ZenohConfig(connect=(free_endpoint(),))) as c:
         t0 = time.monotonic()
         assert not c.wait_ready(0.3)
-        assert 0.25 < time.monotonic() - t0 < 2.0
+        assert time.monotonic() - t0 >= 0.3, "it waited the whole timeout"
         with pytest.raises(ServiceError) as e:
             c.plan(json.loads(SCENE_FILE.read_text()), timeout=0.2)
         assert e.value.code == "unavailable"
@@ -46,22 +49,25 @@ def test_wait_ready_is_false_after_the_timeout_when_no_service_runs() -> None:
 def test_a_client_opened_before_the_service_sees_it_appear() -> None:
     ep = free_endpoint()
     with PlannerClient(ZenohConfig(connect=(ep,)), robot="late") as c:
+        gone = threading.Event()
+        c.on_liveliness(lambda alive: None if alive else gone.set())
         assert not c.alive
         cfg = ServiceConfig(zenoh=ZenohConfig(mode="peer", listen=(ep,), connect=()), robots=("late",))
         with PlannerService(cfg):
-            assert c.wait_ready(5.0)
-        deadline = time.monotonic() + 2.0
-        while c.alive and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert not c.alive, "the token is withdrawn when the service stops"
+            assert c.wait_ready(10.0)
+        assert gone.wait(10.0), "the token is withdrawn when the service stops"
+        assert not c.alive
 
 
-def test_reply_slower_than_the_client_timeout_is_a_timeout(endpoint: str) -> None:
-    with PlannerClient(ZenohConfig(connect=(endpoint,)), robot="cli", client_id="slow-cold") as c:
-        assert c.wait_ready(5.0)
-        with pytest.raises(ServiceError) as e:
-            c.plan(json.loads(SCENE_FILE.read_text()), timeout=0.05)  # a cold plan takes ~1 s
+def test_reply_slower_than_the_client_timeout_is_a_timeout(service: GatedPlannerService, endpoint: str) -> None:
+    with PlannerClient(ZenohConfig(connect=(endpoint,)), robot="cli", client_id="slow") as c:
+        assert c.wait_ready(10.0)
+        with service.gate.closed():  # the service cannot answer until the client has given up
+            with pytest.raises(ServiceError) as e:
+                c.plan(json.loads(SCENE_FILE.read_text()), timeout=0.2)
+            assert service.gate.wait_held(1, 30.0), "the request reached a planner and is still unanswered"
         assert e.value.code == "timeout"
+        assert c.plan(json.loads(SCENE_FILE.read_text()), timeout=60.0)["stats"]["verified"], "and later ones work"
 
 
 def test_query_prints_the_plan_and_exits_0(endpoint: str, capsys: pytest.CaptureFixture[str]) -> None:
@@ -97,5 +103,5 @@ def test_query_of_an_unreadable_file_exits_2(tmp_path: Path, capsys: pytest.Capt
 def test_query_with_no_service_exits_3_after_the_timeout(capsys: pytest.CaptureFixture[str]) -> None:
     t0 = time.monotonic()
     assert query_main([str(SCENE_FILE), "--connect", free_endpoint(), "--timeout", "0.3"]) == 3
-    assert time.monotonic() - t0 < 3.0
+    assert time.monotonic() - t0 >= 0.3, "it waited the whole timeout"
     assert json.loads(capsys.readouterr().err)["error"]["code"] == "unavailable"

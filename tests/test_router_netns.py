@@ -14,10 +14,12 @@ import random
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
+from servicekit import JsonLog
+
+pytestmark = pytest.mark.service
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE_FILE = ROOT / "models/scenes/example.json"
@@ -25,7 +27,7 @@ PORT = 7447
 
 
 def _ip(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(["ip", *args], capture_output=True, text=True, timeout=10)
+    return subprocess.run(["ip", *args], check=False, capture_output=True, text=True, timeout=10)
 
 
 @pytest.fixture()
@@ -74,9 +76,13 @@ def test_query_from_another_namespace_is_planned_through_the_router(two_hosts) -
     router_ep = f"tcp/{addr_a}:{PORT}"
     procs = []
     try:
-        procs.append(_in_ns(ns_a, "-m", "services.router", "--listen", router_ep,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        time.sleep(0.5)
+        router = _in_ns(ns_a, "-m", "services.router", "--listen", router_ep,
+                        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        procs.append(router)
+        assert router.stderr is not None
+        router_log = JsonLog(router.stderr)
+        assert router_log.wait_event("ready", 60.0) is not None, \
+            f"the router listens on {router_ep} before the planner connects: {router_log.lines[-5:]}"
         procs.append(_in_ns(ns_a, "-m", "services.planner", "--mode", "client", "--connect", router_ep,
                             "--robot", "far", stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         code = ("import sys; from services.commands.query import main; "
