@@ -12,7 +12,7 @@ import pytest
 MARKERS = {
     "sim": "walks the robot in the PyBullet plant (stepopt.sim)",
     "service": "runs the Zenoh planner service (services/), in process or as child processes",
-    "slow": "takes more than about 5 s on its own (cold whole-body plans, long walks, benchmarks)",
+    "slow": "takes about 10 s or more on its own (long walks, cold whole-body plans, benchmarks)",
 }
 
 

@@ -115,6 +115,7 @@ def test_plan_json_is_strict_even_without_obstacles(tmp_path: Path) -> None:
     assert all(math.isfinite(f[k]) for f in plan["footsteps"] for k in ("x", "y", "theta"))
 
 
+@pytest.mark.service
 def test_demo_plans_then_queries_the_loopback_service(tmp_path: Path) -> None:
     """`stepopt demo --no-walk`: a plan and its PNG, then a warm replan and a hand goal through Zenoh."""
     png = tmp_path / "demo.png"

@@ -23,6 +23,8 @@ from stepopt.sim.world import World, build_world
 from stepopt.walking import Stance
 
 START = {"left": {"x": 0.0, "y": 0.095, "theta": 0.0}, "right": {"x": 0.0, "y": -0.095, "theta": 0.0}}
+pytestmark = pytest.mark.sim
+
 SUMMARY_FIELDS = ("fell", "steps_executed", "landing_error_max_m", "zmp_in_support_ratio", "grasp_error_m",
                   "sim_time_s", "wall_time_s", "real_time_factor")
 
@@ -148,6 +150,7 @@ def short_walk(robot: Robot):
     return Simulation(scene_of([]), InProcessPlanner(), robot=robot).run()
 
 
+@pytest.mark.slow
 def test_a_short_walk_lands_every_step_within_3_cm(short_walk) -> None:
     s = short_walk
     assert not s.fell, s.fall_reason
@@ -159,6 +162,7 @@ def test_a_short_walk_lands_every_step_within_3_cm(short_walk) -> None:
     assert s.real_time_factor == pytest.approx(s.sim_time_s / s.wall_time_s)
 
 
+@pytest.mark.slow
 def test_summary_json_has_the_fields(short_walk) -> None:
     d = json.loads(json.dumps(short_walk.to_json()))
     for key in SUMMARY_FIELDS:
@@ -205,6 +209,7 @@ def test_stabilizer_moves_the_com_reference_against_a_forward_dcm_error() -> Non
     assert signed_distance_inside(support, stab.desired_zmp) >= 0.0
 
 
+@pytest.mark.slow
 def test_walk_among_holes_with_the_stabilizer_does_not_fall(robot: Robot) -> None:
     """The planner's ~0.27 m steps among holes (models/scenes/sim_holes.json), the first 6 s."""
     from stepopt.scene import load_scene

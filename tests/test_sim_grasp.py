@@ -26,6 +26,8 @@ from stepopt.sim.world import build_world
 from services.commands.simulate import simulate_main
 from stepopt.walking import PatternGenerator, Stance
 
+pytestmark = pytest.mark.sim
+
 SCENES = Path(__file__).resolve().parents[1] / "models" / "scenes"
 START = {"left": {"x": 0.0, "y": 0.095, "theta": 0.0}, "right": {"x": 0.0, "y": -0.095, "theta": 0.0}}
 
@@ -163,6 +165,7 @@ def test_tall_boxes_get_a_walking_keep_out_for_the_footprints_only() -> None:
     assert keep_out(table, 0.0).ground_shape().equals(table.ground_shape())
 
 
+@pytest.mark.slow
 def test_a_ball_far_in_on_a_table_is_planned_without_the_walking_clearance() -> None:
     """0.6 m in from the edge it is out of reach from 0.35 m off the table: the plan (and its replan) goes closer."""
     scene = parse_scene({"version": 1, "start": START, "goal": {"hand": [2.15, -0.15, 0.8], "side": "right"},
@@ -237,6 +240,7 @@ def test_the_ball_rests_on_the_table_and_the_hand_passes_through_it(robot: Robot
         world.place_ball(pos)
 
 
+@pytest.mark.slow
 def test_grasp_on_the_ground_meets_the_done_criteria_and_the_error_is_measured() -> None:
     """One closed-loop run in PyBullet: the ball on the floor, whole-body plan, walk, reach."""
     scene = load_scene(SCENES / "sim_grasp_ground.json")
@@ -264,6 +268,8 @@ def test_grasp_on_the_ground_meets_the_done_criteria_and_the_error_is_measured()
     assert s["sim_time_s"] > sim.loop.pg.schedule.last_touch_down + config.loop.grasp.duration
 
 
+@pytest.mark.slow
+@pytest.mark.service
 def test_ball_moved_while_walking_through_the_planner_service(tmp_path: Path) -> None:
     """`stepopt simulate` (planner service over Zenoh on loopback): the ball moves at 2.5 s, the walk is replanned
     with the committed steps kept, and the hand ends on the ball where it was put."""
@@ -282,6 +288,7 @@ def test_ball_moved_while_walking_through_the_planner_service(tmp_path: Path) ->
     assert np.mean(y) > 0.25
 
 
+@pytest.mark.slow
 def test_ball_on_a_table_behind_the_robot_is_grasped_without_touching_the_table() -> None:
     """The robot turns round to a table behind it and grasps the ball on it, in process."""
     scene = load_scene(SCENES / "sim_grasp_behind.json")

@@ -11,6 +11,8 @@ import pytest
 
 from services.bench_service import run_latency
 
+pytestmark = pytest.mark.service
+
 
 @pytest.mark.slow
 def test_warm_replan_round_trip_by_query(benchmark) -> None:
