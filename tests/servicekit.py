@@ -134,10 +134,11 @@ class Replies:
         """Send ``request`` to ``key``; its reply is recorded under ``label``."""
         def on_reply(reply: zenoh.Reply) -> None:
             sample = reply.ok if reply.ok is not None else reply.err
+            raw = sample.payload.to_bytes() if sample is not None else b""
             try:
-                body = json.loads(sample.payload.to_bytes())
+                body = json.loads(raw)
             except ValueError:
-                body = {"raw": sample.payload.to_bytes().decode("utf-8", "replace")}
+                body = {"raw": raw.decode("utf-8", "replace")}
             with self._cond:
                 self.arrived.append((label, reply.ok is not None, body))
                 self._cond.notify_all()

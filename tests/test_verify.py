@@ -94,7 +94,7 @@ def test_a_foot_landing_on_an_earlier_footprint_is_refused_when_every_pair_is_ch
 # ---------------------------------------------------------------- obstacles
 
 
-HOLES_UNDER_A_STEP = {
+HOLES_UNDER_A_STEP: dict[str, tuple[dict[str, Any], int]] = {
     "circle_hole": ({"type": "circle_hole", "x": 0.4, "y": -0.095, "radius": 0.05}, 1),
     "polygon_hole": ({"type": "polygon_hole", "vertices": [[0.55, 0.05], [0.65, 0.05], [0.65, 0.14], [0.55, 0.14]]},
                      2),
@@ -110,10 +110,18 @@ def test_a_footprint_on_an_obstacle_is_refused_naming_the_step_and_the_obstacle(
     ver = verify_plan(WALK, scene(far, obstacle), CONFIG)
     assert_refused_for(ver, f"step {step}", f"from obstacles[1] ({kind};")
     assert ver.min_obstacle_distance <= 0.0
-    moved = {**obstacle, "x": 3.0, "y": -3.0} if "x" in obstacle else \
-        {**obstacle, "vertices": [[x + 3.0, y] for x, y in obstacle["vertices"]]} if "vertices" in obstacle else \
-        {**obstacle, "x0": 3.0, "x1": 3.0}
-    assert verify_plan(WALK, scene(far, moved), CONFIG).ok, "the same obstacle away from the walk"
+    assert verify_plan(WALK, scene(far, shifted(obstacle, 3.0)), CONFIG).ok, "the same obstacle away from the walk"
+
+
+def shifted(obstacle: dict[str, Any], dx: float) -> dict[str, Any]:
+    """The obstacle moved by ``dx`` [m] along x."""
+    out = dict(obstacle)
+    for key in ("x", "x0", "x1"):
+        if key in out:
+            out[key] += dx
+    if "vertices" in out:
+        out["vertices"] = [[x + dx, y] for x, y in out["vertices"]]
+    return out
 
 
 @pytest.mark.parametrize(("gap", "ok"), [(0.01, False), (0.03, True)])
