@@ -38,6 +38,7 @@ from stepopt.errors import StepoptError
 from stepopt.geometry.obstacles import Bar, Box, CircleHole, Obstacle, PolygonHole
 from stepopt.robot import Robot
 from stepopt.scene import HandGoal, Scene, StanceGoal
+from stepopt.sim.appearance import BandedTexture, BlotchTexture, apply_texture, ball_visual, bar_visual
 
 
 class SimulationError(StepoptError):
@@ -73,6 +74,8 @@ class WorldParams:
             first plan then goes to where it stops, not to where it still rolls).
         ball_rolling_friction: Rolling friction of the ball [m] (a ball on a flat top stays put).
         ball_settled_speed: Settling at build time ends once the ball is slower than this [m/s].
+        textured: Texture the bars (orange and white bands) and the ball (dark blotches) so that
+            stereo matching finds them (:mod:`stepopt.sim.appearance`); ``False`` keeps plain colours.
         sole_spinning_friction: Torsional friction of the sole boxes [m]: the
             contact resists a yaw torque up to this times the normal force
             (Bullet combines it with the floor's lateral friction). A sole's
@@ -96,6 +99,7 @@ class WorldParams:
     ball_settle_time: float = 5.0
     ball_rolling_friction: float = 1e-3
     ball_settled_speed: float = 1e-3
+    textured: bool = True
 
     def __post_init__(self) -> None:
         for name in ("time_step", "gravity", "floor_margin", "floor_cell", "pit_depth", "friction",
@@ -125,9 +129,9 @@ class FloorTile:
 
 FLOOR_RGBA = (0.75, 0.75, 0.72, 1.0)
 PIT_RGBA = (0.15, 0.15, 0.15, 1.0)
-BAR_RGBA = (0.85, 0.45, 0.1, 1.0)
-BOX_RGBA = (0.55, 0.4, 0.25, 1.0)
-BALL_RGBA = (0.9, 0.1, 0.1, 1.0)
+BAR_RGBA = (0.85, 0.45, 0.1, 1.0)  # orange, OpenCV hue 14 (0-180), saturation 225 (0-255): the tracked bar
+BOX_RGBA = (0.35, 0.45, 0.55, 1.0)  # blue-grey, hue 105: away from the bar's and the ball's hues
+BALL_RGBA = (0.9, 0.1, 0.1, 1.0)  # red, hue 0
 
 
 def _scene_bounds(scene: Scene, margin: float) -> tuple[float, float, float, float]:
@@ -447,8 +451,8 @@ def _create_floor(client: int, scene: Scene, params: WorldParams) -> tuple[tuple
 def _create_obstacle(client: int, o: Obstacle, params: WorldParams) -> int | None:
     if isinstance(o, Bar):
         col = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=o.radius, height=o.length, physicsClientId=client)
-        vis = pb.createVisualShape(pb.GEOM_CYLINDER, radius=o.radius, length=o.length, rgbaColor=BAR_RGBA,
-                                   physicsClientId=client)
+        vis = bar_visual(client, o.radius, o.length) if params.textured else pb.createVisualShape(
+            pb.GEOM_CYLINDER, radius=o.radius, length=o.length, rgbaColor=BAR_RGBA, physicsClientId=client)
         pos, orn = bar_placement(o)
     elif isinstance(o, Box):
         half = [0.5 * o.sx, 0.5 * o.sy, 0.5 * o.sz]
@@ -459,6 +463,8 @@ def _create_obstacle(client: int, o: Obstacle, params: WorldParams) -> int | Non
         return None
     body = pb.createMultiBody(0.0, col, vis, basePosition=pos, baseOrientation=orn, physicsClientId=client)
     pb.changeDynamics(body, -1, lateralFriction=params.friction, physicsClientId=client)
+    if isinstance(o, Bar) and params.textured:
+        apply_texture(client, body, BandedTexture.for_length(BAR_RGBA, o.length).path())
     return body
 
 
@@ -471,8 +477,11 @@ def _create_ball(client: int, scene: Scene, params: WorldParams) -> int:
     assert isinstance(scene.goal, HandGoal)
     r = params.ball_radius
     col = pb.createCollisionShape(pb.GEOM_SPHERE, radius=r, physicsClientId=client)
-    vis = pb.createVisualShape(pb.GEOM_SPHERE, radius=r, rgbaColor=BALL_RGBA, physicsClientId=client)
+    vis = ball_visual(client, r) if params.textured else pb.createVisualShape(
+        pb.GEOM_SPHERE, radius=r, rgbaColor=BALL_RGBA, physicsClientId=client)
     ball = pb.createMultiBody(params.ball_mass, col, vis, basePosition=scene.goal.point, physicsClientId=client)
+    if params.textured:
+        apply_texture(client, ball, BlotchTexture(BALL_RGBA).path())
     pb.changeDynamics(ball, -1, lateralFriction=params.friction, rollingFriction=params.ball_rolling_friction,
                       spinningFriction=params.ball_rolling_friction, physicsClientId=client)
     for k in range(int(round(params.ball_settle_time / params.time_step))):

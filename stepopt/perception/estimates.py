@@ -1,0 +1,325 @@
+"""Object estimates from their 3-D points: the ball's centre and the bar's axis, with uncertainty and status.
+
+**Ball** (radius ``r`` known). Two estimators of the centre ``c`` from the
+visible cap's points ``p_i`` (camera frame):
+
+- ``"centroid"``: image-uniform samples of a sphere's visible cap have their
+  mean ``2r/3`` in front of the centre (orthographic limit), so
+  ``c = p̄ + (2r/3) p̄/|p̄|`` (pushed away from the camera along the ray). A
+  refinement then makes the correction exact for the pixels actually seen:
+  with ``s_i(c)`` the first intersection of pixel ``i``'s ray with the sphere
+  ``(c, r)`` (or the ray's point nearest ``c`` when it misses),
+  ``c ← c + p̄ - mean(s_i(c))``, a few times. It never needs ``σ_Z ≪ r``.
+- ``"sphere_fit"``: robust known-radius least squares,
+  ``min_c Σ ρ(|p_i - c| - r)`` with a soft-L1 ``ρ`` (``scipy.optimize.least_squares``),
+  started from the centroid estimate. Unstable once the per-point depth noise
+  nears ``r``.
+
+**Bar** (a cylinder of radius ``r`` lying on the floor). PCA of the inlier
+points (world frame) gives the axis direction ``a``, projected on the ground.
+The visible half of a cylinder, sampled uniformly across the image, has its
+centroid ``π r / 4`` off the axis towards the camera, in the plane normal to
+``a``: ``axis point = p̄ - (π r / 4) u`` with ``u`` the unit component of
+``(camera - p̄)`` normal to ``a``, refined like the ball's: with ``s_i`` the
+first intersection of point ``i``'s ray with the current cylinder, the axis
+moves (normal to ``a``) by ``p̄ - mean(s_i)``. The estimate is the axis line on the ground:
+a point, the yaw of ``a`` (in ``(-π/2, π/2]``, a bar has no direction), and
+the visible extent along it. The axis height above the ground is a free self-
+check (it should be ``r``).
+
+**Uncertainty.** A disparity error ``δd`` moves a point along its ray by
+``δZ = Z² δd / (fx B)``. Its random part (``disparity_noise`` per point)
+averages over the ``N`` points; its bias (``disparity_bias``, SGBM on thin
+objects) does not. The extrinsic's uncertainty adds ``σ_t`` and
+``range · σ_θ``. The ball gets a 3x3 covariance (depth along the viewing ray,
+pixel noise across it); the bar a standard deviation of its perpendicular
+offset and of its yaw (the depth bias differs between the near and the far end).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+from scipy.optimize import least_squares
+
+from stepopt.geometry.obstacles import Bar
+from stepopt.perception.camera_model import StereoRig
+from stepopt.perception.errors import PerceptionError
+
+
+class Status(enum.Enum):
+    """Whether an object was measured in a frame."""
+
+    SEEN = "seen"  # measured in this frame
+    LOST = "lost"  # expected in view, but not found (or too few 3-D points)
+    NOT_IN_VIEW = "not_in_view"  # where it is expected is outside the image
+
+
+@dataclass(frozen=True)
+class UncertaintyParams:
+    """Error model of the stereo points.
+
+    Attributes:
+        disparity_noise: Random disparity error per point [px] (SGBM on textured surfaces: about 0.2).
+        disparity_bias: Disparity bias that averaging does not remove [px].
+        pixel_noise: Random image position error per point [px].
+    """
+
+    disparity_noise: float = 0.25
+    disparity_bias: float = 0.15
+    pixel_noise: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("disparity_noise", "disparity_bias", "pixel_noise"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise PerceptionError(f"uncertainty.{name} = {v} must be a finite number >= 0 [px]")
+
+
+@dataclass(frozen=True)
+class ExtrinsicSigma:
+    """Standard deviations of the camera pose: ``translation`` [m], ``rotation`` [rad]."""
+
+    translation: float = 0.0
+    rotation: float = 0.0
+
+
+@dataclass(frozen=True)
+class BallEstimate:
+    """The ball in one frame.
+
+    Attributes:
+        status: :class:`Status`.
+        stamp: Time of the frame [s].
+        centre: World position of the centre [m] (``None`` unless seen).
+        covariance: Its 3x3 covariance [m²] (``None`` unless seen).
+        points: Inlier 3-D points used.
+        range: Distance camera to centre [m] (``None`` unless seen).
+    """
+
+    status: Status
+    stamp: float
+    centre: NDArray[np.float64] | None = None
+    covariance: NDArray[np.float64] | None = None
+    points: int = 0
+    range: float | None = None
+
+    @property
+    def sigma(self) -> float:
+        """Largest standard deviation of the centre [m] (``inf`` unless seen)."""
+        if self.covariance is None:
+            return math.inf
+        return float(math.sqrt(max(np.linalg.eigvalsh(self.covariance).max(), 0.0)))
+
+
+@dataclass(frozen=True)
+class BarEstimate:
+    """The bar's axis on the ground in one frame.
+
+    Attributes:
+        status: :class:`Status`.
+        stamp: Time of the frame [s].
+        point: A point of the axis, the middle of its visible part, on the ground ``(x, y)`` [m].
+        yaw: Direction of the axis [rad], in ``(-π/2, π/2]``.
+        height: Height of the fitted axis above the ground [m] (should be the bar's radius).
+        extent: Visible part along the axis, ``(s_min, s_max)`` from ``point`` [m].
+        sigma_offset: Standard deviation of the axis' offset normal to itself [m].
+        sigma_yaw: Standard deviation of ``yaw`` [rad].
+        points: Inlier 3-D points used.
+        range: Distance camera to ``point`` (at the axis height) [m].
+    """
+
+    status: Status
+    stamp: float
+    point: NDArray[np.float64] | None = None
+    yaw: float | None = None
+    height: float | None = None
+    extent: tuple[float, float] | None = None
+    sigma_offset: float = math.inf
+    sigma_yaw: float = math.inf
+    points: int = 0
+    range: float | None = None
+
+    @property
+    def direction(self) -> NDArray[np.float64]:
+        """Unit vector along the axis on the ground."""
+        if self.yaw is None:
+            raise PerceptionError("bar estimate: no axis (the bar was not seen)")
+        return np.array([math.cos(self.yaw), math.sin(self.yaw)])
+
+    @property
+    def normal(self) -> NDArray[np.float64]:
+        """Unit normal of the axis on the ground (direction turned by +90°)."""
+        d = self.direction
+        return np.array([-d[1], d[0]])
+
+    def offset_of(self, p: NDArray[np.float64]) -> float:
+        """Signed distance of the ground point ``p`` to the axis, along :attr:`normal` [m]."""
+        if self.point is None:
+            raise PerceptionError("bar estimate: no axis (the bar was not seen)")
+        return float((np.asarray(p, dtype=float)[:2] - self.point) @ self.normal)
+
+    def apply_to(self, bar: Bar) -> Bar:
+        """``bar`` moved so that its axis lies on this estimate's line (same length and radius).
+
+        The perceived line fixes the axis' offset and yaw; the position along it (which the
+        camera may not see, the ends being out of view) is the prior's midpoint projected on it.
+        The bar's direction is kept (the one of ``±`` the perceived axis nearest to the prior's).
+        """
+        if self.point is None or self.yaw is None:
+            raise PerceptionError("bar estimate: cannot move a bar with an estimate that was not seen")
+        x, y, yaw0 = bar.pose
+        d = self.direction
+        if d @ np.array([math.cos(yaw0), math.sin(yaw0)]) < 0.0:
+            d = -d
+        m = self.point + ((np.array([x, y]) - self.point) @ d) * d
+        h = 0.5 * bar.length * d
+        return Bar(float(m[0] - h[0]), float(m[1] - h[1]), float(m[0] + h[0]), float(m[1] + h[1]), bar.radius)
+
+
+def _check_points(P: NDArray[np.float64], what: str) -> NDArray[np.float64]:
+    P = np.asarray(P, dtype=float)
+    if P.ndim != 2 or P.shape[1] != 3 or len(P) < 3 or not np.all(np.isfinite(P)):
+        raise PerceptionError(f"{what}: need at least 3 finite points as an (N, 3) array, got {P.shape}")
+    return P
+
+
+def _ray_sphere(D: NDArray[np.float64], c: NDArray[np.float64], r: float) -> NDArray[np.float64]:
+    """First intersections of the rays ``t D_i`` (from the origin) with the sphere ``(c, r)``; the ray's point
+    nearest ``c`` where a ray misses."""
+    Dn = D / np.linalg.norm(D, axis=1, keepdims=True)
+    b = Dn @ c
+    disc = b * b - (c @ c - r * r)
+    t = np.where(disc >= 0.0, b - np.sqrt(np.maximum(disc, 0.0)), b)
+    return Dn * t[:, None]
+
+
+def _ray_cylinder(D: NDArray[np.float64], o: NDArray[np.float64], x0: NDArray[np.float64], a: NDArray[np.float64],
+                  r: float) -> NDArray[np.float64]:
+    """First intersections of the rays ``o + t D_i`` with the infinite cylinder (axis ``x0 + s a``, radius ``r``);
+    the ray's point nearest the axis where a ray misses."""
+    w = o - x0
+    Dp = D - np.outer(D @ a, a)
+    wp = w - (w @ a) * a
+    A = np.einsum("ij,ij->i", Dp, Dp)
+    b = Dp @ wp
+    disc = b * b - A * (wp @ wp - r * r)
+    t = np.where(disc >= 0.0, (-b - np.sqrt(np.maximum(disc, 0.0))) / A, -b / A)
+    return o + D * t[:, None]
+
+
+def ball_centre_centroid(P: NDArray[np.float64], radius: float, refine: int = 5) -> NDArray[np.float64]:
+    """Ball centre [m] (camera frame) from the visible cap's points ``P`` (module docstring, ``"centroid"``).
+
+    ``c₀ = p̄ + (2r/3) p̄/|p̄|``, then ``refine`` times ``c ← c + p̄ - mean(s_i(c))``.
+    """
+    P = _check_points(P, "ball centroid")
+    pbar = P.mean(axis=0)
+    c = pbar + (2.0 * radius / 3.0) * pbar / np.linalg.norm(pbar)
+    for _ in range(refine):
+        c = c + pbar - _ray_sphere(P, c, radius).mean(axis=0)
+    return c
+
+
+def ball_centre_sphere_fit(P: NDArray[np.float64], radius: float, f_scale: float = 0.005) -> NDArray[np.float64]:
+    """Ball centre [m] by robust known-radius least squares ``min Σ ρ(|p_i - c| - r)`` (soft L1, scale [m])."""
+    P = _check_points(P, "ball sphere fit")
+    c0 = ball_centre_centroid(P, radius, refine=0)
+    sol = least_squares(lambda c: np.linalg.norm(P - c, axis=1) - radius, c0, loss="soft_l1", f_scale=f_scale)
+    return np.asarray(sol.x, dtype=float)
+
+
+def ball_covariance_camera(centre: NDArray[np.float64], n: int, rig: StereoRig, unc: UncertaintyParams,
+                           sigma: ExtrinsicSigma = ExtrinsicSigma()) -> NDArray[np.float64]:
+    """3x3 covariance [m²] of a ball centre estimated from ``n`` points (camera frame; module docstring)."""
+    Z, f, B = float(centre[2]), rig.camera.fx, rig.baseline
+    rng = float(np.linalg.norm(centre))
+    s_ray2 = (Z * Z * unc.disparity_noise / (f * B)) ** 2 / max(n, 1) + (Z * Z * unc.disparity_bias / (f * B)) ** 2
+    s_lat2 = (Z * unc.pixel_noise / f) ** 2 / max(n, 1)
+    e = centre / rng
+    C = s_lat2 * (np.eye(3) - np.outer(e, e)) + s_ray2 * np.outer(e, e)
+    return C + (sigma.translation ** 2 + (rng * sigma.rotation) ** 2) * np.eye(3)
+
+
+def estimate_ball(P_cam: NDArray[np.float64], T_world_cam: pin.SE3, radius: float, rig: StereoRig,
+                  unc: UncertaintyParams, stamp: float, method: str = "centroid",
+                  sigma: ExtrinsicSigma = ExtrinsicSigma()) -> BallEstimate:
+    """A seen :class:`BallEstimate` from the inlier points ``P_cam`` (camera frame) [m].
+
+    Raises:
+        PerceptionError: unknown ``method`` (``"centroid"`` or ``"sphere_fit"``) or too few points.
+    """
+    if method == "centroid":
+        c = ball_centre_centroid(P_cam, radius)
+    elif method == "sphere_fit":
+        c = ball_centre_sphere_fit(P_cam, radius)
+    else:
+        raise PerceptionError(f"ball estimator {method!r} must be 'centroid' or 'sphere_fit'")
+    C = ball_covariance_camera(c, len(P_cam), rig, unc, sigma)
+    R = T_world_cam.rotation
+    return BallEstimate(Status.SEEN, stamp, T_world_cam.act(c), R @ C @ R.T, len(P_cam), float(np.linalg.norm(c)))
+
+
+def _canonical_yaw(yaw: float) -> float:
+    """``yaw`` modulo π, in ``(-π/2, π/2]``."""
+    y = math.remainder(yaw, math.pi)
+    return math.pi / 2 if y <= -math.pi / 2 else y
+
+
+def estimate_bar(P_world: NDArray[np.float64], T_world_cam: pin.SE3, radius: float,
+                 rig: StereoRig, unc: UncertaintyParams, stamp: float,
+                 sigma: ExtrinsicSigma = ExtrinsicSigma(), refine: int = 5) -> BarEstimate:
+    """A seen :class:`BarEstimate` from the inlier points ``P_world`` [m] (module docstring).
+
+    Args:
+        P_world: Inlier points of the bar, world frame (z up, ground at z = 0) [m].
+        T_world_cam: World pose of the camera's optical frame.
+        radius: Bar radius [m].
+        rig: The stereo rig (for the error model).
+        unc: Error model of the points.
+        stamp: Time of the frame [s].
+        sigma: Uncertainty of the camera pose.
+        refine: Iterations making the ``π r / 4`` correction exact for the pixels seen.
+    """
+    P = _check_points(P_world, "bar axis")
+    c, z_cam = T_world_cam.translation, T_world_cam.rotation[:, 2]
+    pbar = P.mean(axis=0)
+    Q = P - pbar
+    _, _, Vt = np.linalg.svd(Q[:, :2], full_matrices=False)
+    d2 = Vt[0] / np.linalg.norm(Vt[0])
+    if _canonical_yaw(math.atan2(d2[1], d2[0])) != math.atan2(d2[1], d2[0]):
+        d2 = -d2
+    a = np.array([d2[0], d2[1], 0.0])
+    w = c - pbar
+    u = w - (w @ a) * a
+    axis = pbar - (math.pi * radius / 4.0) * u / np.linalg.norm(u)
+    for _ in range(refine):  # make the correction exact for the rays seen: mean(s_i(axis)) = p̄
+        shift = pbar - _ray_cylinder(P - c, c, axis, a, radius).mean(axis=0)
+        axis = axis + shift - (shift @ a) * a
+    s = Q @ a
+    s0, s1 = float(s.min()), float(s.max())
+    mid = axis + 0.5 * (s0 + s1) * a
+    n2 = np.array([-d2[1], d2[0]])
+    fB = rig.camera.fx * rig.baseline
+
+    def normal_shift(p: NDArray[np.float64], disparity_error: float) -> float:
+        """Ground-normal shift of a point at ``p`` by a disparity error: ``Z δd/(fx B) |(p - c)·n|``."""
+        dp = p - c
+        return float(dp @ z_cam) * disparity_error / fB * abs(float(dp[:2] @ n2))
+
+    L = max(s1 - s0, 1e-6)
+    n_pts = len(P)
+    bias_mid = normal_shift(mid, unc.disparity_bias)
+    noise_mid = normal_shift(mid, unc.disparity_noise)
+    rng = float(np.linalg.norm(mid - c))
+    e_near, e_far = normal_shift(axis + s0 * a, unc.disparity_bias), normal_shift(axis + s1 * a, unc.disparity_bias)
+    sig_off = math.sqrt(bias_mid ** 2 + noise_mid ** 2 / n_pts + sigma.translation ** 2 + (rng * sigma.rotation) ** 2)
+    sig_yaw = math.sqrt(((e_far - e_near) / L) ** 2 + 12.0 * noise_mid ** 2 / (n_pts * L * L) + sigma.rotation ** 2)
+    half = 0.5 * (s1 - s0)
+    return BarEstimate(Status.SEEN, stamp, mid[:2].copy(), math.atan2(d2[1], d2[0]), float(axis[2]), (-half, half),
+                       sig_off, sig_yaw, n_pts, rng)
