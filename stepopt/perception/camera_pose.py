@@ -9,6 +9,8 @@ state estimate and calibration.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
@@ -56,3 +58,42 @@ class CameraPoseModel:
     def camera_pose(self, q: NDArray[np.float64]) -> pin.SE3:
         """``T_world_cam(q) = T_world_head(q) · T_head_cam``."""
         return self.head_pose(q) * self.extrinsic.T_head_cam
+
+    def look_at(self, q: NDArray[np.float64], point: NDArray[np.float64],
+                joints: tuple[str, ...] = ("neck_yaw", "neck_pitch"), iterations: int = 30,
+                tolerance: float = 1e-7) -> NDArray[np.float64]:
+        """``q`` with ``joints`` moved (within their limits) so that the optical axis passes through ``point``.
+
+        Gauss-Newton on the angles ``e = (atan2(x, z), atan2(y, z))`` of the point in the camera frame, with a
+        finite-difference Jacobian (a gaze target for the head; also used to aim the cameras in tests).
+
+        Raises:
+            PerceptionError: a joint is not a 1-dof joint of the model.
+        """
+        m = self.robot.model
+        idx = []
+        for name in joints:
+            if not m.existJointName(name) or m.joints[m.getJointId(name)].nq != 1:
+                raise PerceptionError(f"look_at: {name!r} is not a 1-dof joint of {self.robot.config.urdf_path.name}")
+            idx.append(m.joints[m.getJointId(name)].idx_q)
+        ix = np.array(idx)
+        lo, hi = m.lowerPositionLimit[ix], m.upperPositionLimit[ix]
+        target = np.asarray(point, dtype=float)
+        q = np.array(q, dtype=float)
+
+        def angles(qq: NDArray[np.float64]) -> NDArray[np.float64]:
+            p = self.camera_pose(qq).actInv(target)
+            return np.array([math.atan2(p[0], p[2]), math.atan2(p[1], p[2])])
+
+        h = 1e-6
+        for _ in range(iterations):
+            e = angles(q)
+            if float(np.linalg.norm(e)) < tolerance:
+                break
+            J = np.empty((2, len(ix)))
+            for k, i in enumerate(ix):
+                dq = q.copy()
+                dq[i] += h
+                J[:, k] = (angles(dq) - e) / h
+            q[ix] = np.clip(q[ix] - np.linalg.lstsq(J, e, rcond=None)[0], lo, hi)
+        return q

@@ -17,23 +17,35 @@ visible cap's points ``p_i`` (camera frame):
 
 **Bar** (a cylinder of radius ``r`` lying on the floor). PCA of the inlier
 points (world frame) gives the axis direction ``a``, projected on the ground.
-The visible half of a cylinder, sampled uniformly across the image, has its
-centroid ``π r / 4`` off the axis towards the camera, in the plane normal to
-``a``: ``axis point = p̄ - (π r / 4) u`` with ``u`` the unit component of
-``(camera - p̄)`` normal to ``a``, refined like the ball's: with ``s_i`` the
-first intersection of point ``i``'s ray with the current cylinder, the axis
-moves (normal to ``a``) by ``p̄ - mean(s_i)``. The estimate is the axis line on the ground:
-a point, the yaw of ``a`` (in ``(-π/2, π/2]``, a bar has no direction), and
-the visible extent along it. The axis height above the ground is a free self-
-check (it should be ``r``).
+The points are cut into segments along ``a``. The visible half of a cylinder,
+sampled uniformly across the image, has its centroid ``π r / 4`` off the axis
+towards the camera, in the plane normal to ``a``: a segment's axis point is
+``p̄ - (π r / 4) u`` with ``u`` the unit component of ``(camera - p̄)`` normal to
+``a``, refined like the ball's (with ``s_i`` the first intersection of point
+``i``'s ray with the current cylinder, the axis moves normal to ``a`` by
+``p̄ - mean(s_i)``). The bar lies on the floor, so its axis height is known:
+sliding a segment's point along the camera's ray to ``z = r`` removes the
+stereo depth's error (the point then rests on the pixels and the camera pose);
+the default fuses the two along the ray by their variances
+(:func:`estimate_bar`), and the free height is kept as a self-check. The axis
+line is fitted through the segments' points: a point, the yaw (in
+``(-π/2, π/2]``, a bar has no direction), and the visible extent along it.
+
+Both centroid corrections take the object's lateral position (across the
+viewing ray) from the mean of its pixels: the pixel set must be symmetric
+about the object (whole bands, a whole ball), which the colour masks are.
 
 **Uncertainty.** A disparity error ``δd`` moves a point along its ray by
 ``δZ = Z² δd / (fx B)``. Its random part (``disparity_noise`` per point)
 averages over the ``N`` points; its bias (``disparity_bias``, SGBM on thin
-objects) does not. The extrinsic's uncertainty adds ``σ_t`` and
+objects) does not; SGBM's errors are correlated over about a block, so ``N``
+points count as ``N / correlated_pixels``. The extrinsic's uncertainty adds ``σ_t`` and
 ``range · σ_θ``. The ball gets a 3x3 covariance (depth along the viewing ray,
 pixel noise across it); the bar a standard deviation of its perpendicular
-offset and of its yaw (the depth bias differs between the near and the far end).
+offset and of its yaw: from the depth errors for a free fit (the depth bias
+differs between the near and the far end), from the pixel noise and the camera
+pose on the floor (a camera tilt ``δ`` moves a ground point by
+``range · δ / sin(elevation)``).
 """
 
 from __future__ import annotations
@@ -66,19 +78,34 @@ class UncertaintyParams:
 
     Attributes:
         disparity_noise: Random disparity error per point [px] (SGBM on textured surfaces: about 0.2).
-        disparity_bias: Disparity bias that averaging does not remove [px].
+        disparity_bias: Disparity bias that averaging does not remove [px] (0.08 matches the largest bar
+            errors of the benchmark at 1-2 m, 640x480; see docs/perception.md).
         pixel_noise: Random image position error per point [px].
+        correlated_pixels: SGBM's errors are correlated over about a block: ``N`` points average like
+            ``N / correlated_pixels`` independent ones (at least one).
+        position_floor: Error of every position estimate that no averaging removes [m] (mask edges,
+            tessellation of the rendered surfaces; the ball's benchmark errors at grasp range).
     """
 
     disparity_noise: float = 0.25
-    disparity_bias: float = 0.15
+    disparity_bias: float = 0.08
     pixel_noise: float = 0.5
+    correlated_pixels: float = 25.0
+    position_floor: float = 0.0015
 
     def __post_init__(self) -> None:
         for name in ("disparity_noise", "disparity_bias", "pixel_noise"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise PerceptionError(f"uncertainty.{name} = {v} must be a finite number >= 0 [px]")
+        if not (math.isfinite(self.position_floor) and self.position_floor >= 0.0):
+            raise PerceptionError(f"uncertainty.position_floor = {self.position_floor} must be >= 0 [m]")
+        if not (math.isfinite(self.correlated_pixels) and self.correlated_pixels >= 1.0):
+            raise PerceptionError(f"uncertainty.correlated_pixels = {self.correlated_pixels} must be >= 1")
+
+    def independent(self, n: int) -> float:
+        """Effective number of independent points among ``n``: ``max(n / correlated_pixels, 1)``."""
+        return max(n / self.correlated_pixels, 1.0)
 
 
 @dataclass(frozen=True)
@@ -226,12 +253,20 @@ def ball_centre_centroid(P: NDArray[np.float64], radius: float, refine: int = 5)
     return c
 
 
-def ball_centre_sphere_fit(P: NDArray[np.float64], radius: float, f_scale: float = 0.005) -> NDArray[np.float64]:
-    """Ball centre [m] by robust known-radius least squares ``min Σ ρ(|p_i - c| - r)`` (soft L1, scale [m])."""
+def ball_centre_sphere_fit(P: NDArray[np.float64], radius: float, f_scale: float = 0.005,
+                           max_points: int = 800) -> NDArray[np.float64]:
+    """Ball centre [m] by robust known-radius least squares ``min Σ ρ(|p_i - c| - r)`` (soft L1, scale [m]).
+
+    Started from the centroid estimate; at most ``max_points`` points (evenly subsampled) enter the fit.
+    A fit that ends more than ``radius`` from its start (noise of the order of the radius: far away) is
+    not trusted and the centroid estimate is returned.
+    """
     P = _check_points(P, "ball sphere fit")
-    c0 = ball_centre_centroid(P, radius, refine=0)
-    sol = least_squares(lambda c: np.linalg.norm(P - c, axis=1) - radius, c0, loss="soft_l1", f_scale=f_scale)
-    return np.asarray(sol.x, dtype=float)
+    c0 = ball_centre_centroid(P, radius)
+    Q = P[::max(int(np.ceil(len(P) / max_points)), 1)]
+    sol = least_squares(lambda c: np.linalg.norm(Q - c, axis=1) - radius, c0, loss="soft_l1", f_scale=f_scale)
+    c = np.asarray(sol.x, dtype=float)
+    return c if sol.success and float(np.linalg.norm(c - c0)) <= radius else c0
 
 
 def ball_covariance_camera(centre: NDArray[np.float64], n: int, rig: StereoRig, unc: UncertaintyParams,
@@ -239,11 +274,12 @@ def ball_covariance_camera(centre: NDArray[np.float64], n: int, rig: StereoRig, 
     """3x3 covariance [m²] of a ball centre estimated from ``n`` points (camera frame; module docstring)."""
     Z, f, B = float(centre[2]), rig.camera.fx, rig.baseline
     rng = float(np.linalg.norm(centre))
-    s_ray2 = (Z * Z * unc.disparity_noise / (f * B)) ** 2 / max(n, 1) + (Z * Z * unc.disparity_bias / (f * B)) ** 2
-    s_lat2 = (Z * unc.pixel_noise / f) ** 2 / max(n, 1)
+    m = unc.independent(n)
+    s_ray2 = (Z * Z * unc.disparity_noise / (f * B)) ** 2 / m + (Z * Z * unc.disparity_bias / (f * B)) ** 2
+    s_lat2 = (Z * unc.pixel_noise / f) ** 2 / m
     e = centre / rng
     C = s_lat2 * (np.eye(3) - np.outer(e, e)) + s_ray2 * np.outer(e, e)
-    return C + (sigma.translation ** 2 + (rng * sigma.rotation) ** 2) * np.eye(3)
+    return C + (sigma.translation ** 2 + (rng * sigma.rotation) ** 2 + unc.position_floor ** 2) * np.eye(3)
 
 
 def estimate_ball(P_cam: NDArray[np.float64], T_world_cam: pin.SE3, radius: float, rig: StereoRig,
@@ -271,10 +307,63 @@ def _canonical_yaw(yaw: float) -> float:
     return math.pi / 2 if y <= -math.pi / 2 else y
 
 
+def _axis_point(P: NDArray[np.float64], c: NDArray[np.float64], a: NDArray[np.float64], radius: float,
+                refine: int) -> NDArray[np.float64]:
+    """Point of a cylinder's axis (direction ``a``) from its visible surface points ``P`` seen from ``c``.
+
+    ``p̄ - (π r / 4) u`` (``u`` the unit component of ``c - p̄`` normal to ``a``), then ``refine`` times
+    ``x ← x + Π_a⊥ (p̄ - mean(s_i(x)))`` with ``s_i`` the first hit of point ``i``'s ray on the cylinder.
+    """
+    pbar = P.mean(axis=0)
+    w = c - pbar
+    u = w - (w @ a) * a
+    x = pbar - (math.pi * radius / 4.0) * u / np.linalg.norm(u)
+    for _ in range(refine):
+        shift = pbar - _ray_cylinder(P - c, c, x, a, radius).mean(axis=0)
+        x = x + shift - (shift @ a) * a
+    return x
+
+
+def _to_height(x: NDArray[np.float64], c: NDArray[np.float64], height: float) -> NDArray[np.float64]:
+    """``x`` moved along the camera's ray through it (``c → x``) to the height ``z = height``."""
+    u = x - c
+    if abs(u[2]) < 1e-6 * np.linalg.norm(u):
+        return x
+    return x + ((height - x[2]) / u[2]) * u
+
+
+def _horizontal_direction(Q: NDArray[np.float64], w: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    """Principal direction of the ground coordinates of the centred points ``Q`` (PCA), yaw in ``(-π/2, π/2]``."""
+    M = Q[:, :2] if w is None else Q[:, :2] * np.sqrt(w)[:, None]
+    _, _, Vt = np.linalg.svd(M, full_matrices=False)
+    d2 = Vt[0] / np.linalg.norm(Vt[0])
+    if _canonical_yaw(math.atan2(d2[1], d2[0])) != math.atan2(d2[1], d2[0]):
+        d2 = -d2
+    return d2
+
+
+BAR_FITS = ("fused", "stereo", "floor")
+"""How :func:`estimate_bar` places the axis along the viewing rays."""
+
+
 def estimate_bar(P_world: NDArray[np.float64], T_world_cam: pin.SE3, radius: float,
                  rig: StereoRig, unc: UncertaintyParams, stamp: float,
-                 sigma: ExtrinsicSigma = ExtrinsicSigma(), refine: int = 5) -> BarEstimate:
+                 sigma: ExtrinsicSigma = ExtrinsicSigma(), fit: str = "fused", axis_height: float | None = None,
+                 refine: int = 5, segment_length: float = 0.15, min_segment_points: int = 10) -> BarEstimate:
     """A seen :class:`BarEstimate` from the inlier points ``P_world`` [m] (module docstring).
+
+    The points are cut into segments of about ``segment_length`` along the PCA direction; each gives a point
+    ``x_f`` of the axis from stereo (:func:`_axis_point`). The bar lies on the floor, so its axis height ``h``
+    is known too: sliding ``x_f`` along the camera's ray ``u`` to ``z = h`` gives ``x_c``, which does not
+    depend on the stereo depth (its error comes from the camera pose instead). ``fit`` chooses:
+
+    - ``"stereo"``: ``x_f`` (the paper's point-cloud estimate; error ∝ range², from the disparity);
+    - ``"floor"``: ``x_c``;
+    - ``"fused"``: their inverse-variance mean along ``u``, ``x = x_f + w (x_c - x_f)`` with
+      ``w = σ_f² / (σ_f² + σ_c²)``, ``σ_f`` the stereo depth's error along the ray and
+      ``σ_c = sqrt(σ_t² + (range σ_θ)²) / |u_z|`` the floor constraint's (the camera pose's).
+
+    The axis line is fitted through the segments' points, weighted by their inverse variance (PCA again).
 
     Args:
         P_world: Inlier points of the bar, world frame (z up, ground at z = 0) [m].
@@ -284,42 +373,77 @@ def estimate_bar(P_world: NDArray[np.float64], T_world_cam: pin.SE3, radius: flo
         unc: Error model of the points.
         stamp: Time of the frame [s].
         sigma: Uncertainty of the camera pose.
+        fit: ``"fused"``, ``"stereo"`` or ``"floor"``.
+        axis_height: Height of the axis [m] (default: ``radius``, the bar lies on the floor).
         refine: Iterations making the ``π r / 4`` correction exact for the pixels seen.
+        segment_length: Length of the segments [m].
+        min_segment_points: Segments with fewer points are dropped.
+
+    Raises:
+        PerceptionError: an unknown ``fit`` or too few points.
     """
+    if fit not in BAR_FITS:
+        raise PerceptionError(f"bar fit {fit!r} must be one of {BAR_FITS}")
     P = _check_points(P_world, "bar axis")
+    h = radius if axis_height is None else axis_height
     c, z_cam = T_world_cam.translation, T_world_cam.rotation[:, 2]
+    fB, f = rig.camera.fx * rig.baseline, rig.camera.fx
     pbar = P.mean(axis=0)
-    Q = P - pbar
-    _, _, Vt = np.linalg.svd(Q[:, :2], full_matrices=False)
-    d2 = Vt[0] / np.linalg.norm(Vt[0])
-    if _canonical_yaw(math.atan2(d2[1], d2[0])) != math.atan2(d2[1], d2[0]):
-        d2 = -d2
+    d2 = _horizontal_direction(P - pbar)
     a = np.array([d2[0], d2[1], 0.0])
-    w = c - pbar
-    u = w - (w @ a) * a
-    axis = pbar - (math.pi * radius / 4.0) * u / np.linalg.norm(u)
-    for _ in range(refine):  # make the correction exact for the rays seen: mean(s_i(axis)) = p̄
-        shift = pbar - _ray_cylinder(P - c, c, axis, a, radius).mean(axis=0)
-        axis = axis + shift - (shift @ a) * a
-    s = Q @ a
+    s = (P - pbar) @ a
     s0, s1 = float(s.min()), float(s.max())
-    mid = axis + 0.5 * (s0 + s1) * a
+    k = int(np.clip(round((s1 - s0) / segment_length), 1, 16))
+    seg = np.minimum(((s - s0) / max(s1 - s0, 1e-9) * k).astype(int), k - 1)
+    groups = [seg == j for j in range(k) if int((seg == j).sum()) >= min_segment_points] or [np.ones(len(P), bool)]
+    X, var, heights, counts, bias_shift = [], [], [], [], []
+    for sel in groups:
+        n_j = int(sel.sum())
+        xf = _axis_point(P[sel], c, a, radius, refine)
+        dp = xf - c
+        rng_j = float(np.linalg.norm(dp))
+        u = dp / rng_j
+        Z = max(float(dp @ z_cam), 1e-6)
+        m_j = unc.independent(n_j)
+        # Stereo: a disparity error δd moves the point along its ray by δZ range/Z, δZ = Z² δd / (fx B).
+        s_f2 = (rng_j / Z * Z * Z / fB) ** 2 * (unc.disparity_bias ** 2 + unc.disparity_noise ** 2 / m_j)
+        uz = abs(float(u[2]))
+        s_c2 = (sigma.translation ** 2 + (rng_j * sigma.rotation) ** 2) / max(uz * uz, 1e-6)
+        if fit == "stereo" or uz < 1e-3:
+            w = 0.0
+        elif fit == "floor" or s_f2 + s_c2 == 0.0:
+            w = 1.0
+        else:
+            w = s_f2 / (s_f2 + s_c2)
+        x = xf + w * ((h - xf[2]) / u[2]) * u if uz >= 1e-3 else xf
+        X.append(x)
+        var.append((1.0 - w) ** 2 * s_f2 + w * w * s_c2)
+        heights.append(float(xf[2]))
+        counts.append(float(n_j))
+        # ground-normal shift of this segment by the disparity bias, as far as stereo is trusted
+        bias_shift.append((1.0 - w) * (rng_j / Z * Z * Z / fB) * unc.disparity_bias * float(np.hypot(u[0], u[1])))
+    Xa, wts = np.array(X), 1.0 / (np.array(var) + 1e-8)
+    centre = (Xa * wts[:, None]).sum(axis=0) / wts.sum()
+    if len(Xa) >= 2:
+        d2 = _horizontal_direction(Xa - centre, wts)
+    a = np.array([d2[0], d2[1], 0.0])
     n2 = np.array([-d2[1], d2[0]])
-    fB = rig.camera.fx * rig.baseline
-
-    def normal_shift(p: NDArray[np.float64], disparity_error: float) -> float:
-        """Ground-normal shift of a point at ``p`` by a disparity error: ``Z δd/(fx B) |(p - c)·n|``."""
-        dp = p - c
-        return float(dp @ z_cam) * disparity_error / fB * abs(float(dp[:2] @ n2))
-
+    s = (P - centre) @ a
+    s0, s1 = float(s.min()), float(s.max())
     L = max(s1 - s0, 1e-6)
-    n_pts = len(P)
-    bias_mid = normal_shift(mid, unc.disparity_bias)
-    noise_mid = normal_shift(mid, unc.disparity_noise)
-    rng = float(np.linalg.norm(mid - c))
-    e_near, e_far = normal_shift(axis + s0 * a, unc.disparity_bias), normal_shift(axis + s1 * a, unc.disparity_bias)
-    sig_off = math.sqrt(bias_mid ** 2 + noise_mid ** 2 / n_pts + sigma.translation ** 2 + (rng * sigma.rotation) ** 2)
-    sig_yaw = math.sqrt(((e_far - e_near) / L) ** 2 + 12.0 * noise_mid ** 2 / (n_pts * L * L) + sigma.rotation ** 2)
+    mid = centre + 0.5 * (s0 + s1) * a
+    dp = mid - c
+    rng = float(np.linalg.norm(dp))
+    normal = abs(float(dp[:2] @ n2)) / rng  # how much of the along-ray error is normal to the axis on the ground
+    s_along2 = 1.0 / float(np.sum(1.0 / (np.array(var) + 1e-12))) * len(var)  # a segment's, on average
+    lateral2 = (rng * unc.pixel_noise / f) ** 2 / unc.independent(len(P))
+    sig_off = math.sqrt(s_along2 * normal ** 2 + lateral2 + sigma.translation ** 2 + (rng * sigma.rotation) ** 2
+                        + unc.position_floor ** 2)
+    order = np.argsort([float((x - centre) @ a) for x in Xa])
+    yaw_bias = (bias_shift[order[-1]] - bias_shift[order[0]]) / L if len(Xa) >= 2 else 0.0
+    sig_yaw = math.sqrt(yaw_bias ** 2 + 12.0 * (s_along2 * normal ** 2 + lateral2) / (len(Xa) * L * L)
+                        + sigma.rotation ** 2)
     half = 0.5 * (s1 - s0)
-    return BarEstimate(Status.SEEN, stamp, mid[:2].copy(), math.atan2(d2[1], d2[0]), float(axis[2]), (-half, half),
-                       sig_off, sig_yaw, n_pts, rng)
+    height = float(np.average(heights, weights=counts))
+    return BarEstimate(Status.SEEN, stamp, mid[:2].copy(), math.atan2(d2[1], d2[0]), height, (-half, half),
+                       sig_off, sig_yaw, len(P), rng)

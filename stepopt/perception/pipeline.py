@@ -36,6 +36,7 @@ from stepopt.geometry.obstacles import Bar
 from stepopt.perception.camera_model import StereoRig
 from stepopt.perception.errors import PerceptionError
 from stepopt.perception.estimates import (
+    BAR_FITS,
     BallEstimate,
     BarEstimate,
     ExtrinsicSigma,
@@ -75,23 +76,32 @@ class PerceptionParams:
         tracker: CAMShift and its lost / re-acquire rule.
         outliers: Statistical outlier removal.
         uncertainty: Error model of the stereo points.
-        ball_method: ``"centroid"`` or ``"sphere_fit"`` (:mod:`stepopt.perception.estimates`).
+        ball_method: ``"sphere_fit"`` or ``"centroid"`` (:mod:`stepopt.perception.estimates`); the fit measured
+            better (docs/perception.md).
         min_points: A target needs at least this many inlier points to be ``seen``.
         erode_ball, erode_bar: Erosion of the target's pixel mask [px] before taking its points.
         region_margin: Margin around the targets' windows where SGBM runs [px].
+        bar_height_gate: A bar lies on the floor: its points (world frame) must lie within
+            ``[-gate, 2 r + gate]`` of height [m]; wrong matches (a band matched with another) are far off.
+        bar_fit: ``"fused"`` (stereo depth and the floor constraint, by their variances), ``"stereo"`` (the
+            point cloud alone) or ``"floor"`` (:func:`~stepopt.perception.estimates.estimate_bar`).
     """
 
     sgbm: SgbmParams = SgbmParams()
     tracker: TrackerParams = TrackerParams()
     outliers: OutlierParams = OutlierParams()
     uncertainty: UncertaintyParams = UncertaintyParams()
-    ball_method: str = "centroid"
+    ball_method: str = "sphere_fit"
     min_points: int = 30
     erode_ball: int = 1
     erode_bar: int = 1
     region_margin: int = 4
+    bar_height_gate: float = 0.1
+    bar_fit: str = "fused"
 
     def __post_init__(self) -> None:
+        if self.bar_fit not in BAR_FITS:
+            raise PerceptionError(f"perception.bar_fit {self.bar_fit!r} must be one of {BAR_FITS}")
         if self.ball_method not in ("centroid", "sphere_fit"):
             raise PerceptionError(f"perception.ball_method {self.ball_method!r} must be 'centroid' or 'sphere_fit'")
         if self.min_points < 3 or self.erode_ball < 0 or self.erode_bar < 0 or self.region_margin < 0:
@@ -256,6 +266,10 @@ class Perception:
         ta = time.perf_counter()
         mask = _erode(track.mask, p.erode_ball if name == "ball" else p.erode_bar)
         P, _ = self.matcher.points(disparity, mask)
+        if name == "bar" and len(P):
+            assert self.bar is not None
+            z = P @ T_world_cam.rotation[2] + T_world_cam.translation[2]
+            P = P[(z >= -p.bar_height_gate) & (z <= 2.0 * self.bar.radius + p.bar_height_gate)]
         tb = time.perf_counter()
         if len(P) >= p.min_points:
             P = P[subsample(P, p.outliers.max_points)]
@@ -273,7 +287,7 @@ class Perception:
         else:
             assert self.bar is not None
             Pw = P @ T_world_cam.rotation.T + T_world_cam.translation
-            est = estimate_bar(Pw, T_world_cam, self.bar.radius, self.rig, p.uncertainty, stamp, sigma)
+            est = estimate_bar(Pw, T_world_cam, self.bar.radius, self.rig, p.uncertainty, stamp, sigma, p.bar_fit)
         timings["fit"] += 1e3 * (time.perf_counter() - tc)
         if not _finite(est):
             return self._unseen(name, stamp, Status.LOST)

@@ -85,19 +85,28 @@ def _rgb8(rgba: tuple[float, ...]) -> NDArray[np.uint8]:
 
 @dataclass(frozen=True)
 class BandedTexture:
-    """Bands across a bar: ``bands`` stripes alternating ``colour`` and ``other`` (RGBA in [0, 1]).
+    """Bands across a bar, alternating ``colour`` and ``other`` (RGBA in [0, 1]), of irregular widths.
+
+    Regular bands are a periodic texture: along a bar lying across the view (parallel to the epipolar
+    lines) SGBM then matches a band with its neighbour as well as with itself, and a whole bar comes out
+    one period too near. The widths are therefore drawn (seeded) in ``[1 - jitter, 1 + jitter]`` times
+    the mean width, so no shift of the pattern matches it.
 
     Attributes:
         colour: The tracked colour (the bar's).
         other: The colour between (white: no saturation, so the tracker ignores it).
-        bands: Number of stripes along the texture's u, i.e. along the bar.
+        bands: Number of stripes along the texture's u, i.e. along the bar (even).
+        jitter: Relative spread of the stripe widths, in [0, 1).
+        seed: Seed of the widths.
         resolution: Texture width [px] (its height is 8 px).
     """
 
     colour: tuple[float, float, float, float]
     other: tuple[float, float, float, float] = (0.95, 0.95, 0.95, 1.0)
     bands: int = 16
-    resolution: int = 512
+    jitter: float = 0.5
+    seed: int = 3
+    resolution: int = 1024
 
     @classmethod
     def for_length(cls, colour: tuple[float, float, float, float], length: float,
@@ -106,10 +115,16 @@ class BandedTexture:
         n = max(2, 2 * int(round(0.5 * length / band)))
         return cls(colour, bands=n)
 
+    def edges(self) -> NDArray[np.float64]:
+        """Stripe boundaries in u, ``(bands + 1,)`` from 0 to 1."""
+        w = np.random.default_rng(self.seed).uniform(1.0 - self.jitter, 1.0 + self.jitter, self.bands)
+        return np.concatenate([[0.0], np.cumsum(w) / w.sum()])
+
     def image(self) -> NDArray[np.uint8]:
-        """RGB image ``(8, resolution, 3)``: stripe ``k`` (of ``bands``) is ``colour`` for even ``k``."""
-        u = np.arange(self.resolution)
-        stripe = (u * self.bands) // self.resolution
+        """RGB image ``(8, resolution, 3)``: stripe ``k`` (between :meth:`edges` ``k`` and ``k+1``) is ``colour``
+        for even ``k``."""
+        u = (np.arange(self.resolution) + 0.5) / self.resolution
+        stripe = np.searchsorted(self.edges(), u, side="right") - 1
         row = np.where((stripe % 2 == 0)[:, None], _rgb8(self.colour)[None, :], _rgb8(self.other)[None, :])
         return np.ascontiguousarray(np.broadcast_to(row[None, :, :], (8, self.resolution, 3)).astype(np.uint8))
 
@@ -285,6 +300,22 @@ def apply_texture(client: int, body: int, png: Path) -> None:
     pb.changeVisualShape(body, -1, textureUniqueId=tex, rgbaColor=(1.0, 1.0, 1.0, 1.0), physicsClientId=client)
 
 
+def create_chessboard(client: int, board: ChessboardSpec, pose: pin.SE3 | None = None) -> int:
+    """A visual-only body showing ``board`` (:func:`chessboard_files`), its base frame the board frame."""
+    obj, png = chessboard_files(board)
+    body = pb.createMultiBody(0.0, -1, _textured_mesh(client, obj), physicsClientId=client)
+    apply_texture(client, body, png)
+    if pose is not None:
+        place_body(client, body, pose)
+    return body
+
+
+def place_body(client: int, body: int, pose: pin.SE3) -> None:
+    """Put a body's base frame at ``pose`` (world)."""
+    xyzquat = pin.SE3ToXYZQUAT(pose)
+    pb.resetBasePositionAndOrientation(body, xyzquat[:3].tolist(), xyzquat[3:].tolist(), physicsClientId=client)
+
+
 class HandChessboard:
     """A chessboard held by a hand link: a visual-only body put at ``T_world_hand · T_hand_board`` on demand.
 
@@ -302,9 +333,7 @@ class HandChessboard:
     def __init__(self, client: int, body: int, hand_link: int, board: ChessboardSpec, T_hand_board: pin.SE3) -> None:
         self.client, self.robot_body, self.hand_link = client, body, hand_link
         self.board, self.T_hand_board = board, T_hand_board
-        obj, png = chessboard_files(board)
-        self.body = pb.createMultiBody(0.0, -1, _textured_mesh(client, obj), physicsClientId=client)
-        apply_texture(client, self.body, png)
+        self.body = create_chessboard(client, board)
         self.follow()
 
     def hand_pose(self) -> pin.SE3:
@@ -318,9 +347,7 @@ class HandChessboard:
 
     def follow(self) -> None:
         """Move the board to the hand's current pose."""
-        xyzquat = pin.SE3ToXYZQUAT(self.pose())
-        pb.resetBasePositionAndOrientation(self.body, xyzquat[:3].tolist(), xyzquat[3:].tolist(),
-                                           physicsClientId=self.client)
+        place_body(self.client, self.body, self.pose())
 
     def remove(self) -> None:
         """Remove the board's body from the world."""

@@ -37,7 +37,7 @@ from stepopt.perception.errors import CalibrationError
 from stepopt.perception.extrinsic import Extrinsic
 from stepopt.perception.handeye import HandEyeParams, HandEyeResult, HandEyeSample, calibrate_hand_eye, extrinsic_of
 from stepopt.robot import Robot, load_robot
-from stepopt.scene import parse_scene
+from stepopt.scene import Scene, parse_scene
 from stepopt.sim.appearance import HandChessboard
 from stepopt.sim.cameras import CameraParams, HeadStereoCamera, MountError
 from stepopt.sim.world import World, WorldParams, build_world, start_configuration
@@ -181,7 +181,7 @@ def board_mount(board: ChessboardSpec, hand_half_width: float = 0.03, offset: fl
     return pin.SE3(R, centre - R @ board.centre)
 
 
-def _hand_link(world: World, side: str) -> str:
+def hand_link(world: World, side: str) -> str:
     """Name of the link carrying ``side``'s gripper frame (its parent in the URDF)."""
     cfg = world.robot.config
     gripper = cfg.right_gripper if side == "right" else cfg.left_gripper
@@ -310,6 +310,29 @@ def collect_samples(world: World, camera: HeadStereoCamera, board: HandChessboar
     return CollectedSamples(samples, configs, outcomes, rms)
 
 
+def _calibration_scene() -> Scene:
+    return parse_scene({"version": 1, "start": {"left": {"x": 0.0, "y": 0.095, "theta": 0.0},
+                                                "right": {"x": 0.0, "y": -0.095, "theta": 0.0}},
+                        "goal": {"x": 0.5, "y": 0.0, "theta": 0.0}, "obstacles": []})
+
+
+def collect_in_simulation(mount_error: MountError, params: CalibrationRunParams, robot: Robot,
+                          progress: Callable[[CalibrationProgress], None] | None = None
+                          ) -> tuple[CollectedSamples, pin.SE3, pin.SE3]:
+    """Build an empty world with the board on the hand and collect the poses (module docstring, steps 1-2).
+
+    Returns:
+        The samples, the true mount ``T_head_cam`` and the URDF's.
+    """
+    with build_world(_calibration_scene(), robot, WorldParams(ball_settle_time=0.0)) as world:
+        camera = HeadStereoCamera(world, params.camera, mount_error)
+        hand = hand_link(world, params.side)
+        board = HandChessboard(world.client, world.body, world.link_index[hand], params.board,
+                               board_mount(params.board, offset=params.board_offset))
+        collected = collect_samples(world, camera, board, hand, params, progress)
+        return collected, camera.T_head_left_true, camera.T_head_left_nominal
+
+
 def calibrate_in_simulation(mount_error: MountError = MountError.of_size(0.02, math.radians(2.0)),
                             params: CalibrationRunParams = CalibrationRunParams(), robot: Robot | None = None,
                             progress: Callable[[CalibrationProgress], None] | None = None) -> SimCalibration:
@@ -326,22 +349,13 @@ def calibrate_in_simulation(mount_error: MountError = MountError.of_size(0.02, m
             silent identity, residuals too large).
     """
     robot = load_robot() if robot is None else robot
-    scene = parse_scene({"version": 1, "start": {"left": {"x": 0.0, "y": 0.095, "theta": 0.0},
-                                                 "right": {"x": 0.0, "y": -0.095, "theta": 0.0}},
-                         "goal": {"x": 0.5, "y": 0.0, "theta": 0.0}, "obstacles": []})
-    with build_world(scene, robot, WorldParams(ball_settle_time=0.0)) as world:
-        camera = HeadStereoCamera(world, params.camera, mount_error)
-        hand = _hand_link(world, params.side)
-        board = HandChessboard(world.client, world.body, world.link_index[hand], params.board,
-                               board_mount(params.board, offset=params.board_offset))
-        collected = collect_samples(world, camera, board, hand, params, progress)
-        if len(collected.samples) < params.hand_eye.min_poses:
-            raise CalibrationError(
-                f"calibration: the board was detected in {len(collected.samples)} poses only "
-                f"({collected.outcomes}); need {params.hand_eye.min_poses}: widen the pose ranges or allow "
-                "more attempts")
-        result = calibrate_hand_eye(collected.samples, params.hand_eye)
-        X_true, X_nom = camera.T_head_left_true, camera.T_head_left_nominal
+    collected, X_true, X_nom = collect_in_simulation(mount_error, params, robot, progress)
+    if len(collected.samples) < params.hand_eye.min_poses:
+        raise CalibrationError(
+            f"calibration: the board was detected in {len(collected.samples)} poses only "
+            f"({collected.outcomes}); need {params.hand_eye.min_poses}: widen the pose ranges or allow "
+            "more attempts")
+    result = calibrate_hand_eye(collected.samples, params.hand_eye)
     et, er = pose_error(result.T_head_cam, X_true)
     nt, nr = pose_error(X_nom, X_true)
     extra = {"simulation": {"error_translation_mm": 1e3 * et, "error_rotation_deg": math.degrees(er),
