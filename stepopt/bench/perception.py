@@ -235,7 +235,7 @@ def bench_pipeline_time(robot: Robot, frames: int = 120, camera: CameraParams | 
                      bar=BarTarget(ColourModel.from_rgb(BAR_RGBA), 0.03))
     ball = view.world.ball_position()
     assert ball is not None
-    totals, stages = [], {k: [] for k in ("track", "stereo", "points", "filter", "fit")}
+    totals, cpu, stages = [], [], {k: [] for k in ("track", "stereo", "points", "filter", "fit")}
     seen = {"ball": 0, "bar": 0}
     for k in range(frames):
         s = 1.6 * k / max(frames - 1, 1)  # the robot walks 1.6 m towards the bar
@@ -244,7 +244,10 @@ def bench_pipeline_time(robot: Robot, frames: int = 120, camera: CameraParams | 
         view.q = q
         view.aim(np.array([3.2, 0.0, 0.03]) if k % 2 == 0 else ball)  # alternate the gaze: both in view
         r = view.camera.render(stamp=0.2 * k)
-        res = per.process(r.images, view.camera_pose())
+        T = view.camera_pose()
+        c0 = time.process_time()
+        res = per.process(r.images, T)
+        cpu.append(1e3 * (time.process_time() - c0))
         totals.append(res.timings_ms["total"])
         for key in stages:
             stages[key].append(res.timings_ms[key])
@@ -252,22 +255,33 @@ def bench_pipeline_time(robot: Robot, frames: int = 120, camera: CameraParams | 
         seen["bar"] += int(res.bar is not None and res.bar.status.value == "seen")
     view.close()
     return {"camera": f"{camera.width}x{camera.height}", "total_ms": percentiles(totals),
+            "cpu_ms": percentiles(cpu),
             "stage_ms_p50": {k: float(np.median(v)) for k, v in stages.items()}, "frames_seen": seen,
             "frames": frames}
 
 
 def bench_render_time(robot: Robot, frames: int = 30) -> dict[str, Any]:
-    """Time of one stereo render (both cameras, TinyRenderer) at 320x240 and 640x480, scene of the approach."""
+    """Time of one stereo render (both cameras, TinyRenderer) at 320x240 and 640x480, scene of the approach;
+    and of mirroring the robot's state (base, 30 joints, ball) into the world before it (``mirror_*``)."""
     out: dict[str, Any] = {}
     for camera in (CameraParams(), CameraParams.accuracy()):
         view = make_view(robot, approach_scene(), camera)
         view.aim(np.array([3.2, 0.0, 0.03]))
-        ts = []
-        for _ in range(frames):
+        ts, mirror = [], []
+        ball = view.world.ball_position()
+        assert ball is not None
+        for k in range(frames):
+            q = view.q.copy()
+            q[7:] += 1e-3 * math.sin(k)
+            t = time.perf_counter()  # what a render-only client mirroring the simulation does per frame
+            view.world.set_configuration(q)
+            view.world.place_ball(ball)
+            mirror.append(1e3 * (time.perf_counter() - t))
             t = time.perf_counter()
             view.camera.render()
             ts.append(1e3 * (time.perf_counter() - t))
         out[f"{camera.width}x{camera.height}"] = percentiles(ts)
+        out[f"mirror_{camera.width}x{camera.height}"] = percentiles(mirror)
         view.close()
     return out
 
@@ -413,11 +427,15 @@ def _summary(rep: Report) -> str:
     for key in ("pipeline_320", "pipeline_640"):
         if key in rep.results:
             t = rep.results[key]["total_ms"]
-            lines.append(f"{key}: p50 {t['p50']:.1f} ms, p99 {t['p99']:.1f} ms, max {t['max']:.1f} ms (n={t['n']}); "
-                         f"stages p50 {rep.results[key]['stage_ms_p50']}")
+            c = rep.results[key]["cpu_ms"]
+            stages = {k: round(v, 2) for k, v in rep.results[key]["stage_ms_p50"].items()}
+            lines.append(f"{key}: wall p50 {t['p50']:.1f} ms, p99 {t['p99']:.1f} ms, max {t['max']:.1f} ms "
+                         f"(n={t['n']}); CPU p50 {c['p50']:.1f} ms, p99 {c['p99']:.1f} ms; stages p50 {stages}; "
+                         f"frames seen {rep.results[key]['frames_seen']}")
     if "render" in rep.results:
         for size, t in rep.results["render"].items():
-            lines.append(f"render {size} stereo: p50 {t['p50']:.1f} ms, p99 {t['p99']:.1f}, max {t['max']:.1f}")
+            lines.append(f"render {size} (stereo, or mirror): p50 {t['p50']:.2f} ms, p99 {t['p99']:.2f}, "
+                         f"max {t['max']:.2f}")
     for key in ("calibration", "calibration_encoder_noise", "calibration_320"):
         for r in rep.results.get(key, []):
             if "error" in r:
@@ -434,17 +452,67 @@ def _summary(rep: Report) -> str:
     return "\n".join(lines)
 
 
+def plot(rep: Report, path: Path, robot: Robot | None = None) -> None:
+    """A figure: a 320x240 left image of the approach with the tracked windows, and the bar's offset error
+    against the distance for each variant of the report (needs the ``bar`` part)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    robot = load_robot() if robot is None else robot
+    view = make_view(robot, approach_scene(), CameraParams())
+    q = view.q.copy()
+    q[0] = 1.8
+    view.q = q
+    ball = view.world.ball_position()
+    assert ball is not None
+    view.aim(0.5 * (np.array([3.2, 0.0, 0.0]) + ball))
+    per = Perception(view.camera.rig, ball=BallTarget(ColourModel.from_rgb(BALL_RGBA), 0.05),
+                     bar=BarTarget(ColourModel.from_rgb(BAR_RGBA), 0.03))
+    images = view.camera.render().images
+    res = per.process(images, view.camera_pose())
+    view.close()
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 4))
+    ax0.imshow(images.left)
+    for name, (x, y, w, h) in res.windows.items():
+        ax0.add_patch(plt.Rectangle((x - 0.5, y - 0.5), w, h, fill=False, color="cyan", lw=1.5))
+        ax0.text(x, y - 3, name, color="cyan", fontsize=9)
+    ax0.set_title("left camera 320x240, CAMShift windows")
+    ax0.axis("off")
+    for key, style in (("bar_640_stereo_exact", "o-"), ("bar_640_fused_calibrated", "s-"),
+                       ("bar_320_stereo_exact", "o--"), ("bar_320_fused_calibrated", "s--"),
+                       ("bar_640_fused_uncalibrated", "x:")):
+        rows = [r for r in rep.results.get(key, []) if "offset_error_mm" in r]
+        if not rows:
+            continue
+        Ds = sorted({r["distance_m"] for r in rows})
+        mx = [max(r["offset_error_mm"] for r in rows if r["distance_m"] == D) for D in Ds]
+        ax1.semilogy(Ds, mx, style, label=key.removeprefix("bar_").replace("_", " "))
+    ax1.set_xlabel("horizontal distance camera to bar axis [m]")
+    ax1.set_ylabel("largest axis offset error [mm]")
+    ax1.grid(True, which="both", alpha=0.3)
+    ax1.legend(fontsize=8)
+    ax1.set_title("bar axis error (SGBM), 4 placements per distance")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: ``python -m stepopt.bench.perception [--parts ...] [--json FILE] [--quick]``."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--parts", nargs="+", default=["bar", "ball", "pipeline", "render", "calibration", "degenerate"])
     ap.add_argument("--json", type=Path, help="write the results to this file")
     ap.add_argument("--quick", action="store_true", help="fewer placements, frames and seeds")
+    ap.add_argument("--plot", type=Path, help="write the figure (PNG) of docs/perception.md (needs the bar part)")
     args = ap.parse_args(argv)
     rep = run(args.parts, args.quick)
     print(_summary(rep))
     if args.json:
         args.json.write_text(json.dumps({"machine": rep.machine, "results": rep.results}, indent=1, default=str))
+    if args.plot:
+        plot(rep, args.plot)
     return 0
 
 

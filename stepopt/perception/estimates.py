@@ -254,7 +254,7 @@ def ball_centre_centroid(P: NDArray[np.float64], radius: float, refine: int = 5)
 
 
 def ball_centre_sphere_fit(P: NDArray[np.float64], radius: float, f_scale: float = 0.005,
-                           max_points: int = 800) -> NDArray[np.float64]:
+                           max_points: int = 400) -> NDArray[np.float64]:
     """Ball centre [m] by robust known-radius least squares ``min Σ ρ(|p_i - c| - r)`` (soft L1, scale [m]).
 
     Started from the centroid estimate; at most ``max_points`` points (evenly subsampled) enter the fit.
@@ -264,7 +264,14 @@ def ball_centre_sphere_fit(P: NDArray[np.float64], radius: float, f_scale: float
     P = _check_points(P, "ball sphere fit")
     c0 = ball_centre_centroid(P, radius)
     Q = P[::max(int(np.ceil(len(P) / max_points)), 1)]
-    sol = least_squares(lambda c: np.linalg.norm(Q - c, axis=1) - radius, c0, loss="soft_l1", f_scale=f_scale)
+    def res(c: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.linalg.norm(Q - c, axis=1) - radius
+
+    def jac(c: NDArray[np.float64]) -> NDArray[np.float64]:
+        d = c - Q
+        return d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+
+    sol = least_squares(res, c0, jac=jac, loss="soft_l1", f_scale=f_scale)
     c = np.asarray(sol.x, dtype=float)
     return c if sol.success and float(np.linalg.norm(c - c0)) <= radius else c0
 
@@ -349,7 +356,7 @@ BAR_FITS = ("fused", "stereo", "floor")
 def estimate_bar(P_world: NDArray[np.float64], T_world_cam: pin.SE3, radius: float,
                  rig: StereoRig, unc: UncertaintyParams, stamp: float,
                  sigma: ExtrinsicSigma = ExtrinsicSigma(), fit: str = "fused", axis_height: float | None = None,
-                 refine: int = 5, segment_length: float = 0.15, min_segment_points: int = 10) -> BarEstimate:
+                 refine: int = 3, segment_length: float = 0.15, min_segment_points: int = 10) -> BarEstimate:
     """A seen :class:`BarEstimate` from the inlier points ``P_world`` [m] (module docstring).
 
     The points are cut into segments of about ``segment_length`` along the PCA direction; each gives a point

@@ -245,7 +245,9 @@ class CamShiftTracker:
             else:
                 seed = [max(ok, key=lambda k: int(stats[k, cv2.CC_STAT_AREA]))]
         members = self._complete(seed, stats)
-        mask = np.isin(labels, members)
+        is_member = np.zeros(n, dtype=bool)
+        is_member[members] = True
+        mask = is_member[labels]
         x0 = int(min(stats[k, cv2.CC_STAT_LEFT] for k in members))
         y0 = int(min(stats[k, cv2.CC_STAT_TOP] for k in members))
         x1 = int(max(stats[k, cv2.CC_STAT_LEFT] + stats[k, cv2.CC_STAT_WIDTH] for k in members))
