@@ -24,16 +24,11 @@ import pinocchio as pin
 
 from stepopt.perception.errors import PerceptionError
 from stepopt.perception.estimates import ExtrinsicSigma
+from stepopt.protocol.schemas import load_schema
 from stepopt.robot import Robot
 
 NOMINAL_SIGMA = ExtrinsicSigma(translation=0.02, rotation=math.radians(2.0))
 """Uncertainty of an uncalibrated (URDF) mount: a few centimetres and degrees."""
-
-
-def _schema() -> dict[str, Any]:
-    from importlib import resources
-
-    return json.loads(resources.files("stepopt").joinpath("schemas", "extrinsic.schema.json").read_text("utf-8"))
 
 
 @dataclass(frozen=True)
@@ -90,7 +85,9 @@ class Extrinsic:
             PerceptionError: it does not follow the schema (the message names the field) or its quaternion
                 is not a unit quaternion.
         """
-        errors = sorted(jsonschema.Draft202012Validator(_schema()).iter_errors(doc), key=lambda e: list(e.path))
+        schema = load_schema("extrinsic.schema.json")
+        errors = sorted(jsonschema.Draft202012Validator(schema).iter_errors(doc),
+                        key=lambda e: [str(p) for p in e.path])
         if errors:
             e = errors[0]
             path = ".".join(str(p) for p in e.path) or "(top level)"
