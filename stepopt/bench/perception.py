@@ -43,7 +43,7 @@ from stepopt.robot import Robot, load_robot
 from stepopt.scene import Scene, parse_scene
 from stepopt.sim.calibration import CalibrationRunParams, calibrate_in_simulation
 from stepopt.sim.cameras import CameraParams, HeadStereoCamera, MountError
-from stepopt.sim.world import BALL_RGBA, BAR_RGBA, World, WorldParams, build_world, start_configuration
+from stepopt.sim.world import BALL_RGBA, BAR_RGBA, World, WorldParams, build_world
 
 START = {"left": {"x": 0.0, "y": 0.095, "theta": 0.0}, "right": {"x": 0.0, "y": -0.095, "theta": 0.0}}
 TABLE_HEIGHT = 0.75
@@ -98,7 +98,7 @@ def make_view(robot: Robot, scene: Scene, camera: CameraParams, textured: bool =
     """
     world = build_world(scene, robot, WorldParams(textured=textured))
     cam = HeadStereoCamera(world, camera, mount_error)
-    q = start_configuration(robot, scene)
+    q = robot.standing_at(scene.left, scene.right)
     world.set_configuration(q)
     ext = Extrinsic.nominal(robot, camera.head_frame, sigma=ExtrinsicSigma()) if extrinsic is None else extrinsic
     return View(world, cam, q, CameraPoseModel(robot, ext))

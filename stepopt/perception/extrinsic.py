@@ -24,7 +24,7 @@ import pinocchio as pin
 
 from stepopt.perception.errors import PerceptionError
 from stepopt.perception.estimates import ExtrinsicSigma
-from stepopt.protocol.schemas import load_schema
+from stepopt.formats import load_schema
 from stepopt.robot import Robot
 
 NOMINAL_SIGMA = ExtrinsicSigma(translation=0.02, rotation=math.radians(2.0))

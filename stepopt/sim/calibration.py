@@ -40,7 +40,7 @@ from stepopt.robot import Robot, load_robot
 from stepopt.scene import Scene, parse_scene
 from stepopt.sim.appearance import HandChessboard
 from stepopt.sim.cameras import CameraParams, HeadStereoCamera, MountError
-from stepopt.sim.world import World, WorldParams, build_world, start_configuration
+from stepopt.sim.world import World, WorldParams, build_world
 
 IK_ACCEPT = 1e-3
 """An IK solution is used when its ``|log6|`` error is below this [m, rad] (the target is only a guide)."""
@@ -253,7 +253,7 @@ def collect_samples(world: World, camera: HeadStereoCamera, board: HandChessboar
     fk = robot.model.createData()
     X_nom = camera.T_head_left_nominal
     T_hand_board = board.T_hand_board
-    q_start = start_configuration(robot, world.scene)
+    q_start = robot.standing_at(world.scene.left, world.scene.right)
     i_yaw = 7 + robot.joint_names.index("neck_yaw")
     i_pitch = 7 + robot.joint_names.index("neck_pitch")
     flip = 1.0 if params.side == "right" else -1.0  # neck_yaw is given for the right hand
