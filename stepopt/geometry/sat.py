@@ -1,0 +1,243 @@
+"""Exact planar geometry of many sole rectangles at once (vectorized NumPy, no shapely).
+
+Obstacles are *rounded* convex polygons ``(V, r)``: the points within ``r`` [m] of
+the convex hull of the vertices ``V`` (counter-clockwise; one vertex is a point, two
+a segment; see :mod:`stepopt.geometry.obstacles`). Every query works in the frame
+of the rectangle, where it is the box ``[-a, a] × [-b, b]`` and a polygon has the
+vertices ``q_i = R(-θ) (v_i - c)``. For the box and a convex polygon:
+
+- **overlap** (separating-axis theorem): they intersect iff no candidate axis
+  separates them; the axes are the box's ``x`` and ``y`` (the polygon's range misses
+  ``[-a, a]`` or ``[-b, b]``) and the polygon's outward edge normals ``n_i``, which
+  separate when the box's lowest projection ``-(a |n_x| + b |n_y|)`` lies beyond the
+  edge, ``> n_i·q_i``. Touching counts as overlap (distance 0). A zero-length edge
+  (a point, or a repeated vertex) has ``n = 0`` and never separates;
+- **distance**: 0 on overlap; otherwise the closest points of two disjoint convex
+  polygons lie on their boundaries and one of them is a vertex, so
+
+      d = min( min_i |max(|q_i| - (a, b), 0)|,  min_{corner k, edge e} d(k, e) )
+
+  (a polygon vertex to the box; a box corner to a polygon edge) with the
+  point-to-segment distance ``d(p, [s0, s0 + e]) = |p - s0 - t e|``,
+  ``t = clip((p - s0)·e / |e|², 0, 1)``.
+
+The distance of a rectangle to a rounded polygon ``(V, r)`` is ``d(A, conv V) - r``,
+exactly what :func:`stepopt.geometry.obstacles.exact_distance` computes with shapely
+(so it is ``-r`` when the rectangle touches the core, never a signed depth).
+
+All functions take arrays of poses ``(x, y, θ)`` [m, m, rad] and answer for all of
+them in one call: :func:`rect_polygon_distances` gives the ``N × K`` distances of
+``N`` soles to ``K`` obstacles, :func:`rect_rect_distances` the distances of pairs of
+soles.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from stepopt.errors import SceneError
+from stepopt.geometry.obstacles import Obstacle
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class _Group:
+    """Obstacles of one vertex count: indices into the set, vertices ``(k, m, 2)``, radii ``(k,)``."""
+
+    index: NDArray[np.intp]
+    vertices: FloatArray
+    radii: FloatArray
+
+
+@dataclass(frozen=True)
+class RoundedPolygons:
+    """``K`` rounded convex polygons ``(V_k, r_k)``, grouped by vertex count for vectorized queries.
+
+    Build it once per scene with :meth:`from_obstacles` (or :meth:`from_arrays`) and query it
+    with :func:`rect_polygon_distances` / :func:`rect_polygon_overlaps`.
+
+    Attributes:
+        groups: One group per distinct vertex count.
+        count: Number of polygons ``K``.
+        centres: Centre of each polygon's bounding circle ``(K, 2)`` [m].
+        reach: Radius of each bounding circle, rounding included ``(K,)`` [m].
+    """
+
+    groups: tuple[_Group, ...]
+    count: int
+    centres: FloatArray
+    reach: FloatArray
+
+    @classmethod
+    def from_arrays(cls, polygons: Sequence[tuple[ArrayLike, float]]) -> RoundedPolygons:
+        """From ``(V, r)`` pairs: ``V`` (m×2, counter-clockwise, m ≥ 1) [m] and ``r ≥ 0`` [m].
+
+        Raises:
+            SceneError: a polygon has no vertex, a non-finite coordinate or a negative radius.
+        """
+        verts: list[FloatArray] = []
+        radii: list[float] = []
+        for k, (V, r) in enumerate(polygons):
+            v = np.asarray(V, dtype=float).reshape(-1, 2)
+            if v.shape[0] == 0 or not np.all(np.isfinite(v)):
+                raise SceneError(f"obstacles[{k}]", "a rounded polygon needs at least one finite vertex")
+            if not (np.isfinite(r) and r >= 0.0):
+                raise SceneError(f"obstacles[{k}]", f"rounding radius must be finite and >= 0, got {r}")
+            if v.shape[0] >= 3:
+                area2 = float(np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1]))
+                if area2 < 0.0:
+                    v = v[::-1].copy()  # the SAT edge test needs outward normals: counter-clockwise
+            verts.append(v)
+            radii.append(float(r))
+        by_m: dict[int, list[int]] = {}
+        for k, v in enumerate(verts):
+            by_m.setdefault(v.shape[0], []).append(k)
+        groups = tuple(
+            _Group(np.array(ks, dtype=np.intp), np.stack([verts[k] for k in ks]), np.array([radii[k] for k in ks]))
+            for _, ks in sorted(by_m.items())
+        )
+        centres = np.array([0.5 * (v.min(axis=0) + v.max(axis=0)) for v in verts]).reshape(-1, 2)
+        reach = np.array([float(np.max(np.linalg.norm(v - c, axis=1))) + r
+                          for v, c, r in zip(verts, centres, radii, strict=True)])
+        return cls(groups, len(verts), centres, reach)
+
+    @classmethod
+    def from_obstacles(cls, obstacles: Sequence[Obstacle]) -> RoundedPolygons:
+        """From scene obstacles (their :meth:`rounded_polygon`), in the same order."""
+        return cls.from_arrays([o.rounded_polygon() for o in obstacles])
+
+    def subset(self, keep: Sequence[int]) -> RoundedPolygons:
+        """The polygons ``keep`` (indices into this set), renumbered ``0 … len(keep)-1`` in that order."""
+        flat: dict[int, tuple[FloatArray, float]] = {}
+        for g in self.groups:
+            for j, k in enumerate(g.index):
+                flat[int(k)] = (g.vertices[j], float(g.radii[j]))
+        return RoundedPolygons.from_arrays([flat[int(k)] for k in keep])
+
+
+def rect_corners(poses: ArrayLike, half_extents: tuple[float, float]) -> FloatArray:
+    """Corners ``(N, 4, 2)`` [m], counter-clockwise, of rectangles of half extents ``(a, b)`` at ``poses`` (N×3).
+
+    Corner ``j`` of the local ``(±a, ±b)`` is ``R(θ) (u_j, v_j) + (x, y)``.
+    """
+    P = np.asarray(poses, dtype=float).reshape(-1, 3)
+    a, b = half_extents
+    u = np.array([a, -a, -a, a])
+    v = np.array([b, b, -b, -b])
+    c, s = np.cos(P[:, 2])[:, None], np.sin(P[:, 2])[:, None]
+    return np.stack([P[:, 0:1] + c * u - s * v, P[:, 1:2] + s * u + c * v], axis=-1)
+
+
+def _box_polygon(a: float, b: float, qx: FloatArray, qy: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Squared distance and overlap of the box ``[-a, a] × [-b, b]`` and convex polygons in its frame.
+
+    ``qx, qy`` ``(..., m)``: the polygons' vertices in the box frame, counter-clockwise. SAT axes:
+    the box axes (the polygon's x or y range misses ``[-a, a]`` or ``[-b, b]``) and the outward
+    edge normals ``n_i = (e_y, -e_x)``, which separate when ``-n_i·q_i - (a |n_x| + b |n_y|) > 0``
+    (the box's lowest projection lies beyond the edge). Distance when apart: the least of the
+    vertices' point-to-box distances ``|max(|q| - (a, b), 0)|`` and the box corners' distances to
+    the edges.
+    """
+    ex, ey = np.roll(qx, -1, axis=-1) - qx, np.roll(qy, -1, axis=-1) - qy
+    sep = ((qx.min(axis=-1) > a) | (qx.max(axis=-1) < -a) | (qy.min(axis=-1) > b) | (qy.max(axis=-1) < -b)
+           | np.any(-(ey * qx - ex * qy) - (a * np.abs(ey) + b * np.abs(ex)) > 0.0, axis=-1))
+    dx, dy = np.maximum(np.abs(qx) - a, 0.0), np.maximum(np.abs(qy) - b, 0.0)
+    d2 = (dx * dx + dy * dy).min(axis=-1)
+    ee = ex * ex + ey * ey
+    inv = 1.0 / np.where(ee > 0.0, ee, 1.0)
+    for cx, cy in ((a, b), (-a, b), (-a, -b), (a, -b)):
+        wx, wy = cx - qx, cy - qy
+        t = np.clip((wx * ex + wy * ey) * inv, 0.0, 1.0)
+        rx, ry = wx - t * ex, wy - t * ey
+        d2 = np.minimum(d2, (rx * rx + ry * ry).min(axis=-1))
+    return np.where(sep, d2, 0.0), ~sep
+
+
+def _to_box_frame(P: FloatArray, V: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Vertices ``V`` ``(..., m, 2)`` in the frames of poses ``P`` ``(..., 3)``: ``R(-θ) (v - c)``."""
+    c, s = np.cos(P[..., 2])[..., None], np.sin(P[..., 2])[..., None]
+    wx, wy = V[..., 0] - P[..., 0:1], V[..., 1] - P[..., 1:2]
+    return c * wx + s * wy, -s * wx + c * wy
+
+
+def rect_polygon_distances(poses: ArrayLike, half_extents: tuple[float, float],
+                           polygons: RoundedPolygons) -> FloatArray:
+    """Exact distances ``(N, K)`` [m] of ``N`` rectangles at ``poses`` to ``K`` rounded polygons.
+
+    ``D[i, k] = d(rect_i, conv V_k) - r_k`` (module docstring): the value shapely gives for
+    ``distance(polygon, core) - r``; ``≤ 0`` means touching or overlapping.
+    """
+    P = np.asarray(poses, dtype=float).reshape(-1, 3)
+    a, b = half_extents
+    out = np.empty((P.shape[0], polygons.count))
+    for g in polygons.groups:
+        qx, qy = _to_box_frame(P[:, None, :], g.vertices[None])
+        d2, _ = _box_polygon(a, b, qx, qy)
+        out[:, g.index] = np.sqrt(d2) - g.radii[None, :]
+    return out
+
+
+def rect_polygon_overlaps(poses: ArrayLike, half_extents: tuple[float, float],
+                          polygons: RoundedPolygons, margin: float = 0.0) -> NDArray[np.bool_]:
+    """``(N, K)``: whether rectangle ``i`` comes closer than ``margin`` [m] to rounded polygon ``k``.
+
+    ``D[i, k] < margin`` with ``D`` from :func:`rect_polygon_distances`, except that touching
+    (``D = 0``, or ``-r``) counts as closer for ``margin = 0``. Pairs whose bounding circles are at
+    least ``margin`` apart are answered without the exact test.
+    """
+    P = np.asarray(poses, dtype=float).reshape(-1, 3)
+    a, b = half_extents
+    out = np.zeros((P.shape[0], polygons.count), dtype=bool)
+    if P.shape[0] == 0 or polygons.count == 0:
+        return out
+    gap = (np.hypot(P[:, None, 0] - polygons.centres[None, :, 0], P[:, None, 1] - polygons.centres[None, :, 1])
+           - polygons.reach[None] - math.hypot(a, b))
+    near = gap <= margin
+    if not near.any():
+        return out
+    for g in polygons.groups:
+        ii, jj = np.nonzero(near[:, g.index])
+        if ii.size == 0:
+            continue
+        qx, qy = _to_box_frame(P[ii], g.vertices[jj])
+        d2, _ = _box_polygon(a, b, qx, qy)
+        dist = np.sqrt(d2) - g.radii[jj]
+        out[ii, g.index[jj]] = dist < margin if margin > 0.0 else dist <= 0.0
+    return out
+
+
+def rect_rect_distances(poses_a: ArrayLike, poses_b: ArrayLike, half_extents: tuple[float, float]) -> FloatArray:
+    """Exact distances [m] of pairs of equal rectangles at ``poses_a`` and ``poses_b`` (both N×3, or one 1×3).
+
+    0 when they touch or overlap (the value of shapely's ``distance``).
+    """
+    Pa = np.asarray(poses_a, dtype=float).reshape(-1, 3)
+    Pb = np.asarray(poses_b, dtype=float).reshape(-1, 3)
+    Pa, Pb = np.broadcast_arrays(Pa, Pb)
+    qx, qy = _to_box_frame(Pa, rect_corners(Pb, half_extents))
+    d2, _ = _box_polygon(half_extents[0], half_extents[1], qx, qy)
+    return np.sqrt(d2)
+
+
+def rect_halfplane_clearance(poses: ArrayLike, half_extents: tuple[float, float],
+                             point: ArrayLike, normal: ArrayLike) -> FloatArray:
+    """Clearance ``(N,)`` [m] of rectangles on the side of the line through ``point`` that ``normal`` points to.
+
+    ``n·(c - p) - (a |n·u| + b |n·v|)`` with ``u, v`` the rectangle axes and ``n`` normalised:
+    the signed distance of the rectangle's nearest corner to the line (positive when the whole
+    rectangle lies on the ``n`` side).
+    """
+    P = np.asarray(poses, dtype=float).reshape(-1, 3)
+    n = np.asarray(normal, dtype=float)
+    n = n / np.linalg.norm(n)
+    p = np.asarray(point, dtype=float)
+    a, b = half_extents
+    c, s = np.cos(P[:, 2]), np.sin(P[:, 2])
+    support = a * np.abs(n[0] * c + n[1] * s) + b * np.abs(-n[0] * s + n[1] * c)
+    return (P[:, :2] - p) @ n - support

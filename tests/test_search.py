@@ -1,0 +1,362 @@
+"""The global footstep search (stepopt.footsteps.lattice, .reach, .search) and the trap scenes.
+
+What a user of the search relies on:
+- every step it proposes is one the NLP and the plan verification accept;
+- with ``ε = 1`` and no guide it finds the fewest steps on its lattice (checked against a
+  breadth-first count over the same moves and goal tests);
+- its bounds never overestimate (checked on random valid steps, greedy walks and random
+  states against exact breadth-first costs);
+- an enclosed goal is answered ``unreachable`` before any search, with the reason;
+- every kind of trap scene gets a verified plan that reaches the goal.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stepopt.bench.traps import KINDS, make_trap, trap_suite
+from stepopt.errors import SceneError
+from stepopt.footsteps.lattice import LatticeParams, StepRules, body_samples, build_lattice
+from stepopt.footsteps.reach import (
+    Grid,
+    StepExtents,
+    free_raster,
+    progress_support,
+    progress_table,
+    reach_field,
+    turn_steps,
+    turn_table,
+)
+from stepopt.footsteps.search import AFTER, FootstepSearch, SearchParams, SearchProblem
+from stepopt.footsteps.step import Footstep
+from stepopt.geometry.footprint import FootSize
+from stepopt.geometry.obstacles import CircleHole
+from stepopt.geometry.se2 import compose, wrap_angle
+from stepopt.planner.config import PlannerConfig
+from stepopt.planner.verify import goal_error, verify_plan
+from stepopt.scene import HandGoal, Scene, load_scene, parse_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+CFG = PlannerConfig()
+BOUNDS = CFG.bounds
+FOOT = FootSize()
+SMALL = LatticeParams(xy_resolution=0.05, headings=16, dx_samples=3, dy_samples=2, crossing_dx_samples=2)
+EXACT = SearchParams(lattice=SMALL, guide=0.0, epsilon=1.0, anytime=False, padding=0.3,
+                     max_expansions=10**6, time_budget=120.0)
+
+
+@pytest.fixture(scope="module")
+def exact() -> FootstepSearch:
+    """A search on a small lattice, ordered by the admissible bound alone (ε = 1): it must be optimal."""
+    return FootstepSearch(BOUNDS, CFG.margins, EXACT)
+
+
+@pytest.fixture(scope="module")
+def default() -> FootstepSearch:
+    return FootstepSearch(BOUNDS, CFG.margins)
+
+
+def stance_scene(goal: tuple[float, float, float], obstacles: list[dict] | tuple = (),
+                 start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Scene:
+    x, y, th = start
+    c, s = math.cos(th), math.sin(th)
+    return parse_scene({"version": 1,
+                        "start": {"left": {"x": x - s * 0.095, "y": y + c * 0.095, "theta": th},
+                                  "right": {"x": x + s * 0.095, "y": y - c * 0.095, "theta": th}},
+                        "goal": dict(zip(("x", "y", "theta"), goal)), "obstacles": list(obstacles)})
+
+
+def bfs_steps(problem: SearchProblem, limit: int = 40) -> float:
+    """Fewest steps by breadth-first search over the problem's successors and closings (no heuristic)."""
+    frontier = problem.start_keys()
+    seen = set(frontier)
+    best, depth = math.inf, 0
+    while frontier and depth + 1 < best and depth < limit:
+        nxt = []
+        for key in frontier:
+            keys, poses, flags, _, _ = problem.successors(key)
+            for cost, _ in problem.closings(key, poses, flags):
+                best = min(best, depth + cost)
+            for k in keys.tolist():
+                if k not in seen:
+                    seen.add(k)
+                    nxt.append(k)
+        frontier = nxt
+        depth += 1
+    return best
+
+
+# ------------------------------------------------------------------ lattice
+def test_every_lattice_move_keeps_the_step_bounds() -> None:
+    """Each move's exact relative step is inside the box, the couplings and the feet margin (both feet, all bins)."""
+    lat = build_lattice(BOUNDS, FOOT, CFG.margins.feet, LatticeParams())
+    rules = StepRules(BOUNDS, FOOT, CFG.margins.feet)
+    h, dth = lat.params.xy_resolution, lat.params.dtheta
+    for k, pair in enumerate(lat.moves):
+        for side, m in zip(("left", "right"), pair, strict=True):
+            c, s = math.cos(k * dth), math.sin(k * dth)
+            ox, oy = m.di * h, m.dj * h
+            q = np.column_stack([c * ox + s * oy, -s * ox + c * oy, m.dk * dth])
+            assert np.allclose(q, m.q)
+            assert (m.normal | m.crossing).all()
+            assert rules.valid(side, q[m.normal]).all()
+            assert rules.valid(side, q[m.crossing], crossing=True).all()
+            assert (q[m.short, 0] <= BOUNDS.dx_max_beside_bar + 1e-9).all()
+    # the set is rich enough: full stride, side step, turns both ways, back step
+    m = lat.moves[0][0].q
+    assert m[:, 0].max() >= BOUNDS.dx_max - lat.params.xy_resolution and m[:, 0].min() < -0.1
+    assert m[:, 1].max() >= BOUNDS.width_max - 0.05 and m[:, 2].min() < 0 < m[:, 2].max()
+
+
+def test_lattice_parameters_are_checked() -> None:
+    with pytest.raises(SceneError, match=r"lattice\.xy_resolution"):
+        LatticeParams(xy_resolution=0.0)
+    with pytest.raises(SceneError, match=r"lattice\.headings"):
+        LatticeParams(headings=4)
+    with pytest.raises(SceneError, match=r"search\.epsilon"):
+        SearchParams(epsilon=0.5)
+
+
+def test_successors_pass_the_plan_verification(default: FootstepSearch) -> None:
+    """Successors of states reached in a scene with holes, a box and a bar are one-step plans verify_plan accepts."""
+    scene = stance_scene((2.0, 0.3, 0.5), [
+        {"type": "circle_hole", "x": 0.7, "y": 0.1, "radius": 0.15},
+        {"type": "polygon_hole", "vertices": [[1.2, -0.6], [1.5, -0.6], [1.5, -0.2], [1.2, -0.25]]},
+        {"type": "box", "x": 1.0, "y": 0.8, "z": 0.4, "sx": 0.4, "sy": 0.3, "sz": 0.8, "yaw": 0.3},
+        {"type": "bar", "x0": 1.6, "y0": -1.0, "x1": 1.7, "y1": 1.0, "radius": 0.03}])
+    problem = default.problem(scene)
+    result = problem.run()
+    assert result.status == "found" and result.crossings
+    rng = np.random.default_rng(0)
+    reached = [k for k in problem.hv if k >= 0]
+    bar = np.array([1.65, 0.0])
+    beside = [k for k in reached if problem.pose_of(k)[2] == 1 and abs(problem.pose_of(k)[1][0] - bar[0]) < 0.45]
+    sample = rng.choice(reached, size=min(40, len(reached)), replace=False).tolist()
+    checked = crossings = 0
+    for key, strides_only in [(k, False) for k in sample] + [(k, True) for k in beside]:
+        si, pose, _, _ = problem.pose_of(key)
+        _, poses, flags, _, sj = problem.successors(key)
+        side = ("left", "right")[si]
+        other = compose(pose, np.array([0.0, -0.19 if side == "left" else 0.19, 0.0]))
+        start = Scene(pose if side == "left" else other, other if side == "left" else pose, scene.goal,
+                      scene.obstacles, scene.foot)
+        pick = (np.nonzero(flags == AFTER)[0] if strides_only
+                else np.arange(0, len(poses), max(1, len(poses) // 15)))
+        for p, f in zip(poses[pick], flags[pick], strict=True):
+            th = float(pose[2] + wrap_angle(p[2] - pose[2]))
+            step = Footstep(("left", "right")[sj], float(p[0]), float(p[1]), th)
+            ver = verify_plan([step], start, CFG, {0} if f == AFTER else set())
+            assert ver.ok, ver.violations
+            checked += 1
+            crossings += int(f == AFTER)
+    assert checked > 300 and crossings > 0
+
+
+# ------------------------------------------------------------------ optimality
+@pytest.mark.parametrize("goal, obstacles", [
+    ((0.7, 0.1, 0.0), []),
+    ((0.2, 0.4, 0.8), []),
+    ((0.75, 0.0, 0.0), [{"type": "circle_hole", "x": 0.38, "y": -0.05, "radius": 0.08}]),
+    ((0.5, 0.05, 0.0), [{"type": "bar", "x0": 0.25, "y0": -0.4, "x1": 0.25, "y1": 0.4, "radius": 0.02}]),
+], ids=["ahead", "turn_left", "hole", "bar"])
+def test_fewest_steps_equal_a_breadth_first_count(exact: FootstepSearch, goal, obstacles) -> None:
+    """A* (ε = 1, admissible bound) returns exactly the breadth-first fewest steps, and a verified plan."""
+    scene = stance_scene(goal, obstacles)
+    want = bfs_steps(exact.problem(scene))
+    result = exact.search(scene)
+    assert result.status == "found" and result.epsilon == 1.0
+    assert len(result.footsteps) == want
+    assert verify_plan(list(result.footsteps), scene, CFG, result.crossing_steps).ok
+    if obstacles and obstacles[0]["type"] == "bar":
+        assert len(result.crossings) == 1
+
+
+def test_heuristic_is_admissible_on_random_states(exact: FootstepSearch) -> None:
+    """From random start stances, the bound at the start never exceeds the breadth-first fewest steps."""
+    rng = np.random.default_rng(1)
+    hole = {"type": "circle_hole", "x": 0.3, "y": 0.3, "radius": 0.07}
+    finite = 0
+    for _ in range(4):
+        start = (float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-math.pi, math.pi)))
+        goal = (float(rng.uniform(0.1, 0.4)), float(rng.uniform(-0.3, 0.3)), start[2] + float(rng.uniform(-0.8, 0.8)))
+        scene = stance_scene(goal, [hole] if rng.random() < 0.5 else [], start)
+        problem = exact.problem(scene)
+        want = bfs_steps(problem, limit=8)
+        finite += math.isfinite(want)
+        for key in problem.start_keys():
+            si, pose, flag, _ = problem.pose_of(key)
+            h, _ = problem.heuristic(pose[0:1], pose[1:2], pose[2:3], si, flag)
+            assert h[0] <= want
+    assert finite >= 2
+
+
+def test_step_extents_bound_random_valid_steps() -> None:
+    """No valid step moves the virtual centre, the sole centre or the final stance further than StepExtents says."""
+    ext = StepExtents.from_bounds(BOUNDS)
+    rules = StepRules(BOUNDS, FOOT, 0.0)
+    rng = np.random.default_rng(2)
+    Q = np.column_stack([rng.uniform(-0.2, 0.45, 400_000), rng.uniform(0.1, 0.35, 400_000),
+                         rng.uniform(-0.2, 0.45, 400_000)])
+    w2 = 0.5 * BOUNDS.width_nominal
+    for crossing, short, d_c, d_1 in ((False, False, ext.d_c, ext.d_1), (True, False, ext.d_c_cross, ext.d_1_cross),
+                                      (False, True, ext.d_c_short, ext.d_1_short)):
+        ok = rules.valid("left", Q, crossing=crossing)
+        if short:
+            ok &= rules.short(Q)
+        q = Q[ok]
+        assert len(q) > 1000
+        dc = np.hypot(q[:, 0] + w2 * np.sin(q[:, 2]), q[:, 1] - w2 * np.cos(q[:, 2]) - w2)
+        assert dc.max() <= d_c and dc.max() > d_c - 0.01
+        assert np.hypot(q[:, 0], q[:, 1]).max() <= d_1
+        if not crossing and not short:
+            e = np.hypot(0.5 * q[:, 0] + w2 * np.sin(q[:, 2]), 0.5 * q[:, 1] - w2 * np.cos(q[:, 2]))
+            assert e.max() <= ext.e
+            angles = rng.uniform(-math.pi, math.pi, 64)
+            S = progress_support(BOUNDS, angles)
+            dcx = q[:, 0] + w2 * np.sin(q[:, 2])
+            dcy = q[:, 1] - w2 * np.cos(q[:, 2]) - w2
+            assert (np.outer(np.cos(angles), dcx) + np.outer(np.sin(angles), dcy)).max(axis=1).max() <= S.max()
+            assert ((np.outer(np.cos(angles), dcx) + np.outer(np.sin(angles), dcy)).max(axis=1) <= S + 1e-12).all()
+
+
+@pytest.mark.parametrize("bars", [False, True])
+def test_progress_and_turn_bounds_hold_on_greedy_walks(bars: bool) -> None:
+    """Walks that greedily push the stance towards a direction (or turn it) never beat the tabulated step counts."""
+    ext = StepExtents.from_bounds(BOUNDS)
+    table = progress_table(BOUNDS, ext, bars)
+    T = turn_table(ext, 60)
+    rules = StepRules(BOUNDS, FOOT, 0.0)
+    rng = np.random.default_rng(3 + bars)
+    w2 = 0.5 * BOUNDS.width_nominal
+    cands = {}
+    for side in ("left", "right"):
+        ordinary, crossing = body_samples(BOUNDS, side, LatticeParams(headings=64, dx_samples=7, dy_samples=4))
+        allq = np.vstack([ordinary, crossing]) if bars else ordinary
+        keep = rules.valid(side, allq) | (rules.valid(side, allq, crossing=True) if bars else False)
+        cands[side] = allq[keep]
+    for _ in range(40):
+        u = rng.uniform(-math.pi, math.pi)  # world direction to push towards (or turn to, for the turn walks)
+        turn = rng.random() < 0.3
+        p = np.array([0.0, 0.0, rng.uniform(-math.pi, math.pi)])
+        side = "left" if rng.random() < 0.5 else "right"  # the next foot
+        first = 0 if side == "left" else 1
+        sgn = 1.0 if side == "right" else -1.0  # p is the other foot: its virtual centre is towards `side`
+        c0 = compose(p, np.array([0.0, sgn * w2, 0.0]))[:2]
+        th0 = p[2]
+        for m in range(1, 16):
+            q = cands[side]
+            P = np.array([compose(p, qi) for qi in q])
+            s_new = -1.0 if side == "right" else 1.0
+            C = np.column_stack([P[:, 0] + s_new * w2 * np.sin(P[:, 2]), P[:, 1] - s_new * w2 * np.cos(P[:, 2])])
+            score = (P[:, 2] - th0) * np.sign(u) if turn else (C - c0) @ np.array([math.cos(u), math.sin(u)])
+            i = int(np.argmax(score + 1e-3 * rng.standard_normal(len(score))))
+            p, c = P[i], C[i]
+            side = "right" if side == "left" else "left"
+            d = c - c0
+            if not turn and np.hypot(*d) > 0:
+                assert table.lookup(first, math.atan2(d[1], d[0]) - th0, np.hypot(*d) - ext.e) <= m + 1
+            if turn:  # the stance of the last two footprints has turned by about (θ_{m-1} + θ_m)/2 - θ_0
+                assert turn_steps(T, first, np.array([p[2] - th0]), 0.5 * ext.turn_out)[0] <= m
+
+
+def test_reach_field_bound_holds_for_walks_around_a_hole() -> None:
+    """For random walks of valid steps that keep every sole off the holes, G(start) ≤ m (κ D_1 + √2 h)."""
+    ext = StepExtents.from_bounds(BOUNDS)
+    rules = StepRules(BOUNDS, FOOT, CFG.margins.feet)
+    holes = [CircleHole(0.6, 0.0, 0.25), CircleHole(0.6, 0.6, 0.2)]
+    from stepopt.geometry.sat import RoundedPolygons, rect_polygon_overlaps
+    rp = RoundedPolygons.from_obstacles(holes)
+    rng = np.random.default_rng(5)
+    grid = Grid((-1.5, -1.5), 0.04, (90, 90))
+    ordinary, _ = body_samples(BOUNDS, "left", LatticeParams(headings=96, dx_samples=9, dy_samples=5))
+    for _ in range(25):
+        p = np.array([0.0, -0.095, rng.uniform(-0.5, 0.5)])
+        side, poses = "left", [p]
+        for _ in range(int(rng.integers(4, 12))):
+            q = ordinary if side == "left" else ordinary * np.array([1.0, -1.0, -1.0])
+            q = q[rules.valid(side, q)]
+            P = np.array([compose(p, qi) for qi in q])
+            P = P[~rect_polygon_overlaps(P, FOOT.half_extents, rp, CFG.margins.obstacle).any(axis=1)]
+            p = P[rng.integers(len(P))]
+            poses.append(p)
+            side = "right" if side == "left" else "left"
+        goal = 0.5 * (poses[-1][:2] + poses[-2][:2])
+        start = np.array([poses[0][:2]])
+        raster = free_raster(grid, holes, FOOT.width / 2 + CFG.margins.obstacle, start)
+        field = reach_field(raster, 0.5 * ext.d_1, ext.d_1, goal, 0.5 * ext.d_1, start)
+        assert field.lookup(start[:, 0], start[:, 1])[0] <= (len(poses) - 1) * field.per_step
+
+
+# ------------------------------------------------------------------ unreachable
+def test_an_enclosed_goal_is_unreachable_before_any_search(default: FootstepSearch) -> None:
+    scene = load_scene(ROOT / "models/scenes/trap_enclosed_000.json")
+    result = default.search(scene)
+    assert result.status == "unreachable" and result.proof == "enclosed"
+    assert result.expanded == 0 and not result.footsteps
+    assert "no footstep sequence reaches it" in result.reason
+
+
+def test_unreachable_when_the_lattice_is_exhausted(exact: FootstepSearch) -> None:
+    """A goal inside a ring too thin for the relaxation to see, yet not crossable: every state explored, no path."""
+    ring = [{"type": "circle_hole", "x": 0.9 + 0.34 * math.cos(a), "y": 0.34 * math.sin(a), "radius": 0.1}
+            for a in np.linspace(0, 2 * math.pi, 13)[:-1]]
+    scene = stance_scene((0.9, 0.0, 0.0), ring)
+    result = exact.search(scene)
+    assert result.status == "unreachable" and result.proof in ("lattice", "enclosed")
+    assert ("unreachable" in result.reason and result.expanded > 0) or result.proof == "enclosed"
+
+
+def test_hand_goals_are_refused(default: FootstepSearch) -> None:
+    scene = stance_scene((1.0, 0.0, 0.0))
+    with pytest.raises(SceneError, match="goal"):
+        default.search(scene.with_goal(HandGoal((1.0, 0.0, 0.8))))
+
+
+# ------------------------------------------------------------------ traps
+@pytest.mark.parametrize("name", ["trap_u_wall_000", "trap_gap_wall_000", "trap_zigzag_000", "trap_bar_holes_000"])
+def test_each_trap_kind_gets_a_verified_plan_to_the_goal(default: FootstepSearch, name: str) -> None:
+    scene = load_scene(ROOT / "models/scenes" / f"{name}.json")
+    result = default.search(scene)
+    assert result.status == "found", result.reason
+    steps = list(result.footsteps)
+    ver = verify_plan(steps, scene, CFG, result.crossing_steps)
+    assert ver.ok, ver.violations[:3]
+    exy, eth = goal_error(steps, scene)
+    assert exy <= CFG.goal_tolerance_xy and eth <= CFG.goal_tolerance_theta
+    assert (len(result.crossings) > 0) == ("bar" in name)
+
+
+def test_the_moving_goal_switches_sides_of_the_hole(default: FootstepSearch) -> None:
+    """The first and last goals behind the hole are reached round opposite sides of it."""
+    trap = make_trap("moving_goal", 0)
+    scene = trap.parsed()
+    hole = scene.obstacles[0]
+    from stepopt.scene import StanceGoal
+    sides = []
+    for g in (trap.goals[0], trap.goals[-1]):
+        r = default.search(scene.with_goal(StanceGoal(g["x"], g["y"], g["theta"])))
+        assert r.status == "found"
+        P = np.array([f.pose for f in r.footsteps])
+        start = 0.5 * (scene.left[:2] + scene.right[:2])
+        axis = np.array([hole.x, hole.y]) - start
+        # the side of the start-to-hole line on which the footprints pass the hole
+        near = P[np.argmin(np.abs((P[:, :2] - start) @ axis / (axis @ axis) - 1.0))]
+        sides.append(np.sign(axis[0] * (near[1] - start[1]) - axis[1] * (near[0] - start[0])))
+    assert sides[0] == -sides[1]
+
+
+def test_trap_generator_is_seeded_and_valid() -> None:
+    """The same kind and seed give the same scene; every kind parses; enclosed ones say no path."""
+    assert make_trap("u_wall", 3).scene == make_trap("u_wall", 3).scene
+    assert make_trap("u_wall", 3).scene != make_trap("u_wall", 4).scene
+    for kind in KINDS:
+        trap = make_trap(kind, 1)
+        trap.parsed()
+        assert trap.reachable == (kind != "enclosed")
+    assert len({t.name() for t in trap_suite(12, 5)}) == 12
+    with pytest.raises(SceneError, match="kind"):
+        make_trap("spiral", 0)
