@@ -360,3 +360,30 @@ def test_trap_generator_is_seeded_and_valid() -> None:
     assert len({t.name() for t in trap_suite(12, 5)}) == 12
     with pytest.raises(SceneError, match="kind"):
         make_trap("spiral", 0)
+
+
+# ------------------------------------------------------------------ seed
+def test_seed_is_the_search_plan_in_the_nlp_variables(default: FootstepSearch) -> None:
+    """The seed's chain reproduces the plan; each stride has its footprints on one side of the bar before it
+    and on the other from it on, in the planner's normal convention; an unreachable result seeds nothing."""
+    from stepopt.errors import InfeasibleError
+    from stepopt.footsteps.chain import chain_poses
+    from stepopt.footsteps.seed import seed_from_search
+
+    scene = load_scene(ROOT / "models/scenes/trap_bar_holes_000.json")
+    result = default.search(scene)
+    seed = seed_from_search(result, scene)
+    assert seed.n == len(result.footsteps) and seed.x0.shape == (6 * seed.n,)
+    assert np.allclose(chain_poses(seed.support, seed.q)[:, :2], seed.poses[:, :2])
+    assert np.allclose(np.cos(chain_poses(seed.support, seed.q)[:, 2] - seed.poses[:, 2]), 1.0)
+    assert seed.long_steps == tuple(j for _, j in result.crossings)
+    (stride,) = seed.strides
+    bar = scene.obstacles[stride.obstacle]
+    a = np.array([bar.x0, bar.y0])
+    d = np.array([bar.x1 - bar.x0, bar.y1 - bar.y0]) / bar.length
+    side = np.sign((seed.poses[:, :2] - a) @ np.array([-d[1], d[0]]))
+    assert (side == stride.sides).all() and stride.sides[0] == -stride.sides[-1]
+    assert seed.beside_steps == (stride.step - 1, stride.step + 1)
+    assert abs(wrap_angle(seed.goal_heading - scene.goal.theta)) < 1e-9
+    with pytest.raises(InfeasibleError, match="no footstep sequence"):
+        seed_from_search(default.search(load_scene(ROOT / "models/scenes/trap_enclosed_000.json")), scene)

@@ -372,6 +372,71 @@ def bench_planner(traps: Sequence[Trap], progress: Callable[[str], None] | None 
     return {"rows": rows, "summary": _summary(rows)}
 
 
+def bench_seeded(traps: Sequence[Trap], progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Seed the NLP with the search's plan and solve it cold: does it converge, verified, at the goal?
+
+    A phase-1 experiment ahead of the planner's seed stage: it drives the current
+    ``FootstepPlanner``'s NLP directly (its private layout, parameter and bound builders), with
+    the search's step count, strides and poses, the solvers in the planner's order (SQP, then
+    IPOPT). ``solve_ms`` is the solver time of the successful run (the NLP build, once per step
+    count, is not counted); ``reached`` means verified and within the goal tolerance.
+    """
+    from stepopt.footsteps.search import FootstepSearch
+    from stepopt.footsteps.seed import seed_from_search
+    from stepopt.planner import FootstepPlanner, PlannerConfig
+    from stepopt.planner.nlp import NlpLayout
+    from stepopt.planner.planner import Crossing
+
+    cfg = PlannerConfig()
+    search = FootstepSearch(cfg.bounds, cfg.margins)
+    planner = FootstepPlanner(cfg)
+    rows = []
+    for tr in traps:
+        scene = tr.parsed()
+        r = search.search(scene)
+        row: dict[str, Any] = {"name": tr.name(), "kind": tr.kind, "reachable": tr.reachable, "search": r.status,
+                               "search_ms": r.time_ms, "search_steps": len(r.footsteps)}
+        if r.status != "found":
+            rows.append(row | {"status": r.status, "verified": False, "steps": 0, "time_ms": r.time_ms})
+            continue
+        seed = seed_from_search(r, scene)
+        strided = {s.obstacle: s for s in seed.strides}
+        kept = [k for k in range(len(scene.obstacles)) if k not in strided]
+        crossings, sigmas = [], []
+        for k, st in strided.items():
+            bar = scene.obstacles[k]
+            a = np.array([bar.x0, bar.y0])  # type: ignore[union-attr]
+            d = np.array([bar.x1 - bar.x0, bar.y1 - bar.y0]) / bar.length  # type: ignore[union-attr]
+            crossings.append(Crossing(k, a, np.array([-d[1], d[0]]), bar.radius, float(st.sides[-1])))  # type: ignore[union-attr]
+            sigmas.append(st.sides)
+        polygons = tuple(len(scene.obstacles[k].rounded_polygon()[0]) for k in kept)
+        layout = NlpLayout(seed.n, seed.first, polygons, len(crossings), (), seed.long_steps)
+        P = planner._parameters(layout, scene, seed.support, seed.goal_heading, kept, crossings, sigmas, [])
+        lbx, ubx = planner._bounds(layout, set(seed.long_steps), np.zeros(0))
+        solvers = planner._solvers_for(layout, scene.foot)
+        out: dict[str, Any] = {"status": "failed", "verified": False, "reached": False, "steps": seed.n,
+                               "solve_ms": math.nan, "solver": "", "iterations": 0}
+        for name in planner._order(False):
+            res = solvers.solve(name, P, lbx, ubx, seed.x0)
+            if not res.success:
+                continue
+            steps, ver, exy, eth = planner._check(scene, layout, res, set(seed.long_steps))
+            reached = ver.ok and exy <= cfg.goal_tolerance_xy and eth <= cfg.goal_tolerance_theta
+            out = {"status": res.status, "verified": ver.ok, "reached": reached, "steps": len(steps),
+                   "solve_ms": res.solve_ms, "solver": name, "iterations": res.iterations,
+                   "goal_error": [exy, eth]}
+            if reached:
+                break
+        rows.append(row | out | {"time_ms": r.time_ms + (out["solve_ms"] if out["reached"] else 0.0)})
+        if progress:
+            progress(f"{tr.name()}: search {len(r.footsteps)} steps {r.time_ms:.0f} ms, NLP {out['status']} "
+                     f"{out['solver']} {out['iterations']} it {out['solve_ms']:.0f} ms reached={out['reached']}")
+    return {"rows": rows, "summary": {"count": len(rows), "reached": sum(bool(r.get("reached")) for r in rows),
+                                      "solve_ms": _percentiles([r["solve_ms"] for r in rows if r.get("reached")]),
+                                      "search_plus_solve_ms": _percentiles([r["time_ms"] for r in rows
+                                                                            if r.get("reached")])}}
+
+
 def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for reach in (True, False):
@@ -386,6 +451,52 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def plot_traps(path: Path, seed: int = 0) -> None:
+    """One figure of the search's plans on a trap of each kind (``seed``), saved as a PNG to ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, Polygon
+
+    from stepopt.footsteps.search import FootstepSearch
+    from stepopt.geometry.obstacles import Bar, CircleHole, PolygonHole
+    from stepopt.planner.config import PlannerConfig
+    from stepopt.scene import StanceGoal
+
+    cfg = PlannerConfig()
+    search = FootstepSearch(cfg.bounds, cfg.margins)
+    fig, axes = plt.subplots(2, 3, figsize=(13, 8.5), dpi=80)
+    for ax, kind in zip(axes.ravel(), KINDS, strict=True):
+        trap = make_trap(kind, seed)
+        scene = trap.parsed()
+        goals = [StanceGoal(g["x"], g["y"], g["theta"])
+                 for g in ([trap.scene["goal"]] if not trap.goals else [trap.goals[0], trap.goals[-1]])]
+        for o in scene.obstacles:
+            if isinstance(o, CircleHole):
+                ax.add_patch(Circle((o.x, o.y), o.radius, color="0.3", alpha=0.8))
+            elif isinstance(o, PolygonHole):
+                ax.add_patch(Polygon(np.array(o.vertices), closed=True, color="0.3", alpha=0.8))
+            elif isinstance(o, Bar):
+                ax.plot([o.x0, o.x1], [o.y0, o.y1], color="#ff7f0e", lw=4, solid_capstyle="round")
+        notes = []
+        for goal, colour in zip(goals, ("#1f77b4", "#2ca02c"), strict=False):
+            r = search.search(scene.with_goal(goal))
+            notes.append(f"{r.status}, {len(r.footsteps)} steps, {r.expanded} expanded, {r.time_ms:.0f} ms")
+            for f in r.footsteps:
+                ax.add_patch(Polygon(scene.foot.corners(f.pose), closed=True, alpha=0.45, fc=colour, ec=colour))
+            ax.plot(goal.x, goal.y, "*", color=colour, ms=14, mec="k")
+        for pose in (scene.left, scene.right):
+            ax.add_patch(Polygon(scene.foot.corners(pose), closed=True, fill=False, ls="--", ec="k"))
+        ax.set_title(f"{kind}\n" + "\n".join(notes), fontsize=9)
+        ax.set_aspect("equal")
+        ax.autoscale_view()
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``stepopt bench traps``: write trap scenes, or benchmark the search (and the planner) on them."""
     ap = argparse.ArgumentParser(prog="stepopt bench traps", description=__doc__.split("\n")[0])
@@ -394,10 +505,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--write", type=Path, help="write the scenes into this directory and exit")
     ap.add_argument("--planner", type=int, default=0, help="also run the NLP-only planner on this many scenes")
+    ap.add_argument("--seeded", type=int, default=0,
+                    help="also solve the NLP seeded by the search on this many scenes (phase-1 experiment)")
     ap.add_argument("--json", type=Path, help="write the results to this file")
+    ap.add_argument("--figure", type=Path, help="draw the search's plans on one trap of each kind into this PNG")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     traps = trap_suite(args.count, args.seed) + trap_suite(args.unreachable, args.seed, kinds=("enclosed",))
+    if args.figure:
+        plot_traps(args.figure, args.seed)
+        return 0
     if args.write:
         for tr in traps:
             write_scene(tr, args.write)
@@ -409,6 +526,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         step = max(1, args.count // args.planner)
         sample = traps[: args.count][::step][: args.planner] + traps[args.count:][: max(1, args.planner // 10)]
         result["planner"] = bench_planner(sample, say)
+    if args.seeded:
+        step = max(1, args.count // args.seeded)
+        result["seeded"] = bench_seeded(traps[: args.count][::step][: args.seeded], say)
     print(json.dumps({k: v["summary"] for k, v in result.items()}, indent=1))
     if args.json:
         args.json.write_text(json.dumps(result, indent=1, default=float) + "\n")

@@ -422,7 +422,7 @@ class GuideParams:
         cell: Cell of the coarse ``(x, y)`` grid [m].
         headings: Heading bins.
         forward, backward, sideways: Stance displacement of one step of each kind [m].
-        turn_cost: Steps to turn the stance by one heading bin in place.
+        turn_rate: Turn of the stance per step, in place [rad] (``(dθ_out + dθ_in)/2``).
         clearance: The stance centre keeps this far beyond the sole-centre region ``F`` [m]
             (about half the nominal stance width).
     """
@@ -432,8 +432,13 @@ class GuideParams:
     forward: float = 0.24
     backward: float = 0.14
     sideways: float = 0.10
-    turn_cost: float = 1.4
+    turn_rate: float = 0.275
     clearance: float = 0.095
+
+    @property
+    def turn_cost(self) -> float:
+        """Steps to turn by one heading bin in place."""
+        return (2.0 * math.pi / self.headings) / self.turn_rate
 
 
 @dataclass(frozen=True)
@@ -460,7 +465,7 @@ def guide_field(raster: FreeRaster, goal: FloatArray, goal_radius: float, params
     """The :class:`GuideField`: Dijkstra on the reversed move graph from the goal cells (SciPy).
 
     Moves from heading ``φ``: a step forward, backward or to either side (cost 1 each), a turn by one
-    bin in place (``turn_cost``), and a step forward while turning by one bin (cost 1 +
+    bin in place (``turn_cost``), and 0.7 of a step forward while turning by one bin (cost 1 +
     ``turn_cost``/2). A cell is free when its centre is at least ``clearance`` beyond ``F`` (the
     fine raster's distance transform).
     """

@@ -47,36 +47,37 @@ FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
-class _Group:
-    """Obstacles of one vertex count: indices into the set, vertices ``(k, m, 2)``, radii ``(k,)``."""
-
-    index: NDArray[np.intp]
-    vertices: FloatArray
-    radii: FloatArray
-
-
-@dataclass(frozen=True)
 class RoundedPolygons:
-    """``K`` rounded convex polygons ``(V_k, r_k)``, grouped by vertex count for vectorized queries.
+    """``K`` rounded convex polygons ``(V_k, r_k)`` as padded arrays, for vectorized queries.
 
-    Build it once per scene with :meth:`from_obstacles` (or :meth:`from_arrays`) and query it
-    with :func:`rect_polygon_distances` / :func:`rect_polygon_overlaps`.
+    Every polygon is counter-clockwise and padded to the largest vertex count ``M`` by repeating
+    its last vertex (the repeated vertices add zero-length edges, which change no distance and
+    separate nothing). Build it once per scene with :meth:`from_obstacles` (or
+    :meth:`from_arrays`) and query it with :func:`rect_polygon_distances` /
+    :func:`rect_polygon_overlaps`.
 
     Attributes:
-        groups: One group per distinct vertex count.
-        count: Number of polygons ``K``.
+        vertices: ``(K, M, 2)`` [m].
+        edges: ``(K, M, 2)``: ``V_{i+1} - V_i`` (cyclic) [m].
+        radii: ``(K,)`` [m].
         centres: Centre of each polygon's bounding circle ``(K, 2)`` [m].
         reach: Radius of each bounding circle, rounding included ``(K,)`` [m].
     """
 
-    groups: tuple[_Group, ...]
-    count: int
+    vertices: FloatArray
+    edges: FloatArray
+    radii: FloatArray
     centres: FloatArray
     reach: FloatArray
 
+    @property
+    def count(self) -> int:
+        """Number of polygons ``K``."""
+        return int(self.radii.size)
+
     @classmethod
     def from_arrays(cls, polygons: Sequence[tuple[ArrayLike, float]]) -> RoundedPolygons:
-        """From ``(V, r)`` pairs: ``V`` (m×2, counter-clockwise, m ≥ 1) [m] and ``r ≥ 0`` [m].
+        """From ``(V, r)`` pairs: ``V`` (m×2, convex, m ≥ 1; clockwise ones are reversed) [m] and ``r ≥ 0`` [m].
 
         Raises:
             SceneError: a polygon has no vertex, a non-finite coordinate or a negative radius.
@@ -95,17 +96,18 @@ class RoundedPolygons:
                     v = v[::-1].copy()  # the SAT edge test needs outward normals: counter-clockwise
             verts.append(v)
             radii.append(float(r))
-        by_m: dict[int, list[int]] = {}
+        M = max((v.shape[0] for v in verts), default=1)
+        V = np.zeros((len(verts), M, 2))
+        E = np.zeros((len(verts), M, 2))
         for k, v in enumerate(verts):
-            by_m.setdefault(v.shape[0], []).append(k)
-        groups = tuple(
-            _Group(np.array(ks, dtype=np.intp), np.stack([verts[k] for k in ks]), np.array([radii[k] for k in ks]))
-            for _, ks in sorted(by_m.items())
-        )
+            m = v.shape[0]
+            V[k, :m] = v
+            V[k, m:] = v[-1]
+            E[k, :m] = np.roll(v, -1, axis=0) - v  # the last real edge closes the polygon; padding edges are 0
         centres = np.array([0.5 * (v.min(axis=0) + v.max(axis=0)) for v in verts]).reshape(-1, 2)
         reach = np.array([float(np.max(np.linalg.norm(v - c, axis=1))) + r
                           for v, c, r in zip(verts, centres, radii, strict=True)])
-        return cls(groups, len(verts), centres, reach)
+        return cls(V, E, np.array(radii), centres, reach)
 
     @classmethod
     def from_obstacles(cls, obstacles: Sequence[Obstacle]) -> RoundedPolygons:
@@ -114,11 +116,9 @@ class RoundedPolygons:
 
     def subset(self, keep: Sequence[int]) -> RoundedPolygons:
         """The polygons ``keep`` (indices into this set), renumbered ``0 … len(keep)-1`` in that order."""
-        flat: dict[int, tuple[FloatArray, float]] = {}
-        for g in self.groups:
-            for j, k in enumerate(g.index):
-                flat[int(k)] = (g.vertices[j], float(g.radii[j]))
-        return RoundedPolygons.from_arrays([flat[int(k)] for k in keep])
+        idx = np.asarray(keep, dtype=np.intp)
+        return RoundedPolygons(self.vertices[idx], self.edges[idx], self.radii[idx], self.centres[idx],
+                               self.reach[idx])
 
 
 def rect_corners(poses: ArrayLike, half_extents: tuple[float, float]) -> FloatArray:
@@ -134,36 +134,43 @@ def rect_corners(poses: ArrayLike, half_extents: tuple[float, float]) -> FloatAr
     return np.stack([P[:, 0:1] + c * u - s * v, P[:, 1:2] + s * u + c * v], axis=-1)
 
 
-def _box_polygon(a: float, b: float, qx: FloatArray, qy: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """Squared distance and overlap of the box ``[-a, a] × [-b, b]`` and convex polygons in its frame.
+def _box_polygon(a: float, b: float, qx: FloatArray, qy: FloatArray, ex: FloatArray, ey: FloatArray
+                 ) -> FloatArray:
+    """Squared distance (0 on overlap) of the box ``[-a, a] × [-b, b]`` and convex polygons in its frame.
 
-    ``qx, qy`` ``(..., m)``: the polygons' vertices in the box frame, counter-clockwise. SAT axes:
-    the box axes (the polygon's x or y range misses ``[-a, a]`` or ``[-b, b]``) and the outward
-    edge normals ``n_i = (e_y, -e_x)``, which separate when ``-n_i·q_i - (a |n_x| + b |n_y|) > 0``
-    (the box's lowest projection lies beyond the edge). Distance when apart: the least of the
-    vertices' point-to-box distances ``|max(|q| - (a, b), 0)|`` and the box corners' distances to
-    the edges.
+    ``qx, qy`` ``(..., m)``: the polygons' vertices in the box frame, counter-clockwise; ``ex, ey``:
+    their edges ``q_{i+1} - q_i``. SAT axes: the box axes (the polygon's x or y range misses
+    ``[-a, a]`` or ``[-b, b]``) and the outward edge normals ``n_i = (e_y, -e_x)``, which separate
+    when ``-n_i·q_i - (a |n_x| + b |n_y|) > 0`` (the box's lowest projection lies beyond the edge).
+    Distance when apart: the least of the vertices' point-to-box distances
+    ``|max(|q| - (a, b), 0)|`` and the box corners' distances to the edges.
     """
-    ex, ey = np.roll(qx, -1, axis=-1) - qx, np.roll(qy, -1, axis=-1) - qy
     sep = ((qx.min(axis=-1) > a) | (qx.max(axis=-1) < -a) | (qy.min(axis=-1) > b) | (qy.max(axis=-1) < -b)
-           | np.any(-(ey * qx - ex * qy) - (a * np.abs(ey) + b * np.abs(ex)) > 0.0, axis=-1))
-    dx, dy = np.maximum(np.abs(qx) - a, 0.0), np.maximum(np.abs(qy) - b, 0.0)
+           | ((ex * qy - ey * qx - a * np.abs(ey) - b * np.abs(ex)) > 0.0).any(axis=-1))
+    dx = np.maximum(np.abs(qx) - a, 0.0)
+    dy = np.maximum(np.abs(qy) - b, 0.0)
     d2 = (dx * dx + dy * dy).min(axis=-1)
     ee = ex * ex + ey * ey
-    inv = 1.0 / np.where(ee > 0.0, ee, 1.0)
-    for cx, cy in ((a, b), (-a, b), (-a, -b), (a, -b)):
-        wx, wy = cx - qx, cy - qy
-        t = np.clip((wx * ex + wy * ey) * inv, 0.0, 1.0)
-        rx, ry = wx - t * ex, wy - t * ey
-        d2 = np.minimum(d2, (rx * rx + ry * ry).min(axis=-1))
-    return np.where(sep, d2, 0.0), ~sep
+    inv = (1.0 / np.where(ee > 0.0, ee, 1.0))[..., None]
+    cx = np.array([a, -a, -a, a])
+    cy = np.array([b, b, -b, -b])
+    wx, wy = cx - qx[..., None], cy - qy[..., None]  # (..., m, 4): corner minus edge start
+    exx, eyy = ex[..., None], ey[..., None]
+    t = np.clip((wx * exx + wy * eyy) * inv, 0.0, 1.0)
+    rx, ry = wx - t * exx, wy - t * eyy
+    d2 = np.minimum(d2, (rx * rx + ry * ry).min(axis=(-2, -1)))
+    return np.where(sep, d2, 0.0)
 
 
-def _to_box_frame(P: FloatArray, V: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Vertices ``V`` ``(..., m, 2)`` in the frames of poses ``P`` ``(..., 3)``: ``R(-θ) (v - c)``."""
+def _in_frames(P: FloatArray, V: FloatArray, E: FloatArray
+               ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Vertices ``V`` and edges ``E`` ``(..., m, 2)`` in the frames of poses ``P`` ``(..., 3)``.
+
+    ``R(-θ) (v - c)`` and ``R(-θ) e``.
+    """
     c, s = np.cos(P[..., 2])[..., None], np.sin(P[..., 2])[..., None]
     wx, wy = V[..., 0] - P[..., 0:1], V[..., 1] - P[..., 1:2]
-    return c * wx + s * wy, -s * wx + c * wy
+    return c * wx + s * wy, -s * wx + c * wy, c * E[..., 0] + s * E[..., 1], -s * E[..., 0] + c * E[..., 1]
 
 
 def rect_polygon_distances(poses: ArrayLike, half_extents: tuple[float, float],
@@ -174,22 +181,19 @@ def rect_polygon_distances(poses: ArrayLike, half_extents: tuple[float, float],
     ``distance(polygon, core) - r``; ``≤ 0`` means touching or overlapping.
     """
     P = np.asarray(poses, dtype=float).reshape(-1, 3)
-    a, b = half_extents
-    out = np.empty((P.shape[0], polygons.count))
-    for g in polygons.groups:
-        qx, qy = _to_box_frame(P[:, None, :], g.vertices[None])
-        d2, _ = _box_polygon(a, b, qx, qy)
-        out[:, g.index] = np.sqrt(d2) - g.radii[None, :]
-    return out
+    if polygons.count == 0:
+        return np.zeros((P.shape[0], 0))
+    qx, qy, ex, ey = _in_frames(P[:, None, :], polygons.vertices[None], polygons.edges[None])
+    return np.sqrt(_box_polygon(half_extents[0], half_extents[1], qx, qy, ex, ey)) - polygons.radii[None, :]
 
 
 def rect_polygon_overlaps(poses: ArrayLike, half_extents: tuple[float, float],
                           polygons: RoundedPolygons, margin: float = 0.0) -> NDArray[np.bool_]:
     """``(N, K)``: whether rectangle ``i`` comes closer than ``margin`` [m] to rounded polygon ``k``.
 
-    ``D[i, k] < margin`` with ``D`` from :func:`rect_polygon_distances`, except that touching
-    (``D = 0``, or ``-r``) counts as closer for ``margin = 0``. Pairs whose bounding circles are at
-    least ``margin`` apart are answered without the exact test.
+    ``D[i, k] < margin`` with ``D`` from :func:`rect_polygon_distances` (``D <= 0``, touching, for
+    ``margin = 0``). Pairs whose bounding circles are further apart than ``margin`` are answered
+    without the exact test.
     """
     P = np.asarray(poses, dtype=float).reshape(-1, 3)
     a, b = half_extents
@@ -198,17 +202,12 @@ def rect_polygon_overlaps(poses: ArrayLike, half_extents: tuple[float, float],
         return out
     gap = (np.hypot(P[:, None, 0] - polygons.centres[None, :, 0], P[:, None, 1] - polygons.centres[None, :, 1])
            - polygons.reach[None] - math.hypot(a, b))
-    near = gap <= margin
-    if not near.any():
+    ii, jj = np.nonzero(gap <= margin)
+    if ii.size == 0:
         return out
-    for g in polygons.groups:
-        ii, jj = np.nonzero(near[:, g.index])
-        if ii.size == 0:
-            continue
-        qx, qy = _to_box_frame(P[ii], g.vertices[jj])
-        d2, _ = _box_polygon(a, b, qx, qy)
-        dist = np.sqrt(d2) - g.radii[jj]
-        out[ii, g.index[jj]] = dist < margin if margin > 0.0 else dist <= 0.0
+    qx, qy, ex, ey = _in_frames(P[ii], polygons.vertices[jj], polygons.edges[jj])
+    dist = np.sqrt(_box_polygon(a, b, qx, qy, ex, ey)) - polygons.radii[jj]
+    out[ii, jj] = dist < margin if margin > 0.0 else dist <= 0.0
     return out
 
 
@@ -220,9 +219,17 @@ def rect_rect_distances(poses_a: ArrayLike, poses_b: ArrayLike, half_extents: tu
     Pa = np.asarray(poses_a, dtype=float).reshape(-1, 3)
     Pb = np.asarray(poses_b, dtype=float).reshape(-1, 3)
     Pa, Pb = np.broadcast_arrays(Pa, Pb)
-    qx, qy = _to_box_frame(Pa, rect_corners(Pb, half_extents))
-    d2, _ = _box_polygon(half_extents[0], half_extents[1], qx, qy)
-    return np.sqrt(d2)
+    # B's corners and edges directly in A's frame: pose of B relative to A, then its local corners
+    c, s = np.cos(Pa[:, 2]), np.sin(Pa[:, 2])
+    dx, dy = Pb[:, 0] - Pa[:, 0], Pb[:, 1] - Pa[:, 1]
+    rx, ry, rt = c * dx + s * dy, -s * dx + c * dy, Pb[:, 2] - Pa[:, 2]
+    a, b = half_extents
+    u = np.array([a, -a, -a, a])
+    v = np.array([b, b, -b, -b])
+    cr, sr = np.cos(rt)[:, None], np.sin(rt)[:, None]
+    qx, qy = rx[:, None] + cr * u - sr * v, ry[:, None] + sr * u + cr * v
+    ex, ey = np.roll(qx, -1, axis=1) - qx, np.roll(qy, -1, axis=1) - qy
+    return np.sqrt(_box_polygon(a, b, qx, qy, ex, ey))
 
 
 def rect_halfplane_clearance(poses: ArrayLike, half_extents: tuple[float, float],
