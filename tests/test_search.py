@@ -20,6 +20,7 @@ import pytest
 
 from stepopt.bench.traps import KINDS, make_trap, trap_suite
 from stepopt.errors import SceneError
+from stepopt.footsteps.chain import relative_parameters
 from stepopt.footsteps.lattice import LatticeParams, StepRules, body_samples, build_lattice
 from stepopt.footsteps.reach import (
     Grid,
@@ -154,6 +155,11 @@ def test_successors_pass_the_plan_verification(default: FootstepSearch) -> None:
             checked += 1
             crossings += int(f == AFTER)
     assert checked > 300 and crossings > 0
+    # a stride only follows a short step: states whose last step was long have none
+    long_last = [k for k in reached if problem.pose_of(k)[2] == 0 and abs(problem.pose_of(k)[1][0] - bar[0]) < 0.45]
+    assert long_last
+    for key in long_last:
+        assert not (problem.successors(key)[2] == AFTER).any()
 
 
 # ------------------------------------------------------------------ optimality
@@ -192,6 +198,31 @@ def test_heuristic_is_admissible_on_random_states(exact: FootstepSearch) -> None
             h, _ = problem.heuristic(pose[0:1], pose[1:2], pose[2:3], si, flag)
             assert h[0] <= want
     assert finite >= 2
+
+
+@pytest.mark.parametrize("name", ["trap_u_wall_000", "trap_gap_wall_000", "trap_zigzag_000", "trap_bar_holes_000",
+                                  None])
+def test_the_bound_never_exceeds_the_steps_left_on_found_plans(default: FootstepSearch, name: str | None) -> None:
+    """Along any feasible plan, the steps left bound the fewest steps left, so the heuristic must not exceed them
+    (traps: the reachability bound at work; ``None``: a 3 m walk in the open, where the distance bounds are tight)."""
+    scene = (load_scene(ROOT / "models/scenes" / f"{name}.json") if name
+             else stance_scene((3.0, 0.4, 0.3)))
+    result = default.search(scene)
+    assert result.status == "found"
+    problem = default.problem(scene)
+    steps = list(result.footsteps)
+    support = scene.start_pose("right" if steps[0].side == "left" else "left")
+    q = relative_parameters(support, np.array([f.pose for f in steps])).reshape(-1, 3)
+    strides = result.crossing_steps
+    n = len(steps)
+    worst = 0.0
+    for i, f in enumerate(steps):
+        flag = AFTER if i in strides else (1 if problem.nb and q[i, 0] <= BOUNDS.dx_max_beside_bar + 1e-9 else 0)
+        h, _ = problem.heuristic(np.array([f.x]), np.array([f.y]), np.array([f.theta]), 0 if f.side == "left" else 1,
+                                 flag)
+        assert h[0] <= n - 1 - i
+        worst = max(worst, h[0] / max(n - 1 - i, 1))
+    assert worst > 0.5  # and it is not vacuous
 
 
 def test_step_extents_bound_random_valid_steps() -> None:
@@ -264,31 +295,38 @@ def test_progress_and_turn_bounds_hold_on_greedy_walks(bars: bool) -> None:
 
 
 def test_reach_field_bound_holds_for_walks_around_a_hole() -> None:
-    """For random walks of valid steps that keep every sole off the holes, G(start) ≤ m (κ D_1 + √2 h)."""
+    """For walks of valid steps pushing past holes (every sole off them), G(start) ≤ m (κ D_1 + √2 h)."""
     ext = StepExtents.from_bounds(BOUNDS)
     rules = StepRules(BOUNDS, FOOT, CFG.margins.feet)
-    holes = [CircleHole(0.6, 0.0, 0.25), CircleHole(0.6, 0.6, 0.2)]
+    holes = [CircleHole(0.8, 0.5, 0.25), CircleHole(1.7, -0.5, 0.2)]  # beside the way: walks push past them
     from stepopt.geometry.sat import RoundedPolygons, rect_polygon_overlaps
     rp = RoundedPolygons.from_obstacles(holes)
     rng = np.random.default_rng(5)
-    grid = Grid((-1.5, -1.5), 0.04, (90, 90))
+    grid = Grid((-0.5, -1.5), 0.04, (115, 76))
     ordinary, _ = body_samples(BOUNDS, "left", LatticeParams(headings=96, dx_samples=9, dy_samples=5))
+    walks = 0
     for _ in range(25):
         p = np.array([0.0, -0.095, rng.uniform(-0.5, 0.5)])
         side, poses = "left", [p]
-        for _ in range(int(rng.integers(4, 12))):
+        for _ in range(int(rng.integers(8, 15))):
             q = ordinary if side == "left" else ordinary * np.array([1.0, -1.0, -1.0])
             q = q[rules.valid(side, q)]
             P = np.array([compose(p, qi) for qi in q])
             P = P[~rect_polygon_overlaps(P, FOOT.half_extents, rp, CFG.margins.obstacle).any(axis=1)]
-            p = P[rng.integers(len(P))]
+            if len(P) == 0:
+                break
+            p = P[int(np.argmax(P[:, 0] + 0.05 * rng.standard_normal(len(P))))]  # push on towards +x
             poses.append(p)
             side = "right" if side == "left" else "left"
+        if len(poses) < 3:
+            continue
+        walks += 1
         goal = 0.5 * (poses[-1][:2] + poses[-2][:2])
         start = np.array([poses[0][:2]])
         raster = free_raster(grid, holes, FOOT.width / 2 + CFG.margins.obstacle, start)
         field = reach_field(raster, 0.5 * ext.d_1, ext.d_1, goal, 0.5 * ext.d_1, start)
         assert field.lookup(start[:, 0], start[:, 1])[0] <= (len(poses) - 1) * field.per_step
+    assert walks >= 15
 
 
 # ------------------------------------------------------------------ unreachable
@@ -302,12 +340,71 @@ def test_an_enclosed_goal_is_unreachable_before_any_search(default: FootstepSear
 
 def test_unreachable_when_the_lattice_is_exhausted(exact: FootstepSearch) -> None:
     """A goal inside a ring too thin for the relaxation to see, yet not crossable: every state explored, no path."""
-    ring = [{"type": "circle_hole", "x": 0.9 + 0.34 * math.cos(a), "y": 0.34 * math.sin(a), "radius": 0.1}
-            for a in np.linspace(0, 2 * math.pi, 13)[:-1]]
-    scene = stance_scene((0.9, 0.0, 0.0), ring)
-    result = exact.search(scene)
-    assert result.status == "unreachable" and result.proof in ("lattice", "enclosed")
-    assert ("unreachable" in result.reason and result.expanded > 0) or result.proof == "enclosed"
+    ring = [{"type": "circle_hole", "x": 0.9 + 0.34 * math.cos(a), "y": 0.34 * math.sin(a), "radius": 0.06}
+            for a in np.linspace(0, 2 * math.pi, 24)[:-1]]
+    result = exact.search(stance_scene((0.9, 0.0, 0.0), ring))
+    assert result.status == "unreachable" and result.proof == "lattice" and result.expanded > 1000
+    assert "every lattice state" in result.reason
+
+
+def test_a_wall_beyond_the_region_is_unreachable_only_within_it(default: FootstepSearch) -> None:
+    """A wall longer than the search region: no path inside it, but the proof does not claim an enclosure."""
+    wall = {"type": "polygon_hole", "vertices": [[1.0, -5.0], [1.6, -5.0], [1.6, 5.0], [1.0, 5.0]]}
+    result = default.search(stance_scene((2.5, 0.0, 0.0), [wall]))
+    assert result.status == "unreachable" and result.proof == "relaxed" and result.expanded == 0
+    assert "within 1.5 m of the start and goal" in result.reason
+
+
+def test_relaxed_free_cells_hold_every_step_segment() -> None:
+    """Two consecutive soles clear of small holes (one may sit between the feet): every point of the segment
+    between their centres is in a free cell of the relaxed reachability (its dilation is what makes it a bound)."""
+    from stepopt.geometry.sat import RoundedPolygons, rect_polygon_overlaps
+
+    ext = StepExtents.from_bounds(BOUNDS)
+    rules = StepRules(BOUNDS, FOOT, CFG.margins.feet)
+    rng = np.random.default_rng(8)
+    holes = [CircleHole(float(x), float(y), 0.04) for x, y in rng.uniform(-0.8, 0.8, (12, 2))]
+    rp = RoundedPolygons.from_obstacles(holes)
+    raster = free_raster(Grid((-1.2, -1.2), 0.04, (61, 61)), holes, FOOT.width / 2 + CFG.margins.obstacle,
+                         np.zeros((0, 2)))
+    field = reach_field(raster, 0.5 * ext.d_1, ext.d_1, np.zeros(2), 0.2, np.zeros((0, 2)))
+    ordinary, _ = body_samples(BOUNDS, "left", LatticeParams(headings=64, dx_samples=7, dy_samples=4))
+    q = ordinary[rules.valid("left", ordinary)]
+    P = np.column_stack([rng.uniform(-0.9, 0.9, (4000, 2)), rng.uniform(-math.pi, math.pi, 4000)])
+    Q = q[rng.integers(len(q), size=4000)]
+    P2 = np.array([compose(p, qq) for p, qq in zip(P, Q, strict=True)])
+    clear = ~(rect_polygon_overlaps(P, FOOT.half_extents, rp, CFG.margins.obstacle).any(axis=1)
+              | rect_polygon_overlaps(P2, FOOT.half_extents, rp, CFG.margins.obstacle).any(axis=1))
+    t = np.linspace(0.0, 1.0, 25)
+    pts = P[clear, None, :2] + t[None, :, None] * (P2[clear, None, :2] - P[clear, None, :2])
+    i, j = field.grid.cell(pts[..., 0].ravel(), pts[..., 1].ravel())
+    assert clear.sum() > 500
+    assert field.free[i, j].all()
+
+
+def test_closings_end_on_the_goal_stance(default: FootstepSearch) -> None:
+    """Every closing offered from states around the goal, whatever their heading, makes a stance at the goal."""
+    goal = (0.6, 0.2, 2.5)
+    scene = stance_scene(goal)
+    problem = default.problem(scene)
+    rng = np.random.default_rng(9)
+    offered = 0
+    for _ in range(1500):
+        x, y = goal[0] + rng.uniform(-0.3, 0.3), goal[1] + rng.uniform(-0.3, 0.3)
+        th = goal[2] + (math.pi if rng.random() < 0.5 else 0.0) + rng.uniform(-0.4, 0.4)  # facing it or away
+        ix = int(round(x / problem.h)) - problem.i0
+        iy = int(round(y / problem.h)) - problem.j0
+        k = int(round(th / problem.dth)) % problem.K
+        key = int(problem.encode(ix, iy, k, int(rng.integers(2)), 0, 0))
+        si, pose, _, _ = problem.pose_of(key)
+        for _, tail in problem.closings(key):
+            soles = [pose] + [p for _, p in tail]
+            steps = [Footstep(("left", "right")[s_], *p) for s_, p in tail]
+            first = Footstep(("left", "right")[si], *pose)
+            exy, eth = goal_error([first, *steps], scene) if len(tail) == 1 else goal_error(steps, scene)
+            assert exy <= CFG.goal_tolerance_xy + 1e-9 and eth <= CFG.goal_tolerance_theta + 1e-9, soles
+            offered += 1
+    assert offered > 20
 
 
 def test_hand_goals_are_refused(default: FootstepSearch) -> None:
@@ -328,6 +425,13 @@ def test_each_trap_kind_gets_a_verified_plan_to_the_goal(default: FootstepSearch
     exy, eth = goal_error(steps, scene)
     assert exy <= CFG.goal_tolerance_xy and eth <= CFG.goal_tolerance_theta
     assert (len(result.crossings) > 0) == ("bar" in name)
+    # the NLP's bar rules the verification leaves out: the stride is neither the first nor the last step,
+    # and the steps beside it stay short
+    support = scene.start_pose("right" if steps[0].side == "left" else "left")
+    q = relative_parameters(support, np.array([f.pose for f in steps])).reshape(-1, 3)
+    for _, j in result.crossings:
+        assert 1 <= j <= len(steps) - 2
+        assert q[j - 1, 0] <= CFG.bounds.dx_max_beside_bar + 1e-9 and q[j + 1, 0] <= CFG.bounds.dx_max_beside_bar + 1e-9
 
 
 def test_the_moving_goal_switches_sides_of_the_hole(default: FootstepSearch) -> None:

@@ -322,12 +322,14 @@ class ReachField:
         per_step: ``κ D + √2 h`` [m]: a step shortens ``G`` by at most this.
         enclosed: The goal's free component or the start's does not touch the grid border, so
             ``G = ∞`` at the start proves there is no footstep sequence at all.
+        free: The cells that may meet ``R`` (module docstring, 4).
     """
 
     grid: Grid
     distance: FloatArray
     per_step: float
     enclosed: bool
+    free: NDArray[np.bool_]
 
     def lookup(self, x: FloatArray, y: FloatArray) -> FloatArray:
         i, j = self.grid.cell(x, y)
@@ -411,7 +413,7 @@ def reach_field(raster: FreeRaster, reach: float, per_step_length: float, goal_x
     start_labels = np.unique(lab[si, sj])
     enclosed = bool(goal_labels.size == 0 or not np.isin(goal_labels, border).any()
                     or not np.isin(start_labels, border).any())
-    return ReachField(grid, G, KAPPA * per_step_length + math.sqrt(2.0) * grid.h, enclosed)
+    return ReachField(grid, G, KAPPA * per_step_length + math.sqrt(2.0) * grid.h, enclosed, free)
 
 
 @dataclass(frozen=True)
