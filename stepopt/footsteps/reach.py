@@ -62,8 +62,8 @@ from typing import Any
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import label
-from scipy.sparse import coo_matrix
+from scipy.ndimage import label, minimum_filter
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from stepopt.footsteps.bounds import StepBounds
@@ -427,6 +427,8 @@ class GuideParams:
         turn_rate: Turn of the stance per step, in place [rad] (``(dθ_out + dθ_in)/2``).
         clearance: The stance centre keeps this far beyond the sole-centre region ``F`` [m]
             (about half the nominal stance width).
+        fill_rings: Cells the model cannot reach get the value of the nearest reached one within this many
+            rings of cells, plus one step per ring (a real stance may stand where the model's does not).
     """
 
     cell: float = 0.08
@@ -436,6 +438,7 @@ class GuideParams:
     sideways: float = 0.10
     turn_rate: float = 0.275
     clearance: float = 0.095
+    fill_rings: int = 3
 
     @property
     def turn_cost(self) -> float:
@@ -462,14 +465,20 @@ class GuideField:
         return self.steps[i, j, a]
 
 
-def guide_field(raster: FreeRaster, goal: FloatArray, goal_radius: float, params: GuideParams = GuideParams()
-                ) -> GuideField:
-    """The :class:`GuideField`: Dijkstra on the reversed move graph from the goal cells (SciPy).
+def guide_field(raster: FreeRaster, sources: FloatArray, params: GuideParams = GuideParams()) -> GuideField:
+    """The :class:`GuideField`: Dijkstra on the reversed move graph from the goal's sources (SciPy).
 
     Moves from heading ``φ``: a step forward, backward or to either side (cost 1 each), a turn by one
     bin in place (``turn_cost``), and 0.7 of a step forward while turning by one bin (cost 1 +
     ``turn_cost``/2). A cell is free when its centre is at least ``clearance`` beyond ``F`` (the
-    fine raster's distance transform).
+    fine raster's distance transform), or holds a source.
+
+    ``sources`` (k×4): virtual stance centres ``(x, y)`` [m], headings [rad] and the steps left
+    from there: where a plan may close on the goal stance (the search's exact closings, one or two
+    steps), so the guide's goal is where a plan can really end, not a disc about the goal.
+
+    The reversed graph has a fixed out-degree (one entry per move kind, masked moves point back at
+    the virtual source with an infinite weight), so it is laid out as CSR directly, without sorting.
     """
     h = params.cell
     A = params.headings
@@ -485,41 +494,51 @@ def guide_field(raster: FreeRaster, goal: FloatArray, goal_radius: float, params
     ci = np.clip(np.rint((X - (lo[0] + 0.5 * px)) / px).astype(int), 0, depth.shape[1] - 1)
     cj = np.clip(np.rint((Y - (lo[1] + 0.5 * px)) / px).astype(int), 0, depth.shape[0] - 1)
     free = depth[cj, ci] >= params.clearance
-    at_goal = np.hypot(X - goal[0], Y - goal[1]) <= goal_radius + h
-    free |= at_goal
+    src = np.asarray(sources, dtype=float).reshape(-1, 4)
+    si, sj = grid.cell(src[:, 0], src[:, 1])
+    sa = np.rint(np.mod(src[:, 2], 2.0 * math.pi) * (A / (2.0 * math.pi))).astype(np.int64) % A
+    free[si, sj] = True
     nx, ny = shape
     n = nx * ny * A
-    idx = np.arange(n).reshape(nx, ny, A)
-    rows, cols, w = [], [], []
     phi = np.arange(A) * 2.0 * math.pi / A
     kinds = [(params.forward, 0.0, 0, 1.0), (-params.backward, 0.0, 0, 1.0), (0.0, params.sideways, 0, 1.0),
              (0.0, -params.sideways, 0, 1.0), (0.0, 0.0, 1, params.turn_cost), (0.0, 0.0, -1, params.turn_cost),
              (0.7 * params.forward, 0.0, 1, 1.0 + 0.5 * params.turn_cost),
              (0.7 * params.forward, 0.0, -1, 1.0 + 0.5 * params.turn_cost)]
-    for a in range(A):
-        c, s = math.cos(phi[a]), math.sin(phi[a])
-        for fx, fy, da, cost in kinds:
-            di, dj = int(round((c * fx - s * fy) / h)), int(round((s * fx + c * fy) / h))
-            a2 = (a + da) % A
-            src = idx[max(0, -di): nx - max(0, di), max(0, -dj): ny - max(0, dj), a]
-            dst = idx[max(0, di): nx - max(0, -di) or None, max(0, dj): ny - max(0, -dj) or None, a2]
-            ok = (free[max(0, -di): nx - max(0, di), max(0, -dj): ny - max(0, dj)]
-                  & free[max(0, di): nx - max(0, -di) or None, max(0, dj): ny - max(0, -dj) or None])
-            rows.append(dst[ok])  # reversed: from the move's end to its start
-            cols.append(src[ok])
-            w.append(np.full(int(ok.sum()), cost))
-    # a virtual source joined to the goal cells, at the cost of turning to the goal heading
-    gi, gj = np.nonzero(at_goal & free)
-    dturn = np.abs(np.arctan2(np.sin(phi[None, :] - goal[2]), np.cos(phi[None, :] - goal[2])))
-    turn = dturn / (2.0 * math.pi / A) * params.turn_cost
-    src_rows = np.full(gi.size * A, n)
-    src_cols = idx[gi, gj].reshape(-1)
-    rows.append(src_rows)
-    cols.append(src_cols)
-    w.append(np.broadcast_to(turn, (gi.size, A)).reshape(-1) + 1e-6)
-    graph = coo_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))), shape=(n + 1, n + 1)).tocsr()
+    I = np.arange(nx)[:, None, None]
+    J = np.arange(ny)[None, :, None]
+    av = np.arange(A)[None, None, :]
+    cols = np.empty((nx, ny, A, len(kinds)), dtype=np.int32)
+    w = np.empty((nx, ny, A, len(kinds)))
+    fv = free[:, :, None]
+    for m, (fx, fy, da, cost) in enumerate(kinds):
+        au = (av - da) % A  # the move from (u, a_u) ends at (v, a_v): the reversed edge goes v -> u
+        di = np.rint((np.cos(phi) * fx - np.sin(phi) * fy) / h).astype(np.int64)[au]
+        dj = np.rint((np.sin(phi) * fx + np.cos(phi) * fy) / h).astype(np.int64)[au]
+        ui, uj = I - di, J - dj
+        ok = (ui >= 0) & (ui < nx) & (uj >= 0) & (uj < ny)
+        ok &= fv & free[np.clip(ui, 0, nx - 1), np.clip(uj, 0, ny - 1)]
+        cols[..., m] = np.where(ok, (ui * ny + uj) * A + au, n)
+        w[..., m] = np.where(ok, cost, np.inf)
+    deg = len(kinds)
+    src_cols = (si * ny + sj) * A + sa
+    indptr = np.concatenate([np.arange(0, deg * n + 1, deg), [deg * n + src_cols.size]]).astype(np.int64)
+    data = np.concatenate([w.reshape(-1), src[:, 3] + 1e-6])
+    data[~np.isfinite(data)] = 1e30
+    graph = csr_matrix((data, np.concatenate([cols.reshape(-1), src_cols]).astype(np.int32), indptr),
+                       shape=(n + 1, n + 1))
     dist = dijkstra(graph, directed=True, indices=n)
-    return GuideField(grid, A, np.asarray(dist)[:n].reshape(nx, ny, A))
+    out = np.asarray(dist)[:n].reshape(nx, ny, A)
+    out[out >= 1e29] = np.inf
+    # A real stance fits where the model's does not (narrow stances, sideways past a wall): there, the
+    # nearest finite cell, one step more per ring of cells.
+    for _ in range(params.fill_rings):
+        gap = ~np.isfinite(out)
+        if not gap.any():
+            break
+        near = minimum_filter(np.where(gap, 1e30, out), size=(3, 3, 1), mode="nearest")
+        out = np.where(gap & (near < 1e29), near + 1.0, out)
+    return GuideField(grid, A, out)
 
 
 def _octile_distance(free: NDArray[np.bool_], sources: NDArray[np.bool_], h: float, predecessors: bool = False

@@ -59,7 +59,7 @@ from numpy.typing import NDArray
 
 from stepopt.errors import SceneError
 from stepopt.footsteps.bounds import StepBounds
-from stepopt.footsteps.lattice import Lattice, LatticeParams, build_lattice
+from stepopt.footsteps.lattice import Lattice, LatticeParams, StepRules, build_lattice
 from stepopt.footsteps.reach import (
     KAPPA,
     Grid,
@@ -223,12 +223,28 @@ class FootstepSearch:
         self.turns = turn_table(self.extents, M_MAX)
         self._lattices: dict[FootSize, Lattice] = {}
         self._progress: dict[bool, ProgressTable] = {}
+        self._closing: tuple[FloatArray, FloatArray] | None = None
 
     def progress(self, bars: bool) -> ProgressTable:
         """The direction-aware distance bound (:func:`stepopt.footsteps.reach.progress_table`), built once."""
         if bars not in self._progress:
             self._progress[bars] = progress_table(self.bounds, self.extents, bars)
         return self._progress[bars]
+
+    def closing_steps(self) -> tuple[FloatArray, FloatArray]:
+        """Valid ordinary steps ``q`` (n×3) of each foot (0 left, 1 right), sampled densely: the last steps of a
+        plan, from which the guide's goal sources are made (built once)."""
+        if self._closing is None:
+            b = self.bounds
+            out = []
+            for side in SIDE_NAMES:
+                lo, hi = b.box(side)
+                Q = np.array(np.meshgrid(np.linspace(lo[0], hi[0], 9), np.linspace(lo[1], hi[1], 5),
+                                         np.linspace(lo[2], hi[2], 9), indexing="ij")).reshape(3, -1).T
+                Q = Q[StepRules(b, FootSize(), 0.0).valid(side, Q)]
+                out.append(Q)
+            self._closing = (out[0], out[1])
+        return self._closing
 
     def lattice(self, foot: FootSize) -> Lattice:
         """The lattice for soles of size ``foot`` (built once, about 0.2 s)."""
@@ -327,7 +343,7 @@ class SearchProblem:
                              self.half[1] + owner.margins.obstacle, feet[:, :2])
         d1_max = max(ext.d_1, ext.d_1_cross) if self.nb else ext.d_1
         self.field_p = reach_field(raster, 0.5 * d1_max, d1, self.goal[:2], 0.5 * ext.d_1 + p.goal_xy, feet[:, :2])
-        self.guide = guide_field(raster, self.goal, self.e + p.goal_xy) if p.guide > 0.0 else None
+        self.guide = guide_field(raster, self._closing_sources(owner.closing_steps())) if p.guide > 0.0 else None
         self.e_tol = self.e + p.goal_xy
         self.prog = owner.progress(self.nb > 0)
         self.heading = np.arange(self.K) * self.dth
@@ -351,6 +367,35 @@ class SearchProblem:
         self.expanded = 0
         self.generated = 0
         self.starts: dict[int, tuple[int, FloatArray, int]] = {}  # key -> (side index, pose, status)
+
+    def _closing_sources(self, steps: tuple[FloatArray, FloatArray]) -> FloatArray:
+        """Where a plan may close on the goal (the guide's sources, k×4): virtual centre, heading, steps left.
+
+        For each valid step ``q`` of the closing foot ``sj``: the footprint ``p`` of the other foot from
+        which ``q`` is the mirrored closing (``θ_p = θ_g - q_θ/2``, ``p_xy = g - R(θ_p) q_xy / 2``: one step)
+        and the one from which ``q`` lands on the nominal goal sole ``N_sj = g ⊕ (0, ±w/2)``
+        (``p = N_sj ⊕ q⁻¹``, then one step in place: two steps).
+        """
+        g = self.goal
+        out = []
+        for sj in (0, 1):
+            q = steps[sj]
+            si = 1 - sj
+            th = g[2] - 0.5 * q[:, 2]
+            c, s = np.cos(th), np.sin(th)
+            px = g[0] - 0.5 * (c * q[:, 0] - s * q[:, 1])
+            py = g[1] - 0.5 * (s * q[:, 0] + c * q[:, 1])
+            out.append(np.column_stack([px + SIGN[si] * self.w2 * s, py - SIGN[si] * self.w2 * c, th,
+                                        np.ones(len(q))]))
+            nx_ = g[0] - math.sin(g[2]) * SIGN[sj] * self.w2
+            ny_ = g[1] + math.cos(g[2]) * SIGN[sj] * self.w2
+            th = g[2] - q[:, 2]
+            c, s = np.cos(th), np.sin(th)
+            px = nx_ - (c * q[:, 0] - s * q[:, 1])
+            py = ny_ - (s * q[:, 0] + c * q[:, 1])
+            out.append(np.column_stack([px + SIGN[si] * self.w2 * s, py - SIGN[si] * self.w2 * c, th,
+                                        np.full(len(q), 2.0)]))
+        return np.vstack(out)
 
     # ------------------------------------------------------------ encoding
     def encode(self, ix: IntArray, iy: IntArray, k: IntArray, si: IntArray | int, flag: IntArray | int,
@@ -816,6 +861,7 @@ class SearchProblem:
             parent.update(zip(klist, repeat(key)))
             hv.update(zip(klist, hl))
             ht.update(zip(klist, tl))
+            order = np.maximum(order, 1.0)
             self.ho.update(zip(klist, order.tolist()))
             lb = self.lb
             for kk, ff, tt, hh in zip(klist, (g2 + eps * order).tolist(), tl, hl):
