@@ -235,3 +235,57 @@ def build_lattice(bounds: StepBounds, foot: FootSize, feet_margin: float,
         per_side.append(moves)
     return Lattice(params, rules, tuple((per_side[0][k], per_side[1][k]) for k in range(K)),
                    (samples[0], samples[1]))
+
+
+@dataclass(frozen=True)
+class MoveTable:
+    """The moves of a :class:`Lattice` as padded arrays, for expanding many states in one vectorized call.
+
+    Every array is ``(K, 2, 3, M)``: heading bin of the support, swinging foot (0 left), which moves
+    the last step allows (0: ordinary steps; 1: after a short step, ordinary steps or bar strides;
+    2: after a stride, short ordinary steps), and the move (padded to the longest list ``M``).
+
+    Attributes:
+        di, dj: Grid offsets of the new sole.
+        k2: Heading bin of the new sole.
+        normal, crossing, short: The move is valid as an ordinary step, as a bar stride, short.
+        valid: The entry is a move (not padding) that the selection allows.
+    """
+
+    di: NDArray[np.int64]
+    dj: NDArray[np.int64]
+    k2: NDArray[np.int64]
+    normal: NDArray[np.bool_]
+    crossing: NDArray[np.bool_]
+    short: NDArray[np.bool_]
+    valid: NDArray[np.bool_]
+
+
+def move_table(lattice: Lattice, bars: bool) -> MoveTable:
+    """The :class:`MoveTable` of ``lattice``; without ``bars`` every selection holds the ordinary steps."""
+    K = lattice.params.headings
+    sel: list[list[list[NDArray[np.int64]]]] = []
+    for k in range(K):
+        row = []
+        for sj in (0, 1):
+            m = lattice.moves[k][sj]
+            masks = ((m.normal, m.normal | m.crossing, m.normal & m.short) if bars
+                     else (m.normal, m.normal, m.normal))
+            row.append([np.nonzero(mask)[0] for mask in masks])
+        sel.append(row)
+    M = max(len(i) for row in sel for pair in row for i in pair)
+    shape = (K, 2, 3, M)
+    di, dj, k2 = (np.zeros(shape, dtype=np.int64) for _ in range(3))
+    normal, crossing, short, valid = (np.zeros(shape, dtype=bool) for _ in range(4))
+    for k in range(K):
+        for sj in (0, 1):
+            m = lattice.moves[k][sj]
+            for f in range(3):
+                idx = sel[k][sj][f]
+                n = idx.size
+                di[k, sj, f, :n], dj[k, sj, f, :n] = m.di[idx], m.dj[idx]
+                k2[k, sj, f, :n] = (k + m.dk[idx]) % K
+                normal[k, sj, f, :n], crossing[k, sj, f, :n], short[k, sj, f, :n] = (
+                    m.normal[idx], m.crossing[idx], m.short[idx])
+                valid[k, sj, f, :n] = True
+    return MoveTable(di, dj, k2, normal, crossing, short, valid)

@@ -498,37 +498,45 @@ def guide_field(raster: FreeRaster, sources: FloatArray, params: GuideParams = G
     si, sj = grid.cell(src[:, 0], src[:, 1])
     sa = np.rint(np.mod(src[:, 2], 2.0 * math.pi) * (A / (2.0 * math.pi))).astype(np.int64) % A
     free[si, sj] = True
-    nx, ny = shape
-    n = nx * ny * A
     phi = np.arange(A) * 2.0 * math.pi / A
     kinds = [(params.forward, 0.0, 0, 1.0), (-params.backward, 0.0, 0, 1.0), (0.0, params.sideways, 0, 1.0),
              (0.0, -params.sideways, 0, 1.0), (0.0, 0.0, 1, params.turn_cost), (0.0, 0.0, -1, params.turn_cost),
              (0.7 * params.forward, 0.0, 1, 1.0 + 0.5 * params.turn_cost),
              (0.7 * params.forward, 0.0, -1, 1.0 + 0.5 * params.turn_cost)]
-    I = np.arange(nx)[:, None, None]
-    J = np.arange(ny)[None, :, None]
-    av = np.arange(A)[None, None, :]
-    cols = np.empty((nx, ny, A, len(kinds)), dtype=np.int32)
-    w = np.empty((nx, ny, A, len(kinds)))
-    fv = free[:, :, None]
-    for m, (fx, fy, da, cost) in enumerate(kinds):
-        au = (av - da) % A  # the move from (u, a_u) ends at (v, a_v): the reversed edge goes v -> u
-        di = np.rint((np.cos(phi) * fx - np.sin(phi) * fy) / h).astype(np.int64)[au]
-        dj = np.rint((np.sin(phi) * fx + np.cos(phi) * fy) / h).astype(np.int64)[au]
-        ui, uj = I - di, J - dj
-        ok = (ui >= 0) & (ui < nx) & (uj >= 0) & (uj < ny)
-        ok &= fv & free[np.clip(ui, 0, nx - 1), np.clip(uj, 0, ny - 1)]
-        cols[..., m] = np.where(ok, (ui * ny + uj) * A + au, n)
-        w[..., m] = np.where(ok, cost, np.inf)
+    offs = [(np.rint((np.cos(phi) * fx - np.sin(phi) * fy) / h).astype(np.int64),
+             np.rint((np.sin(phi) * fx + np.cos(phi) * fy) / h).astype(np.int64)) for fx, fy, _, _ in kinds]
+    # padded by a border of cells that are not free, so that no move needs a bounds check
+    R = int(max(max(np.abs(di).max(), np.abs(dj).max()) for di, dj in offs))
+    nx, ny = shape[0] + 2 * R, shape[1] + 2 * R
+    freep = np.zeros((nx, ny), dtype=bool)
+    freep[R:-R or None, R:-R or None] = free
+    fc = freep.ravel()
+    n = nx * ny * A
     deg = len(kinds)
-    src_cols = (si * ny + sj) * A + sa
-    indptr = np.concatenate([np.arange(0, deg * n + 1, deg), [deg * n + src_cols.size]]).astype(np.int64)
-    data = np.concatenate([w.reshape(-1), src[:, 3] + 1e-6])
-    data[~np.isfinite(data)] = 1e30
-    graph = csr_matrix((data, np.concatenate([cols.reshape(-1), src_cols]).astype(np.int32), indptr),
-                       shape=(n + 1, n + 1))
+    si, sj = si + R, sj + R
+    src_cols = ((si * ny + sj) * A + sa).astype(np.int32)
+    nnz = deg * n + src_cols.size
+    indices = np.empty(nnz, dtype=np.int32)
+    data = np.empty(nnz)
+    cols = indices[: deg * n].reshape(nx * ny, A, deg)
+    w = data[: deg * n].reshape(nx * ny, A, deg)
+    cell = np.arange(nx * ny, dtype=np.int32)[:, None]  # (cells, 1)
+    av = np.arange(A)[None, :]
+    for m, (_, _, da, cost) in enumerate(kinds):
+        au = (av - da) % A  # the move from (u, a_u) ends at (v, a_v): the reversed edge goes v -> u
+        di, dj = offs[m]
+        ucell = cell - (di[au] * ny + dj[au]).astype(np.int32)  # (cells, A)
+        ok = fc[:, None] & fc[np.clip(ucell, 0, nx * ny - 1)]
+        cols[..., m] = np.where(ok, ucell * A + au.astype(np.int32), n)
+        w[..., m] = np.where(ok, cost, 1e30)
+    indices[deg * n:] = src_cols
+    data[deg * n:] = src[:, 3] + 1e-6
+    indptr = np.empty(n + 2, dtype=np.int32)
+    indptr[: n + 1] = np.arange(0, deg * n + 1, deg, dtype=np.int32)
+    indptr[n + 1] = nnz
+    graph = csr_matrix((data, indices, indptr), shape=(n + 1, n + 1))
     dist = dijkstra(graph, directed=True, indices=n)
-    out = np.asarray(dist)[:n].reshape(nx, ny, A)
+    out = np.asarray(dist)[:n].reshape(nx, ny, A)[R:nx - R, R:ny - R]
     out[out >= 1e29] = np.inf
     # A real stance fits where the model's does not (narrow stances, sideways past a wall): there, the
     # nearest finite cell, one step more per ring of cells.

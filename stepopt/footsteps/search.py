@@ -51,7 +51,6 @@ import heapq
 import math
 import time
 from dataclasses import dataclass, field
-from itertools import repeat
 from typing import Any, Literal, Protocol
 
 import numpy as np
@@ -59,7 +58,7 @@ from numpy.typing import NDArray
 
 from stepopt.errors import SceneError
 from stepopt.footsteps.bounds import StepBounds
-from stepopt.footsteps.lattice import Lattice, LatticeParams, StepRules, build_lattice
+from stepopt.footsteps.lattice import Lattice, LatticeParams, MoveTable, StepRules, build_lattice, move_table
 from stepopt.footsteps.reach import (
     KAPPA,
     Grid,
@@ -75,7 +74,12 @@ from stepopt.footsteps.reach import (
 from stepopt.footsteps.step import Footstep, Side
 from stepopt.geometry.footprint import FootSize
 from stepopt.geometry.obstacles import Bar
-from stepopt.geometry.sat import RoundedPolygons, rect_halfplane_clearance, rect_polygon_overlaps
+from stepopt.geometry.sat import (
+    RoundedPolygons,
+    point_polygon_distances,
+    rect_halfplane_clearance,
+    rect_polygon_overlaps,
+)
 from stepopt.geometry.se2 import wrap_angle
 from stepopt.scene import Scene, StanceGoal
 
@@ -128,6 +132,9 @@ class SearchParams:
             much faster in traps, and no bound is claimed (``epsilon = inf``).
         cross_bars: Bars may be stepped over (else they are obstacles like holes).
         max_bars: At most this many bars are crossable (the others are obstacles).
+        batch: Up to this many states are expanded together (one vectorized call for their successors).
+        batch_slack: ... those whose key ``f`` is within this of the least [steps]. ``batch = 1`` is
+            plain ARA* (one state at a time).
     """
 
     lattice: LatticeParams = field(default_factory=LatticeParams)
@@ -145,6 +152,8 @@ class SearchParams:
     guide: float = 1.0
     cross_bars: bool = True
     max_bars: int = 4
+    batch: int = 16
+    batch_slack: float = 0.5
 
     def __post_init__(self) -> None:
         if not self.epsilon >= 1.0:
@@ -157,6 +166,10 @@ class SearchParams:
         for name in ("goal_xy", "goal_theta", "clearance", "improve_time"):
             if not getattr(self, name) >= 0.0:
                 raise SceneError(f"search.{name}", f"must be >= 0, got {getattr(self, name)}")
+        if self.batch < 1:
+            raise SceneError("search.batch", f"must be >= 1, got {self.batch}")
+        if not self.batch_slack >= 0.0:
+            raise SceneError("search.batch_slack", f"must be >= 0, got {self.batch_slack}")
         if self.max_expansions < 1:
             raise SceneError("search.max_expansions", f"must be >= 1, got {self.max_expansions}")
 
@@ -224,6 +237,7 @@ class FootstepSearch:
         self._lattices: dict[FootSize, Lattice] = {}
         self._progress: dict[bool, ProgressTable] = {}
         self._closing: tuple[FloatArray, FloatArray] | None = None
+        self._tables: dict[tuple[FootSize, bool], MoveTable] = {}
 
     def progress(self, bars: bool) -> ProgressTable:
         """The direction-aware distance bound (:func:`stepopt.footsteps.reach.progress_table`), built once."""
@@ -252,6 +266,13 @@ class FootstepSearch:
             self._lattices[foot] = build_lattice(self.bounds, foot, self.margins.feet + self.params.clearance,
                                                  self.params.lattice)
         return self._lattices[foot]
+
+    def move_table(self, foot: FootSize, bars: bool) -> MoveTable:
+        """The lattice's moves as padded arrays (:func:`stepopt.footsteps.lattice.move_table`), built once."""
+        key = (foot, bars)
+        if key not in self._tables:
+            self._tables[key] = move_table(self.lattice(foot), bars)
+        return self._tables[key]
 
     def search(self, scene: Scene, first: Side | None = None) -> SearchResult:
         """Search footsteps from ``scene``'s start stance to its stance goal.
@@ -326,10 +347,10 @@ class SearchProblem:
         self.NX = int(math.ceil(hi[0] / self.h)) - self.i0 + 1
         self.NY = int(math.ceil(hi[1] / self.h)) - self.j0 + 1
         self.free = np.zeros((self.NX, self.NY, self.K), dtype=np.uint8)  # 0 unknown, 1 free, 2 blocked
+        self.cell_state = np.zeros((self.NX, self.NY), dtype=np.uint8)  # 0 unknown, 1 free, 2 blocked, 3 mixed
         self.barside = np.zeros((self.nb, self.NX, self.NY, self.K), dtype=np.int8)
         self.NF = 3 if self.nb else 1
         self.NS = 5 ** self.nb
-        self._sel_cache: dict[tuple[int, int, int], IntArray] = {}
 
         # Heuristic.
         ext = owner.extents
@@ -339,7 +360,7 @@ class SearchProblem:
         hr = p.heuristic_resolution
         shape = (int(math.ceil((hi[0] - lo[0]) / hr)) + 1, int(math.ceil((hi[1] - lo[1]) / hr)) + 1)
         feet = np.array([scene.left, scene.right])
-        raster = free_raster(Grid((lo[0], lo[1]), hr, shape), [obstacles[i] for i in hole_idx],
+        self.raster = raster = free_raster(Grid((lo[0], lo[1]), hr, shape), [obstacles[i] for i in hole_idx],
                              self.half[1] + owner.margins.obstacle, feet[:, :2])
         d1_max = max(ext.d_1, ext.d_1_cross) if self.nb else ext.d_1
         self.field_p = reach_field(raster, 0.5 * d1_max, d1, self.goal[:2], 0.5 * ext.d_1 + p.goal_xy, feet[:, :2])
@@ -348,10 +369,16 @@ class SearchProblem:
         self.prog = owner.progress(self.nb > 0)
         self.heading = np.arange(self.K) * self.dth
         kk = np.arange(self.K)
-        self.off_x = [SIGN[si] * self.w2 * self.sin for si in (0, 1)]
-        self.off_y = [-SIGN[si] * self.w2 * self.cos for si in (0, 1)]
+        self.off_x = np.array([SIGN[si] * self.w2 * self.sin for si in (0, 1)])  # (2, K)
+        self.off_y = np.array([-SIGN[si] * self.w2 * self.cos for si in (0, 1)])
         dth = np.arctan2(np.sin(self.goal[2] - kk * self.dth), np.cos(self.goal[2] - kk * self.dth))
-        self.turn_k = [turn_steps(self.T, 1 - si, dth, p.goal_theta) for si in (0, 1)]
+        self.turn_k = np.array([turn_steps(self.T, 1 - si, dth, p.goal_theta) for si in (0, 1)])
+        self.table = owner.move_table(scene.foot, self.nb > 0)
+        # a footprint further than this from the goal midpoint has no closing (one step of either kind, then
+        # the nominal half width; the region closing's stance midpoint is within goal_xy of it)
+        d1_any = max(ext.d_1, ext.d_1_cross) if self.nb else ext.d_1
+        self.close_r = d1_any + self.w2 + p.goal_xy + 1e-6
+        self.region_r = 0.5 * d1_any + p.goal_xy + 1e-6
         self.cell_i, _ = self.field_p.grid.cell((np.arange(self.NX) + self.i0) * self.h, np.zeros(self.NX))
         _, self.cell_j = self.field_p.grid.cell(np.zeros(self.NY), (np.arange(self.NY) + self.j0) * self.h)
 
@@ -420,7 +447,23 @@ class SearchProblem:
 
     # ------------------------------------------------------------ geometry
     def _fill(self, ix: IntArray, iy: IntArray, k: IntArray) -> None:
-        """Exact obstacle checks of the soles at grid states, into the caches."""
+        """Obstacle checks of the soles at grid states, into the caches.
+
+        A cell is first classified by the exact distance ``d`` of its centre to the obstacles (less their
+        margins): ``d ≥ r`` (``r`` the sole's half diagonal) clears every heading, ``d < b`` (its half
+        width: the sole contains that disc) blocks every heading, and only between are the soles checked
+        exactly, heading by heading (:mod:`stepopt.geometry.sat`).
+        """
+        cs = self.cell_state[ix, iy]
+        new = cs == 0
+        if new.any():
+            cells = np.unique(ix[new] * self.NY + iy[new])
+            self._classify(cells // self.NY, cells % self.NY)
+            cs = self.cell_state[ix, iy]
+        mixed = np.nonzero(cs == 3)[0]
+        if mixed.size == 0:
+            return
+        ix, iy, k = ix[mixed], iy[mixed], k[mixed]
         P = np.column_stack([(ix + self.i0) * self.h, (iy + self.j0) * self.h, k * self.dth])
         hit = np.zeros(len(P), dtype=bool)
         if self.holes.count:
@@ -430,6 +473,31 @@ class SearchProblem:
         self.free[ix, iy, k] = np.where(hit, 2, 1)
         if self.nb:
             self.barside[:, ix, iy, k] = self._bar_codes(P)
+
+    def _classify(self, cx: IntArray, cy: IntArray) -> None:
+        """Classify cells (module :meth:`_fill`): 1 every heading free, 2 every heading blocked, 3 mixed."""
+        pts = np.column_stack([(cx + self.i0) * self.h, (cy + self.j0) * self.h])
+        clear = np.full(len(pts), np.inf)
+        r = math.hypot(*self.half)
+        for polys, margin in ((self.holes, self.m_hole), (self.bars, self.m_bar)):
+            if not polys.count:
+                continue
+            gap = (np.hypot(pts[:, None, 0] - polys.centres[None, :, 0], pts[:, None, 1] - polys.centres[None, :, 1])
+                   - polys.reach[None] - margin)
+            ii, jj = np.nonzero(gap < r)
+            if ii.size:
+                d = point_polygon_distances(pts[ii], polys.subset(jj)) - margin
+                np.minimum.at(clear, ii, d)
+        code = np.where(clear >= r + 1e-12, 1, np.where(clear < self.half[1] - 1e-12, 2, 3)).astype(np.uint8)
+        self.cell_state[cx, cy] = code
+        sure = np.nonzero(code != 3)[0]
+        if sure.size:
+            self.free[cx[sure], cy[sure], :] = code[sure, None]
+            if self.nb:
+                n = sure.size
+                ks = np.tile(np.arange(self.K), n)
+                P = np.column_stack([np.repeat(pts[sure], self.K, axis=0), ks * self.dth])
+                self.barside[:, np.repeat(cx[sure], self.K), np.repeat(cy[sure], self.K), ks] = self._bar_codes(P)
 
     def _bar_codes(self, P: FloatArray, margin: float | None = None) -> NDArray[np.int8]:
         """``(nb, N)``: +1 / -1 where the sole lies wholly on the bar's ``±n`` side with the margin, else 0."""
@@ -459,35 +527,32 @@ class SearchProblem:
             out[b] = (d1 * d2 <= 0.0) & (d3 * d4 <= 0.0)
         return out
 
-    def _transition(self, st: int, flag: int, sc: NDArray[np.int8], crosses: NDArray[np.bool_],
+    def _transition(self, st: IntArray | int, flag: IntArray | int, sc: NDArray[np.int8], crosses: NDArray[np.bool_],
                     normal: NDArray[np.bool_], crossing: NDArray[np.bool_], short: NDArray[np.bool_]
                     ) -> tuple[NDArray[np.bool_], IntArray, IntArray]:
-        """Which steps are allowed, with their new flag and bar status (module docstring)."""
+        """Which steps are allowed, with their new flag and bar status (module docstring).
+
+        ``st`` and ``flag`` are the support's (one per step, or one for all).
+        """
         n = normal.size
+        st = np.asarray(st)
+        flag = np.asarray(flag)
         ok = np.ones(n, dtype=bool)
         st2 = np.zeros(n, dtype=np.int64)
         stride = np.zeros(n, dtype=bool)
         for b in range(self.nb):
             code = (st // 5 ** b) % 5
-            if code == BLOCKED:
-                ok &= ~crosses[b]
-                new = np.full(n, BLOCKED)
-            elif code in (SIDE_NEG, SIDE_POS):
-                s = -1 if code == SIDE_NEG else 1
-                stay = (sc[b] == s) & ~crosses[b]
-                cross = (sc[b] == -s) & crosses[b]
-                ok &= ~crosses[b] | cross
-                stride |= cross
-                new = np.where(stay, code, np.where(cross, CROSSED_POS if s < 0 else CROSSED_NEG, BLOCKED))
-            else:
-                s = -1 if code == CROSSED_NEG else 1
-                ok &= (sc[b] == s) & ~crosses[b]
-                new = np.full(n, code)
+            cr = crosses[b]
+            side = (code == SIDE_NEG) | (code == SIDE_POS)
+            s = np.where((code == SIDE_NEG) | (code == CROSSED_NEG), -1, 1)
+            stay = side & (sc[b] == s) & ~cr
+            cross = side & (sc[b] == -s) & cr
+            ok &= np.where(code == BLOCKED, ~cr, np.where(side, ~cr | cross, (sc[b] == s) & ~cr))
+            stride |= cross
+            flipped = np.where(s < 0, CROSSED_POS, CROSSED_NEG)
+            new = np.where(side, np.where(stay, code, np.where(cross, flipped, BLOCKED)), code)
             st2 += new * 5 ** b
-        if flag == AFTER:
-            ok &= normal & short & ~stride
-        else:
-            ok &= np.where(stride, crossing & (flag == SHORT), normal)
+        ok &= np.where(flag == AFTER, normal & short & ~stride, np.where(stride, crossing & (flag == SHORT), normal))
         flag2 = np.where(stride, AFTER, np.where(short, SHORT, NORMAL)) if self.nb else np.zeros(n, dtype=np.int64)
         return ok, flag2.astype(np.int64), st2
 
@@ -528,11 +593,14 @@ class SearchProblem:
         cx, cy = x + sgn * self.w2 * np.sin(th), y - sgn * self.w2 * np.cos(th)
         dth = np.arctan2(np.sin(self.goal[2] - th), np.cos(self.goal[2] - th))
         m_turn = turn_steps(self.T, 1 - np.asarray(si), dth, self.p.goal_theta)
-        return self._combine(cx, cy, th, si, self.field_p.lookup(x, y), m_turn, np.asarray(flag) == SHORT)
+        h, cont, self._order = self._combine(cx, cy, th, si, self.field_p.lookup(x, y), m_turn,
+                                             np.asarray(flag) == SHORT)
+        return h, cont
 
     def _combine(self, cx: FloatArray, cy: FloatArray, th: FloatArray, si: IntArray | int, Gp: FloatArray,
-                 m_turn: NDArray[np.int64], short: NDArray[np.bool_]) -> tuple[FloatArray, FloatArray]:
-        """``max`` of the distance (plain and direction-aware), reachability and turn bounds (reach module)."""
+                 m_turn: NDArray[np.int64], short: NDArray[np.bool_]) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``max`` of the distance (plain and direction-aware), reachability and turn bounds (reach module);
+        the continuous distance bound (ties); and the search order ``max(h, guide)``."""
         ux, uy = self.goal[0] - cx, self.goal[1] - cy
         d = np.hypot(ux, uy)
         need = d - self.e_tol - np.where(short, self.bonus_c, 0.0)
@@ -546,74 +614,71 @@ class SearchProblem:
         h = np.where(finite, np.maximum(h, 0.0), np.inf)
         if self.guide is not None:
             est = self.guide.lookup(cx, cy, th)
-            self._order = np.maximum(h, np.where(np.isfinite(est), self.p.guide * est, 0.0))
-        else:
-            self._order = h
-        return h, cont
+            return h, cont, np.maximum(h, np.where(np.isfinite(est), self.p.guide * est, 0.0))
+        return h, cont, h
 
-    def _heuristic_grid(self, ix: IntArray, iy: IntArray, k: IntArray, sj: int, flag: IntArray
-                        ) -> tuple[FloatArray, FloatArray]:
-        """:meth:`heuristic` of grid states, from tables per heading bin and cell."""
-        cx = (ix + self.i0) * self.h + self.off_x[sj][k]
-        cy = (iy + self.j0) * self.h + self.off_y[sj][k]
+    def _heuristic_grid(self, ix: IntArray, iy: IntArray, k: IntArray, sj: IntArray | int, flag: IntArray
+                        ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """:meth:`_combine` of grid states (foot ``sj``), from tables per heading bin and cell."""
+        cx = (ix + self.i0) * self.h + self.off_x[sj, k]
+        cy = (iy + self.j0) * self.h + self.off_y[sj, k]
         Gp = self.field_p.distance[self.cell_i[ix], self.cell_j[iy]]
-        return self._combine(cx, cy, self.heading[k], sj, Gp, self.turn_k[sj][k], flag == SHORT)
+        return self._combine(cx, cy, self.heading[k], sj, Gp, self.turn_k[sj, k], flag == SHORT)
 
     # ------------------------------------------------------------ successors
-    def _selection(self, k: int, sj: int, flag: int) -> IntArray:
-        key = (k, sj, flag)
-        if key not in self._sel_cache:
-            M = self.lat.moves[k][sj]
-            if not self.nb:
-                mask = M.normal
-            elif flag == AFTER:
-                mask = M.normal & M.short
-            elif flag == SHORT:
-                mask = M.normal | M.crossing
-            else:
-                mask = M.normal
-            self._sel_cache[key] = np.nonzero(mask)[0]
-        return self._sel_cache[key]
-
     def successors(self, key: int) -> tuple[IntArray, FloatArray, IntArray, IntArray, int]:
-        """Allowed successors of a state: keys, poses (n×3), flags, statuses, and the swinging foot.
-
-        The grid indices of the last call are left in ``self.last_cells`` ``(ix, iy, k)``.
-        """
+        """Allowed successors of a state: keys, poses (n×3), flags, statuses, and the swinging foot."""
         si, pose, flag, st = self.pose_of(key)
-        sj = 1 - si
         if key < 0:
-            return self._start_successors(pose, flag, st, sj)
-        ix, iy, k, _, _, _ = self.decode(key)
-        M = self.lat.moves[k][sj]
-        idx = self._selection(k, sj, flag)
-        ix2, iy2 = ix + M.di[idx], iy + M.dj[idx]
-        k2 = (k + M.dk[idx]) % self.K
-        inb = (ix2 >= 0) & (ix2 < self.NX) & (iy2 >= 0) & (iy2 < self.NY)
-        if not inb.all():
-            idx, ix2, iy2, k2 = idx[inb], ix2[inb], iy2[inb], k2[inb]
+            out = self._start_successors(pose, flag, st, 1 - si)
+        else:
+            out = self._expand(np.array([key], dtype=np.int64))
+        _, keys, ix2, iy2, k2, _, flag2, st2 = out
+        poses = np.column_stack([(ix2 + self.i0) * self.h, (iy2 + self.j0) * self.h, k2 * self.dth])
+        if key < 0:
+            poses[:, 2] = pose[2] + np.arctan2(np.sin(poses[:, 2] - pose[2]), np.cos(poses[:, 2] - pose[2]))
+        return keys, poses, flag2, st2, 1 - si
+
+    def _expand(self, parents: IntArray) -> tuple[IntArray, ...]:
+        """Allowed successors of the grid states ``parents`` (keys ≥ 0), all in one vectorized pass.
+
+        Returns, per successor: the index of its parent in ``parents``, its key, cells ``ix, iy``, heading
+        bin, foot, flag and bar status.
+        """
+        NS, NF, K, NY = self.NS, self.NF, self.K, self.NY
+        st, r = parents % NS, parents // NS
+        fl, r = r % NF, r // NF
+        si, r = r % 2, r // 2
+        k, r = r % K, r // K
+        iy, ix = r % NY, r // NY
+        sj = 1 - si
+        T = self.table
+        ix2 = ix[:, None] + T.di[k, sj, fl]
+        iy2 = iy[:, None] + T.dj[k, sj, fl]
+        valid = T.valid[k, sj, fl] & (ix2 >= 0) & (ix2 < self.NX) & (iy2 >= 0) & (iy2 < NY)
+        b, m = np.nonzero(valid)
+        ix2, iy2 = ix2[b, m], iy2[b, m]
+        kb, sb, fb = k[b], sj[b], fl[b]
+        k2 = T.k2[kb, sb, fb, m]
         fr = self.free[ix2, iy2, k2]
         unknown = fr == 0
         if unknown.any():
             self._fill(ix2[unknown], iy2[unknown], k2[unknown])
             fr = self.free[ix2, iy2, k2]
         ok = fr == 1
-        idx, ix2, iy2, k2 = idx[ok], ix2[ok], iy2[ok], k2[ok]
-        x2, y2 = (ix2 + self.i0) * self.h, (iy2 + self.j0) * self.h
+        b, m, ix2, iy2, k2, kb, sb, fb = b[ok], m[ok], ix2[ok], iy2[ok], k2[ok], kb[ok], sb[ok], fb[ok]
         if self.nb:
             sc = self.barside[:, ix2, iy2, k2]
-            crosses = self._crosses(float(pose[0]), float(pose[1]), x2, y2)
-            ok, flag2, st2 = self._transition(st, flag, sc, crosses, M.normal[idx], M.crossing[idx], M.short[idx])
-            ix2, iy2, k2, x2, y2, flag2, st2 = ix2[ok], iy2[ok], k2[ok], x2[ok], y2[ok], flag2[ok], st2[ok]
+            x0, y0 = (ix[b] + self.i0) * self.h, (iy[b] + self.j0) * self.h
+            crosses = self._crosses(x0, y0, (ix2 + self.i0) * self.h, (iy2 + self.j0) * self.h)
+            ok, flag2, st2 = self._transition(st[b], fl[b], sc, crosses, T.normal[kb, sb, fb, m],
+                                              T.crossing[kb, sb, fb, m], T.short[kb, sb, fb, m])
+            b, ix2, iy2, k2, sb, flag2, st2 = b[ok], ix2[ok], iy2[ok], k2[ok], sb[ok], flag2[ok], st2[ok]
         else:
-            flag2 = np.zeros(ix2.size, dtype=np.int64)
-            st2 = flag2
-        keys = self.encode(ix2, iy2, k2, sj, flag2, st2)
-        self.last_cells = (ix2, iy2, k2)
-        return keys, np.column_stack([x2, y2, k2 * self.dth]), flag2, st2, sj
+            flag2 = st2 = np.zeros(b.size, dtype=np.int64)
+        return b, self.encode(ix2, iy2, k2, sb, flag2, st2), ix2, iy2, k2, sb, flag2, st2
 
-    def _start_successors(self, pose: FloatArray, flag: int, st: int, sj: int
-                          ) -> tuple[IntArray, FloatArray, IntArray, IntArray, int]:
+    def _start_successors(self, pose: FloatArray, flag: int, st: int, sj: int) -> tuple[IntArray, ...]:
         """Steps from an off-grid start sole: the body-frame samples, snapped to the grid (3×3), checked."""
         S = self.lat.samples[sj]
         c, s = math.cos(pose[2]), math.sin(pose[2])
@@ -634,9 +699,10 @@ class SearchProblem:
         th = pose[2] + np.arctan2(np.sin(kk * self.dth - pose[2]), np.cos(kk * self.dth - pose[2]))
         P = np.column_stack([(ix + self.i0) * self.h, (iy + self.j0) * self.h, th])
         ok, flag2, st2 = self._check(pose, flag, st, sj, P)
-        ix, iy, kk, P, flag2, st2 = ix[ok], iy[ok], kk[ok], P[ok], flag2[ok], st2[ok]
-        self.last_cells = (ix, iy, kk)
-        return self.encode(ix, iy, kk, sj, flag2, st2), P, flag2, st2, sj
+        ix, iy, kk, flag2, st2 = ix[ok], iy[ok], kk[ok], flag2[ok], st2[ok]
+        sjv = np.full(ix.size, sj, dtype=np.int64)
+        return (np.zeros(ix.size, dtype=np.int64), self.encode(ix, iy, kk, sj, flag2, st2), ix, iy, kk, sjv,
+                flag2, st2)
 
     # ------------------------------------------------------------ goal
     def _stance_error(self, a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -658,6 +724,9 @@ class SearchProblem:
         si, pose, flag, st = self.pose_of(key)
         sj = 1 - si
         out: list[tuple[int, list[tuple[int, FloatArray]]]] = []
+        g = self.goal
+        if region and math.hypot(pose[0] - g[0], pose[1] - g[1]) > self.region_r:
+            region = False  # no stance with this footprint has its midpoint within goal_xy of the goal
         if region:
             if poses is None or flags is None:
                 _, poses, flags, _, _ = self.successors(key)
@@ -667,23 +736,44 @@ class SearchProblem:
                 if hit.size:
                     i = int(hit[np.argmin(exy[hit])])
                     out.append((1, [(sj, poses[i].copy())]))
-        g = self.goal
         th_g = pose[2] + wrap_angle(g[2] - pose[2])
         mirrored = np.array([2 * g[0] - pose[0], 2 * g[1] - pose[1], pose[2] + 2 * wrap_angle(g[2] - pose[2])])
-        ok, fl, _ = self._check(pose, flag, st, sj, mirrored[None])
-        if ok[0] and fl[0] != AFTER and self._at_goal(pose, mirrored):  # (|Δθ| > π/2 would double past π)
-            out.append((1, [(sj, mirrored)]))
+        if self._box_ok(pose, sj, mirrored):
+            ok, fl, _ = self._check(pose, flag, st, sj, mirrored[None])
+            if ok[0] and fl[0] != AFTER and self._at_goal(pose, mirrored):  # (|Δθ| > π/2 would double past π)
+                out.append((1, [(sj, mirrored)]))
         if max_cost < 2 or out:
             return out
         c, s = math.cos(g[2]), math.sin(g[2])
         nominal = [np.array([g[0] - s * SIGN[side] * self.w2, g[1] + c * SIGN[side] * self.w2, th_g])
                    for side in (sj, si)]
+        if not self._box_ok(pose, sj, nominal[0]):
+            return out
         ok, fl, st1 = self._check(pose, flag, st, sj, nominal[0][None])
         if ok[0]:
             ok2, fl2, _ = self._check(nominal[0], int(fl[0]), int(st1[0]), si, nominal[1][None])
             if ok2[0] and fl2[0] != AFTER and self._at_goal(nominal[0], nominal[1]):
                 out.append((2, [(sj, nominal[0]), (si, nominal[1])]))
         return out
+
+    def _box_ok(self, support: FloatArray, sj: int, pose: FloatArray) -> bool:
+        """A necessary condition of :meth:`_check` in plain floats: the step from ``support`` to ``pose`` of foot
+        ``sj`` is inside the box bounds and the coupled reach (with the crossing reach where bars may be
+        crossed)."""
+        b = self.bounds
+        c, s = math.cos(support[2]), math.sin(support[2])
+        ex, ey = pose[0] - support[0], pose[1] - support[1]
+        dx, dy = c * ex + s * ey, -s * ex + c * ey
+        dth = math.remainder(pose[2] - support[2], 2.0 * math.pi)
+        sgn = SIGN[sj]
+        reach = b.dx_max_crossing if self.nb else b.dx_max
+        t = 1e-9
+        if not (b.dx_min - t <= dx <= reach + t and b.width_min - t <= sgn * dy <= b.width_max + t):
+            return False
+        lo, hi = (-b.dtheta_in, b.dtheta_out) if sj == 0 else (-b.dtheta_out, b.dtheta_in)
+        if not lo - t <= dth <= hi + t:
+            return False
+        return not b.coupled or dx / reach + (sgn * dy - b.width_nominal) / (b.width_max - b.width_nominal) <= 1 + t
 
     def _at_goal(self, a: FloatArray, b: FloatArray) -> bool:
         """Whether the stance of soles ``a`` then ``b`` is within the goal tolerances."""
@@ -806,71 +896,115 @@ class SearchProblem:
         """Expand until the goal's cost is at most the least key (ARA*'s ImprovePath) or at most ``ε`` times
         the lower bound; True on budget.
 
-        Keys are ``f = g + ε h``; ties (many: ``h`` is an integer) go to the state whose virtual centre is
-        nearest the goal.
+        Keys are ``f = g + ε h``; ties go to the state whose virtual centre is nearest the goal. Up to
+        ``batch`` states whose keys are within ``batch_slack`` of the least are expanded together.
         """
         p = self.p
-        g, hv, ht, parent = self.g, self.hv, self.ht, self.parent
-        open_, closed, incons = self.open, self.closed, self.incons
+        open_, closed = self.open, self.closed
+        heappop = heapq.heappop
         while open_:
             f, _, key = open_[0]
+            if key in closed:
+                heappop(open_)
+                continue
             if self.best.g <= f:
                 return False
             if self.best.g < math.inf and self.best.g <= eps * self._lower_bound():
                 return False
-            heapq.heappop(open_)
-            if key in closed:
-                continue
-            closed.add(key)
-            self.expanded += 1
+            cap = min(f + p.batch_slack, self.best.g - 1e-9)
+            batch: list[int] = []
+            while open_ and len(batch) < p.batch:
+                f1, _, k1 = open_[0]
+                if f1 > cap:
+                    break
+                heappop(open_)
+                if k1 not in closed:
+                    closed.add(k1)
+                    batch.append(k1)
+            self.expanded += len(batch)
             if self.expanded >= p.max_expansions:
                 return True
-            if self.expanded % 32 == 0:
-                now = time.perf_counter()
-                if now - self.t0 > p.time_budget:
-                    return True
-                if first_found is not None and now - first_found > p.improve_time:
-                    return True
-            gk = self._gval(key)
-            self.expanded_g[key] = gk
-            keys, poses, flags, _, sj = self.successors(key)
-            if keys.size == 0:
-                continue
-            self._close(key, gk, hv[key], poses, flags)
-            ix2, iy2, k2 = self.last_cells
-            h, tie = self._heuristic_grid(ix2, iy2, k2, sj, flags)
-            order = self._order
-            g2 = gk + 1.0
-            if self.dense:
-                old = self.gd[keys]
-                better = np.isfinite(h) & ((old == 0) | (old > g2 + 1.0))
-                keys, h, tie, order = keys[better], h[better], tie[better], order[better]
-                self.gd[keys] = g2 + 1.0
-                klist = keys.tolist()
-            else:
-                fin = np.isfinite(h)
-                keys, h, tie, order = keys[fin], h[fin], tie[fin], order[fin]
-                sel = [i for i, kk in enumerate(keys.tolist()) if g.get(kk, math.inf) > g2]
-                keys, h, tie, order = keys[sel], h[sel], tie[sel], order[sel]
-                klist = keys.tolist()
-                g.update(zip(klist, repeat(g2)))
-            if not klist:
-                continue
-            self.generated += len(klist)
-            tl, hl = tie.tolist(), h.tolist()
-            parent.update(zip(klist, repeat(key)))
-            hv.update(zip(klist, hl))
-            ht.update(zip(klist, tl))
-            order = np.maximum(order, 1.0)
-            self.ho.update(zip(klist, order.tolist()))
-            lb = self.lb
-            for kk, ff, tt, hh in zip(klist, (g2 + eps * order).tolist(), tl, hl):
-                heapq.heappush(lb, (g2 + hh, kk))
-                if kk in closed:
-                    incons.add(kk)
-                else:
-                    heapq.heappush(open_, (ff, tt, kk))
+            now = time.perf_counter()
+            if now - self.t0 > p.time_budget:
+                return True
+            if first_found is not None and now - first_found > p.improve_time:
+                return True
+            grid = [k1 for k1 in batch if k1 >= 0]
+            for k1 in batch:
+                if k1 < 0:
+                    si, pose, flag, st = self.pose_of(k1)
+                    self._relax([k1], self._start_successors(pose, flag, st, 1 - si), eps)
+            if grid:
+                self._relax(grid, self._expand(np.array(grid, dtype=np.int64)), eps)
         return False
+
+    def _relax(self, parents: list[int], succ: tuple[IntArray, ...], eps: float) -> None:
+        """Offer the closings of the expanded ``parents`` and push their successors ``succ`` (:meth:`_expand`)
+        whose cost so far improves."""
+        b, keys, ix2, iy2, k2, sj2, flag2, st2 = succ
+        gpar = [self._gval(k1) for k1 in parents]
+        self.expanded_g.update(zip(parents, gpar))
+        hv = self.hv
+        g0, g1, r2 = self.goal[0], self.goal[1], self.close_r ** 2
+        for n, k1 in enumerate(parents):
+            gk = gpar[n]
+            if hv[k1] > 2 or gk + 1 >= self.best.g:
+                continue
+            _, pose, _, _ = self.pose_of(k1)
+            if (pose[0] - g0) ** 2 + (pose[1] - g1) ** 2 > r2:
+                continue
+            sel = np.nonzero(b == n)[0]
+            poses = np.column_stack([(ix2[sel] + self.i0) * self.h, (iy2[sel] + self.j0) * self.h, k2[sel] * self.dth])
+            self._close(k1, gk, hv[k1], poses, flag2[sel])
+        if keys.size == 0:
+            return
+        h, tie, order = self._heuristic_grid(ix2, iy2, k2, sj2, flag2)
+        g2 = np.asarray(gpar)[b] + 1.0
+        keep = np.isfinite(h)
+        if len(parents) > 1:  # the same state reached from several parents: keep the cheapest
+            o = np.lexsort((g2, keys))
+            ko = keys[o]
+            first = np.ones(ko.size, dtype=bool)
+            first[1:] = ko[1:] != ko[:-1]
+            o = o[first & keep[o]]
+        else:
+            o = np.nonzero(keep)[0]
+        keys, g2, h, tie, order, b = keys[o], g2[o], h[o], tie[o], order[o], b[o]
+        if self.dense:
+            old = self.gd[keys]
+            better = (old == 0) | (old > g2 + 1.0)
+            keys, g2, h, tie, order, b = keys[better], g2[better], h[better], tie[better], order[better], b[better]
+            self.gd[keys] = g2 + 1.0
+            klist = keys.tolist()
+        else:
+            g = self.g
+            sel = [i for i, (kk, gg) in enumerate(zip(keys.tolist(), g2.tolist())) if g.get(kk, math.inf) > gg]
+            keys, g2, h, tie, order, b = keys[sel], g2[sel], h[sel], tie[sel], order[sel], b[sel]
+            klist = keys.tolist()
+            g.update(zip(klist, g2.tolist()))
+        if not klist:
+            return
+        self.generated += len(klist)
+        tl, hl = tie.tolist(), h.tolist()
+        pk = np.asarray(parents, dtype=np.int64)[b].tolist()
+        self.parent.update(zip(klist, pk))
+        hv.update(zip(klist, hl))
+        self.ht.update(zip(klist, tl))
+        order = np.maximum(order, 1.0)  # a state that is not a plan's end needs one step more at least
+        self.ho.update(zip(klist, order.tolist()))
+        lb, open_, closed, incons = self.lb, self.open, self.closed, self.incons
+        heappush = heapq.heappush
+        gl = g2.tolist()
+        for kk, ff, tt, hh, gg in zip(klist, (g2 + eps * order).tolist(), tl, hl, gl):
+            heappush(lb, (gg + hh, kk))
+            if kk in closed:
+                if eps <= 1.0:  # A*: re-open (batches may expand a state before its cheapest parent)
+                    closed.discard(kk)
+                    heappush(open_, (ff, tt, kk))
+                else:
+                    incons.add(kk)
+            else:
+                heappush(open_, (ff, tt, kk))
 
     # ------------------------------------------------------------ output
     def _start_status(self) -> int:

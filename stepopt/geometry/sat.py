@@ -187,6 +187,20 @@ def rect_polygon_distances(poses: ArrayLike, half_extents: tuple[float, float],
     return np.sqrt(_box_polygon(half_extents[0], half_extents[1], qx, qy, ex, ey)) - polygons.radii[None, :]
 
 
+def point_polygon_distances(points: ArrayLike, polygons: RoundedPolygons) -> FloatArray:
+    """Exact distances ``(N,)`` [m] of points ``(N, 2)`` to rounded polygons paired with them (``polygons.count == N``).
+
+    ``d(p_i, conv V_i) - r_i`` (``-r_i`` inside the core): the box of :func:`rect_polygon_distances` with
+    zero extents, pair by pair.
+    """
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    if p.shape[0] == 0:
+        return np.zeros(0)
+    P = np.column_stack([p, np.zeros(p.shape[0])])
+    qx, qy, ex, ey = _in_frames(P, polygons.vertices, polygons.edges)
+    return np.sqrt(_box_polygon(0.0, 0.0, qx, qy, ex, ey)) - polygons.radii
+
+
 def rect_polygon_overlaps(poses: ArrayLike, half_extents: tuple[float, float],
                           polygons: RoundedPolygons, margin: float = 0.0) -> NDArray[np.bool_]:
     """``(N, K)``: whether rectangle ``i`` comes closer than ``margin`` [m] to rounded polygon ``k``.
