@@ -68,6 +68,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from stepopt.footsteps.bounds import StepBounds
 from stepopt.geometry.obstacles import Obstacle
+from stepopt.geometry.sat import RoundedPolygons, points_clear
 
 FloatArray = NDArray[np.floating[Any]]
 KAPPA = 1.0 / math.cos(math.pi / 8.0)  # octile length / Euclidean length, at most (22.5°)
@@ -438,7 +439,7 @@ class GuideParams:
     sideways: float = 0.10
     turn_rate: float = 0.275
     clearance: float = 0.095
-    fill_rings: int = 3
+    fill_rings: int = 2
 
     @property
     def turn_cost(self) -> float:
@@ -465,13 +466,15 @@ class GuideField:
         return self.steps[i, j, a]
 
 
-def guide_field(raster: FreeRaster, sources: FloatArray, params: GuideParams = GuideParams()) -> GuideField:
+def guide_field(region: Grid, holes: RoundedPolygons, keep_out: float, sources: FloatArray,
+                params: GuideParams = GuideParams()) -> GuideField:
     """The :class:`GuideField`: Dijkstra on the reversed move graph from the goal's sources (SciPy).
 
     Moves from heading ``φ``: a step forward, backward or to either side (cost 1 each), a turn by one
     bin in place (``turn_cost``), and 0.7 of a step forward while turning by one bin (cost 1 +
-    ``turn_cost``/2). A cell is free when its centre is at least ``clearance`` beyond ``F`` (the
-    fine raster's distance transform), or holds a source.
+    ``turn_cost``/2). A cell is free when its centre is at least ``keep_out + clearance`` from every
+    hole (``keep_out``: where sole centres may be, ``F``; exact distances, :func:`stepopt.geometry.sat.
+    points_clear`), or holds a source. The cells cover ``region``.
 
     ``sources`` (k×4): virtual stance centres ``(x, y)`` [m], headings [rad] and the steps left
     from there: where a plan may close on the goal stance (the search's exact closings, one or two
@@ -482,18 +485,12 @@ def guide_field(raster: FreeRaster, sources: FloatArray, params: GuideParams = G
     """
     h = params.cell
     A = params.headings
-    fine = raster.grid
-    lo = np.array(fine.origin) - 0.5 * fine.h
-    span = np.array(fine.shape) * fine.h
+    lo = np.array(region.origin) - 0.5 * region.h
+    span = np.array(region.shape) * region.h
     shape = (max(2, int(span[0] / h)), max(2, int(span[1] / h)))
     grid = Grid((lo[0] + 0.5 * h, lo[1] + 0.5 * h), h, shape)
-    marked = (raster.to_f > 0).T.astype(np.uint8)  # row = y
-    depth = cv2.distanceTransform((1 - marked).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * raster.pixel
     X, Y = grid.centres()
-    px = raster.pixel
-    ci = np.clip(np.rint((X - (lo[0] + 0.5 * px)) / px).astype(int), 0, depth.shape[1] - 1)
-    cj = np.clip(np.rint((Y - (lo[1] + 0.5 * px)) / px).astype(int), 0, depth.shape[0] - 1)
-    free = depth[cj, ci] >= params.clearance
+    free = points_clear(np.column_stack([X.ravel(), Y.ravel()]), holes, keep_out + params.clearance).reshape(shape)
     src = np.asarray(sources, dtype=float).reshape(-1, 4)
     si, sj = grid.cell(src[:, 0], src[:, 1])
     sa = np.rint(np.mod(src[:, 2], 2.0 * math.pi) * (A / (2.0 * math.pi))).astype(np.int64) % A
@@ -544,7 +541,7 @@ def guide_field(raster: FreeRaster, sources: FloatArray, params: GuideParams = G
         gap = ~np.isfinite(out)
         if not gap.any():
             break
-        near = minimum_filter(np.where(gap, 1e30, out), size=(3, 3, 1), mode="nearest")
+        near = minimum_filter(np.where(gap, np.float32(1e30), out.astype(np.float32)), size=(3, 3, 1), mode="nearest")
         out = np.where(gap & (near < 1e29), near + 1.0, out)
     return GuideField(grid, A, out)
 

@@ -62,6 +62,7 @@ from stepopt.footsteps.lattice import Lattice, LatticeParams, MoveTable, StepRul
 from stepopt.footsteps.reach import (
     KAPPA,
     Grid,
+    GuideParams,
     ProgressTable,
     StepExtents,
     free_raster,
@@ -121,15 +122,19 @@ class SearchParams:
         max_expansions: Node budget.
         time_budget: Time budget of the whole search [s].
         padding: The search region is the bounding box of the start feet and the goal grown
-            by this [m]; ``unreachable`` means no path inside it.
+            by this [m], then over the obstacles it meets (``detour``); ``unreachable`` means no path inside it.
+        detour: The region covers the obstacles the padded box meets and this much beyond them [m] ...
+        max_extension: ... up to this beyond the padded box [m].
         goal_xy: A lattice stance this close to the goal midpoint also ends the search [m].
         goal_theta: ... with its heading this close [rad].
         clearance: Extra distance beyond the verification margins [m] (module docstring).
         heuristic_resolution: Cell of the relaxed reachability grid [m].
+        heuristic_subdivision: Its cells are rasterized in this many pixels a side (finer: a tighter bound).
         guide: Weight of the guide (an estimate of the steps along the shortest way a stance fits, turning
             to face it; not a bound) in the search order ``f = g + ε max(h, guide · h_guide)``. 0: order by
             the admissible bound alone, and the result's ``epsilon`` is ARA*'s suboptimality bound; > 0:
             much faster in traps, and no bound is claimed (``epsilon = inf``).
+        guide_model: The guide's coarse stance model (cells, headings, step costs).
         cross_bars: Bars may be stepped over (else they are obstacles like holes).
         max_bars: At most this many bars are crossable (the others are obstacles).
         batch: Up to this many states are expanded together (one vectorized call for their successors).
@@ -138,18 +143,22 @@ class SearchParams:
     """
 
     lattice: LatticeParams = field(default_factory=LatticeParams)
-    epsilon: float = 1.5
+    epsilon: float = 1.25
     epsilon_step: float = 0.25
     anytime: bool = True
-    improve_time: float = 0.1
+    improve_time: float = 0.01
     max_expansions: int = 50_000
     time_budget: float = 2.0
     padding: float = 1.5
+    detour: float = 0.8
+    max_extension: float = 2.0
     goal_xy: float = 0.01
     goal_theta: float = 0.02
     clearance: float = 0.01
     heuristic_resolution: float = 0.04
+    heuristic_subdivision: int = 2
     guide: float = 1.0
+    guide_model: GuideParams = field(default_factory=GuideParams)
     cross_bars: bool = True
     max_bars: int = 4
     batch: int = 16
@@ -163,9 +172,11 @@ class SearchParams:
         for name in ("time_budget", "padding", "heuristic_resolution"):
             if not getattr(self, name) > 0.0:
                 raise SceneError(f"search.{name}", f"must be > 0, got {getattr(self, name)}")
-        for name in ("goal_xy", "goal_theta", "clearance", "improve_time"):
+        for name in ("goal_xy", "goal_theta", "clearance", "improve_time", "detour", "max_extension"):
             if not getattr(self, name) >= 0.0:
                 raise SceneError(f"search.{name}", f"must be >= 0, got {getattr(self, name)}")
+        if self.heuristic_subdivision < 1:
+            raise SceneError("search.heuristic_subdivision", f"must be >= 1, got {self.heuristic_subdivision}")
         if self.batch < 1:
             raise SceneError("search.batch", f"must be >= 1, got {self.batch}")
         if not self.batch_slack >= 0.0:
@@ -343,6 +354,7 @@ class SearchProblem:
         # Region and caches.
         pts = np.array([scene.left[:2], scene.right[:2], self.goal[:2]])
         lo, hi = pts.min(axis=0) - p.padding, pts.max(axis=0) + p.padding
+        lo, hi = self._extend_region(lo, hi, RoundedPolygons.from_obstacles(obstacles))
         self.i0, self.j0 = int(math.floor(lo[0] / self.h)), int(math.floor(lo[1] / self.h))
         self.NX = int(math.ceil(hi[0] / self.h)) - self.i0 + 1
         self.NY = int(math.ceil(hi[1] / self.h)) - self.j0 + 1
@@ -361,10 +373,11 @@ class SearchProblem:
         shape = (int(math.ceil((hi[0] - lo[0]) / hr)) + 1, int(math.ceil((hi[1] - lo[1]) / hr)) + 1)
         feet = np.array([scene.left, scene.right])
         self.raster = raster = free_raster(Grid((lo[0], lo[1]), hr, shape), [obstacles[i] for i in hole_idx],
-                             self.half[1] + owner.margins.obstacle, feet[:, :2])
+                             self.half[1] + owner.margins.obstacle, feet[:, :2], sub=p.heuristic_subdivision)
         d1_max = max(ext.d_1, ext.d_1_cross) if self.nb else ext.d_1
         self.field_p = reach_field(raster, 0.5 * d1_max, d1, self.goal[:2], 0.5 * ext.d_1 + p.goal_xy, feet[:, :2])
-        self.guide = guide_field(raster, self._closing_sources(owner.closing_steps())) if p.guide > 0.0 else None
+        self.guide = (guide_field(raster.grid, self.holes, self.half[1] + owner.margins.obstacle,
+                                  self._closing_sources(owner.closing_steps()), p.guide_model) if p.guide > 0.0 else None)
         self.e_tol = self.e + p.goal_xy
         self.prog = owner.progress(self.nb > 0)
         self.heading = np.arange(self.K) * self.dth
@@ -394,6 +407,22 @@ class SearchProblem:
         self.expanded = 0
         self.generated = 0
         self.starts: dict[int, tuple[int, FloatArray, int]] = {}  # key -> (side index, pose, status)
+
+    def _extend_region(self, lo: FloatArray, hi: FloatArray, polys: RoundedPolygons) -> tuple[FloatArray, FloatArray]:
+        """The region grown over the obstacles it meets, by ``detour`` beyond them (at most ``max_extension``
+        beyond the padded box): a way round an obstacle that the padded box cuts (a U's arm) stays inside."""
+        p = self.p
+        if not polys.count or p.max_extension <= 0.0:
+            return lo, hi
+        V = polys.vertices
+        blo = V.min(axis=1) - polys.radii[:, None]
+        bhi = V.max(axis=1) + polys.radii[:, None]
+        meet = np.all((blo <= hi) & (bhi >= lo), axis=1)
+        if not meet.any():
+            return lo, hi
+        new_lo = np.maximum(np.minimum(lo, blo[meet].min(axis=0) - p.detour), lo - p.max_extension)
+        new_hi = np.minimum(np.maximum(hi, bhi[meet].max(axis=0) + p.detour), hi + p.max_extension)
+        return new_lo, new_hi
 
     def _closing_sources(self, steps: tuple[FloatArray, FloatArray]) -> FloatArray:
         """Where a plan may close on the goal (the guide's sources, k×4): virtual centre, heading, steps left.
@@ -815,7 +844,8 @@ class SearchProblem:
             proof = "enclosed" if self.field_p.enclosed else "relaxed"
             where = ("no footstep sequence reaches it: the goal lies in a region the soles cannot enter or leave "
                      "(relaxed reachability)") if proof == "enclosed" else (
-                f"no footstep sequence reaches it within {p.padding} m of the start and goal (relaxed reachability)")
+                f"no footstep sequence reaches it within {p.padding} m of the start and goal (and {p.detour} m of the "
+                f"obstacles there; relaxed reachability)")
             return self._result("unreachable", [], f"goal unreachable: {where}", proof=proof)
         l_, r_ = self.scene.left, self.scene.right
         exy, eth = self._stance_error(r_[None], l_[None])
@@ -825,6 +855,9 @@ class SearchProblem:
         eps = p.epsilon
         self.open: list[tuple[float, float, int]] = []
         self.lb: list[tuple[float, int]] = []
+        # the lower bound min(g + h) over OPEN ∪ INCONS: with the guide, h is far below the order and the bound
+        # would neither stop the search nor bound the result (epsilon = inf), so it is not kept
+        self.track_bound = p.guide <= 0.0
         self.closed: set[int] = set()
         self.incons: set[int] = set()
         self.expanded_g: dict[int, float] = {}
@@ -869,7 +902,8 @@ class SearchProblem:
             return self._result("budget", steps, f"{why} exhausted after {self.expanded} expansions without reaching "
                                 f"the goal (increase SearchParams.max_expansions / time_budget)")
         return self._result("unreachable", [], f"goal unreachable: every lattice state within {p.padding} m of "
-                            f"the start and goal was explored ({self.expanded} states) without reaching it",
+                            f"the start and goal (and {p.detour} m of the obstacles there) was explored "
+                            f"({self.expanded} states) without reaching it",
                             proof="lattice")
 
     def _gval(self, key: int) -> float:
@@ -881,8 +915,10 @@ class SearchProblem:
     def _lower_bound(self) -> float:
         """``min (g + h)`` over the states reached and not expanded since: a lower bound on the fewest steps.
 
-        (ARA*'s ``min over OPEN ∪ INCONS``; stale heap entries are dropped on the way.)
+        (ARA*'s ``min over OPEN ∪ INCONS``; stale heap entries are dropped on the way; 0 when not tracked.)
         """
+        if not self.track_bound:
+            return 0.0
         lb = self.lb
         while lb:
             v, key = lb[0]
@@ -992,11 +1028,13 @@ class SearchProblem:
         self.ht.update(zip(klist, tl))
         order = np.maximum(order, 1.0)  # a state that is not a plan's end needs one step more at least
         self.ho.update(zip(klist, order.tolist()))
-        lb, open_, closed, incons = self.lb, self.open, self.closed, self.incons
+        open_, closed, incons = self.open, self.closed, self.incons
         heappush = heapq.heappush
-        gl = g2.tolist()
-        for kk, ff, tt, hh, gg in zip(klist, (g2 + eps * order).tolist(), tl, hl, gl):
-            heappush(lb, (gg + hh, kk))
+        if self.track_bound:
+            lb = self.lb
+            for kk, v in zip(klist, (g2 + h).tolist()):
+                heappush(lb, (v, kk))
+        for kk, ff, tt in zip(klist, (g2 + eps * order).tolist(), tl):
             if kk in closed:
                 if eps <= 1.0:  # A*: re-open (batches may expand a state before its cheapest parent)
                     closed.discard(kk)

@@ -201,6 +201,22 @@ def point_polygon_distances(points: ArrayLike, polygons: RoundedPolygons) -> Flo
     return np.sqrt(_box_polygon(0.0, 0.0, qx, qy, ex, ey)) - polygons.radii
 
 
+def points_clear(points: ArrayLike, polygons: RoundedPolygons, distance: float) -> NDArray[np.bool_]:
+    """``(N,)``: whether every rounded polygon is at least ``distance`` [m] from point ``i`` (exact; pairs whose
+    bounding circles are further apart are answered without the exact test)."""
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    out = np.ones(p.shape[0], dtype=bool)
+    if p.shape[0] == 0 or polygons.count == 0:
+        return out
+    gap = (np.hypot(p[:, None, 0] - polygons.centres[None, :, 0], p[:, None, 1] - polygons.centres[None, :, 1])
+           - polygons.reach[None])
+    ii, jj = np.nonzero(gap < distance)
+    if ii.size:
+        d = point_polygon_distances(p[ii], polygons.subset(jj))
+        out[ii[d < distance]] = False
+    return out
+
+
 def rect_polygon_overlaps(poses: ArrayLike, half_extents: tuple[float, float],
                           polygons: RoundedPolygons, margin: float = 0.0) -> NDArray[np.bool_]:
     """``(N, K)``: whether rectangle ``i`` comes closer than ``margin`` [m] to rounded polygon ``k``.
