@@ -331,7 +331,7 @@ def bench_search(traps: Sequence[Trap], progress: Callable[[str], None] | None =
 
     cfg = PlannerConfig()
     search = FootstepSearch(cfg.bounds, cfg.margins)
-    search.lattice(FootSize())
+    search.prepare(FootSize())
     rows = []
     for tr in traps:
         scene = tr.parsed()

@@ -62,7 +62,7 @@ from typing import Any
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import label, minimum_filter
+from scipy.ndimage import label, maximum_filter1d, minimum_filter
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -182,15 +182,15 @@ def progress_support(bounds: StepBounds, angles: FloatArray, crossing: bool = Fa
     slack = w2 * (ths[1] - ths[0])
     a = np.asarray(angles, dtype=float) * (1.0 if side == 0 else -1.0)
     ca_, sa = np.cos(a), np.sin(a)
-    best = np.full(a.shape, -np.inf)
+    pts = []
     for th in ths:
         V = step_polygon(bounds, float(th), crossing=crossing, short=short)
-        if V.size == 0:
-            continue
-        dcx = V[:, 0] + w2 * math.sin(th)
-        dcy = V[:, 1] - w2 * math.cos(th) - w2
-        best = np.maximum(best, (np.outer(ca_, dcx) + np.outer(sa, dcy)).max(axis=1))
-    return best + slack
+        if V.size:
+            pts.append(np.column_stack([V[:, 0] + w2 * math.sin(th), V[:, 1] - w2 * math.cos(th) - w2]))
+    if not pts:
+        return np.full(a.shape, -np.inf)
+    D = np.vstack(pts)  # every vertex of every sampled polygon: the maximum over all of them at once
+    return (np.outer(ca_.ravel(), D[:, 0]) + np.outer(sa.ravel(), D[:, 1])).max(axis=1).reshape(a.shape) + slack
 
 
 @dataclass(frozen=True)
@@ -241,9 +241,10 @@ def progress_table(bounds: StepBounds, ext: StepExtents, bars: bool, bins: int =
             hi = int(math.floor((th_r + half_bin) / step)) + 1
             if lo + hi >= fine:
                 best = np.full(bins, S[foot].max())
-            else:
-                win = np.stack([np.roll(S[foot], -o)[centres] for o in range(-lo, hi + 1)])
-                best = win.max(axis=0)
+            else:  # max of S over [centre - lo, centre + hi] (circular), a running max in SciPy
+                size = lo + hi + 1
+                run = maximum_filter1d(S[foot], size, mode="wrap")  # window [i - size//2, i - size//2 + size - 1]
+                best = run[(centres - lo + size // 2) % fine]
             P[:, j] = P[:, j - 1] + np.maximum(best, 0.0)
             th_l += tau[(foot, 0)]
             th_r += tau[(foot, 1)]

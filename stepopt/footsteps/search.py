@@ -278,6 +278,14 @@ class FootstepSearch:
                                                  self.params.lattice)
         return self._lattices[foot]
 
+    def prepare(self, foot: FootSize = FootSize()) -> None:
+        """Build every table a search for soles ``foot`` needs (lattice, move tables, progress bounds, closing
+        steps; about 0.2-0.4 s), so that the first search does not pay for them."""
+        for bars in (False, True):
+            self.progress(bars)
+            self.move_table(foot, bars)
+        self.closing_steps()
+
     def move_table(self, foot: FootSize, bars: bool) -> MoveTable:
         """The lattice's moves as padded arrays (:func:`stepopt.footsteps.lattice.move_table`), built once."""
         key = (foot, bars)
