@@ -21,6 +21,8 @@ from stepopt.geometry.footprint import FootSize
 from stepopt.geometry.obstacles import Bar, Box, CircleHole, PolygonHole
 from stepopt.geometry.sat import (
     RoundedPolygons,
+    point_polygon_distances,
+    points_clear,
     rect_corners,
     rect_halfplane_clearance,
     rect_polygon_distances,
@@ -102,6 +104,41 @@ def test_rectangle_to_every_obstacle_kind_matches_shapely(seed: int) -> None:
     for k in range(4):
         col = S[:, k::4]
         assert (col <= 0).any() and ((col > 0) & (col < 0.02)).any() and (col > 0.3).any()
+
+
+def test_point_distances_match_shapely() -> None:
+    """Points to every obstacle kind (paired), and the clear-of test built on them, as shapely says
+    (inside a core: ``-r``, shapely's ``distance`` being 0 there)."""
+    rng = np.random.default_rng(4)
+    obstacles = random_obstacles(rng)
+    polys = RoundedPolygons.from_obstacles(obstacles)
+    pts = rng.uniform(-1.2, 1.2, (3000, 2))
+    k = rng.integers(len(obstacles), size=len(pts))
+    d = point_polygon_distances(pts, polys.subset(k))
+    cores = shapely_distances_points(pts, obstacles)
+    assert np.abs(d - cores[np.arange(len(pts)), k]).max() < TOL
+    clear = points_clear(pts, polys, 0.05)
+    assert (clear == (cores.min(axis=1) >= 0.05)).all() and clear.any() and not clear.all()
+
+
+def shapely_distances_points(pts: np.ndarray, obstacles: list) -> np.ndarray:
+    """``distance(point, core) - r`` by shapely."""
+    cores, radii = [], []
+    for o in obstacles:
+        if isinstance(o, CircleHole):
+            cores.append(Point(o.x, o.y))
+            radii.append(o.radius)
+        elif isinstance(o, Bar):
+            cores.append(LineString([(o.x0, o.y0), (o.x1, o.y1)]))
+            radii.append(o.radius)
+        elif isinstance(o, PolygonHole):
+            cores.append(Polygon(o.vertices))
+            radii.append(0.0)
+        else:
+            cores.append(Polygon(o.corners()))
+            radii.append(0.0)
+    points = np.array([Point(*p) for p in pts], dtype=object)
+    return shapely.distance(points[:, None], np.array(cores, dtype=object)[None, :]) - np.array(radii)
 
 
 def test_near_contact_pairs_match_shapely() -> None:

@@ -329,6 +329,94 @@ def test_reach_field_bound_holds_for_walks_around_a_hole() -> None:
     assert walks >= 15
 
 
+def test_batched_expansion_keeps_the_fewest_steps() -> None:
+    """Expanding states in batches (one vectorized pass) and one at a time give the same fewest step count."""
+    scene = stance_scene((0.75, 0.0, 0.0), [{"type": "circle_hole", "x": 0.38, "y": -0.05, "radius": 0.08}])
+    counts = []
+    for batch in (1, 16):
+        params = SearchParams(lattice=SMALL, guide=0.0, epsilon=1.0, anytime=False, padding=0.3, batch=batch,
+                              max_expansions=10**6, time_budget=120.0)
+        r = FootstepSearch(BOUNDS, CFG.margins, params).search(scene)
+        assert r.status == "found" and r.epsilon == 1.0
+        counts.append(len(r.footsteps))
+    assert counts[0] == counts[1]
+
+
+def test_cell_classes_agree_with_the_exact_checks(default: FootstepSearch) -> None:
+    """A cell called free (or blocked) for every heading from its centre's distance is so by the exact check of
+    the sole at each of the 48 headings; the cells left to the exact check are the ones near an edge."""
+    from stepopt.geometry.sat import rect_polygon_overlaps
+
+    scene = stance_scene((2.0, 0.3, 0.5), [
+        {"type": "circle_hole", "x": 0.7, "y": 0.1, "radius": 0.15},
+        {"type": "polygon_hole", "vertices": [[1.2, -0.6], [1.5, -0.6], [1.5, -0.2], [1.2, -0.25]]},
+        {"type": "box", "x": 1.0, "y": 0.8, "z": 0.4, "sx": 0.4, "sy": 0.3, "sz": 0.8, "yaw": 0.3},
+        {"type": "bar", "x0": 1.6, "y0": -1.0, "x1": 1.7, "y1": 1.0, "radius": 0.03}])
+    problem = default.problem(scene)
+    rng = np.random.default_rng(11)
+    x = rng.uniform(0.2, 2.0, 3000)
+    y = rng.uniform(-1.0, 1.2, 3000)
+    ix = np.rint(x / problem.h).astype(np.int64) - problem.i0
+    iy = np.rint(y / problem.h).astype(np.int64) - problem.j0
+    problem._fill(ix, iy, np.zeros_like(ix))
+    state = problem.cell_state[ix, iy]
+    seen = {int(c): int((state == c).sum()) for c in (1, 2, 3)}
+    assert min(seen.values()) > 50, seen
+    sure = np.nonzero(state != 3)[0]
+    K = problem.K
+    xs, ys = (ix[sure] + problem.i0) * problem.h, (iy[sure] + problem.j0) * problem.h
+    P = np.column_stack([np.repeat(xs, K), np.repeat(ys, K), np.tile(np.arange(K) * problem.dth, sure.size)])
+    hit = (rect_polygon_overlaps(P, problem.half, problem.holes, problem.m_hole).any(axis=1)
+           | rect_polygon_overlaps(P, problem.half, problem.bars, problem.m_bar).any(axis=1))
+    want = np.repeat(state[sure] == 2, K)
+    assert (hit == want).all()
+    assert (problem.free[np.repeat(ix[sure], K), np.repeat(iy[sure], K), np.tile(np.arange(K), sure.size)]
+            == np.where(want, 2, 1)).all()
+
+
+def test_closing_footprints_close_on_the_goal(default: FootstepSearch) -> None:
+    """The guide's sources are real closings: from each footprint, the mirrored sole (one step) or the nominal
+    goal stance (two steps) is a valid step whose stance is the goal."""
+    rules = StepRules(BOUNDS, FOOT, 0.0)
+    for goal in ((1.0, 0.5, 2.8), (-0.4, 0.2, -1.0)):
+        scene = stance_scene(goal)
+        problem = default.problem(scene)
+        g = np.array(goal)
+        checked = 0
+        for si, P, cost in problem.closing_footprints(default.closing_steps()):
+            sj = 1 - si
+            side = ("left", "right")[sj]
+            for p in P:
+                if cost == 1:
+                    nxt = np.array([2 * g[0] - p[0], 2 * g[1] - p[1], p[2] + 2 * wrap_angle(g[2] - p[2])])
+                    a, b = p, nxt
+                else:
+                    sgn = 1.0 if sj == 0 else -1.0
+                    nxt = compose(g, np.array([0.0, sgn * 0.5 * BOUNDS.width_nominal, 0.0]))
+                    a, b = nxt, compose(g, np.array([0.0, -sgn * 0.5 * BOUNDS.width_nominal, 0.0]))
+                q = relative_parameters(p, nxt[None]).reshape(3)
+                assert rules.valid(side, q[None])[0], (cost, q)
+                names = ("left", "right")
+                steps = ([Footstep(names[si], *a), Footstep(names[sj], *b)] if cost == 1
+                         else [Footstep(names[sj], *a), Footstep(names[si], *b)])
+                exy, eth = goal_error(steps, scene)
+                assert exy < 1e-9 and eth < 1e-9
+                checked += 1
+        assert checked > 200
+
+
+def test_the_region_covers_an_arm_beyond_the_padding(default: FootstepSearch) -> None:
+    """A wall that the padded start-goal box cuts is covered with room to walk round it (up to the cap)."""
+    wall = {"type": "polygon_hole", "vertices": [[1.0, -2.6], [1.3, -2.6], [1.3, 0.4], [1.0, 0.4]]}
+    problem = default.problem(stance_scene((2.5, 0.0, 0.0), [wall]))
+    p = default.params
+    y_lo = problem.j0 * problem.h
+    assert y_lo <= -2.6 - p.detour + problem.h
+    far = {"type": "polygon_hole", "vertices": [[1.0, -9.0], [1.3, -9.0], [1.3, 0.4], [1.0, 0.4]]}
+    problem = default.problem(stance_scene((2.5, 0.0, 0.0), [far]))
+    assert problem.j0 * problem.h >= -0.095 - p.padding - p.max_extension - problem.h
+
+
 # ------------------------------------------------------------------ unreachable
 def test_an_enclosed_goal_is_unreachable_before_any_search(default: FootstepSearch) -> None:
     scene = load_scene(ROOT / "models/scenes/trap_enclosed_000.json")
@@ -352,7 +440,7 @@ def test_a_wall_beyond_the_region_is_unreachable_only_within_it(default: Footste
     wall = {"type": "polygon_hole", "vertices": [[1.0, -5.0], [1.6, -5.0], [1.6, 5.0], [1.0, 5.0]]}
     result = default.search(stance_scene((2.5, 0.0, 0.0), [wall]))
     assert result.status == "unreachable" and result.proof == "relaxed" and result.expanded == 0
-    assert "within 1.5 m of the start and goal" in result.reason
+    assert "within 1.5 m of the start and goal" in result.reason and "0.8 m of the obstacles" in result.reason
 
 
 def test_relaxed_free_cells_hold_every_step_segment() -> None:

@@ -335,10 +335,13 @@ def bench_search(traps: Sequence[Trap], progress: Callable[[str], None] | None =
     rows = []
     for tr in traps:
         scene = tr.parsed()
+        c0 = time.process_time()
         r = search.search(scene)
+        cpu_ms = 1e3 * (time.process_time() - c0)  # this process's CPU time: less sensitive to a loaded machine
         ok = r.status == "found" and verify_plan(list(r.footsteps), scene, cfg, r.crossing_steps).ok
         rows.append({"name": tr.name(), "kind": tr.kind, "reachable": tr.reachable, "status": r.status,
                      "verified": ok, "steps": len(r.footsteps), "expanded": r.expanded, "time_ms": r.time_ms,
+                     "cpu_ms": cpu_ms,
                      "epsilon": r.epsilon, "goal_error": r.goal_error, "reason": r.reason})
         if progress:
             progress(f"{tr.name()}: {r.status} {len(r.footsteps)} steps {r.expanded} expanded {r.time_ms:.1f} ms")
@@ -446,6 +449,7 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         key = "reachable" if reach else "unreachable"
         good = [r for r in sub if (r["verified"] if reach else r["status"] in ("unreachable", "infeasible"))]
         out[key] = {"count": len(sub), "success": len(good), "time_ms": _percentiles([r["time_ms"] for r in sub]),
+                    "cpu_ms": _percentiles([r["cpu_ms"] for r in sub if "cpu_ms" in r]),
                     "steps": _percentiles([r["steps"] for r in good if reach]),
                     "expanded": _percentiles([r.get("expanded", 0) for r in sub])}
     return out

@@ -384,8 +384,10 @@ class SearchProblem:
                              self.half[1] + owner.margins.obstacle, feet[:, :2], sub=p.heuristic_subdivision)
         d1_max = max(ext.d_1, ext.d_1_cross) if self.nb else ext.d_1
         self.field_p = reach_field(raster, 0.5 * d1_max, d1, self.goal[:2], 0.5 * ext.d_1 + p.goal_xy, feet[:, :2])
-        self.guide = (guide_field(raster.grid, self.holes, self.half[1] + owner.margins.obstacle,
-                                  self._closing_sources(owner.closing_steps()), p.guide_model) if p.guide > 0.0 else None)
+        self.guide = None
+        if p.guide > 0.0:
+            self.guide = guide_field(raster.grid, self.holes, self.half[1] + owner.margins.obstacle,
+                                     self._closing_sources(owner.closing_steps()), p.guide_model)
         self.e_tol = self.e + p.goal_xy
         self.prog = owner.progress(self.nb > 0)
         self.heading = np.arange(self.K) * self.dth
@@ -432,33 +434,37 @@ class SearchProblem:
         new_hi = np.minimum(np.maximum(hi, bhi[meet].max(axis=0) + p.detour), hi + p.max_extension)
         return new_lo, new_hi
 
-    def _closing_sources(self, steps: tuple[FloatArray, FloatArray]) -> FloatArray:
-        """Where a plan may close on the goal (the guide's sources, k×4): virtual centre, heading, steps left.
+    def closing_footprints(self, steps: tuple[FloatArray, FloatArray]) -> list[tuple[int, FloatArray, int]]:
+        """Footprints from which a plan closes on the goal: ``(foot si, poses (n×3), steps left)``.
 
-        For each valid step ``q`` of the closing foot ``sj``: the footprint ``p`` of the other foot from
-        which ``q`` is the mirrored closing (``θ_p = θ_g - q_θ/2``, ``p_xy = g - R(θ_p) q_xy / 2``: one step)
-        and the one from which ``q`` lands on the nominal goal sole ``N_sj = g ⊕ (0, ±w/2)``
-        (``p = N_sj ⊕ q⁻¹``, then one step in place: two steps).
+        For each valid step ``q`` of the closing foot ``sj`` (``steps[sj]``): the footprint ``p`` of the
+        other foot from which ``q`` is the mirrored closing (``θ_p = θ_g - q_θ/2``,
+        ``p_xy = g - R(θ_p) q_xy / 2``: one step) and the one from which ``q`` lands on the nominal goal
+        sole ``N_sj = g ⊕ (0, ±w/2)`` (``p = N_sj ⊕ q⁻¹``, then one step in place: two steps).
         """
         g = self.goal
         out = []
         for sj in (0, 1):
             q = steps[sj]
-            si = 1 - sj
             th = g[2] - 0.5 * q[:, 2]
             c, s = np.cos(th), np.sin(th)
-            px = g[0] - 0.5 * (c * q[:, 0] - s * q[:, 1])
-            py = g[1] - 0.5 * (s * q[:, 0] + c * q[:, 1])
-            out.append(np.column_stack([px + SIGN[si] * self.w2 * s, py - SIGN[si] * self.w2 * c, th,
-                                        np.ones(len(q))]))
+            out.append((1 - sj, np.column_stack([g[0] - 0.5 * (c * q[:, 0] - s * q[:, 1]),
+                                                 g[1] - 0.5 * (s * q[:, 0] + c * q[:, 1]), th]), 1))
             nx_ = g[0] - math.sin(g[2]) * SIGN[sj] * self.w2
             ny_ = g[1] + math.cos(g[2]) * SIGN[sj] * self.w2
             th = g[2] - q[:, 2]
             c, s = np.cos(th), np.sin(th)
-            px = nx_ - (c * q[:, 0] - s * q[:, 1])
-            py = ny_ - (s * q[:, 0] + c * q[:, 1])
-            out.append(np.column_stack([px + SIGN[si] * self.w2 * s, py - SIGN[si] * self.w2 * c, th,
-                                        np.full(len(q), 2.0)]))
+            out.append((1 - sj, np.column_stack([nx_ - (c * q[:, 0] - s * q[:, 1]),
+                                                 ny_ - (s * q[:, 0] + c * q[:, 1]), th]), 2))
+        return out
+
+    def _closing_sources(self, steps: tuple[FloatArray, FloatArray]) -> FloatArray:
+        """The guide's sources (k×4): virtual stance centre, heading and steps left of each closing footprint."""
+        out = []
+        for si, P, cost in self.closing_footprints(steps):
+            c, s = np.cos(P[:, 2]), np.sin(P[:, 2])
+            out.append(np.column_stack([P[:, 0] + SIGN[si] * self.w2 * s, P[:, 1] - SIGN[si] * self.w2 * c, P[:, 2],
+                                        np.full(len(P), float(cost))]))
         return np.vstack(out)
 
     # ------------------------------------------------------------ encoding
@@ -985,7 +991,7 @@ class SearchProblem:
     def _relax(self, parents: list[int], succ: tuple[IntArray, ...], eps: float) -> None:
         """Offer the closings of the expanded ``parents`` and push their successors ``succ`` (:meth:`_expand`)
         whose cost so far improves."""
-        b, keys, ix2, iy2, k2, sj2, flag2, st2 = succ
+        b, keys, ix2, iy2, k2, sj2, flag2, _ = succ
         gpar = [self._gval(k1) for k1 in parents]
         self.expanded_g.update(zip(parents, gpar))
         hv = self.hv
