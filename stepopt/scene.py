@@ -7,11 +7,13 @@ documented in ``docs/scene.md``)::
      "start": {"left": {"x","y","theta"}, "right": {"x","y","theta"}},
      "goal": {"x","y","theta"}            # stance: midpoint of the last two soles, mean heading
            | {"hand": [x,y,z], "side": "right"|"left"},
-     "obstacles": [{"type": "circle_hole"|"polygon_hole"|"bar"|"box", ...}],
+     "obstacles": [{"type": "circle_hole"|"polygon_hole"|"bar"|"box"|<a registered kind>, ...}],
      "foot": {"length", "width"},         # optional, default 0.24 × 0.14
      "first": "left"|"right"}             # optional: which foot steps first
 
-All lengths [m], angles [rad], world frame, sole centres.
+All lengths [m], angles [rad], world frame, sole centres. Every key is checked: an unknown
+one is an error that names it and suggests the nearest known key. Obstacle kinds are those
+registered in :mod:`stepopt.geometry.obstacles`.
 """
 
 from __future__ import annotations
@@ -25,13 +27,18 @@ from typing import Any
 import numpy as np
 
 from stepopt.errors import SceneError
-from stepopt.footsteps.step import Side, number_field, pose_from_json
+from stepopt.footsteps.step import Side, pose_from_json
 from stepopt.geometry.footprint import FootSize, footprints_overlap
-from stepopt.geometry.obstacles import Bar, Box, CircleHole, Obstacle, PolygonHole
+from stepopt.geometry.obstacles import Obstacle, obstacle_from_json
+from stepopt.geometry.obstacles.kind import check_fields, number
+from stepopt.geometry.obstacles.polygon_hole import MAX_VERTICES
 
 SCENE_VERSION = 1
 MAX_OBSTACLES = 64
-MAX_POLYGON_VERTICES = 32
+MAX_POLYGON_VERTICES = MAX_VERTICES
+SCENE_KEYS = ("version", "name", "description", "start", "goal", "obstacles", "foot", "first")
+POSE_KEYS = ("x", "y", "theta")
+HAND_GOAL_KEYS = ("hand", "side")
 
 
 @dataclass(frozen=True)
@@ -104,81 +111,28 @@ def _pose_json(p: np.ndarray) -> dict:
     return {"x": float(p[0]), "y": float(p[1]), "theta": float(p[2])}
 
 
-def _num(obj: dict, key: str, field: str, positive: bool = False) -> float:
-    """A finite number ``obj[key]`` (strictly positive if asked); :class:`SceneError` otherwise."""
-    v = number_field(obj, key, field)
-    if positive and v <= 0:
-        raise SceneError(f"{field}.{key}", f"must be > 0, got {v}")
-    return v
-
-
 def _obj(v: Any, field: str) -> dict:
     if not isinstance(v, dict):
         raise SceneError(field, f"expected an object, got {type(v).__name__}")
     return v
 
 
-def _convex_ccw(vertices: list[tuple[float, float]], field: str) -> tuple[tuple[float, float], ...]:
-    """Check a polygon is simple, convex, non-degenerate; return it counter-clockwise.
-
-    Shoelace area ``2A = Σ x_i y_{i+1} - x_{i+1} y_i`` (negative: clockwise, reversed),
-    then every turn ``e_i × e_{i+1}`` of consecutive edges must be ``>= 0``. Plain
-    Python: for a handful of vertices it is ten times faster than numpy (a service
-    parses one scene per request).
-    """
-    v = list(vertices)
-    n = len(v)
-    area2 = sum(v[i][0] * v[(i + 1) % n][1] - v[(i + 1) % n][0] * v[i][1] for i in range(n))
-    if abs(area2) < 1e-8:
-        raise SceneError(field, "polygon has zero area")
-    if area2 < 0:
-        v.reverse()
-    e = [(v[(i + 1) % n][0] - v[i][0], v[(i + 1) % n][1] - v[i][1]) for i in range(n)]
-    if any(math.hypot(ex, ey) < 1e-9 for ex, ey in e):
-        raise SceneError(field, "polygon has repeated vertices")
-    if any(e[i][0] * e[(i + 1) % n][1] - e[i][1] * e[(i + 1) % n][0] < -1e-12 for i in range(n)):
-        raise SceneError(field, "polygon must be convex (split a concave hole into convex polygon_holes)")
-    return tuple(v)
+def _pose(obj: Any, field: str) -> np.ndarray:
+    """A pose ``{"x", "y", "theta"}`` with no other key."""
+    check_fields(_obj(obj, field), POSE_KEYS, field, "a pose")
+    return pose_from_json(obj, field)
 
 
 def parse_obstacle(o: Any, field: str) -> Obstacle:
-    """Parse one obstacle object; raise :class:`SceneError` naming the field."""
-    o = _obj(o, field)
-    kind = o.get("type")
-    if kind == "circle_hole":
-        return CircleHole(_num(o, "x", field), _num(o, "y", field), _num(o, "radius", field, True))
-    if kind == "polygon_hole":
-        verts = o.get("vertices")
-        if not isinstance(verts, list) or not 3 <= len(verts) <= MAX_POLYGON_VERTICES:
-            raise SceneError(f"{field}.vertices",
-                             f"expected a list of 3 to {MAX_POLYGON_VERTICES} [x, y] pairs")
-        pts = []
-        for j, p in enumerate(verts):
-            f = f"{field}.vertices[{j}]"
-            if (not isinstance(p, list) or len(p) != 2
-                    or any(isinstance(c, bool) or not isinstance(c, (int, float)) for c in p)):
-                raise SceneError(f, "expected [x, y] numbers")
-            if not all(math.isfinite(c) for c in p):
-                raise SceneError(f, "must be finite")
-            pts.append((float(p[0]), float(p[1])))
-        return PolygonHole(_convex_ccw(pts, f"{field}.vertices"))
-    if kind == "bar":
-        bar = Bar(*(_num(o, k, field) for k in ("x0", "y0", "x1", "y1")), _num(o, "radius", field, True))
-        if bar.length < 1e-6:
-            raise SceneError(field, "bar ends coincide: give x0,y0 and x1,y1 apart")
-        return bar
-    if kind == "box":
-        return Box(_num(o, "x", field), _num(o, "y", field), _num(o, "z", field),
-                   _num(o, "sx", field, True), _num(o, "sy", field, True), _num(o, "sz", field, True),
-                   _num(o, "yaw", field) if "yaw" in o else 0.0)
-    raise SceneError(f"{field}.type",
-                     f"unknown obstacle type {kind!r}; expected circle_hole, polygon_hole, bar or box")
+    """Parse one obstacle object by its ``type`` (the registered kinds); raise :class:`SceneError` naming the field."""
+    return obstacle_from_json(o, field)
 
 
 def parse_goal(g: Any, field: str = "goal") -> Goal:
     """Parse a stance goal ``{"x","y","theta"}`` or a hand goal ``{"hand": [x,y,z], "side"}``."""
     g = _obj(g, field)
     if "hand" in g:
+        check_fields(g, HAND_GOAL_KEYS, field, "a hand goal")
         h = g["hand"]
         if (not isinstance(h, list) or len(h) != 3
                 or any(isinstance(c, bool) or not isinstance(c, (int, float)) for c in h)):
@@ -189,35 +143,47 @@ def parse_goal(g: Any, field: str = "goal") -> Goal:
         if side not in ("left", "right"):
             raise SceneError(f"{field}.side", f"must be 'left' or 'right', got {side!r}")
         return HandGoal((float(h[0]), float(h[1]), float(h[2])), side)
+    check_fields(g, POSE_KEYS, field, "a stance goal")
     p = pose_from_json(g, field)
     return StanceGoal(float(p[0]), float(p[1]), float(p[2]))
 
 
-def parse_scene(obj: Any) -> Scene:
+def parse_scene(obj: Any, default_foot: FootSize | None = None) -> Scene:
     """Validate a scene object (format v1) and return a :class:`Scene`.
+
+    Every object's keys are checked (an unknown key is an error naming it, with the nearest
+    known key); :func:`validate_scene` also checks the JSON Schema (what files go through).
+
+    Args:
+        obj: The parsed JSON.
+        default_foot: The sole when the scene gives no ``foot`` (default 0.24 × 0.14 m; a
+            robot config's sole, see :func:`stepopt.robot.load_robot`).
 
     Raises:
         SceneError: naming the first offending field (JSON path) and what to change.
     """
     obj = _obj(obj, "scene")
+    check_fields(obj, SCENE_KEYS, "", "a scene")
     version = obj.get("version", SCENE_VERSION)
     if version != SCENE_VERSION or isinstance(version, bool):
         raise SceneError("version", f"unsupported scene version {version!r}; this planner reads version 1")
     start = _obj(obj.get("start"), "start") if "start" in obj else None
     if start is None:
         raise SceneError("start", "missing start stance {\"left\": pose, \"right\": pose}")
+    check_fields(start, ("left", "right"), "start", "the start stance")
     for key in ("left", "right"):
         if key not in start:
             raise SceneError(f"start.{key}", "missing start pose")
-    left = pose_from_json(start["left"], "start.left")
-    right = pose_from_json(start["right"], "start.right")
+    left = _pose(start["left"], "start.left")
+    right = _pose(start["right"], "start.right")
     if "goal" not in obj:
         raise SceneError("goal", "missing goal: {\"x\",\"y\",\"theta\"} or {\"hand\": [x,y,z]}")
     goal = parse_goal(obj["goal"])
-    foot = FootSize()
+    foot = default_foot or FootSize()
     if "foot" in obj:
         f = _obj(obj["foot"], "foot")
-        foot = FootSize(_num(f, "length", "foot", True), _num(f, "width", "foot", True))
+        check_fields(f, ("length", "width"), "foot", "the foot")
+        foot = FootSize(number(f, "length", "foot", True), number(f, "width", "foot", True))
     obstacles_raw = obj.get("obstacles", [])
     if not isinstance(obstacles_raw, list):
         raise SceneError("obstacles", f"expected a list, got {type(obstacles_raw).__name__}")
@@ -235,8 +201,22 @@ def parse_scene(obj: Any) -> Scene:
     return Scene(left, right, goal, obstacles, foot, first)
 
 
-def load_scene(path: str | Path) -> Scene:
-    """Read and validate a scene file; raise :class:`SceneError` (field ``file``) on I/O or JSON errors."""
+def validate_scene(obj: Any) -> None:
+    """Check a scene object against the JSON Schema ``stepopt/schemas/scene.schema.json`` (with the
+    registered obstacle kinds), then parse it (what a schema cannot tell: convex polygons, start soles
+    apart).
+
+    Raises:
+        SceneError: the first violation, naming the field (an unknown key with the nearest known one).
+    """
+    from stepopt.scene_schema import validate_scene_json
+
+    validate_scene_json(obj)
+    parse_scene(obj)
+
+
+def read_scene_json(path: str | Path) -> Any:
+    """The JSON of a scene file (strict: no ``NaN``/``Infinity``); :class:`SceneError` (field ``file``) otherwise."""
     try:
         text = Path(path).read_text()
     except OSError as exc:
@@ -245,7 +225,20 @@ def load_scene(path: str | Path) -> Scene:
         obj = json.loads(text, parse_constant=_reject_constant)
     except json.JSONDecodeError as exc:
         raise SceneError("file", f"invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
-    return parse_scene(obj)
+    return obj
+
+
+def load_scene(path: str | Path, default_foot: FootSize | None = None) -> Scene:
+    """Read a scene file, check it against the JSON Schema and parse it (see :func:`parse_scene`).
+
+    Raises:
+        SceneError: field ``file`` on I/O or JSON errors, else the offending field.
+    """
+    from stepopt.scene_schema import validate_scene_json
+
+    obj = read_scene_json(path)
+    validate_scene_json(obj)
+    return parse_scene(obj, default_foot)
 
 
 def _reject_constant(name: str) -> float:

@@ -20,14 +20,12 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from stepopt.errors import SceneError
-from stepopt.geometry.obstacles import Bar, Box, CircleHole, Obstacle, PolygonHole
+from stepopt.geometry.obstacles import Obstacle
 from stepopt.scene import Goal, Scene, parse_goal
 
 
@@ -143,33 +141,15 @@ def load_events(path: str | Path, scene: Scene | None = None) -> tuple[Event, ..
     return parse_events(obj, scene)
 
 
-def _rotate_about(p: np.ndarray, c: np.ndarray, dtheta: float) -> np.ndarray:
-    co, si = math.cos(dtheta), math.sin(dtheta)
-    d = p - c
-    return c + np.array([co * d[0] - si * d[1], si * d[0] + co * d[1]])
-
-
 def moved(obstacle: Obstacle, move: Move) -> Obstacle:
     """``obstacle`` turned by ``dtheta`` about its centre, then translated by ``(dx, dy)``.
 
-    Centre: the circle centre, the bar midpoint, the box centre, the polygon's vertex mean.
+    Centre: the circle centre, the bar midpoint, the box centre, the polygon's vertex mean
+    (each kind's :meth:`~stepopt.geometry.obstacles.Obstacle.moved`).
     """
-    d = np.array([move.dx, move.dy])
-    if isinstance(obstacle, CircleHole):
-        return replace(obstacle, x=obstacle.x + move.dx, y=obstacle.y + move.dy)
-    if isinstance(obstacle, Box):
-        return replace(obstacle, x=obstacle.x + move.dx, y=obstacle.y + move.dy, yaw=obstacle.yaw + move.dtheta)
-    if isinstance(obstacle, Bar):
-        a, b = np.array([obstacle.x0, obstacle.y0]), np.array([obstacle.x1, obstacle.y1])
-        c = 0.5 * (a + b)
-        a, b = _rotate_about(a, c, move.dtheta) + d, _rotate_about(b, c, move.dtheta) + d
-        return Bar(float(a[0]), float(a[1]), float(b[0]), float(b[1]), obstacle.radius)
-    if isinstance(obstacle, PolygonHole):
-        V = np.array(obstacle.vertices)
-        c = V.mean(axis=0)
-        W = [_rotate_about(v, c, move.dtheta) + d for v in V]
-        return PolygonHole(tuple((float(v[0]), float(v[1])) for v in W))
-    raise EventsError("move", f"cannot move an obstacle of kind {type(obstacle).__name__}")
+    if not callable(getattr(obstacle, "moved", None)):
+        raise EventsError("move", f"cannot move an obstacle of kind {type(obstacle).__name__}")
+    return obstacle.moved(move.dx, move.dy, move.dtheta)
 
 
 def apply_event(scene: Scene, event: Event) -> Scene:

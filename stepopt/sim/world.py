@@ -25,8 +25,9 @@ the URDF base frame used by Pinocchio.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -322,12 +323,9 @@ class World:
         obs[index] = obstacle
         self.scene = self.scene.with_obstacles(tuple(obs))
         body = self.obstacle_bodies[index]
-        if isinstance(obstacle, Bar):
-            pos, orn = bar_placement(obstacle)
-            pb.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=self.client)
-        elif isinstance(obstacle, Box):
-            pb.resetBasePositionAndOrientation(body, (obstacle.x, obstacle.y, obstacle.z),
-                                               _yaw_quaternion(obstacle.yaw), physicsClientId=self.client)
+        builder = OBSTACLE_BODIES.get(obstacle.kind)
+        if builder is not None and body is not None:
+            builder.place(self.client, body, obstacle)
         else:
             for b in self.floor_bodies:
                 pb.removeBody(b, physicsClientId=self.client)
@@ -434,23 +432,55 @@ def _create_floor(client: int, scene: Scene, params: WorldParams) -> tuple[tuple
     return tuple(bodies), tiles
 
 
-def _create_obstacle(client: int, o: Obstacle, params: WorldParams) -> int | None:
-    if isinstance(o, Bar):
-        col = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=o.radius, height=o.length, physicsClientId=client)
-        vis = bar_visual(client, o.radius, o.length) if params.textured else pb.createVisualShape(
-            pb.GEOM_CYLINDER, radius=o.radius, length=o.length, rgbaColor=BAR_RGBA, physicsClientId=client)
-        pos, orn = bar_placement(o)
-    elif isinstance(o, Box):
-        half = [0.5 * o.sx, 0.5 * o.sy, 0.5 * o.sz]
-        col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client)
-        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=BOX_RGBA, physicsClientId=client)
-        pos, orn = (o.x, o.y, o.z), _yaw_quaternion(o.yaw)
-    else:
-        return None
+def _create_bar(client: int, o: Bar, params: WorldParams) -> int:
+    col = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=o.radius, height=o.length, physicsClientId=client)
+    vis = bar_visual(client, o.radius, o.length) if params.textured else pb.createVisualShape(
+        pb.GEOM_CYLINDER, radius=o.radius, length=o.length, rgbaColor=BAR_RGBA, physicsClientId=client)
+    pos, orn = bar_placement(o)
     body = pb.createMultiBody(0.0, col, vis, basePosition=pos, baseOrientation=orn, physicsClientId=client)
-    pb.changeDynamics(body, -1, lateralFriction=params.friction, physicsClientId=client)
-    if isinstance(o, Bar) and params.textured:
+    if params.textured:
         apply_texture(client, body, BandedTexture.for_length(BAR_RGBA, o.length).path())
+    return body
+
+
+def _place_bar(client: int, body: int, o: Bar) -> None:
+    pos, orn = bar_placement(o)
+    pb.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=client)
+
+
+def _create_box(client: int, o: Box, params: WorldParams) -> int:
+    half = [0.5 * o.sx, 0.5 * o.sy, 0.5 * o.sz]
+    col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client)
+    vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=BOX_RGBA, physicsClientId=client)
+    return pb.createMultiBody(0.0, col, vis, basePosition=(o.x, o.y, o.z), baseOrientation=_yaw_quaternion(o.yaw),
+                              physicsClientId=client)
+
+
+def _place_box(client: int, body: int, o: Box) -> None:
+    pb.resetBasePositionAndOrientation(body, (o.x, o.y, o.z), _yaw_quaternion(o.yaw), physicsClientId=client)
+
+
+@dataclass(frozen=True)
+class BodyBuilder:
+    """How an obstacle kind becomes a PyBullet body: ``create(client, obstacle, params) -> body id`` and
+    ``place(client, body, obstacle)`` (moves the body to a moved obstacle). A kind without a builder
+    is a hole: it is cut out of the floor."""
+
+    create: Callable[[int, Any, WorldParams], int]
+    place: Callable[[int, int, Any], None]
+
+
+OBSTACLE_BODIES: dict[str, BodyBuilder] = {"bar": BodyBuilder(_create_bar, _place_bar),
+                                           "box": BodyBuilder(_create_box, _place_box)}
+"""Obstacle scene type -> its body builder (add one for a new kind that stands on the floor)."""
+
+
+def _create_obstacle(client: int, o: Obstacle, params: WorldParams) -> int | None:
+    builder = OBSTACLE_BODIES.get(o.kind)
+    if builder is None:
+        return None
+    body = builder.create(client, o, params)
+    pb.changeDynamics(body, -1, lateralFriction=params.friction, physicsClientId=client)
     return body
 
 
