@@ -21,7 +21,16 @@ Example ``planner.toml``::
     [planner]                      # stepopt.planner.PlannerConfig.from_dict
     solver = "auto"
 
-Defaults are loopback only: a file is only needed to change that.
+    [wholebody]                    # stepopt.wholebody.WholeBodyConfig.from_dict (hand goals), e.g.
+    [[wholebody.spheres]]          # the body spheres of another robot (docs/robots.md)
+    name = "chest"
+    frame = "kid_chest"
+    offset = [-0.02, 0.0, 0.13]
+    radius = 0.17
+
+``service.robot_config`` (or ``--robot-config``) names the robot model of hand-goal plans.
+Defaults are loopback only: a file is only needed to change that. The format is documented
+in ``docs/service_config.md``.
 """
 
 from __future__ import annotations
@@ -66,6 +75,9 @@ class ServiceConfig:
         limits: Request size limits.
         planner: Options of :class:`stepopt.planner.PlannerConfig` (``from_dict`` form).
         log_level: ``DEBUG``, ``INFO``, ``WARNING``...
+        robot_config: The robot model of hand-goal plans (a ``*.robot.toml``); ``None``: the bundled one.
+        wholebody: Options of :class:`stepopt.wholebody.WholeBodyConfig` (``from_dict`` form), e.g.
+            another robot's body spheres.
     """
 
     zenoh: ZenohConfig = field(default_factory=ZenohConfig.service_default)
@@ -78,6 +90,8 @@ class ServiceConfig:
     limits: Limits = field(default_factory=Limits)
     planner: dict[str, Any] = field(default_factory=dict)
     log_level: str = "INFO"
+    robot_config: str | None = None
+    wholebody: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.workers < 1:
@@ -93,6 +107,22 @@ class ServiceConfig:
                 check_robot_name(r)
             except ValueError as e:
                 raise ConfigError(f"service.robots: {e}") from None
+
+
+def wholebody_config(planner: dict[str, Any], wholebody: dict[str, Any], robot_config: str | None) -> Any:
+    """The whole-body planner's config of a service: ``None`` (the defaults) unless ``wholebody`` options or a
+    robot are given; then ``WholeBodyConfig.from_dict(wholebody)`` with the service's footstep options and the robot.
+
+    Raises:
+        ConfigError: an unknown option (named, with a suggestion).
+    """
+    if not wholebody and robot_config is None:
+        return None
+    from stepopt.planner import PlannerConfig
+    from stepopt.wholebody import WholeBodyConfig
+
+    wb = WholeBodyConfig.from_dict({k: v for k, v in wholebody.items() if k != "footsteps"}, "wholebody")
+    return replace(wb, footsteps=PlannerConfig.from_dict(planner, "planner"), robot_config=robot_config)
 
 
 def read_config_file(path: str | Path) -> dict[str, Any]:
@@ -122,7 +152,7 @@ def read_config_file(path: str | Path) -> dict[str, Any]:
 
 def service_config_from_dict(d: dict[str, Any]) -> ServiceConfig:
     """Build a :class:`ServiceConfig` from the tables ``zenoh``, ``service``, ``limits``, ``planner``."""
-    check_keys(d, ("zenoh", "service", "limits", "planner"), "")
+    check_keys(d, ("zenoh", "service", "limits", "planner", "wholebody"), "")
     try:
         z = ZenohConfig.from_dict(d.get("zenoh", {}), base=ZenohConfig.service_default())
     except ValueError as e:
@@ -130,9 +160,11 @@ def service_config_from_dict(d: dict[str, Any]) -> ServiceConfig:
     service = dict(d.get("service", {}))
     if "robots" in service:
         service["robots"] = tuple(service["robots"])
-    check_keys(service, {f.name for f in fields(ServiceConfig)} - {"zenoh", "limits", "planner"}, "service")
+    check_keys(service, {f.name for f in fields(ServiceConfig)} - {"zenoh", "limits", "planner", "wholebody"},
+               "service")
     limits = from_dict(Limits, d.get("limits", {}), "limits")
-    return ServiceConfig(zenoh=z, limits=limits, planner=dict(d.get("planner", {})), **service)
+    return ServiceConfig(zenoh=z, limits=limits, planner=dict(d.get("planner", {})),
+                         wholebody=dict(d.get("wholebody", {})), **service)
 
 
 def apply_overrides(cfg: ServiceConfig, *, robots: list[str] | None = None, listen: list[str] | None = None,

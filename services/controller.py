@@ -26,6 +26,7 @@ for the planner's liveliness token ``stepopt/alive/planner``, asks
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import threading
 from collections.abc import Sequence
@@ -33,7 +34,6 @@ from typing import Any
 
 import zenoh
 
-from services.commands.output import run_and_report
 from services.protocol import Keys, encode
 from services.zenoh_session import DEFAULT_ENDPOINT, ZenohConfig, open_session
 from stepopt.errors import SceneError, StepoptError
@@ -41,8 +41,9 @@ from stepopt.footsteps.step import Footstep
 from stepopt.loop import Observation, PlanUpdate
 from stepopt.loop.events import load_events
 from stepopt.planner.plan import Plan
+from stepopt.robot import Robot
 from stepopt.scene import Scene, load_scene
-from stepopt.sim.runner import SimConfig, Simulation
+from stepopt.sim.runner import CycleCallback, SimConfig, Simulation
 
 STATE_VERSION = 1
 _JSON = zenoh.Encoding.APPLICATION_JSON
@@ -143,12 +144,21 @@ def state_message(sim: Simulation, m: Observation) -> dict[str, Any]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="stepopt serve controller", description=__doc__.split("\n\n")[0])
-    p.add_argument("scene", metavar="SCENE.json", help="scene to walk (format v1)")
-    p.add_argument("--script", metavar="EVENTS.json", help="scripted scene changes")
-    p.add_argument("--json", metavar="SUMMARY.json", help="write the summary there")
+    from services.commands.common import add_robot_option
+    from services.commands.output import Exit, Parser, add_output_options, epilog
+    from services.commands.query import add_prefix_option
+
+    p = Parser(prog="stepopt serve controller", description=(__doc__ or "").split("\n\n")[0] + " Waits for the "
+               "planner's liveliness token, walks the scene with plans from the service, prints a one-line summary.",
+               epilog=epilog(Exit.INFEASIBLE, Exit.INVALID, Exit.UNAVAILABLE, Exit.NO_DISPLAY, Exit.SIMULATION,
+                             extra="example:\n  stepopt serve planner &\n  stepopt serve controller "
+                                   "models/scenes/sim_holes.json --state-period 10"))
+    p.add_argument("scene", metavar="SCENE.json", help="scene to walk (format v1, docs/scene.md)")
+    p.add_argument("--script", metavar="EVENTS.json", help="scripted scene changes (docs/simulation.md)")
+    add_output_options(p, "summary")
     p.add_argument("--gui", action="store_true", help="PyBullet GUI (needs a display) instead of DIRECT")
-    p.add_argument("--robot", metavar="NAME", help="robot key prefix stepopt/NAME/...")
+    add_robot_option(p)
+    add_prefix_option(p)
     p.add_argument("--connect", metavar="EP", action="append",
                    help=f"endpoint of the planner or router (default {DEFAULT_ENDPOINT})")
     p.add_argument("--mode", choices=("peer", "client"), default="peer", help="Zenoh mode (default peer)")
@@ -157,14 +167,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--state-period", type=int, default=1, metavar="N",
                    help="publish stepopt/robot/state every N control cycles (default 1: 200 Hz)")
     p.add_argument("--max-time", type=float, default=None, metavar="S", help="stop after S simulated seconds")
-    p.add_argument("--no-follow", action="store_true", help="ignore stepopt/plan/current")
+    p.add_argument("--no-follow", action="store_true", help="ignore plans published on stepopt/plan/current")
     return p
 
 
 def run(scene_path: str, script: str | None, config: SimConfig, zenoh_config: ZenohConfig,
         robot: str | None = None, timeout: float = 10.0, state_period: int = 1, gui: bool = False,
-        follow_current: bool = True) -> dict[str, Any]:
+        follow_current: bool = True, robot_model: Robot | None = None, scene: Scene | None = None,
+        on_cycle: CycleCallback | None = None) -> dict[str, Any]:
     """Walk ``scene_path`` with plans from the service; return the summary JSON.
+
+    Args:
+        robot: Zenoh key prefix (``stepopt/<robot>/...``), not a robot model.
+        robot_model: The robot walked (default: the bundled model).
+        scene: The scene of ``scene_path`` already loaded (e.g. with a robot's sole).
+        on_cycle: Also called after every control cycle (progress, video).
 
     Raises:
         SceneError: invalid scene or events; InfeasibleError: no first plan;
@@ -172,7 +189,7 @@ def run(scene_path: str, script: str | None, config: SimConfig, zenoh_config: Ze
     """
     from services.client import PlannerClient
 
-    scene = load_scene(scene_path)
+    scene = scene if scene is not None else load_scene(scene_path)
     events = load_events(script, scene) if script else ()
     keys = Keys(robot)
     session = open_session(zenoh_config)
@@ -189,9 +206,12 @@ def run(scene_path: str, script: str | None, config: SimConfig, zenoh_config: Ze
             counter[0] += 1
             if counter[0] % state_period == 0:
                 pub.put(encode(state_message(sim, m)))
+            if on_cycle is not None:
+                on_cycle(sim, m)
 
         try:
-            sim = Simulation(scene, source, events, config, gui=gui, on_cycle=publish, plan_timeout=timeout)
+            sim = Simulation(scene, source, events, config, robot=robot_model, gui=gui, on_cycle=publish,
+                             plan_timeout=timeout)
             summary = sim.run().to_json()
         finally:
             source.close()
@@ -204,14 +224,37 @@ def run(scene_path: str, script: str | None, config: SimConfig, zenoh_config: Ze
 
 def main(argv: list[str] | None = None) -> int:
     """Exit 0 after a run (the summary says whether the robot fell), 2 invalid scene or events,
-    1 infeasible first plan, 3 planner unreachable."""
-    args = build_parser().parse_args(argv)
+    1 infeasible first plan, 3 planner unreachable, 5 --gui without a display."""
+    from services.commands.output import guarded
+
+    return guarded(lambda: _main(build_parser().parse_args(argv)))
+
+
+def _main(args: argparse.Namespace) -> int:
+    from services.commands.common import (
+        check_display,
+        import_pybullet_quietly,
+        load_robot_option,
+        read_scene,
+        stdout_to_stderr,
+    )
+    from services.commands.output import emit
+    from services.commands.query import prefix_of
+    from services.commands.simulate import summary_line
+
+    if args.gui:
+        check_display()
+    import_pybullet_quietly()
+    robot = load_robot_option(args.robot_config)
+    scene = read_scene(args.scene, robot)
     config = SimConfig() if args.max_time is None else SimConfig(max_time=args.max_time)
     zc = ZenohConfig(mode=args.mode, connect=tuple(args.connect or (DEFAULT_ENDPOINT,)))
-    return run_and_report(
-        lambda: run(args.scene, args.script, config, zc, robot=args.robot, timeout=args.timeout,
-                    state_period=max(args.state_period, 1), gui=args.gui, follow_current=not args.no_follow),
-        args.json)
+    with stdout_to_stderr() if args.gui else contextlib.nullcontext():
+        summary = run(args.scene, args.script, config, zc, robot=prefix_of(args), timeout=args.timeout,
+                      state_period=max(args.state_period, 1), gui=args.gui, follow_current=not args.no_follow,
+                      robot_model=robot, scene=scene)
+    emit(summary_line(args.scene, summary, config.max_time), summary, args)
+    return 0
 
 
 if __name__ == "__main__":

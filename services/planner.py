@@ -39,6 +39,7 @@ from services.config import (
     service_config_from_dict,
     setup_logging,
     stop_on_signals,
+    wholebody_config,
 )
 from services.protocol import ErrorCode, Keys, ProtocolError, encode
 from services.requests import (
@@ -113,7 +114,8 @@ class PlannerService:
         if self._wholebody_cache is None:
             from stepopt.wholebody import WholeBodyConfig, WholeBodySolverCache
 
-            self._wholebody_cache = WholeBodySolverCache(WholeBodyConfig())
+            wb = wholebody_config(self.config.planner, self.config.wholebody, self.config.robot_config)
+            self._wholebody_cache = WholeBodySolverCache(wb or WholeBodyConfig())
         return GoalPlanner(self._planner_config, self._solver_cache, wholebody_solvers=self._wholebody_cache)
 
     # -- lifecycle
@@ -159,7 +161,8 @@ class PlannerService:
         n = self.config.workers
         if self.config.worker_processes:
             setup = WorkerSetup(self.config.planner, self.config.limits, self.config.max_clients,
-                                self.config.default_timeout_ms, self.config.log_level)
+                                self.config.default_timeout_ms, self.config.log_level, self.config.robot_config,
+                                self.config.wholebody)
             self._processes = [WorkerProcess(i, setup) for i in range(n)]
             for w in self._processes:
                 w.start()
@@ -344,37 +347,76 @@ def _source_client(query: zenoh.Query) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="stepopt serve planner", description=__doc__.split("\n\n")[0])
-    p.add_argument("--config", metavar="FILE", help="TOML, JSON5 or JSON configuration (see services/config.py)")
-    p.add_argument("--robot", metavar="NAME", action="append",
-                   help="serve keys stepopt/NAME/...; repeat for several robots (default: unprefixed stepopt/...)")
-    p.add_argument("--listen", metavar="EP", action="append", help="listen endpoint, e.g. tcp/127.0.0.1:7447")
+    from services.commands.common import ROBOT_HELP
+    from services.commands.output import Parser
+    from services.commands.query import add_prefix_option
+
+    p = Parser(prog="stepopt serve planner", description=(__doc__ or "").split("\n\n")[0] + " Logs are JSON lines "
+               "on stderr; it runs until Ctrl-C or SIGTERM, answering the queries in flight before it stops.",
+               epilog=("exit codes:\n  0    stopped cleanly (SIGINT, SIGTERM)\n"
+                       "  2    bad configuration (a JSON log line 'bad configuration' says what)\n"
+                       "  3    the Zenoh session cannot be opened (port in use, no router)\n\n"
+                       "examples:\n  stepopt serve planner                      # loopback tcp/127.0.0.1:7447\n"
+                       "  stepopt serve planner --processes --workers 2 --prefix hrp2a\n"
+                       "  stepopt serve planner --robot-config kid.robot.toml --planner-config kid.planner.toml\n"
+                       "configuration file: docs/service_config.md; protocol: docs/protocol.md"))
+    p.add_argument("--config", metavar="FILE",
+                   help="service configuration, TOML, JSON5 or JSON: tables [zenoh], [service], [limits], [planner], "
+                        "[wholebody]; format in docs/service_config.md. Flags override it")
+    add_prefix_option(p, many=True)
+    p.add_argument("--listen", metavar="EP", action="append",
+                   help="listen endpoint (default tcp/127.0.0.1:7447); repeat for several")
     p.add_argument("--connect", metavar="EP", action="append", help="connect endpoint, e.g. tcp/10.0.0.1:7447")
-    p.add_argument("--mode", choices=("peer", "client"), help="Zenoh mode (default peer)")
-    p.add_argument("--workers", type=int, metavar="N", help="queries solved at once (default 2)")
+    p.add_argument("--mode", choices=("peer", "client"), help="Zenoh mode (default peer; client: through a router)")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="queries solved at once (default 2); one more is answered 'overloaded' at once")
     p.add_argument("--processes", action="store_true", default=None,
                    help="solve in worker processes, in parallel (default: threads; CasADi holds the GIL)")
-    p.add_argument("--stream-scene", metavar="SCENE.json", help="base scene of the target stream")
-    p.add_argument("--log-level", default=None, help="DEBUG, INFO (default), WARNING")
+    p.add_argument("--stream-scene", metavar="SCENE.json",
+                   help="base scene of the target stream (stepopt/target updates then need only a goal)")
+    p.add_argument("--robot-config", metavar="FILE.robot.toml", help=ROBOT_HELP.split(". Scenes")[0] +
+                   " (hand goals; footstep plans use the sole size the request's scene gives)")
+    p.add_argument("--planner-config", metavar="PLANNER.toml",
+                   help="planner parameters as for stepopt plan --config: PlannerConfig options and an optional "
+                        "[wholebody] table (replaces the [planner] and [wholebody] tables of --config)")
+    p.add_argument("--log-level", default=None, choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+                   type=str.upper, help="log level (default INFO)")
     return p
 
 
 def load_config(args: argparse.Namespace) -> ServiceConfig:
     """File (if any) then flags."""
+    from dataclasses import replace
+
+    from services.commands.query import prefix_of
+
     cfg = service_config_from_dict(read_config_file(args.config)) if args.config else ServiceConfig()
-    cfg = apply_overrides(cfg, robots=args.robot, listen=args.listen, connect=args.connect, mode=args.mode,
+    cfg = apply_overrides(cfg, robots=prefix_of(args), listen=args.listen, connect=args.connect, mode=args.mode,
                           workers=args.workers, worker_processes=args.processes)
     if args.stream_scene is not None or args.log_level is not None:
-        from dataclasses import replace
-
         cfg = replace(cfg, stream_scene=args.stream_scene or cfg.stream_scene,
                       log_level=args.log_level or cfg.log_level)
+    if args.planner_config is not None:
+        from stepopt.config import read_toml
+
+        table = read_toml(args.planner_config)
+        wholebody = table.pop("wholebody", {})
+        cfg = replace(cfg, planner=table, wholebody=wholebody)
+    if args.robot_config is not None:
+        from stepopt.robot import RobotModelError, load_robot
+
+        try:
+            load_robot(args.robot_config)  # refuse a bad robot at start, not at the first hand goal
+        except RobotModelError as e:
+            raise ConfigError(f"--robot-config: {e}") from None
+        cfg = replace(cfg, robot_config=str(args.robot_config))
+    wholebody_config(cfg.planner, cfg.wholebody, cfg.robot_config)  # unknown options fail here
     return cfg
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the planner service until SIGINT or SIGTERM. Exit 0 on a clean stop, 2 on a bad configuration,
-    1 if the session cannot be opened."""
+    3 if the session cannot be opened."""
     args = build_parser().parse_args(argv)
     try:
         cfg = load_config(args)
@@ -390,7 +432,7 @@ def main(argv: list[str] | None = None) -> int:
         except (ConnectionError, ConfigError) as e:
             log.error("cannot start", extra={"fields": {"message": str(e)}})
             service.stop()
-            return 1
+            return 3
         stop.wait()
         log.info("stopping", extra={"fields": {}})
         service.stop()

@@ -19,7 +19,7 @@ from __future__ import annotations
 import logging
 import multiprocessing as mp
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -41,6 +41,8 @@ class WorkerSetup:
         max_clients: Warm-start states kept per robot.
         default_timeout_ms: Solve deadline of a request without ``timeout_ms`` [ms].
         log_level: Logging level of the child.
+        robot_config: Robot model of hand-goal plans (``None``: the bundled one).
+        wholebody: Options of :class:`stepopt.wholebody.WholeBodyConfig` (``from_dict`` form).
     """
 
     planner: dict[str, Any]
@@ -48,11 +50,13 @@ class WorkerSetup:
     max_clients: int
     default_timeout_ms: float
     log_level: str
+    robot_config: str | None = None
+    wholebody: dict[str, Any] = field(default_factory=dict)
 
 
 def _child_main(conn: Connection, setup: WorkerSetup) -> None:
     """Worker process: answer ``(prefix, payload, source_client)`` with an Outcome until ``None``."""
-    from services.config import setup_logging
+    from services.config import setup_logging, wholebody_config
     from services.requests import PlannerPool, handle_plan_request
     from stepopt.planner import PlannerConfig, SolverCache
     from stepopt.planning import GoalPlanner
@@ -65,7 +69,8 @@ def _child_main(conn: Connection, setup: WorkerSetup) -> None:
         if not wholebody:
             from stepopt.wholebody import WholeBodyConfig, WholeBodySolverCache
 
-            wholebody.append(WholeBodySolverCache(WholeBodyConfig()))
+            wb = wholebody_config(setup.planner, setup.wholebody, setup.robot_config)
+            wholebody.append(WholeBodySolverCache(wb or WholeBodyConfig()))
         return GoalPlanner(cache.config, cache, wholebody_solvers=wholebody[0])
 
     pools: dict[str, PlannerPool] = {}

@@ -71,7 +71,7 @@ def test_reply_slower_than_the_client_timeout_is_a_timeout(service: GatedPlanner
 
 
 def test_query_prints_the_plan_and_exits_0(endpoint: str, capsys: pytest.CaptureFixture[str]) -> None:
-    rc = query_main([str(SCENE_FILE), "--robot", "cli", "--connect", endpoint, "--timeout", "30"])
+    rc = query_main([str(SCENE_FILE), "--prefix", "cli", "--connect", endpoint, "--timeout", "30"])
     out = capsys.readouterr()
     assert rc == 0, out.err
     plan = json.loads(out.out)
@@ -87,7 +87,7 @@ def test_query_exit_code_and_error_json_on_stderr(goal: dict, rc: int, code: str
     scene = {**json.loads(SCENE_FILE.read_text()), "goal": goal}
     f = tmp_path / "scene.json"
     f.write_text(json.dumps(scene))
-    assert query_main([str(f), "--robot", "cli", "--connect", endpoint, "--timeout", "30"]) == rc
+    assert query_main([str(f), "--prefix", "cli", "--connect", endpoint, "--timeout", "30"]) == rc
     out = capsys.readouterr()
     assert out.out == ""
     assert json.loads(out.err)["error"]["code"] == code

@@ -84,11 +84,11 @@ def test_query_from_another_namespace_is_planned_through_the_router(two_hosts) -
         assert router_log.wait_event("ready", 60.0) is not None, \
             f"the router listens on {router_ep} before the planner connects: {router_log.lines[-5:]}"
         procs.append(_in_ns(ns_a, "-m", "services.planner", "--mode", "client", "--connect", router_ep,
-                            "--robot", "far", stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+                            "--prefix", "far", stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         code = ("import sys; from services.commands.query import main; "
                 "sys.exit(main(sys.argv[1:]))")
         q = _in_ns(ns_b, "-c", code, str(SCENE_FILE), "--mode", "client", "--connect", router_ep,
-                   "--robot", "far", "--timeout", "60", stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                   "--prefix", "far", "--timeout", "60", stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         out, err = q.communicate(timeout=120)
         assert q.returncode == 0, err.decode()
         plan = json.loads(out)
@@ -96,7 +96,7 @@ def test_query_from_another_namespace_is_planned_through_the_router(two_hosts) -
 
         # The client namespace has no route to the planner except the router: nothing listens there.
         direct = _in_ns(ns_b, "-c", code, str(SCENE_FILE), "--connect", f"tcp/{addr_a}:{PORT + 1}",
-                        "--robot", "far", "--timeout", "1", stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                        "--prefix", "far", "--timeout", "1", stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         _, err = direct.communicate(timeout=60)
         assert direct.returncode == 3, "no planner reachable without the router"
     finally:

@@ -26,6 +26,7 @@ import numpy as np
 from stepopt.bench.machine import machine_note
 from stepopt.errors import InfeasibleError
 from stepopt.geometry.exact import footprint_obstacle_distance
+from stepopt.geometry.footprint import FootSize
 from stepopt.planner import FootstepPlanner, PlannerConfig
 from stepopt.scene import Scene, StanceGoal, parse_scene
 
@@ -93,14 +94,16 @@ def _stats(ms: list[float]) -> dict:
 
 
 def run_table1(tests: int = 180, seed: int = 1, progress: Callable[[str], None] | None = None,
-               config: PlannerConfig | None = None) -> dict:
+               config: PlannerConfig | None = None, foot: FootSize | None = None) -> dict:
     """Run the protocol; returns ``{"machine", "rows": [...], "compile_s", "cold_plan_ms"}``.
 
     Args:
-        progress: Called with a line of progress every 30 tests.
+        progress: Called with a line of progress every 30 tests, and with each row's line
+            (:func:`format_row`) as soon as the row is done.
+        foot: The sole (default: the scene's 0.24 × 0.14 m; a robot's sole).
     """
     config = config or PlannerConfig(compile="background")
-    scene = parse_scene(SCENE)
+    scene = parse_scene(SCENE, default_foot=foot)
     region = Region()
     planner = FootstepPlanner(config)
     t0 = time.perf_counter()
@@ -152,8 +155,24 @@ def run_table1(tests: int = 180, seed: int = 1, progress: Callable[[str], None] 
                "paper_mean_ms": PAPER[d][0], "paper_max_ms": PAPER[d][1]}
         row["speedup"] = (row["baseline_mean_ms"] / row["mean_ms"]) if row["baseline_mean_ms"] else None
         rows.append(row)
+        if progress is not None:
+            progress(format_row(row))
     return {"machine": machine_note(), "tests": tests, "seed": seed, "n_steps": len(first.footsteps),
             "first_plan_s": prep_s, "solver": config.solver, "compile": config.compile, "rows": rows}
+
+
+COLUMNS = (f"{'d [m]':>6} {'min':>6} {'mean':>6} {'p50':>6} {'p99':>6} {'max':>6} {'iter':>5} {'succ':>5} "
+           f"{'verif':>5} {'warm':>5} {'IPOPT':>7} {'speedup':>7} {'|Δcost|':>8} | {'paper mean':>10} {'max':>5}")
+"""The column header of :func:`format_row`."""
+
+
+def format_row(r: dict) -> str:
+    """One row of the table as text (the columns of :func:`format_table`)."""
+    return (f"{r['goal_modification_m']:>6} {r['min_ms']:6.2f} {r['mean_ms']:6.2f} {r['p50_ms']:6.2f} "
+            f"{r['p99_ms']:6.2f} {r['max_ms']:6.2f} {r['iterations_mean'] or 0:5.1f} {r['success_rate']:5.0%} "
+            f"{r['verified_rate']:5.0%} {r['warm_rate']:5.0%} {r['baseline_mean_ms'] or float('nan'):7.2f} "
+            f"{r['speedup'] or float('nan'):6.1f}x {r['max_cost_difference'] or 0:8.1e} | "
+            f"{r['paper_mean_ms']:10.1f} {r['paper_max_ms']:5.0f}")
 
 
 def format_table(result: dict) -> str:
@@ -162,15 +181,8 @@ def format_table(result: dict) -> str:
     lines = [f"Table I protocol: {result['tests']} tests per row, {result['n_steps']} steps, seed {result['seed']}, "
              f"solver {result['solver']} (compile={result['compile']})",
              f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, CasADi {m['casadi']}",
-             f"{'d [m]':>6} {'min':>6} {'mean':>6} {'p50':>6} {'p99':>6} {'max':>6} {'iter':>5} {'succ':>5} "
-             f"{'verif':>5} {'warm':>5} {'IPOPT':>7} {'speedup':>7} {'|Δcost|':>8} | {'paper mean':>10} {'max':>5}"]
-    for r in result["rows"]:
-        lines.append(
-            f"{r['goal_modification_m']:>6} {r['min_ms']:6.2f} {r['mean_ms']:6.2f} {r['p50_ms']:6.2f} "
-            f"{r['p99_ms']:6.2f} {r['max_ms']:6.2f} {r['iterations_mean'] or 0:5.1f} {r['success_rate']:5.0%} "
-            f"{r['verified_rate']:5.0%} {r['warm_rate']:5.0%} {r['baseline_mean_ms'] or float('nan'):7.2f} "
-            f"{r['speedup'] or float('nan'):6.1f}x {r['max_cost_difference'] or 0:8.1e} | "
-            f"{r['paper_mean_ms']:10.1f} {r['paper_max_ms']:5.0f}")
+             COLUMNS]
+    lines += [format_row(r) for r in result["rows"]]
     lines.append("times [ms] are whole FootstepPlanner.plan calls (parameters, solve, exact verification); "
                  "IPOPT = cold-start IPOPT on the same problem")
     return "\n".join(lines)
