@@ -117,7 +117,7 @@ class GoalPlanner:
         if self._wb is None:
             from stepopt.wholebody import WholeBodyConfig, WholeBodyPlanner
 
-            config = self._wb_config or (self._wb_solvers.config if self._wb_solvers else WholeBodyConfig())
+            config = self._wb_config or (self._wb_solvers.config if self._wb_solvers is not None else WholeBodyConfig())
             self._wb = WholeBodyPlanner(config, solvers=self._wb_solvers)
         return self._wb
 

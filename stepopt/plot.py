@@ -48,16 +48,7 @@ def margin_of(obstacle: Obstacle, margins: Margins) -> float:
 def plot_plan(scene: Scene, footsteps: list[Footstep], path: str | Path, title: str = "", *,
               margins: Margins | None = None, wholebody: WholeBodyResult | None = None,
               robot: Robot | None = None) -> None:
-    """Draw ``footsteps`` in ``scene`` and save the picture to ``path`` (format from the suffix: PNG, SVG, PDF).
-
-    Args:
-        scene: The scene planned.
-        footsteps: The steps, in order.
-        path: Where to write.
-        title: Title (default: the step count).
-        margins: Obstacle margins drawn dashed (default ``PlannerConfig().margins``).
-        wholebody: The whole-body result of a hand-goal plan (predicted hand, CoM, base).
-        robot: Draw the final posture of ``wholebody`` seen from above with this robot's model.
+    """Draw ``footsteps`` in ``scene`` (:func:`draw_plan`) and save the picture to ``path`` (PNG, SVG, PDF by suffix).
 
     Raises:
         OSError: ``path`` cannot be written (missing folder, no permission).
@@ -66,6 +57,30 @@ def plot_plan(scene: Scene, footsteps: list[Footstep], path: str | Path, title: 
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9.5, 6), dpi=110)
+    try:
+        draw_plan(ax, scene, footsteps, title, margins=margins, wholebody=wholebody, robot=robot)
+        fig.tight_layout()
+        fig.savefig(path, bbox_inches="tight")
+    finally:
+        plt.close(fig)
+
+
+def draw_plan(ax: Any, scene: Scene, footsteps: list[Footstep], title: str = "", *,
+              margins: Margins | None = None, wholebody: WholeBodyResult | None = None,
+              robot: Robot | None = None) -> list[str]:
+    """Draw the plan on the matplotlib axes ``ax`` (see the module docstring); return the legend's labels.
+
+    Args:
+        ax: The axes.
+        scene: The scene planned.
+        footsteps: The steps, in order.
+        title: Title (default: the step count).
+        margins: Obstacle margins drawn dashed (default ``PlannerConfig().margins``).
+        wholebody: The whole-body result of a hand-goal plan (predicted hand, CoM, base).
+        robot: Draw the final posture of ``wholebody`` seen from above with this robot's model.
+    """
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch, Polygon
 
@@ -73,7 +88,6 @@ def plot_plan(scene: Scene, footsteps: list[Footstep], path: str | Path, title: 
         from stepopt.planner.config import Margins
 
         margins = Margins()
-    fig, ax = plt.subplots(figsize=(9.5, 6), dpi=110)
     legend: dict[str, Any] = {}
     for o in scene.obstacles:
         artist = o.draw(ax, zorder=1)
@@ -81,7 +95,7 @@ def plot_plan(scene: Scene, footsteps: list[Footstep], path: str | Path, title: 
             legend[o.label] = Patch(facecolor=_face(artist), alpha=0.8, label=o.label)
         grown = o.ground_shape().buffer(o.ground_radius + margin_of(o, margins), quad_segs=16)
         xy = np.asarray(getattr(grown, "exterior", grown).coords)
-        ax.plot(xy[:, 0], xy[:, 1], ls="--", lw=0.8, color="0.35", zorder=1)
+        ax.plot(xy[:, 0], xy[:, 1], ls="--", lw=0.8, color="0.35", zorder=1, gid="margin")
     if scene.obstacles:
         legend["margin"] = Line2D([], [], ls="--", lw=0.8, color="0.35",
                                   label=f"margin ({margins.obstacle * 100:g} cm; bars {margins.bar * 100:g} cm)")
@@ -92,7 +106,7 @@ def plot_plan(scene: Scene, footsteps: list[Footstep], path: str | Path, title: 
     for i, f in enumerate(footsteps):
         c = COLORS[f.side]
         ax.add_patch(Polygon(scene.foot.corners(f.pose), closed=True, fc=c, alpha=float(alphas[i]), ec="none",
-                             zorder=3 + i))
+                             zorder=3 + i, gid=f"step {i + 1}"))
         ax.add_patch(Polygon(scene.foot.corners(f.pose), closed=True, fill=False, ec=c, lw=0.9, zorder=3 + i))
         ax.text(f.x, f.y, str(i + 1), ha="center", va="center", fontsize=7, zorder=4 + len(footsteps))
     for side in ("left", "right"):
@@ -106,7 +120,7 @@ def plot_plan(scene: Scene, footsteps: list[Footstep], path: str | Path, title: 
         legend["goal"] = Line2D([], [], marker="*", ls="", color="k", ms=10, label="goal stance (centre, heading)")
     elif isinstance(scene.goal, HandGoal):
         t = scene.goal.point
-        ax.plot(t[0], t[1], marker="*", ls="", color="#2ca02c", ms=14, mec="k", zorder=top)
+        ax.plot(t[0], t[1], marker="*", ls="", color="#2ca02c", ms=14, mec="k", zorder=top, gid="target")
         ax.annotate(f"z = {t[2]:.2f} m", (t[0], t[1]), xytext=(8, 8), textcoords="offset points", fontsize=8)
         legend["target"] = Line2D([], [], marker="*", ls="", color="#2ca02c", mec="k", ms=11,
                                   label=f"hand target ({scene.goal.side} hand)")
@@ -121,11 +135,7 @@ def plot_plan(scene: Scene, footsteps: list[Footstep], path: str | Path, title: 
     ax.set_title(title or f"{len(footsteps)} steps")
     ax.legend(handles=list(legend.values()), loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8,
               frameon=False)
-    fig.tight_layout()
-    try:
-        fig.savefig(path, bbox_inches="tight")
-    finally:
-        plt.close(fig)
+    return [h.get_label() for h in legend.values()]
 
 
 def _face(artist: Any) -> Any:
@@ -144,8 +154,8 @@ def _draw_wholebody(ax: Any, wb: WholeBodyResult, robot: Robot | None, z: int, l
         if segments:
             legend["posture"] = Line2D([], [], color="0.15", lw=1.2, alpha=0.7, label="final posture (top view)")
     h, c = wb.hand, wb.com
-    ax.plot(h[0], h[1], marker="x", ls="", color="k", ms=9, mew=2, zorder=z + 1)
-    ax.plot(c[0], c[1], marker="o", ls="", mfc="none", mec="#9467bd", ms=9, mew=2, zorder=z + 1)
+    ax.plot(h[0], h[1], marker="x", ls="", color="k", ms=9, mew=2, zorder=z + 1, gid="hand")
+    ax.plot(c[0], c[1], marker="o", ls="", mfc="none", mec="#9467bd", ms=9, mew=2, zorder=z + 1, gid="com")
     legend["hand"] = Line2D([], [], marker="x", ls="", color="k", ms=8, mew=2,
                             label=f"predicted gripper ({1e3 * wb.hand_error:.1f} mm off)")
     legend["com"] = Line2D([], [], marker="o", ls="", mfc="none", mec="#9467bd", ms=8, mew=2,

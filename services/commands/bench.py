@@ -91,8 +91,8 @@ def small_sample_warning(tests: int, fallbacks: int) -> str | None:
     """The warning of a small sample (``None`` from :data:`SMALL_SAMPLE` tests on)."""
     if tests >= SMALL_SAMPLE:
         return None
-    return (f"warning: {tests} tests per row is a small sample: each cold fallback costs tens of warm replans, so "
-            f"a few of them ({fallbacks} here) dominate the mean, the max and the speed-up; the paper's protocol "
+    return (f"warning: {tests} tests per row is a small sample: a cold fallback costs tens of warm replans, so a "
+            f"few of them dominate a row's mean, max and speed-up (this run had {fallbacks}); the paper's protocol "
             "is 180 tests per row (--tests 180)")
 
 

@@ -132,6 +132,11 @@ def guarded(run: Callable[[], int]) -> int:
         return int(run() or 0)
     except SystemExit as exc:  # argparse's --help (0) and usage errors (2, already reported)
         return int(exc.code or 0) if isinstance(exc.code, int) else Exit.INVALID
+    except BrokenPipeError:  # stdout closed by the reader (| head): end quietly, as tools killed by SIGPIPE do
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        return Exit.OK
     except BaseException as exc:
         return report_exception(exc)
 

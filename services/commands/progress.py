@@ -48,7 +48,6 @@ class Progress:
         with self._lock:
             self._clear()
             print(f"[{self.name}] {text}", file=self.stream, flush=True)
-            self._last = time.monotonic()
 
     def status(self, text: str, force: bool = False) -> None:
         """A status that the next one replaces (rewritten on a terminal, throttled to ``period`` elsewhere)."""

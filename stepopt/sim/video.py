@@ -8,8 +8,9 @@ callback of :class:`~stepopt.sim.runner.Simulation`: it renders one frame every
 real time at ``fps`` frames per second.
 
 - ``.mp4``, ``.avi``: OpenCV's ``cv2.VideoWriter`` (MPEG-4 part 2, ``mp4v``; ``MJPG`` for ``.avi``);
-- ``.gif``: Pillow (OpenCV cannot write GIF), one shared 64-colour palette (taken from the first
-  frame) and no dithering, which keeps a 320×240 walk of a few seconds well under 2 MB.
+- ``.gif``: Pillow (OpenCV cannot write GIF), one 64-colour palette shared by all frames (taken
+  from frames spread over the walk) and no dithering, which keeps a 320×240 walk of a few
+  seconds well under 2 MB.
 """
 
 from __future__ import annotations
@@ -87,8 +88,7 @@ class FrameWriter:
         suffix = self.path.suffix.lower()
         if suffix not in SUFFIXES:
             raise VideoError(f"video {self.path}: unknown format {suffix or '(none)'!r}; use .mp4, .avi or .gif")
-        self._gif: list[Any] | None = [] if suffix == ".gif" else None
-        self._palette: Any = None
+        self._gif: list[NDArray[np.uint8]] | None = [] if suffix == ".gif" else None
         self._cv: Any = None
         if self._gif is None:
             import cv2
@@ -107,13 +107,8 @@ class FrameWriter:
 
             self._cv.write(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
         else:
-            from PIL import Image
-
-            img = Image.fromarray(rgb, "RGB")
-            if self._palette is None:
-                self._palette = img.quantize(colors=self.gif_colors, method=Image.Quantize.MEDIANCUT)
             assert self._gif is not None
-            self._gif.append(img.quantize(palette=self._palette, dither=Image.Dither.NONE))
+            self._gif.append(np.ascontiguousarray(rgb, dtype=np.uint8))
         self.frames += 1
 
     def close(self) -> None:
@@ -122,7 +117,14 @@ class FrameWriter:
             self._cv.release()
             self._cv = None
         elif self._gif:
-            first, *rest = self._gif
+            from PIL import Image
+
+            # One palette for the whole GIF, from up to 16 frames spread over it: no colour flicker between frames.
+            pick = np.linspace(0, len(self._gif) - 1, min(16, len(self._gif))).round().astype(int)
+            sample = Image.fromarray(np.concatenate([self._gif[i] for i in pick], axis=0), "RGB")
+            palette = sample.quantize(colors=self.gif_colors, method=Image.Quantize.MEDIANCUT)
+            first, *rest = [Image.fromarray(f, "RGB").quantize(palette=palette, dither=Image.Dither.NONE)
+                            for f in self._gif]
             first.save(self.path, save_all=True, append_images=rest, duration=round(1000.0 / self.fps), loop=0,
                        optimize=True, disposal=1)
             self._gif = []
