@@ -176,7 +176,8 @@ def test_simulate_inprocess_writes_the_summary(tmp_path: Path, capsys: pytest.Ca
     events = tmp_path / "events.json"
     events.write_text(json.dumps([{"t": 0.5, "goal": {"x": 0.6, "y": 0.0, "theta": 0.0}}]))
     out = tmp_path / "summary.json"
-    code = simulate_main([str(scene), "--inprocess", "--script", str(events), "--json", str(out), "--max-time", "1.5"])
+    code = simulate_main([str(scene), "--inprocess", "--script", str(events), "--json", str(out), "--max-time", "1.5",
+                          "--format", "json"])
     assert code == 0
     d = json.loads(out.read_text())
     assert all(k in d for k in SUMMARY_FIELDS)

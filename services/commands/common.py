@@ -30,7 +30,7 @@ CONFIG_HELP = ("planner parameters (TOML): PlannerConfig options and tables [bou
                "[wholebody] table (body spheres, ...) for hand goals; see docs/scene.md and docs/robots.md")
 
 
-def add_robot_option(p: argparse.ArgumentParser) -> None:
+def add_robot_option(p: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
     """``--robot-config FILE.robot.toml``."""
     p.add_argument("--robot-config", metavar="FILE.robot.toml", help=ROBOT_HELP)
 

@@ -93,7 +93,7 @@ class FrameWriter:
         if self._gif is None:
             import cv2
 
-            fourcc = cv2.VideoWriter_fourcc(*("MJPG" if suffix == ".avi" else "mp4v"))
+            fourcc = cv2.VideoWriter_fourcc(*("MJPG" if suffix == ".avi" else "mp4v"))  # type: ignore[attr-defined]
             self._cv = cv2.VideoWriter(str(self.path), fourcc, float(fps), size)
             if not self._cv.isOpened():
                 raise VideoError(f"OpenCV cannot write {self.path} (codec {'MJPG' if suffix == '.avi' else 'mp4v'})")
