@@ -99,6 +99,10 @@ def _delegate(module: str, func: str, argv: list[str]) -> int:
 
 def _serve(argv: list[str]) -> int:
     if argv and argv[0] in SERVE:
+        if argv[0] == "controller":  # its module imports PyBullet, whose import prints a banner
+            from services.commands.common import import_pybullet_quietly
+
+            import_pybullet_quietly()
         return _delegate(SERVE[argv[0]][0], "main", argv[1:])
     p = build_serve_parser()
     if not argv or argv[0] in ("-h", "--help"):

@@ -123,3 +123,10 @@ def test_the_zenoh_prefix_option_is_prefix_and_robot_is_a_deprecated_alias(capsy
     assert prefix_of(build_query_parser().parse_args(["s.json", "--prefix", "beta"])) == "beta"
     assert capsys.readouterr().err == ""
     assert "not a robot model" in " ".join(help_of(["query"], capsys).split())
+
+
+def test_no_pybullet_banner_even_for_the_commands_that_import_it() -> None:
+    for argv in (["serve", "controller", "--help"], ["simulate", "--help"]):
+        proc = run(*argv)
+        assert proc.returncode == 0, proc.stderr
+        assert "pybullet build time" not in proc.stdout + proc.stderr, argv

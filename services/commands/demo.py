@@ -107,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _demo_service(scene_path: Path, walk: bool, progress: Progress) -> dict[str, Any]:
     """Parts 2 and 3 of the demo: the planner service on loopback, queried, then walked with."""
+    import_pybullet_quietly()  # before services.controller imports it
     from services.client import PlannerClient
     from services.commands.simulate import progress_callback
     from services.config import ServiceConfig
@@ -145,7 +146,6 @@ def _demo_service(scene_path: Path, walk: bool, progress: Progress) -> dict[str,
                                "verified": g["stats"]["verified"]}
         if not walk:
             return report
-        import_pybullet_quietly()
         from stepopt.sim.runner import SimConfig
 
         walk_scene = repo_file("models/scenes/sim_goal_moving.json")
