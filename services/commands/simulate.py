@@ -17,6 +17,7 @@ import argparse
 import contextlib
 import math
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -102,12 +103,13 @@ def summary_line(scene_path: str, s: dict[str, Any], max_time: float = math.inf)
 def progress_callback(progress: Progress, max_time: float) -> Callable[[Any, Any], None]:
     """An ``on_cycle`` callback printing ``t 3.2 s, step 4 of 12, ...`` (throttled by :class:`Progress`)."""
     state = {"first": True, "cycles": 0}
+    t0 = time.monotonic()
 
     def on_cycle(sim: Any, observation: Any) -> None:
         state["cycles"] += 1
         if state["first"]:
             state["first"] = False
-            progress.line(f"first plan after {progress.elapsed:.1f} s; walking")
+            progress.line(f"first plan after {time.monotonic() - t0:.1f} s; walking")
         if state["cycles"] % 20:
             return
         loop = sim.loop
