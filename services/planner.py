@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 
 import zenoh
 
+from services.compile_worker import ChildProcessCompiler
 from services.config import (
     ConfigError,
     ServiceConfig,
@@ -52,7 +53,7 @@ from services.requests import (
 from services.stream import TargetStream
 from services.workers import Affinity, WorkerDied, WorkerProcess, WorkerSetup, worker_died_error
 from stepopt.errors import SceneError
-from stepopt.planner import PlannerConfig, SolverCache
+from stepopt.planner import PlannerConfig, SolverCache, default_terms
 from stepopt.planning import GoalPlanner
 
 if TYPE_CHECKING:
@@ -92,7 +93,9 @@ class PlannerService:
     def __init__(self, config: ServiceConfig) -> None:
         self.config = config
         self._planner_config = PlannerConfig.from_dict(config.planner, "planner")
-        self._solver_cache = SolverCache(self._planner_config)
+        self._solver_cache = SolverCache(self._planner_config, ChildProcessCompiler(
+            on_error=lambda why: log.error("compiling the footstep NLP failed; serving uncompiled",
+                                           extra={"fields": {"reason": why}})))
         self._wholebody_cache: WholeBodySolverCache | None = None  # made on the first hand goal's planner
         self._session: zenoh.Session | None = None
         self._robots: list[_Robot] = []
@@ -128,6 +131,7 @@ class PlannerService:
             ConfigError: the stream scene file is unreadable or invalid.
         """
         base_scene = self._load_stream_scene()
+        self._prepare()
         self._start_workers()
         try:
             self._session = open_session(self.config.zenoh)
@@ -155,6 +159,14 @@ class PlannerService:
             "listen": list(self.config.zenoh.listen), "connect": list(self.config.zenoh.connect),
             "workers": self.config.workers, "worker_processes": [w.pid for w in self._processes],
             "zid": str(self._session.zid())}})
+
+    def _prepare(self) -> None:
+        """Load (or, once per machine and config, compile in a child process) the footstep NLP before
+        the first query: no request pays a build, and worker processes load the same library."""
+        t0 = time.perf_counter()
+        built = self._solver_cache.prepare(default_terms(self._planner_config),
+                                           progress=log.info)
+        log.info("footstep NLP ready", extra={"fields": {"built": built, "s": round(time.perf_counter() - t0, 3)}})
 
     def _start_workers(self) -> None:
         """Worker threads, and their processes when ``worker_processes`` is set (ready before any query)."""

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from services.protocol import ErrorCode, Limits, PlanRequest, ProtocolError, decode, plan_reply
-from stepopt.errors import InfeasibleError, SceneError
+from stepopt.errors import InfeasibleError, PlanningTimeout, SceneError
 from stepopt.footsteps import Footstep
 from stepopt.planner.plan import Plan
 from stepopt.scene import Scene, parse_scene
@@ -29,7 +29,7 @@ class Planner(Protocol):
     """What the service plans with: :class:`stepopt.planning.GoalPlanner` (footstep planner for
     stance goals, whole-body planner for hand goals) or a bare :class:`stepopt.planner.Planner`."""
 
-    def plan(self, scene: Scene, committed: list[Footstep] | None = None) -> Plan: ...
+    def plan(self, scene: Scene, committed: list[Footstep] | None = None, timeout_ms: float | None = None) -> Plan: ...
 
 
 def scene_error(e: SceneError, request_id: str | None, prefix: str) -> ProtocolError:
@@ -65,9 +65,11 @@ def solve(planner: Planner, scene: Scene, committed: list[Footstep],
     """
     t0 = time.perf_counter()
     try:
-        plan = planner.plan(scene, committed or None)
+        plan = planner.plan(scene, committed or None, timeout_ms=timeout_ms)
     except InfeasibleError as e:
         raise ProtocolError(ErrorCode.INFEASIBLE, e.reason, "", request_id) from None
+    except PlanningTimeout as e:  # the budget ran out before a verified plan: the client keeps its previous plan
+        raise ProtocolError(ErrorCode.TIMEOUT, str(e), "timeout_ms", request_id) from None
     except SceneError as e:  # the planner may refuse a well-formed request (e.g. bad committed step)
         raise scene_error(e, request_id, "scene." if not e.field.startswith("committed") else "") from None
     except Exception as e:

@@ -58,11 +58,12 @@ def _child_main(conn: Connection, setup: WorkerSetup) -> None:
     """Worker process: answer ``(prefix, payload, source_client)`` with an Outcome until ``None``."""
     from services.config import setup_logging, wholebody_config
     from services.requests import PlannerPool, handle_plan_request
-    from stepopt.planner import PlannerConfig, SolverCache
+    from stepopt.planner import PlannerConfig, SolverCache, default_terms
     from stepopt.planning import GoalPlanner
 
     setup_logging(setup.log_level)
     cache = SolverCache(PlannerConfig.from_dict(setup.planner))
+    cache.prepare(default_terms(cache.config))  # the service compiled the library before: this loads it
     wholebody: list[Any] = []  # this process's WholeBodySolverCache, made with the first planner
 
     def make() -> GoalPlanner:

@@ -43,3 +43,25 @@ class InfeasibleError(StepoptError):
     def to_json(self) -> dict:
         """Return the error as ``{"error": {"code", "message"}}``."""
         return {"error": {"code": "infeasible", "message": self.reason}}
+
+
+class PlanningTimeout(StepoptError):
+    """The call's time budget ran out before a verified plan reached the goal.
+
+    The caller keeps its previous plan (its steps not started are still valid).
+
+    Attributes:
+        budget_ms: The budget [ms].
+        tried: What was tried, in order.
+    """
+
+    def __init__(self, budget_ms: float, tried: list[str]) -> None:
+        super().__init__(f"no verified plan reaching the goal within the {budget_ms:.0f} ms budget "
+                         f"(tried: {', '.join(tried) or 'nothing'}); keep the previous plan or give a larger "
+                         "timeout_ms")
+        self.budget_ms = budget_ms
+        self.tried = tried
+
+    def to_json(self) -> dict:
+        """Return the error as ``{"error": {"code": "timeout", "message"}}``."""
+        return {"error": {"code": "timeout", "message": str(self)}}

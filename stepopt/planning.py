@@ -121,16 +121,19 @@ class GoalPlanner:
             self._wb = WholeBodyPlanner(config, solvers=self._wb_solvers)
         return self._wb
 
-    def plan(self, scene: Scene, committed: list[Footstep] | None = None) -> Plan:
+    def plan(self, scene: Scene, committed: list[Footstep] | None = None, timeout_ms: float | None = None) -> Plan:
         """Plan ``scene`` keeping the ``committed`` steps (the first ``k`` of the plan).
+
+        ``timeout_ms`` is the footstep planner's budget (default: its config's, warm or cold).
 
         Raises:
             SceneError: the request is invalid for its planner.
             InfeasibleError: no verified plan reaches the goal.
+            PlanningTimeout: the budget ran out before a verified footstep plan reached the goal.
         """
         committed = list(committed or [])
         if not isinstance(scene.goal, HandGoal):
-            return self.footsteps.plan(scene, committed or None)
+            return self.footsteps.plan(scene, committed or None, timeout_ms=timeout_ms)
         start = stance_after(scene, committed)
         key = (scene.goal, scene.obstacles)
         # A replan of a goal that had no plan with the clearance skips that attempt (~2.5 s):

@@ -107,14 +107,13 @@ def build_session(path: Path, robot: Robot | None = None, state_dt: float = 0.02
     def plan_call(rec: Recorder, t: int, sc: Scene, committed: list[Footstep], rid: str,
                   client: str) -> Plan | StepoptError:
         rec.log(T.PLAN_REQUEST, plan_request_message(sc, committed, rid, client_id=client), t)
-        built = len(planner._solvers)  # NLPs built so far (the service asks its cache the same)
         t_wall = time.perf_counter()
         try:
             outcome: Plan | StepoptError = planner.plan(sc, committed or None)
         except StepoptError as e:
             outcome = e
         wall_ms = (time.perf_counter() - t_wall) * 1e3
-        built = len(planner._solvers) - built
+        built = outcome.stats.built if isinstance(outcome, Plan) else 0  # NLPs built during the call
         t_reply = t + int(wall_ms * 1e6)
         if isinstance(outcome, Plan):
             rec.log(T.PLAN_REPLY, plan_reply_message(outcome, rid, wall_ms), t_reply)

@@ -101,9 +101,9 @@ class GatedPlanner:
         self.inner = inner
         self.gate = gate
 
-    def plan(self, scene: Scene, committed: list[Footstep] | None = None) -> Plan:
+    def plan(self, scene: Scene, committed: list[Footstep] | None = None, timeout_ms: float | None = None) -> Plan:
         self.gate.pass_through()
-        return self.inner.plan(scene, committed)
+        return self.inner.plan(scene, committed, timeout_ms=timeout_ms)
 
 
 class GatedPlannerService(PlannerService):

@@ -8,7 +8,6 @@ import time
 from pathlib import Path
 
 import pytest
-from servicekit import GatedPlannerService
 
 from services.client import PlannerClient, ServiceError
 from services.commands.query import main as query_main
@@ -16,6 +15,8 @@ from services.config import ServiceConfig
 from services.launch import free_endpoint
 from services.planner import PlannerService
 from services.zenoh_session import ZenohConfig
+
+from servicekit import GatedPlannerService
 
 pytestmark = pytest.mark.service
 

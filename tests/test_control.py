@@ -9,7 +9,6 @@ import pinocchio as pin
 import pytest
 
 from stepopt.config import ConfigError
-
 from stepopt.control import (
     ComTask,
     ControlError,

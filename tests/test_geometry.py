@@ -17,7 +17,12 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Point, Polygon
 
-from stepopt.geometry.exact import footprint_distance, footprint_overlap_area, footprint_obstacle_distance, footprint_polygons
+from stepopt.geometry.exact import (
+    footprint_distance,
+    footprint_obstacle_distance,
+    footprint_overlap_area,
+    footprint_polygons,
+)
 from stepopt.geometry.footprint import FootSize, footprints_overlap
 from stepopt.geometry.obstacles import Bar, Box, CircleHole, PolygonHole
 from stepopt.geometry.smooth import (

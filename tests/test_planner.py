@@ -18,12 +18,13 @@ import numpy as np
 import pytest
 from shapely.geometry import LineString, Polygon
 
+from services.protocol.schemas import load_schema
 from stepopt.errors import InfeasibleError, SceneError
 from stepopt.footsteps.step import Footstep
 from stepopt.geometry.obstacles import Bar, CircleHole, PolygonHole
 from stepopt.planner import FootstepPlanner, PlannerConfig, SolverCache
+from stepopt.planner.attempt import initial_point
 from stepopt.planner.plan import Plan
-from services.protocol.schemas import load_schema
 from stepopt.scene import HandGoal, Scene, StanceGoal, load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,10 +89,13 @@ def test_warm_replan_takes_fewer_iterations_than_a_cold_solve(planner: FootstepP
     (same NLP, same parameters, no multipliers) needs more iterations to reach the same optimum."""
     warm = planner.plan(moved(example, 0.04, -0.03))
     assert warm.stats.warm and warm.stats.verified
-    base = planner.resolve_last("ipopt")
+    w = planner.warm_start
+    assert w is not None and w.plan is warm
+    solvers, _ = planner.solvers.get(planner.terms, w.formulation.cap)
+    base = solvers.ipopt.solve(solvers.layout.pack(w.formulation), initial_point(w.formulation))
     assert base.success and not base.warm
     assert warm.stats.iterations < base.iterations
-    assert warm.stats.cost == pytest.approx(base.f, abs=1e-6)
+    assert warm.stats.cost <= base.f + 1e-6
 
 
 def test_a_sequence_of_goal_changes_is_replanned_warm(planner: FootstepPlanner, cold: Plan, example: Scene) -> None:

@@ -45,7 +45,7 @@ def _record(path: Path) -> list[str]:
     """Plan four requests with the real GoalPlanner, recording them as the planner service does."""
     config = PlannerConfig()
     planner = GoalPlanner(config, SolverCache(config))
-    probe = GoalPlanner(config, planner.footsteps._solvers)
+    probe = GoalPlanner(config, planner.footsteps.solvers)
     scene = load_scene(ROOT / "models" / "scenes" / "sim_bar_moved.json")
     info = SessionInfo.create("hrp2like", {"planner": planner_config_json(config)}, role="planner")
     ids = []

@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 import pytest
+
 from servicekit import JsonLog
 
 pytestmark = pytest.mark.service

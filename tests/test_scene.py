@@ -11,15 +11,16 @@ from __future__ import annotations
 import copy
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import jsonschema
 import pytest
 
+from services.protocol.schemas import load_schema
 from stepopt.errors import SceneError
 from stepopt.geometry.obstacles import Bar, Box, CircleHole, PolygonHole
-from services.protocol.schemas import load_schema
 from stepopt.scene import StanceGoal, load_scene, parse_scene
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -18,8 +18,8 @@ import pytest
 from shapely.geometry import LineString, Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
-from stepopt.planner import FootstepPlanner
 from services.protocol.schemas import load_schema
+from stepopt.planner import FootstepPlanner
 from stepopt.scene import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]

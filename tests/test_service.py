@@ -24,7 +24,6 @@ from typing import Any
 import jsonschema
 import pytest
 import zenoh
-from servicekit import Gate, GatedPlannerService, JsonLog, Replies, probe, wait_for
 
 from services.client import PlannerClient, ServiceError
 from services.config import ServiceConfig
@@ -33,6 +32,8 @@ from services.planner import PlannerService
 from services.protocol import Keys
 from services.protocol.schemas import validator
 from services.zenoh_session import ZenohConfig, open_session
+
+from servicekit import Gate, GatedPlannerService, JsonLog, Replies, probe, wait_for
 
 pytestmark = pytest.mark.service
 

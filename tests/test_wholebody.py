@@ -17,8 +17,8 @@ from stepopt.geometry.obstacles import Box
 from stepopt.planner.verify import verify_plan
 from stepopt.scene import HandGoal, Scene, load_scene
 from stepopt.wholebody import WholeBodyConfig, WholeBodyPlanner, WholeBodySolverCache
-from stepopt.wholebody.config import WholeBodyWeights
 from stepopt.wholebody.collision import BodyCollisionModel
+from stepopt.wholebody.config import WholeBodyWeights
 from stepopt.wholebody.verify import box_distance
 
 SCENES = sorted((Path(__file__).resolve().parents[1] / "models" / "scenes").glob("grasp_*.json"))

@@ -10,8 +10,8 @@ direction when the new goal would leave the region ``x ∈ [1.5, 3], |y| ≤ 0.7
 or put the nominal goal stance on a hole) and replan warm with
 :meth:`FootstepPlanner.plan` (timed whole: parameters, solve, exact
 verification). In the same run, after each row's timed replans, each replanning
-problem is solved again by cold-start IPOPT (same NLP, same initial point, no
-multipliers) as the baseline, and the two costs are compared.
+problem is solved again by cold-start IPOPT (same NLP, same initial point: the warm
+seed, no multipliers) as the baseline, and the two costs are compared.
 """
 
 from __future__ import annotations
@@ -24,10 +24,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from stepopt.bench.machine import machine_note
-from stepopt.errors import InfeasibleError
+from stepopt.errors import InfeasibleError, PlanningTimeout
 from stepopt.geometry.exact import footprint_obstacle_distance
 from stepopt.geometry.footprint import FootSize
+from stepopt.nlp.formulation import Formulation
 from stepopt.planner import FootstepPlanner, PlannerConfig
+from stepopt.planner.attempt import initial_point
 from stepopt.scene import Scene, StanceGoal, parse_scene
 
 PAPER = {0.01: (10.7, 16, 8), 0.02: (11.4, 38, 7), 0.05: (11.0, 12, 9), 0.1: (15.5, 48, 9),
@@ -102,17 +104,17 @@ def run_table1(tests: int = 180, seed: int = 1, progress: Callable[[str], None] 
             (:func:`format_row`) as soon as the row is done.
         foot: The sole (default: the scene's 0.24 × 0.14 m; a robot's sole).
     """
-    config = config or PlannerConfig(compile="background")
+    config = config or PlannerConfig(compile="sync")
     scene = parse_scene(SCENE, default_foot=foot)
     region = Region()
     planner = FootstepPlanner(config)
     t0 = time.perf_counter()
+    planner.prepare()  # the compiled library (from the disk cache once built) and every capacity
     # As in the paper, the number of steps stays fixed while the goal moves: plan first for the
     # farthest corner of the region, so that every goal of the region is reachable with that many.
     far = planner.plan(scene.with_goal(StanceGoal(region.x_max, region.y_abs, 0.0)))
     planner.reset()
     first = planner.plan(scene, min_steps=len(far.footsteps) + EXTRA_STEPS)
-    planner.wait_compiled()  # the first problem's compiled solvers; later sizes compile in the background
     prep_s = time.perf_counter() - t0
     rng = np.random.default_rng(seed)
     rows = []
@@ -120,15 +122,17 @@ def run_table1(tests: int = 180, seed: int = 1, progress: Callable[[str], None] 
         planner.plan(scene)  # back to the initial goal, warm
         goals = goal_sequence(scene, d, tests, rng, scene.goal.pose, region, config.bounds.width_nominal)  # type: ignore[union-attr]
         times, solve_ms, iters, base_ms, dcost = [], [], [], [], []
-        baseline: list[tuple[tuple, float]] = []
+        baseline: list[tuple[Formulation, float]] = []
         ok = verified = warm = 0
+        failures: list[str] = []
         for i, g in enumerate(goals):
             sc = scene.with_goal(StanceGoal(float(g[0]), float(g[1]), float(g[2])))
             t = time.perf_counter()
             try:
                 plan = planner.plan(sc)
-            except InfeasibleError:
+            except (InfeasibleError, PlanningTimeout) as exc:
                 times.append(1e3 * (time.perf_counter() - t))
+                failures.append(f"goal {np.round(g, 3).tolist()}: {exc}")
                 continue
             times.append(1e3 * (time.perf_counter() - t))
             ok += 1
@@ -136,13 +140,15 @@ def run_table1(tests: int = 180, seed: int = 1, progress: Callable[[str], None] 
             warm += plan.stats.warm
             solve_ms.append(plan.stats.solve_ms)
             iters.append(plan.stats.iterations)
-            if plan.stats.warm and planner.last_problem is not None:
-                baseline.append((planner.last_problem, plan.stats.cost))
+            w = planner.warm_start
+            if plan.stats.warm and w is not None:
+                baseline.append((w.formulation, plan.stats.cost))
             if progress is not None and (i + 1) % 30 == 0:
                 progress(f"  d={d:<5} {i + 1:4d}/{tests} tests, mean {np.mean(times):.2f} ms")
         # Baseline pass, after the timed replans so it does not disturb their caches.
-        for (solvers, P, lbx, ubx, x0), cost in baseline:
-            ref = solvers.solve("ipopt", P, lbx, ubx, x0)
+        for f, cost in baseline:
+            solvers, _ = planner.solvers.get(planner.terms, f.cap)
+            ref = solvers.ipopt.solve(solvers.layout.pack(f), initial_point(f))
             base_ms.append(ref.solve_ms)
             if ref.success:
                 dcost.append(abs(ref.f - cost))
@@ -152,7 +158,7 @@ def run_table1(tests: int = 180, seed: int = 1, progress: Callable[[str], None] 
                "success_rate": ok / tests, "verified_rate": verified / tests, "warm_rate": warm / tests,
                "baseline_mean_ms": float(np.mean(base_ms)) if base_ms else None,
                "max_cost_difference": float(np.max(dcost)) if dcost else None,
-               "paper_mean_ms": PAPER[d][0], "paper_max_ms": PAPER[d][1]}
+               "paper_mean_ms": PAPER[d][0], "paper_max_ms": PAPER[d][1], "failures": failures[:5]}
         row["speedup"] = (row["baseline_mean_ms"] / row["mean_ms"]) if row["baseline_mean_ms"] else None
         rows.append(row)
         if progress is not None:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from stepopt.geometry.se2 import compose, relative
+from stepopt.geometry.se2 import compose
 
 
 def chain_poses_sym(p0: ca.SX, q: ca.SX, n: int) -> list[ca.SX]:
@@ -28,20 +28,29 @@ def chain_poses_sym(p0: ca.SX, q: ca.SX, n: int) -> list[ca.SX]:
 
 
 def chain_poses(p0: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Numeric world poses (n×3) from ``p0`` and ``q`` (3n)."""
-    out = []
-    p = np.asarray(p0, dtype=float)
-    for qi in np.asarray(q, dtype=float).reshape(-1, 3):
-        p = compose(p, qi)
-        out.append(p)
-    return np.array(out).reshape(-1, 3)
+    """Numeric world poses (n×3) from ``p0`` and ``q`` (3n), vectorized:
+    ``θ_i = θ_0 + Σ_{j≤i} dθ_j``, ``(x, y)_i = (x, y)_0 + Σ_{j≤i} R(θ_{j-1}) (dx_j, dy_j)`` (θ not wrapped)."""
+    p0 = np.asarray(p0, dtype=float)
+    Q = np.asarray(q, dtype=float).reshape(-1, 3)
+    th = p0[2] + np.cumsum(Q[:, 2])
+    prev = np.concatenate([[p0[2]], th[:-1]])
+    c, s = np.cos(prev), np.sin(prev)
+    out = np.empty_like(Q)
+    out[:, 0] = p0[0] + np.cumsum(c * Q[:, 0] - s * Q[:, 1])
+    out[:, 1] = p0[1] + np.cumsum(s * Q[:, 0] + c * Q[:, 1])
+    out[:, 2] = th
+    return out
 
 
 def relative_parameters(p0: np.ndarray, poses: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`chain_poses`: ``q_i = p_{i-1}⁻¹ ⊕ p_i`` (3n), angles unwrapped from the chain."""
-    q = []
-    prev = np.asarray(p0, dtype=float)
-    for p in np.asarray(poses, dtype=float).reshape(-1, 3):
-        q.append(relative(prev, p))
-        prev = p
-    return np.array(q).reshape(-1)
+    """Inverse of :func:`chain_poses`: ``q_i = p_{i-1}⁻¹ ⊕ p_i`` (3n), ``dθ_i`` wrapped to ``(-π, π]``
+    (vectorized)."""
+    P = np.asarray(poses, dtype=float).reshape(-1, 3)
+    G = np.vstack([np.asarray(p0, dtype=float).reshape(1, 3), P])
+    c, s = np.cos(G[:-1, 2]), np.sin(G[:-1, 2])
+    d = G[1:] - G[:-1]
+    out = np.empty_like(P)
+    out[:, 0] = c * d[:, 0] + s * d[:, 1]
+    out[:, 1] = -s * d[:, 0] + c * d[:, 1]
+    out[:, 2] = np.arctan2(np.sin(d[:, 2]), np.cos(d[:, 2]))
+    return out.reshape(-1)

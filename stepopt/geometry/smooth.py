@@ -161,21 +161,13 @@ def consecutive_feet_separation(
     return smooth_max_lower(gaps, k)
 
 
-PAD_DROP = 10.0
-"""[m] A padded candidate of an obstacle slot is moved this far below the real ones, so that the
-maximum ``m`` of :func:`weighted_smooth_max_lower` is always a real candidate's."""
-
-
 def weighted_smooth_max_lower(values: Sym, weights: Sym, k: float) -> Sym:
-    """Lower bound of ``max_i v_i`` over the candidates of positive weight:
+    """Lower bound of ``max_i v_i`` over weighted candidates:
 
         smax_w(v) = m + (1/k) log Σ_i w_i exp(k (v_i - m)) - (1/k) log Σ_i w_i,   m = max_i v_i
 
-    ``w_i = 0`` removes candidate ``i`` (a padded slot); with every weight 1 it is
-    :func:`smooth_max_lower`. Since ``v_i ≤ m``, the log-sum is at most ``log Σ w_i``:
-    ``smax_w ≤ m``. (``m`` is taken over all candidates, so a zero-weight candidate must
-    not exceed the weighted ones by more than a few ``1/k``; padded candidates are made
-    small by construction.)
+    Since ``v_i ≤ m``, the log-sum is at most ``log Σ w_i``: ``smax_w ≤ m``. With every weight 1 it is
+    :func:`smooth_max_lower`; copies of a candidate whose weights sum to 1 cost no conservatism.
     """
     m = ca.mmax(values)
     return m + ca.log(ca.sum1(weights * ca.exp(k * (values - m)))) / k - ca.log(ca.sum1(weights)) / k
@@ -186,53 +178,53 @@ def weighted_smooth_min_lower(values: Sym, weights: Sym, k: float) -> Sym:
 
         smin_w(v) = m - (1/k) log Σ_j w_j exp(-k (v_j - m)),   m = min_j v_j
 
-    The minimiser's copies contribute at least ``Σ w_j exp(0) = 1``, so the log-sum is
-    ``≥ 0`` and ``smin_w ≤ m``. A vertex repeated ``r`` times with weight ``1/r`` each
-    gives exactly :func:`smooth_min_lower` of the distinct vertices.
+    The minimiser's copies contribute at least ``Σ w_j exp(0) = 1``, so the log-sum is ``≥ 0``
+    and ``smin_w ≤ m``.
     """
     m = ca.mmin(values)
     return m - ca.log(ca.sum1(weights * ca.exp(-k * (values - m)))) / k
 
 
-def rect_slot_separation(
-    pose: Sym, half_extents: tuple[Sym, Sym] | tuple[float, float], slot: Sym, n_vertices: int, k: float,
-    eps: float = 1e-4, edge_eps: float = 1e-9,
-) -> Sym:
-    """Conservative separation [m] of a rectangle and an obstacle *slot*: a rounded convex
-    polygon of at most ``M = n_vertices`` vertices, all of it parameters.
+def slot_size(M: int) -> int:
+    """Parameters of one obstacle slot of ``M`` vertices: ``8M + 1``."""
+    return 8 * M + 1
 
-    ``slot = (v_1 … v_M (2M), r, e_1 … e_M, w_1 … w_M)`` (``4M + 1`` values): vertices
-    counter-clockwise, rounding radius ``r`` [m], edge weights ``e_i`` (1 for a real edge
-    ``v_i → v_{i+1}``, 0 for a padded one) and vertex weights ``w_j`` (a distinct vertex
-    repeated ``r`` times weighs ``1/r`` per copy). A circle is its centre repeated, a bar
-    capsule its two ends, a polygon of fewer vertices its last vertex repeated. The gaps
-    are those of :func:`rect_polygon_separation` — edge normals ``n_e`` with
-    ``s_e = n_e·(c - v_e) - h_rect(n_e)``, rectangle half-axes ``w`` with
-    ``s_w = smin_j(w·(v_j - c)) - h_w`` — combined with the weighted bounds
-    :func:`weighted_smooth_max_lower` and :func:`weighted_smooth_min_lower`, so a slot
-    gives the same value as the polygon it holds (up to the regularised edge length
-    ``sqrt(|e|² + edge_eps²)``, which only shortens the normals: still a lower bound).
+
+def rect_slot_separation(pose: Sym, half_extents: tuple[Sym | float, Sym | float], slot: Sym, M: int,
+                         k: float, eps: float = 1e-4) -> Sym:
+    """Conservative separation [m] of the sole rectangle at ``pose`` from an *obstacle slot*: a
+    rounded convex polygon of at most ``M`` vertices, all of it parameters
+    (:func:`stepopt.nlp.slots.slot_values`).
+
+    ``slot = [v (2M), β (M), n (2M), a (2M), α (M), r]``: vertices ``v_j`` with weights ``β_j``
+    (a vertex repeated ``c`` times weighs ``1/c`` per copy), supporting axes ``(n_e, a_e)`` (unit
+    outward normal, anchor point on the supporting line) with weights ``α_e``, the rounding radius
+    ``r``. Gaps (the separating-axis theorem, as in :func:`rect_polygon_separation`):
+
+        s_e = n_e·(c - a_e) - h_rect(n_e)                     (the obstacle's axes)
+        s_w = smin_β(w·(v_j - c)) - h_w,  w ∈ {±u, ±v}         (the sole's axes)
+        sep = smax_α(s) - r ≤ exact distance
+
+    with the weighted bounds :func:`weighted_smooth_min_lower` and
+    :func:`weighted_smooth_max_lower`: padding a circle, a capsule or a triangle to ``M`` vertices
+    costs no conservatism.
     """
-    M = n_vertices
     x, y, th = pose[0], pose[1], pose[2]
     c, s = ca.cos(th), ca.sin(th)
     a, b = half_extents
-    vx = [slot[2 * i] for i in range(M)]
-    vy = [slot[2 * i + 1] for i in range(M)]
-    radius = slot[2 * M]
-    e_w = slot[2 * M + 1: 3 * M + 1]
-    v_w = slot[3 * M + 1: 4 * M + 1]
-    gaps: list[Sym] = []
-    for i in range(M):
-        j = (i + 1) % M
-        ex, ey = vx[j] - vx[i], vy[j] - vy[i]
-        norm = ca.sqrt(ex * ex + ey * ey + edge_eps * edge_eps)
-        nx, ny = ey / norm, -ex / norm  # outward normal of a CCW edge (0 for a padded one)
-        gap = nx * (x - vx[i]) + ny * (y - vy[i]) - rect_support(nx, ny, c, s, a, b, eps)
-        gaps.append(gap - PAD_DROP * (1.0 - e_w[i]))  # a padded edge drops far below the real gaps
-    weights: list[Sym] = [e_w[i] for i in range(M)]
+    V = [(slot[2 * j], slot[2 * j + 1]) for j in range(M)]
+    beta = slot[2 * M: 3 * M]
+    o = 3 * M
+    N = [(slot[o + 2 * e], slot[o + 2 * e + 1]) for e in range(M)]
+    o += 2 * M
+    A = [(slot[o + 2 * e], slot[o + 2 * e + 1]) for e in range(M)]
+    o += 2 * M
+    alpha = slot[o: o + M]
+    r = slot[o + M]
+    gaps: list[Sym] = [nx * (x - ax) + ny * (y - ay) - rect_support(nx, ny, c, s, a, b, eps)  # type: ignore[arg-type]
+                       for (nx, ny), (ax, ay) in zip(N, A, strict=True)]
     for wx, wy, h in ((c, s, a), (-c, -s, a), (-s, c, b), (s, -c, b)):
-        proj = ca.vertcat(*[wx * (vx[j] - x) + wy * (vy[j] - y) for j in range(M)])
-        gaps.append(weighted_smooth_min_lower(proj, v_w, k) - h)
-        weights.append(1.0)
-    return weighted_smooth_max_lower(ca.vertcat(*gaps), ca.vertcat(*weights), k) - radius
+        proj = ca.vertcat(*[wx * (vx - x) + wy * (vy - y) for vx, vy in V])
+        gaps.append(weighted_smooth_min_lower(proj, beta, k) - h)
+    weights = ca.vertcat(alpha, ca.DM.ones(4))
+    return weighted_smooth_max_lower(ca.vertcat(*gaps), weights, k) - r

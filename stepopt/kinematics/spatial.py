@@ -13,7 +13,7 @@ zeros and ones do not enter the symbolic graphs.
 
 from __future__ import annotations
 
-from typing import NamedTuple, Union
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np

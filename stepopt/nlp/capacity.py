@@ -23,14 +23,16 @@ class Capacity:
     Attributes:
         steps: Step slots ``N``.
         obstacles: Obstacle slots ``K`` per step.
-        vertices: Vertices ``M`` of an obstacle slot (a polygon with more is split into pieces).
+        vertices: Vertices ``M ≥ 3`` of an obstacle slot (a polygon with more is split into pieces).
         bars: Bar slots ``B`` (bars crossed by the plan, a side constraint on every step).
+        pins: Pin slots (steps held at a pose, Algorithm 1: two per crossed bar).
     """
 
     steps: int
     obstacles: int = 4
-    vertices: int = 8
+    vertices: int = 4
     bars: int = 2
+    pins: int = 4
 
     def __post_init__(self) -> None:
         if self.steps < 2 or self.obstacles < 0 or self.vertices < 2 or self.bars < 0:
@@ -38,13 +40,13 @@ class Capacity:
 
     @property
     def slot_size(self) -> int:
-        """Parameters of one obstacle slot: vertices, radius, edge and vertex weights (``4M + 1``)."""
-        return 4 * self.vertices + 1
+        """Parameters of one obstacle slot: vertices and their weights, axes and theirs, radius (``8M + 1``)."""
+        return 8 * self.vertices + 1
 
     @property
     def name(self) -> str:
         """Short name, e.g. ``n24k4m8b2``."""
-        return f"n{self.steps}k{self.obstacles}m{self.vertices}b{self.bars}"
+        return f"n{self.steps}k{self.obstacles}m{self.vertices}b{self.bars}p{self.pins}"
 
 
 @dataclass(frozen=True)
@@ -60,12 +62,16 @@ class CapacityClasses:
 
     steps: tuple[int, ...] = (12, 24, 40)
     obstacles: int = 4
-    vertices: int = 8
+    vertices: int = 4
     bars: int = 2
+
+    def of(self, n: int) -> Capacity:
+        """The capacity of ``n`` step slots in these classes."""
+        return Capacity(n, self.obstacles, self.vertices, self.bars, 2 * self.bars)
 
     def all(self) -> tuple[Capacity, ...]:
         """Every capacity of the classes."""
-        return tuple(Capacity(n, self.obstacles, self.vertices, self.bars) for n in self.steps)
+        return tuple(self.of(n) for n in self.steps)
 
     def for_steps(self, n: int, n_bars: int = 0) -> Capacity:
         """The smallest capacity with at least ``n`` step slots.
@@ -78,6 +84,6 @@ class CapacityClasses:
                                   "(PlannerConfig.capacity.bars): plan to an intermediate goal")
         for s in self.steps:
             if n <= s:
-                return Capacity(s, self.obstacles, self.vertices, self.bars)
+                return self.of(s)
         raise InfeasibleError(f"{n} steps needed; the planner holds at most {self.steps[-1]} "
                               "(PlannerConfig.capacity.steps): give an intermediate goal")

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from stepopt.footsteps.chain import chain_poses
 from stepopt.footsteps.step import Footstep, Side
 from stepopt.geometry.footprint import FootSize
 from stepopt.nlp.capacity import Capacity
@@ -65,6 +66,7 @@ class Formulation:
         long_steps: Steps allowed the longer crossing stride ``dx_max_crossing``.
         step_dx_max: Tighter forward bound of some steps (beside a bar) [m].
         pins: Steps pinned to a world pose (Algorithm 1): step -> pose [m, rad].
+        seed: Poses (n×3) of the active steps the solve starts from.
         extra: Values that user terms read (name -> anything), e.g. a point to face.
     """
 
@@ -85,6 +87,7 @@ class Formulation:
     long_steps: frozenset[int] = frozenset()
     step_dx_max: Mapping[int, float] = field(default_factory=dict)
     pins: Mapping[int, NDArray[np.float64]] = field(default_factory=dict)
+    seed: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
     extra: Mapping[str, object] = field(default_factory=dict)
 
     @property
@@ -101,7 +104,41 @@ class Formulation:
         """Which step slots are active (N)."""
         return np.arange(self.cap.steps) < self.n
 
-    def footsteps(self, poses: NDArray[np.float64]) -> list[Footstep]:
-        """The active footsteps of a solution's lifted poses (N×3 or 3N)."""
-        P = np.asarray(poses, dtype=float).reshape(-1, 3)
+    def q_free(self) -> NDArray[np.bool_]:
+        """Steps whose link ``q_i`` is free (N): active and not committed."""
+        i = np.arange(self.cap.steps)
+        return (i >= self.k) & (i < self.n)
+
+    def p_free(self) -> NDArray[np.bool_]:
+        """Steps whose pose ``p_i`` is free (N): active, not committed, not pinned."""
+        free = self.q_free()
+        for i in self.pins:
+            if 0 <= i < self.cap.steps:
+                free[i] = False
+        return free
+
+    def parked_poses(self) -> NDArray[np.float64]:
+        """Poses (N×3) the solve starts from and fixes: the seed, the committed poses, the pins, and the
+        parked steps ``i ≥ n`` repeating the final stance ``p_{n-2}, p_{n-1}``."""
+        N, n = self.cap.steps, self.n
+        P = np.zeros((N, 3))
+        P[:n] = self.seed
+        P[: self.k] = self.committed
+        for i, t in self.pins.items():
+            if self.k <= i < n:
+                P[i] = t
+        a = P[n - 2] if n >= 2 else np.asarray(self.support, dtype=float)
+        b = P[n - 1]
+        for i in range(n, N):
+            P[i] = a if (i - n) % 2 == 0 else b
+        return P
+
+    def poses_of(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """World poses (N×3) of a solution ``x = (q, p, …)``: the chain of its ``q``."""
+        N = self.cap.steps
+        return chain_poses(self.support, np.asarray(x, dtype=float)[: 3 * N])
+
+    def footsteps(self, x: NDArray[np.float64]) -> list[Footstep]:
+        """The active footsteps of a solution ``x``."""
+        P = self.poses_of(x)
         return [Footstep(self.sides[i], float(P[i, 0]), float(P[i, 1]), float(P[i, 2])) for i in range(self.n)]

@@ -10,6 +10,7 @@ from typing import Any, Literal
 from stepopt.config import from_dict, from_toml
 from stepopt.footsteps.bounds import StepBounds
 from stepopt.nlp.capacity import CapacityClasses
+from stepopt.nlp.gnsqp_options import SqpOptions
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,9 @@ class PlannerConfig:
         self_collision: ``"consecutive"`` (feet on the ground together) or ``"all"``
             (every pair of footprints, as in the paper's eq. 8).
         smooth_k: Sharpness of the conservative log-sum-exp separations [1/m].
+        smooth_eps: Smoothing ``ε`` of ``|x| ≈ sqrt(x² + ε²)`` in the sole's support function: it
+            adds at most ``(a + b) ε`` of conservatism (0.57 mm at 3e-3) and bounds the curvature
+            (``~1/ε``) the solvers see at axis-aligned edges (1e-4 made IPOPT stall).
         goal_tolerance_xy: A plan reaches the goal within this distance [m].
         goal_tolerance_theta: ... and this heading error [rad].
         max_steps: Never plan more steps than this.
@@ -61,16 +65,21 @@ class PlannerConfig:
         max_iter: Iteration limit of IPOPT.
         sqp_max_iter: Iteration limit of the SQP (a warm solve needing more falls back to IPOPT).
         qp_max_iter: Iteration limit of each QP (qrqp) inside the SQP.
-        compile: Compile the SQP solver's derivatives to C: ``"off"``, ``"sync"`` (on first
-            use, about 10 s per problem size, cached on disk) or ``"background"`` (the
-            uncompiled solver serves meanwhile).
+        compile: Compiled derivatives (C, cached on disk per layout): ``"off"`` (CasADi's virtual
+            machine only), ``"sync"`` (a layout not in the cache is compiled on first use) or
+            ``"background"`` (loaded when in the cache, else compiled in the background by the
+            solver cache's compiler if it has one; the uncompiled solver serves meanwhile).
         deform_warm_start: Spread the goal displacement along the previous steps before a
             warm solve (elastic band), instead of starting exactly at the previous solution.
         capacity: The prebuilt NLP capacities (step slots, obstacle slots per step, ...).
         slot_radius: An obstacle goes into a step's slots when it comes within this of the
             step's seed [m].
-        timeout_ms: Time budget of one planning call [ms]: within it the best verified plan
-            that reaches the goal is returned, else a clear status.
+        timeout_ms: Time budget of a replan [ms] (a warm start exists): within it the best verified
+            plan that reaches the goal is returned, else :class:`~stepopt.errors.PlanningTimeout`.
+        cold_timeout_ms: Time budget of a cold plan [ms].
+        fresh_plan_slack: A cold plan must reach the goal within this fraction of the tolerances
+            (room for the next replan, with the goal moved a little, not to start at the edge).
+        sqp: Options of the real-time SQP.
     """
 
     bounds: StepBounds = field(default_factory=StepBounds)
@@ -78,6 +87,7 @@ class PlannerConfig:
     weights: Weights = field(default_factory=Weights)
     self_collision: Literal["consecutive", "all"] = "consecutive"
     smooth_k: float = 500.0
+    smooth_eps: float = 3e-3
     goal_tolerance_xy: float = 0.01
     goal_tolerance_theta: float = 0.02
     max_steps: int = 60
@@ -88,11 +98,14 @@ class PlannerConfig:
     max_iter: int = 200
     sqp_max_iter: int = 10
     qp_max_iter: int = 30
-    compile: Literal["off", "sync", "background"] = "off"
+    compile: Literal["off", "sync", "background"] = "background"
     deform_warm_start: bool = False
     capacity: CapacityClasses = field(default_factory=CapacityClasses)
     slot_radius: float = 1.0
     timeout_ms: float = 50.0
+    cold_timeout_ms: float = 2000.0
+    fresh_plan_slack: float = 0.25
+    sqp: SqpOptions = field(default_factory=SqpOptions)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], where: str = "config") -> PlannerConfig:

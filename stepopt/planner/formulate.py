@@ -78,7 +78,7 @@ def depth_inside(obstacle: Obstacle, point: NDArray[np.float64]) -> float:
 
 
 def request_of(scene: Scene, committed: Sequence[Footstep], config: PlannerConfig,
-               previous_first: Side | None = None) -> Request:
+               previous_first: Side | None = None, previous: Request | None = None) -> Request:
     """Check and read a request.
 
     Args:
@@ -86,6 +86,8 @@ def request_of(scene: Scene, committed: Sequence[Footstep], config: PlannerConfi
         committed: Steps being executed (alternating feet).
         config: Planner parameters.
         previous_first: The first foot of the plan being replanned (kept when the scene does not say).
+        previous: The previous call's request: its obstacle pieces are reused when the obstacles are
+            the same (a goal that moves costs no geometry).
 
     Raises:
         SceneError: a hand goal, or committed steps that do not alternate / are too many.
@@ -129,8 +131,11 @@ def request_of(scene: Scene, committed: Sequence[Footstep], config: PlannerConfi
         feet[c.side] = c.pose
     stance = midpose(feet["left"], feet["right"])
     crossed, kept = crossed_bars(scene.obstacles, mid, goal)
-    pieces = pieces_of(scene.obstacles, kept, config.capacity.vertices, config.margins.obstacle,
-                       config.margins.bar)
+    if previous is not None and previous.kept == tuple(kept) and previous.scene.obstacles == scene.obstacles:
+        pieces = list(previous.pieces)
+    else:
+        pieces = pieces_of(scene.obstacles, kept, config.capacity.vertices, config.margins.obstacle,
+                           config.margins.bar)
     return Request(scene, committed, first, scene.start_pose(other_side(first)), stance, goal,
                    tuple(crossed), tuple(kept), tuple(pieces))
 
@@ -175,7 +180,8 @@ def formulation(req: Request, config: PlannerConfig, cap: Capacity, n: int, seed
     if previous is not None and previous.cap == cap:
         prev = SlotAssignment(previous.slots, previous.slot_active, previous.slot_margin, previous.slot_obstacle,
                               previous.slot_piece)
-    slots = assign(cap, seed if slot_poses is None else slot_poses, n, req.pieces, config.slot_radius, prev)
+    same = previous is not None and previous.scene.obstacles == req.scene.obstacles
+    slots = assign(cap, seed if slot_poses is None else slot_poses, n, req.pieces, config.slot_radius, prev, same)
     long_steps = frozenset(strides)
     dx_max: dict[int, float] = {}
     for j in strides:
@@ -191,4 +197,18 @@ def formulation(req: Request, config: PlannerConfig, cap: Capacity, n: int, seed
                        committed=req.committed_poses, goal=goal, slots=slots.values, slot_active=slots.active,
                        slot_margin=slots.margin, slot_obstacle=slots.obstacle, slot_piece=slots.piece,
                        bars=tuple(bars),
-                       long_steps=long_steps, step_dx_max=dx_max, pins=dict(pins or {}))
+                       long_steps=long_steps, step_dx_max=dx_max, pins=_unwrapped_pins(pins or {}, seed),
+                       seed=np.asarray(seed, dtype=float).reshape(-1, 3)[:n].copy())
+
+
+def _unwrapped_pins(pins: Mapping[int, NDArray[np.float64]], seed: NDArray[np.float64]
+                    ) -> dict[int, NDArray[np.float64]]:
+    """Pin targets with their headings taken the short way from the seed's (the chain does not wrap)."""
+    S = np.asarray(seed, dtype=float).reshape(-1, 3)
+    out = {}
+    for i, t in pins.items():
+        t = np.asarray(t, dtype=float).copy()
+        if 0 <= i < len(S):
+            t[2] = S[i, 2] + wrap_angle(float(t[2] - S[i, 2]))
+        out[i] = t
+    return out

@@ -9,12 +9,11 @@
 - :class:`GoalStance`: the final stance to the goal (cost)
 - :class:`StepRegularization`: small steps, a final step in place (cost)
 
-:func:`default_terms` gives them in the planner's order.
+:func:`stepopt.planner.default_terms` gives them in the planner's order, from its config.
 """
 
 from stepopt.nlp.terms.bar_side import BarSide
 from stepopt.nlp.terms.chain import Chain
-from stepopt.nlp.terms.defaults import default_terms
 from stepopt.nlp.terms.feet import FeetSeparation
 from stepopt.nlp.terms.goal import GoalStance
 from stepopt.nlp.terms.obstacles import ObstacleSeparation
@@ -23,4 +22,4 @@ from stepopt.nlp.terms.reach import Reach
 from stepopt.nlp.terms.regularization import StepRegularization
 
 __all__ = ["BarSide", "Chain", "FeetSeparation", "GoalStance", "ObstacleSeparation", "PinnedStep", "Reach",
-           "StepRegularization", "default_terms"]
+           "StepRegularization"]

@@ -7,7 +7,7 @@ For a bar slot with axis point ``a``, unit normal ``n``, radius ``ρ`` and the s
 
 with ``h_i`` the support half-width of the sole along the normal
 (:func:`~stepopt.geometry.smooth.half_plane_clearance`), so the whole rectangle is on that
-side, clear of the bar. Unused slots and parked steps are parked rows. The exact check
+side, clear of the bar. Unused slots and fixed steps are parked rows. The exact check
 projects the sole corners on the normal.
 """
 
@@ -23,60 +23,65 @@ from stepopt.footsteps.step import Footstep
 from stepopt.geometry.smooth import half_plane_clearance
 from stepopt.nlp.capacity import Capacity
 from stepopt.nlp.formulation import Formulation
-from stepopt.nlp.symbols import Symbols
-from stepopt.nlp.term import Term
+from stepopt.nlp.term import StepSymbols, Term
 
 TOL = 1e-6
-SLOT = 5  # a (2), n (2), ρ
+LINE = 5  # a (2), n (2), ρ
 
 
 class BarSide(Term):
-    """Footprints on their side of the crossed bars (see the module docstring)."""
+    """Footprints on their side of the crossed bars (see the module docstring).
+
+    Args:
+        margin: Clearance of the bar [m].
+        eps: Smoothing of ``|x|`` in the sole's support function.
+    """
 
     name = "bars"
 
-    def __init__(self, margin: float) -> None:
+    def __init__(self, margin: float, eps: float = 3e-3) -> None:
         self.margin = margin
+        self.eps = eps
 
     def key(self) -> Hashable:
-        return super().key()
+        return (*super().key(), self.eps)
 
-    def parameters(self, cap: Capacity) -> Mapping[str, int]:
-        return {"bars.lines": SLOT * cap.bars, "bars.sides": cap.bars * cap.steps}
+    def shared_parameters(self, cap: Capacity) -> Mapping[str, int]:
+        return {"bars.lines": LINE * cap.bars}
+
+    def step_parameters(self, cap: Capacity) -> Mapping[str, int]:
+        return {"bars.sides": cap.bars}
 
     def n_rows(self, cap: Capacity) -> int:
-        return cap.bars * cap.steps
+        return cap.bars
 
-    def rows(self, s: Symbols) -> ca.SX | None:
-        cap = s.cap
-        if cap.bars == 0:
+    def rows(self, s: StepSymbols) -> ca.SX | None:
+        B = s.cap.bars
+        if B == 0:
             return None
         lines, sides = s.param("bars.lines"), s.param("bars.sides")
-        he = s.half_extents
         out = []
-        for b in range(cap.bars):
-            a = (lines[SLOT * b], lines[SLOT * b + 1])
-            n = (lines[SLOT * b + 2], lines[SLOT * b + 3])
-            rho = lines[SLOT * b + 4]
-            for i in range(cap.steps):
-                sg = sides[b * cap.steps + i]
-                out.append(half_plane_clearance(s.pose(i), he, a, (sg * n[0], sg * n[1])) - rho)  # type: ignore[arg-type]
+        for b in range(B):
+            a = (lines[LINE * b], lines[LINE * b + 1])
+            sg = sides[b]
+            n = (sg * lines[LINE * b + 2], sg * lines[LINE * b + 3])
+            out.append(half_plane_clearance(s.pose, s.half_extents, a, n, self.eps) - lines[LINE * b + 4])  # type: ignore[arg-type]
         return ca.vertcat(*out)
 
     def values(self, f: Formulation) -> Mapping[str, NDArray[np.float64]]:
         cap = f.cap
         lines = np.tile([1e3, 1e3, 1.0, 0.0, 0.0], cap.bars)  # unused slots: far away (rows parked)
-        sides = np.ones(cap.bars * cap.steps)
+        sides = np.ones((cap.steps, cap.bars))
         for b, c in enumerate(f.bars):
-            lines[SLOT * b: SLOT * b + SLOT] = [*c.point, *c.normal, c.radius]
-            sides[b * cap.steps: (b + 1) * cap.steps] = c.sides
+            lines[LINE * b: LINE * b + LINE] = [*c.point, *c.normal, c.radius]
+            sides[:, b] = c.sides
         return {"bars.lines": lines, "bars.sides": sides}
 
     def row_bounds(self, f: Formulation) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         cap = f.cap
-        lb = np.full((cap.bars, cap.steps), -np.inf)
-        lb[: len(f.bars), f.k: f.n] = self.margin
-        return lb.reshape(-1), np.full(lb.size, np.inf)
+        lb = np.full((cap.steps, cap.bars), -np.inf)
+        lb[f.p_free(), : len(f.bars)] = self.margin
+        return lb, np.full(lb.shape, np.inf)
 
     def verify(self, f: Formulation, steps: Sequence[Footstep]) -> list[str]:
         v: list[str] = []

@@ -2,7 +2,8 @@
 
 When a bar moves by ``T_y ⊕ T_{y0}⁻¹``, the crossing steps' targets move with it,
 ``x = T_y ⊕ T_{y0}⁻¹ ⊕ x0`` (:mod:`stepopt.footsteps.crossing`), and the rest is re-solved.
-A pinned step's lifted pose is fixed by its bounds, ``p_i = x`` (no rows).
+A pinned step's lifted pose is fixed by its bounds, ``p_i = x`` (its link ``q_i`` stays free:
+the chain rows place it); the target heading is unwrapped near the seed's.
 """
 
 from __future__ import annotations

@@ -9,8 +9,8 @@ coupled, a leg is not at full length and full width at once, and turning shorten
     dx_i / L_i ± dθ_i / dθ_out ≤ c_turn                       (L_i the step's reach)
 
 The box is put on the variables (per solve); the couplings are rows with ``1/L_i`` a
-parameter. Committed steps are fixed by their bounds, parked steps (``i ≥ n``) to a step in
-place ``(0, σ_i w_nom, 0)``, which repeats the final stance.
+per-step parameter. Committed steps are fixed by their bounds, parked steps (``i ≥ n``) to a step
+in place ``q̄_i = (0, σ_i w_nom, 0)`` (the poses of both are fixed by the problem's packing).
 """
 
 from __future__ import annotations
@@ -26,8 +26,7 @@ from stepopt.footsteps.chain import relative_parameters
 from stepopt.footsteps.step import Footstep, other_side
 from stepopt.nlp.capacity import Capacity
 from stepopt.nlp.formulation import Formulation
-from stepopt.nlp.symbols import Symbols
-from stepopt.nlp.term import Term
+from stepopt.nlp.term import StepSymbols, Term
 
 TOL = 1e-6  # bounds and couplings hold to this in the exact check
 
@@ -42,41 +41,35 @@ class Reach(Term):
 
     def key(self) -> Hashable:
         b = self.bounds
-        return (*super().key(), b.coupled, b.width_nominal, b.width_max, b.dtheta_out, b.turn_coupling)
+        return (*super().key(), b.coupled, b.width_nominal, b.width_max, b.dtheta_out)
 
-    def parameters(self, cap: Capacity) -> Mapping[str, int]:
-        return {"reach.inv": cap.steps}
+    def step_parameters(self, cap: Capacity) -> Mapping[str, int]:
+        return {"reach.inv": 1}
 
     def n_rows(self, cap: Capacity) -> int:
-        return 3 * cap.steps if self.bounds.coupled else 0
+        return 3 if self.bounds.coupled else 0
 
-    def rows(self, s: Symbols) -> ca.SX | None:
+    def rows(self, s: StepSymbols) -> ca.SX | None:
         if not self.bounds.coupled:
             return None
         b = self.bounds
-        inv = s.param("reach.inv")
-        out = []
-        for i in range(s.cap.steps):
-            dx, dy, dth = s.step(i)[0], s.step(i)[1], s.step(i)[2]
-            along = dx * inv[i]
-            out += [along + (s.side(i) * dy - b.width_nominal) / (b.width_max - b.width_nominal),
-                    along + dth / b.dtheta_out, along - dth / b.dtheta_out]
-        return ca.vertcat(*out)
+        dx, dy, dth = s.q[0], s.q[1], s.q[2]
+        along = dx * s.param("reach.inv")
+        return ca.vertcat(along + (s.side * dy - b.width_nominal) / (b.width_max - b.width_nominal),
+                          along + dth / b.dtheta_out, along - dth / b.dtheta_out)
 
     def _reach(self, f: Formulation, i: int) -> float:
         return self.bounds.dx_max_crossing if i in f.long_steps else self.bounds.dx_max
 
     def values(self, f: Formulation) -> Mapping[str, NDArray[np.float64]]:
-        return {"reach.inv": np.array([1.0 / self._reach(f, i) for i in range(f.cap.steps)])}
+        return {"reach.inv": np.array([[1.0 / self._reach(f, i)] for i in range(f.cap.steps)])}
 
     def row_bounds(self, f: Formulation) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         m = self.n_rows(f.cap)
-        lb, ub = np.full(m, -np.inf), np.full(m, np.inf)
+        lb, ub = np.full((f.cap.steps, m), -np.inf), np.full((f.cap.steps, m), np.inf)
         if m:
-            live = np.zeros(f.cap.steps, dtype=bool)
-            live[f.k: f.n] = True  # committed steps are fixed, parked ones in place
             c = self.bounds.turn_coupling
-            ub.reshape(-1, 3)[live] = [1.0, c, c]
+            ub[f.q_free()] = [1.0, c, c]  # committed steps are fixed, parked ones in place
         return lb, ub
 
     def variable_bounds(self, f: Formulation, lbx: NDArray[np.float64], ubx: NDArray[np.float64]) -> None:
@@ -84,8 +77,7 @@ class Reach(Term):
         for i in range(N):
             sl = slice(3 * i, 3 * i + 3)
             if i >= f.n:
-                nominal = b.nominal(f.sides[i])
-                lbx[sl] = ubx[sl] = nominal
+                lbx[sl] = ubx[sl] = b.nominal(f.sides[i])
                 continue
             lo, hi = b.box(f.sides[i], crossing=i in f.long_steps)
             if i in f.step_dx_max:
@@ -93,40 +85,43 @@ class Reach(Term):
                 hi[0] = min(hi[0], f.step_dx_max[i])
             lbx[sl], ubx[sl] = lo, hi
         if f.k:
-            q_c = relative_parameters(f.support, f.committed)
-            lbx[: 3 * f.k] = ubx[: 3 * f.k] = q_c
+            lbx[: 3 * f.k] = ubx[: 3 * f.k] = relative_parameters(f.support, f.committed)
 
     def verify(self, f: Formulation, steps: Sequence[Footstep]) -> list[str]:
         v: list[str] = []
         if not steps:
             return v
         b = self.bounds
-        side = steps[0].side
-        for i, st in enumerate(steps):
-            if st.side != side:
-                v.append(f"step {i}: side {st.side}, expected {side} (feet alternate)")
-            side = other_side(st.side)
+        n = len(steps)
+        sides = [st.side for st in steps]
+        for i in range(1, n):
+            if sides[i] == sides[i - 1]:
+                v.append(f"step {i}: side {sides[i]}, expected {other_side(sides[i - 1])} (feet alternate)")
         G = np.vstack([f.support, np.array([st.pose for st in steps])])
-        c, s = np.cos(G[:-1, 2]), np.sin(G[:-1, 2])
-        d = G[1:, :2] - G[:-1, :2]
-        Q = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1],
-                             np.arctan2(np.sin(G[1:, 2] - G[:-1, 2]), np.cos(G[1:, 2] - G[:-1, 2]))])
-        for i, st in enumerate(steps):
-            lo, hi = b.box(st.side, crossing=i in f.long_steps)
-            if i in f.step_dx_max:
-                hi = hi.copy()
-                hi[0] = min(hi[0], f.step_dx_max[i])
-            if np.any(Q[i] < lo - TOL) or np.any(Q[i] > hi + TOL):
-                v.append(f"step {i}: relative step {np.round(Q[i], 4).tolist()} outside bounds "
-                         f"[{np.round(lo, 3).tolist()}, {np.round(hi, 3).tolist()}]")
-            if b.coupled:
-                cross = i in f.long_steps
-                cw = b.coupling(st.side, Q[i], crossing=cross)
-                if cw > 1.0 + TOL:
-                    v.append(f"step {i}: relative step {np.round(Q[i], 4).tolist()} is too long and too wide "
-                             f"at once (coupled reach {cw:.3f} > 1)")
-                t = b.turn_coupling_value(Q[i], crossing=cross)
-                if t > b.turn_coupling + TOL:
-                    v.append(f"step {i}: relative step {np.round(Q[i], 4).tolist()} turns too much for its "
-                             f"length ({t:.3f} > {b.turn_coupling})")
+        Q = relative_parameters(G[0], G[1:]).reshape(n, 3)
+        left = np.array([s == "left" for s in sides])
+        cross = np.array([i in f.long_steps for i in range(n)])
+        reach = np.where(cross, b.dx_max_crossing, b.dx_max)
+        lo = np.where(left[:, None], [b.dx_min, b.width_min, -b.dtheta_in], [b.dx_min, -b.width_max, -b.dtheta_out])
+        hi = np.where(left[:, None], [0.0, b.width_max, b.dtheta_out], [0.0, -b.width_min, b.dtheta_in])
+        hi[:, 0] = reach
+        for i, dx in f.step_dx_max.items():
+            if i < n:
+                hi[i, 0] = min(hi[i, 0], dx)
+        out = np.any((lo - TOL > Q) | (hi + TOL < Q), axis=1)
+        if b.coupled:
+            sgn = np.where(left, 1.0, -1.0)
+            cw = Q[:, 0] / reach + (sgn * Q[:, 1] - b.width_nominal) / (b.width_max - b.width_nominal)
+            tc = Q[:, 0] / reach + np.abs(Q[:, 2]) / b.dtheta_out
+        for i in np.nonzero(out | ((cw > 1.0 + TOL) | (tc > b.turn_coupling + TOL) if b.coupled else out))[0]:
+            q = np.round(Q[i], 4).tolist()
+            if out[i]:
+                v.append(f"step {i}: relative step {q} outside bounds "
+                         f"[{np.round(lo[i], 3).tolist()}, {np.round(hi[i], 3).tolist()}]")
+            if b.coupled and cw[i] > 1.0 + TOL:
+                v.append(f"step {i}: relative step {q} is too long and too wide at once (coupled reach "
+                         f"{cw[i]:.3f} > 1)")
+            if b.coupled and tc[i] > b.turn_coupling + TOL:
+                v.append(f"step {i}: relative step {q} turns too much for its length ({tc[i]:.3f} > "
+                         f"{b.turn_coupling})")
         return v

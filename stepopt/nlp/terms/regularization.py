@@ -1,13 +1,15 @@
-"""Lowest priority: small steps, and a final step in place (a cost).
+"""Lowest priority: small steps, and a final step in place (a least-squares cost).
 
-    J_reg = w_step Σ_i ‖q_i - q̄_i‖² + w_final ‖q_n - q̄_n‖²,   q̄_i = (0, σ_i w_nom, 0)
+    r_i = (√w_step + e_i (√(w_step + w_final) - √w_step)) (q_i - q̄_i),   q̄_i = (0, σ_i w_nom, 0)
 
-``q̄_i`` is a step in place (the nominal stance width toward the swing side); the final
-step ``n`` is picked by a one-hot parameter. Parked steps sit at ``q̄`` and add nothing.
+``q̄_i`` is a step in place (the nominal stance width toward the swing side); ``e`` is the
+one-hot final step, so the final step's weight is ``w_step + w_final``. Parked steps sit at
+``q̄`` and add nothing.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Hashable, Mapping
 
 import casadi as ca
@@ -16,8 +18,7 @@ from numpy.typing import NDArray
 
 from stepopt.nlp.capacity import Capacity
 from stepopt.nlp.formulation import Formulation
-from stepopt.nlp.symbols import Symbols
-from stepopt.nlp.term import Term
+from stepopt.nlp.term import StepSymbols, Term
 
 
 class StepRegularization(Term):
@@ -39,18 +40,18 @@ class StepRegularization(Term):
     def key(self) -> Hashable:
         return (*super().key(), self.w_step, self.w_final, self.width)
 
-    def parameters(self, cap: Capacity) -> Mapping[str, int]:
-        return {"regularization.final": cap.steps}
+    def step_parameters(self, cap: Capacity) -> Mapping[str, int]:
+        return {"regularization.final": 1}
 
-    def cost(self, s: Symbols) -> ca.SX:
-        final = s.param("regularization.final")
-        total = 0
-        for i in range(s.cap.steps):
-            d = s.step(i) - ca.vertcat(0.0, s.side(i) * self.width, 0.0)
-            total += (self.w_step + self.w_final * final[i]) * ca.sumsqr(d)
-        return total
+    def n_residuals(self, cap: Capacity) -> int:
+        return 3
+
+    def residuals(self, s: StepSymbols) -> ca.SX:
+        e = s.param("regularization.final")
+        a, b = math.sqrt(self.w_step), math.sqrt(self.w_step + self.w_final)
+        return (a + e * (b - a)) * (s.q - ca.vertcat(0.0, s.side * self.width, 0.0))
 
     def values(self, f: Formulation) -> Mapping[str, NDArray[np.float64]]:
-        final = np.zeros(f.cap.steps)
-        final[f.n - 1] = 1.0
-        return {"regularization.final": final}
+        e = np.zeros((f.cap.steps, 1))
+        e[f.n - 1] = 1.0
+        return {"regularization.final": e}

@@ -1,4 +1,4 @@
-"""The planner's built-in terms, in order."""
+"""The planner's built-in terms, in order, from its configuration."""
 
 from __future__ import annotations
 
@@ -16,13 +16,13 @@ from stepopt.planner.config import PlannerConfig
 
 def default_terms(config: PlannerConfig) -> list[Term]:
     """Chain, reach, feet separation, obstacle separation, bar sides, pinned steps, goal, regularisation."""
-    m, w = config.margins, config.weights
+    m, w, eps = config.margins, config.weights, config.smooth_eps
     return [
         Chain(),
         Reach(config.bounds),
-        FeetSeparation(m.feet, config.self_collision, config.smooth_k),
-        ObstacleSeparation(m.obstacle, m.bar, config.smooth_k),
-        BarSide(m.bar),
+        FeetSeparation(m.feet, config.self_collision, config.smooth_k, eps),
+        ObstacleSeparation(m.obstacle, m.bar, config.smooth_k, eps),
+        BarSide(m.bar, eps),
         PinnedStep(),
         GoalStance(w.goal_xy, w.goal_theta),
         StepRegularization(w.step, w.final_stance, config.bounds.width_nominal),

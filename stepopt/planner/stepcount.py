@@ -1,0 +1,101 @@
+"""The fewest steps that reach the goal: one search, shared by the footstep and whole-body planners.
+
+Success is not monotonic in the step count (every count starts from its own laid
+sequence), so the search tries counts upward from an estimate ``n0`` (``n0 … n0+5``, then
+geometrically by 1.4), stops when more steps no longer bring the stance closer to the goal
+(the goal is blocked), then tries fewer steps while they still reach it (the estimate is not
+a strict lower bound). A fresh plan must reach the goal with room to spare (``reached``);
+when none does but one reaches it within the tolerance (``acceptable``), that one is returned
+rather than refusing a plan the planner promises.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import TypeVar
+
+from stepopt.errors import InfeasibleError, PlanningTimeout
+
+A = TypeVar("A")
+
+NOTHING_VERIFIED = "no verified plan found: "
+"""How the reason of an :class:`InfeasibleError` starts when no attempt passed the exact check."""
+
+
+def search_step_count(attempt: Callable[[int], A], n0: int, n_max: int, reached: Callable[[A], bool],
+                      error: Callable[[A], float], time_left_ms: Callable[[], float], fewer: bool = True,
+                      describe: Callable[[int, A], str] = lambda m, a: str(m),
+                      verified: Callable[[A], bool] = lambda a: True,
+                      acceptable: Callable[[A], bool] | None = None, budget_ms: float = math.nan,
+                      tried_before: list[str] | None = None) -> A:
+    """The attempt with the fewest steps for which ``reached`` holds.
+
+    Args:
+        attempt: Solve (and verify) with ``m`` steps.
+        n0: First count tried.
+        n_max: Largest count.
+        reached: The attempt reaches the goal as a fresh plan must.
+        error: Its distance to the goal (``inf`` when unverified), to see whether more steps help.
+        time_left_ms: The call's budget left [ms].
+        fewer: Try fewer than the first count that reaches.
+        describe: Why an attempt failed, for the error message.
+        verified: The attempt passed the exact check.
+        acceptable: Within the tolerance the planner promises (a fallback when none is ``reached``).
+        budget_ms: The budget, for the timeout's message.
+        tried_before: What the call tried before the search (for the timeout's message).
+
+    Raises:
+        InfeasibleError: no count reaches the goal (the message gives the closest verified plan).
+        PlanningTimeout: the budget ran out first.
+    """
+    tried: dict[int, A] = {}
+    order: list[str] = []
+
+    def run(m: int) -> A | None:
+        if m not in tried:
+            if time_left_ms() <= 0.0:
+                return None
+            tried[m] = attempt(m)
+            order.append(f"{m} steps")
+        return tried[m]
+
+    candidates = list(range(max(n0, 1), max(n0, 1) + 6))
+    while candidates[-1] < n_max:
+        candidates.append(min(n_max, int(math.ceil(candidates[-1] * 1.4))))
+    candidates = [m for m in candidates if m <= n_max] or [n_max]
+    best_m: int | None = None
+    best_err = math.inf
+    timed_out = False
+    for i, m in enumerate(candidates):
+        a = run(m)
+        if a is None:
+            timed_out = True
+            break
+        if reached(a):
+            best_m = m
+            break
+        err = error(a)
+        if i >= 6 and not err < 0.8 * best_err:
+            break  # more steps no longer bring the stance closer: the goal is blocked
+        best_err = min(best_err, err)
+    while best_m is not None and best_m > 1 and fewer:
+        a = run(best_m - 1)
+        if a is None or not reached(a):
+            break
+        best_m -= 1
+    if best_m is not None:
+        return tried[best_m]
+    if acceptable is not None:
+        ok = [m for m, a in tried.items() if acceptable(a)]
+        if ok:
+            return tried[min(ok)]
+    if timed_out:
+        raise PlanningTimeout(budget_ms, [*(tried_before or []), *order])
+    done = [a for a in tried.values() if verified(a)]
+    if done:
+        a = min(done, key=error)
+        raise InfeasibleError(f"goal not reachable with up to {max(tried)} steps: the best verified plan ends "
+                              f"{error(a):.3f} m from the goal (obstacles or step bounds block it)")
+    last = [describe(m, a) for m, a in list(tried.items())[-3:]]
+    raise InfeasibleError(NOTHING_VERIFIED + ("; ".join(last) or "no solve ran"))
