@@ -1,4 +1,4 @@
-"""``stepopt bench table1|wholebody``: the paper's Table I protocol, footsteps or whole body.
+"""``stepopt bench table1|wholebody|cold|changes``: Table I (footsteps or whole body), cold plans, mid-walk changes.
 
 Rows are printed on stderr as they finish (table1), progress while the first plans are built
 and compiled; stdout gets the table and a one-line summary, or the result JSON with
@@ -22,7 +22,7 @@ SMALL_SAMPLE = 100
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    pb = sub.add_parser("bench", help="benchmarks: bench table1|wholebody [--help]",
+    pb = sub.add_parser("bench", help="benchmarks: bench table1|wholebody|cold|changes [--help]",
                         description=(__doc__ or "").split("\n\n", 1)[1],
                         epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra=(
                             "examples:\n  stepopt bench table1 --json table1.json        # 180 tests per row\n"
@@ -37,9 +37,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "problem. See docs/benchmarks.md.",
         epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra="example:\n  stepopt bench table1 --tests 180 --json t.json"))
     _common(t1)
-    t1.add_argument("--compile", choices=("off", "sync", "background"), default="background",
-                    help="compile the SQP's derivatives to C (background: the uncompiled solver serves until the "
-                         "C library is built; off: never; needs gcc) (default background)")
+    t1.add_argument("--compile", choices=("off", "sync"), default="sync",
+                    help="compile the NLP's step blocks to C before the timed replans (sync: once per machine, "
+                         "then loaded from the disk cache; off: CasADi's virtual machine, several times slower; "
+                         "needs gcc) (default sync)")
     t1.set_defaults(func=run_table1)
     wb = benches.add_parser(
         "wholebody", help="warm whole-body replanning (footsteps and posture) when the hand target moves by d",
@@ -55,6 +56,39 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     wb.add_argument("--timing-samples", type=int, default=20, metavar="N",
                     help="warm replans per row re-solved with IPOPT's timing statistics (default 20)")
     wb.set_defaults(func=run_wholebody)
+    cold = benches.add_parser(
+        "cold", help="cold footstep plans: every scene of models/scenes and seeded random scenes",
+        description="One cold plan per scene on a prepared planner (the NLP library loaded, every capacity made): "
+                    "the stance-goal scenes of models/scenes and --random seeded scenes (up to 6 holes of every "
+                    "kind and bars, goals 0.3-4 m away in every direction, turns up to 180 deg). Reports p50, p99, "
+                    "max, success, verified and NLPs built, then the first plan of --fresh new processes. A scene "
+                    "without a plan is listed with the planner's reason (e.g. the search's proof that the goal "
+                    "is enclosed). See docs/benchmarks.md.",
+        epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra="example:\n  stepopt bench cold --random 200 --json cold.json"))
+    _scenes(cold)
+    cold.add_argument("--fresh", type=int, default=5, metavar="N",
+                      help="fresh processes timed from interpreter start to their first plan (default 5; 0: none)")
+    cold.set_defaults(func=run_cold)
+    ch = benches.add_parser(
+        "changes", help="mid-walk replans while obstacles appear, disappear or move by 1-30 cm",
+        description="Per scene with a plan, --changes times: an obstacle moves by 1-30 cm, a circle hole appears "
+                    "0.3-0.8 m from a step not started, or an added one disappears; each replan keeps the first "
+                    "two steps committed (what perception sends while the robot walks). Reports p50, p99, max and "
+                    "NLPs built. See docs/benchmarks.md.",
+        epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra="example:\n  stepopt bench changes --random 40 --changes 20"))
+    _scenes(ch, random_default=40)
+    ch.add_argument("--changes", type=int, default=20, metavar="N", help="changes per scene (default 20)")
+    ch.set_defaults(func=run_changes)
+
+
+def _scenes(p: argparse.ArgumentParser, random_default: int = 200) -> None:
+    p.add_argument("--random", type=int, default=random_default, metavar="N",
+                   help=f"seeded random scenes besides the repository's (default {random_default})")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed of the scenes (default 0)")
+    p.add_argument("--no-repository", action="store_true", help="only the random scenes")
+    add_output_options(p, "result")
+    p.add_argument("--config", metavar="PLANNER.toml", help=CONFIG_HELP)
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -68,7 +102,7 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def _check(args: argparse.Namespace) -> Progress:
-    if args.tests < 1:
+    if getattr(args, "tests", 1) < 1:
         raise CommandError(Exit.INVALID, "usage", f"--tests must be >= 1, got {args.tests}", "--tests")
     if args.json:
         writable(args.json, "--json")
@@ -163,6 +197,100 @@ def run_wholebody(args: argparse.Namespace) -> int:
             f"{min(means, default=math.nan):.1f} to {max(means, default=math.nan):.1f} ms, {total} cold fallbacks, "
             f"{result['infeasible_bases']} bases infeasible")
     result["small_sample_warning"] = warning
+    if args.format == "text":
+        print("\n".join(text))
+    emit(line, result, args)
+    return Exit.OK
+
+
+def _named_scenes(args: argparse.Namespace) -> list[tuple[str, Any]]:
+    from pathlib import Path
+
+    from stepopt.bench.cold import random_scenes, repository_scenes
+
+    if args.random < 0:
+        raise CommandError(Exit.INVALID, "usage", f"--random must be >= 0, got {args.random}", "--random")
+    root = Path(__file__).resolve().parents[2]
+    named = [] if args.no_repository else repository_scenes(root)
+    return named + [(f"random_{i:03d}", s) for i, s in enumerate(random_scenes(args.random, seed=args.seed))]
+
+
+def _prepared(args: argparse.Namespace, progress: Progress) -> Any:
+    from stepopt.bench.cold import prepared_planner
+    from stepopt.planner import PlannerConfig
+
+    config, _ = planning_configs(args.config, None, base=PlannerConfig(compile="sync"))
+    with progress.phase("preparing the planner (the NLP library: compiled once per machine, then loaded)"):
+        return prepared_planner(config)
+
+
+def _fmt(ms: float | None) -> str:
+    return "-" if ms is None else f"{ms:.1f}"
+
+
+def run_cold(args: argparse.Namespace) -> int:
+    import json
+    import subprocess
+    import sys
+    import time
+
+    from stepopt.bench.cold import bench_cold
+
+    progress = _check(args)
+    named = _named_scenes(args)
+    planner = _prepared(args, progress)
+    progress.line(f"{len(named)} scenes, one cold plan each")
+    with progress.phase("planning", heartbeat=10.0):
+        result = bench_cold(named, planner, progress=progress.line)
+    fresh = []
+    for i in range(max(args.fresh, 0)):
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-m", "stepopt.bench.fresh"], capture_output=True, text=True,
+                              timeout=300, check=False)
+        wall = 1e3 * (time.perf_counter() - t0)
+        try:
+            row = json.loads(proc.stdout.strip().splitlines()[-1])
+        except (IndexError, ValueError):
+            raise CommandError(Exit.INTERNAL, "internal", f"fresh process {i} failed: {proc.stderr[-500:]}") from None
+        row["process_ms"] = wall
+        fresh.append(row)
+        progress.line(f"fresh process {i + 1}: {wall:.0f} ms from start to its first plan "
+                      f"(imports {row['import_ms']:.0f}, load {row['load_ms']:.0f}, plan {row['plan_ms']:.0f} ms)")
+    result["fresh"] = fresh
+    ok = result["ok"]
+    text = [f"cold plans: {result['scenes']} scenes, success {result['success']:.1%}, verified {result['verified']:.1%}, "
+            f"built {result['built']}",
+            f"  all scenes:     p50 {_fmt(result['p50_ms'])}  p99 {_fmt(result['p99_ms'])}  max {_fmt(result['max_ms'])} ms",
+            f"  planned scenes: p50 {_fmt(ok['p50_ms'])}  p99 {_fmt(ok['p99_ms'])}  max {_fmt(ok['max_ms'])} ms"]
+    for f in result["failures"]:
+        text.append(f"  no plan: {f['scene']}: {f['reason'][:160]}")
+    if fresh:
+        ms = sorted(r["process_ms"] for r in fresh)
+        text.append(f"  fresh process, start to first plan: median {ms[len(ms) // 2]:.0f} ms, max {ms[-1]:.0f} ms "
+                    f"({len(ms)} runs)")
+    line = (f"cold: {result['scenes']} scenes, success {result['success']:.1%}, p50 {_fmt(result['p50_ms'])} ms, "
+            f"p99 {_fmt(result['p99_ms'])} ms, max {_fmt(result['max_ms'])} ms, built {result['built']}")
+    if args.format == "text":
+        print("\n".join(text))
+    emit(line, result, args)
+    return Exit.OK
+
+
+def run_changes(args: argparse.Namespace) -> int:
+    from stepopt.bench.cold import bench_changes
+
+    progress = _check(args)
+    if args.changes < 1:
+        raise CommandError(Exit.INVALID, "usage", f"--changes must be >= 1, got {args.changes}", "--changes")
+    named = _named_scenes(args)
+    planner = _prepared(args, progress)
+    with progress.phase("replanning", heartbeat=10.0):
+        result = bench_changes(named, planner, changes=args.changes, seed=args.seed, progress=progress.line)
+    text = [f"changes: {result['replans']} replans with 2 steps committed, built {result['built']}",
+            f"  p50 {_fmt(result['p50_ms'])}  p99 {_fmt(result['p99_ms'])}  max {_fmt(result['max_ms'])}  "
+            f"mean {_fmt(result['mean_ms'])} ms, {len(result['failures'])} without a plan"]
+    line = (f"changes: {result['replans']} replans, p50 {_fmt(result['p50_ms'])} ms, p99 {_fmt(result['p99_ms'])} ms, "
+            f"max {_fmt(result['max_ms'])} ms, built {result['built']}")
     if args.format == "text":
         print("\n".join(text))
     emit(line, result, args)

@@ -25,7 +25,7 @@ from stepopt.bench.machine import machine_note
 from stepopt.errors import InfeasibleError, PlanningTimeout, SceneError
 from stepopt.geometry.exact import footprint_polygons
 from stepopt.geometry.footprint import FootSize
-from stepopt.geometry.obstacles import Bar, Box, CircleHole, Obstacle, PolygonHole
+from stepopt.geometry.obstacles import CircleHole, Obstacle
 from stepopt.planner import FootstepPlanner, PlannerConfig
 from stepopt.scene import Scene, StanceGoal, load_scene, parse_scene
 
@@ -163,18 +163,6 @@ def bench_cold(named: Sequence[tuple[str, Scene]], planner: FootstepPlanner,
             "ok": _stats([r["ms"] for r in ok]), "failures": [r for r in rows if not r["ok"]], "rows": rows}
 
 
-def _moved(o: Obstacle, dx: float, dy: float) -> Obstacle:
-    from dataclasses import replace
-
-    if isinstance(o, CircleHole | Box):
-        return replace(o, x=o.x + dx, y=o.y + dy)
-    if isinstance(o, Bar):
-        return Bar(o.x0 + dx, o.y0 + dy, o.x1 + dx, o.y1 + dy, o.radius)
-    if isinstance(o, PolygonHole):
-        return PolygonHole(tuple((x + dx, y + dy) for x, y in o.vertices))
-    return o
-
-
 def bench_changes(named: Sequence[tuple[str, Scene]], planner: FootstepPlanner, changes: int = 20, seed: int = 0,
                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Replans with the first two steps committed while obstacles near the path change.
@@ -205,7 +193,7 @@ def bench_changes(named: Sequence[tuple[str, Scene]], planner: FootstepPlanner, 
             elif what == "move" and new:
                 k = int(rng.integers(len(new)))
                 r, a = rng.uniform(0.01, 0.30), rng.uniform(-math.pi, math.pi)
-                new[k] = _moved(new[k], r * math.cos(a), r * math.sin(a))
+                new[k] = new[k].moved(r * math.cos(a), r * math.sin(a), 0.0)
             else:
                 steps = base.footsteps[2:] or base.footsteps
                 s = steps[int(rng.integers(len(steps)))]
@@ -233,8 +221,7 @@ def bench_changes(named: Sequence[tuple[str, Scene]], planner: FootstepPlanner, 
 
 
 def prepared_planner(config: PlannerConfig | None = None) -> FootstepPlanner:
-    """A planner whose NLPs are built (and loaded compiled when the cache holds them) for every capacity."""
+    """A planner with everything built (the compiled library loaded or compiled, every capacity's solvers)."""
     planner = FootstepPlanner(config or PlannerConfig())
-    for cap in planner.config.capacity.all():
-        planner.solvers.get(planner.terms, cap)
+    planner.prepare()
     return planner

@@ -53,14 +53,19 @@ def crossed_bars(obstacles: Sequence[Obstacle], start: NDArray[np.float64], goal
     kept: list[int] = []
     for k, o in enumerate(obstacles):
         if isinstance(o, Bar) and line.intersects(o.ground_shape()):
-            a = np.array([o.x0, o.y0])
-            d = np.array([o.x1 - o.x0, o.y1 - o.y0]) / o.length
-            n = np.array([-d[1], d[0]])
-            sg = 1.0 if float(n @ (np.asarray(goal, float)[:2] - a)) > 0 else -1.0
-            crossed.append(CrossedBar(k, a, n, o.radius, sg))
+            crossed.append(crossing(o, k, goal))
         else:
             kept.append(k)
     return crossed, kept
+
+
+def crossing(bar: Bar, obstacle: int, goal: NDArray[np.float64]) -> CrossedBar:
+    """The crossing of ``bar`` (scene index ``obstacle``) by a walk to ``goal`` [m]: its axis and the goal's side."""
+    a = np.array([bar.x0, bar.y0])
+    d = np.array([bar.x1 - bar.x0, bar.y1 - bar.y0]) / bar.length
+    n = np.array([-d[1], d[0]])
+    sg = 1.0 if float(n @ (np.asarray(goal, float)[:2] - a)) > 0 else -1.0
+    return CrossedBar(obstacle, a, n, bar.radius, sg)
 
 
 def assign_sides(crossed: Sequence[CrossedBar], poses: NDArray[np.float64], k: int, half_length: float,

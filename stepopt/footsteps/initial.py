@@ -14,6 +14,7 @@ the cheaper profile is used.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -23,7 +24,7 @@ from numpy.typing import NDArray
 
 from stepopt.footsteps.bounds import StepBounds
 from stepopt.footsteps.chain import relative_parameters
-from stepopt.footsteps.step import Side, other_side
+from stepopt.footsteps.step import Side
 from stepopt.geometry.se2 import wrap_angle
 
 Profile = Literal["facing", "keeping"]
@@ -39,8 +40,9 @@ class StanceTrajectory:
     theta_goal: float
     profile: Profile
 
-    @property
+    @functools.cached_property
     def lengths(self) -> NDArray[np.float64]:
+        """Cumulative arc length at each point [m]."""
         seg = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
         return np.concatenate([[0.0], np.cumsum(seg)])
 
@@ -57,31 +59,45 @@ class StanceTrajectory:
 
     def tangent_heading(self, s: float) -> float:
         """Heading [rad] of the path at arc length ``s``."""
+        return float(self._tangents(np.array([s]))[0])
+
+    def _tangents(self, s: NDArray[np.float64]) -> NDArray[np.float64]:
         L = self.lengths
-        k = int(np.clip(np.searchsorted(L, s, side="right") - 1, 0, len(L) - 2))
+        k = np.clip(np.searchsorted(L, s, side="right") - 1, 0, len(L) - 2)
         d = self.points[k + 1] - self.points[k]
-        return math.atan2(d[1], d[0])
+        return np.arctan2(d[:, 1], d[:, 0])
 
     def pose(self, t: float) -> NDArray[np.float64]:
-        """Stance pose at progress ``t ∈ [0, 1]``.
+        """Stance pose at progress ``t ∈ [0, 1]`` (see :meth:`poses`)."""
+        return self.poses(np.array([t]))[0]
+
+    def poses(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Stance poses (len(t)×3) at progresses ``t ∈ [0, 1]``, vectorized.
 
         *keeping*: ``θ = θ_s + t (θ_g - θ_s)``; *facing*: the first and last fifths
         of the progress turn between the start/goal headings and the path's.
         """
-        s = t * self.length
-        p = self.point(s)
-        if self.profile == "keeping" or self.length < 1e-6:
-            return np.array([p[0], p[1], self.theta_start + t * (self.theta_goal - self.theta_start)])
-        h0 = self.theta_start + wrap_angle(self.tangent_heading(0.0) - self.theta_start)
-        h1 = h0 + wrap_angle(self.tangent_heading(self.length) - h0)
-        hg = h1 + wrap_angle(self.theta_goal - h1)
-        if t < 0.2:
-            th = self.theta_start + (t / 0.2) * (h0 - self.theta_start)
-        elif t > 0.8:
-            th = h1 + ((t - 0.8) / 0.2) * (hg - h1)
+        t = np.asarray(t, dtype=float)
+        L = self.lengths
+        s = t * L[-1]
+        out = np.empty((len(t), 3))
+        if L[-1] < 1e-9:
+            out[:, :2] = self.points[0]
         else:
-            th = h0 + wrap_angle(self.tangent_heading(s) - h0)
-        return np.array([p[0], p[1], th])
+            out[:, 0] = np.interp(s, L, self.points[:, 0])
+            out[:, 1] = np.interp(s, L, self.points[:, 1])
+        if self.profile == "keeping" or self.length < 1e-6:
+            out[:, 2] = self.theta_start + t * (self.theta_goal - self.theta_start)
+            return out
+        ends = self._tangents(np.array([0.0, self.length]))
+        h0 = self.theta_start + wrap_angle(float(ends[0]) - self.theta_start)
+        h1 = h0 + wrap_angle(float(ends[1]) - h0)
+        hg = h1 + wrap_angle(self.theta_goal - h1)
+        tan = self._tangents(s) - h0
+        mid = h0 + np.arctan2(np.sin(tan), np.cos(tan))
+        out[:, 2] = np.where(t < 0.2, self.theta_start + (t / 0.2) * (h0 - self.theta_start),
+                             np.where(t > 0.8, h1 + ((t - 0.8) / 0.2) * (hg - h1), mid))
+        return out
 
 
 def _body_motion(dx: float, dy: float, dth: float, b: StepBounds) -> float:
@@ -130,17 +146,18 @@ def trajectory(path: NDArray[np.float64], theta_start: float, theta_goal: float,
 
 
 def lay_footsteps(traj: StanceTrajectory, n: int, first: Side, width: float) -> NDArray[np.float64]:
-    """World poses (n×3) of ``n`` footprints along ``traj``, sides alternating from ``first``."""
-    out = []
-    side = first
-    for i in range(1, n + 1):
-        t = 1.0 if n == 1 else min(i / (n - 1), 1.0)
-        st = traj.pose(t)
-        sgn = 1.0 if side == "left" else -1.0
-        out.append([st[0] - sgn * 0.5 * width * math.sin(st[2]),
-                    st[1] + sgn * 0.5 * width * math.cos(st[2]), st[2]])
-        side = other_side(side)
-    return np.array(out)
+    """World poses (n×3) of ``n`` footprints along ``traj``, sides alternating from ``first``: footprint
+    ``i`` at the stance of progress ``t_i = min(i/(n-1), 1)`` shifted by ``±w/2`` across its heading."""
+    if n <= 0:
+        return np.zeros((0, 3))
+    i = np.arange(1, n + 1)
+    t = np.ones(n) if n == 1 else np.minimum(i / (n - 1), 1.0)
+    st = traj.poses(t)
+    sgn = np.where((i - 1) % 2 == 0, 1.0, -1.0) * (1.0 if first == "left" else -1.0)
+    out = st.copy()
+    out[:, 0] -= sgn * 0.5 * width * np.sin(st[:, 2])
+    out[:, 1] += sgn * 0.5 * width * np.cos(st[:, 2])
+    return out
 
 
 def initial_parameters(p0: NDArray[np.float64], poses: NDArray[np.float64],

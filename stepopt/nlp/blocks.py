@@ -171,7 +171,7 @@ class BlockEvaluator:
             raise ValueError("no stepopt_all_<m> function in the library")
         self.sizes = tuple(sizes)
         self._fns = dict(functions)
-        self._scatter = {m: _Scatter(m, self.nr) for m in self.sizes}
+        self._scatters: dict[int, _Scatter] = {}
         self._local = threading.local()
 
     def size_for(self, n: int) -> int:
@@ -185,6 +185,12 @@ class BlockEvaluator:
                 return m
         raise ValueError(f"{n} steps: the library maps at most {self.sizes[-1]}")
 
+    def _scatter_of(self, m: int) -> _Scatter:
+        sc = self._scatters.get(m)
+        if sc is None:  # built on first use of the size (a process uses a few)
+            sc = self._scatters[m] = _Scatter(m, self.nr)
+        return sc
+
     def _buffered(self, name: str) -> _Buffered:
         cache = self._local.__dict__.setdefault("fns", {})
         b = cache.get(name)
@@ -196,7 +202,7 @@ class BlockEvaluator:
                  lam: NDArray[np.float64]) -> Evaluation:
         """Everything at ``x`` (6m) with parameters ``P`` (``S + m L``) and row multipliers ``lam`` (nr·m)."""
         rows, Jb, res, gz, hgn, hb = self._buffered(f"stepopt_all_{m}")(x, P, lam)
-        sc = self._scatter[m]
+        sc = self._scatter_of(m)
         nx = sc.nx
         J = np.zeros((self.nr * m, nx))
         J.reshape(-1)[sc.j_dst] = Jb[sc.j_src]
@@ -207,7 +213,7 @@ class BlockEvaluator:
     def gauss_newton(self, m: int, e: Evaluation) -> NDArray[np.float64]:
         """The Gauss–Newton Hessian ``Σ_i 2 J_{r,i}ᵀ J_{r,i}`` (6m × 6m) of an evaluation (no constraint
         curvature: positive semidefinite)."""
-        sc = self._scatter[m]
+        sc = self._scatter_of(m)
         return np.bincount(sc.h_dst, weights=e.blocks_gn.reshape(-1)[sc.h_src],
                            minlength=sc.nx * sc.nx).reshape(sc.nx, sc.nx)
 

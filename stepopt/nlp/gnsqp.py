@@ -346,7 +346,8 @@ class SqpSolver:
             lam_g = lam_try if alpha == 1.0 else (1 - alpha) * lam_g + alpha * lam_try
             lam_xV = lam_qp[:nV]
             viol_all = vt
-            if final and alpha == 1.0:
+            stalled = alpha == 1.0 and abs(e.f - ft) <= o.tol_f and float(vt.max(initial=0.0)) <= o.tol_viol
+            if (final and alpha == 1.0) or stalled:
                 status = "converged"
                 break
             if deadline is not None and time.perf_counter() > deadline:

@@ -12,6 +12,8 @@ class SqpOptions:
     Attributes:
         max_iter: SQP iterations of one solve.
         tol_step: Converged when a full step has ``‖d‖∞`` below this [m, rad] with the rows met.
+        tol_f: ... or when a full step changes the objective by less than this with the rows met (a
+            slow slide along a nearly flat valley: the rest of it is worth less than this).
         tol_viol: Largest row violation [m, rad] of an accepted point.
         mult_floor: Multipliers below this are taken as inactive when seeding the QP's working set.
         line_search: Armijo backtracking on the ℓ1 merit ``f + μ Σ viol`` (off: full steps).
@@ -37,6 +39,7 @@ class SqpOptions:
 
     max_iter: int = 30
     tol_step: float = 1e-5
+    tol_f: float = 1e-8
     tol_viol: float = 1e-7
     mult_floor: float = 1e-9
     line_search: bool = True

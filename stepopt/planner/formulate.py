@@ -10,14 +10,14 @@ active step count.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 from shapely.geometry import Point
 
 from stepopt.errors import InfeasibleError, SceneError
-from stepopt.footsteps.crossing import CrossedBar, crossed_bars
+from stepopt.footsteps.crossing import CrossedBar, crossed_bars, crossing
 from stepopt.footsteps.initial import choose_first
 from stepopt.footsteps.step import Footstep, Side, other_side
 from stepopt.geometry.obstacles import Bar, Obstacle
@@ -138,6 +138,27 @@ def request_of(scene: Scene, committed: Sequence[Footstep], config: PlannerConfi
                            config.margins.bar)
     return Request(scene, committed, first, scene.start_pose(other_side(first)), stance, goal,
                    tuple(crossed), tuple(kept), tuple(pieces))
+
+
+def with_crossings(req: Request, bars: Sequence[int], config: PlannerConfig) -> Request:
+    """``req`` crossing the bars ``bars`` (scene indices) instead of those on the straight line; every
+    other obstacle is kept away (e.g. the crossings a global search chose).
+
+    Raises:
+        SceneError: an index is not a bar of the scene.
+    """
+    obstacles = req.scene.obstacles
+    if tuple(sorted(bars)) == tuple(sorted(c.obstacle for c in req.crossed)):
+        return req
+    crossed = []
+    for k in bars:
+        o = obstacles[k] if 0 <= k < len(obstacles) else None
+        if not isinstance(o, Bar):
+            raise SceneError(f"obstacles[{k}]", "is not a bar: only bars are stepped over")
+        crossed.append(crossing(o, k, req.goal))
+    kept = tuple(k for k in range(len(obstacles)) if k not in set(bars))
+    pieces = pieces_of(obstacles, kept, config.capacity.vertices, config.margins.obstacle, config.margins.bar)
+    return replace(req, crossed=tuple(crossed), kept=kept, pieces=tuple(pieces))
 
 
 def unwrap_goal(goal: NDArray[np.float64], heading: float) -> NDArray[np.float64]:

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from stepopt.errors import InfeasibleError
+from stepopt.errors import InfeasibleError, SceneError
 from stepopt.footsteps.crossing import Anchor, anchor
 from stepopt.footsteps.step import Footstep, Side
 from stepopt.geometry.obstacles import Bar
@@ -38,7 +38,8 @@ from stepopt.nlp.term import Term
 from stepopt.nlp.terms import FeetSeparation, ObstacleSeparation
 from stepopt.planner.attempt import Attempt, initial_point, solve_and_verify
 from stepopt.planner.config import PlannerConfig
-from stepopt.planner.formulate import Request, formulation, request_of
+from stepopt.planner.formulate import Request, formulation, request_of, with_crossings
+from stepopt.planner.global_seed import GlobalSeeder
 from stepopt.planner.plan import Plan, PlanCrossing, PlanStats
 from stepopt.planner.seed import cold_seed, stance_prior, warm_seed
 from stepopt.planner.solvers import ProblemSolvers, SolverCache
@@ -46,6 +47,10 @@ from stepopt.planner.stepcount import NOTHING_VERIFIED, search_step_count
 from stepopt.planner.terms import default_terms
 from stepopt.scene import Scene
 
+GLOBAL_MIN_MS = 100.0
+"""[ms] The global search runs after the local seeds failed only when this much of the budget is left."""
+GLOBAL_SHARE = 0.6
+"""Share of the budget left that the global search may take (the NLP from its seed takes the rest)."""
 IPOPT_FALLBACK_MS = 300.0
 """[ms] A cold search where the SQP verified nothing runs again with IPOPT when this much budget is left."""
 
@@ -60,6 +65,7 @@ class WarmStart:
         x: Its primal solution (6N); ``lam_x``, ``lam_g``: its multipliers.
         anchors: Algorithm 1's anchors of the crossed bars.
         plan: The plan returned.
+        searched: The plan came from the global search, whose bar crossings replans keep.
     """
 
     structure: tuple
@@ -69,6 +75,7 @@ class WarmStart:
     lam_g: NDArray[np.float64]
     anchors: tuple[Anchor, ...] = ()
     plan: Plan | None = None
+    searched: bool = False
 
     @property
     def n(self) -> int:
@@ -127,6 +134,7 @@ class FootstepPlanner:
         self.warm_start: WarmStart | None = None
         self._request: Request | None = None  # the last call's (its obstacle pieces are reused)
         self._by_cap: dict[Capacity, ProblemSolvers] = {}
+        self._global = GlobalSeeder(self.config)
 
     def prepare(self, progress: Callable[[str], None] | None = None) -> int:
         """Build and compile what planning needs (:meth:`SolverCache.prepare`) so that no call builds
@@ -159,6 +167,11 @@ class FootstepPlanner:
         req = request_of(scene, list(committed or []), self.config, w.formulation.sides[0] if w else None,
                          self._request)
         self._request = req
+        if w is not None and w.searched:  # keep the bars the global search chose to step over
+            try:
+                req = with_crossings(req, [b.obstacle for b in w.formulation.bars], self.config)
+            except SceneError:
+                pass  # a bar it crossed is gone: the straight line's crossings
         structure = structure_of(scene, req.first, req)
         warm = w is not None and w.structure == structure and req.k < w.n
         budget = timeout_ms if timeout_ms is not None else (
@@ -168,14 +181,16 @@ class FootstepPlanner:
             assert w is not None
             att = self._replan_warm(req, w, call, min_steps)
             if att is not None:
-                return self._finish(req, structure, att, call, warm=True)
+                return self._finish(req, structure, att, call, warm=True, searched=w.searched)
         keep = None
         if warm and w is not None:
             keep = w.n - req.k
         if min_steps is not None:
             keep = max(keep or 0, min_steps - req.k)
-        att = self._plan_cold(req, call, keep, exact=min_steps is not None)
-        return self._finish(req, structure, att, call, warm=False)
+        att, used = self._plan_cold(req, call, keep, exact=min_steps is not None)
+        if used is not req:
+            structure = structure_of(scene, used.first, used)
+        return self._finish(used, structure, att, call, warm=False, searched=used is not req)
 
     # ------------------------------------------------------------------ stages
     def _solvers(self, cap: Capacity, call: _Call) -> ProblemSolvers:
@@ -253,7 +268,7 @@ class FootstepPlanner:
                 return None
         return None
 
-    def _plan_cold(self, req: Request, call: _Call, keep: int | None, exact: bool) -> Attempt:
+    def _plan_cold(self, req: Request, call: _Call, keep: int | None, exact: bool) -> tuple[Attempt, Request]:
         """Lay footsteps along the stance path; the fewest steps that reach the goal (the same NLP for every
         count). When no count gives the SQP a verified plan (a poor seed: e.g. laid through a narrow
         passage), the search runs again with IPOPT if enough of the budget is left (``solver = "auto"``)."""
@@ -262,12 +277,27 @@ class FootstepPlanner:
         tol_xy, tol_th = cfg.goal_tolerance_xy, cfg.goal_tolerance_theta
 
         def search(ipopt: bool) -> Attempt:
+            done: dict[int, Attempt] = {}
+
             def attempt(m: int) -> Attempt:
                 n = m + req.k
                 cap = cfg.capacity.for_steps(n, len(req.crossed))
+                near = done.get(m - 1) or done.get(m + 1)
+                if near is not None and not req.crossed and not ipopt:
+                    # a verified plan of one step more or less: its poses, cut or extended, are a better
+                    # seed than a fresh laid one (a few iterations instead of a cold solve)
+                    P = near.formulation.poses_of(near.result.x)[: near.formulation.n]
+                    f = formulation(req, cfg, cap, n, _extended(P, n, req.support), prior.goal)
+                    att = self._solve(req, f, call)
+                    if att.verified:
+                        done[m] = att
+                        return att
                 seed = cold_seed(req, cfg, prior, n)
                 f = formulation(req, cfg, cap, n, seed.poses, seed.goal, seed.bar_sides, seed.strides)
-                return self._solve(req, f, call, ipopt=ipopt)
+                att = self._solve(req, f, call, ipopt=ipopt)
+                if att.verified:
+                    done[m] = att
+                return att
 
             max_free = min(cfg.max_steps, cfg.capacity.steps[-1]) - req.k
             n0 = max(prior.estimate, 2) if keep is None else max(keep, 1)
@@ -279,16 +309,39 @@ class FootstepPlanner:
                 tried_before=list(call.tries))
 
         try:
-            return search(ipopt=cfg.solver == "ipopt")
+            return search(ipopt=cfg.solver == "ipopt"), req
         except InfeasibleError as exc:
-            if cfg.solver != "auto" or not exc.reason.startswith(NOTHING_VERIFIED) or \
-                    call.left_ms() < IPOPT_FALLBACK_MS:
+            if cfg.solver != "auto" or call.left_ms() < GLOBAL_MIN_MS:
                 raise
+            local = exc
+        got = self._plan_global(req, call)  # raises InfeasibleError when the search proves there is no plan
+        if got is not None:
+            return got
+        if local.reason.startswith(NOTHING_VERIFIED) and call.left_ms() >= IPOPT_FALLBACK_MS:
             call.tries.append("IPOPT")
-            return search(ipopt=True)  # the interior point copes with poor seeds
+            return search(ipopt=True), req  # the interior point copes with poor seeds
+        raise local
+
+    def _plan_global(self, req: Request, call: _Call) -> tuple[Attempt, Request] | None:
+        """The global fallback (:mod:`stepopt.planner.global_seed`): the lattice search's plan seeds the NLP."""
+        cfg = self.config
+        call.tries.append("search")
+        seeded = self._global.seed(req, budget_s=GLOBAL_SHARE * 1e-3 * call.left_ms())
+        if seeded is None:
+            return None
+        req2, seed = seeded
+        cap = cfg.capacity.for_steps(seed.n, len(req2.crossed))
+        f = formulation(req2, cfg, cap, seed.n, seed.poses, seed.goal, seed.bar_sides, seed.strides)
+        tol_xy, tol_th = cfg.goal_tolerance_xy, cfg.goal_tolerance_theta
+        att = self._solve(req2, f, call)
+        if not att.reached(tol_xy, tol_th) and call.left_ms() >= IPOPT_FALLBACK_MS:
+            call.tries.append("search seed: IPOPT")
+            att = self._solve(req2, f, call, ipopt=True)
+        return (att, req2) if att.reached(tol_xy, tol_th) else None
 
     # ------------------------------------------------------------------ results
-    def _finish(self, req: Request, structure: tuple, att: Attempt, call: _Call, warm: bool) -> Plan:
+    def _finish(self, req: Request, structure: tuple, att: Attempt, call: _Call, warm: bool,
+                searched: bool = False) -> Plan:
         f, res = att.formulation, att.result
         anchors = []
         for b in f.bars:
@@ -305,7 +358,7 @@ class FootstepPlanner:
                     tuple(PlanCrossing(b.obstacle, (b.step - 1, b.step)) for b in f.bars),
                     feet.min_distance(f, att.steps) if feet is not None else math.inf,
                     float(d_obs.min()) if d_obs.size else math.inf)
-        self.warm_start = WarmStart(structure, f, res.x, res.lam_x, res.lam_g, tuple(anchors), plan)
+        self.warm_start = WarmStart(structure, f, res.x, res.lam_x, res.lam_g, tuple(anchors), plan, searched)
         return plan
 
 
