@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -36,6 +37,11 @@ def number_field(obj: dict, key: str, field: str) -> float:
     if not math.isfinite(v):
         raise SceneError(f"{field}.{key}", f"must be finite, got {v}")
     return float(v)
+
+
+def poses_of(steps: Sequence[Footstep]) -> np.ndarray:
+    """The poses (n×3) ``(x, y, θ)`` [m, m, rad] of ``steps`` in one array."""
+    return np.array([(s.x, s.y, s.theta) for s in steps], dtype=float).reshape(-1, 3)
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,7 @@ from threadpoolctl import ThreadpoolController
 from stepopt.nlp.blocks import BlockEvaluator, Evaluation
 from stepopt.nlp.gnsqp_options import SqpOptions
 from stepopt.nlp.problem import Packed, ProblemLayout
-from stepopt.nlp.solver import FEASIBILITY, SolveResult
+from stepopt.nlp.solver import SolveResult
 
 _ACTIVE, _LOWER, _EQ, _SOFT = 1, 2, 5, 8  # DAQP sense flags
 
@@ -105,12 +105,19 @@ def _solve_unit_lower(L: NDArray[np.float64], b: NDArray[np.float64], trans: int
     return y
 
 
-def Hpp_of(H: NDArray[np.float64], Fp: NDArray[np.int64]) -> NDArray[np.float64]:
-    return H[np.ix_(Fp, Fp)]
+def _as_slice(idx: NDArray[np.int64]) -> slice | NDArray[np.int64]:
+    """``idx`` as a slice when it is a contiguous increasing range (indexing then gives a view)."""
+    if idx.size and int(idx[-1]) - int(idx[0]) == idx.size - 1:
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
 
 
-def Hvp_of(H: NDArray[np.float64], V: NDArray[np.int64], Fp: NDArray[np.int64]) -> NDArray[np.float64]:
-    return H[np.ix_(V, Fp)]
+def _ix(r: NDArray[np.int64], c: NDArray[np.int64]) -> tuple:
+    """An index of the block ``rows r × columns c``: slices where contiguous, else ``np.ix_``."""
+    sr, sc = _as_slice(r), _as_slice(c)
+    if isinstance(sr, slice) and isinstance(sc, slice):
+        return (sr, sc)
+    return np.ix_(r, c)
 
 
 def _positive_definite(H: NDArray[np.float64]) -> bool:
@@ -192,7 +199,8 @@ class SqpSolver:
         LG[: nr * red.m] = lam_g
         # a feasible point is a candidate even when the solve stopped before converging (iteration limit,
         # deadline): the planner verifies it exactly and checks the goal; the status says which it was
-        ok = viol <= (self.options.tol_viol if status == "converged" else FEASIBILITY) and bool(np.all(np.isfinite(x)))
+        ok = viol <= (self.options.tol_viol if status == "converged" else self.options.accept_viol) and bool(
+            np.all(np.isfinite(x)))
         return SolveResult(X, LX, LG, float(f), ok, status, it, 1e3 * (time.perf_counter() - t0), self.name, warm)
 
     def _run(self, red: _Reduced, x: NDArray[np.float64], lam_x: NDArray[np.float64], lam_g: NDArray[np.float64],
@@ -211,6 +219,8 @@ class SqpSolver:
         lo_all, hi_all = lbg[rows_all], ubg[rows_all]
         lo_R, hi_R = lbg[R_all], ubg[R_all]
         nV = V.size
+        sV, sF = _as_slice(V), _as_slice(Fp)  # contiguous index sets as slices: views, not copies
+        ixVV, ixVF, ixFF = (sV, sV), _ix(V, Fp), _ix(Fp, Fp)
 
         def evaluate(xe: NDArray[np.float64], lam: NDArray[np.float64]) -> Evaluation:
             return ev.evaluate(m, xe, P, lam)
@@ -239,20 +249,21 @@ class SqpSolver:
             sense[nV:][eqR] = _EQ
             # condensation onto the free links: d_p = M d_q + mv
             J = e.J
-            L = J[np.ix_(E, Fp)]
-            sol = -_solve_unit_lower(L, np.column_stack([e.g[E], J[np.ix_(E, V)]]), trans=0)
+            JE, JR = J[E], J[R]
+            L = JE[:, sF]
+            sol = -_solve_unit_lower(L, np.column_stack([e.g[E], JE[:, sV]]), trans=0)
             mv, M = sol[:, 0], sol[:, 1:]
-            JRp = J[np.ix_(R, Fp)]
-            A = J[np.ix_(R, V)] + JRp @ M
+            JRp = JR[:, sF]
+            A = JR[:, sV] + JRp @ M
             shift = JRp @ mv
-            H, c = self._condensed(e.H, e.grad, V, Fp, M, mv)
+            H, c = self._condensed(e.H, e.grad, ixVV, ixVF, ixFF, sV, sF, M, mv)
             xV = x[V]
             bl = np.concatenate([np.maximum(lbx[V] - xV, -radius), lbR - gR[near] - shift])
             bu = np.concatenate([np.minimum(ubx[V] - xV, radius), ubR - gR[near] - shift])
             exact = o.exact_hessian and float(viol_all.max(initial=0.0)) <= o.exact_viol
             model = "exact"
             if not exact:
-                H, c = self._condensed(ev.gauss_newton(m, e), e.grad, V, Fp, M, mv)
+                H, c = self._condensed(ev.gauss_newton(m, e), e.grad, ixVV, ixVF, ixFF, sV, sF, M, mv)
                 model = "gauss-newton"
             elif not _positive_definite(H):
                 H, c, model = self._convexified(H, c, A, bl, bu, sense)
@@ -296,12 +307,11 @@ class SqpSolver:
                     and ft + mu * float(vt.sum()) > phi0 + 1e-4 * min(dphi, 0.0) + 1e-12:
                 # second-order correction (against the Maratos effect): the same QP with the rows'
                 # values at x + d less their linear part, so that their curvature along d is accounted for
-                gE_s = gt[E] - J[E] @ dx
-                gR_s = gt[R] - J[R] @ dx
+                gE_s = gt[E] - JE @ dx
+                gR_s = gt[R] - JR @ dx
                 m_s = -_solve_unit_lower(L, gE_s, trans=0)
                 shift_s = JRp @ m_s
-                c_s = c + M.T @ (Hpp_of(e.H, Fp) @ m_s) + Hvp_of(e.H, V, Fp) @ m_s - M.T @ (Hpp_of(e.H, Fp) @ mv) \
-                    - Hvp_of(e.H, V, Fp) @ mv
+                c_s = c + (e.H[ixVF] + M.T @ e.H[ixFF]) @ (m_s - mv)
                 bl_s = np.concatenate([bl[:nV], lbR - gR_s - shift_s])
                 bu_s = np.concatenate([bu[:nV], ubR - gR_s - shift_s])
                 d_s, lam_s = self._qp(H, c_s, A, bu_s, bl_s, sense)
@@ -386,15 +396,15 @@ class SqpSolver:
         return H + (1e-6 - lmin) * np.eye(n), c, "shifted"
 
     @staticmethod
-    def _condensed(Hx: NDArray[np.float64], grad: NDArray[np.float64], V: NDArray[np.int64],
-                   Fp: NDArray[np.int64], M: NDArray[np.float64], mv: NDArray[np.float64]
-                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def _condensed(Hx: NDArray[np.float64], grad: NDArray[np.float64], ixVV: tuple, ixVF: tuple, ixFF: tuple,
+                   sV: slice | NDArray[np.int64], sF: slice | NDArray[np.int64], M: NDArray[np.float64],
+                   mv: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The QP's Hessian and linear term in ``d_q`` with ``d_p = M d_q + mv`` substituted."""
-        Hvv, Hvp, Hpp = Hx[np.ix_(V, V)], Hx[np.ix_(V, Fp)], Hx[np.ix_(Fp, Fp)]
+        Hvv, Hvp, Hpp = Hx[ixVV], Hx[ixVF], Hx[ixFF]
         HvpM = Hvp @ M
-        HppM = Hpp @ M
-        H = Hvv + HvpM + HvpM.T + M.T @ HppM
-        c = grad[V] + M.T @ grad[Fp] + (Hvp + M.T @ Hpp) @ mv
+        MtHpp = M.T @ Hpp
+        H = Hvv + HvpM + HvpM.T + MtHpp @ M
+        c = grad[sV] + M.T @ grad[sF] + (Hvp + MtHpp) @ mv
         return 0.5 * (H + H.T), c
 
     def _qp(self, H: NDArray[np.float64], c: NDArray[np.float64], A: NDArray[np.float64], bu: NDArray[np.float64],

@@ -14,7 +14,11 @@ class SqpOptions:
         tol_step: Converged when a full step has ``‖d‖∞`` below this [m, rad] with the rows met.
         tol_f: ... or when a full step changes the objective by less than this with the rows met (a
             slow slide along a nearly flat valley: the rest of it is worth less than this).
-        tol_viol: Largest row violation [m, rad] of an accepted point.
+        tol_viol: Largest row violation [m, rad] of a converged point.
+        accept_viol: Largest row violation [m, rad] of a point where the solve stopped unconverged
+            (iteration limit, deadline) that is still offered to the exact check: the smooth rows are
+            conservative by up to ``(a + b) ε`` (0.6 mm), so such a point usually verifies, and only a
+            verified plan leaves the planner.
         mult_floor: Multipliers below this are taken as inactive when seeding the QP's working set.
         line_search: Armijo backtracking on the ℓ1 merit ``f + μ Σ viol`` (off: full steps).
         min_alpha: Smallest step of the backtracking.
@@ -41,6 +45,7 @@ class SqpOptions:
     tol_step: float = 1e-5
     tol_f: float = 1e-8
     tol_viol: float = 1e-7
+    accept_viol: float = 1e-5
     mult_floor: float = 1e-9
     line_search: bool = True
     min_alpha: float = 1e-3

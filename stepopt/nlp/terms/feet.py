@@ -18,7 +18,7 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from stepopt.footsteps.step import Footstep
+from stepopt.footsteps.step import Footstep, poses_of
 from stepopt.geometry.exact import footprint_polygons
 from stepopt.geometry.smooth import consecutive_feet_separation
 from stepopt.nlp.capacity import Capacity
@@ -78,7 +78,7 @@ class FeetSeparation(Term):
         memo = self._memo
         if memo is not None and memo[0] is f and memo[1] is steps:
             return memo[2]
-        ground = np.vstack([f.support, np.array([st.pose for st in steps])])
+        ground = np.vstack([f.support, poses_of(steps)])
         polys = footprint_polygons(ground, f.foot)
         ii, jj = self._pairs(len(ground))
         out = (ii, jj, shapely.distance(polys[ii], polys[jj]))

@@ -24,7 +24,7 @@ import shapely
 from numpy.typing import NDArray
 from shapely.geometry.base import BaseGeometry
 
-from stepopt.footsteps.step import Footstep
+from stepopt.footsteps.step import Footstep, poses_of
 from stepopt.geometry.exact import footprint_polygons
 from stepopt.geometry.obstacles import Bar, Obstacle
 from stepopt.geometry.smooth import rect_slot_separation
@@ -93,7 +93,7 @@ class ObstacleSeparation(Term):
         obstacles = f.scene.obstacles
         if not steps or not obstacles:
             return np.zeros((len(steps), len(obstacles)))
-        polys = footprint_polygons(np.array([st.pose for st in steps]), f.foot)
+        polys = footprint_polygons(poses_of(steps), f.foot)
         cores = np.array([_ground_shape(o) for o in obstacles], dtype=object)
         radii = np.array([o.ground_radius for o in obstacles])
         d = shapely.distance(polys[:, None], cores[None, :]) - radii[None, :]

@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from stepopt.footsteps.bounds import StepBounds
 from stepopt.footsteps.chain import relative_parameters
-from stepopt.footsteps.step import Footstep, other_side
+from stepopt.footsteps.step import Footstep, other_side, poses_of
 from stepopt.nlp.capacity import Capacity
 from stepopt.nlp.formulation import Formulation
 from stepopt.nlp.term import StepSymbols, Term
@@ -97,7 +97,7 @@ class Reach(Term):
         for i in range(1, n):
             if sides[i] == sides[i - 1]:
                 v.append(f"step {i}: side {sides[i]}, expected {other_side(sides[i - 1])} (feet alternate)")
-        G = np.vstack([f.support, np.array([st.pose for st in steps])])
+        G = np.vstack([f.support, poses_of(steps)])
         Q = relative_parameters(G[0], G[1:]).reshape(n, 3)
         left = np.array([s == "left" for s in sides])
         cross = np.array([i in f.long_steps for i in range(n)])
