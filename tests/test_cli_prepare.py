@@ -46,3 +46,13 @@ def test_bench_changes_commits_two_steps_and_builds_nothing(tmp_path: Path) -> N
 def test_bench_changes_refuses_zero_changes() -> None:
     proc = run("bench", "changes", "--changes", "0")
     assert proc.returncode == 2 and "--changes" in proc.stderr
+
+
+def test_bench_table1_through_the_service_replans_warm(tmp_path: Path) -> None:
+    out = tmp_path / "t1s.json"
+    proc = run("bench", "table1", "--service", "--tests", "2", "--json", out, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    rows = json.loads(out.read_text())["rows"]
+    assert len(rows) == 6
+    assert all(r["success_rate"] == 1.0 and r["verified_rate"] == 1.0 for r in rows)
+    assert all(r["plan_ms"]["max_ms"] <= r["max_ms"] for r in rows), "the service's planning time is inside the round trip"

@@ -37,6 +37,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "problem. See docs/benchmarks.md.",
         epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra="example:\n  stepopt bench table1 --tests 180 --json t.json"))
     _common(t1)
+    t1.add_argument("--service", action="store_true",
+                    help="as a user meets it: another scene with four holes, through a planner service on loopback "
+                         "(one client id: warm), the step count chosen by the planner; times are round trips and "
+                         "the service's plan_ms; no IPOPT baseline")
     t1.add_argument("--compile", choices=("off", "sync"), default="sync",
                     help="compile the NLP's step blocks to C before the timed replans (sync: once per machine, "
                          "then loaded from the disk cache; off: CasADi's virtual machine, several times slower; "
@@ -130,6 +134,59 @@ def small_sample_warning(tests: int, fallbacks: int) -> str | None:
             "is 180 tests per row (--tests 180)")
 
 
+def run_table1_service(args: argparse.Namespace, progress: Progress) -> int:
+    """``bench table1 --service``: the protocol through a planner service in this process, on loopback."""
+    import socket
+    import time
+
+    from services.client import PlannerClient, ServiceError
+    from services.config import ServiceConfig
+    from services.planner import PlannerService
+    from services.zenoh_session import ZenohConfig
+    from stepopt.bench.table1 import SCENE_OTHER, Replan, run_table1_through
+    from stepopt.scene import parse_scene
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    ep = f"tcp/127.0.0.1:{port}"
+    cfg = ServiceConfig(zenoh=ZenohConfig(mode="peer", listen=(ep,), connect=()))
+    scene = parse_scene(SCENE_OTHER)
+    progress.line(f"planner service on {ep}; {args.tests} tests per row, the step count chosen by the planner")
+    with PlannerService(cfg), PlannerClient(ZenohConfig(connect=(ep,)), client_id="bench-table1") as client:
+        if not client.wait_ready(30.0):
+            raise CommandError(Exit.UNAVAILABLE, "unavailable", "the planner service did not come up")
+
+        def replan(sc: object) -> Replan:
+            t0 = time.perf_counter()
+            try:
+                plan = client.plan(sc.to_json(), timeout=30.0)  # type: ignore[attr-defined]
+            except ServiceError as e:
+                return Replan(1e3 * (time.perf_counter() - t0), None, False, False, None, f"{e.code}: {e.message}")
+            ms = 1e3 * (time.perf_counter() - t0)
+            stats = plan.get("stats", {})
+            return Replan(ms, plan.get("service", {}).get("plan_ms"), bool(stats.get("warm")),
+                          bool(stats.get("verified")), stats.get("iterations"))
+
+        with progress.phase("running", heartbeat=10.0):
+            result = run_table1_through(replan, scene, tests=args.tests, seed=args.seed, progress=progress.line)
+    rows = result["rows"]
+    lines = [f"Table I through the planner service ({args.tests} tests per row, automatic step count), times [ms]:",
+             f"{'d [m]':>6} {'mean':>7} {'p50':>7} {'max':>7} | {'plan mean':>9} {'plan max':>8} | succ  warm"]
+    for r in rows:
+        pm = r["plan_ms"] or {}
+        lines.append(f"{r['goal_modification_m']:>6} {r['mean_ms']:7.2f} {r['p50_ms']:7.2f} {r['max_ms']:7.2f} | "
+                     f"{pm.get('mean_ms', float('nan')):9.2f} {pm.get('max_ms', float('nan')):8.2f} | "
+                     f"{r['success_rate']:4.0%} {r['warm_rate']:5.0%}")
+    means = [r["mean_ms"] for r in rows]
+    line = (f"table1 --service: {args.tests} tests x 6 rows, round trip mean {min(means):.2f} to {max(means):.2f} ms, "
+            f"success {min(r['success_rate'] for r in rows):.0%} to {max(r['success_rate'] for r in rows):.0%}")
+    if args.format == "text":
+        print("\n".join(lines))
+    emit(line, result, args)
+    return Exit.OK
+
+
 def run_table1(args: argparse.Namespace) -> int:
     from stepopt.bench.table1 import COLUMNS, format_table
     from stepopt.bench.table1 import run_table1 as bench
@@ -137,6 +194,8 @@ def run_table1(args: argparse.Namespace) -> int:
     from stepopt.planner import PlannerConfig
 
     progress = _check(args)
+    if args.service:
+        return run_table1_service(args, progress)
     robot = load_robot_option(args.robot_config)
     config, _ = planning_configs(args.config, None, base=PlannerConfig(compile=args.compile))
     if args.config:

@@ -48,6 +48,19 @@ SCENE = {
 }
 
 
+SCENE_OTHER = {
+    "version": 1,
+    "start": {"left": {"x": 0, "y": 0.095, "theta": 0}, "right": {"x": 0, "y": -0.095, "theta": 0}},
+    "goal": {"x": 2.3, "y": -0.2, "theta": 0.0},
+    "obstacles": [
+        {"type": "circle_hole", "x": 0.7, "y": -0.35, "radius": 0.1},
+        {"type": "polygon_hole", "vertices": [[1.0, 0.25], [1.2, 0.25], [1.2, 0.45], [1.0, 0.45]]},
+        {"type": "circle_hole", "x": 1.35, "y": -0.1, "radius": 0.08},
+        {"type": "circle_hole", "x": 2.7, "y": 0.45, "radius": 0.12},
+    ],
+}
+"""Another scene with four holes (Table I "as a user meets it": through the service, automatic step count)."""
+
 EXTRA_STEPS = 3  # margin over the far corner's step count, for detours around the holes
 
 
@@ -192,3 +205,54 @@ def format_table(result: dict) -> str:
     lines.append("times [ms] are whole FootstepPlanner.plan calls (parameters, solve, exact verification); "
                  "IPOPT = cold-start IPOPT on the same problem")
     return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class Replan:
+    """One replan as a client sees it: wall time [ms], the plan's own time [ms] (e.g. ``service.plan_ms``),
+    whether it was warm and verified, and its solver iterations; ``None`` fields when it failed."""
+
+    ms: float
+    plan_ms: float | None
+    warm: bool
+    verified: bool
+    iterations: int | None
+    error: str | None = None
+
+
+def run_table1_through(replan: Callable[[Scene], Replan], scene: Scene, tests: int = 180, seed: int = 1,
+                       progress: Callable[[str], None] | None = None, width: float = 0.19) -> dict:
+    """The protocol through any planner front end (a service client): the same goal moves, the step
+    count chosen by the planner (no ``min_steps``), each replan timed by ``replan``; no IPOPT baseline.
+
+    Args:
+        replan: Plans a scene (warm state kept by the front end, e.g. one ``client_id``).
+        scene: The scene (its goal is the first goal).
+        width: Nominal stance width [m] for the goal admissibility test.
+    """
+    region = Region()
+    rng = np.random.default_rng(seed)
+    first = replan(scene)
+    if first.error:
+        raise InfeasibleError(f"the first plan failed: {first.error}")
+    rows = []
+    for d in sorted(PAPER):
+        replan(scene)
+        goals = goal_sequence(scene, d, tests, rng, scene.goal.pose, region, width)  # type: ignore[union-attr]
+        out = [replan(scene.with_goal(StanceGoal(float(g[0]), float(g[1]), float(g[2])))) for g in goals]
+        ok = [r for r in out if r.error is None]
+        plan_ms = [r.plan_ms for r in ok if r.plan_ms is not None]
+        row = {"goal_modification_m": d, "tests": tests, **_stats([r.ms for r in out]),
+               "plan_ms": _stats(plan_ms) if plan_ms else None,
+               "iterations_mean": float(np.mean([r.iterations for r in ok if r.iterations is not None]))
+               if ok else None,
+               "success_rate": len(ok) / tests, "verified_rate": sum(r.verified for r in ok) / tests,
+               "warm_rate": sum(r.warm for r in ok) / tests, "paper_mean_ms": PAPER[d][0],
+               "paper_max_ms": PAPER[d][1], "failures": [r.error for r in out if r.error][:5]}
+        rows.append(row)
+        if progress is not None:
+            pm = row["plan_ms"] or {}
+            progress(f"{d:>6} round trip mean {row['mean_ms']:6.2f} max {row['max_ms']:6.2f} ms | planner mean "
+                     f"{pm.get('mean_ms', float('nan')):6.2f} max {pm.get('max_ms', float('nan')):6.2f} ms | "
+                     f"success {row['success_rate']:.0%} warm {row['warm_rate']:.0%}")
+    return {"machine": machine_note(), "tests": tests, "seed": seed, "first_steps": None, "rows": rows}
