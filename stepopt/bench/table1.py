@@ -134,7 +134,7 @@ def run_table1(tests: int = 180, seed: int = 1, progress: Callable[[str], None] 
     for d in sorted(PAPER):
         planner.plan(scene)  # back to the initial goal, warm
         goals = goal_sequence(scene, d, tests, rng, scene.goal.pose, region, config.bounds.width_nominal)  # type: ignore[union-attr]
-        times, solve_ms, iters, base_ms, dcost = [], [], [], [], []
+        times, solve_ms, iters, base_ms, dcost, excess = [], [], [], [], [], []
         baseline: list[tuple[Formulation, float]] = []
         ok = verified = warm = 0
         failures: list[str] = []
@@ -165,12 +165,15 @@ def run_table1(tests: int = 180, seed: int = 1, progress: Callable[[str], None] 
             base_ms.append(ref.solve_ms)
             if ref.success:
                 dcost.append(abs(ref.f - cost))
+                excess.append(cost - ref.f)
         row = {"goal_modification_m": d, "tests": tests, **_stats(times),
                "solve_mean_ms": float(np.mean(solve_ms)) if solve_ms else None,
                "iterations_mean": float(np.mean(iters)) if iters else None,
                "success_rate": ok / tests, "verified_rate": verified / tests, "warm_rate": warm / tests,
                "baseline_mean_ms": float(np.mean(base_ms)) if base_ms else None,
                "max_cost_difference": float(np.max(dcost)) if dcost else None,
+               "max_cost_excess": float(np.max(excess)) if excess else None,
+               "baseline_feasible": len(excess),
                "paper_mean_ms": PAPER[d][0], "paper_max_ms": PAPER[d][1], "failures": failures[:5]}
         row["speedup"] = (row["baseline_mean_ms"] / row["mean_ms"]) if row["baseline_mean_ms"] else None
         rows.append(row)
@@ -181,7 +184,7 @@ def run_table1(tests: int = 180, seed: int = 1, progress: Callable[[str], None] 
 
 
 COLUMNS = (f"{'d [m]':>6} {'min':>6} {'mean':>6} {'p50':>6} {'p99':>6} {'max':>6} {'iter':>5} {'succ':>5} "
-           f"{'verif':>5} {'warm':>5} {'IPOPT':>7} {'speedup':>7} {'|Δcost|':>8} | {'paper mean':>10} {'max':>5}")
+           f"{'verif':>5} {'warm':>5} {'IPOPT':>7} {'speedup':>7} {'Δcost':>8} | {'paper mean':>10} {'max':>5}")
 """The column header of :func:`format_row`."""
 
 
@@ -190,7 +193,7 @@ def format_row(r: dict) -> str:
     return (f"{r['goal_modification_m']:>6} {r['min_ms']:6.2f} {r['mean_ms']:6.2f} {r['p50_ms']:6.2f} "
             f"{r['p99_ms']:6.2f} {r['max_ms']:6.2f} {r['iterations_mean'] or 0:5.1f} {r['success_rate']:5.0%} "
             f"{r['verified_rate']:5.0%} {r['warm_rate']:5.0%} {r['baseline_mean_ms'] or float('nan'):7.2f} "
-            f"{r['speedup'] or float('nan'):6.1f}x {r['max_cost_difference'] or 0:8.1e} | "
+            f"{r['speedup'] or float('nan'):6.1f}x {r.get('max_cost_excess') or 0:8.1e} | "
             f"{r['paper_mean_ms']:10.1f} {r['paper_max_ms']:5.0f}")
 
 
@@ -203,7 +206,8 @@ def format_table(result: dict) -> str:
              COLUMNS]
     lines += [format_row(r) for r in result["rows"]]
     lines.append("times [ms] are whole FootstepPlanner.plan calls (parameters, solve, exact verification); "
-                 "IPOPT = cold-start IPOPT on the same problem")
+                 "IPOPT = cold-start IPOPT on the same problem; Δcost = max over the replans of our cost minus "
+                 "IPOPT's (≤ 0: ours is lower)")
     return "\n".join(lines)
 
 
