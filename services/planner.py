@@ -22,6 +22,7 @@ answers the queries in flight, then closes the session.
 from __future__ import annotations
 
 import argparse
+import functools
 import logging
 import queue
 import threading
@@ -79,6 +80,11 @@ class _Robot:
 
 _Item = tuple[_Robot, zenoh.Query, float] | None
 """An admitted query (it holds a worker slot), its robot and receipt time [perf_counter s]; None stops."""
+
+
+def _publish(publisher: Any, msg: dict[str, Any]) -> None:
+    """Put ``msg`` (JSON) on ``publisher``."""
+    publisher.put(encode(msg))
 
 
 class PlannerService:
@@ -143,12 +149,12 @@ class PlannerService:
             keys = Keys(name)
             pub = self._session.declare_publisher(keys.plan_current, encoding=JSON,
                                                   congestion_control=zenoh.CongestionControl.BLOCK)
-            stream = TargetStream(keys, self.make_planner(), lambda msg, p=pub: p.put(encode(msg)),
+            stream = TargetStream(keys, self.make_planner(), functools.partial(_publish, pub),
                                   self.config.limits, base_scene)
             robot = _Robot(keys, PlannerPool(self.make_planner, self.config.max_clients), stream, [])
             # The queryable's callback admits or refuses on Zenoh's thread and hands admitted
             # queries to the workers (a FIFO channel polled by Python threads costs ~0.1 ms more).
-            robot.entities += [pub, self._session.declare_queryable(keys.plan, lambda q, r=robot: self._admit(r, q)),
+            robot.entities += [pub, self._session.declare_queryable(keys.plan, functools.partial(self._admit, robot)),
                                self._session.declare_subscriber(keys.target, stream.on_sample)]
             stream.start()
             self._robots.append(robot)
@@ -180,7 +186,8 @@ class PlannerService:
                 w.start()
             self._affinity = Affinity(self._processes)
             self._inboxes = [queue.SimpleQueue() for _ in range(n)]
-            targets = [(self._inboxes[i], self._processes[i]) for i in range(n)]
+            targets: list[tuple[queue.SimpleQueue[_Item], WorkerProcess | None]] = [
+                (self._inboxes[i], self._processes[i]) for i in range(n)]
         else:
             self._inboxes = [queue.SimpleQueue()]
             targets = [(self._inboxes[0], None)] * n

@@ -39,7 +39,7 @@ class FacePoint(Term):
         self.point = np.asarray(point, dtype=float)
         self.max_angle = max_angle
 
-    def key(self) -> Hashable:  # the point is a parameter: moving it rebuilds nothing
+    def key(self) -> tuple[Hashable, ...]:  # the point is a parameter: moving it rebuilds nothing
         return (*super().key(), self.max_angle)
 
     def shared_parameters(self, cap: Capacity) -> Mapping[str, int]:
@@ -84,7 +84,7 @@ class Corridor(Term):
     def __init__(self, polygon: NDArray[np.float64]) -> None:
         self.polygon = np.asarray(polygon, dtype=float)  # ccw vertices (E×2)
 
-    def key(self) -> Hashable:
+    def key(self) -> tuple[Hashable, ...]:
         return (*super().key(), len(self.polygon))
 
     def shared_parameters(self, cap: Capacity) -> Mapping[str, int]:

@@ -175,7 +175,7 @@ def bench_changes(named: Sequence[tuple[str, Scene]], planner: FootstepPlanner, 
     rng = np.random.default_rng(seed)
     times: list[float] = []
     built = 0
-    rows = []
+    rows: list[dict[str, Any]] = []
     for name, scene in named:
         planner.reset()
         try:

@@ -136,8 +136,9 @@ def trajectory(path: NDArray[np.float64], theta_start: float, theta_goal: float,
                bounds: StepBounds) -> tuple[StanceTrajectory, int]:
     """The cheaper of the two heading profiles along ``path`` and its step estimate."""
     best: tuple[StanceTrajectory, int] | None = None
-    for profile in ("keeping", "facing"):
-        tr = StanceTrajectory(np.asarray(path, float), theta_start, theta_goal, profile)  # type: ignore[arg-type]
+    profiles: tuple[Profile, ...] = ("keeping", "facing")
+    for profile in profiles:
+        tr = StanceTrajectory(np.asarray(path, float), theta_start, theta_goal, profile)
         n = estimate_steps(tr, bounds)
         if best is None or n < best[1]:
             best = (tr, n)

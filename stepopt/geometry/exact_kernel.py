@@ -17,9 +17,12 @@ these in agreement with shapely (:mod:`stepopt.geometry.exact`).
 
 from __future__ import annotations
 
+from typing import Any, TypeAlias
+
 import casadi as ca
 
-Sym = ca.SX
+Sym: TypeAlias = Any
+"""A CasADi SX expression."""
 
 
 def _point_segment(px: Sym, py: Sym, ax: Sym, ay: Sym, bx: Sym, by: Sym) -> Sym:

@@ -14,14 +14,13 @@ whole-body NLP use the same functions as the planner's numeric code.
 from __future__ import annotations
 
 import math
-from typing import TypeVar, overload
+from typing import Any
 
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
 Pose = NDArray[np.float64]
-Sym = TypeVar("Sym", ca.SX, ca.MX)
 
 
 def rotation(theta: float) -> NDArray[np.float64]:
@@ -34,11 +33,7 @@ def _symbolic(a: object) -> bool:
     return isinstance(a, ca.SX | ca.MX)
 
 
-@overload
-def compose(a: Sym, b: Sym) -> Sym: ...
-@overload
-def compose(a: Pose, b: Pose) -> Pose: ...
-def compose(a, b):  # type: ignore[no-untyped-def]
+def compose(a: Any, b: Any) -> Any:
     """Return ``a ⊕ b``: pose ``b`` expressed in frame ``a``, mapped to the world (θ not wrapped)."""
     if _symbolic(a) or _symbolic(b):
         c, s = ca.cos(a[2]), ca.sin(a[2])
@@ -47,11 +42,7 @@ def compose(a, b):  # type: ignore[no-untyped-def]
     return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2]])
 
 
-@overload
-def transform_point(pose: Sym, p: Sym) -> Sym: ...
-@overload
-def transform_point(pose: Pose, p: NDArray[np.float64]) -> NDArray[np.float64]: ...
-def transform_point(pose, p):  # type: ignore[no-untyped-def]
+def transform_point(pose: Any, p: Any) -> Any:
     """World point of ``p`` (2 or 3 components; ``z`` unchanged) given in the frame of ``pose``:
     ``(x + c p_x - s p_y, y + s p_x + c p_y[, p_z])`` [m]."""
     if _symbolic(pose) or _symbolic(p):

@@ -19,10 +19,12 @@ the price is a conservatism of at most ``(log N + log M)/k`` [m].
 from __future__ import annotations
 
 import math
+from typing import Any, TypeAlias
 
 import casadi as ca
 
-Sym = ca.SX | ca.MX
+Sym: TypeAlias = Any
+"""A CasADi SX or MX expression (CasADi is untyped to mypy: its stubs reject SX/MX unions)."""
 
 
 def smooth_max_lower(values: list[Sym], k: float) -> Sym:

@@ -13,13 +13,14 @@ zeros and ones do not enter the symbolic graphs.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple, TypeAlias
 
 import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-Expr = ca.SX | ca.MX | ca.DM
+Expr: TypeAlias = Any
+"""A CasADi SX, MX or DM expression (CasADi is untyped to mypy)."""
 
 
 class Transform(NamedTuple):

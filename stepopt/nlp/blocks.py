@@ -98,9 +98,9 @@ class _Buffered:
         self.ins = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
         self.outs = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
         for i, a in enumerate(self.ins):
-            self.buf.set_arg(i, memoryview(a))
+            self.buf.set_arg(i, memoryview(a))  # type: ignore[arg-type]
         for i, a in enumerate(self.outs):
-            self.buf.set_res(i, memoryview(a))
+            self.buf.set_res(i, memoryview(a))  # type: ignore[arg-type]
 
     def __call__(self, *args: NDArray[np.float64]) -> list[NDArray[np.float64]]:
         for dst, src in zip(self.ins, args, strict=True):
@@ -206,16 +206,16 @@ class BlockEvaluator:
         nx = sc.nx
         J = np.zeros((self.nr * m, nx))
         J.reshape(-1)[sc.j_dst] = Jb[sc.j_src]
-        grad = np.bincount(sc.g_cols, weights=gz[sc.g_valid], minlength=nx)
-        H = np.bincount(sc.h_dst, weights=hb[sc.h_src], minlength=nx * nx).reshape(nx, nx)
+        grad: NDArray[np.float64] = np.bincount(sc.g_cols, weights=gz[sc.g_valid], minlength=nx).astype(float)
+        H = np.bincount(sc.h_dst, weights=hb[sc.h_src], minlength=nx * nx).astype(float).reshape(nx, nx)
         return Evaluation(float(res @ res), grad, rows.copy(), J, H, hgn.reshape(m, 9, 9).copy())
 
     def gauss_newton(self, m: int, e: Evaluation) -> NDArray[np.float64]:
         """The Gauss–Newton Hessian ``Σ_i 2 J_{r,i}ᵀ J_{r,i}`` (6m × 6m) of an evaluation (no constraint
         curvature: positive semidefinite)."""
         sc = self._scatter_of(m)
-        return np.bincount(sc.h_dst, weights=e.blocks_gn.reshape(-1)[sc.h_src],
-                           minlength=sc.nx * sc.nx).reshape(sc.nx, sc.nx)
+        H = np.bincount(sc.h_dst, weights=e.blocks_gn.reshape(-1)[sc.h_src], minlength=sc.nx * sc.nx)
+        return H.astype(float).reshape(sc.nx, sc.nx)
 
     def values(self, m: int, x: NDArray[np.float64], P: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
         """``(f, g)`` at ``x`` (6m)."""

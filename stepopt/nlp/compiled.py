@@ -127,6 +127,18 @@ class Compilable(Protocol):
         """Switch to the compiled functions."""
 
 
+class BackgroundCompiler(Protocol):
+    """What compiles a :class:`Compilable`'s functions: now (:meth:`compile`) or in the background
+    (:meth:`submit`, switching the solver when done). :class:`Compiler` compiles in this process; the
+    app layer has one that compiles in a child process (``services.compile_worker``)."""
+
+    def compile(self, layout_key: str, solver: Compilable) -> CompiledFunctions:
+        """Compile (or find in the cache) and load, blocking."""
+
+    def submit(self, layout_key: str, solver: Compilable) -> None:
+        """Compile and switch ``solver`` to the result when it is ready."""
+
+
 class Compiler:
     """Compiles in this process, blocking (``compile = "sync"``, ``stepopt prepare``)."""
 

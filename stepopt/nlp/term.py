@@ -75,7 +75,7 @@ class Term:
 
     name: str = "term"
 
-    def key(self) -> Hashable:
+    def key(self) -> tuple[Hashable, ...]:
         """What fixes this term's expressions (joins the solver-cache key): its class and constants."""
         return (type(self).__module__, type(self).__qualname__)
 

@@ -168,7 +168,7 @@ def _vec3(v: Any, name: str) -> tuple[float, float, float]:
     a = tuple(float(x) for x in v)
     if len(a) != 3:
         raise ValueError(f"{name} has {len(a)} values, expected 3")
-    return a  # type: ignore[return-value]
+    return a[0], a[1], a[2]
 
 
 @dataclass(frozen=True)

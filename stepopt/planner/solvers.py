@@ -22,7 +22,14 @@ import casadi as ca
 
 from stepopt.nlp.blocks import BlockEvaluator, block_functions, function_names, map_sizes
 from stepopt.nlp.capacity import Capacity
-from stepopt.nlp.compiled import CompiledFunctions, Compiler, library_key, library_path, load_functions
+from stepopt.nlp.compiled import (
+    BackgroundCompiler,
+    CompiledFunctions,
+    Compiler,
+    library_key,
+    library_path,
+    load_functions,
+)
 from stepopt.nlp.gnsqp import SqpSolver
 from stepopt.nlp.problem import PROBLEM_VERSION, ProblemLayout, SymbolicProblem, build_problem
 from stepopt.nlp.solver import IpoptSolver
@@ -188,7 +195,7 @@ class SolverCache:
             child process, :class:`services.compile_worker.ChildProcessCompiler`).
     """
 
-    def __init__(self, config: PlannerConfig, compiler: Compiler | None = None) -> None:
+    def __init__(self, config: PlannerConfig, compiler: BackgroundCompiler | None = None) -> None:
         self.config = config
         self.compiler = compiler
         self.sizes = map_sizes(config.capacity.steps)

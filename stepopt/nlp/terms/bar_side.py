@@ -43,7 +43,7 @@ class BarSide(Term):
         self.margin = margin
         self.eps = eps
 
-    def key(self) -> Hashable:
+    def key(self) -> tuple[Hashable, ...]:
         return (*super().key(), self.eps)
 
     def shared_parameters(self, cap: Capacity) -> Mapping[str, int]:
@@ -65,7 +65,7 @@ class BarSide(Term):
             a = (lines[LINE * b], lines[LINE * b + 1])
             sg = sides[b]
             n = (sg * lines[LINE * b + 2], sg * lines[LINE * b + 3])
-            out.append(half_plane_clearance(s.pose, s.half_extents, a, n, self.eps) - lines[LINE * b + 4])  # type: ignore[arg-type]
+            out.append(half_plane_clearance(s.pose, s.half_extents, a, n, self.eps) - lines[LINE * b + 4])
         return ca.vertcat(*out)
 
     def values(self, f: Formulation) -> Mapping[str, NDArray[np.float64]]:

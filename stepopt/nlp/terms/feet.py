@@ -47,14 +47,14 @@ class FeetSeparation(Term):
         self.k = k
         self.eps = eps
 
-    def key(self) -> Hashable:
+    def key(self) -> tuple[Hashable, ...]:
         return (*super().key(), self.k, self.eps)
 
     def n_rows(self, cap: Capacity) -> int:
         return 1
 
     def rows(self, s: StepSymbols) -> ca.SX:
-        return consecutive_feet_separation(s.prev, s.pose, s.half_extents, s.side, self.k, self.eps)  # type: ignore[arg-type]
+        return consecutive_feet_separation(s.prev, s.pose, s.half_extents, s.side, self.k, self.eps)
 
     def row_bounds(self, f: Formulation) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         N = f.cap.steps

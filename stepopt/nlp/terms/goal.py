@@ -37,7 +37,7 @@ class GoalStance(Term):
         self.w_xy = w_xy
         self.w_theta = w_theta
 
-    def key(self) -> Hashable:
+    def key(self) -> tuple[Hashable, ...]:
         return (*super().key(), self.w_xy, self.w_theta)
 
     def shared_parameters(self, cap: Capacity) -> Mapping[str, int]:

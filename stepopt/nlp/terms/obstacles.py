@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Hashable, Mapping, Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -26,7 +27,7 @@ from shapely.geometry.base import BaseGeometry
 
 from stepopt.footsteps.step import Footstep, poses_of
 from stepopt.geometry.exact import footprint_polygons
-from stepopt.geometry.obstacles import Bar, Obstacle
+from stepopt.geometry.obstacles import Bar
 from stepopt.geometry.smooth import rect_slot_separation
 from stepopt.nlp.capacity import Capacity
 from stepopt.nlp.formulation import Formulation
@@ -53,7 +54,7 @@ class ObstacleSeparation(Term):
         self.k = k
         self.eps = eps
 
-    def key(self) -> Hashable:
+    def key(self) -> tuple[Hashable, ...]:
         return (*super().key(), self.k, self.eps)
 
     def step_parameters(self, cap: Capacity) -> Mapping[str, int]:
@@ -94,7 +95,7 @@ class ObstacleSeparation(Term):
         if not steps or not obstacles:
             return np.zeros((len(steps), len(obstacles)))
         polys = footprint_polygons(poses_of(steps), f.foot)
-        cores = np.array([_ground_shape(o) for o in obstacles], dtype=object)
+        cores: NDArray[Any] = np.array([_ground_shape(o) for o in obstacles], dtype=object)  # type: ignore[arg-type]
         radii = np.array([o.ground_radius for o in obstacles])
         d = shapely.distance(polys[:, None], cores[None, :]) - radii[None, :]
         self._memo = (f, steps, d)
@@ -110,6 +111,6 @@ class ObstacleSeparation(Term):
 
 
 @functools.lru_cache(maxsize=4096)
-def _ground_shape(o: Obstacle) -> BaseGeometry:
+def _ground_shape(o: Hashable) -> BaseGeometry:
     """The obstacle's ground core (shapely geometry, built once per obstacle value)."""
-    return o.ground_shape()
+    return o.ground_shape()  # type: ignore[attr-defined]

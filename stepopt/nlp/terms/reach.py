@@ -39,7 +39,7 @@ class Reach(Term):
     def __init__(self, bounds: StepBounds) -> None:
         self.bounds = bounds
 
-    def key(self) -> Hashable:
+    def key(self) -> tuple[Hashable, ...]:
         b = self.bounds
         return (*super().key(), b.coupled, b.width_nominal, b.width_max, b.dtheta_out)
 
@@ -106,14 +106,14 @@ class Reach(Term):
         hi = np.where(left[:, None], [0.0, b.width_max, b.dtheta_out], [0.0, -b.width_min, b.dtheta_in])
         hi[:, 0] = reach
         for i, dx in f.step_dx_max.items():
-            if i < n:
+            if int(i) < n:
                 hi[i, 0] = min(hi[i, 0], dx)
         out = np.any((lo - TOL > Q) | (hi + TOL < Q), axis=1)
         if b.coupled:
             sgn = np.where(left, 1.0, -1.0)
             cw = Q[:, 0] / reach + (sgn * Q[:, 1] - b.width_nominal) / (b.width_max - b.width_nominal)
             tc = Q[:, 0] / reach + np.abs(Q[:, 2]) / b.dtheta_out
-        for i in np.nonzero(out | ((cw > 1.0 + TOL) | (tc > b.turn_coupling + TOL) if b.coupled else out))[0]:
+        for i in map(int, np.nonzero(out | ((cw > 1.0 + TOL) | (tc > b.turn_coupling + TOL) if b.coupled else out))[0]):
             q = np.round(Q[i], 4).tolist()
             if out[i]:
                 v.append(f"step {i}: relative step {q} outside bounds "

@@ -37,7 +37,7 @@ class StepRegularization(Term):
         self.w_final = w_final
         self.width = width
 
-    def key(self) -> Hashable:
+    def key(self) -> tuple[Hashable, ...]:
         return (*super().key(), self.w_step, self.w_final, self.width)
 
     def step_parameters(self, cap: Capacity) -> Mapping[str, int]:
