@@ -184,36 +184,43 @@ def bench_changes(named: Sequence[tuple[str, Scene]], planner: FootstepPlanner, 
             continue
         committed = list(base.footsteps[:2])
         obstacles = list(scene.obstacles)
-        added: list[int] = []
+        added: list[Obstacle] = []  # holes this run added (the ones that may disappear)
         for _ in range(changes):
-            what = rng.choice(["move", "appear", "disappear"]) if obstacles else "appear"
+            what = str(rng.choice(["move", "appear", "disappear"]) if obstacles else "appear")
             new = list(obstacles)
+            new_added = list(added)
             if what == "disappear" and added:
-                new.pop(added.pop())
+                gone = new_added.pop(int(rng.integers(len(new_added))))
+                new.remove(gone)
             elif what == "move" and new:
                 k = int(rng.integers(len(new)))
                 r, a = rng.uniform(0.01, 0.30), rng.uniform(-math.pi, math.pi)
-                new[k] = new[k].moved(r * math.cos(a), r * math.sin(a), 0.0)
+                old = new[k]
+                new[k] = old.moved(r * math.cos(a), r * math.sin(a), 0.0)
+                if old in new_added:
+                    new_added[new_added.index(old)] = new[k]
             else:
+                what = "appear"
                 steps = base.footsteps[2:] or base.footsteps
                 s = steps[int(rng.integers(len(steps)))]
                 r, a = rng.uniform(0.3, 0.8), rng.uniform(-math.pi, math.pi)
-                new.append(CircleHole(s.x + r * math.cos(a), s.y + r * math.sin(a), float(rng.uniform(0.05, 0.15))))
-                added.append(len(new) - 1)
+                hole = CircleHole(s.x + r * math.cos(a), s.y + r * math.sin(a), float(rng.uniform(0.05, 0.15)))
+                new.append(hole)
+                new_added.append(hole)
             sc = scene.with_obstacles(tuple(new))
             t0 = time.perf_counter()
             try:
                 plan = planner.plan(sc, committed=committed)
                 ok, b = True, plan.stats.built
-                obstacles = new
+                obstacles, added = new, new_added
             except (InfeasibleError, PlanningTimeout, SceneError) as exc:
                 ok, b = False, 0
-                rows.append({"scene": name, "change": str(what), "error": str(exc)[:200]})
+                rows.append({"scene": name, "change": what, "error": str(exc)[:200]})
             ms = 1e3 * (time.perf_counter() - t0)
             times.append(ms)
             built += b
             if ok:
-                rows.append({"scene": name, "change": str(what), "ms": ms, "built": b})
+                rows.append({"scene": name, "change": what, "ms": ms, "built": b})
         if progress is not None:
             progress(f"  {name}: {len(times)} replans, p50 {np.median(times):.2f} ms")
     return {"machine": machine_note(), "replans": len(times), "built": built, **_stats(times),
