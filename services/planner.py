@@ -56,6 +56,7 @@ from stepopt.planner import PlannerConfig, SolverCache
 from stepopt.planning import GoalPlanner
 
 if TYPE_CHECKING:
+    from services.recording import PlannerRecording
     from stepopt.wholebody import WholeBodySolverCache
 from services.zenoh_session import open_session
 from stepopt.scene import parse_scene
@@ -89,8 +90,10 @@ class PlannerService:
             ...
     """
 
-    def __init__(self, config: ServiceConfig) -> None:
+    def __init__(self, config: ServiceConfig, recording: PlannerRecording | None = None) -> None:
         self.config = config
+        self.recording = recording
+        """Records every query answered (request, reply, solve stats), when given (``--record``)."""
         self._planner_config = PlannerConfig.from_dict(config.planner, "planner")
         self._solver_cache = SolverCache(self._planner_config)
         self._wholebody_cache: WholeBodySolverCache | None = None  # made on the first hand goal's planner
@@ -263,6 +266,8 @@ class PlannerService:
         err = ProtocolError(ErrorCode.OVERLOADED, reason, "", peek_request_id(payload))
         with query:
             query.reply_err(encode(err.to_json()), encoding=JSON)
+        if self.recording is not None:
+            self.recording.service_call(payload, err.to_json(), t_recv, peek_client_id(payload))
         self._log_request(robot, err.request_id, len(payload), t_recv, t_recv, None, err.code)
 
     def _serve(self, robot: _Robot, query: zenoh.Query, t_recv: float, slot: _Slot,
@@ -274,6 +279,7 @@ class PlannerService:
         """
         t_start = time.perf_counter()
         payload = b""
+        source: str | None = None
         out = Outcome(None, None, None)
         try:
             payload = query.payload.to_bytes() if query.payload is not None else b""
@@ -303,6 +309,9 @@ class PlannerService:
             query.reply_err(encode(err.to_json()), encoding=JSON)
         finally:
             query.drop()
+        if self.recording is not None:
+            self.recording.service_call(payload, out.body if out.body is not None else (out.error or {}), t_recv,
+                                        out.client or source)
         self._log_request(robot, out.request_id, len(payload), t_recv, t_start, out.solve_ms, out.code,
                           out.field, out.client)
 
@@ -355,10 +364,12 @@ def build_parser() -> argparse.ArgumentParser:
                "on stderr; it runs until Ctrl-C or SIGTERM, answering the queries in flight before it stops.",
                epilog=("exit codes:\n  0    stopped cleanly (SIGINT, SIGTERM)\n"
                        "  2    bad configuration (a JSON log line 'bad configuration' says what)\n"
-                       "  3    the Zenoh session cannot be opened (port in use, no router)\n\n"
+                       "  3    the Zenoh session cannot be opened (port in use, no router)\n"
+                       "  4    the --record file cannot be written\n\n"
                        "examples:\n  stepopt serve planner                      # loopback tcp/127.0.0.1:7447\n"
                        "  stepopt serve planner --processes --workers 2 --prefix hrp2a\n"
                        "  stepopt serve planner --robot-config kid.robot.toml --planner-config kid.planner.toml\n"
+                       "  stepopt serve planner --record planner.mcap   # then: stepopt replay planner.mcap\n"
                        "configuration file: docs/service_config.md; protocol: docs/protocol.md"))
     p.add_argument("--config", metavar="FILE",
                    help="service configuration, TOML, JSON5 or JSON: tables [zenoh], [service], [limits], [planner], "
@@ -381,6 +392,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "[wholebody] table (replaces the [planner] and [wholebody] tables of --config)")
     p.add_argument("--log-level", default=None, choices=("DEBUG", "INFO", "WARNING", "ERROR"),
                    type=str.upper, help="log level (default INFO)")
+    from services.recording import add_record_option
+
+    add_record_option(p, "every query answered: request, reply, solve stats, footsteps; closed on Ctrl-C/SIGTERM")
     return p
 
 
@@ -426,17 +440,27 @@ def main(argv: list[str] | None = None) -> int:
         setup_logging("INFO")
         log.error("bad configuration", extra={"fields": {"message": str(e)}})
         return 2
+    from services.recording import service_recording
+    from stepopt.record.errors import RecordingError
+
     with stop_on_signals() as stop:
         try:
-            service.start()
-        except (ConnectionError, ConfigError) as e:
-            log.error("cannot start", extra={"fields": {"message": str(e)}})
+            with service_recording(args.record, cfg) as recording:
+                service.recording = recording
+                try:
+                    service.start()
+                except (ConnectionError, ConfigError) as e:
+                    log.error("cannot start", extra={"fields": {"message": str(e)}})
+                    service.stop()
+                    return 3
+                stop.wait()
+                log.info("stopping", extra={"fields": {}})
+                service.stop()
+                return 0
+        except RecordingError as e:
+            log.error("cannot record", extra={"fields": {"message": str(e)}})
             service.stop()
-            return 3
-        stop.wait()
-        log.info("stopping", extra={"fields": {}})
-        service.stop()
-        return 0
+            return 4
 
 
 if __name__ == "__main__":

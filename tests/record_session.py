@@ -25,6 +25,7 @@ import pinocchio as pin
 import shapely
 from shapely.geometry import MultiPoint, Point
 
+from services.recording import error_reply_message, plan_reply_message, plan_request_message, protocol_schemas
 from stepopt.errors import StepoptError
 from stepopt.footsteps.step import Footstep
 from stepopt.geometry.footprint import FootSize
@@ -37,12 +38,7 @@ from stepopt.record.convert.camera import compressed_image, tracked_windows
 from stepopt.record.convert.footsteps import executed_step_scene, footsteps_scene
 from stepopt.record.convert.obstacles import obstacles_scene
 from stepopt.record.convert.perception import PerceivedObject, perceived_objects_message, perceived_scene
-from stepopt.record.convert.plans import (
-    error_reply_message,
-    plan_reply_message,
-    plan_request_message,
-    solve_stats_message,
-)
+from stepopt.record.convert.plans import solve_stats_message
 from stepopt.record.convert.robot import frame_transforms, link_frames, robot_links_scene
 from stepopt.record.convert.state import Sole, executed_step_message, robot_state_message
 from stepopt.record.loghandler import RecorderLogHandler
@@ -117,19 +113,21 @@ def build_session(path: Path, robot: Robot | None = None, state_dt: float = 0.02
         built = len(planner._solvers) - built
         t_reply = t + int(wall_ms * 1e6)
         if isinstance(outcome, Plan):
-            rec.log(T.PLAN_REPLY, plan_reply_message(outcome, rid, wall_ms), t_reply)
+            reply = plan_reply_message(outcome, rid, wall_ms)
+            rec.log(T.PLAN_REPLY, reply, t_reply)
             rec.log(T.FOOTSTEPS, footsteps_scene(t_reply, outcome.footsteps, outcome.foot, outcome.committed, rid),
                     t_reply)
         else:
-            rec.log(T.PLAN_REPLY, error_reply_message(outcome, rid), t_reply)
-        rec.log(T.SOLVE_STATS, solve_stats_message(t_reply, rid, outcome, wall_ms, built), t_reply)
+            reply = error_reply_message(outcome, rid)
+            rec.log(T.PLAN_REPLY, reply, t_reply)
+        rec.log(T.SOLVE_STATS, solve_stats_message(t_reply, rid, reply, wall_ms, built), t_reply)
         return outcome
 
     bar = scene.obstacles[0]
     assert isinstance(bar, Bar)
     moved_bar = Bar(bar.x0 + MOVE_DX, bar.y0, bar.x1 + MOVE_DX, bar.y1, bar.radius)
     moved = scene.with_obstacles((moved_bar,))
-    with Recorder(path, info) as rec:
+    with Recorder(path, info, references=protocol_schemas()) as rec:
         handler = RecorderLogHandler(rec)
         log = logging.getLogger("stepopt.test.session")
         log.setLevel(logging.INFO)

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 from mcap.writer import CompressionType, Writer
-from record_session import BuiltSession, build_session
 
+from services.recording import protocol_schemas
 from stepopt.record import topics as T
 from stepopt.record.check import check_session
 from stepopt.record.foxglove import stamp
@@ -17,6 +17,8 @@ from stepopt.record.reader import open_session
 from stepopt.record.schemas import encode_schema, load_schema, recorded_schema, validator
 from stepopt.record.session import SessionInfo
 from stepopt.record.writer import Recorder, RecorderParams
+
+from record_session import BuiltSession, build_session
 
 ROOT = Path(__file__).resolve().parents[1]
 T0 = 1_700_000_000_000_000_000
@@ -41,7 +43,8 @@ def test_a_recorded_session_passes_and_holds_every_topic(built: BuiltSession) ->
 def test_every_message_validates_with_the_reference_validator_too(built: BuiltSession) -> None:
     """The check compiles schemas with jsonschema-rs; python-jsonschema must agree on the first and last messages."""
     by_topic = open_session(built.path).by_topic()
-    validators = {name: validator(json.loads(recorded_schema(name))) for name in {t.schema for t in T.TOPICS}}
+    validators = {name: validator(json.loads(recorded_schema(name, protocol_schemas())))
+                  for name in {t.schema for t in T.TOPICS}}
     for topic, msgs in by_topic.items():
         v = validators[T.topic_named(topic).schema]
         for m in (msgs[0], msgs[-1]):
@@ -55,7 +58,8 @@ def test_the_layout_topics_exist_in_the_session(built: BuiltSession) -> None:
 
 
 def _session(path: Path, write, compression: str = "zstd") -> Path:
-    with Recorder(path, SessionInfo.create("hrp2like", {}, role="test"), RecorderParams(compression=compression)) as rec:
+    with Recorder(path, SessionInfo.create("hrp2like", {}, role="test"), RecorderParams(compression=compression),
+                  references=protocol_schemas()) as rec:
         write(rec)
     return path
 
@@ -88,7 +92,8 @@ def test_a_bad_message_is_named_with_its_topic_and_path(tmp_path: Path) -> None:
     report = check_session(_session(tmp_path / "bad.mcap", write))
     assert report.kinds() == {"message"}
     where = {(e.where, e.message.split(":")[0]) for e in report.errors}
-    assert where == {(T.FOOTSTEPS.name, "#1 at 1700000000000000001 ns"), (T.SOLVE_STATS.name, "#0 at 1700000000000000000 ns")}
+    assert where == {(T.FOOTSTEPS.name, "#1 at 1700000000000000001 ns"),
+                     (T.SOLVE_STATS.name, "#0 at 1700000000000000000 ns")}
     assert any("$.entities[0].cubes[0]" in e.message and "pose" in e.message for e in report.errors)
 
 
@@ -130,7 +135,7 @@ def _raw_file(path: Path, schema_name: str, schema: dict, topic: str, messages: 
 
 
 def test_a_missing_referenced_schema_is_an_error(tmp_path: Path) -> None:
-    schema = json.loads(recorded_schema("stepopt.PlanRequest"))
+    schema = json.loads(recorded_schema("stepopt.PlanRequest", protocol_schemas()))
     del schema["$defs"]["https://stepopt.dev/schemas/scene.schema.json"]
     report = check_session(_raw_file(tmp_path / "ref.mcap", "stepopt.PlanRequest", schema, T.PLAN_REQUEST.name,
                                      [_request("r1")]))

@@ -12,23 +12,18 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from services.protocol.messages import ErrorCode, ProtocolError
+from services.recording import error_reply_message, plan_reply_message, plan_request_message, protocol_schemas
 from stepopt.errors import InfeasibleError, SceneError
 from stepopt.geometry.obstacles import Bar, Box, CircleHole, PolygonHole
 from stepopt.planner import FootstepPlanner
-from services.protocol.messages import ErrorCode, ProtocolError
 from stepopt.record import topics as T
 from stepopt.record.convert.balance import com_zmp_scene, measured_balance_entity, planned_balance_entity
 from stepopt.record.convert.camera import compressed_image, tracked_windows
 from stepopt.record.convert.footsteps import executed_step_scene, footsteps_scene
 from stepopt.record.convert.obstacles import bar_axis_quat, obstacles_scene
 from stepopt.record.convert.perception import PerceivedObject, perceived_objects_message, perceived_scene
-from stepopt.record.convert.plans import (
-    error_reply_message,
-    plan_reply_message,
-    plan_request_message,
-    reply_status,
-    solve_stats_message,
-)
+from stepopt.record.convert.plans import reply_footsteps, reply_footsteps_scene, reply_status, solve_stats_message
 from stepopt.record.convert.robot import frame_transforms, link_frames, robot_links_scene
 from stepopt.record.convert.state import Sole, executed_step_message, robot_state_message
 from stepopt.record.schemas import fast_validator, recorded_schema
@@ -40,7 +35,7 @@ T0 = 1_700_000_000_123_456_789
 
 
 def assert_valid(topic: T.Topic, message: dict) -> None:
-    v = fast_validator(json.loads(recorded_schema(topic.schema)))
+    v = fast_validator(json.loads(recorded_schema(topic.schema, protocol_schemas())))
     errors = [f"{list(e.instance_path)}: {e.message}" for e in v.iter_errors(message)]
     assert not errors, f"{topic.name}: {errors[:3]}"
 
@@ -67,10 +62,14 @@ def test_plan_messages_are_the_wire_payloads_and_validate(plan_and_scene) -> Non
     assert reply["request_id"] == "r1" and reply["footsteps"] == [f.to_json() for f in plan.footsteps]
     assert reply_status(reply) == "ok"
     assert_valid(T.PLAN_REPLY, reply)
-    stats = solve_stats_message(T0, "r1", plan, 12.5, built=2)
-    assert (stats["status"], stats["solve_ms"], stats["built"], stats["steps"]) == (
-        "ok", plan.stats.solve_ms, 2, len(plan.footsteps))
+    stats = solve_stats_message(T0, "r1", reply, 12.5, built=2)
+    assert (stats["status"], stats["solve_ms"], stats["built"], stats["steps"], stats["iterations"]) == (
+        "ok", plan.stats.solve_ms, 2, len(plan.footsteps), plan.stats.iterations)
+    assert solve_stats_message(T0, "r1", reply, 12.5)["built"] == plan.stats.built  # read from the reply
     assert_valid(T.SOLVE_STATS, stats)
+    steps, foot, committed = reply_footsteps(reply)
+    assert (steps, foot, committed) == (plan.footsteps, plan.foot, plan.committed)
+    assert reply_footsteps_scene(T0, reply) == footsteps_scene(T0, plan.footsteps, plan.foot, plan.committed, "r1")
     for error, code, field in [(InfeasibleError("blocked"), "infeasible", ""),
                                (SceneError("obstacles[0].radius", "must be > 0"), "invalid_request",
                                 "scene.obstacles[0].radius"),
@@ -79,11 +78,13 @@ def test_plan_messages_are_the_wire_payloads_and_validate(plan_and_scene) -> Non
         err = error_reply_message(error, "r2")
         assert (reply_status(err), err["error"]["field"], err["request_id"]) == (code, field, "r2")
         assert_valid(T.PLAN_REPLY, err)
-        s = solve_stats_message(T0, "r2", error, 3.0)
+        s = solve_stats_message(T0, "r2", err, 3.0)
         assert (s["status"], s["iterations"], s["total_ms"]) == (code, 0, 3.0)
         assert_valid(T.SOLVE_STATS, s)
+        with pytest.raises(SceneError, match="error reply"):
+            reply_footsteps(err)
     with pytest.raises(ValueError, match="built"):
-        solve_stats_message(T0, "r", plan, 1.0, built=-1)
+        solve_stats_message(T0, "r", reply, 1.0, built=-1)
 
 
 def _yaw(q: dict) -> float:
@@ -154,7 +155,7 @@ def test_frame_transforms_are_pinocchio_link_placements(robot) -> None:
         r = tr["rotation"]
         R = pin.Quaternion(r["w"], r["x"], r["y"], r["z"]).toRotationMatrix()
         assert [tr["translation"][k] for k in "xyz"] == pytest.approx(M.translation, abs=1e-12)
-        assert R == pytest.approx(M.rotation, abs=1e-9)
+        assert pytest.approx(M.rotation, abs=1e-9) == R
         assert tr["parent_frame_id"] == "world"
 
 

@@ -22,7 +22,6 @@ CHUNKS_BEFORE_KILL = 4
 CHILD = textwrap.dedent("""
     import sys
     from stepopt.record import topics as T
-    from stepopt.record.convert.plans import solve_stats_message
     from stepopt.record.foxglove import stamp
     from stepopt.record.session import SessionInfo
     from stepopt.record.writer import Recorder, RecorderParams

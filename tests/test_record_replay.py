@@ -3,75 +3,44 @@
 from __future__ import annotations
 
 import json
-import time
-from collections.abc import Callable, Mapping
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
 
 import pytest
 
-from stepopt.errors import StepoptError
-from stepopt.footsteps.step import Footstep
+from services.recording import PlannerRecording, RecordingPlanner, open_recording, session_config
+from services.replay import Perturbation, replay
+from stepopt.errors import InfeasibleError
 from stepopt.planner import PlannerConfig, SolverCache
-from stepopt.planner.plan import Plan
 from stepopt.planning import GoalPlanner
-from stepopt.record import topics as T
 from stepopt.record.check import check_session
-from stepopt.record.convert.plans import (
-    error_reply_message,
-    plan_reply_message,
-    plan_request_message,
-    solve_stats_message,
-)
 from stepopt.record.errors import RecordingError
 from stepopt.record.reader import open_session
-from stepopt.record.replay import (
-    Planner,
-    Tolerances,
-    default_planner_factory,
-    diff_replies,
-    run_replay,
-)
-from stepopt.record.session import SessionInfo, planner_config_json
+from stepopt.record.replay import Tolerances, diff_replies
+from stepopt.record.session import SessionInfo
 from stepopt.record.writer import Recorder
-from stepopt.scene import Scene, StanceGoal, load_scene
+from stepopt.scene import StanceGoal, load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIFTED_STEP = 5
+IDS = ["walker-1", "walker-2", "walker-3", "probe-1"]
 
 
-def _record(path: Path) -> list[str]:
-    """Plan four requests with the real GoalPlanner, recording them as the planner service does."""
+def _record(path: Path) -> None:
+    """Plan four requests with the real GoalPlanner, recorded as the planner service records them."""
     config = PlannerConfig()
-    planner = GoalPlanner(config, SolverCache(config))
-    probe = GoalPlanner(config, planner.footsteps._solvers)
+    solvers = SolverCache(config)
     scene = load_scene(ROOT / "models" / "scenes" / "sim_bar_moved.json")
-    info = SessionInfo.create("hrp2like", {"planner": planner_config_json(config)}, role="planner")
-    ids = []
-    with Recorder(path, info) as rec:
-        def call(rid: str, p: GoalPlanner, client: str, sc: Scene, committed: list[Footstep]) -> Plan | None:
-            rec.log(T.PLAN_REQUEST, plan_request_message(sc, committed, rid, client_id=client))
-            t = time.perf_counter()
-            try:
-                outcome: Plan | StepoptError = p.plan(sc, committed or None)
-            except StepoptError as e:
-                outcome = e
-            wall = (time.perf_counter() - t) * 1e3
-            reply = plan_reply_message(outcome, rid, wall) if isinstance(outcome, Plan) else error_reply_message(
-                outcome, rid)
-            rec.log(T.PLAN_REPLY, reply)
-            rec.log(T.SOLVE_STATS, solve_stats_message(rec.now(), rid, outcome, wall))
-            ids.append(rid)
-            return outcome if isinstance(outcome, Plan) else None
-
-        first = call("r1", planner, "walker", scene, [])
-        assert first is not None
-        call("r2", planner, "walker", scene.with_goal(StanceGoal(5.45, 0.0, 0.0)), [])
+    with open_recording(path, "planner", session_config(), forward_logs=False) as rec:
+        recording = PlannerRecording(rec)
+        walker = RecordingPlanner(GoalPlanner(config, solvers), recording, client_id="walker")
+        probe = RecordingPlanner(GoalPlanner(config, solvers), recording, client_id="probe")
+        first = walker.plan(scene)
+        walker.plan(scene.with_goal(StanceGoal(5.45, 0.0, 0.0)))
         moved = scene.with_obstacles((replace(scene.obstacles[0], x0=4.75, x1=4.75),))
-        call("r3", planner, "walker", moved, list(first.footsteps[:4]))
-        assert call("r4", probe, "probe", scene.with_goal(StanceGoal(20.0, 0.0, 0.0)), []) is None
-    return ids
+        walker.plan(moved, list(first.footsteps[:4]))
+        with pytest.raises(InfeasibleError):
+            probe.plan(scene.with_goal(StanceGoal(20.0, 0.0, 0.0)))
 
 
 @pytest.fixture(scope="module")
@@ -81,39 +50,19 @@ def session(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-class Shifted:
-    """The current planner, with step ``SHIFTED_STEP`` of every plan moved ``dx`` [m] along x."""
-
-    def __init__(self, inner: Planner, dx: float) -> None:
-        self.inner, self.dx = inner, dx
-
-    def plan(self, scene: Scene, committed: list[Footstep] | None = None) -> Plan:
-        plan = self.inner.plan(scene, committed)
-        steps = list(plan.footsteps)
-        s = steps[SHIFTED_STEP]
-        steps[SHIFTED_STEP] = Footstep(s.side, s.x + self.dx, s.y, s.theta)
-        return replace(plan, footsteps=tuple(steps))
-
-
-def shifted_by(dx: float) -> Callable[[Mapping[str, Any] | None], Callable[[], Planner]]:
-    def factory(config: Mapping[str, Any] | None) -> Callable[[], Planner]:
-        make = default_planner_factory(config)
-        return lambda: Shifted(make(), dx)
-
-    return factory
-
-
 def test_the_recorded_session_is_valid(session: Path) -> None:
     report = check_session(session)
     assert report.ok, str(report)
     assert (report.requests, report.replies) == (4, 4)
+    requests = [m.data for m in open_session(session).messages("/stepopt/plan/request")]
+    assert [(r["request_id"], r["client_id"]) for r in requests] == [(i, i.split("-")[0]) for i in IDS]
 
 
 def test_replay_against_the_same_build_exits_0(session: Path, tmp_path: Path) -> None:
     report, output = tmp_path / "diff.json", tmp_path / "result.mcap"
-    code, result = run_replay(session, report=report, output=output)
+    code, result = replay(session, report=report, output=output)
     assert code == 0, result.summary()
-    assert [r.request_id for r in result.requests] == ["r1", "r2", "r3", "r4"]
+    assert [r.request_id for r in result.requests] == IDS
     assert [r.replayed_status for r in result.requests] == ["ok", "ok", "ok", "infeasible"]
     assert result.first_difference is None and result.different == 0
     assert max(r.max_dxy for r in result.requests) <= Tolerances().xy
@@ -128,21 +77,22 @@ def test_replay_against_the_same_build_exits_0(session: Path, tmp_path: Path) ->
 
 def test_a_planner_that_moves_a_step_by_5_mm_exits_1_naming_the_request_and_step(session: Path,
                                                                                    tmp_path: Path) -> None:
-    code, result = run_replay(session, report=tmp_path / "diff.json", planner_factory=shifted_by(0.005))
+    code, result = replay(session, report=tmp_path / "diff.json", perturb=Perturbation(SHIFTED_STEP, 0.005))
     assert code == 1
     first = result.first_difference
-    assert (first.request_id, first.kind, first.step) == ("r1", "xy", SHIFTED_STEP)
+    assert (first.request_id, first.kind, first.step) == ("walker-1", "xy", SHIFTED_STEP)
     assert "step 5" in first.message and "5.00 mm" in first.message
-    assert [r.request_id for r in result.requests if r.differences] == ["r1", "r2", "r3"]  # r4 is infeasible
+    assert [r.request_id for r in result.requests if r.differences] == IDS[:3]  # probe-1 is infeasible
     assert json.loads((tmp_path / "diff.json").read_text())["first_difference"]["step"] == SHIFTED_STEP
-    assert "first difference: request 'r1': step 5" in result.summary()
+    assert "first difference: request 'walker-1': step 5" in result.summary()
 
 
 def test_a_change_within_the_tolerance_file_is_the_same(session: Path, tmp_path: Path) -> None:
-    assert run_replay(session, planner_factory=shifted_by(0.0005))[0] == 0
+    assert replay(session, perturb=Perturbation(SHIFTED_STEP, 0.0005))[0] == 0
     loose = tmp_path / "loose.toml"
     loose.write_text("version = 1\n[footsteps]\nxy = 0.01\ntheta = 0.01\n")
-    assert run_replay(session, tolerances=loose, planner_factory=shifted_by(0.005))[0] == 0
+    assert replay(session, tolerances=loose, perturb=Perturbation(SHIFTED_STEP, 0.005))[0] == 0
+    assert replay(session, perturb=Perturbation(SHIFTED_STEP, 0.0, 0.0, 0.02))[1].first_difference.kind == "theta"
 
 
 def test_tolerance_files_are_versioned_and_strict(tmp_path: Path) -> None:
@@ -183,4 +133,12 @@ def test_a_session_without_requests_cannot_be_replayed(tmp_path: Path) -> None:
     path = tmp_path / "empty.mcap"
     Recorder(path, SessionInfo.create("r")).close()
     with pytest.raises(RecordingError, match="nothing to replay"):
-        run_replay(path)
+        replay(path)
+
+
+def test_the_perturbation_hook_parses_strictly() -> None:
+    assert Perturbation.parse("5:0.005") == Perturbation(5, 0.005)
+    assert Perturbation.parse("0:0:0.001:0.02") == Perturbation(0, 0.0, 0.001, 0.02)
+    for bad in ("5", "x:1", "-1:0.1", "1:nan", "1:2:3:4:5"):
+        with pytest.raises(RecordingError, match="--perturb"):
+            Perturbation.parse(bad)

@@ -7,13 +7,14 @@ from pathlib import Path
 import matplotlib.image
 import numpy as np
 import pytest
-from record_session import BuiltSession, build_session
 
 from stepopt.record import topics as T
 from stepopt.record.report import write_report
 from stepopt.record.series import load_series
 from stepopt.record.session import SessionInfo
 from stepopt.record.writer import Recorder
+
+from record_session import BuiltSession, build_session
 
 FIGURES = ["walk.png", "balance.png", "solve_times.png", "perceived_bar.png", "final_posture.png"]
 

@@ -11,6 +11,7 @@ from importlib import resources
 import pytest
 
 from services.protocol.schemas import load_schema as load_protocol_schema
+from services.recording import protocol_schemas
 from stepopt.record.errors import RecordingError
 from stepopt.record.schemas import (
     bundled,
@@ -46,7 +47,7 @@ def test_vendored_foxglove_schemas_are_the_pinned_files() -> None:
 
 @pytest.mark.parametrize("name", SCHEMAS)
 def test_every_topic_schema_is_stand_alone_valid_and_viewer_loadable(name: str) -> None:
-    schema = json.loads(recorded_schema(name))
+    schema = json.loads(recorded_schema(name, protocol_schemas()))
     assert schema["title"] == name
     validator(schema)  # a valid JSON Schema (meta-schema check)
     fast_validator(schema)
@@ -54,8 +55,18 @@ def test_every_topic_schema_is_stand_alone_valid_and_viewer_loadable(name: str) 
     assert viewer_problems(schema) == []
 
 
+def test_the_library_bundles_without_the_app_layer_and_names_what_plan_topics_need() -> None:
+    """stepopt.record knows the library's formats only; the plan topics reference the wire protocol's schemas."""
+    for name in SCHEMAS:
+        if name in ("stepopt.PlanRequest", "stepopt.PlanReply"):
+            with pytest.raises(RecordingError, match="protocol_schemas"):
+                recorded_schema(name)
+        else:
+            assert json.loads(recorded_schema(name)) == json.loads(recorded_schema(name, protocol_schemas()))
+
+
 def test_bundling_embeds_the_protocol_schemas_a_record_schema_references() -> None:
-    schema = bundled(load_schema("stepopt.PlanReply"))
+    schema = bundled(load_schema("stepopt.PlanReply"), protocol_schemas())
     assert sorted(schema["$defs"]) == sorted(f"https://stepopt.dev/schemas/{f}" for f in (
         "protocol-plan-reply.schema.json", "protocol-error.schema.json", "plan.schema.json"))
     v = fast_validator(schema)
@@ -68,7 +79,7 @@ def test_bundling_embeds_the_protocol_schemas_a_record_schema_references() -> No
     assert not v.is_valid({**reply, "footsteps": [{"side": "up", "x": 0.0, "y": 0.1, "theta": 0.0}]})
     assert not v.is_valid({**error, "error": {"code": "boom", "message": "m", "field": ""}})
     assert not v.is_valid({k: v for k, v in reply.items() if k != "request_id"})
-    request = fast_validator(bundled(load_schema("stepopt.PlanRequest")))
+    request = fast_validator(bundled(load_schema("stepopt.PlanRequest"), protocol_schemas()))
     scene = {"start": {"left": {"x": 0, "y": 0.1, "theta": 0}, "right": {"x": 0, "y": -0.1, "theta": 0}},
              "goal": {"x": 1, "y": 0, "theta": 0},
              "obstacles": [{"type": "polygon_hole", "vertices": [[1, 1], [2, 1], [2, 2]]}]}
@@ -78,20 +89,21 @@ def test_bundling_embeds_the_protocol_schemas_a_record_schema_references() -> No
 
 
 def test_a_missing_referenced_schema_is_an_error_not_a_warning() -> None:
-    schema = bundled(load_schema("stepopt.PlanRequest"))
+    schema = bundled(load_schema("stepopt.PlanRequest"), protocol_schemas())
     broken = copy.deepcopy(schema)
     del broken["$defs"]["https://stepopt.dev/schemas/scene.schema.json"]
     assert unresolved_refs(broken) == ["scene.schema.json"]
     with pytest.raises(RecordingError, match="cannot be compiled"):
         fast_validator(broken)
-    with pytest.raises(RecordingError, match="not a stepopt protocol schema"):
+    with pytest.raises(RecordingError, match="registry does not hold"):
         bundled({"title": "stepopt.X", "type": "object", "properties": {},
-                 "allOf": [{"$ref": "https://stepopt.dev/schemas/nothing.schema.json"}]})
+                 "allOf": [{"$ref": "https://stepopt.dev/schemas/nothing.schema.json"}]}, protocol_schemas())
 
 
 def test_viewer_rules_refuse_what_the_viewer_parser_throws_on() -> None:
     # The wire protocol's own request schema uses $ref in properties: the viewers would refuse the topic.
-    assert any("scene" in p for p in viewer_problems(bundled(load_protocol_schema("protocol-plan-request.schema.json"))))
+    assert any("scene" in p for p in viewer_problems(bundled(load_protocol_schema("protocol-plan-request.schema.json"),
+                                                              protocol_schemas())))
     ok = {"type": "object", "properties": {"a": {"type": "number"}, "b": {"type": "array", "items": {"type": "string"}},
                                            "e": {"oneOf": [{"const": 0}, {"const": 1}]},
                                            "d": {"type": "string", "contentEncoding": "base64"}}}

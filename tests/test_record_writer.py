@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from services.recording import protocol_schemas
 from stepopt.record import topics as T
 from stepopt.record.check import check_session
 from stepopt.record.convert.log import log_message
@@ -117,7 +118,7 @@ def test_a_full_queue_drops_and_counts_without_blocking_droppable_topics(tmp_pat
     path = tmp_path / "drops.mcap"
     big = {"timestamp": stamp(T0), "frame_id": "cam", "data": "A" * 4096, "format": "jpeg"}
     params = RecorderParams(max_queue_bytes=2048, block_timeout=0.02)
-    with Recorder(path, _info(), params) as rec:
+    with Recorder(path, _info(), params, references=protocol_schemas()) as rec:
         assert not rec.log(T.CAMERA_LEFT, big, T0)  # droppable: refused at once
         assert not rec.log(T.PLAN_REQUEST, {"version": 1, "scene": {}, "request_id": "x" * 4096}, T0)  # waited first
         assert rec.log(T.LOG, _log(0, T0), T0)
@@ -128,6 +129,17 @@ def test_a_full_queue_drops_and_counts_without_blocking_droppable_topics(tmp_pat
     assert report.ok
     assert {(w.kind, w.where) for w in report.warnings} >= {("drops", T.CAMERA_LEFT.name),
                                                             ("drops", T.PLAN_REQUEST.name)}
+
+
+def test_a_schema_whose_references_the_recorder_lacks_fails_the_producer_not_the_file(tmp_path: Path) -> None:
+    """The library knows no wire protocol: plan requests need the app layer's schemas, and say so at once."""
+    path = tmp_path / "refs.mcap"
+    with Recorder(path, _info()) as rec:
+        with pytest.raises(RecordingError, match="protocol_schemas"):
+            rec.log(T.PLAN_REQUEST, {"version": 1, "scene": {}, "request_id": "r"}, T0)
+        assert rec.log(T.LOG, _log(0, T0), T0)  # the writer thread is unharmed
+    report = check_session(path)
+    assert report.ok and report.counts == {T.LOG.name: 1}
 
 
 def test_an_open_chunk_reaches_the_disk_after_flush_interval(tmp_path: Path) -> None:

@@ -290,7 +290,7 @@ class _Checker:
                 self.error("crc", type(e.record).__name__, str(e))
             except McapError as e:
                 self.error("structure", "file", f"unreadable record: {e}")
-            except Exception as e:  # noqa: BLE001 - e.g. zstandard.ZstdError on a corrupt chunk: a finding, not a crash
+            except Exception as e:
                 self.error("structure", "file", f"unreadable record ({type(e).__name__}: {e})")
 
     def summary(self) -> None:
@@ -326,7 +326,7 @@ class _Checker:
         try:
             with open(self.path, "rb") as fh:
                 summary = make_reader(fh).get_summary()
-        except Exception as e:  # noqa: BLE001 - an unreadable summary is a finding
+        except Exception as e:
             self.error("summary", "Footer", f"the summary cannot be read ({type(e).__name__}: {e})")
             return
         if summary is None:

@@ -38,5 +38,5 @@ class RecorderLogHandler(logging.Handler):
             self.recorder.log(self.topic, log_message(self.recorder.now(), record))
         except RecordingError:
             pass  # closed: the session is over
-        except Exception:  # noqa: BLE001 - logging must never break the caller
+        except Exception:
             self.handleError(record)

@@ -150,7 +150,7 @@ class SessionFile:
                         self._metadata[record.name] = dict(record.metadata)
                     elif isinstance(record, Attachment):
                         self._attachments[record.name] = bytes(record.data)
-            except Exception:  # noqa: BLE001, S110 - a corrupt record (McapError, ZstdError...) ends what
+            except Exception:
                 pass  # can be recovered (the session check reports it)
 
     # ------------------------------------------------------------ contents
@@ -216,7 +216,7 @@ class SessionFile:
                         yield self._decoded(schema, channel, message)
                 except RecordingError:
                     raise
-                except Exception as e:  # noqa: BLE001 - McapError, ZstdError, struct.error: a corrupt file
+                except Exception as e:
                     raise RecordingError(f"{self.path}: corrupt record ({type(e).__name__}: {e}); run the session "
                                          "check") from None
                 return
@@ -235,7 +235,7 @@ class SessionFile:
                         yield self._decoded(schemas.get(channel.schema_id), channel, record)
             except RecordingError:
                 raise
-            except Exception:  # noqa: BLE001 - a corrupt record ends what can be recovered
+            except Exception:
                 return
 
     def _decoded(self, schema: Schema | None, channel: Channel, message: Message) -> RecordedMessage:

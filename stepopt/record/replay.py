@@ -1,9 +1,8 @@
-"""Replay as a regression test: re-plan every recorded request in process and diff the replies.
+"""Replay as a regression test: re-plan every recorded request and diff the replies.
 
-For each request on ``/stepopt/plan/request`` (``log_time`` order) the current build
-plans it again, with a planner per ``client_id`` (as the planner service keeps one
-warm-start state per client) built from the session's recorded config, and the new
-reply is compared with the recorded one (same ``request_id``):
+For each request on ``/stepopt/plan/request`` (``log_time`` order) a *replanner* of the
+current build answers it again and the new reply is compared with the recorded one (same
+``request_id``):
 
 1. status (``ok`` or the error code);
 2. step count, then the side sequence;
@@ -17,6 +16,11 @@ and never decides the outcome. :func:`run_replay` returns the exit code of
 ``stepopt replay``: 0 when every request is the same, 1 when one differs (the report
 names the first differing request and step); a session that cannot be replayed raises
 :class:`~stepopt.record.errors.RecordingError` (the command maps it to 2).
+
+Requests and replies are plain dicts (the wire payloads): the replanner, which parses
+them and plans as the planner service does, is the app layer's
+(``services.replay.service_replanner``), given here as a :data:`ReplannerFactory` of the
+recorded config.
 """
 
 from __future__ import annotations
@@ -30,38 +34,27 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal, Protocol
+from typing import Any, Literal
 
-from stepopt.errors import StepoptError
-from stepopt.footsteps.step import Footstep
-from stepopt.planner.plan import Plan
-from services.protocol.messages import Limits, PlanRequest
-from stepopt.record.convert.footsteps import footsteps_scene
-from stepopt.record.convert.plans import (
-    error_reply_message,
-    plan_reply_message,
-    reply_status,
-    solve_stats_message,
-)
+from referencing import Registry
+
+from stepopt.errors import SceneError
+from stepopt.record.convert.plans import reply_footsteps_scene, reply_status, solve_stats_message
 from stepopt.record.errors import RecordingError
 from stepopt.record.reader import RecordedMessage, open_session
 from stepopt.record.session import SessionInfo
 from stepopt.record.topics import FOOTSTEPS, PLAN_REPLY, PLAN_REQUEST, SOLVE_STATS
-from stepopt.scene import Scene, parse_scene
 
 TOLERANCES_VERSION = 1
 SKIPPED_STATUSES = frozenset({"timeout", "overloaded"})
 """Recorded outcomes that depend on the machine's load, not on the planner: not compared."""
 
 
-class Planner(Protocol):
-    """What replay needs of a planner (:class:`stepopt.planning.GoalPlanner` has it)."""
-
-    def plan(self, scene: Scene, committed: list[Footstep] | None = None) -> Plan: ...
-
-
-PlannerFactory = Callable[[Mapping[str, Any] | None], Callable[[], Planner]]
-"""``factory(recorded_config)`` returns a maker of fresh planners (one per client id)."""
+Replanner = Callable[[Mapping[str, Any]], dict[str, Any]]
+"""``replan(recorded request payload) -> new reply payload`` (plan or error, with the request's ``request_id``);
+keeps one warm start per ``client_id``, as the planner service does."""
+ReplannerFactory = Callable[[Mapping[str, Any] | None], Replanner]
+"""``factory(recorded config.json) -> replanner`` (the config may be ``None``: the defaults)."""
 
 
 @dataclass(frozen=True)
@@ -250,65 +243,28 @@ def diff_replies(request_id: str, recorded: Mapping[str, Any], replayed: Mapping
     return RequestResult(request_id, s0, s1, tuple(diffs), False, max_dxy, max_dth, **times)
 
 
-def plan_recorded_request(planner: Planner, request: Mapping[str, Any]) -> tuple[dict[str, Any], Plan | StepoptError,
-                                                                                 float]:
-    """Plan one recorded request as the service would: ``(reply, plan or error, wall ms)``.
+def replay_messages(requests: Iterable[RecordedMessage], replies: Mapping[str, RecordedMessage], replan: Replanner,
+                    tol: Tolerances, session: str = "",
+                    on_reply: Callable[[RecordedMessage, dict[str, Any], float], None] | None = None) -> ReplayResult:
+    """Replay ``requests`` (in order) with ``replan`` and diff against ``replies`` (by request id).
 
-    The request is parsed with the protocol's rules (envelope, scene, committed steps); a
-    request the service refuses gives the same error reply. Any other exception of the
-    planner becomes an ``internal`` reply, as in the service.
+    ``on_reply(request, new reply, wall ms)`` is called after each replan (to record it).
+
+    Raises:
+        RecordingError: a request has no ``request_id``.
     """
-    rid = str(request.get("request_id", ""))
-    t0 = time.perf_counter()
-    outcome: Plan | StepoptError
-    try:
-        req = PlanRequest.from_json(dict(request), Limits())
-        scene = parse_scene(req.scene)
-        committed = [Footstep.from_json(s, field=f"committed[{i}]") for i, s in enumerate(req.committed)]
-        outcome = planner.plan(scene, committed or None)
-    except StepoptError as e:
-        outcome = e
-    except Exception as e:  # noqa: BLE001 - a planner bug is a replay result (internal), not a crash
-        outcome = StepoptError(f"{type(e).__name__}: {e}")
-    wall_ms = (time.perf_counter() - t0) * 1e3
-    reply = plan_reply_message(outcome, rid, wall_ms) if isinstance(outcome, Plan) else error_reply_message(outcome,
-                                                                                                             rid)
-    return reply, outcome, wall_ms
-
-
-def default_planner_factory(config: Mapping[str, Any] | None) -> Callable[[], Planner]:
-    """Planners of the current build with the recorded planner config (``config["planner"]``), sharing NLPs."""
-    from stepopt.planner import PlannerConfig, SolverCache
-    from stepopt.planning import GoalPlanner
-
-    planner_config = PlannerConfig.from_dict(dict(config["planner"])) if config and "planner" in config else \
-        PlannerConfig()
-    solvers = SolverCache(planner_config)
-    return lambda: GoalPlanner(planner_config, solvers)
-
-
-def replay_messages(requests: Iterable[RecordedMessage], replies: Mapping[str, RecordedMessage],
-                    new_planner: Callable[[], Planner], tol: Tolerances, session: str = "",
-                    on_reply: Callable[[RecordedMessage, dict[str, Any], Plan | StepoptError, float], None]
-                    | None = None) -> ReplayResult:
-    """Replay ``requests`` (in order) and diff against ``replies`` (by request id).
-
-    ``on_reply(request, new reply, outcome, wall ms)`` is called after each replan (to record it).
-    """
-    planners: dict[str, Planner] = {}
     results: list[RequestResult] = []
     unanswered: list[str] = []
     for req in requests:
         rid = req.data.get("request_id")
         if not isinstance(rid, str):
             raise RecordingError(f"{session}: request #{req.sequence} has no request_id; run the session check")
-        recorded = replies.get(rid)
-        client = str(req.data.get("client_id", ""))
-        if client not in planners:
-            planners[client] = new_planner()
-        reply, outcome, wall_ms = plan_recorded_request(planners[client], req.data)
+        t0 = time.perf_counter()
+        reply = replan(req.data)
+        wall_ms = (time.perf_counter() - t0) * 1e3
         if on_reply is not None:
-            on_reply(req, reply, outcome, wall_ms)
+            on_reply(req, reply, wall_ms)
+        recorded = replies.get(rid)
         if recorded is None:
             unanswered.append(rid)
             continue
@@ -316,9 +272,16 @@ def replay_messages(requests: Iterable[RecordedMessage], replies: Mapping[str, R
     return ReplayResult(session, tol, tuple(results), tuple(unanswered))
 
 
-def replay_session(path: str | Path, planner_factory: PlannerFactory = default_planner_factory,
-                   tolerances: Tolerances | None = None, output: str | Path | None = None) -> ReplayResult:
+def replay_session(path: str | Path, replanner_factory: ReplannerFactory, tolerances: Tolerances | None = None,
+                   output: str | Path | None = None, references: Registry | None = None) -> ReplayResult:
     """Replay every plan request of the session ``path``; write the new replies to ``output`` (an MCAP) if given.
+
+    Args:
+        path: The session.
+        replanner_factory: Makes the replanner from the recorded ``config.json``.
+        tolerances: Per-step bounds (default: the packaged file).
+        output: An MCAP of the replayed requests, replies, stats and footsteps (``replay_of`` in its metadata).
+        references: The schemas the output's plan request and reply reference (the wire protocol's).
 
     Raises:
         RecordingError: the session has no plan requests, or a request without a request id.
@@ -331,30 +294,33 @@ def replay_session(path: str | Path, planner_factory: PlannerFactory = default_p
         raise RecordingError(f"{path}: no messages on {PLAN_REQUEST.name}; nothing to replay "
                              "(record the planner with --record)")
     replies = {m.data["request_id"]: m for m in msgs.get(PLAN_REPLY.name, []) if "request_id" in m.data}
-    new_planner = planner_factory(session.config)
+    replan = replanner_factory(session.config)
     if output is None:
-        return replay_messages(requests, replies, new_planner, tol, str(path))
+        return replay_messages(requests, replies, replan, tol, str(path))
     from stepopt.record.writer import Recorder
 
     info = SessionInfo.create(session.session.get("robot", ""), session.config or {}, role="replay",
                               extra={"replay_of": str(path),
                                      "replay_of_commit": session.session.get("git_commit", "")})
-    with Recorder(output, info) as rec:
-        def record(req: RecordedMessage, reply: dict[str, Any], outcome: Plan | StepoptError, wall_ms: float) -> None:
+    with Recorder(output, info, references=references) as rec:
+        def record(req: RecordedMessage, reply: dict[str, Any], wall_ms: float) -> None:
             t = req.log_time
             rid = str(req.data.get("request_id"))
             rec.log(PLAN_REQUEST, req.data, t)
             rec.log(PLAN_REPLY, reply, t)
-            rec.log(SOLVE_STATS, solve_stats_message(t, rid, outcome, wall_ms), t)
-            if isinstance(outcome, Plan):
-                rec.log(FOOTSTEPS, footsteps_scene(t, outcome.footsteps, outcome.foot, outcome.committed, rid), t)
+            rec.log(SOLVE_STATS, solve_stats_message(t, rid, reply, wall_ms), t)
+            if reply_status(reply) == "ok":
+                try:
+                    rec.log(FOOTSTEPS, reply_footsteps_scene(t, reply), t)
+                except SceneError:
+                    pass  # a malformed plan is the diff's business, not the drawing's
 
-        return replay_messages(requests, replies, new_planner, tol, str(path), on_reply=record)
+        return replay_messages(requests, replies, replan, tol, str(path), on_reply=record)
 
 
-def run_replay(session: str | Path, report: str | Path | None = None, output: str | Path | None = None,
-               tolerances: str | Path | None = None,
-               planner_factory: PlannerFactory = default_planner_factory) -> tuple[int, ReplayResult]:
+def run_replay(session: str | Path, replanner_factory: ReplannerFactory, report: str | Path | None = None,
+               output: str | Path | None = None, tolerances: str | Path | None = None,
+               references: Registry | None = None) -> tuple[int, ReplayResult]:
     """What ``stepopt replay SESSION [--report diff.json] [-o result.mcap] [--tolerances FILE]`` does.
 
     Returns ``(exit code, result)``: 0 same, 1 different; writes the JSON report if asked.
@@ -362,7 +328,7 @@ def run_replay(session: str | Path, report: str | Path | None = None, output: st
     Raises:
         RecordingError: unreadable session or tolerances, or nothing to replay (exit code 2).
     """
-    result = replay_session(session, planner_factory, Tolerances.load(tolerances), output)
+    result = replay_session(session, replanner_factory, Tolerances.load(tolerances), output, references)
     if report is not None:
         try:
             Path(report).write_text(json.dumps(result.to_json(), indent=2) + "\n", encoding="utf-8")

@@ -5,13 +5,17 @@ Two families live in ``stepopt/record/schemas/``:
 - ``foxglove/<Name>.json``: Foxglove's well-known schemas (``foxglove.SceneUpdate``, ...),
   vendored unchanged at a pinned commit (see ``foxglove/README.md``); self-contained.
 - ``stepopt/<Name>.json``: stepopt's own (``stepopt.PlanRequest``, ...). Those of the plan
-  request and reply reference the wire protocol's schemas (``stepopt/schemas/protocol-*``)
-  by absolute ``$id``.
+  request and reply reference the wire protocol's schemas (``protocol-*.schema.json``, which
+  belong to the app layer, ``services/protocol/schemas``) by absolute ``$id``.
 
 A schema stored in an MCAP file must stand alone (a reader has nothing else), so
 :func:`bundled` embeds every schema it references, transitively, under ``$defs`` keyed
 by the referenced URI, each keeping its own ``$id`` — a JSON Schema 2020-12 *compound
 schema document*: references resolve inside the document, never over the network.
+Where the referenced schemas come from is the caller's: a :class:`referencing.Registry`
+(default :func:`formats_registry`, the library's file formats ``stepopt/schemas``: scene,
+plan, ...). The library does not know the wire protocol: a process that records plan
+requests and replies passes the protocol's registry (``services.recording.protocol_schemas``).
 
 The viewers (Foxglove, Lichtblick) ignore ``$defs``/``allOf``/``oneOf`` at object level
 and read only ``properties`` (see :mod:`stepopt.record.viewer`), so our schemas declare
@@ -32,13 +36,15 @@ from referencing import Registry, Resource
 from referencing.exceptions import Unresolvable
 from referencing.jsonschema import DRAFT202012
 
-from services.protocol.schemas import registry as protocol_registry
 from stepopt.record.errors import RecordingError
 
 SCHEMA_ENCODING = "jsonschema"
 """MCAP schema encoding of every recorded channel (``mcap.well_known.SchemaEncoding.JSONSchema``)."""
 MESSAGE_ENCODING = "json"
 """MCAP message encoding of every recorded channel (``mcap.well_known.MessageEncoding.JSON``)."""
+
+FORMATS_BASE_URI = "https://stepopt.dev/schemas/"
+"""Base URI under which :func:`formats_registry` holds each library format (``<base><file name>``)."""
 
 _FAMILIES = {"foxglove": "foxglove", "stepopt": "stepopt"}
 _NOT_SUBSCHEMAS = frozenset({"enum", "const", "default", "examples"})
@@ -72,6 +78,22 @@ def load_schema(name: str) -> dict[str, Any]:
     return schema
 
 
+def formats_registry() -> Registry:
+    """The library's file formats (``stepopt/schemas/*.schema.json``), each under ``FORMATS_BASE_URI + file name``
+    and its own ``$id``: what a recorded schema may reference without the app layer."""
+    reg: Registry = Registry()
+    for entry in resources.files("stepopt").joinpath("schemas").iterdir():
+        if not entry.name.endswith(".json"):
+            continue
+        contents = json.loads(entry.read_text(encoding="utf-8"))
+        resource = Resource.from_contents(contents, default_specification=DRAFT202012)
+        reg = reg.with_resource(FORMATS_BASE_URI + entry.name, resource)
+        own_id = contents.get("$id")
+        if isinstance(own_id, str) and own_id != FORMATS_BASE_URI + entry.name:
+            reg = reg.with_resource(own_id, resource)
+    return reg
+
+
 def iter_refs(schema: Any, base: str = "") -> Iterator[tuple[str, str]]:
     """Every ``(base URI, $ref)`` in ``schema``, the base following nested ``$id``s.
 
@@ -95,14 +117,14 @@ def iter_refs(schema: Any, base: str = "") -> Iterator[tuple[str, str]]:
 def bundled(schema: dict[str, Any], source: Registry | None = None) -> dict[str, Any]:
     """``schema`` with every schema it references (transitively) embedded under ``$defs``.
 
-    ``source`` holds the referable schemas (default: the wire protocol's,
-    :func:`services.protocol.schemas.registry`). References inside ``schema`` itself
-    (``#/...``) stay as they are; a self-contained schema comes back unchanged.
+    ``source`` holds the referable schemas (default: :func:`formats_registry`). References
+    inside ``schema`` itself (``#/...``) stay as they are; a self-contained schema comes back
+    unchanged.
 
     Raises:
         RecordingError: a reference names a schema that ``source`` does not hold.
     """
-    source = protocol_registry() if source is None else source
+    source = formats_registry() if source is None else source
     out = json.loads(json.dumps(schema))  # a deep copy the caller's dict never sees
     root = out.get("$id", "")
     defs: dict[str, Any] = out.setdefault("$defs", {})
@@ -117,8 +139,10 @@ def bundled(schema: dict[str, Any], source: Registry | None = None) -> dict[str,
             try:
                 contents = source.contents(uri)
             except (LookupError, Unresolvable):  # referencing's NoSuchResource is a KeyError
-                raise RecordingError(f"schema {schema.get('title')!r}: $ref {ref!r} names {uri}, "
-                                     "which is not a stepopt protocol schema") from None
+                raise RecordingError(f"schema {schema.get('title')!r}: $ref {ref!r} names {uri}, which the given "
+                                     "schema registry does not hold (plan requests and replies reference the wire "
+                                     "protocol's schemas: record them with services.recording.protocol_schemas())"
+                                     ) from None
             copy = json.loads(json.dumps(contents))
             copy["$id"] = uri
             copy.pop("$schema", None)
@@ -135,9 +159,14 @@ def encode_schema(schema: dict[str, Any]) -> bytes:
     return json.dumps(schema, separators=(",", ":"), ensure_ascii=False).encode("utf-8")
 
 
-def recorded_schema(name: str) -> bytes:
-    """The bytes to register for schema ``name``: the shipped schema, bundled, compact."""
-    return encode_schema(bundled(load_schema(name)))
+def recorded_schema(name: str, references: Registry | None = None) -> bytes:
+    """The bytes to register for schema ``name``: the shipped schema, bundled with what it references
+    (from ``references``, default :func:`formats_registry`), compact.
+
+    Raises:
+        RecordingError: unknown schema, or a reference ``references`` does not hold.
+    """
+    return encode_schema(bundled(load_schema(name), references))
 
 
 def unresolved_refs(schema: dict[str, Any]) -> list[str]:

@@ -44,6 +44,7 @@ from typing import Any, BinaryIO, Literal, Self
 
 import orjson
 from mcap.writer import CompressionType, Writer
+from referencing import Registry
 
 from stepopt.record.errors import RecordingError
 from stepopt.record.schemas import MESSAGE_ENCODING, SCHEMA_ENCODING, recorded_schema
@@ -140,17 +141,24 @@ class Recorder:
         params: Chunking, compression and queue limits.
         clock: Time source of ``log_time`` when :meth:`log` is given none [ns]; message
             ``timestamp`` fields must use the same clock.
+        references: The schemas the recorded schemas may reference, embedded in the file
+            (default: the library's formats, :func:`~stepopt.record.schemas.formats_registry`).
+            Plan requests and replies reference the wire protocol's: their recorder is given
+            ``services.recording.protocol_schemas()``.
 
     Raises:
         RecordingError: the file cannot be created.
     """
 
     def __init__(self, path: str | Path, session: SessionInfo, params: RecorderParams = RecorderParams(),
-                 clock: Callable[[], int] = time.time_ns) -> None:
+                 clock: Callable[[], int] = time.time_ns, references: Registry | None = None) -> None:
         self.path = Path(path)
         self.session = session
         self.params = params
         self._clock = clock
+        self._references = references
+        self._schema_bytes: dict[str, bytes] = {}  # schema name -> bundled schema, made on the producer side
+        self._schema_lock = threading.Lock()
         try:
             self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed by the writer thread
         except OSError as e:
@@ -171,7 +179,8 @@ class Recorder:
         self._high_water = 0
         self._chunk_opened: float | None = None  # writer thread only: monotonic time of the open chunk's first message
         try:  # header, session metadata and config: on disk before the first message, even if killed
-            self._writer = Writer(self._file, chunk_size=params.chunk_size, compression=_COMPRESSION[params.compression],
+            self._writer = Writer(self._file, chunk_size=params.chunk_size,
+                                  compression=_COMPRESSION[params.compression],
                                   enable_crcs=True, enable_data_crcs=True)
             self._writer.start(profile="", library=f"stepopt {session.stepopt_version}, "
                                                    f"mcap-python {importlib.metadata.version('mcap')}")
@@ -215,9 +224,13 @@ class Recorder:
 
         Raises:
             RecordingError: the recorder is closed, ``topic`` was used with another schema,
-                or the message is not JSON-serialisable.
+                its schema references one the recorder's ``references`` lack (first message
+                of the topic), or the message is not JSON-serialisable.
         """
-        known = self._schemas.setdefault(topic.name, topic.schema)
+        known = self._schemas.get(topic.name)
+        if known is None:
+            self._schema_of(topic.schema)  # bundled here: a missing reference fails the caller, not the writer
+            known = self._schemas.setdefault(topic.name, topic.schema)
         if known != topic.schema:
             raise RecordingError(f"topic {topic.name}: already recorded with schema {known}, not {topic.schema}")
         try:
@@ -227,6 +240,14 @@ class Recorder:
         t = self._clock() if log_time_ns is None else int(log_time_ns)
         return self._put(_Message(topic, t, t if publish_time_ns is None else int(publish_time_ns), data),
                          topic.name, 0.0 if topic.droppable else self.params.block_timeout)
+
+    def _schema_of(self, name: str) -> bytes:
+        """The bundled schema ``name`` (made once, on the first producer that needs it)."""
+        with self._schema_lock:
+            data = self._schema_bytes.get(name)
+            if data is None:
+                data = self._schema_bytes[name] = recorded_schema(name, self._references)
+            return data
 
     def attach(self, name: str, media_type: str, data: bytes, log_time_ns: int | None = None) -> bool:
         """Queue an attachment (a file kept in the session, e.g. a scene or an events script)."""
@@ -333,7 +354,7 @@ class Recorder:
                             schema = item.topic.schema
                             if schema not in schema_ids:
                                 schema_ids[schema] = writer.register_schema(schema, SCHEMA_ENCODING,
-                                                                            recorded_schema(schema))
+                                                                            self._schema_of(schema))
                             channels[name] = writer.register_channel(name, MESSAGE_ENCODING, schema_ids[schema])
                         seq = sequence.get(name, 0)
                         sequence[name] = seq + 1
@@ -359,7 +380,7 @@ class Recorder:
                         break
             writer.add_metadata(RECORDER_METADATA, self.stats.metadata())
             writer.finish()
-        except BaseException as e:  # noqa: BLE001 - kept for close(); producers must never see the thread die
+        except BaseException as e:
             with self._cond:
                 self._error = e
                 self._cond.notify_all()

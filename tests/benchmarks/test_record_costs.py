@@ -18,11 +18,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from services.recording import PlannerRecording, plan_reply_message, plan_request_message, protocol_schemas
 from stepopt.planner import FootstepPlanner
 from stepopt.planner.plan import Plan
 from stepopt.record import topics as T
-from stepopt.record.convert.footsteps import footsteps_scene
-from stepopt.record.convert.plans import plan_reply_message, plan_request_message, solve_stats_message
 from stepopt.record.convert.robot import frame_transforms, link_frames
 from stepopt.record.convert.state import Sole, robot_state_message
 from stepopt.record.session import SessionInfo
@@ -49,7 +48,8 @@ def _plan() -> tuple[Plan, Scene]:
 
 
 def plan_cost(directory: Path, n: int = PLANS, pace: float = 0.0) -> dict[str, float]:
-    """Producer-side time of recording one plan: request + reply + stats + footsteps SceneUpdate, built and queued.
+    """Producer-side time of recording one plan: request + reply + stats + footsteps SceneUpdate, built and queued
+    (:meth:`services.recording.PlannerRecording.call`, as the planner service records each query).
 
     ``pace`` [s] between plans (0: back to back, the writer thread competing for the GIL all along; the
     planner service answers a few plans per second).
@@ -58,15 +58,13 @@ def plan_cost(directory: Path, n: int = PLANS, pace: float = 0.0) -> dict[str, f
     committed = list(plan.footsteps[:4])
     samples = []
     idle = threading.Event()  # never set: its wait is the pacing
-    with Recorder(directory / "plans.mcap", SessionInfo.create("hrp2like")) as rec:
+    with Recorder(directory / "plans.mcap", SessionInfo.create("hrp2like"), references=protocol_schemas()) as rec:
+        recording = PlannerRecording(rec)
         for i in range(n):
             rid = f"r{i}"
             t0 = time.perf_counter()
             t = rec.now()
-            rec.log(T.PLAN_REQUEST, plan_request_message(scene, committed, rid), t)
-            rec.log(T.PLAN_REPLY, plan_reply_message(plan, rid, 1.0), t)
-            rec.log(T.SOLVE_STATS, solve_stats_message(t, rid, plan, 1.0), t)
-            rec.log(T.FOOTSTEPS, footsteps_scene(t, plan.footsteps, plan.foot, plan.committed, rid), t)
+            recording.call(plan_request_message(scene, committed, rid), plan_reply_message(plan, rid, 1.0), t, t, 1.0)
             samples.append((time.perf_counter() - t0) * 1e6)
             if pace:
                 idle.wait(pace)

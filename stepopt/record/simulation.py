@@ -1,0 +1,173 @@
+"""Recording a walk as it runs: the controller's topics, from the simulation's ``on_cycle`` callback.
+
+:class:`WalkRecording` is called after every control cycle with the simulation and the
+observation (:data:`stepopt.sim.runner.CycleCallback`; the Zenoh controller's
+``services.controller.run(on_cycle=...)`` passes the same) and records, on the controller's
+topics of :mod:`stepopt.record.topics`:
+
+- ``/stepopt/viz/robot`` once (the URDF's visuals as primitives), ``/stepopt/viz/obstacles``
+  at the first cycle and whenever the plant's obstacles change (a scripted move);
+- ``/stepopt/robot/state`` every ``state_period`` [s] of the walk (0: every cycle, 200 Hz);
+- ``/tf`` (Pinocchio forward kinematics of the measured configuration) and the measured
+  CoM, ZMP and support polygon on ``/stepopt/viz/com_zmp`` at their contract rates;
+- the planned CoM and ZMP lines (``/stepopt/viz/com_zmp``, entity ``planned``) each time
+  the loop follows a new plan: the pattern generator run over the plan's steps at
+  ``planned_dt`` [s] (about 20 ms per plan at 20 ms);
+- each landed step (``/stepopt/robot/steps`` and ``/stepopt/viz/executed``)
+  ``landing_delay`` after its touch-down, the measured sole against its footprint.
+
+Nothing is recorded before the walk starts (the first cycle). Times: ``time_ns(t)`` maps
+the walk's time ``t`` [s] to the recorder's clock [ns]: ``t0 + t`` for a simulation
+recorded alone (the file plays at the walk's speed), the recorder's wall clock when other
+processes record beside it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+
+from stepopt.geometry.footprint import FootSize
+from stepopt.geometry.obstacles import Obstacle
+from stepopt.record import topics as T
+from stepopt.record.convert.balance import com_zmp_scene, measured_balance_entity, planned_balance_entity
+from stepopt.record.convert.footsteps import executed_step_scene
+from stepopt.record.convert.obstacles import obstacles_scene
+from stepopt.record.convert.robot import frame_transforms, link_frames, robot_links_scene
+from stepopt.record.convert.state import executed_step_message, robot_state_from_measurement
+from stepopt.record.errors import RecordingError
+from stepopt.record.writer import Recorder
+
+if TYPE_CHECKING:
+    from stepopt.loop.observation import Observation
+    from stepopt.planner.plan import Plan
+    from stepopt.sim.runner import Simulation
+    from stepopt.walking.schedule import Schedule
+
+
+@dataclass(frozen=True)
+class WalkRecordingParams:
+    """What a walk recording keeps.
+
+    Attributes:
+        state_period: Least walk time between two ``/stepopt/robot/state`` messages [s] (0: every cycle).
+        tf_period: ... between two ``/tf`` messages [s] (0: no ``/tf``).
+        com_zmp_period: ... between two measured CoM/ZMP drawings [s] (0: none).
+        planned_dt: Sampling of the planned CoM and ZMP lines [s] (0: no planned lines).
+        landing_delay: A step is recorded as landed this long after its touch-down [s]
+            (the walking loop measures its landing error at the same time).
+    """
+
+    state_period: float = 0.0
+    tf_period: float = T.TF.period
+    com_zmp_period: float = T.COM_ZMP.period
+    planned_dt: float = 0.02
+    landing_delay: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("state_period", "tf_period", "com_zmp_period", "planned_dt", "landing_delay"):
+            v = getattr(self, name)
+            if not (v >= 0.0 and np.isfinite(v)):
+                raise RecordingError(f"walk recording: {name} = {v} must be a finite number >= 0 [s]")
+
+
+class WalkRecording:
+    """The controller's topics of one walk (module docstring); use as ``on_cycle``.
+
+    Args:
+        recorder: The session being written.
+        time_ns: Walk time [s] -> recorder clock [ns].
+        params: Rates and sampling.
+
+    Attributes:
+        cycles: Cycles seen. seconds: Wall time spent in :meth:`__call__` [s] (the recording's
+            cost on the control loop's thread).
+    """
+
+    def __init__(self, recorder: Recorder, time_ns: Callable[[float], int],
+                 params: WalkRecordingParams = WalkRecordingParams()) -> None:
+        self.recorder = recorder
+        self.time_ns = time_ns
+        self.params = params
+        self._state = replace(T.ROBOT_STATE, period=params.state_period)
+        self._tf = replace(T.TF, period=params.tf_period)
+        self._com_zmp = replace(T.COM_ZMP, period=params.com_zmp_period)
+        self._obstacles: tuple[Obstacle, ...] | None = None
+        self._plan: Plan | None = None
+        self._landed = 0
+        self._model: pin.Model | None = None
+        self._data: pin.Data | None = None
+        self._frames: list[int] = []
+        self._joint_names: list[str] = []
+        self.cycles = 0
+        self.seconds = 0.0
+
+    def __call__(self, sim: Simulation, obs: Observation) -> None:
+        c0 = time.perf_counter()
+        try:
+            self._cycle(sim, obs)
+        finally:
+            self.cycles += 1
+            self.seconds += time.perf_counter() - c0
+
+    def _start(self, sim: Simulation, t_ns: int) -> None:
+        robot = sim.robot
+        self._model = robot.model
+        self._data = robot.model.createData()
+        self._frames = link_frames(robot.model)
+        self._joint_names = list(robot.joint_names)
+        visual = pin.buildGeomFromUrdf(robot.model, str(robot.config.urdf_path), pin.GeometryType.VISUAL)
+        self.recorder.log(T.ROBOT_LINKS, robot_links_scene(t_ns, robot.model, visual), t_ns)
+
+    def _cycle(self, sim: Simulation, obs: Observation) -> None:
+        loop, rec, p = sim.loop, self.recorder, self.params
+        t_ns = self.time_ns(obs.t)
+        if self._model is None:
+            self._start(sim, t_ns)
+        obstacles = tuple(sim.plant.scene.obstacles)
+        if obstacles != self._obstacles:
+            self._obstacles = obstacles
+            rec.log(T.OBSTACLES, obstacles_scene(t_ns, obstacles), t_ns)
+        plan = loop.current_plan
+        if plan is not None and plan is not self._plan:
+            self._plan = plan
+            if p.planned_dt > 0.0:
+                self._planned(sim, plan, t_ns)
+        sample = loop.sample
+        if sample is not None and rec.due(self._state, t_ns):
+            rec.log(T.ROBOT_STATE, robot_state_from_measurement(t_ns, obs, self._joint_names, sample), t_ns)
+        if p.tf_period > 0.0 and rec.due(self._tf, t_ns):
+            assert self._model is not None and self._data is not None
+            pin.framesForwardKinematics(self._model, self._data, obs.q)
+            rec.log(T.TF, frame_transforms(t_ns, self._model, self._data, self._frames), t_ns)
+        if p.com_zmp_period > 0.0 and rec.due(self._com_zmp, t_ns):
+            rec.log(T.COM_ZMP, com_zmp_scene(measured_balance_entity(t_ns, obs.com, obs.zmp, obs.support)), t_ns)
+        if loop.pg is not None:
+            self._land(loop.pg.schedule, obs)
+
+    def _planned(self, sim: Simulation, plan: Plan, t_ns: int) -> None:
+        """The planned CoM and ZMP of ``plan`` from the start stance (pattern generator at ``planned_dt``)."""
+        from stepopt.walking import generate_walk
+
+        loop = sim.loop
+        gait = replace(loop.config.gait, dt=self.params.planned_dt)
+        walk = generate_walk(loop.start_stance, list(plan.footsteps), gait)
+        self.recorder.log(T.COM_ZMP, com_zmp_scene(planned_balance_entity(t_ns, walk.com, walk.zmp_ref)), t_ns)
+
+    def _land(self, schedule: Schedule, obs: Observation) -> None:
+        """Record the steps whose touch-down was at least ``landing_delay`` ago (in order, once each)."""
+        td = schedule.touch_down
+        while self._landed < schedule.n and obs.t >= td[self._landed] + self.params.landing_delay - 1e-9:
+            i = self._landed
+            step = schedule.steps[i]
+            measured = obs.sole(step.side).xy_yaw
+            t_ns = self.time_ns(obs.t)
+            self.recorder.log(T.EXECUTED_STEPS, executed_step_message(t_ns, obs.t, i, step, measured), t_ns)
+            foot = self._plan.foot if self._plan is not None else FootSize()
+            self.recorder.log(T.EXECUTED, executed_step_scene(t_ns, i, step.side, measured, foot), t_ns)
+            self._landed += 1
