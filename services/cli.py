@@ -16,7 +16,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from services.commands import bench, demo, plan, validate
+from services.commands import bench, demo, plan, replay, report, validate
 from services.commands.output import Exit, Parser, code_line, error, guarded
 
 DESCRIPTION = """\
@@ -69,6 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
     validate.add_parser(sub)
     demo.add_parser(sub)
     bench.add_parser(sub)
+    replay.add_parser(sub)
+    report.add_parser(sub)
     for name, (_, _, text) in DELEGATED.items():
         sub.add_parser(name, help=f"{text} [--help]", add_help=False)
     sub.add_parser("serve", help="run a process: serve planner|router|controller [--help]", add_help=False)

@@ -33,7 +33,7 @@ import itertools
 import logging
 import threading
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict
 from pathlib import Path
@@ -57,6 +57,11 @@ from stepopt.record.writer import Recorder, RecorderParams
 from stepopt.scene import Scene
 
 log = logging.getLogger("stepopt.service.recording")
+
+PLANNER_TOPICS = (T.PLAN_REQUEST, T.PLAN_REPLY, T.SOLVE_STATS, T.FOOTSTEPS, T.LOG)
+"""The topics a planner records."""
+CONTROLLER_TOPICS = (T.ROBOT_STATE, T.TF, T.COM_ZMP, T.OBSTACLES, T.ROBOT_LINKS, T.EXECUTED, T.EXECUTED_STEPS, T.LOG)
+"""The topics :class:`stepopt.record.simulation.WalkRecording` records."""
 
 LOGGER = "stepopt"
 """The logger whose records a recording process forwards to ``/stepopt/log`` (every stepopt logger)."""
@@ -260,7 +265,8 @@ def robot_name(robot: Any = None) -> str:
 @contextmanager
 def open_recording(path: str | Path, role: str, config: Mapping[str, Any], robot: str = "hrp2like",
                    clock: Callable[[], int] = time.time_ns, params: RecorderParams = RecorderParams(),
-                   extra: Mapping[str, str] | None = None, forward_logs: bool = True) -> Iterator[Recorder]:
+                   extra: Mapping[str, str] | None = None, forward_logs: bool = True,
+                   topics: Iterable[T.Topic] = PLANNER_TOPICS) -> Iterator[Recorder]:
     """A session being written to ``path``, closed (summary, CRCs) when the block ends, also on an error.
 
     Args:
@@ -272,12 +278,18 @@ def open_recording(path: str | Path, role: str, config: Mapping[str, Any], robot
         params: Chunking and queue limits.
         extra: More metadata strings.
         forward_logs: Forward the ``stepopt`` loggers' records (INFO and above) to ``/stepopt/log``.
+        topics: Topics whose schemas are bundled at once (the first message of another costs a few ms).
 
     Raises:
         RecordingError: the file cannot be created or finished.
     """
     info = SessionInfo.create(robot, config, role=role, extra=extra)
     recorder = Recorder(path, info, params, clock=clock, references=protocol_schemas())
+    try:
+        recorder.prepare(topics)
+    except BaseException:
+        recorder.close()
+        raise
     handler = RecorderLogHandler(recorder) if forward_logs else None
     logger = logging.getLogger(LOGGER)
     if handler is not None:

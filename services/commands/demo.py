@@ -6,7 +6,8 @@
 3. walk a scene whose goal moves while walking, in PyBullet (DIRECT), the controller
    asking that service for plans (skip with ``--no-walk``).
 
-Each part prints one line on stdout; progress goes to stderr.
+Everything is recorded to ``out/demo.mcap`` (``--record FILE``, ``--no-record``): the plans
+of all three parts, and the walk. Each part prints one line on stdout; progress goes to stderr.
 """
 
 from __future__ import annotations
@@ -37,6 +38,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     pd.add_argument("--no-service", action="store_true", help="only plan in this process (no Zenoh, no walk)")
     pd.add_argument("--no-walk", action="store_true", help="skip the PyBullet walk")
     pd.add_argument("--json", metavar="FILE", help="also write the figures of every part as JSON to FILE")
+    pd.add_argument("--record", metavar="FILE.mcap", default=None,
+                    help="the session file (default DIR/demo.mcap next to the picture): every plan request and "
+                         "reply, and the walk; open it in Foxglove or Lichtblick with docs/foxglove_layout.json")
+    pd.add_argument("--no-record", action="store_true", help="record nothing")
     pd.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     pd.set_defaults(func=run)
 
@@ -62,18 +67,44 @@ def picture_path(out: str) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    """The three parts (see the module docstring); each prints its line."""
+    """The three parts (see the module docstring); each prints its line; the session is recorded."""
+    out = picture_path(args.out)
+    if args.json:
+        writable(args.json, "--json")
+    if args.no_record:
+        return _run(args, out, None)
+    from services.recording import open_recording, record_path, session_config
+    from stepopt.record.errors import RecordingError
+
+    target = args.record or str(out.parent / "demo.mcap")
+    try:
+        path = record_path(str(writable(target, "--record")))
+        assert path is not None
+        with open_recording(path, "demo", session_config(demo={"scene": args.scene, "walk": not args.no_walk})) as rec:
+            code = _run(args, out, rec)
+    except RecordingError as exc:
+        raise CommandError(Exit.OUTPUT, "output", str(exc), "--record") from None
+    n = sum(rec.stats.written.values())
+    print(f"session    {path}: {n} messages, {path.stat().st_size / 1e6:.1f} MB. Open it in Foxglove or Lichtblick "
+          "(Open local file), then Layouts > Import docs/foxglove_layout.json; or: stepopt report "
+          f"{path} -o {path.parent / 'report'}; stepopt replay {path}", flush=True)
+    return code
+
+
+def _run(args: argparse.Namespace, out: Path, rec: Any) -> int:
     from stepopt.planner import FootstepPlanner
     from stepopt.plot import plot_plan
     from stepopt.scene import load_scene
 
     progress = Progress("demo", enabled=not args.quiet)
-    out = picture_path(args.out)
-    if args.json:
-        writable(args.json, "--json")
     scene_path = Path(args.scene) if args.scene else repo_file("models/scenes/example.json")
     scene = load_scene(scene_path)
-    planner = FootstepPlanner()
+    footsteps = FootstepPlanner()
+    planner: Any = footsteps
+    if rec is not None:
+        from services.recording import PlannerRecording, RecordingPlanner
+
+        planner = RecordingPlanner(footsteps, PlannerRecording(rec, "demo"), client_id="demo")
     with progress.phase("planning the example scene (cold: path, step count, solve, verification)"):
         plan = planner.plan(scene)
     s = plan.stats
@@ -93,20 +124,20 @@ def run(args: argparse.Namespace) -> int:
           f"({warm.stats.solver}, {warm.stats.iterations} it, warm={warm.stats.warm}, verified={warm.stats.verified})",
           flush=True)
     try:
-        plot_plan(scene, list(plan.footsteps), out, margins=planner.config.margins)
+        plot_plan(scene, list(plan.footsteps), out, margins=footsteps.config.margins)
     except OSError as exc:
         raise CommandError(Exit.OUTPUT, "output", f"cannot write {out}: {exc.strerror}", "--out") from None
     print(f"plot       {out}", flush=True)
     report["plot"] = str(out)
     if not args.no_service:
-        report.update(_demo_service(scene_path, walk=not args.no_walk, progress=progress))
+        report.update(_demo_service(scene_path, walk=not args.no_walk, progress=progress, rec=rec))
     if args.json:
         write_json(args.json, report)
     return Exit.OK
 
 
-def _demo_service(scene_path: Path, walk: bool, progress: Progress) -> dict[str, Any]:
-    """Parts 2 and 3 of the demo: the planner service on loopback, queried, then walked with."""
+def _demo_service(scene_path: Path, walk: bool, progress: Progress, rec: Any = None) -> dict[str, Any]:
+    """Parts 2 and 3 of the demo: the planner service on loopback, queried, then walked with (recorded to ``rec``)."""
     import_pybullet_quietly()  # before services.controller imports it
     from services.client import PlannerClient
     from services.commands.simulate import progress_callback
@@ -119,7 +150,12 @@ def _demo_service(scene_path: Path, walk: bool, progress: Progress) -> dict[str,
     report: dict[str, Any] = {}
     endpoint = free_endpoint()
     service_cfg = ServiceConfig(zenoh=ZenohConfig(mode="peer", listen=(endpoint,), connect=()), log_level="WARNING")
-    with PlannerService(service_cfg), PlannerClient(ZenohConfig(connect=(endpoint,))) as client:
+    recording = None
+    if rec is not None:
+        from services.recording import PlannerRecording
+
+        recording = PlannerRecording(rec, "service")
+    with PlannerService(service_cfg, recording), PlannerClient(ZenohConfig(connect=(endpoint,))) as client:
         if not client.wait_ready(10.0):
             raise CommandError(Exit.UNAVAILABLE, "unavailable", f"planner service on {endpoint} not ready")
         scene = json.loads(scene_path.read_text())
@@ -152,9 +188,15 @@ def _demo_service(scene_path: Path, walk: bool, progress: Progress) -> dict[str,
         events = repo_file("models/scenes/sim_goal_moving.events.json")
         config = SimConfig()
         progress.line(f"walking {walk_scene.name} in PyBullet (about 15 s)")
+        on_cycle = progress_callback(progress, config.max_time)
+        if rec is not None:
+            from services.commands.simulate import chain
+            from stepopt.record.simulation import WalkRecording
+
+            on_cycle = chain(on_cycle, WalkRecording(rec, lambda t: rec.now()))  # type: ignore[assignment]
         try:
             summary = walk_with_service(str(walk_scene), str(events), config, ZenohConfig(connect=(endpoint,)),
-                                        timeout=30.0, on_cycle=progress_callback(progress, config.max_time))
+                                        timeout=30.0, on_cycle=on_cycle)
         finally:
             progress.close()
         print(f"walk       {walk_scene.name} (goal moved at 3 s and 5.5 s), PyBullet DIRECT, plans over Zenoh: "

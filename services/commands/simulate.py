@@ -8,13 +8,15 @@
 Progress (simulated time, step k of n) goes to stderr; stdout gets a one-line summary, or the
 summary JSON (:class:`stepopt.loop.summary.Summary`) with ``--format json``; ``--json FILE``
 writes the JSON to a file. ``--video walk.mp4|walk.gif`` renders the walk headless from a
-camera that follows the robot.
+camera that follows the robot. ``--record walk.mcap`` records the session (the controller's
+topics and every plan request and reply, on the walk's clock: :mod:`services.walk_recording`).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import math
 import sys
 import time
@@ -36,6 +38,7 @@ from services.commands.common import (
 from services.commands.output import CommandError, Exit, Parser, add_output_options, emit, epilog, writable
 from services.commands.progress import Progress
 from stepopt.errors import InfeasibleError
+from stepopt.record.errors import RecordingError
 
 DESCRIPTION = """\
 Walk a scene in PyBullet and summarise the run. By default the planner service is started as a child process \
@@ -47,7 +50,9 @@ EXAMPLES = """examples:
   stepopt simulate models/scenes/sim_holes.json
   stepopt simulate models/scenes/sim_bar_moved.json --script models/scenes/sim_bar_moved.events.json \\
       --video walk.gif --video-speed 2
-  stepopt simulate scene.json --robot-config kid.robot.toml --inprocess --format json"""
+  stepopt simulate scene.json --robot-config kid.robot.toml --inprocess --format json
+  stepopt simulate models/scenes/sim_bar_moved.json --script models/scenes/sim_bar_moved.events.json \\
+      --record walk.mcap && stepopt report walk.mcap -o report/"""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -76,6 +81,10 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--video-speed", type=float, default=1.0, metavar="X",
                       help="playback speed: 2 plays the walk twice as fast (fewer frames, smaller file)")
     view.add_argument("--video-size", default="320x240", metavar="WxH", help="video frame size in pixels (320x240)")
+    from services.recording import add_record_option
+
+    add_record_option(view, "robot state, tf, CoM/ZMP, obstacles, landed steps, plan requests and replies, log; "
+                            "on the walk's clock")
     return p
 
 
@@ -164,22 +173,51 @@ def make_video(args: argparse.Namespace, scene: Any) -> Any:
         raise CommandError(Exit.OUTPUT, "output", str(exc), "--video") from None
 
 
+def make_recording(args: argparse.Namespace, scene: Any, robot: Any) -> Any:
+    """The :class:`~services.walk_recording.SimulateRecording` of ``--record`` (or ``None``); exit 4 on a bad path."""
+    if not args.record:
+        return None
+    from services.recording import record_path, robot_name, session_config
+    from services.walk_recording import SimulateRecording
+    from stepopt.config import read_toml
+    from stepopt.planner import PlannerConfig
+    from stepopt.record.errors import RecordingError
+
+    try:
+        path = record_path(str(writable(args.record, "--record")))
+    except RecordingError as exc:
+        raise CommandError(Exit.OUTPUT, "output", str(exc), "--record") from None
+    assert path is not None
+    table = read_toml(args.config) if args.config else {}
+    wholebody = table.pop("wholebody", {})
+    events = json.loads(Path(args.script).read_text(encoding="utf-8")) if args.script else []
+    config = session_config(table, wholebody, str(Path(args.robot_config).resolve()) if args.robot_config else None,
+                            resolved=PlannerConfig.from_dict(table, "config"), scene=scene.to_json(), events=events,
+                            simulate={"scene_file": str(args.scene), "script": args.script,
+                                      "inprocess": bool(args.inprocess), "max_time": args.max_time})
+    from stepopt.robot import RobotConfig, default_config_path
+
+    urdf = robot.config.urdf_path if robot is not None else RobotConfig.from_toml(default_config_path()).urdf_path
+    return SimulateRecording(path, config, robot_name(robot), urdf=Path(urdf))
+
+
 def _run_inprocess(args: argparse.Namespace, config: Any, scene: Any, robot: Any, planning: tuple[Any, Any],
-                   on_cycle: Any) -> dict[str, Any]:
+                   on_cycle: Any, recording: Any = None) -> dict[str, Any]:
     from stepopt.loop import InProcessPlanner
     from stepopt.loop.events import load_events
     from stepopt.planning import GoalPlanner
     from stepopt.sim.runner import Simulation
 
     events = load_events(args.script, scene) if args.script else ()
-    planner = InProcessPlanner(planner=GoalPlanner(planning[0], wholebody=planning[1]))
+    goal_planner = GoalPlanner(planning[0], wholebody=planning[1])
+    planner = InProcessPlanner(planner=goal_planner if recording is None else recording.planner(goal_planner))
     sim = Simulation(scene, planner, events, config, robot=robot, gui=args.gui, on_cycle=on_cycle,
                      plan_timeout=args.timeout)
     return sim.run().to_json()
 
 
 def _run_with_service(args: argparse.Namespace, config: Any, scene: Any, robot: Any, progress: Progress,
-                      on_cycle: Any) -> dict[str, Any]:
+                      on_cycle: Any, recording: Any = None) -> dict[str, Any]:
     from services.controller import run
     from services.launch import ChildService
     from services.zenoh_session import ZenohConfig
@@ -192,6 +230,8 @@ def _run_with_service(args: argparse.Namespace, config: Any, scene: Any, robot: 
         child_args += ["--robot-config", str(Path(args.robot_config).resolve())]
     if args.config:
         child_args += ["--planner-config", str(Path(args.config).resolve())]
+    if recording is not None:
+        child_args += recording.child_args()
     with contextlib.ExitStack() as stack:
         with progress.phase("starting the planner service"):
             planner = stack.enter_context(ChildService("planner", "planner", child_args, ready_timeout=args.timeout))
@@ -216,32 +256,55 @@ def simulate(args: argparse.Namespace) -> int:
         writable(args.json, "--json")
     config = SimConfig() if args.max_time is None else SimConfig(max_time=args.max_time)
     video = make_video(args, scene)
-    on_cycle = chain(progress_callback(progress, config.max_time), video)
+    recording = make_recording(args, scene, robot)
     try:
-        if args.gui:
-            with stdout_to_stderr():  # PyBullet's GUI prints on stdout
-                summary = _dispatch(args, config, scene, robot, planning, progress, on_cycle)
-        else:
-            summary = _dispatch(args, config, scene, robot, planning, progress, on_cycle)
-    except InfeasibleError as exc:
-        raise InfeasibleError(explain_infeasible(exc.reason, scene)) from None
-    finally:
-        progress.close()
-        if video is not None:
-            video.close()
+        with recording if recording is not None else contextlib.nullcontext():
+            on_cycle = chain(progress_callback(progress, config.max_time), video,
+                             recording.on_cycle if recording is not None else None)
+            try:
+                if args.gui:
+                    with stdout_to_stderr():  # PyBullet's GUI prints on stdout
+                        summary = _dispatch(args, config, scene, robot, planning, progress, on_cycle, recording)
+                else:
+                    summary = _dispatch(args, config, scene, robot, planning, progress, on_cycle, recording)
+            except InfeasibleError as exc:
+                raise InfeasibleError(explain_infeasible(exc.reason, scene)) from None
+            finally:
+                progress.close()
+                if video is not None:
+                    video.close()
+    except RecordingError as exc:
+        raise CommandError(Exit.OUTPUT, "output", str(exc), "--record") from None
     if video is not None:
         progress.line(f"video {args.video}: {video.writer.frames} frames at {video.params.fps:g} fps, "
                       f"{video.params.speed:g}x speed (rendering took {video.render_s:.1f} s)")
+    if recording is not None:
+        summary["recording"] = recording_summary(recording, summary)
+        r = summary["recording"]
+        progress.line(f"session {args.record}: {r['messages']} messages, {r['bytes'] / 1e6:.1f} MB, recording cost "
+                      f"{r['cost_per_cycle_us']:.0f} us per control cycle; open it in Foxglove or Lichtblick with "
+                      "docs/foxglove_layout.json, or: stepopt report " + str(args.record) + " -o DIR")
     emit(summary_line(args.scene, summary, config.max_time), summary, args)
     return Exit.OK
 
 
+def recording_summary(recording: Any, summary: dict[str, Any]) -> dict[str, Any]:
+    """The summary's ``recording`` entry: the file, what it holds, what recording cost the control loop."""
+    stats = recording.recorder.stats
+    cycles = max(recording.walk.cycles, 1)
+    return {"file": str(recording.path), "messages": sum(stats.written.values()),
+            "dropped": sum(stats.dropped.values()),
+            "bytes": recording.path.stat().st_size, "merged_from_planner": recording.merged,
+            "cost_s": recording.cost_s, "cost_per_cycle_us": 1e6 * recording.walk.seconds / cycles,
+            "cost_fraction_of_wall": recording.cost_s / summary["wall_time_s"] if summary.get("wall_time_s") else None}
+
+
 def _dispatch(args: argparse.Namespace, config: Any, scene: Any, robot: Any, planning: tuple[Any, Any],
-              progress: Progress, on_cycle: Any) -> dict[str, Any]:
+              progress: Progress, on_cycle: Any, recording: Any = None) -> dict[str, Any]:
     if args.inprocess:
         progress.line("planning in this process; waiting for the first plan")
-        return _run_inprocess(args, config, scene, robot, planning, on_cycle)
-    return _run_with_service(args, config, scene, robot, progress, on_cycle)
+        return _run_inprocess(args, config, scene, robot, planning, on_cycle, recording)
+    return _run_with_service(args, config, scene, robot, progress, on_cycle, recording)
 
 
 def simulate_main(argv: list[str] | None = None) -> int:

@@ -11,8 +11,11 @@ topics of :mod:`stepopt.record.topics`:
 - ``/tf`` (Pinocchio forward kinematics of the measured configuration) and the measured
   CoM, ZMP and support polygon on ``/stepopt/viz/com_zmp`` at their contract rates;
 - the planned CoM and ZMP lines (``/stepopt/viz/com_zmp``, entity ``planned``) each time
-  the loop follows a new plan: the pattern generator run over the plan's steps at
-  ``planned_dt`` [s] (about 20 ms per plan at 20 ms);
+  the loop follows a new plan and every ``planned_period`` [s]: the whole planned ZMP
+  reference (the pattern generator's, :attr:`~stepopt.walking.PatternGenerator.zmp_reference`:
+  its knots and ``ZMP_SUBDIVISIONS`` points between two), and the CoM the pattern generator
+  planned so far, sampled every ``planned_dt`` [s] (its future is not computed: running the
+  preview controller over a whole plan costs ~0.2 s, 4 % of a 25 s walk per plan);
 - each landed step (``/stepopt/robot/steps`` and ``/stepopt/viz/executed``)
   ``landing_delay`` after its touch-down, the measured sole against its footprint.
 
@@ -38,15 +41,19 @@ from stepopt.record import topics as T
 from stepopt.record.convert.balance import com_zmp_scene, measured_balance_entity, planned_balance_entity
 from stepopt.record.convert.footsteps import executed_step_scene
 from stepopt.record.convert.obstacles import obstacles_scene
-from stepopt.record.convert.robot import frame_transforms, link_frames, robot_links_scene
+from stepopt.record.convert.robot import frame_names, frame_transforms, link_frames, robot_links_scene
 from stepopt.record.convert.state import executed_step_message, robot_state_from_measurement
 from stepopt.record.errors import RecordingError
 from stepopt.record.writer import Recorder
+
+ZMP_SUBDIVISIONS = 4
+"""Points of the planned ZMP line between two knots of the reference (a smoothstep: 4 are within 1 mm)."""
 
 if TYPE_CHECKING:
     from stepopt.loop.observation import Observation
     from stepopt.planner.plan import Plan
     from stepopt.sim.runner import Simulation
+    from stepopt.walking import PatternGenerator
     from stepopt.walking.schedule import Schedule
 
 
@@ -58,7 +65,9 @@ class WalkRecordingParams:
         state_period: Least walk time between two ``/stepopt/robot/state`` messages [s] (0: every cycle).
         tf_period: ... between two ``/tf`` messages [s] (0: no ``/tf``).
         com_zmp_period: ... between two measured CoM/ZMP drawings [s] (0: none).
-        planned_dt: Sampling of the planned CoM and ZMP lines [s] (0: no planned lines).
+        planned_dt: Sampling of the planned CoM line [s] (0: no planned lines).
+        planned_period: Least walk time between two drawings of the planned lines besides the one
+            of each new plan [s] (0: only on a new plan).
         landing_delay: A step is recorded as landed this long after its touch-down [s]
             (the walking loop measures its landing error at the same time).
     """
@@ -66,11 +75,12 @@ class WalkRecordingParams:
     state_period: float = 0.0
     tf_period: float = T.TF.period
     com_zmp_period: float = T.COM_ZMP.period
-    planned_dt: float = 0.02
+    planned_dt: float = 0.1
+    planned_period: float = 1.0
     landing_delay: float = 0.1
 
     def __post_init__(self) -> None:
-        for name in ("state_period", "tf_period", "com_zmp_period", "planned_dt", "landing_delay"):
+        for name in ("state_period", "tf_period", "com_zmp_period", "planned_dt", "planned_period", "landing_delay"):
             v = getattr(self, name)
             if not (v >= 0.0 and np.isfinite(v)):
                 raise RecordingError(f"walk recording: {name} = {v} must be a finite number >= 0 [s]")
@@ -97,12 +107,16 @@ class WalkRecording:
         self._state = replace(T.ROBOT_STATE, period=params.state_period)
         self._tf = replace(T.TF, period=params.tf_period)
         self._com_zmp = replace(T.COM_ZMP, period=params.com_zmp_period)
+        self._planned_com: list[np.ndarray] = []
+        self._next_trail = 0.0
+        self._next_planned = 0.0
         self._obstacles: tuple[Obstacle, ...] | None = None
         self._plan: Plan | None = None
         self._landed = 0
         self._model: pin.Model | None = None
         self._data: pin.Data | None = None
         self._frames: list[int] = []
+        self._frame_names: list[str] = []
         self._joint_names: list[str] = []
         self.cycles = 0
         self.seconds = 0.0
@@ -120,6 +134,7 @@ class WalkRecording:
         self._model = robot.model
         self._data = robot.model.createData()
         self._frames = link_frames(robot.model)
+        self._frame_names = frame_names(robot.model, self._frames)
         self._joint_names = list(robot.joint_names)
         visual = pin.buildGeomFromUrdf(robot.model, str(robot.config.urdf_path), pin.GeometryType.VISUAL)
         self.recorder.log(T.ROBOT_LINKS, robot_links_scene(t_ns, robot.model, visual), t_ns)
@@ -133,31 +148,38 @@ class WalkRecording:
         if obstacles != self._obstacles:
             self._obstacles = obstacles
             rec.log(T.OBSTACLES, obstacles_scene(t_ns, obstacles), t_ns)
-        plan = loop.current_plan
-        if plan is not None and plan is not self._plan:
-            self._plan = plan
-            if p.planned_dt > 0.0:
-                self._planned(sim, plan, t_ns)
         sample = loop.sample
+        plan = loop.current_plan
+        if p.planned_dt > 0.0 and sample is not None and loop.pg is not None:
+            if obs.t >= self._next_trail - 1e-9:
+                self._planned_com.append(np.asarray(sample.com, dtype=float).copy())
+                self._next_trail = obs.t + p.planned_dt
+            new_plan = plan is not None and plan is not self._plan
+            if new_plan or (p.planned_period > 0.0 and obs.t >= self._next_planned - 1e-9):
+                self._planned(loop.pg, t_ns)
+                self._next_planned = obs.t + p.planned_period
+        self._plan = plan
         if sample is not None and rec.due(self._state, t_ns):
             rec.log(T.ROBOT_STATE, robot_state_from_measurement(t_ns, obs, self._joint_names, sample), t_ns)
         if p.tf_period > 0.0 and rec.due(self._tf, t_ns):
             assert self._model is not None and self._data is not None
             pin.framesForwardKinematics(self._model, self._data, obs.q)
-            rec.log(T.TF, frame_transforms(t_ns, self._model, self._data, self._frames), t_ns)
+            rec.log(T.TF, frame_transforms(t_ns, self._model, self._data, self._frames, self._frame_names), t_ns)
         if p.com_zmp_period > 0.0 and rec.due(self._com_zmp, t_ns):
             rec.log(T.COM_ZMP, com_zmp_scene(measured_balance_entity(t_ns, obs.com, obs.zmp, obs.support)), t_ns)
         if loop.pg is not None:
             self._land(loop.pg.schedule, obs)
 
-    def _planned(self, sim: Simulation, plan: Plan, t_ns: int) -> None:
-        """The planned CoM and ZMP of ``plan`` from the start stance (pattern generator at ``planned_dt``)."""
-        from stepopt.walking import generate_walk
-
-        loop = sim.loop
-        gait = replace(loop.config.gait, dt=self.params.planned_dt)
-        walk = generate_walk(loop.start_stance, list(plan.footsteps), gait)
-        self.recorder.log(T.COM_ZMP, com_zmp_scene(planned_balance_entity(t_ns, walk.com, walk.zmp_ref)), t_ns)
+    def _planned(self, pg: PatternGenerator, t_ns: int) -> None:
+        """The planned ZMP reference (whole) and the planned CoM so far, as the entity ``planned``."""
+        ref = pg.zmp_reference
+        knots = np.asarray(ref.t, dtype=float)
+        s = np.linspace(0.0, 1.0, ZMP_SUBDIVISIONS + 1)[:-1]
+        t = np.append((knots[:-1, None] + s[None, :] * np.diff(knots)[:, None]).ravel(), knots[-1])
+        zmp = ref(np.unique(t))
+        com = np.array(self._planned_com) if len(self._planned_com) >= 2 else np.repeat(
+            np.asarray(pg.sample().com, dtype=float)[None, :], 2, axis=0)
+        self.recorder.log(T.COM_ZMP, com_zmp_scene(planned_balance_entity(t_ns, com, zmp)), t_ns)
 
     def _land(self, schedule: Schedule, obs: Observation) -> None:
         """Record the steps whose touch-down was at least ``landing_delay`` ago (in order, once each)."""

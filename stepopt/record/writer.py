@@ -37,7 +37,7 @@ import importlib.metadata
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO, Literal, Self
@@ -68,6 +68,10 @@ class RecorderParams:
         max_queue_bytes: Encoded messages waiting for the writer thread, at most [bytes].
         max_queue_messages: ... and at most this many.
         block_timeout: Longest wait for room of a non-droppable topic when the queue is full [s].
+        wake_interval: The writer thread takes what is queued once the oldest message has waited this
+            long [s] ...
+        wake_bytes: ... or once this much is queued [bytes]: producers do not wake it for every message
+            (a thread switch per message costs the 200 Hz control loop more than the writing).
     """
 
     chunk_size: int = 64 * 1024
@@ -76,15 +80,18 @@ class RecorderParams:
     max_queue_bytes: int = 64 * 1024 * 1024
     max_queue_messages: int = 100_000
     block_timeout: float = 0.05
+    wake_interval: float = 0.05
+    wake_bytes: int = 256 * 1024
 
     def __post_init__(self) -> None:
         if self.compression not in _COMPRESSION:
             raise RecordingError(f"compression {self.compression!r}: expected one of {sorted(_COMPRESSION)}")
-        for name in ("chunk_size", "max_queue_bytes", "max_queue_messages"):
+        for name in ("chunk_size", "max_queue_bytes", "max_queue_messages", "wake_bytes"):
             if getattr(self, name) <= 0:
                 raise RecordingError(f"{name} = {getattr(self, name)}: must be > 0")
-        if self.flush_interval <= 0 or self.block_timeout < 0:
-            raise RecordingError("flush_interval must be > 0 [s] and block_timeout >= 0 [s]")
+        if self.flush_interval <= 0 or self.block_timeout < 0 or not 0 < self.wake_interval <= self.flush_interval:
+            raise RecordingError("flush_interval must be > 0 [s], block_timeout >= 0 [s] and wake_interval in "
+                                 "(0, flush_interval] [s]")
 
 
 @dataclass(frozen=True)
@@ -166,6 +173,7 @@ class Recorder:
         self._cond = threading.Condition()
         self._queue: deque[_Message | _Attachment] = deque()
         self._queued_bytes = 0
+        self._first_queued = 0.0  # monotonic time the oldest queued item arrived
         self._closing = False
         self._error: BaseException | None = None
         self._schemas: dict[str, str] = {}  # topic -> schema name, checked on the producer side
@@ -241,6 +249,15 @@ class Recorder:
         return self._put(_Message(topic, t, t if publish_time_ns is None else int(publish_time_ns), data),
                          topic.name, 0.0 if topic.droppable else self.params.block_timeout)
 
+    def prepare(self, topics: Iterable[Topic]) -> None:
+        """Bundle the schemas of ``topics`` now (else on each topic's first message: a few ms each).
+
+        Raises:
+            RecordingError: a schema references one the recorder's ``references`` lack.
+        """
+        for topic in topics:
+            self._schema_of(topic.schema)
+
     def _schema_of(self, name: str) -> bytes:
         """The bundled schema ``name`` (made once, on the first producer that needs it)."""
         with self._schema_lock:
@@ -270,10 +287,14 @@ class Recorder:
             if self._error is not None or not room():
                 self._dropped[key] = self._dropped.get(key, 0) + 1
                 return False
+            if not self._queue:
+                self._first_queued = time.monotonic()
+                self._cond.notify_all()  # the writer starts its wake_interval
             self._queue.append(item)
             self._queued_bytes += size
             self._high_water = max(self._high_water, self._queued_bytes)
-            self._cond.notify_all()
+            if self._queued_bytes >= p.wake_bytes or len(self._queue) >= p.max_queue_messages:
+                self._cond.notify_all()
         return True
 
     # --------------------------------------------------------------- status
@@ -316,14 +337,21 @@ class Recorder:
     # --------------------------------------------------------- writer thread
 
     def _take(self) -> list[_Message | _Attachment]:
-        """Everything queued; waits until there is something, the close, or the open chunk's deadline."""
+        """Everything queued, once the oldest item waited ``wake_interval``, ``wake_bytes`` are queued, the
+        recorder closes, or the open chunk's deadline comes (then maybe nothing)."""
+        p = self.params
         with self._cond:
-            while not self._queue and not self._closing:
-                timeout = None
-                if self._chunk_opened is not None:
-                    timeout = self._chunk_opened + self.params.flush_interval - time.monotonic()
-                    if timeout <= 0:
+            while not self._closing:
+                deadlines = []
+                if self._queue:
+                    if self._queued_bytes >= p.wake_bytes or len(self._queue) >= p.max_queue_messages:
                         break
+                    deadlines.append(self._first_queued + p.wake_interval)
+                if self._chunk_opened is not None:
+                    deadlines.append(self._chunk_opened + p.flush_interval)
+                timeout = min(deadlines) - time.monotonic() if deadlines else None
+                if timeout is not None and timeout <= 0:
+                    break
                 self._cond.wait(timeout)
             batch = list(self._queue)
             self._queue.clear()

@@ -26,18 +26,28 @@ def link_frames(model: pin.Model) -> list[int]:
     return [i for i, f in enumerate(model.frames) if f.type == pin.FrameType.BODY]
 
 
-def frame_transforms(t_ns: int, model: pin.Model, data: pin.Data, frames: Sequence[int]) -> dict[str, Any]:
+def frame_names(model: pin.Model, frames: Sequence[int]) -> list[str]:
+    """Names of the frame ids ``frames`` (to pass to :func:`frame_transforms` at every call)."""
+    return [model.frames[f].name for f in frames]
+
+
+def frame_transforms(t_ns: int, model: pin.Model, data: pin.Data, frames: Sequence[int],
+                     names: Sequence[str] | None = None) -> dict[str, Any]:
     """``world -> link`` for each frame id in ``frames`` as a ``foxglove.FrameTransforms`` (topic ``/tf``).
 
     Reads ``data.oMf``: call ``pin.framesForwardKinematics(model, data, q)`` first.
     A flat tree (every link a child of ``world``) is exact and costs one lookup per link.
+    ``names`` (:func:`frame_names`) saves looking them up: indexing ``model.frames`` or
+    ``data.oMf`` copies an element each time (~3 µs); this takes ~1 µs per link.
     """
     stamp = fx.stamp(t_ns)
+    placements = data.oMf.tolist()
+    names = frame_names(model, frames) if names is None else names
     out = []
-    for f in frames:
-        p = pin.SE3ToXYZQUAT(data.oMf[f])
-        out.append({"timestamp": stamp, "parent_frame_id": WORLD, "child_frame_id": model.frames[f].name,
-                    "translation": fx.vec3(p[0], p[1], p[2]), "rotation": fx.quat(p[3], p[4], p[5], p[6])})
+    for f, name in zip(frames, names, strict=True):
+        x, y, z, qx, qy, qz, qw = pin.SE3ToXYZQUAT(placements[f]).tolist()
+        out.append({"timestamp": stamp, "parent_frame_id": WORLD, "child_frame_id": name,
+                    "translation": {"x": x, "y": y, "z": z}, "rotation": {"x": qx, "y": qy, "z": qz, "w": qw}})
     return {"transforms": out}
 
 

@@ -1,0 +1,127 @@
+"""``stepopt simulate --record FILE.mcap``: one session file for a simulated walk and its planner.
+
+The session's clock is the walk's: ``t0 + t`` [ns] (``t0`` the wall time at the start, ``t``
+the simulated time), so the file plays at the walk's speed whatever the real-time factor.
+
+- The controller's topics come from :class:`stepopt.record.simulation.WalkRecording`, called
+  after every control cycle (``on_cycle``).
+- In process (``--inprocess``) the planner is a :class:`~services.recording.RecordingPlanner`
+  on the same recorder: a request is stamped with the walk time at which the loop asked for
+  it, its reply that plus the solve's wall time.
+- With the planner service (the default), the child service records its own queries
+  (``serve planner --record``, to a side file next to the session); when the walk is over
+  and the child stopped, its plan topics are merged into the session, each wall-clock time
+  mapped onto the walk's clock by the (wall time, walk time) pairs of the control cycles
+  (:class:`~services.recording.TimeMap`), and the side file is removed. A run killed before
+  the merge leaves the side file (``<session>.planner.mcap``) beside the session.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+from services.recording import (
+    CONTROLLER_TOPICS,
+    PLANNER_TOPICS,
+    PlannerRecording,
+    RecordingPlanner,
+    TimeMap,
+    merge_session,
+    open_recording,
+)
+from stepopt.record.errors import RecordingError
+from stepopt.record.simulation import WalkRecording, WalkRecordingParams
+from stepopt.record.writer import Recorder
+
+
+class SimulateRecording:
+    """The recording of one ``stepopt simulate`` run (module docstring). A context manager.
+
+    Args:
+        path: The session file.
+        config: Its ``config.json`` (:func:`services.recording.session_config`).
+        robot: Robot name of the metadata.
+        params: What the walk recording keeps.
+        urdf: The robot's URDF, attached to the file as ``robot.urdf`` when given.
+
+    Attributes:
+        recorder: The open recorder (inside the ``with`` block).
+        walk: The controller's recording (``on_cycle``).
+        planner_side: Where the planner service child records (:meth:`child_args`).
+        merged: Planner messages merged from the child's file at the end.
+    """
+
+    def __init__(self, path: Path, config: Mapping[str, Any], robot: str = "hrp2like",
+                 params: WalkRecordingParams = WalkRecordingParams(), urdf: Path | None = None) -> None:
+        self.path = path
+        self.config = config
+        self.robot = robot
+        self.params = params
+        self.urdf = urdf
+        self.t0_ns = time.time_ns()
+        self._walk_t = 0.0
+        self.times = TimeMap(self.t0_ns)
+        self.planner_side = path.with_name(path.stem + ".planner.mcap")
+        self.merged = 0
+        self._context: Any = None
+        self.recorder: Recorder | None = None
+        self.walk: WalkRecording | None = None
+        self._planner: PlannerRecording | None = None
+
+    def clock(self) -> int:
+        """The session clock [ns]: ``t0`` + the walk time of the last control cycle."""
+        return self.t0_ns + round(self._walk_t * 1e9)
+
+    def __enter__(self) -> SimulateRecording:
+        self._context = open_recording(self.path, "simulate", self.config, robot=self.robot, clock=self.clock,
+                                       topics=PLANNER_TOPICS + CONTROLLER_TOPICS)
+        self.recorder = self._context.__enter__()
+        if self.urdf is not None:
+            self.recorder.attach("robot.urdf", "application/xml", self.urdf.read_bytes(), self.t0_ns)
+        self.walk = WalkRecording(self.recorder, lambda t: self.t0_ns + round(t * 1e9), self.params)
+        return self
+
+    def on_cycle(self, sim: Any, obs: Any) -> None:
+        """After every control cycle: the walk clock, its wall-time pair, the controller's topics."""
+        self._walk_t = float(obs.t)
+        self.times.add(time.time_ns(), self._walk_t)
+        assert self.walk is not None
+        self.walk(sim, obs)
+
+    def planner(self, inner: Any, client_id: str = "simulate") -> RecordingPlanner:
+        """``inner`` (a :class:`~stepopt.planning.GoalPlanner`) with its calls recorded in this session."""
+        assert self.recorder is not None
+        if self._planner is None:
+            self._planner = PlannerRecording(self.recorder, id_prefix="simulate")
+        return RecordingPlanner(inner, self._planner, client_id)
+
+    def child_args(self) -> list[str]:
+        """Arguments for the planner service child: record to :attr:`planner_side`."""
+        return ["--record", str(self.planner_side)]
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        try:
+            if self.planner_side.exists() and self.recorder is not None:
+                try:
+                    self.merged = merge_session(self.planner_side, self.recorder, self.times)
+                except RecordingError:
+                    if exc is None:
+                        raise
+                else:
+                    self.planner_side.unlink()
+        finally:
+            self._context.__exit__(exc_type, exc, tb)
+
+    @property
+    def cost_s(self) -> float:
+        """Wall time the control loop's thread spent recording [s]."""
+        walk = self.walk.seconds if self.walk is not None else 0.0
+        return walk + (self._planner.seconds if self._planner is not None else 0.0)
+
+
+__all__ = ["SimulateRecording"]
