@@ -264,10 +264,11 @@ class PlannerService:
             f"all {self.config.workers} workers are busy; retry later"
         payload = query.payload.to_bytes() if query.payload is not None else b""
         err = ProtocolError(ErrorCode.OVERLOADED, reason, "", peek_request_id(payload))
+        t_sent = time.perf_counter()
         with query:
             query.reply_err(encode(err.to_json()), encoding=JSON)
         if self.recording is not None:
-            self.recording.service_call(payload, err.to_json(), t_recv, peek_client_id(payload))
+            self.recording.service_call(payload, err.to_json(), t_recv, peek_client_id(payload), t_sent)
         self._log_request(robot, err.request_id, len(payload), t_recv, t_recv, None, err.code)
 
     def _serve(self, robot: _Robot, query: zenoh.Query, t_recv: float, slot: _Slot,
@@ -280,6 +281,7 @@ class PlannerService:
         t_start = time.perf_counter()
         payload = b""
         source: str | None = None
+        t_sent: float | None = None  # stamped before the reply goes out: its client cannot have asked again yet
         out = Outcome(None, None, None)
         try:
             payload = query.payload.to_bytes() if query.payload is not None else b""
@@ -297,6 +299,7 @@ class PlannerService:
                     out = Outcome(None, worker_died_error(e, rid), rid)
                 finally:
                     slot.release()
+            t_sent = time.perf_counter()
             if out.body is not None:
                 out.body["service"]["handled_ms"] = (time.perf_counter() - t_recv) * 1e3
                 query.reply(robot.keys.plan, encode(out.body), encoding=JSON)
@@ -306,12 +309,13 @@ class PlannerService:
             log.exception("internal error", extra={"fields": {"request_id": out.request_id}})
             err = ProtocolError(ErrorCode.INTERNAL, f"{type(e).__name__}: {e}", "", out.request_id)
             out = Outcome(None, err.to_json(), out.request_id)
+            t_sent = time.perf_counter()
             query.reply_err(encode(err.to_json()), encoding=JSON)
         finally:
             query.drop()
         if self.recording is not None:
             self.recording.service_call(payload, out.body if out.body is not None else (out.error or {}), t_recv,
-                                        out.client or source)
+                                        out.client or source, t_sent)
         self._log_request(robot, out.request_id, len(payload), t_recv, t_start, out.solve_ms, out.code,
                           out.field, out.client)
 

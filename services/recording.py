@@ -181,7 +181,8 @@ class PlannerRecording:
                 self.calls += 1
                 self.seconds += time.perf_counter() - c0
 
-    def service_call(self, payload: bytes, reply: Mapping[str, Any], t_recv: float, client_id: str | None) -> None:
+    def service_call(self, payload: bytes, reply: Mapping[str, Any], t_recv: float, client_id: str | None,
+                     t_sent: float | None = None) -> None:
         """What the planner service calls once a query is answered (never raises).
 
         Args:
@@ -189,16 +190,20 @@ class PlannerRecording:
             reply: The payload replied (plan, or error).
             t_recv: When the query arrived [``time.perf_counter()`` s].
             client_id: The warm-start key used (the request's ``client_id`` or the querier's id).
+            t_sent: When the reply was sent [``time.perf_counter()`` s] (default: now). Concurrent
+                workers may record in another order than they replied: the times say when.
         """
         try:
             now_ns, now = self.recorder.now(), time.perf_counter()
+            sent = now if t_sent is None else t_sent
             t_request = now_ns - int((now - t_recv) * 1e9)
+            t_reply = now_ns - int((now - sent) * 1e9)
             try:
                 request = orjson.loads(payload)
             except orjson.JSONDecodeError:
                 request = None
-            wall_ms = (now - t_recv) * 1e3
-            self.call(request if isinstance(request, dict) else None, reply, t_request, now_ns, wall_ms, client_id)
+            wall_ms = (sent - t_recv) * 1e3
+            self.call(request if isinstance(request, dict) else None, reply, t_request, t_reply, wall_ms, client_id)
         except Exception:
             log.exception("cannot record a plan request")
 

@@ -33,9 +33,13 @@ from services.recording import (
     merge_session,
     open_recording,
 )
+from stepopt.record import topics as T
 from stepopt.record.errors import RecordingError
+from stepopt.record.perception import CameraRecording
 from stepopt.record.simulation import WalkRecording, WalkRecordingParams
 from stepopt.record.writer import Recorder
+
+CAMERA_TOPICS = (T.CAMERA_LEFT, T.CAMERA_RIGHT, T.CAMERA_LEFT_ANNOTATIONS, T.PERCEIVED, T.PERCEIVED_VIZ)
 
 
 class SimulateRecording:
@@ -47,6 +51,8 @@ class SimulateRecording:
         robot: Robot name of the metadata.
         params: What the walk recording keeps.
         urdf: The robot's URDF, attached to the file as ``robot.urdf`` when given.
+        cameras: Also record the head cameras and what perception sees, at this rate [Hz]
+            (:class:`stepopt.record.perception.CameraRecording`; the loop is still told the truth).
 
     Attributes:
         recorder: The open recorder (inside the ``with`` block).
@@ -56,12 +62,15 @@ class SimulateRecording:
     """
 
     def __init__(self, path: Path, config: Mapping[str, Any], robot: str = "hrp2like",
-                 params: WalkRecordingParams = WalkRecordingParams(), urdf: Path | None = None) -> None:
+                 params: WalkRecordingParams = WalkRecordingParams(), urdf: Path | None = None,
+                 cameras: float | None = None) -> None:
         self.path = path
         self.config = config
         self.robot = robot
         self.params = params
         self.urdf = urdf
+        self.cameras_hz = cameras
+        self.cameras: CameraRecording | None = None
         self.t0_ns = time.time_ns()
         self._walk_t = 0.0
         self.times = TimeMap(self.t0_ns)
@@ -82,8 +91,15 @@ class SimulateRecording:
         self.recorder = self._context.__enter__()
         if self.urdf is not None:
             self.recorder.attach("robot.urdf", "application/xml", self.urdf.read_bytes(), self.t0_ns)
-        self.walk = WalkRecording(self.recorder, lambda t: self.t0_ns + round(t * 1e9), self.params)
+        self.walk = WalkRecording(self.recorder, self.walk_ns, self.params)
+        if self.cameras_hz is not None:
+            self.recorder.prepare(CAMERA_TOPICS)
+            self.cameras = CameraRecording(self.recorder, self.walk_ns, self.cameras_hz)
         return self
+
+    def walk_ns(self, t: float) -> int:
+        """Walk time ``t`` [s] on the session clock [ns]."""
+        return self.t0_ns + round(t * 1e9)
 
     def on_cycle(self, sim: Any, obs: Any) -> None:
         """After every control cycle: the walk clock, its wall-time pair, the controller's topics."""
@@ -91,6 +107,8 @@ class SimulateRecording:
         self.times.add(time.time_ns(), self._walk_t)
         assert self.walk is not None
         self.walk(sim, obs)
+        if self.cameras is not None:
+            self.cameras(sim, obs)
 
     def planner(self, inner: Any, client_id: str = "simulate") -> RecordingPlanner:
         """``inner`` (a :class:`~stepopt.planning.GoalPlanner`) with its calls recorded in this session."""
@@ -119,7 +137,7 @@ class SimulateRecording:
 
     @property
     def cost_s(self) -> float:
-        """Wall time the control loop's thread spent recording [s]."""
+        """Wall time the control loop's thread spent recording [s] (the cameras' rendering not included)."""
         walk = self.walk.seconds if self.walk is not None else 0.0
         return walk + (self._planner.seconds if self._planner is not None else 0.0)
 

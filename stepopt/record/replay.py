@@ -289,7 +289,7 @@ def replay_session(path: str | Path, replanner_factory: ReplannerFactory, tolera
     session = open_session(path)
     tol = tolerances or Tolerances.load()
     msgs = session.by_topic([PLAN_REQUEST.name, PLAN_REPLY.name])
-    requests = msgs.get(PLAN_REQUEST.name, [])
+    requests = sorted(msgs.get(PLAN_REQUEST.name, []), key=lambda m: m.log_time)  # a recovered file: written order
     if not requests:
         raise RecordingError(f"{path}: no messages on {PLAN_REQUEST.name}; nothing to replay "
                              "(record the planner with --record)")

@@ -233,9 +233,14 @@ def plot_perceived_bar(series: SessionSeries, path: Path) -> Figure:
         if 0 <= i < len(obstacles) and isinstance(obstacles[i], Bar):
             truth_t.append(tt)
             truth_xy.append(obstacles[i].pose[:2])
-    t_end = max(float(t.max()), truth_t[-1] if truth_t else 0.0)
+    t_end = max(float(t.max()), truth_t[-1] if truth_t else 0.0, series.t_end)
+    seen = set(np.round(t, 6))
+    unseen = np.array([f for f in series.perception_t if round(float(f), 6) not in seen])
     for k, (ax, name) in enumerate(zip(axes, ("x", "y"), strict=True)):
-        ax.plot(t, xy[:, k], ".", ms=3, color="#17becf", label="perceived")
+        ax.plot(t, xy[:, k], ".", ms=4, color="#17becf", label="perceived")
+        if len(unseen):  # ticks along the bottom of the axes (y in axes coordinates)
+            ax.plot(unseen, np.full(len(unseen), 0.03), "|", ms=8, color="0.55", transform=ax.get_xaxis_transform(),
+                    label="frame without the bar (not in view or lost)")
         if truth_t:
             tt = np.array(truth_t + [t_end])
             vv = np.array([p[k] for p in truth_xy] + [truth_xy[-1][k]])
@@ -249,7 +254,7 @@ def plot_perceived_bar(series: SessionSeries, path: Path) -> Figure:
     fig.savefig(path)
     plt.close(fig)
     return Figure(path.name, "Perceived bar", f"{len(t)} estimates of the bar's centre against where the "
-                  "simulation had it. The paper's Fig. 11.")
+                  f"simulation had it; {len(unseen)} frames without the bar (grey ticks). The paper's Fig. 11.")
 
 
 def plot_final_posture(series: SessionSeries, path: Path, robot: Robot | None) -> Figure:

@@ -80,6 +80,8 @@ class SessionSeries:
         stats: Solve stats arrays: ``t``, ``solve_ms``, ``total_ms``, ``iterations``, ``built``, ``warm``, ``ok``.
         state: Robot state series, or ``None`` if the session has none.
         perceived_bar: Perceived bar centres ``(t (N,), xy (N, 2), obstacle index (N,))``, or ``None``.
+        perception_t: Times of every perception frame, the bar seen or not (F,) [s].
+        t_end: Time of the session's last message read [s].
     """
 
     path: Path
@@ -92,6 +94,8 @@ class SessionSeries:
     stats: dict[str, np.ndarray] = field(default_factory=dict)
     state: StateSeries | None = None
     perceived_bar: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    perception_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    t_end: float = 0.0
 
 
 def _xy(d: dict[str, Any]) -> list[float]:
@@ -178,5 +182,7 @@ def load_series(session: SessionFile | str | Path) -> SessionSeries:
     perceived = None
     if bars:
         perceived = (np.array([b[0] for b in bars]), np.array([b[1] for b in bars]), np.array([b[2] for b in bars]))
+    frames = np.array([rel(m) for m in by.get(PERCEIVED.name, [])])
+    t_end = (max(all_times) - t0) * 1e-9 if all_times else 0.0
     return SessionSeries(s.path, s.session, t0, scenes, plans, obstacles, executed, stats,
-                         _state_series(by.get(ROBOT_STATE.name, []), t0), perceived)
+                         _state_series(by.get(ROBOT_STATE.name, []), t0), perceived, frames, t_end)

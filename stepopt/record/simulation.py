@@ -17,7 +17,9 @@ topics of :mod:`stepopt.record.topics`:
   planned so far, sampled every ``planned_dt`` [s] (its future is not computed: running the
   preview controller over a whole plan costs ~0.2 s, 4 % of a 25 s walk per plan);
 - each landed step (``/stepopt/robot/steps`` and ``/stepopt/viz/executed``)
-  ``landing_delay`` after its touch-down, the measured sole against its footprint.
+  ``landing_delay`` after its touch-down, the measured sole against its footprint;
+- on ``/stepopt/log`` (logger ``stepopt.walk``), what happened: the walk's start, each new
+  plan followed, obstacles that moved, plan errors the loop reported, a fall.
 
 Nothing is recorded before the walk starts (the first cycle). Times: ``time_ns(t)`` maps
 the walk's time ``t`` [s] to the recorder's clock [ns]: ``t0 + t`` for a simulation
@@ -27,6 +29,7 @@ processes record beside it.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -40,6 +43,7 @@ from stepopt.geometry.obstacles import Obstacle
 from stepopt.record import topics as T
 from stepopt.record.convert.balance import com_zmp_scene, measured_balance_entity, planned_balance_entity
 from stepopt.record.convert.footsteps import executed_step_scene
+from stepopt.record.convert.log import log_line
 from stepopt.record.convert.obstacles import obstacles_scene
 from stepopt.record.convert.robot import frame_names, frame_transforms, link_frames, robot_links_scene
 from stepopt.record.convert.state import executed_step_message, robot_state_from_measurement
@@ -113,6 +117,9 @@ class WalkRecording:
         self._obstacles: tuple[Obstacle, ...] | None = None
         self._plan: Plan | None = None
         self._landed = 0
+        self._plans = 0
+        self._errors = 0
+        self._fell = False
         self._model: pin.Model | None = None
         self._data: pin.Data | None = None
         self._frames: list[int] = []
@@ -146,19 +153,35 @@ class WalkRecording:
             self._start(sim, t_ns)
         obstacles = tuple(sim.plant.scene.obstacles)
         if obstacles != self._obstacles:
+            if self._obstacles is not None:
+                moved = [f"{k} ({o.kind}): {old.to_json()} -> {o.to_json()}" for k, (o, old) in
+                         enumerate(zip(obstacles, self._obstacles)) if o != old]
+                self._say(t_ns, f"t = {obs.t:.2f} s: obstacles changed: {', '.join(moved) or 'added or removed'}")
             self._obstacles = obstacles
             rec.log(T.OBSTACLES, obstacles_scene(t_ns, obstacles), t_ns)
         sample = loop.sample
         plan = loop.current_plan
+        new_plan = plan is not None and plan is not self._plan
         if p.planned_dt > 0.0 and sample is not None and loop.pg is not None:
             if obs.t >= self._next_trail - 1e-9:
                 self._planned_com.append(np.asarray(sample.com, dtype=float).copy())
                 self._next_trail = obs.t + p.planned_dt
-            new_plan = plan is not None and plan is not self._plan
             if new_plan or (p.planned_period > 0.0 and obs.t >= self._next_planned - 1e-9):
                 self._planned(loop.pg, t_ns)
                 self._next_planned = obs.t + p.planned_period
+        if new_plan:
+            assert plan is not None
+            self._plans += 1
+            what = "walk started on a plan of" if self._plans == 1 else "new plan followed:"
+            self._say(t_ns, f"t = {obs.t:.2f} s: {what} {len(plan.footsteps)} steps, {plan.committed} committed")
         self._plan = plan
+        if len(loop.plan_errors) > self._errors:
+            for e in loop.plan_errors[self._errors:]:
+                self._say(t_ns, f"t = {obs.t:.2f} s: plan refused: {e}", logging.WARNING)
+            self._errors = len(loop.plan_errors)
+        if obs.fall_reason is not None and not self._fell:
+            self._fell = True
+            self._say(t_ns, f"t = {obs.t:.2f} s: the robot fell: {obs.fall_reason}", logging.ERROR)
         if sample is not None and rec.due(self._state, t_ns):
             rec.log(T.ROBOT_STATE, robot_state_from_measurement(t_ns, obs, self._joint_names, sample), t_ns)
         if p.tf_period > 0.0 and rec.due(self._tf, t_ns):
@@ -169,6 +192,9 @@ class WalkRecording:
             rec.log(T.COM_ZMP, com_zmp_scene(measured_balance_entity(t_ns, obs.com, obs.zmp, obs.support)), t_ns)
         if loop.pg is not None:
             self._land(loop.pg.schedule, obs)
+
+    def _say(self, t_ns: int, message: str, level: int = logging.INFO) -> None:
+        self.recorder.log(T.LOG, log_line(t_ns, message, level, "stepopt.walk"), t_ns)
 
     def _planned(self, pg: PatternGenerator, t_ns: int) -> None:
         """The planned ZMP reference (whole) and the planned CoM so far, as the entity ``planned``."""
