@@ -14,12 +14,16 @@ the simulated time), so the file plays at the walk's speed whatever the real-tim
   mapped onto the walk's clock by the (wall time, walk time) pairs of the control cycles
   (:class:`~services.recording.TimeMap`), and the side file is removed. A run killed before
   the merge leaves the side file (``<session>.planner.mcap``) beside the session.
+
+:func:`controller_recording` is the recording of the Zenoh controller alone (``stepopt serve
+controller --record``), on the wall clock, beside the planner service's own file.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -32,6 +36,9 @@ from services.recording import (
     TimeMap,
     merge_session,
     open_recording,
+    record_path,
+    robot_name,
+    session_config,
 )
 from stepopt.record import topics as T
 from stepopt.record.errors import RecordingError
@@ -142,4 +149,28 @@ class SimulateRecording:
         return walk + (self._planner.seconds if self._planner is not None else 0.0)
 
 
-__all__ = ["SimulateRecording"]
+
+
+@contextmanager
+def controller_recording(path: str | Path | None, scene: Any, robot: Any = None,
+                         params: WalkRecordingParams = WalkRecordingParams()) -> Iterator[WalkRecording | None]:
+    """The recording of ``stepopt serve controller --record FILE``: the controller's topics on the wall clock.
+
+    Yields the ``on_cycle`` callback to give :func:`services.controller.run` (``None`` without a path). The
+    planner service records its queries in its own file (``serve planner --record``); both use the wall clock,
+    so the two files open side by side in Foxglove (several files at once) on one time line.
+
+    Raises:
+        RecordingError: the file cannot be created.
+    """
+    if path is None:
+        yield None
+        return
+    target = record_path(str(path))
+    assert target is not None
+    config = session_config(scene=scene.to_json(), controller={"scene": scene.to_json()})
+    with open_recording(target, "controller", config, robot=robot_name(robot), topics=CONTROLLER_TOPICS) as rec:
+        yield WalkRecording(rec, lambda t: rec.now(), params)
+
+
+__all__ = ["SimulateRecording", "controller_recording"]
