@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import numpy as np
 
 Color = tuple[float, float, float, float]
 """``(r, g, b, a)`` in 0..1."""
@@ -62,7 +65,7 @@ def pose(x: float = 0.0, y: float = 0.0, z: float = 0.0, theta: float = 0.0) -> 
     return {"position": vec3(x, y, z), "orientation": yaw_quat(theta)}
 
 
-def pose_xyzquat(p: Sequence[float]) -> dict[str, Any]:
+def pose_xyzquat(p: Sequence[float] | np.ndarray) -> dict[str, Any]:
     """A ``foxglove.Pose`` from ``(x, y, z, qx, qy, qz, qw)`` (Pinocchio's XYZQUAT)."""
     return {"position": vec3(p[0], p[1], p[2]), "orientation": quat(p[3], p[4], p[5], p[6])}
 

@@ -139,7 +139,8 @@ class CameraRecording:
         self._perception = Perception(
             self._camera.rig, ball=BallTarget(ColourModel.from_rgb(BALL_RGBA), world.params.ball_radius) if hand
             else None, bar=BarTarget(ColourModel.from_rgb(BAR_RGBA), bar.radius) if bar is not None else None)
-        self._perception.set_prior(ball=np.asarray(scene.goal.point, dtype=float) if hand else None, bar=bar)
+        ball = np.asarray(scene.goal.point, dtype=float) if isinstance(scene.goal, HandGoal) else None
+        self._perception.set_prior(ball=ball, bar=bar)
         self._frames = (robot.config.left_camera, robot.config.right_camera)
 
     def __call__(self, sim: Simulation, obs: Observation) -> None:

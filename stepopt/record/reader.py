@@ -229,10 +229,10 @@ class SessionFile:
                     elif isinstance(record, Channel):
                         channels[record.id] = record
                     elif isinstance(record, Message):
-                        channel = channels.get(record.channel_id)
-                        if channel is None or (wanted is not None and channel.topic not in wanted):
+                        found = channels.get(record.channel_id)
+                        if found is None or (wanted is not None and found.topic not in wanted):
                             continue
-                        yield self._decoded(schemas.get(channel.schema_id), channel, record)
+                        yield self._decoded(schemas.get(found.schema_id), found, record)
             except RecordingError:
                 raise
             except Exception:

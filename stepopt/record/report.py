@@ -208,6 +208,9 @@ def plot_solve_times(series: SessionSeries, path: Path) -> Figure:
     b.hist(st["solve_ms"][ok], bins=min(30, max(5, int(ok.sum()))), color="#1f77b4")
     b.set_xlabel("solve_ms [ms]")
     b.set_ylabel("plans")
+    from matplotlib.ticker import MaxNLocator
+
+    b.yaxis.set_major_locator(MaxNLocator(integer=True))
     b.grid(True, alpha=0.3)
     fig.suptitle("Solve times", fontsize=10)
     fig.tight_layout()
@@ -227,12 +230,14 @@ def plot_perceived_bar(series: SessionSeries, path: Path) -> Figure:
     t, xy, index = series.perceived_bar
     plt = _pyplot()
     fig, axes = plt.subplots(2, 1, figsize=(10, 5), dpi=DPI, sharex=True)
-    truth_t, truth_xy = [], []
+    truth_t: list[float] = []
+    truth_xy: list[np.ndarray] = []
     for tt, obstacles in series.obstacles:
         i = int(index[0])
-        if 0 <= i < len(obstacles) and isinstance(obstacles[i], Bar):
+        bar = obstacles[i] if 0 <= i < len(obstacles) else None
+        if isinstance(bar, Bar):
             truth_t.append(tt)
-            truth_xy.append(obstacles[i].pose[:2])
+            truth_xy.append(bar.pose[:2])
     t_end = max(float(t.max()), truth_t[-1] if truth_t else 0.0, series.t_end)
     seen = set(np.round(t, 6))
     unseen = np.array([f for f in series.perception_t if round(float(f), 6) not in seen])
@@ -242,9 +247,9 @@ def plot_perceived_bar(series: SessionSeries, path: Path) -> Figure:
             ax.plot(unseen, np.full(len(unseen), 0.03), "|", ms=8, color="0.55", transform=ax.get_xaxis_transform(),
                     label="frame without the bar (not in view or lost)")
         if truth_t:
-            tt = np.array(truth_t + [t_end])
+            times = np.array([*truth_t, t_end])
             vv = np.array([p[k] for p in truth_xy] + [truth_xy[-1][k]])
-            ax.step(tt, vv, where="post", color="k", lw=1.2, label="truth (simulation)")
+            ax.step(times, vv, where="post", color="k", lw=1.2, label="truth (simulation)")
         ax.set_ylabel(f"bar centre {name} [m]")
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=7)

@@ -157,7 +157,7 @@ def load_series(session: SessionFile | str | Path) -> SessionSeries:
                  for m in by.get(PLAN_REPLY.name, []) if "footsteps" in m.data]
         obstacles = []
         for m in by.get(OBSTACLES.name, []):
-            found = []
+            found: list[tuple[int, Obstacle]] = []
             for e in m.data["entities"]:
                 meta = {kv["key"]: kv["value"] for kv in e["metadata"]}
                 if "obstacle" in meta:

@@ -100,7 +100,8 @@ class WalkRecording:
 
     Attributes:
         cycles: Cycles seen. seconds: Wall time spent in :meth:`__call__` [s] (the recording's
-            cost on the control loop's thread).
+            cost on the control loop's thread, waits for the GIL included); cpu_seconds: its
+            CPU time on that thread [s] (``time.thread_time``).
     """
 
     def __init__(self, recorder: Recorder, time_ns: Callable[[float], int],
@@ -115,6 +116,7 @@ class WalkRecording:
         self._next_trail = 0.0
         self._next_planned = 0.0
         self._obstacles: tuple[Obstacle, ...] | None = None
+        self._scene: object = None
         self._plan: Plan | None = None
         self._landed = 0
         self._plans = 0
@@ -127,14 +129,16 @@ class WalkRecording:
         self._joint_names: list[str] = []
         self.cycles = 0
         self.seconds = 0.0
+        self.cpu_seconds = 0.0
 
     def __call__(self, sim: Simulation, obs: Observation) -> None:
-        c0 = time.perf_counter()
+        c0, u0 = time.perf_counter(), time.thread_time()
         try:
             self._cycle(sim, obs)
         finally:
             self.cycles += 1
             self.seconds += time.perf_counter() - c0
+            self.cpu_seconds += time.thread_time() - u0
 
     def _start(self, sim: Simulation, t_ns: int) -> None:
         robot = sim.robot
@@ -151,14 +155,17 @@ class WalkRecording:
         t_ns = self.time_ns(obs.t)
         if self._model is None:
             self._start(sim, t_ns)
-        obstacles = tuple(sim.plant.scene.obstacles)
-        if obstacles != self._obstacles:
-            if self._obstacles is not None:
+        scene = sim.plant.scene
+        if scene is not self._scene:
+            self._scene = scene
+            obstacles = tuple(scene.obstacles)
+            if self._obstacles is not None and obstacles != self._obstacles:
                 moved = [f"{k} ({o.kind}): {old.to_json()} -> {o.to_json()}" for k, (o, old) in
                          enumerate(zip(obstacles, self._obstacles)) if o != old]
                 self._say(t_ns, f"t = {obs.t:.2f} s: obstacles changed: {', '.join(moved) or 'added or removed'}")
-            self._obstacles = obstacles
-            rec.log(T.OBSTACLES, obstacles_scene(t_ns, obstacles), t_ns)
+            if obstacles != self._obstacles:
+                self._obstacles = obstacles
+                rec.log(T.OBSTACLES, obstacles_scene(t_ns, obstacles), t_ns)
         sample = loop.sample
         plan = loop.current_plan
         new_plan = plan is not None and plan is not self._plan
@@ -213,7 +220,7 @@ class WalkRecording:
         while self._landed < schedule.n and obs.t >= td[self._landed] + self.params.landing_delay - 1e-9:
             i = self._landed
             step = schedule.steps[i]
-            measured = obs.sole(step.side).xy_yaw
+            measured = obs.sole(step.side).xy_yaw.tolist()
             t_ns = self.time_ns(obs.t)
             self.recorder.log(T.EXECUTED_STEPS, executed_step_message(t_ns, obs.t, i, step, measured), t_ns)
             foot = self._plan.foot if self._plan is not None else FootSize()

@@ -98,7 +98,8 @@ CAMERA_LEFT_ANNOTATIONS = Topic(
     "Tracked windows on the left image (a rectangle and a label each).", "perception", period=0.1)
 LOG = Topic(
     "/stepopt/log", "foxglove.Log",
-    "Python logging records of the recording process.", "any", droppable=False)
+    "Python logging records of the recording process; a walk's recording narrates the walk (plans followed, "
+    "obstacles moved, a fall).", "any", droppable=False)
 
 TOPICS: tuple[Topic, ...] = (
     PLAN_REQUEST, PLAN_REPLY, SOLVE_STATS, FOOTSTEPS, OBSTACLES, COM_ZMP, EXECUTED, ROBOT_LINKS, TF,

@@ -105,6 +105,8 @@ class RecorderStats:
         chunks: Chunks finished so far (each flushed to the OS).
         flushed: Messages in those chunks: what a killed process would leave readable.
         queue_high_water: Largest queue content seen [bytes].
+        writer_cpu_s: CPU time of the writer thread so far [s] (``time.thread_time``: building the
+            records, compressing, writing; what it takes from the producers under the GIL).
     """
 
     written: Mapping[str, int] = field(default_factory=dict)
@@ -113,6 +115,7 @@ class RecorderStats:
     chunks: int = 0
     flushed: int = 0
     queue_high_water: int = 0
+    writer_cpu_s: float = 0.0
 
     def metadata(self) -> dict[str, str]:
         """The ``stepopt.recorder`` metadata record."""
@@ -120,7 +123,7 @@ class RecorderStats:
                 "dropped": orjson.dumps(dict(self.dropped)).decode(),
                 "dropped_total": str(sum(self.dropped.values())), "payload_bytes": str(self.payload_bytes),
                 "chunks": str(self.chunks), "flushed": str(self.flushed),
-                "queue_high_water": str(self.queue_high_water)}
+                "queue_high_water": str(self.queue_high_water), "writer_cpu_s": f"{self.writer_cpu_s:.3f}"}
 
 
 @dataclass(frozen=True)
@@ -185,6 +188,7 @@ class Recorder:
         self._flushed = 0
         self._in_chunk = 0  # writer thread only: messages in the open chunk
         self._high_water = 0
+        self._writer_cpu = 0.0  # writer thread's CPU time [s], updated once per batch
         self._chunk_opened: float | None = None  # writer thread only: monotonic time of the open chunk's first message
         try:  # header, session metadata and config: on disk before the first message, even if killed
             self._writer = Writer(self._file, chunk_size=params.chunk_size,
@@ -304,7 +308,7 @@ class Recorder:
         """Counts so far (a snapshot)."""
         with self._cond:
             return RecorderStats(dict(self._written), dict(self._dropped), self._payload, self._chunks,
-                                 self._flushed, self._high_water)
+                                 self._flushed, self._high_water, self._writer_cpu)
 
     @property
     def error(self) -> BaseException | None:
@@ -366,6 +370,7 @@ class Recorder:
             schema_ids: dict[str, int] = {}
             channels: dict[str, int] = {}
             sequence: dict[str, int] = {}
+            cpu0 = time.thread_time()
             while True:
                 batch = self._take()
                 written: dict[str, int] = {}
@@ -399,6 +404,7 @@ class Recorder:
                     for name, n in written.items():
                         self._written[name] = self._written.get(name, 0) + n
                     self._payload += payload
+                    self._writer_cpu = time.thread_time() - cpu0
                 if (self._chunk_opened is not None
                         and time.monotonic() - self._chunk_opened >= self.params.flush_interval):
                     writer.flush()  # finishes the open chunk early and flushes the file

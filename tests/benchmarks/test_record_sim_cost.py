@@ -58,9 +58,11 @@ def walk_once(record: Path | None, max_time: float) -> dict[str, Any]:
     assert rec.walk is not None and rec._planner is not None
     stats = rec.recorder.stats  # type: ignore[union-attr]
     return {"rtf": summary.real_time_factor, "wall_s": summary.wall_time_s, "sim_s": summary.sim_time_s,
-            "cpu_s": cpu, "loop_s": rec.walk.seconds, "cycles": rec.walk.cycles, "plans": rec._planner.calls,
+            "cpu_s": cpu, "loop_s": rec.walk.seconds, "loop_cpu_s": rec.walk.cpu_seconds, "cycles": rec.walk.cycles,
+            "plans": rec._planner.calls,
             "plan_ms": 1e3 * rec._planner.seconds / max(rec._planner.calls, 1),
             "messages": sum(stats.written.values()), "dropped": sum(stats.dropped.values()),
+            "writer_cpu_s": stats.writer_cpu_s,
             "MB": record.stat().st_size / 1e6}
 
 
@@ -83,6 +85,10 @@ def compare(runs: int, max_time: float) -> dict[str, Any]:
                 r["cpu_s"] for r in recorded),
             "loop_share_median": statistics.median(r["loop_s"] / r["wall_s"] for r in recorded),
             "loop_us_per_cycle_median": statistics.median(1e6 * r["loop_s"] / r["cycles"] for r in recorded),
+            "writer_cpu_share_median": statistics.median(r["writer_cpu_s"] / r["wall_s"] for r in recorded),
+            "recording_cpu_share_median": statistics.median(
+                (r["loop_cpu_s"] + r["writer_cpu_s"]) / p["cpu_s"] for r, p in zip(recorded, plain, strict=True)),
+            "loop_cpu_us_per_cycle_median": statistics.median(1e6 * r["loop_cpu_s"] / r["cycles"] for r in recorded),
             "plan_ms": [round(r["plan_ms"], 3) for r in recorded], "plans": recorded[0]["plans"],
             "messages": recorded[0]["messages"], "dropped": sum(r["dropped"] for r in recorded),
             "MB": recorded[0]["MB"]}

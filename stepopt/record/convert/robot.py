@@ -54,7 +54,8 @@ def frame_transforms(t_ns: int, model: pin.Model, data: pin.Data, frames: Sequen
 def _primitive(geometry: Any, p: dict[str, Any], c: fx.Color) -> tuple[str, dict[str, Any]] | None:
     kind = type(geometry).__name__
     if kind == "Box":
-        return "cubes", fx.cube(p, tuple(float(v) for v in 2.0 * np.asarray(geometry.halfSide)), c)
+        sx, sy, sz = (float(v) for v in 2.0 * np.asarray(geometry.halfSide))
+        return "cubes", fx.cube(p, (sx, sy, sz), c)
     if kind == "Cylinder":
         return "cylinders", fx.cylinder(p, 2.0 * float(geometry.radius), 2.0 * float(geometry.halfLength), c)
     if kind == "Sphere":
