@@ -362,32 +362,35 @@ def record_path(path: str | None, option: str = "--record") -> Path | None:
 class TimeMap:
     """Wall time [ns] -> walk clock [ns]: ``t0 + t`` of the walk at that wall time (linear between samples).
 
-    The simulation adds a sample per control cycle (:meth:`add`); before the first one a
-    wall time maps to ``t0`` (the walk has not started: its clock reads 0), after the last
-    one the walk clock runs on with the wall clock.
+    The simulation offers a sample per control cycle (:meth:`add`), kept every ``period`` [s]
+    of walk time; before the first one a wall time maps to ``t0`` (the walk has not started:
+    its clock reads 0), after the last one the walk clock runs on with the wall clock. One
+    thread adds (the control loop); the map is read once the walk is over.
     """
 
-    def __init__(self, t0_ns: int) -> None:
+    def __init__(self, t0_ns: int, period: float = 0.02) -> None:
         self.t0_ns = t0_ns
+        self.period = period
         self._wall: list[int] = []
         self._walk: list[int] = []
-        self._lock = threading.Lock()
+        self._next = 0.0
 
     def add(self, wall_ns: int, walk_t: float) -> None:
-        """The walk was at ``walk_t`` [s] at ``wall_ns``."""
-        with self._lock:
-            self._wall.append(wall_ns)
-            self._walk.append(int(round(walk_t * 1e9)))
+        """The walk was at ``walk_t`` [s] at ``wall_ns`` (kept if ``period`` has passed since the last kept one)."""
+        if walk_t < self._next:
+            return
+        self._next = walk_t + self.period
+        self._wall.append(wall_ns)
+        self._walk.append(round(walk_t * 1e9))
 
     def __call__(self, wall_ns: int) -> int:
-        with self._lock:
-            if not self._wall or wall_ns <= self._wall[0]:
-                return self.t0_ns + (self._walk[0] if self._walk else 0)
-            if wall_ns >= self._wall[-1]:
-                return self.t0_ns + self._walk[-1] + (wall_ns - self._wall[-1])
-            k = bisect.bisect_right(self._wall, wall_ns)
-            w0, w1, s0, s1 = self._wall[k - 1], self._wall[k], self._walk[k - 1], self._walk[k]
-            return self.t0_ns + s0 + (s1 - s0) * (wall_ns - w0) // max(w1 - w0, 1)
+        if not self._wall or wall_ns <= self._wall[0]:
+            return self.t0_ns + (self._walk[0] if self._walk else 0)
+        if wall_ns >= self._wall[-1]:
+            return self.t0_ns + self._walk[-1] + (wall_ns - self._wall[-1])
+        k = bisect.bisect_right(self._wall, wall_ns)
+        w0, w1, s0, s1 = self._wall[k - 1], self._wall[k], self._walk[k - 1], self._walk[k]
+        return self.t0_ns + s0 + (s1 - s0) * (wall_ns - w0) // max(w1 - w0, 1)
 
 
 def merge_session(source: str | Path, recorder: Recorder, to_ns: Callable[[int], int],

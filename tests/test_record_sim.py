@@ -47,7 +47,7 @@ def test_the_recorded_walk_passes_the_session_check(walk: tuple[Path, dict]) -> 
     assert summary["steps_executed"] == 23 and not summary["fell"] and summary["sim_time_s"] > 25.0
     rec = summary["recording"]
     assert rec["dropped"] == 0 and rec["messages"] == report.messages and rec["merged_from_planner"] > 0
-    assert report.counts[T.ROBOT_STATE.name] >= 200 * 25  # every control cycle of the walk
+    assert report.counts[T.ROBOT_STATE.name] >= 100 * 25  # 100 Hz over the whole walk
 
 
 def test_exactly_one_reply_per_request_id(walk: tuple[Path, dict]) -> None:

@@ -163,9 +163,11 @@ def test_an_open_chunk_reaches_the_disk_after_flush_interval(tmp_path: Path) -> 
 def test_due_records_a_topic_at_most_once_per_period(tmp_path: Path) -> None:
     with Recorder(tmp_path / "due.mcap", _info()) as rec:
         times = [T0 + k * 5_000_000 for k in range(20)]  # 200 Hz for 0.1 s
-        kept = [t for t in times if rec.due(T.TF, t)]  # tf: period 0.02 s
-        assert kept == times[::4]
-        assert all(rec.due(T.ROBOT_STATE, t) for t in times)  # period 0: every cycle
+        kept = [t for t in times if rec.due(T.TF, t)]  # tf: period 0.04 s
+        assert kept == times[::8]
+        jittered = [t + (1 if k % 2 else -1) for k, t in enumerate(times)]  # ns rounding must not skip a cycle
+        assert [t for t in jittered if rec.due(T.ROBOT_STATE, t)] == jittered[::2]  # 0.01 s: every other cycle
+        assert all(rec.due(T.LOG, t) for t in times)  # period 0: every message
 
 
 def test_misuse_is_a_recording_error(tmp_path: Path) -> None:

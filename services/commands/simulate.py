@@ -85,6 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_record_option(view, "robot state, tf, CoM/ZMP, obstacles, landed steps, plan requests and replies, log; "
                             "on the walk's clock")
+    view.add_argument("--record-rate", type=float, metavar="HZ", default=None,
+                      help="with --record: robot state messages per simulated second (default 100; 200: every "
+                           "control cycle); /tf at a quarter of it")
     view.add_argument("--record-cameras", type=float, metavar="HZ", default=None,
                       help="with --record: also the head cameras, the tracked windows and the bar or ball perception "
                            "sees, HZ frames per simulated second (rendered in this process: 40-90 ms a frame; the "
@@ -180,8 +183,10 @@ def make_video(args: argparse.Namespace, scene: Any) -> Any:
 def make_recording(args: argparse.Namespace, scene: Any, robot: Any) -> Any:
     """The :class:`~services.walk_recording.SimulateRecording` of ``--record`` (or ``None``); exit 4 on a bad path."""
     if not args.record:
-        if args.record_cameras is not None:
-            raise CommandError(Exit.INVALID, "usage", "--record-cameras needs --record FILE.mcap", "--record-cameras")
+        for option in ("record_cameras", "record_rate"):
+            if getattr(args, option) is not None:
+                name = "--" + option.replace("_", "-")
+                raise CommandError(Exit.INVALID, "usage", f"{name} needs --record FILE.mcap", name)
         return None
     from services.recording import record_path, robot_name, session_config
     from services.walk_recording import SimulateRecording
@@ -204,10 +209,17 @@ def make_recording(args: argparse.Namespace, scene: Any, robot: Any) -> Any:
     from stepopt.robot import RobotConfig, default_config_path
 
     urdf = robot.config.urdf_path if robot is not None else RobotConfig.from_toml(default_config_path()).urdf_path
-    if args.record_cameras is not None and not args.record_cameras > 0:
-        raise CommandError(Exit.INVALID, "usage", f"--record-cameras {args.record_cameras}: give a rate > 0 [Hz]",
-                           "--record-cameras")
-    return SimulateRecording(path, config, robot_name(robot), urdf=Path(urdf), cameras=args.record_cameras)
+    for option in ("record_cameras", "record_rate"):
+        value = getattr(args, option)
+        if value is not None and not (math.isfinite(value) and value > 0):
+            name = "--" + option.replace("_", "-")
+            raise CommandError(Exit.INVALID, "usage", f"{name} {value}: give a rate > 0 [Hz]", name)
+    from stepopt.record.simulation import WalkRecordingParams
+
+    params = WalkRecordingParams()
+    if args.record_rate is not None:
+        params = WalkRecordingParams(state_period=1.0 / args.record_rate, tf_period=4.0 / args.record_rate)
+    return SimulateRecording(path, config, robot_name(robot), params, urdf=Path(urdf), cameras=args.record_cameras)
 
 
 def _run_inprocess(args: argparse.Namespace, config: Any, scene: Any, robot: Any, planning: tuple[Any, Any],

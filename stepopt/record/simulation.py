@@ -7,7 +7,7 @@ topics of :mod:`stepopt.record.topics`:
 
 - ``/stepopt/viz/robot`` once (the URDF's visuals as primitives), ``/stepopt/viz/obstacles``
   at the first cycle and whenever the plant's obstacles change (a scripted move);
-- ``/stepopt/robot/state`` every ``state_period`` [s] of the walk (0: every cycle, 200 Hz);
+- ``/stepopt/robot/state`` every ``state_period`` [s] of the walk (100 Hz; 0: every cycle);
 - ``/tf`` (Pinocchio forward kinematics of the measured configuration) and the measured
   CoM, ZMP and support polygon on ``/stepopt/viz/com_zmp`` at their contract rates;
 - the planned CoM and ZMP lines (``/stepopt/viz/com_zmp``, entity ``planned``) each time
@@ -66,7 +66,8 @@ class WalkRecordingParams:
     """What a walk recording keeps.
 
     Attributes:
-        state_period: Least walk time between two ``/stepopt/robot/state`` messages [s] (0: every cycle).
+        state_period: Least walk time between two ``/stepopt/robot/state`` messages [s] (0: every cycle;
+            default the contract's 100 Hz).
         tf_period: ... between two ``/tf`` messages [s] (0: no ``/tf``).
         com_zmp_period: ... between two measured CoM/ZMP drawings [s] (0: none).
         planned_dt: Sampling of the planned CoM line [s] (0: no planned lines).
@@ -76,7 +77,7 @@ class WalkRecordingParams:
             (the walking loop measures its landing error at the same time).
     """
 
-    state_period: float = 0.0
+    state_period: float = T.ROBOT_STATE.period
     tf_period: float = T.TF.period
     com_zmp_period: float = T.COM_ZMP.period
     planned_dt: float = 0.1

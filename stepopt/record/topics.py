@@ -72,12 +72,12 @@ ROBOT_LINKS = Topic(
     "moves them).", "controller", droppable=False)
 TF = Topic(
     "/tf", "foxglove.FrameTransforms",
-    "world -> every robot link (Pinocchio forward kinematics of the measured configuration).", "controller",
-    period=0.02)
+    "world -> every robot link (Pinocchio forward kinematics of the measured configuration), 25 Hz.", "controller",
+    period=0.04)
 ROBOT_STATE = Topic(
     "/stepopt/robot/state", "stepopt.RobotState",
-    "Every control cycle: base pose, joint names and angles, CoM and ZMP measured and planned, ZMP error, soles, "
-    "support polygon.", "controller")
+    "Base pose, joint names and angles, CoM and ZMP measured and planned, ZMP error, soles, support polygon; at "
+    "100 Hz (every other cycle of the 200 Hz control loop).", "controller", period=0.01)
 EXECUTED_STEPS = Topic(
     "/stepopt/robot/steps", "stepopt.ExecutedStep",
     "A landed step: planned footprint and measured sole.", "controller", droppable=False)

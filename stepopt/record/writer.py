@@ -126,12 +126,13 @@ class RecorderStats:
                 "queue_high_water": str(self.queue_high_water), "writer_cpu_s": f"{self.writer_cpu_s:.3f}"}
 
 
-@dataclass(frozen=True)
 class _Message:
-    topic: Topic
-    log_time: int
-    publish_time: int
-    data: bytes
+    """A queued message (a slotted class: a frozen dataclass costs ~2 µs to build, on the producer's thread)."""
+
+    __slots__ = ("data", "log_time", "publish_time", "topic")
+
+    def __init__(self, topic: Topic, log_time: int, publish_time: int, data: bytes) -> None:
+        self.topic, self.log_time, self.publish_time, self.data = topic, log_time, publish_time, data
 
 
 @dataclass(frozen=True)
@@ -173,7 +174,7 @@ class Recorder:
             self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed by the writer thread
         except OSError as e:
             raise RecordingError(f"cannot create {self.path}: {e.strerror}; choose a writable path") from None
-        self._cond = threading.Condition()
+        self._cond = threading.Condition(threading.Lock())  # not re-entrant: cheaper than the default RLock
         self._queue: deque[_Message | _Attachment] = deque()
         self._queued_bytes = 0
         self._first_queued = 0.0  # monotonic time the oldest queued item arrived
@@ -217,12 +218,13 @@ class Recorder:
         """Whether ``topic`` should be recorded at ``log_time_ns`` given its :attr:`Topic.period`.
 
         True (and the time remembered) when at least ``topic.period`` has passed since the
-        last time it was true; always true for a period of 0. Call it before building an
-        expensive message: ``if rec.due(TF, t): rec.log(TF, frame_transforms(...), t)``.
+        last time it was true (less 1 %: time stamps rounded to the ns must not skip a cycle);
+        always true for a period of 0. Call it before building an expensive message:
+        ``if rec.due(TF, t): rec.log(TF, frame_transforms(...), t)``.
         """
         t = self._clock() if log_time_ns is None else log_time_ns
         last = self._last.get(topic.name)
-        if last is not None and t - last < topic.period * 1e9:
+        if last is not None and t - last < topic.period * 0.99e9:
             return False
         self._last[topic.name] = t
         return True
@@ -281,16 +283,19 @@ class Recorder:
         with self._cond:
             if self._closing:
                 raise RecordingError(f"{self.path}: the recorder is closed; nothing more can be logged")
+            queue = self._queue
+            if self._error is not None or len(queue) >= p.max_queue_messages or \
+                    self._queued_bytes + size > p.max_queue_bytes:  # no room: wait for some, or drop
 
-            def room() -> bool:
-                return self._error is not None or (
-                    len(self._queue) < p.max_queue_messages and self._queued_bytes + size <= p.max_queue_bytes)
+                def room() -> bool:
+                    return self._error is not None or (
+                        len(queue) < p.max_queue_messages and self._queued_bytes + size <= p.max_queue_bytes)
 
-            if not room() and timeout > 0:
-                self._cond.wait_for(room, timeout)
-            if self._error is not None or not room():
-                self._dropped[key] = self._dropped.get(key, 0) + 1
-                return False
+                if timeout > 0:
+                    self._cond.wait_for(room, timeout)
+                if self._error is not None or not room():
+                    self._dropped[key] = self._dropped.get(key, 0) + 1
+                    return False
             if not self._queue:
                 self._first_queued = time.monotonic()
                 self._cond.notify_all()  # the writer starts its wake_interval

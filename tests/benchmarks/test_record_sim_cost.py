@@ -8,7 +8,7 @@ recording's own time on the control loop's thread (:attr:`WalkRecording.seconds`
 recorded plan (:attr:`PlannerRecording.seconds`). Reported, never asserted as limits (the
 machine is shared: compare runs of one invocation only). Run alone for a table::
 
-    PYTHONPATH=. nice -n 10 python tests/benchmarks/test_record_sim_cost.py [RUNS] [MAX_TIME]
+    PYTHONPATH=. nice -n 10 python tests/benchmarks/test_record_sim_cost.py [RUNS] [MAX_TIME] [--full]
 """
 
 from __future__ import annotations
@@ -27,8 +27,9 @@ SCENE = ROOT / "models" / "scenes" / "sim_bar_moved.json"
 EVENTS = ROOT / "models" / "scenes" / "sim_bar_moved.events.json"
 
 
-def walk_once(record: Path | None, max_time: float) -> dict[str, Any]:
-    """One walk; with ``record`` a session file, the recording's figures too."""
+def walk_once(record: Path | None, max_time: float, full_rate: bool = False) -> dict[str, Any]:
+    """One walk; with ``record`` a session file, the recording's figures too (``full_rate``: robot state every
+    control cycle and /tf at 50 Hz instead of the defaults, 100 Hz and 25 Hz)."""
     from services.commands.common import import_pybullet_quietly
 
     import_pybullet_quietly()
@@ -50,7 +51,10 @@ def walk_once(record: Path | None, max_time: float) -> dict[str, Any]:
         cpu = time.process_time() - cpu
         return {"rtf": summary.real_time_factor, "wall_s": summary.wall_time_s, "sim_s": summary.sim_time_s,
                 "cpu_s": cpu}
-    with SimulateRecording(record, session_config(scene=scene.to_json())) as rec:
+    from stepopt.record.simulation import WalkRecordingParams
+
+    params = WalkRecordingParams(state_period=0.0, tf_period=0.02) if full_rate else WalkRecordingParams()
+    with SimulateRecording(record, session_config(scene=scene.to_json()), params=params) as rec:
         sim = Simulation(scene, InProcessPlanner(planner=rec.planner(planner)), events, config, on_cycle=rec.on_cycle)
         cpu = time.process_time()
         summary = sim.run()
@@ -66,17 +70,18 @@ def walk_once(record: Path | None, max_time: float) -> dict[str, Any]:
             "MB": record.stat().st_size / 1e6}
 
 
-def compare(runs: int, max_time: float) -> dict[str, Any]:
+def compare(runs: int, max_time: float, full_rate: bool = False) -> dict[str, Any]:
     """``runs`` walks of each kind, alternating; medians and the loss of real-time factor."""
     plain: list[dict[str, Any]] = []
     recorded: list[dict[str, Any]] = []
     with TemporaryDirectory() as d:
         for i in range(runs):
             plain.append(walk_once(None, max_time))
-            recorded.append(walk_once(Path(d) / f"walk{i}.mcap", max_time))
+            recorded.append(walk_once(Path(d) / f"walk{i}.mcap", max_time, full_rate))
     rtf_plain = statistics.median(r["rtf"] for r in plain)
     rtf_rec = statistics.median(r["rtf"] for r in recorded)
-    return {"runs": runs, "sim_s": plain[0]["sim_s"], "rtf_plain": [round(r["rtf"], 3) for r in plain],
+    return {"runs": runs, "full_rate": full_rate, "sim_s": plain[0]["sim_s"],
+            "rtf_plain": [round(r["rtf"], 3) for r in plain],
             "rtf_recorded": [round(r["rtf"], 3) for r in recorded], "rtf_plain_median": rtf_plain,
             "rtf_recorded_median": rtf_rec, "rtf_loss": 1.0 - rtf_rec / rtf_plain,
             "cpu_s_plain": [round(r["cpu_s"], 2) for r in plain],
@@ -107,5 +112,8 @@ if __name__ == "__main__":
     max_time = float(sys.argv[2]) if len(sys.argv) > 2 else 120.0
     print(f"load average {' '.join(Path('/proc/loadavg').read_text().split()[:3])}")
     t0 = time.perf_counter()
-    print(compare(runs, max_time))
+    print("default rates:", compare(runs, max_time))
+    print(f"load average {' '.join(Path('/proc/loadavg').read_text().split()[:3])}")
+    if "--full" in sys.argv:
+        print("full rate:", compare(runs, max_time, full_rate=True))
     print(f"load average {' '.join(Path('/proc/loadavg').read_text().split()[:3])}, {time.perf_counter() - t0:.0f} s")

@@ -32,9 +32,10 @@ class Sole:
     @classmethod
     def from_state(cls, s: SoleState) -> Sole:
         """From the plant's :class:`~stepopt.sim.measurement.SoleState`."""
-        R = s.pose.rotation
-        return cls(float(s.pose.translation[0]), float(s.pose.translation[1]), float(s.pose.translation[2]),
-                   math.atan2(R[1, 0], R[0, 0]), bool(s.in_contact), float(s.normal_force))
+        pose = s.pose
+        x, y, z = pose.translation.tolist()
+        R = pose.rotation
+        return cls(x, y, z, math.atan2(R[1, 0], R[0, 0]), bool(s.in_contact), float(s.normal_force))
 
     def to_json(self) -> dict[str, Any]:
         return {"x": self.x, "y": self.y, "z": self.z, "theta": self.theta, "in_contact": self.in_contact,
@@ -74,20 +75,23 @@ def robot_state_message(t_ns: int, t: float, q: ArrayLike, joint_names: Sequence
     qv = np.asarray(q, dtype=float).reshape(-1)
     if qv.shape[0] != 7 + len(joint_names) or not _finite(qv):
         raise ValueError(f"q: expected 7 + {len(joint_names)} finite numbers (base, joints), got {qv.shape[0]}")
-    c, cp, zp = _vec(com, 3, "com"), _vec(com_planned, 3, "com_planned"), _vec(zmp_planned, 2, "zmp_planned")
-    z = None if zmp is None else _vec(zmp, 2, "zmp")
-    poly = np.asarray(support, dtype=float).reshape(-1, 2)
+    cx, cy, cz = _vec(com, 3, "com").tolist()  # Python floats at once: cheaper than float() of numpy scalars
+    px, py, pz = _vec(com_planned, 3, "com_planned").tolist()
+    rx, ry = _vec(zmp_planned, 2, "zmp_planned").tolist()
+    z = None if zmp is None else _vec(zmp, 2, "zmp").tolist()
+    x, y, zb, qx, qy, qz, qw = qv[:7].tolist()
+    poly = np.asarray(support, dtype=float).reshape(-1, 2).tolist()
     return {
         "timestamp": fx.stamp(t_ns), "t": float(t),
-        "base": fx.pose_xyzquat(qv[:7]),
+        "base": {"position": {"x": x, "y": y, "z": zb}, "orientation": {"x": qx, "y": qy, "z": qz, "w": qw}},
         "joint_names": list(joint_names), "joint_positions": qv[7:].tolist(),
-        "com": fx.vec3(*c), "com_planned": fx.vec3(*cp),
-        "zmp": {"x": float(z[0]), "y": float(z[1])} if z is not None else {"x": 0.0, "y": 0.0},
-        "zmp_planned": {"x": float(zp[0]), "y": float(zp[1])},
+        "com": {"x": cx, "y": cy, "z": cz}, "com_planned": {"x": px, "y": py, "z": pz},
+        "zmp": {"x": z[0], "y": z[1]} if z is not None else {"x": 0.0, "y": 0.0},
+        "zmp_planned": {"x": rx, "y": ry},
         "zmp_valid": z is not None,
-        "zmp_error": float(np.hypot(*(z - zp))) if z is not None else 0.0,
+        "zmp_error": math.hypot(z[0] - rx, z[1] - ry) if z is not None else 0.0,
         "zmp_in_support": bool(zmp_in_support),
-        "support": [{"x": float(p[0]), "y": float(p[1])} for p in poly],
+        "support": [{"x": a, "y": b} for a, b in poly],
         "soles": {"left": left.to_json(), "right": right.to_json()},
     }
 
