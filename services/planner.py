@@ -58,6 +58,7 @@ from stepopt.planner import PlannerConfig, SolverCache, default_terms
 from stepopt.planning import GoalPlanner
 
 if TYPE_CHECKING:
+    from services.recording import PlannerRecording
     from stepopt.wholebody import WholeBodySolverCache
 from services.zenoh_session import open_session
 from stepopt.scene import parse_scene
@@ -96,8 +97,10 @@ class PlannerService:
             ...
     """
 
-    def __init__(self, config: ServiceConfig) -> None:
+    def __init__(self, config: ServiceConfig, recording: PlannerRecording | None = None) -> None:
         self.config = config
+        self.recording = recording
+        """Records every query answered (request, reply, solve stats), when given (``--record``)."""
         self._planner_config = PlannerConfig.from_dict(config.planner, "planner")
         self._solver_cache = SolverCache(self._planner_config, ChildProcessCompiler(
             on_error=lambda why: log.error("compiling the footstep NLP failed; serving uncompiled",
@@ -280,8 +283,11 @@ class PlannerService:
             f"all {self.config.workers} workers are busy; retry later"
         payload = query.payload.to_bytes() if query.payload is not None else b""
         err = ProtocolError(ErrorCode.OVERLOADED, reason, "", peek_request_id(payload))
+        t_sent = time.perf_counter()
         with query:
             query.reply_err(encode(err.to_json()), encoding=JSON)
+        if self.recording is not None:
+            self.recording.service_call(payload, err.to_json(), t_recv, peek_client_id(payload), t_sent)
         self._log_request(robot, err.request_id, len(payload), t_recv, t_recv, None, err.code)
 
     def _serve(self, robot: _Robot, query: zenoh.Query, t_recv: float, slot: _Slot,
@@ -293,6 +299,8 @@ class PlannerService:
         """
         t_start = time.perf_counter()
         payload = b""
+        source: str | None = None
+        t_sent: float | None = None  # stamped before the reply goes out: its client cannot have asked again yet
         out = Outcome(None, None, None)
         try:
             payload = query.payload.to_bytes() if query.payload is not None else b""
@@ -310,6 +318,7 @@ class PlannerService:
                     out = Outcome(None, worker_died_error(e, rid), rid)
                 finally:
                     slot.release()
+            t_sent = time.perf_counter()
             if out.body is not None:
                 out.body["service"]["handled_ms"] = (time.perf_counter() - t_recv) * 1e3
                 query.reply(robot.keys.plan, encode(out.body), encoding=JSON)
@@ -319,9 +328,13 @@ class PlannerService:
             log.exception("internal error", extra={"fields": {"request_id": out.request_id}})
             err = ProtocolError(ErrorCode.INTERNAL, f"{type(e).__name__}: {e}", "", out.request_id)
             out = Outcome(None, err.to_json(), out.request_id)
+            t_sent = time.perf_counter()
             query.reply_err(encode(err.to_json()), encoding=JSON)
         finally:
             query.drop()
+        if self.recording is not None:
+            self.recording.service_call(payload, out.body if out.body is not None else (out.error or {}), t_recv,
+                                        out.client or source, t_sent)
         self._log_request(robot, out.request_id, len(payload), t_recv, t_start, out.solve_ms, out.code,
                           out.field, out.client)
 
@@ -374,10 +387,12 @@ def build_parser() -> argparse.ArgumentParser:
                "on stderr; it runs until Ctrl-C or SIGTERM, answering the queries in flight before it stops.",
                epilog=("exit codes:\n  0    stopped cleanly (SIGINT, SIGTERM)\n"
                        "  2    bad configuration (a JSON log line 'bad configuration' says what)\n"
-                       "  3    the Zenoh session cannot be opened (port in use, no router)\n\n"
+                       "  3    the Zenoh session cannot be opened (port in use, no router)\n"
+                       "  4    the --record file cannot be written\n\n"
                        "examples:\n  stepopt serve planner                      # loopback tcp/127.0.0.1:7447\n"
                        "  stepopt serve planner --processes --workers 2 --prefix hrp2a\n"
                        "  stepopt serve planner --robot-config kid.robot.toml --planner-config kid.planner.toml\n"
+                       "  stepopt serve planner --record planner.mcap   # then: stepopt replay planner.mcap\n"
                        "configuration file: docs/service_config.md; protocol: docs/protocol.md"))
     p.add_argument("--config", metavar="FILE",
                    help="service configuration, TOML, JSON5 or JSON: tables [zenoh], [service], [limits], [planner], "
@@ -400,6 +415,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "[wholebody] table (replaces the [planner] and [wholebody] tables of --config)")
     p.add_argument("--log-level", default=None, choices=("DEBUG", "INFO", "WARNING", "ERROR"),
                    type=str.upper, help="log level (default INFO)")
+    from services.recording import add_record_option
+
+    add_record_option(p, "every query answered: request, reply, solve stats, footsteps; closed on Ctrl-C/SIGTERM")
     return p
 
 
@@ -445,17 +463,27 @@ def main(argv: list[str] | None = None) -> int:
         setup_logging("INFO")
         log.error("bad configuration", extra={"fields": {"message": str(e)}})
         return 2
+    from services.recording import service_recording
+    from stepopt.record.errors import RecordingError
+
     with stop_on_signals() as stop:
         try:
-            service.start()
-        except (ConnectionError, ConfigError) as e:
-            log.error("cannot start", extra={"fields": {"message": str(e)}})
+            with service_recording(args.record, cfg) as recording:
+                service.recording = recording
+                try:
+                    service.start()
+                except (ConnectionError, ConfigError) as e:
+                    log.error("cannot start", extra={"fields": {"message": str(e)}})
+                    service.stop()
+                    return 3
+                stop.wait()
+                log.info("stopping", extra={"fields": {}})
+                service.stop()
+                return 0
+        except RecordingError as e:
+            log.error("cannot record", extra={"fields": {"message": str(e)}})
             service.stop()
-            return 3
-        stop.wait()
-        log.info("stopping", extra={"fields": {}})
-        service.stop()
-        return 0
+            return 4
 
 
 if __name__ == "__main__":

@@ -72,12 +72,12 @@ ROBOT_LINKS = Topic(
     "moves them).", "controller", droppable=False)
 TF = Topic(
     "/tf", "foxglove.FrameTransforms",
-    "world -> every robot link (Pinocchio forward kinematics of the measured configuration).", "controller",
-    period=0.02)
+    "world -> every robot link (Pinocchio forward kinematics of the measured configuration), 25 Hz.", "controller",
+    period=0.04)
 ROBOT_STATE = Topic(
     "/stepopt/robot/state", "stepopt.RobotState",
-    "Every control cycle: base pose, joint names and angles, CoM and ZMP measured and planned, ZMP error, soles, "
-    "support polygon.", "controller")
+    "Base pose, joint names and angles, CoM and ZMP measured and planned, ZMP error, soles, support polygon; at "
+    "100 Hz (every other cycle of the 200 Hz control loop).", "controller", period=0.01)
 EXECUTED_STEPS = Topic(
     "/stepopt/robot/steps", "stepopt.ExecutedStep",
     "A landed step: planned footprint and measured sole.", "controller", droppable=False)
@@ -98,7 +98,8 @@ CAMERA_LEFT_ANNOTATIONS = Topic(
     "Tracked windows on the left image (a rectangle and a label each).", "perception", period=0.1)
 LOG = Topic(
     "/stepopt/log", "foxglove.Log",
-    "Python logging records of the recording process.", "any", droppable=False)
+    "Python logging records of the recording process; a walk's recording narrates the walk (plans followed, "
+    "obstacles moved, a fall).", "any", droppable=False)
 
 TOPICS: tuple[Topic, ...] = (
     PLAN_REQUEST, PLAN_REPLY, SOLVE_STATS, FOOTSTEPS, OBSTACLES, COM_ZMP, EXECUTED, ROBOT_LINKS, TF,

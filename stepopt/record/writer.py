@@ -37,13 +37,14 @@ import importlib.metadata
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO, Literal, Self
 
 import orjson
 from mcap.writer import CompressionType, Writer
+from referencing import Registry
 
 from stepopt.record.errors import RecordingError
 from stepopt.record.schemas import MESSAGE_ENCODING, SCHEMA_ENCODING, recorded_schema
@@ -67,6 +68,10 @@ class RecorderParams:
         max_queue_bytes: Encoded messages waiting for the writer thread, at most [bytes].
         max_queue_messages: ... and at most this many.
         block_timeout: Longest wait for room of a non-droppable topic when the queue is full [s].
+        wake_interval: The writer thread takes what is queued once the oldest message has waited this
+            long [s] ...
+        wake_bytes: ... or once this much is queued [bytes]: producers do not wake it for every message
+            (a thread switch per message costs the 200 Hz control loop more than the writing).
     """
 
     chunk_size: int = 64 * 1024
@@ -75,15 +80,18 @@ class RecorderParams:
     max_queue_bytes: int = 64 * 1024 * 1024
     max_queue_messages: int = 100_000
     block_timeout: float = 0.05
+    wake_interval: float = 0.05
+    wake_bytes: int = 256 * 1024
 
     def __post_init__(self) -> None:
         if self.compression not in _COMPRESSION:
             raise RecordingError(f"compression {self.compression!r}: expected one of {sorted(_COMPRESSION)}")
-        for name in ("chunk_size", "max_queue_bytes", "max_queue_messages"):
+        for name in ("chunk_size", "max_queue_bytes", "max_queue_messages", "wake_bytes"):
             if getattr(self, name) <= 0:
                 raise RecordingError(f"{name} = {getattr(self, name)}: must be > 0")
-        if self.flush_interval <= 0 or self.block_timeout < 0:
-            raise RecordingError("flush_interval must be > 0 [s] and block_timeout >= 0 [s]")
+        if self.flush_interval <= 0 or self.block_timeout < 0 or not 0 < self.wake_interval <= self.flush_interval:
+            raise RecordingError("flush_interval must be > 0 [s], block_timeout >= 0 [s] and wake_interval in "
+                                 "(0, flush_interval] [s]")
 
 
 @dataclass(frozen=True)
@@ -97,6 +105,8 @@ class RecorderStats:
         chunks: Chunks finished so far (each flushed to the OS).
         flushed: Messages in those chunks: what a killed process would leave readable.
         queue_high_water: Largest queue content seen [bytes].
+        writer_cpu_s: CPU time of the writer thread so far [s] (``time.thread_time``: building the
+            records, compressing, writing; what it takes from the producers under the GIL).
     """
 
     written: Mapping[str, int] = field(default_factory=dict)
@@ -105,6 +115,7 @@ class RecorderStats:
     chunks: int = 0
     flushed: int = 0
     queue_high_water: int = 0
+    writer_cpu_s: float = 0.0
 
     def metadata(self) -> dict[str, str]:
         """The ``stepopt.recorder`` metadata record."""
@@ -112,15 +123,16 @@ class RecorderStats:
                 "dropped": orjson.dumps(dict(self.dropped)).decode(),
                 "dropped_total": str(sum(self.dropped.values())), "payload_bytes": str(self.payload_bytes),
                 "chunks": str(self.chunks), "flushed": str(self.flushed),
-                "queue_high_water": str(self.queue_high_water)}
+                "queue_high_water": str(self.queue_high_water), "writer_cpu_s": f"{self.writer_cpu_s:.3f}"}
 
 
-@dataclass(frozen=True)
 class _Message:
-    topic: Topic
-    log_time: int
-    publish_time: int
-    data: bytes
+    """A queued message (a slotted class: a frozen dataclass costs ~2 µs to build, on the producer's thread)."""
+
+    __slots__ = ("data", "log_time", "publish_time", "topic")
+
+    def __init__(self, topic: Topic, log_time: int, publish_time: int, data: bytes) -> None:
+        self.topic, self.log_time, self.publish_time, self.data = topic, log_time, publish_time, data
 
 
 @dataclass(frozen=True)
@@ -140,24 +152,32 @@ class Recorder:
         params: Chunking, compression and queue limits.
         clock: Time source of ``log_time`` when :meth:`log` is given none [ns]; message
             ``timestamp`` fields must use the same clock.
+        references: The schemas the recorded schemas may reference, embedded in the file
+            (default: the library's formats, :func:`~stepopt.record.schemas.formats_registry`).
+            Plan requests and replies reference the wire protocol's: their recorder is given
+            ``services.recording.protocol_schemas()``.
 
     Raises:
         RecordingError: the file cannot be created.
     """
 
     def __init__(self, path: str | Path, session: SessionInfo, params: RecorderParams = RecorderParams(),
-                 clock: Callable[[], int] = time.time_ns) -> None:
+                 clock: Callable[[], int] = time.time_ns, references: Registry | None = None) -> None:
         self.path = Path(path)
         self.session = session
         self.params = params
         self._clock = clock
+        self._references = references
+        self._schema_bytes: dict[str, bytes] = {}  # schema name -> bundled schema, made on the producer side
+        self._schema_lock = threading.Lock()
         try:
             self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed by the writer thread
         except OSError as e:
             raise RecordingError(f"cannot create {self.path}: {e.strerror}; choose a writable path") from None
-        self._cond = threading.Condition()
+        self._cond = threading.Condition(threading.Lock())  # not re-entrant: cheaper than the default RLock
         self._queue: deque[_Message | _Attachment] = deque()
         self._queued_bytes = 0
+        self._first_queued = 0.0  # monotonic time the oldest queued item arrived
         self._closing = False
         self._error: BaseException | None = None
         self._schemas: dict[str, str] = {}  # topic -> schema name, checked on the producer side
@@ -169,9 +189,11 @@ class Recorder:
         self._flushed = 0
         self._in_chunk = 0  # writer thread only: messages in the open chunk
         self._high_water = 0
+        self._writer_cpu = 0.0  # writer thread's CPU time [s], updated once per batch
         self._chunk_opened: float | None = None  # writer thread only: monotonic time of the open chunk's first message
         try:  # header, session metadata and config: on disk before the first message, even if killed
-            self._writer = Writer(self._file, chunk_size=params.chunk_size, compression=_COMPRESSION[params.compression],
+            self._writer = Writer(self._file, chunk_size=params.chunk_size,
+                                  compression=_COMPRESSION[params.compression],
                                   enable_crcs=True, enable_data_crcs=True)
             self._writer.start(profile="", library=f"stepopt {session.stepopt_version}, "
                                                    f"mcap-python {importlib.metadata.version('mcap')}")
@@ -196,12 +218,13 @@ class Recorder:
         """Whether ``topic`` should be recorded at ``log_time_ns`` given its :attr:`Topic.period`.
 
         True (and the time remembered) when at least ``topic.period`` has passed since the
-        last time it was true; always true for a period of 0. Call it before building an
-        expensive message: ``if rec.due(TF, t): rec.log(TF, frame_transforms(...), t)``.
+        last time it was true (less 1 %: time stamps rounded to the ns must not skip a cycle);
+        always true for a period of 0. Call it before building an expensive message:
+        ``if rec.due(TF, t): rec.log(TF, frame_transforms(...), t)``.
         """
         t = self._clock() if log_time_ns is None else log_time_ns
         last = self._last.get(topic.name)
-        if last is not None and t - last < topic.period * 1e9:
+        if last is not None and t - last < topic.period * 0.99e9:
             return False
         self._last[topic.name] = t
         return True
@@ -215,9 +238,13 @@ class Recorder:
 
         Raises:
             RecordingError: the recorder is closed, ``topic`` was used with another schema,
-                or the message is not JSON-serialisable.
+                its schema references one the recorder's ``references`` lack (first message
+                of the topic), or the message is not JSON-serialisable.
         """
-        known = self._schemas.setdefault(topic.name, topic.schema)
+        known = self._schemas.get(topic.name)
+        if known is None:
+            self._schema_of(topic.schema)  # bundled here: a missing reference fails the caller, not the writer
+            known = self._schemas.setdefault(topic.name, topic.schema)
         if known != topic.schema:
             raise RecordingError(f"topic {topic.name}: already recorded with schema {known}, not {topic.schema}")
         try:
@@ -227,6 +254,23 @@ class Recorder:
         t = self._clock() if log_time_ns is None else int(log_time_ns)
         return self._put(_Message(topic, t, t if publish_time_ns is None else int(publish_time_ns), data),
                          topic.name, 0.0 if topic.droppable else self.params.block_timeout)
+
+    def prepare(self, topics: Iterable[Topic]) -> None:
+        """Bundle the schemas of ``topics`` now (else on each topic's first message: a few ms each).
+
+        Raises:
+            RecordingError: a schema references one the recorder's ``references`` lack.
+        """
+        for topic in topics:
+            self._schema_of(topic.schema)
+
+    def _schema_of(self, name: str) -> bytes:
+        """The bundled schema ``name`` (made once, on the first producer that needs it)."""
+        with self._schema_lock:
+            data = self._schema_bytes.get(name)
+            if data is None:
+                data = self._schema_bytes[name] = recorded_schema(name, self._references)
+            return data
 
     def attach(self, name: str, media_type: str, data: bytes, log_time_ns: int | None = None) -> bool:
         """Queue an attachment (a file kept in the session, e.g. a scene or an events script)."""
@@ -239,20 +283,27 @@ class Recorder:
         with self._cond:
             if self._closing:
                 raise RecordingError(f"{self.path}: the recorder is closed; nothing more can be logged")
+            queue = self._queue
+            if self._error is not None or len(queue) >= p.max_queue_messages or \
+                    self._queued_bytes + size > p.max_queue_bytes:  # no room: wait for some, or drop
 
-            def room() -> bool:
-                return self._error is not None or (
-                    len(self._queue) < p.max_queue_messages and self._queued_bytes + size <= p.max_queue_bytes)
+                def room() -> bool:
+                    return self._error is not None or (
+                        len(queue) < p.max_queue_messages and self._queued_bytes + size <= p.max_queue_bytes)
 
-            if not room() and timeout > 0:
-                self._cond.wait_for(room, timeout)
-            if self._error is not None or not room():
-                self._dropped[key] = self._dropped.get(key, 0) + 1
-                return False
+                if timeout > 0:
+                    self._cond.wait_for(room, timeout)
+                if self._error is not None or not room():
+                    self._dropped[key] = self._dropped.get(key, 0) + 1
+                    return False
+            if not self._queue:
+                self._first_queued = time.monotonic()
+                self._cond.notify_all()  # the writer starts its wake_interval
             self._queue.append(item)
             self._queued_bytes += size
             self._high_water = max(self._high_water, self._queued_bytes)
-            self._cond.notify_all()
+            if self._queued_bytes >= p.wake_bytes or len(self._queue) >= p.max_queue_messages:
+                self._cond.notify_all()
         return True
 
     # --------------------------------------------------------------- status
@@ -262,7 +313,7 @@ class Recorder:
         """Counts so far (a snapshot)."""
         with self._cond:
             return RecorderStats(dict(self._written), dict(self._dropped), self._payload, self._chunks,
-                                 self._flushed, self._high_water)
+                                 self._flushed, self._high_water, self._writer_cpu)
 
     @property
     def error(self) -> BaseException | None:
@@ -295,14 +346,21 @@ class Recorder:
     # --------------------------------------------------------- writer thread
 
     def _take(self) -> list[_Message | _Attachment]:
-        """Everything queued; waits until there is something, the close, or the open chunk's deadline."""
+        """Everything queued, once the oldest item waited ``wake_interval``, ``wake_bytes`` are queued, the
+        recorder closes, or the open chunk's deadline comes (then maybe nothing)."""
+        p = self.params
         with self._cond:
-            while not self._queue and not self._closing:
-                timeout = None
-                if self._chunk_opened is not None:
-                    timeout = self._chunk_opened + self.params.flush_interval - time.monotonic()
-                    if timeout <= 0:
+            while not self._closing:
+                deadlines = []
+                if self._queue:
+                    if self._queued_bytes >= p.wake_bytes or len(self._queue) >= p.max_queue_messages:
                         break
+                    deadlines.append(self._first_queued + p.wake_interval)
+                if self._chunk_opened is not None:
+                    deadlines.append(self._chunk_opened + p.flush_interval)
+                timeout = min(deadlines) - time.monotonic() if deadlines else None
+                if timeout is not None and timeout <= 0:
+                    break
                 self._cond.wait(timeout)
             batch = list(self._queue)
             self._queue.clear()
@@ -317,6 +375,7 @@ class Recorder:
             schema_ids: dict[str, int] = {}
             channels: dict[str, int] = {}
             sequence: dict[str, int] = {}
+            cpu0 = time.thread_time()
             while True:
                 batch = self._take()
                 written: dict[str, int] = {}
@@ -333,7 +392,7 @@ class Recorder:
                             schema = item.topic.schema
                             if schema not in schema_ids:
                                 schema_ids[schema] = writer.register_schema(schema, SCHEMA_ENCODING,
-                                                                            recorded_schema(schema))
+                                                                            self._schema_of(schema))
                             channels[name] = writer.register_channel(name, MESSAGE_ENCODING, schema_ids[schema])
                         seq = sequence.get(name, 0)
                         sequence[name] = seq + 1
@@ -350,6 +409,7 @@ class Recorder:
                     for name, n in written.items():
                         self._written[name] = self._written.get(name, 0) + n
                     self._payload += payload
+                    self._writer_cpu = time.thread_time() - cpu0
                 if (self._chunk_opened is not None
                         and time.monotonic() - self._chunk_opened >= self.params.flush_interval):
                     writer.flush()  # finishes the open chunk early and flushes the file
@@ -359,7 +419,7 @@ class Recorder:
                         break
             writer.add_metadata(RECORDER_METADATA, self.stats.metadata())
             writer.finish()
-        except BaseException as e:  # noqa: BLE001 - kept for close(); producers must never see the thread die
+        except BaseException as e:
             with self._cond:
                 self._error = e
                 self._cond.notify_all()
