@@ -249,7 +249,8 @@ class FootstepPlanner:
             bar_sides = tuple(np.concatenate([b.sides[: w.n], np.full(max(n - w.n, 0), b.sides[w.n - 1])])[:n]
                               for b in f0.bars)
             strides = tuple(b.step for b in f0.bars)
-            seed, _x = warm_seed(req, cfg, poses, w.final_pose, bar_sides, strides, w.anchors)
+            seed, _x = warm_seed(req, cfg, poses, w.final_pose, bar_sides, strides, w.anchors,
+                                 push=req.scene.obstacles != f0.scene.obstacles)
             f = formulation(req, cfg, f0.cap, n, seed.poses, seed.goal, seed.bar_sides, seed.strides, seed.pins,
                             previous=f0)
             short = False

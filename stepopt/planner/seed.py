@@ -80,7 +80,7 @@ def cold_seed(req: Request, config: PlannerConfig, prior: StancePrior, n: int) -
 
 def warm_seed(req: Request, config: PlannerConfig, poses: NDArray[np.float64], final_pose: NDArray[np.float64],
               bar_sides: Sequence[NDArray[np.float64]], strides: Sequence[int],
-              anchors: Sequence[Anchor]) -> tuple[Seed, NDArray[np.float64]]:
+              anchors: Sequence[Anchor], push: bool = False) -> tuple[Seed, NDArray[np.float64]]:
     """The previous solution as the seed of a replan.
 
     Args:
@@ -91,12 +91,16 @@ def warm_seed(req: Request, config: PlannerConfig, poses: NDArray[np.float64], f
         bar_sides: Its bar sides, one array per crossed bar.
         strides: Its stride steps.
         anchors: Algorithm 1's anchors of the crossed bars.
+        push: The obstacles changed: push the uncommitted footprints that now touch one out of it first
+            (:func:`push_off_obstacles`).
 
     Returns:
         The seed and the initial point ``(q, p)`` (6n) of the active steps.
     """
     P = np.array(poses, dtype=float).reshape(-1, 3)
     k = req.k
+    if push:
+        P = push_off_obstacles(P, k, req, config.margins.obstacle + PUSH_CLEARANCE, config.margins.bar + PUSH_CLEARANCE)
     if k:
         P[:k] = req.committed_poses
     goal = unwrap_goal(req.goal, float(final_pose[2]))
@@ -115,3 +119,49 @@ def warm_seed(req: Request, config: PlannerConfig, poses: NDArray[np.float64], f
         poses_now[i] = target
     x = np.concatenate([relative_parameters(req.support, poses_now), poses_now.reshape(-1)])
     return Seed(poses_now, goal, tuple(bar_sides), tuple(strides), pins), x
+
+
+PUSH_CLEARANCE = 0.01
+"""[m] Beyond the margin, how far a warm seed's footprint is pushed off an obstacle that moved onto it."""
+
+
+def push_off_obstacles(poses: NDArray[np.float64], k: int, req: Request, margin: float, bar_margin: float,
+                       rounds: int = 2) -> NDArray[np.float64]:
+    """The footprints ``poses`` (n×3) with every uncommitted one (``i ≥ k``) that is closer than its margin to
+    a kept obstacle moved straight away from it: along the direction from the obstacle's nearest core point
+    to the sole centre (from the core's centroid when the centre is inside it), by the missing distance.
+
+    A warm start after an obstacle moved, appeared or grew onto the plan then starts (nearly) feasible,
+    which the SQP converges from in a few iterations instead of climbing out of the obstacle.
+    """
+    from shapely import Point, distance, shortest_line
+
+    from stepopt.geometry.exact import footprint_polygons
+    from stepopt.geometry.obstacles import Bar
+
+    P = np.array(poses, dtype=float)
+    obstacles = [req.scene.obstacles[i] for i in req.kept]
+    if k >= len(P) or not obstacles:
+        return P
+    foot = req.scene.foot
+    cores = [o.ground_shape() for o in obstacles]
+    radii = np.array([o.ground_radius for o in obstacles])
+    margins = np.array([bar_margin if isinstance(o, Bar) else margin for o in obstacles])
+    for _ in range(rounds):
+        soles = footprint_polygons(P[k:], foot)
+        d = distance(soles[:, None], np.array(cores, dtype=object)[None, :]) - radii[None, :]
+        short = margins[None, :] - d
+        if not np.any(short > 0):
+            break
+        for i, j in zip(*np.nonzero(short > 0), strict=True):
+            c = P[k + i, :2]
+            line = shortest_line(cores[j], Point(c))
+            a, b = np.asarray(line.coords[0]), np.asarray(line.coords[1])
+            v = b - a
+            if np.linalg.norm(v) < 1e-9:  # the centre is inside the core: away from its centroid
+                v = c - np.asarray(cores[j].centroid.coords[0])
+            norm = float(np.linalg.norm(v))
+            if norm < 1e-9:
+                continue
+            P[k + i, :2] += (short[i, j] + 1e-3) * v / norm
+    return P
