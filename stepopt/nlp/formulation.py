@@ -139,6 +139,7 @@ class Formulation:
         return chain_poses(self.support, np.asarray(x, dtype=float)[: 3 * N])
 
     def footsteps(self, x: NDArray[np.float64]) -> list[Footstep]:
-        """The active footsteps of a solution ``x``."""
+        """The active footsteps of a solution ``x`` (the committed ones exactly as given, not recomputed)."""
         P = self.poses_of(x)
+        P[: self.k] = self.committed
         return [Footstep(self.sides[i], float(P[i, 0]), float(P[i, 1]), float(P[i, 2])) for i in range(self.n)]
