@@ -74,18 +74,29 @@ class Reach(Term):
 
     def variable_bounds(self, f: Formulation, lbx: NDArray[np.float64], ubx: NDArray[np.float64]) -> None:
         N, b = f.cap.steps, self.bounds
-        for i in range(N):
-            sl = slice(3 * i, 3 * i + 3)
-            if i >= f.n:
-                lbx[sl] = ubx[sl] = b.nominal(f.sides[i])
-                continue
-            lo, hi = b.box(f.sides[i], crossing=i in f.long_steps)
-            if i in f.step_dx_max:
-                hi = hi.copy()
-                hi[0] = min(hi[0], f.step_dx_max[i])
-            lbx[sl], ubx[sl] = lo, hi
+        lo, hi = self._boxes(f)
+        parked = np.arange(N) >= f.n
+        nominal = np.where(f.side_signs[:, None] > 0, b.nominal("left"), b.nominal("right"))
+        lo[parked] = hi[parked] = nominal[parked]
+        lbx[: 3 * N] = lo.reshape(-1)
+        ubx[: 3 * N] = hi.reshape(-1)
         if f.k:
             lbx[: 3 * f.k] = ubx[: 3 * f.k] = relative_parameters(f.support, f.committed)
+
+    def _boxes(self, f: Formulation, n: int | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The step box ``(lo, hi)`` (n×3) of every step of its side, crossing and beside-bar limits."""
+        b = self.bounds
+        n = f.cap.steps if n is None else n
+        left = f.side_signs[:n] > 0
+        lo = np.where(left[:, None], [b.dx_min, b.width_min, -b.dtheta_in], [b.dx_min, -b.width_max, -b.dtheta_out])
+        hi = np.where(left[:, None], [b.dx_max, b.width_max, b.dtheta_out], [b.dx_max, -b.width_min, b.dtheta_in])
+        for i in f.long_steps:
+            if 0 <= i < n:
+                hi[i, 0] = b.dx_max_crossing
+        for i, dx in f.step_dx_max.items():
+            if 0 <= int(i) < n:
+                hi[int(i), 0] = min(hi[int(i), 0], dx)
+        return lo, hi
 
     def verify(self, f: Formulation, steps: Sequence[Footstep]) -> list[str]:
         v: list[str] = []
