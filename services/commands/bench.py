@@ -81,6 +81,21 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "NLPs built. See docs/benchmarks.md.",
         epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra="example:\n  stepopt bench changes --random 40 --changes 20"))
     _scenes(ch, random_default=40)
+    tr = benches.add_parser(
+        "traps", help="trap scenes (U walls, gaps, zigzags, enclosed goals, bars, moving goals): global fallback",
+        description="Seeded trap scenes (stepopt/bench/traps.py): the lattice search alone, the planner with its "
+                    "global fallback, and the NLP-only planner (fallback off), one cold plan each; enclosed goals "
+                    "must be answered infeasible; moving goals replan warm while the goal slides behind a hole. "
+                    "See docs/search.md.",
+        epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra="example:\n  stepopt bench traps --count 100 --unreachable 20"))
+    tr.add_argument("--count", type=int, default=100, metavar="N", help="reachable trap scenes (default 100)")
+    tr.add_argument("--unreachable", type=int, default=20, metavar="N", help="enclosed-goal scenes (default 20)")
+    tr.add_argument("--moving", type=int, default=10, metavar="N", help="moving-goal scenes (default 10)")
+    tr.add_argument("--seed", type=int, default=0, metavar="S", help="random seed of the scenes (default 0)")
+    tr.add_argument("--no-nlp-only", action="store_true", help="skip the NLP-only planner (the slow baseline)")
+    add_output_options(tr, "result")
+    tr.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+    tr.set_defaults(func=run_traps)
     ch.add_argument("--changes", type=int, default=20, metavar="N", help="changes per scene (default 20)")
     ch.set_defaults(func=run_changes)
 
@@ -350,6 +365,77 @@ def run_changes(args: argparse.Namespace) -> int:
             f"mean {_fmt(result['mean_ms'])} ms, {len(result['failures'])} without a plan"]
     line = (f"changes: {result['replans']} replans, p50 {_fmt(result['p50_ms'])} ms, p99 {_fmt(result['p99_ms'])} ms, "
             f"max {_fmt(result['max_ms'])} ms, built {result['built']}")
+    if args.format == "text":
+        print("\n".join(text))
+    emit(line, result, args)
+    return Exit.OK
+
+
+def run_traps(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from stepopt.bench.traps import bench_planner, bench_search, trap_suite
+
+    progress = _check(args)
+    for name in ("count", "unreachable", "moving"):
+        if getattr(args, name) < 0:
+            raise CommandError(Exit.INVALID, "usage", f"--{name} must be >= 0", f"--{name}")
+    reach = trap_suite(args.count, args.seed)
+    enclosed = trap_suite(args.unreachable, args.seed, kinds=("enclosed",))
+    moving = trap_suite(args.moving, args.seed, kinds=("moving_goal",))
+    traps = reach + enclosed + moving
+    say = None if args.quiet else progress.line
+    with progress.phase("search alone", heartbeat=10.0):
+        search = bench_search(traps, say)
+    with progress.phase("planner (global fallback)", heartbeat=10.0):
+        planner = bench_planner(traps, say)
+    nlp = None
+    if not args.no_nlp_only:
+        with progress.phase("planner, NLP only", heartbeat=10.0):
+            nlp = bench_planner(reach + enclosed, say, global_search=False)
+    rows = {r["name"]: r for r in planner["rows"]}
+    srows = {r["name"]: r for r in search["rows"]}
+    reach_names = [t.name() for t in reach]
+
+    def rate(rs: list[dict[str, Any]], names: list[str]) -> float:
+        return sum(1 for r in rs if r["name"] in names and r["verified"]) / max(len(names), 1)
+
+    solved = [n for n in reach_names if rows[n]["verified"] and srows[n]["verified"]]
+    fewer = sum(1 for n in solved if rows[n]["steps"] <= srows[n]["steps"]) / max(len(solved), 1)
+    times = np.array([rows[t.name()]["time_ms"] for t in reach + enclosed])
+    unreach = [rows[t.name()] for t in enclosed]
+    replans = [rp for t in moving for rp in rows[t.name()].get("replans", [])]
+    result: dict[str, Any] = {
+        "reachable": len(reach), "planner_success": rate(planner["rows"], reach_names),
+        "search_success": rate(search["rows"], reach_names),
+        "nlp_only_success": rate(nlp["rows"], reach_names) if nlp else None,
+        "unreachable": len(enclosed),
+        "unreachable_answered": sum(r["status"] == "infeasible" for r in unreach) / max(len(unreach), 1),
+        "unreachable_max_ms": max((r["time_ms"] for r in unreach), default=None),
+        "steps_at_most_search": fewer, "searched_share": sum(rows[n]["searched"] for n in reach_names) / max(
+            len(reach_names), 1),
+        "time_p50_ms": float(np.percentile(times, 50)) if times.size else None,
+        "time_max_ms": float(times.max()) if times.size else None,
+        "moving_replans": len(replans), "moving_success": sum(r["ok"] for r in replans) / max(len(replans), 1),
+        "moving_max_ms": max((r["ms"] for r in replans), default=None),
+        "search": search, "planner": planner, "nlp_only": nlp}
+    pct = lambda v: "-" if v is None else f"{v:.0%}"  # noqa: E731
+    text = [f"traps: {len(reach)} reachable, {len(enclosed)} enclosed, {len(moving)} moving goals (seed {args.seed})",
+            f"  reachable: planner {pct(result['planner_success'])} (global seed on {pct(result['searched_share'])}), "
+            f"search alone {pct(result['search_success'])}, NLP only {pct(result['nlp_only_success'])}",
+            f"  enclosed: answered infeasible {pct(result['unreachable_answered'])}, max "
+            f"{_fmt(result['unreachable_max_ms'])} ms",
+            f"  steps <= the search's on {pct(fewer)} of {len(solved)} solved by both",
+            f"  cold plan time (reachable and enclosed): p50 {_fmt(result['time_p50_ms'])} ms, max "
+            f"{_fmt(result['time_max_ms'])} ms",
+            f"  moving goal: {len(replans)} warm replans, {pct(result['moving_success'])} verified, max "
+            f"{_fmt(result['moving_max_ms'])} ms"]
+    for r in planner["rows"]:
+        if r["reachable"] and not r["verified"]:
+            text.append(f"  not solved: {r['name']}: {r['status']} {r['reason'][:120]}")
+    line = (f"traps: planner {pct(result['planner_success'])} of {len(reach)} reachable (NLP only "
+            f"{pct(result['nlp_only_success'])}), enclosed answered {pct(result['unreachable_answered'])}, "
+            f"p50 {_fmt(result['time_p50_ms'])} ms, max {_fmt(result['time_max_ms'])} ms")
     if args.format == "text":
         print("\n".join(text))
     emit(line, result, args)

@@ -348,96 +348,56 @@ def bench_search(traps: Sequence[Trap], progress: Callable[[str], None] | None =
     return {"rows": rows, "summary": _summary(rows)}
 
 
-def bench_planner(traps: Sequence[Trap], progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Run the NLP-only planner (``GoalPlanner().plan``) cold on every trap."""
+def bench_planner(traps: Sequence[Trap], progress: Callable[[str], None] | None = None,
+                  global_search: bool = True, config: Any = None) -> dict[str, Any]:
+    """Plan every trap cold with the planner (prepared: nothing built while timing), its global fallback on
+    (``global_search``) or off (the NLP-only planner); the moving-goal traps then replan every goal warm."""
+    from dataclasses import replace
+
+    from stepopt.errors import PlanningTimeout
     from stepopt.planner.config import PlannerConfig
     from stepopt.planning import GoalPlanner
+    from stepopt.scene import StanceGoal
 
-    cfg = PlannerConfig()
+    cfg = replace(config or PlannerConfig(compile="sync"), global_search=global_search)
     planner = GoalPlanner(cfg)
+    planner.footsteps.prepare()
     rows = []
     for tr in traps:
         scene = tr.parsed()
         planner.footsteps.reset()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
+        searched = False
         try:
             plan = planner.plan(scene)
             ok = (plan.stats.verified and plan.goal_error_xy <= cfg.goal_tolerance_xy
                   and plan.goal_error_theta <= cfg.goal_tolerance_theta)
             status, steps, reason = ("found" if ok else "off_goal"), len(plan.footsteps), ""
-        except InfeasibleError as exc:
-            status, steps, reason, ok = "infeasible", 0, exc.reason, False
-        ms = 1e3 * (time.perf_counter() - t0)
-        rows.append({"name": tr.name(), "kind": tr.kind, "reachable": tr.reachable, "status": status,
-                     "verified": ok, "steps": steps, "time_ms": ms, "reason": reason})
+            w = planner.footsteps.warm_start
+            searched = bool(w is not None and w.searched)
+        except (InfeasibleError, PlanningTimeout) as exc:
+            status = "infeasible" if isinstance(exc, InfeasibleError) else "timeout"
+            steps, reason, ok = 0, str(exc), False
+        ms, cpu = 1e3 * (time.perf_counter() - t0), 1e3 * (time.process_time() - c0)
+        row: dict[str, Any] = {"name": tr.name(), "kind": tr.kind, "reachable": tr.reachable, "status": status,
+                               "verified": ok, "steps": steps, "time_ms": ms, "cpu_ms": cpu, "searched": searched,
+                               "reason": reason}
+        if tr.goals and ok:  # the moving goal: Table I-style replans sliding behind a hole
+            replans = []
+            for g in tr.goals[1:]:
+                t1 = time.perf_counter()
+                try:
+                    p = planner.plan(scene.with_goal(StanceGoal(g["x"], g["y"], g.get("theta", 0.0))))
+                    good = p.stats.verified
+                except (InfeasibleError, PlanningTimeout):
+                    good = False
+                replans.append({"ok": good, "ms": 1e3 * (time.perf_counter() - t1)})
+            row["replans"] = replans
+        rows.append(row)
         if progress:
-            progress(f"{tr.name()}: planner {status} {steps} steps {ms:.0f} ms {reason[:80]}")
+            progress(f"{tr.name()}: planner {status} {steps} steps {ms:.0f} ms{' (search seed)' if searched else ''}"
+                     f" {reason[:80]}")
     return {"rows": rows, "summary": _summary(rows)}
-
-
-def bench_seeded(traps: Sequence[Trap], progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Seed the NLP with the search's plan and solve it cold: does it converge, verified, at the goal?
-
-    A phase-1 experiment ahead of the planner's seed stage: it drives the current
-    ``FootstepPlanner``'s NLP directly (its private layout, parameter and bound builders), with
-    the search's step count, strides and poses, the solvers in the planner's order (SQP, then
-    IPOPT). ``solve_ms`` is the solver time of the successful run (the NLP build, once per step
-    count, is not counted); ``reached`` means verified and within the goal tolerance.
-    """
-    from stepopt.footsteps.search import FootstepSearch
-    from stepopt.footsteps.seed import seed_from_search
-    from stepopt.planner import FootstepPlanner, PlannerConfig
-    from stepopt.planner.nlp import NlpLayout
-    from stepopt.planner.planner import Crossing
-
-    cfg = PlannerConfig()
-    search = FootstepSearch(cfg.bounds, cfg.margins)
-    planner = FootstepPlanner(cfg)
-    rows = []
-    for tr in traps:
-        scene = tr.parsed()
-        r = search.search(scene)
-        row: dict[str, Any] = {"name": tr.name(), "kind": tr.kind, "reachable": tr.reachable, "search": r.status,
-                               "search_ms": r.time_ms, "search_steps": len(r.footsteps)}
-        if r.status != "found":
-            rows.append(row | {"status": r.status, "verified": False, "steps": 0, "time_ms": r.time_ms})
-            continue
-        seed = seed_from_search(r, scene)
-        strided = {s.obstacle: s for s in seed.strides}
-        kept = [k for k in range(len(scene.obstacles)) if k not in strided]
-        crossings, sigmas = [], []
-        for k, st in strided.items():
-            bar = scene.obstacles[k]
-            a = np.array([bar.x0, bar.y0])  # type: ignore[union-attr]
-            d = np.array([bar.x1 - bar.x0, bar.y1 - bar.y0]) / bar.length  # type: ignore[union-attr]
-            crossings.append(Crossing(k, a, np.array([-d[1], d[0]]), bar.radius, float(st.sides[-1])))  # type: ignore[union-attr]
-            sigmas.append(st.sides)
-        polygons = tuple(len(scene.obstacles[k].rounded_polygon()[0]) for k in kept)
-        layout = NlpLayout(seed.n, seed.first, polygons, len(crossings), (), seed.long_steps)
-        P = planner._parameters(layout, scene, seed.support, seed.goal_heading, kept, crossings, sigmas, [])
-        lbx, ubx = planner._bounds(layout, set(seed.long_steps), np.zeros(0))
-        solvers = planner._solvers_for(layout, scene.foot)
-        out: dict[str, Any] = {"status": "failed", "verified": False, "reached": False, "steps": seed.n,
-                               "solve_ms": math.nan, "solver": "", "iterations": 0}
-        for name in planner._order(False):
-            res = solvers.solve(name, P, lbx, ubx, seed.x0)
-            if not res.success:
-                continue
-            steps, ver, exy, eth = planner._check(scene, layout, res, set(seed.long_steps))
-            reached = ver.ok and exy <= cfg.goal_tolerance_xy and eth <= cfg.goal_tolerance_theta
-            out = {"status": res.status, "verified": ver.ok, "reached": reached, "steps": len(steps),
-                   "solve_ms": res.solve_ms, "solver": name, "iterations": res.iterations,
-                   "goal_error": [exy, eth]}
-            if reached:
-                break
-        rows.append(row | out | {"time_ms": r.time_ms + (out["solve_ms"] if out["reached"] else 0.0)})
-        if progress:
-            progress(f"{tr.name()}: search {len(r.footsteps)} steps {r.time_ms:.0f} ms, NLP {out['status']} "
-                     f"{out['solver']} {out['iterations']} it {out['solve_ms']:.0f} ms reached={out['reached']}")
-    return {"rows": rows, "summary": {"count": len(rows), "reached": sum(bool(r.get("reached")) for r in rows),
-                                      "solve_ms": _percentiles([r["solve_ms"] for r in rows if r.get("reached")]),
-                                      "search_plus_solve_ms": _percentiles([r["time_ms"] for r in rows
-                                                                            if r.get("reached")])}}
 
 
 def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -508,9 +468,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--unreachable", type=int, default=10, help="enclosed-goal scenes (default 10)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--write", type=Path, help="write the scenes into this directory and exit")
-    ap.add_argument("--planner", type=int, default=0, help="also run the NLP-only planner on this many scenes")
-    ap.add_argument("--seeded", type=int, default=0,
-                    help="also solve the NLP seeded by the search on this many scenes (phase-1 experiment)")
+    ap.add_argument("--planner", type=int, default=0,
+                    help="also run the planner (global fallback on, and off: NLP only) on this many scenes")
     ap.add_argument("--json", type=Path, help="write the results to this file")
     ap.add_argument("--figure", type=Path, help="draw the search's plans on one trap of each kind into this PNG")
     ap.add_argument("--quiet", action="store_true")
@@ -530,9 +489,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         step = max(1, args.count // args.planner)
         sample = traps[: args.count][::step][: args.planner] + traps[args.count:][: max(1, args.planner // 10)]
         result["planner"] = bench_planner(sample, say)
-    if args.seeded:
-        step = max(1, args.count // args.seeded)
-        result["seeded"] = bench_seeded(traps[: args.count][::step][: args.seeded], say)
+        result["nlp_only"] = bench_planner(sample, say, global_search=False)
     print(json.dumps({k: v["summary"] for k, v in result.items()}, indent=1))
     if args.json:
         args.json.write_text(json.dumps(result, indent=1, default=float) + "\n")

@@ -80,6 +80,8 @@ class PlannerConfig:
         fresh_plan_slack: A cold plan must reach the goal within this fraction of the tolerances
             (room for the next replan, with the goal moved a little, not to start at the edge).
         sqp: Options of the real-time SQP.
+        global_search: When no stance-path seed gives a verified plan, seed the NLP with the global
+            lattice search (and answer ``infeasible`` when the search proves there is no path).
     """
 
     bounds: StepBounds = field(default_factory=StepBounds)
@@ -106,6 +108,7 @@ class PlannerConfig:
     cold_timeout_ms: float = 2000.0
     fresh_plan_slack: float = 0.25
     sqp: SqpOptions = field(default_factory=SqpOptions)
+    global_search: bool = True
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], where: str = "config") -> PlannerConfig:

@@ -315,7 +315,7 @@ class FootstepPlanner:
             if cfg.solver != "auto" or call.left_ms() < GLOBAL_MIN_MS:
                 raise
             local = exc
-        got = self._plan_global(req, call)  # raises InfeasibleError when the search proves there is no plan
+        got = self._plan_global(req, call) if cfg.global_search else None  # raises InfeasibleError on a proof
         if got is not None:
             return got
         if local.reason.startswith(NOTHING_VERIFIED) and call.left_ms() >= IPOPT_FALLBACK_MS:
