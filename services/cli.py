@@ -7,8 +7,10 @@
     the paper's Table I protocol.
 ``stepopt demo``
     plans the example scene, queries the planner service on loopback, walks in PyBullet.
-``stepopt serve planner|router|controller``, ``stepopt query``, ``stepopt simulate``
+``stepopt serve planner|router|controller|perception``, ``stepopt query``, ``stepopt simulate``
     the processes (see ``services/``).
+``stepopt calibrate [--json RESULT.json] [--poses N]``
+    hand-eye calibration of the simulated head camera (the extrinsic perception loads).
 """
 
 from __future__ import annotations
@@ -36,7 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_parser(sub)
     demo.add_parser(sub)
     bench.add_parser(sub)
-    for name, text in (("serve", "run a process: serve planner|router|controller [--help]"),
+    for name, text in (("serve", "run a process: serve planner|router|controller|perception [--help]"),
+                       ("calibrate", "hand-eye calibration of the head camera: calibrate [--help]"),
                        ("query", "ask the planner service for a plan: query SCENE.json [--help]"),
                        ("simulate", "walk a scene in PyBullet: simulate SCENE.json [--help]")):
         sub.add_parser(name, help=text, add_help=False)
@@ -46,14 +49,16 @@ def build_parser() -> argparse.ArgumentParser:
 DELEGATED = {
     "query": ("services.commands.query", "main"),
     "simulate": ("services.commands.simulate", "simulate_main"),
+    "calibrate": ("services.commands.calibrate", "calibrate_main"),
 }
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "serve":
-        if len(argv) < 2 or argv[1] not in ("planner", "router", "controller"):
-            return error({"error": {"code": "usage", "message": "stepopt serve planner|router|controller"}}, 2)
+        if len(argv) < 2 or argv[1] not in ("planner", "router", "controller", "perception"):
+            return error({"error": {"code": "usage",
+                                    "message": "stepopt serve planner|router|controller|perception"}}, 2)
         return _delegate(f"services.{argv[1]}", "main", argv[2:])
     if argv and argv[0] in DELEGATED:
         mod, func = DELEGATED[argv[0]]

@@ -19,6 +19,12 @@ for the planner's liveliness token ``stepopt/alive/planner``, asks
 - hand goals: the ball is a PyBullet body, the goal follows its measured place, the
   planner service answers with whole-body plans and the reach is
   :class:`stepopt.loop.grasp.GraspPhase`;
+- with ``--perception stereo`` the bar and the ball are seen by the perception service
+  (``stepopt serve perception``, waited for by its liveliness token): every 1/rate s of
+  simulation time the true world goes out on ``stepopt/sim/world`` (the simulated camera's
+  input) and the robot state of that cycle on ``stepopt/robot/state``; the estimates come
+  back on ``stepopt/perception/objects`` (:class:`ZenohPerceptionLink`) and reach the
+  planner through the loop's scene (:mod:`stepopt.loop.perceived`);
 - the summary (:class:`stepopt.loop.summary.Summary`) is printed on stdout at
   the end and written with ``--json FILE``.
 """
@@ -40,8 +46,11 @@ from stepopt.errors import SceneError, StepoptError
 from stepopt.footsteps.step import Footstep
 from stepopt.loop import Observation, PlanUpdate
 from stepopt.loop.events import load_events
+from stepopt.perception.errors import PerceptionError
+from stepopt.perception.pipeline import PerceptionResult
 from stepopt.planner.plan import Plan
 from stepopt.scene import Scene, load_scene
+from stepopt.sim.perception_link import FrameRequest, perceives
 from stepopt.sim.runner import SimConfig, Simulation
 
 STATE_VERSION = 1
@@ -124,6 +133,52 @@ class ZenohPlanSource:
         self._thread.join(timeout=self.timeout)
 
 
+class ZenohPerceptionLink:
+    """Frames from the perception service: the world's truth out on ``sim/world``, estimates in on
+    ``perception/objects`` (a :class:`~stepopt.sim.perception_link.PerceptionLink`).
+
+    Args:
+        session: An open Zenoh session.
+        keys: The perception keys (:class:`services.perception.PerceptionKeys`).
+    """
+
+    def __init__(self, session: zenoh.Session, keys: Any) -> None:
+        self.keys = keys
+        self._lock = threading.Lock()
+        self._done: list[PerceptionResult] = []
+        self.errors: list[str] = []
+        self.dropped = 0
+        self._pub = session.declare_publisher(keys.sim_world, encoding=_JSON)
+        self._sub = session.declare_subscriber(keys.objects, self._on_objects)
+
+    def _on_objects(self, sample: zenoh.Sample) -> None:
+        import json
+
+        try:
+            msg = json.loads(sample.payload.to_bytes())
+            result = PerceptionResult.from_json(msg.get("result"), "perception/objects.result")
+        except (json.JSONDecodeError, PerceptionError, AttributeError) as exc:
+            with self._lock:
+                self.errors.append(str(exc))
+            return
+        with self._lock:
+            self._done.append(result)
+            self.dropped = int(msg.get("dropped", self.dropped))
+
+    def request(self, frame: FrameRequest) -> None:
+        """Publish the frame's true world (the robot state of the cycle goes out on ``robot/state``)."""
+        self._pub.put(encode({"version": 1, **frame.truth.to_json()}))
+
+    def poll(self) -> list[PerceptionResult]:
+        with self._lock:
+            out, self._done = self._done, []
+        return out
+
+    def close(self) -> None:
+        self._sub.undeclare()
+        self._pub.undeclare()
+
+
 def state_message(sim: Simulation, m: Observation) -> dict[str, Any]:
     """The ``stepopt/robot/state`` message of one cycle (all from the simulation)."""
     loop = sim.loop
@@ -161,16 +216,29 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def wait_alive(session: zenoh.Session, key: str, timeout: float) -> bool:
+    """Whether the liveliness token ``key`` is seen within ``timeout`` [s] (waited on, not slept)."""
+    seen = threading.Event()
+    sub = session.liveliness().declare_subscriber(key, lambda sample: seen.set(), history=True)
+    try:
+        return seen.wait(timeout)
+    finally:
+        sub.undeclare()
+
+
 def run(scene_path: str, script: str | None, config: SimConfig, zenoh_config: ZenohConfig,
         robot: str | None = None, timeout: float = 10.0, state_period: int = 1, gui: bool = False,
         follow_current: bool = True) -> dict[str, Any]:
     """Walk ``scene_path`` with plans from the service; return the summary JSON.
 
+    With ``config.perception`` the bar and the ball come from the perception service.
+
     Raises:
         SceneError: invalid scene or events; InfeasibleError: no first plan;
-        StepoptError: the planner service is not reachable.
+        StepoptError: the planner (or perception) service is not reachable.
     """
     from services.client import PlannerClient
+    from services.perception import PerceptionKeys
 
     scene = load_scene(scene_path)
     events = load_events(script, scene) if script else ()
@@ -181,18 +249,33 @@ def run(scene_path: str, script: str | None, config: SimConfig, zenoh_config: Ze
         if not client.wait_ready(timeout):
             raise StepoptError(f"no planner service alive on {keys.alive('planner')} after {timeout:g} s; "
                                "start `stepopt serve planner` or check --connect/--robot")
+        link = None
+        if config.perception is not None and perceives(scene):
+            pkeys = PerceptionKeys(keys)
+            if not wait_alive(session, pkeys.alive, timeout):
+                raise StepoptError(f"no perception service alive on {pkeys.alive} after {timeout:g} s; "
+                                   "start `stepopt serve perception SCENE.json` or use --perception truth")
+            link = ZenohPerceptionLink(session, pkeys)
+        elif config.perception is not None:
+            from dataclasses import replace
+
+            config = replace(config, perception=None)  # nothing to perceive: the ground truth
         source = ZenohPlanSource(client, timeout=timeout, follow_current=follow_current)
         pub = session.declare_publisher(keys.robot_state, encoding=_JSON)
         counter = [0]
 
         def publish(sim: Simulation, m: Observation) -> None:
             counter[0] += 1
-            if counter[0] % state_period == 0:
+            if counter[0] % state_period == 0 or sim.frame_requested_at == m.t:  # a frame needs its state
                 pub.put(encode(state_message(sim, m)))
 
         try:
-            sim = Simulation(scene, source, events, config, gui=gui, on_cycle=publish, plan_timeout=timeout)
+            sim = Simulation(scene, source, events, config, gui=gui, on_cycle=publish, plan_timeout=timeout,
+                             perception=link)
             summary = sim.run().to_json()
+            if link is not None and summary.get("perception") is not None:
+                summary["perception"]["service"] = {"frames_dropped": link.dropped,
+                                                    "malformed_messages": len(link.errors)}
         finally:
             source.close()
             pub.undeclare()

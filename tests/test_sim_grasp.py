@@ -275,7 +275,7 @@ def test_ball_moved_while_walking_through_the_planner_service(tmp_path: Path) ->
     with the committed steps kept, and the hand ends on the ball where it was put."""
     out = tmp_path / "summary.json"
     scene, script = SCENES / "sim_grasp_moved.json", SCENES / "sim_grasp_moved.events.json"
-    assert simulate_main([str(scene), "--script", str(script), "--json", str(out)]) == 0
+    assert simulate_main([str(scene), "--script", str(script), "--json", str(out), "--perception", "truth"]) == 0
     s = json.loads(out.read_text())
     assert s["fell"] is False, s["fall_reason"]
     assert s["events_applied"] == 1 and s["plan_changes_applied"] >= 1

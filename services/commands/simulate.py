@@ -8,6 +8,11 @@ Runs the whole loop headless and prints the summary JSON on stdout
   (``services/controller.py``) talks to it over Zenoh;
 - ``--inprocess``: the planner is called in this process (no network).
 
+Perception (``services/perception.py``): with ``--perception stereo`` (the default) a scene
+with a bar or a ball is seen with the robot's head cameras, in a perception service started
+as a child process (in this process with ``--inprocess``); ``--perception truth`` tells the
+loop the ground truth. ``--calibration auto|nominal|FILE``, ``--mount-error MM DEG``.
+
 Exit codes: 0 the run completed (``fell`` in the summary says how it went),
 2 invalid scene or events (JSON error on stderr naming the field), 1 no first
 plan (infeasible), 3 the planner service could not be started or reached.
@@ -32,10 +37,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-time", type=float, default=None, metavar="S", help="stop after S simulated seconds")
     p.add_argument("--timeout", type=float, default=30.0, metavar="S",
                    help="wait at most S seconds for the planner service and each plan (default 30)")
+    from services.perception import add_perception_arguments
+
+    add_perception_arguments(p)
     return p
 
 
 def _run_inprocess(args: argparse.Namespace, config: Any) -> dict[str, Any]:
+    from services.perception import perception_for
     from stepopt.loop import InProcessPlanner
     from stepopt.loop.events import load_events
     from stepopt.scene import load_scene
@@ -43,12 +52,14 @@ def _run_inprocess(args: argparse.Namespace, config: Any) -> dict[str, Any]:
 
     scene = load_scene(args.scene)
     events = load_events(args.script, scene) if args.script else ()
-    return Simulation(scene, InProcessPlanner(config.loop.planner), events, config, gui=args.gui).run().to_json()
+    with perception_for(args, scene, config, child=False) as (cfg, _):
+        return Simulation(scene, InProcessPlanner(cfg.loop.planner), events, cfg, gui=args.gui).run().to_json()
 
 
 def _run_with_service(args: argparse.Namespace, config: Any) -> dict[str, Any]:
     from services.controller import run
     from services.launch import ChildService
+    from services.perception import perception_for
     from services.zenoh_session import ZenohConfig
     from stepopt.loop.events import load_events
     from stepopt.scene import load_scene
@@ -56,9 +67,10 @@ def _run_with_service(args: argparse.Namespace, config: Any) -> dict[str, Any]:
     scene = load_scene(args.scene)  # fail on a bad scene before starting anything
     if args.script:
         load_events(args.script, scene)
-    with ChildService("planner", "planner", ["--log-level", "WARNING"], ready_timeout=args.timeout) as planner:
-        return run(args.scene, args.script, config, ZenohConfig(connect=(planner.endpoint,)), timeout=args.timeout,
-                   gui=args.gui)
+    with (perception_for(args, scene, config, child=True) as (cfg, endpoints),
+          ChildService("planner", "planner", ["--log-level", "WARNING"], ready_timeout=args.timeout) as planner):
+        return run(args.scene, args.script, cfg, ZenohConfig(connect=(planner.endpoint, *endpoints)),
+                   timeout=args.timeout, gui=args.gui)
 
 
 def simulate_main(argv: list[str] | None = None) -> int:

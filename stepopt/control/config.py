@@ -95,6 +95,7 @@ class WalkingControllerConfig:
         com_axes: ``"xyz"`` tracks the CoM height too, ``"xy"`` only its ground projection.
         gripper_orientation: The gripper task also tracks the target orientation.
         gaze_camera: ``"left"`` or ``"right"`` head camera for the gaze task.
+        gaze_joints: The joints the gaze task moves (the neck; empty: all joints).
     """
 
     dt: float = 0.005
@@ -103,6 +104,7 @@ class WalkingControllerConfig:
     com_axes: str = "xyz"
     gripper_orientation: bool = True
     gaze_camera: str = "left"
+    gaze_joints: tuple[str, ...] = ("neck_yaw", "neck_pitch")
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.dt) and self.dt > 0.0):

@@ -98,7 +98,8 @@ class WalkingController:
         self.waist_task = OrientationTask(model, names.root_link, g.waist, name="waist")
         self.posture_task = PostureTask(model, robot.q0_joints, g.posture)
         self.gaze_task = GazeTask(
-            model, names.left_camera if config.gaze_camera == "left" else names.right_camera, g.gaze
+            model, names.left_camera if config.gaze_camera == "left" else names.right_camera, g.gaze,
+            joints=config.gaze_joints or None,
         )
         grip_cls = FrameTask if config.gripper_orientation else PositionTask
         self.gripper_tasks = {

@@ -12,6 +12,9 @@ from stepopt.loop.arcs import ArcParams
 from stepopt.planner import PlannerConfig
 from stepopt.walking import FootholdParams, GaitParams
 
+HAND_CORRECTIONS = ("encoders", "none")
+"""Sources of the reach's hand-eye correction (:attr:`LoopConfig.hand_correction`)."""
+
 
 @dataclass(frozen=True)
 class LoopConfig:
@@ -30,6 +33,12 @@ class LoopConfig:
             within this time [s] (covers the whole-body planner's latency).
         ball_rest_speed: The ball counts as at rest (its place is taken as the
             target) below this speed [m/s].
+        hand_correction: Where the reach's hand-eye correction measures the gripper: ``"encoders"``
+            (forward kinematics of the measured configuration: joint encoders and base estimate,
+            the frame the cameras measure the ball in) or ``"none"`` (the controller's own model only).
+            The plant's ground-truth gripper is never used.
+        gaze: Point the head's camera at what perception tracks (:mod:`stepopt.loop.gaze`): the ball
+            of a hand goal, a bar until its crossing steps have lifted off.
     """
 
     gait: GaitParams = field(default_factory=GaitParams)
@@ -42,7 +51,11 @@ class LoopConfig:
     landing_delay: float = 0.1
     commit_ahead: float = 1.0
     ball_rest_speed: float = 0.01
+    hand_correction: str = "encoders"
+    gaze: bool = False
 
     def __post_init__(self) -> None:
+        if self.hand_correction not in HAND_CORRECTIONS:
+            raise ControlError(f"loop.hand_correction {self.hand_correction!r} must be one of {HAND_CORRECTIONS}")
         if abs(self.controller.dt - self.gait.dt) > 1e-12:
             raise ControlError(f"controller.dt {self.controller.dt} s must equal gait.dt {self.gait.dt} s")

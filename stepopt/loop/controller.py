@@ -4,9 +4,13 @@
 (5 ms, 200 Hz); it never touches a simulator (the PyBullet plant is
 :class:`stepopt.sim.plant.Plant`, joined to the loop by :mod:`stepopt.sim.runner`)::
 
-    observation     → recorded (summary), the gripper seen for the hand-eye correction
-    scene changes   → (:meth:`WalkingLoop.apply_events`, from outside) replanning requested
-                      with the committed steps (those that have lifted off)
+    observation     → recorded (summary); the gripper by forward kinematics of the measured
+                      configuration for the reach's hand-eye correction
+    scene changes   → (:meth:`WalkingLoop.apply_events`, :meth:`WalkingLoop.perceive_obstacle`,
+                      from outside) replanning requested with the committed steps (those that
+                      have lifted off)
+    the ball        → from the observation (a motion-capture view) or from perception
+                      (:meth:`WalkingLoop.observe_ball`)
     plans arrived   → footprints of the steps not started replaced
                       (PatternGenerator.update_footprints); a plan that changes a
                       started step is rejected and replanning is requested again
@@ -20,13 +24,17 @@ asks for the first plan; until a plan has arrived (:attr:`WalkingLoop.ready`) a 
 holds the standing posture. Steps whose swing passes over a bar get a high swing arc
 (:func:`~stepopt.loop.arcs.assign_arcs`).
 
-Hand goals (a ball to grasp): the target is the ball's *observed* centre. At the start,
+Hand goals (a ball to grasp): the target is the ball's *observed* centre (the observation's,
+or the last one perception sent; before any, the scene's goal point). At the start,
 and whenever the ball has come to rest more than ``grasp.retarget_distance`` away from the
-current goal (it was moved), the goal becomes the observed centre and a plan is requested
-(while steps remain), and the hand's spline is retargeted. Requests for hand goals also
+current goal (it was moved, or perception sees it better), the goal becomes the observed
+centre and a plan is requested (while steps remain), and the hand's spline is retargeted. Requests for hand goals also
 commit the steps that lift off within ``commit_ahead`` [s] (the whole-body planner replans
 cold, in about 0.2-1 s), so its answer still applies to steps not started. The grasp itself
 is :class:`~stepopt.loop.grasp.GraspPhase`.
+
+Gaze (``config.gaze``): the head camera looks at the ball or at the bar ahead
+(:func:`~stepopt.loop.gaze.gaze_target`), so that perception keeps it in view.
 """
 
 from __future__ import annotations
@@ -41,11 +49,13 @@ from stepopt.control import WalkingController
 from stepopt.control.stabilizer import Stabilizer
 from stepopt.errors import InfeasibleError, StepoptError
 from stepopt.footsteps.step import Footstep
+from stepopt.geometry.obstacles import Obstacle
 from stepopt.loop.arcs import assign_arcs
 from stepopt.loop.config import LoopConfig
 from stepopt.loop.events import Event, apply_event
+from stepopt.loop.gaze import BarAhead, bar_ahead, gaze_target
 from stepopt.loop.grasp import GraspPhase
-from stepopt.loop.observation import JointCommand, Observation
+from stepopt.loop.observation import JointCommand, ObjectObservation, Observation
 from stepopt.loop.plans import PlanSource
 from stepopt.loop.summary import Summary, SummaryRecorder
 from stepopt.planner.plan import Plan
@@ -98,6 +108,9 @@ class WalkingLoop:
         self.q_cmd = self.controller.q.copy()
         self.sample: WalkingSample | None = None
         self.observation: Observation | None = None
+        self.ball: ObjectObservation | None = None
+        self._ball_sent = False
+        self.gaze: np.ndarray | None = None
         self.plan_errors: list[str] = []
         self._com_prev: np.ndarray | None = None
         self._t_start = math.inf
@@ -108,17 +121,16 @@ class WalkingLoop:
     def begin(self, observation: Observation) -> None:
         """Take the first observation (not recorded) and ask for the first plan.
 
-        For a hand goal the target becomes the observed ball.
-
-        Raises:
-            LoopError: a hand goal, but the observation shows no ball.
+        For a hand goal the target becomes the observed ball; without one in the observation
+        (the ball is perceived later, :meth:`observe_ball`) it is the scene's goal point.
         """
         self.observation = observation
         self._com_prev = observation.com.copy()
         if isinstance(self.scene.goal, HandGoal):
-            if observation.ball is None:
-                raise LoopError("a hand goal needs the ball in the observation; the plant reports none")
-            ball = observation.ball.position
+            ball = np.asarray(self.scene.goal.point, dtype=float)
+            if observation.ball is not None:
+                self.ball = observation.ball
+                ball = observation.ball.position
             if float(np.linalg.norm(ball - np.asarray(self.scene.goal.point))) > 1e-3:
                 self.scene = self.scene.with_goal(HandGoal(tuple(map(float, ball)), self.scene.goal.side))
             self.grasp = GraspPhase(self.robot, self.scene.goal.side, ball, self.config.grasp)
@@ -197,6 +209,47 @@ class WalkingLoop:
         """Ask for a plan of the current scene with the committed steps."""
         self.plans.request(self.scene, self.committed())
 
+    def perceive_obstacle(self, index: int, obstacle: Obstacle) -> None:
+        """Obstacle ``index`` of the scene is now ``obstacle`` (perceived): replan with the committed steps.
+
+        Raises:
+            LoopError: ``index`` is not an obstacle of the scene, or ``obstacle`` is of another kind.
+        """
+        obs = list(self.scene.obstacles)
+        if not 0 <= index < len(obs) or type(obs[index]) is not type(obstacle):
+            raise LoopError(f"perceive_obstacle: the scene has no {obstacle.kind} at index {index}")
+        t0 = time.perf_counter()
+        obs[index] = obstacle
+        self.scene = self.scene.with_obstacles(tuple(obs))
+        self.recorder.obstacles_perceived += 1
+        self.request_plan()
+        self._event_s = (self._event_s or 0.0) + time.perf_counter() - t0
+
+    def observe_ball(self, ball: ObjectObservation) -> None:
+        """The ball as perception sees it now: the hand target from the next cycle on (any change; a plan is
+        requested when it moved more than ``grasp.retarget_distance`` and steps remain)."""
+        self.ball = ball
+        self._ball_sent = True
+
+    def hand_distance(self, point: np.ndarray) -> float | None:
+        """Distance [m] from the grasping gripper (measured configuration, forward kinematics) to ``point``."""
+        if self.observation is None or not isinstance(self.scene.goal, HandGoal):
+            return None
+        side = self.scene.goal.side
+        g = self.controller.gripper_pose(side, self.observation.q).translation  # type: ignore[arg-type]
+        return float(np.linalg.norm(g - np.asarray(point, dtype=float)))
+
+    @property
+    def reaching(self) -> bool:
+        """The reach of a hand goal has started (the hand moves toward the ball)."""
+        return self.grasp is not None and self.grasp.motion is not None and self.grasp.motion.started
+
+    def bar_ahead(self) -> BarAhead | None:
+        """The bar of the first crossing step not lifted off yet (:func:`~stepopt.loop.gaze.bar_ahead`)."""
+        if self.pg is None:
+            return None
+        return bar_ahead(self.scene, self.pg.schedule, self.t)
+
     def apply_events(self, events: Sequence[Event]) -> None:
         """Scene changes the robot learns of (a scripted event, a perceived obstacle): replan once."""
         if not events:
@@ -233,17 +286,23 @@ class WalkingLoop:
     def observe(self, observation: Observation) -> None:
         """Record an observation (the result of the last command) and feed the hand-eye correction.
 
+        The correction compares the gripper of the measured configuration ``observation.q``
+        (forward kinematics of the encoders and the base estimate: the frame the cameras
+        measure the ball in) with the controller's model (``config.hand_correction``).
         Observations not later than the one of :meth:`start` are the state before the first
         command: they are kept but not recorded.
         """
         self.observation = observation
+        if observation.ball is not None:
+            self.ball = observation.ball
         if self.pg is None or observation.t <= self._t_start + 1e-12:
             return
         self.recorder.record(observation, self.pg.schedule)
-        if self.grasp is not None and isinstance(self.scene.goal, HandGoal):
-            seen = observation.grippers.get(self.scene.goal.side)
-            if seen is not None:
-                self.grasp.observe(seen, self.controller, self.config.gait.dt)
+        if (self.grasp is not None and isinstance(self.scene.goal, HandGoal)
+                and self.config.hand_correction == "encoders"):
+            side = self.scene.goal.side
+            measured = self.controller.gripper_pose(side, observation.q).translation  # type: ignore[arg-type]
+            self.grasp.observe(measured, self.controller, self.config.gait.dt)
 
     def command(self, dt: float) -> JointCommand:
         """The joint command of the next period from the last observation (:meth:`observe`).
@@ -274,6 +333,8 @@ class WalkingLoop:
             self.grasp = None
         if self.grasp is not None:
             self._track_ball()
+        if self.config.gaze:
+            self._update_gaze()
         c1 = time.perf_counter()
         sample = pg.step()
         if self.grasp is not None:
@@ -310,16 +371,30 @@ class WalkingLoop:
         if self.scene.goal.side != self.grasp.side:  # an event gave the ball to the other hand
             self.grasp.switch_side(self.scene.goal.side, self.sample, self.controller)
         goal = np.asarray(self.scene.goal.point, dtype=float)
-        ball = self.observation.ball
-        if (ball is not None and ball.seen and ball.speed <= self.config.ball_rest_speed
-                and float(np.linalg.norm(ball.position - goal)) > self.config.grasp.retarget_distance):
-            self.scene = self.scene.with_goal(HandGoal(tuple(map(float, ball.position)), self.scene.goal.side))
-            self.recorder.retargets += 1
-            goal = ball.position
-            if self.pg.n_committed < self.pg.schedule.n:
-                self.request_plan()
+        ball = self.ball
+        sent, self._ball_sent = self._ball_sent, False
+        if ball is not None and ball.seen and ball.speed <= self.config.ball_rest_speed:
+            d = float(np.linalg.norm(ball.position - goal))
+            far = d > self.config.grasp.retarget_distance
+            if far or (sent and d > 0.0):  # perception's change filter already judged a sent ball significant
+                self.scene = self.scene.with_goal(HandGoal(tuple(map(float, ball.position)), self.scene.goal.side))
+                self.recorder.retargets += 1
+                goal = ball.position
+                if far and self.pg.n_committed < self.pg.schedule.n:
+                    self.request_plan()
         if not np.array_equal(goal, self.grasp.target):  # moved or just seen elsewhere
             self.grasp.retarget(self.t, goal)
+
+    def _update_gaze(self) -> None:
+        """Point the head camera at :func:`~stepopt.loop.gaze.gaze_target` (or release it)."""
+        assert self.pg is not None
+        target = gaze_target(self.scene, self.pg.schedule, self.t)
+        if target is None and self.gaze is None:
+            return
+        if target is not None and self.gaze is not None and np.array_equal(target, self.gaze):
+            return
+        self.gaze = None if target is None else target.copy()
+        self.controller.set_gaze_target(self.gaze)
 
     # ------------------------------------------------------------ status
     @property

@@ -29,6 +29,12 @@ applied to steps not started, rejected because they changed a started step),
 events applied, times the target was moved to the ball's measured place
 (``retargets``) and reaches started again after a replan (``grasp_restarts``), cycles with a link touching a bar or box, and the wall time of
 each part of the control cycle (median, p99, max [ms]).
+
+``bar_clearance_m``: the smallest distance between a landed sole (measured) and a bar
+of the world (the true one; filled in by the simulation). With perception
+(:mod:`stepopt.loop.perceived`): ``obstacles_perceived`` (obstacle updates sent to the
+planner), ``perception`` (frames, rates, statuses, errors against the truth by range) and
+``calibration`` (the extrinsic in use); ``null`` otherwise.
 """
 
 from __future__ import annotations
@@ -105,6 +111,7 @@ class Summary:
     plan_changes_applied: int = 0
     plan_changes_rejected: int = 0
     events_applied: int = 0
+    obstacles_perceived: int = 0
     plan_errors: int = 0
     retargets: int = 0
     grasp_restarts: int = 0
@@ -113,6 +120,9 @@ class Summary:
     control_cycles: int = 0
     timing: dict[str, Timing | None] = field(default_factory=dict)
     landings: tuple[StepLanding, ...] = ()
+    bar_clearance_m: float | None = None
+    perception: dict[str, Any] | None = None
+    calibration: dict[str, Any] | None = None
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON (NaN never appears: unknown values are ``null``)."""
@@ -151,6 +161,7 @@ class SummaryRecorder:
         self.plan_changes_applied = 0
         self.plan_changes_rejected = 0
         self.events_applied = 0
+        self.obstacles_perceived = 0
         self.retargets = 0
         self._anchor: dict[str, np.ndarray | None] = {"left": None, "right": None}
         self._slip: float | None = None
@@ -254,6 +265,7 @@ class SummaryRecorder:
             plan_changes_applied=self.plan_changes_applied,
             plan_changes_rejected=self.plan_changes_rejected,
             events_applied=self.events_applied,
+            obstacles_perceived=self.obstacles_perceived,
             plan_errors=plan_errors,
             retargets=self.retargets,
             grasp_restarts=grasp_restarts,

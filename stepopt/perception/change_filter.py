@@ -11,6 +11,12 @@ target) when all of these hold:
   difference against ``σ_yaw`` (either triggers);
 - at least ``min_interval`` [s] has passed since the last one was sent.
 
+The bar's filter can also judge the change *at a point* ``a`` of the axis (where the robot
+crosses it): the last sent axis' point nearest ``a``, ``p``, against the new line, with the
+new line's standard deviation there, ``σ(p) = sqrt(σ_offset² + (s σ_yaw)²)``, ``s`` the distance
+along the axis from the estimate's point to ``p``; the yaw alone no longer triggers (a short
+visible piece far from ``a`` turns the line without moving it at ``a``).
+
 The first seen estimate is always sent. The threshold uses the *new*
 estimate's uncertainty only: as the robot closes in, the estimate sharpens and
 a correction that was inside the noise at 3 m is sent at 1 m (the plan follows
@@ -103,17 +109,29 @@ class BarChangeFilter:
         self.sent: BarEstimate | None = None
         self._t_sent = -math.inf
 
-    def offer(self, est: BarEstimate) -> Decision:
-        """Decide on ``est`` (at its own ``stamp``); a sent estimate becomes the reference."""
+    def offer(self, est: BarEstimate, at: np.ndarray | None = None) -> Decision:
+        """Decide on ``est`` (at its own ``stamp``); a sent estimate becomes the reference.
+
+        Args:
+            est: The new estimate.
+            at: Judge the change at this ground point ``(x, y)`` [m] of the axis (module docstring).
+        """
         if est.status is not Status.SEEN or est.point is None or est.yaw is None:
             return Decision(False, "not_seen")
         if self.sent is None or self.sent.point is None or self.sent.yaw is None:
             return self._send(est, "first", math.inf)
         p = self.params
-        offset = abs(est.offset_of(self.sent.point)) / max(p.k_sigma * est.sigma_offset, p.min_change)
-        dyaw = abs(math.remainder(est.yaw - self.sent.yaw, math.pi)) / max(p.k_sigma * est.sigma_yaw,
-                                                                            p.min_yaw_change)
-        change = max(offset, dyaw)
+        if at is not None:
+            d = self.sent.direction
+            q = self.sent.point + float((np.asarray(at, dtype=float)[:2] - self.sent.point) @ d) * d
+            s = float((q - est.point) @ est.direction)
+            sigma = math.hypot(est.sigma_offset, s * est.sigma_yaw)
+            change = abs(est.offset_of(q)) / max(p.k_sigma * sigma, p.min_change)
+        else:
+            offset = abs(est.offset_of(self.sent.point)) / max(p.k_sigma * est.sigma_offset, p.min_change)
+            dyaw = abs(math.remainder(est.yaw - self.sent.yaw, math.pi)) / max(p.k_sigma * est.sigma_yaw,
+                                                                                p.min_yaw_change)
+            change = max(offset, dyaw)
         if change <= 1.0:
             return Decision(False, "within_noise", change)
         if est.stamp - self._t_sent < p.min_interval:

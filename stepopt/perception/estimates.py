@@ -53,6 +53,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -143,6 +144,28 @@ class BallEstimate:
             return math.inf
         return float(math.sqrt(max(np.linalg.eigvalsh(self.covariance).max(), 0.0)))
 
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON: ``{"status", "stamp", "centre", "covariance", "points", "range"}`` (``null`` unless seen)."""
+        return {"status": self.status.value, "stamp": float(self.stamp),
+                "centre": None if self.centre is None else [float(v) for v in self.centre],
+                "covariance": None if self.covariance is None else np.asarray(self.covariance, float).tolist(),
+                "points": int(self.points), "range": None if self.range is None else float(self.range)}
+
+    @classmethod
+    def from_json(cls, obj: Any, where: str = "ball") -> BallEstimate:
+        """Parse :meth:`to_json`'s form.
+
+        Raises:
+            PerceptionError: a field is missing or malformed (named), or a seen estimate has no finite centre.
+        """
+        d = _obj(obj, where)
+        status, stamp = _status(d, where), _finite(d, "stamp", where)
+        if status is not Status.SEEN:
+            return cls(status, stamp)
+        centre = _vector(d.get("centre"), 3, f"{where}.centre")
+        cov = np.asarray(_vector(d.get("covariance"), 9, f"{where}.covariance", flat=True)).reshape(3, 3)
+        return cls(status, stamp, centre, cov, int(d.get("points", 0)), _finite(d, "range", where))
+
 
 @dataclass(frozen=True)
 class BarEstimate:
@@ -207,6 +230,68 @@ class BarEstimate:
         m = self.point + ((np.array([x, y]) - self.point) @ d) * d
         h = 0.5 * bar.length * d
         return Bar(float(m[0] - h[0]), float(m[1] - h[1]), float(m[0] + h[0]), float(m[1] + h[1]), bar.radius)
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON: ``{"status", "stamp", "point", "yaw", "height", "extent", "sigma_offset", "sigma_yaw",
+        "points", "range"}`` (``null`` unless seen)."""
+        seen = self.status is Status.SEEN and self.point is not None
+        return {"status": self.status.value, "stamp": float(self.stamp),
+                "point": [float(v) for v in self.point] if seen else None,  # type: ignore[union-attr]
+                "yaw": float(self.yaw) if seen and self.yaw is not None else None,
+                "height": float(self.height) if seen and self.height is not None else None,
+                "extent": [float(v) for v in self.extent] if seen and self.extent is not None else None,
+                "sigma_offset": float(self.sigma_offset) if seen else None,
+                "sigma_yaw": float(self.sigma_yaw) if seen else None,
+                "points": int(self.points), "range": float(self.range) if seen and self.range is not None else None}
+
+    @classmethod
+    def from_json(cls, obj: Any, where: str = "bar") -> BarEstimate:
+        """Parse :meth:`to_json`'s form.
+
+        Raises:
+            PerceptionError: a field is missing or malformed (named), or a seen estimate has no finite axis.
+        """
+        d = _obj(obj, where)
+        status, stamp = _status(d, where), _finite(d, "stamp", where)
+        if status is not Status.SEEN:
+            return cls(status, stamp)
+        extent = _vector(d.get("extent"), 2, f"{where}.extent")
+        return cls(status, stamp, _vector(d.get("point"), 2, f"{where}.point"), _finite(d, "yaw", where),
+                   _finite(d, "height", where), (float(extent[0]), float(extent[1])),
+                   _finite(d, "sigma_offset", where), _finite(d, "sigma_yaw", where), int(d.get("points", 0)),
+                   _finite(d, "range", where))
+
+
+def _obj(obj: Any, where: str) -> dict[str, Any]:
+    if not isinstance(obj, dict):
+        raise PerceptionError(f"{where}: expected an object, got {type(obj).__name__}")
+    return obj
+
+
+def _status(d: dict[str, Any], where: str) -> Status:
+    try:
+        return Status(d.get("status"))
+    except ValueError:
+        raise PerceptionError(f"{where}.status: {d.get('status')!r} is not one of "
+                              f"{[s.value for s in Status]}") from None
+
+
+def _finite(d: dict[str, Any], key: str, where: str) -> float:
+    v = d.get(key)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise PerceptionError(f"{where}.{key}: expected a finite number, got {v!r}")
+    return float(v)
+
+
+def _vector(v: Any, n: int, where: str, flat: bool = False) -> NDArray[np.float64]:
+    """``n`` finite numbers from a JSON list (``flat``: nested lists, e.g. a 3x3 matrix, flattened)."""
+    items = v
+    if flat and isinstance(v, list):
+        items = [e for row in v for e in (row if isinstance(row, list) else [row])]
+    if (not isinstance(items, list) or len(items) != n
+            or not all(isinstance(e, (int, float)) and not isinstance(e, bool) and math.isfinite(e) for e in items)):
+        raise PerceptionError(f"{where}: expected {n} finite numbers, got {v!r}")
+    return np.array(items, dtype=float)
 
 
 def _check_points(P: NDArray[np.float64], what: str) -> NDArray[np.float64]:

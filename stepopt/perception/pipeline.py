@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -125,6 +126,34 @@ class PerceptionResult:
     bar: BarEstimate | None
     timings_ms: dict[str, float] = field(default_factory=dict)
     windows: dict[str, tuple[int, int, int, int]] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON: ``{"stamp", "ball", "bar", "timings_ms", "windows"}`` (estimates by their ``to_json``)."""
+        return {"stamp": float(self.stamp), "ball": None if self.ball is None else self.ball.to_json(),
+                "bar": None if self.bar is None else self.bar.to_json(),
+                "timings_ms": {k: float(v) for k, v in self.timings_ms.items()},
+                "windows": {k: [int(x) for x in w] for k, w in self.windows.items()}}
+
+    @classmethod
+    def from_json(cls, obj: Any, where: str = "perception") -> PerceptionResult:
+        """Parse :meth:`to_json`'s form.
+
+        Raises:
+            PerceptionError: a field is missing or malformed (the message names it).
+        """
+        if not isinstance(obj, dict):
+            raise PerceptionError(f"{where}: expected an object, got {type(obj).__name__}")
+        stamp = obj.get("stamp")
+        if isinstance(stamp, bool) or not isinstance(stamp, (int, float)) or not math.isfinite(stamp):
+            raise PerceptionError(f"{where}.stamp: expected a finite number, got {stamp!r}")
+        ball = None if obj.get("ball") is None else BallEstimate.from_json(obj["ball"], f"{where}.ball")
+        bar = None if obj.get("bar") is None else BarEstimate.from_json(obj["bar"], f"{where}.bar")
+        timings = obj.get("timings_ms", {})
+        windows = obj.get("windows", {})
+        if not isinstance(timings, dict) or not isinstance(windows, dict):
+            raise PerceptionError(f"{where}: timings_ms and windows must be objects")
+        return cls(float(stamp), ball, bar, {str(k): float(v) for k, v in timings.items()},
+                   {str(k): tuple(int(x) for x in w) for k, w in windows.items()})  # type: ignore[misc]
 
 
 def _erode(mask: NDArray[np.bool_], px: int) -> NDArray[np.bool_]:

@@ -10,9 +10,15 @@ the optical frame ``p_c = Rᵀ (p - o)``, ``d = |p_c|``, ``n = p_c / d``::
 The error is the sine of the angle off-axis, so it is defined everywhere,
 including for a point behind the camera (where it steers the axis toward the
 point rather than failing).
+
+``joints`` restricts the task to some joints (the neck): the other columns of ``J``
+are zero, so looking down never bends the chest (which would move the upper body's
+mass while walking).
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -27,14 +33,27 @@ def _skew(x: np.ndarray) -> np.ndarray:
 
 
 class GazeTask(Task):
-    """Optical axis of ``camera`` (optical frame: z forward) toward ``target`` [m, world]."""
+    """Optical axis of ``camera`` (optical frame: z forward) toward ``target`` [m, world].
 
-    def __init__(self, model: pin.Model, camera: str, gain: float, name: str = "gaze") -> None:
+    Args:
+        joints: Only these joints move for the task (all of them if ``None``).
+    """
+
+    def __init__(self, model: pin.Model, camera: str, gain: float, name: str = "gaze",
+                 joints: Sequence[str] | None = None) -> None:
         if not model.existFrame(camera):
             raise ControlError(f"gaze task: camera frame {camera!r} is not in the model")
         super().__init__(name, gain)
         self.frame_id = model.getFrameId(camera)
         self.target = np.array([1.0, 0.0, 0.0])
+        self.mask: np.ndarray | None = None
+        if joints is not None:
+            self.mask = np.zeros(model.nv)
+            for j in joints:
+                if not model.existJointName(j):
+                    raise ControlError(f"gaze task: joint {j!r} is not in the model")
+                jt = model.joints[model.getJointId(j)]
+                self.mask[jt.idx_v:jt.idx_v + jt.nv] = 1.0
 
     @property
     def dim(self) -> int:
@@ -54,5 +73,7 @@ class GazeTask(Task):
         dn = (np.eye(3) - np.outer(n, n)) / d
         G = np.hstack([-np.eye(3), _skew(pc)])
         J = (dn @ G)[:2] @ kin.jacobian(self.frame_id, LOCAL)
+        if self.mask is not None:
+            J = J * self.mask
         e = n[:2].copy()
         return TaskTerm(J, e, -self.gain * e)
