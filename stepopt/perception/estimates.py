@@ -255,8 +255,9 @@ class BarEstimate:
         status, stamp = _status(d, where), _finite(d, "stamp", where)
         if status is not Status.SEEN:
             return cls(status, stamp)
+        point = _vector(d.get("point"), 2, f"{where}.point")
         extent = _vector(d.get("extent"), 2, f"{where}.extent")
-        return cls(status, stamp, _vector(d.get("point"), 2, f"{where}.point"), _finite(d, "yaw", where),
+        return cls(status, stamp, point, _finite(d, "yaw", where),
                    _finite(d, "height", where), (float(extent[0]), float(extent[1])),
                    _finite(d, "sigma_offset", where), _finite(d, "sigma_yaw", where), int(d.get("points", 0)),
                    _finite(d, "range", where))

@@ -138,7 +138,7 @@ class Simulation:
         self._frames: dict[float, tuple[ObjectTruth, float]] = {}  # stamp -> truth, wall time asked
         self._next_frame = 0.0
         self.frame_requested_at: float | None = None  # stamp of the last frame asked for [s]
-        self._truth: Observation | None = None  # the last observation with the ground truth (summary only)
+        self.truth: Observation | None = None  # the last observation with the ground truth (summary only)
         self._setup_s = time.perf_counter() - t0
         self._started = False
         self._done_at: float | None = None
@@ -175,7 +175,7 @@ class Simulation:
 
     def _for_loop(self, obs: Observation) -> Observation:
         """What the loop is given: with perception, the observation without the ground-truth ball and grippers."""
-        self._truth = obs
+        self.truth = obs
         if self.stereo is None:
             return obs
         return replace(obs, ball=None, grippers={})
@@ -299,7 +299,7 @@ class Simulation:
 
     def _true_grasp_error(self) -> float | None:
         """PyBullet's gripper against PyBullet's ball at the end [m] (``None`` without a hand goal)."""
-        goal, m = self.loop.scene.goal, self._truth
+        goal, m = self.loop.scene.goal, self.truth
         if not isinstance(goal, HandGoal) or m is None or m.ball is None or goal.side not in m.grippers:
             return None
         return float(np.linalg.norm(m.grippers[goal.side] - m.ball.position))
