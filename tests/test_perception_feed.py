@@ -265,3 +265,17 @@ def test_world_truth_of_the_plant_carries_the_ball_pose(robot: Robot) -> None:
         assert t.objects(None).bar is None and t.obstacles == ()
     finally:
         sim.plant.close()
+
+
+def test_a_window_at_the_left_border_is_no_crash() -> None:
+    """SGBM on a crop narrower than its disparity range made OpenCV allocate 2^64 bytes (a target at the left
+    edge of the image); the crop is widened, and the pixels without a full disparity range give no points."""
+    from stepopt.perception.camera_model import PinholeCamera, StereoRig
+    from stepopt.perception.stereo import SgbmParams, StereoMatcher
+
+    matcher = StereoMatcher(StereoRig(PinholeCamera(320, 240, 207.8, 207.8, 160.0, 119.0), 0.14), SgbmParams())
+    im = np.random.default_rng(0).integers(0, 255, (240, 320, 3), dtype=np.uint8)
+    d = matcher.disparity(StereoImages(im, np.roll(im, -8, axis=1)), (0, 100, 10, 10))
+    assert d.shape == (240, 320) and not np.isfinite(d).any()
+    d = matcher.disparity(StereoImages(im, np.roll(im, -8, axis=1)), (150, 100, 10, 10))
+    assert np.nanmedian(d[100:110, 150:160]) == pytest.approx(8.0, abs=0.5)

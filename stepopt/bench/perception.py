@@ -286,6 +286,47 @@ def bench_render_time(robot: Robot, frames: int = 30) -> dict[str, Any]:
     return out
 
 
+def bench_render_gil(robot: Robot, seconds: float = 3.0) -> dict[str, Any]:
+    """Does a render in another thread let the control thread run? (the in-process layout's question)
+
+    A thread renders the 320x240 stereo pair of the approach scene in a loop (with 50 ms pauses);
+    the main thread counts iterations of a pure-Python loop. ``ratio`` is its rate while a render
+    is in progress against its rate alone: about 1 if the renderer released the GIL on a free core,
+    about 0 if it held it throughout.
+    """
+    import threading
+
+    view = make_view(robot, approach_scene(), CameraParams())
+    intervals: list[tuple[float, float]] = []
+    stop = threading.Event()
+
+    def render() -> None:
+        while not stop.is_set():
+            a = time.perf_counter()
+            view.camera.render()
+            intervals.append((a, time.perf_counter()))
+            stop.wait(0.05)
+
+    def count(duration: float) -> list[float]:
+        stamps, t0 = [], time.perf_counter()
+        while (now := time.perf_counter()) - t0 < duration:
+            stamps.append(now)
+        return stamps
+
+    alone = len(count(1.0)) / 1.0
+    th = threading.Thread(target=render, daemon=True)
+    th.start()
+    stamps = np.asarray(count(seconds))
+    stop.set()
+    th.join()
+    view.close()
+    rates = [float(np.sum((stamps > a) & (stamps < b))) / (b - a) for a, b in intervals[1:] if b - a > 0.005]
+    return {"alone_per_s": alone, "during_render_per_s": float(np.median(rates)) if rates else None,
+            "ratio": float(np.median(rates)) / alone if rates else None, "renders": len(intervals),
+            "render_ms": percentiles([1e3 * (b - a) for a, b in intervals]) if intervals else None,
+            "loadavg": os.getloadavg()}
+
+
 def bench_calibration(robot: Robot, seeds: Sequence[int] = (0, 1, 2), poses: Sequence[int] = (15, 20),
                       mount_error: MountError | None = None, encoder_noise: float = 0.0,
                       camera: CameraParams | None = None) -> list[dict[str, Any]]:
@@ -337,7 +378,8 @@ class Report:
 
 
 def run(parts: Sequence[str], quick: bool = False) -> Report:
-    """Run the benchmark ``parts`` (``bar``, ``ball``, ``pipeline``, ``render``, ``calibration``, ``degenerate``)."""
+    """Run the benchmark ``parts`` (``bar``, ``ball``, ``pipeline``, ``render``, ``gil``, ``calibration``,
+    ``degenerate``)."""
     robot = load_robot()
     calibrated: Extrinsic | None = None
     rep = Report(machine={"cpu": cpu_name(), "cores": os.cpu_count(), "opencv": cv2.__version__,
@@ -379,6 +421,8 @@ def run(parts: Sequence[str], quick: bool = False) -> Report:
                                                               camera=CameraParams.accuracy())
         elif part == "render":
             rep.results["render"] = bench_render_time(robot, frames=10 if quick else 30)
+        elif part == "gil":
+            rep.results["render_gil"] = bench_render_gil(robot)
         elif part == "calibration":
             seeds = (0,) if quick else (0, 1, 2, 3, 4)
             rep.results["calibration"] = bench_calibration(robot, seeds=seeds, poses=(15, 18, 20))
@@ -432,6 +476,10 @@ def _summary(rep: Report) -> str:
             lines.append(f"{key}: wall p50 {t['p50']:.1f} ms, p99 {t['p99']:.1f} ms, max {t['max']:.1f} ms "
                          f"(n={t['n']}); CPU p50 {c['p50']:.1f} ms, p99 {c['p99']:.1f} ms; stages p50 {stages}; "
                          f"frames seen {rep.results[key]['frames_seen']}")
+    if "render_gil" in rep.results:
+        g = rep.results["render_gil"]
+        lines.append(f"render in a thread: the main thread runs at {g['ratio']:.2f} of its rate alone during a "
+                     f"render (render p50 {g['render_ms']['p50']:.1f} ms, load {g['loadavg']})")
     if "render" in rep.results:
         for size, t in rep.results["render"].items():
             lines.append(f"render {size} (stereo, or mirror): p50 {t['p50']:.2f} ms, p99 {t['p99']:.2f}, "

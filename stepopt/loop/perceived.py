@@ -234,7 +234,9 @@ class PerceptionRecorder:
             row["bar"] = {"status": result.bar.status.value, "sent": sent.bar is not None}
             if result.bar.status is Status.SEEN and result.bar.point is not None:
                 row["bar"].update(point=[float(v) for v in result.bar.point], yaw=float(result.bar.yaw or 0.0),
-                                  range=result.bar.range, sigma_offset=result.bar.sigma_offset)
+                                  range=result.bar.range, sigma_offset=result.bar.sigma_offset,
+                                  sigma_yaw=result.bar.sigma_yaw, height=result.bar.height,
+                                  extent=list(result.bar.extent or ()), reason=sent.bar_reason)
                 if truth is not None and truth.bar is not None:
                     e, ey = bar_errors(result.bar, truth.bar)
                     st.errors.append((float(result.bar.range or 0.0), e, ey))

@@ -81,6 +81,11 @@ class PerceptionParams:
             better (docs/perception.md).
         min_points: A target needs at least this many inlier points to be ``seen``.
         erode_ball, erode_bar: Erosion of the target's pixel mask [px] before taking its points.
+        bar_border: The bar's pixels this close to the image border [fraction of the image height] are
+            not used: where the border cuts the bar, a column holds part of its cross-section only and the
+            axis correction (``π r / 4`` toward the camera) is wrong there (a bar along the bottom edge
+            read 2.3 cm too low and turned 4°). 0.04 is 10 px at 240 rows, about the bar's thickness at
+            1.2 m.
         region_margin: Margin around the targets' windows where SGBM runs [px].
         bar_height_gate: A bar lies on the floor: its points (world frame) must lie within
             ``[-gate, 2 r + gate]`` of height [m]; wrong matches (a band matched with another) are far off.
@@ -96,6 +101,7 @@ class PerceptionParams:
     min_points: int = 30
     erode_ball: int = 1
     erode_bar: int = 1
+    bar_border: float = 0.04
     region_margin: int = 4
     bar_height_gate: float = 0.1
     bar_fit: str = "fused"
@@ -105,6 +111,8 @@ class PerceptionParams:
             raise PerceptionError(f"perception.bar_fit {self.bar_fit!r} must be one of {BAR_FITS}")
         if self.ball_method not in ("centroid", "sphere_fit"):
             raise PerceptionError(f"perception.ball_method {self.ball_method!r} must be 'centroid' or 'sphere_fit'")
+        if not (math.isfinite(self.bar_border) and 0.0 <= self.bar_border < 0.5):
+            raise PerceptionError(f"perception.bar_border {self.bar_border} must lie in [0, 0.5) (image height)")
         if self.min_points < 3 or self.erode_ball < 0 or self.erode_bar < 0 or self.region_margin < 0:
             raise PerceptionError(f"perception parameters {self} out of range (min_points >= 3, margins >= 0)")
 
@@ -294,6 +302,10 @@ class Perception:
         p = self.params
         ta = time.perf_counter()
         mask = _erode(track.mask, p.erode_ball if name == "ball" else p.erode_bar)
+        if name == "bar" and p.bar_border > 0.0:
+            b = int(math.ceil(p.bar_border * mask.shape[0]))
+            mask = mask.copy()
+            mask[:b], mask[-b:], mask[:, :b], mask[:, -b:] = False, False, False, False
         P, _ = self.matcher.points(disparity, mask)
         if name == "bar" and len(P):
             assert self.bar is not None

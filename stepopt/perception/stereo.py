@@ -124,6 +124,13 @@ class StereoMatcher:
         m = self.params.roi_margin + self.params.block_size // 2
         cx0, cy0 = max(x0 - self.num_disparities - m, 0), max(y0 - m, 0)
         cx1, cy1 = min(x1 + m, W), min(y1 + m, H)
+        # SGBM needs a crop wider than its disparity range (a narrower one, e.g. a window at the left
+        # border, made OpenCV 5.1 allocate 2^64 bytes): widen it to the right, within the image.
+        need = self.num_disparities + self.params.block_size + 1
+        if cx1 - cx0 < need:
+            cx1 = min(cx0 + need, W)
+            if cx1 - cx0 < need:
+                return out
         gl = cv2.cvtColor(images.left[cy0:cy1, cx0:cx1], cv2.COLOR_RGB2GRAY)
         gr = cv2.cvtColor(images.right[cy0:cy1, cx0:cx1], cv2.COLOR_RGB2GRAY)
         raw = self._sgbm.compute(gl, gr)
