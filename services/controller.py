@@ -148,6 +148,8 @@ class ZenohPerceptionLink:
         self._done: list[PerceptionResult] = []
         self.errors: list[str] = []
         self.dropped = 0
+        self.render_ms: list[float] = []
+        self.cpu_ms: list[float] = []
         self._pub = session.declare_publisher(keys.sim_world, encoding=_JSON)
         self._sub = session.declare_subscriber(keys.objects, self._on_objects)
 
@@ -164,6 +166,9 @@ class ZenohPerceptionLink:
         with self._lock:
             self._done.append(result)
             self.dropped = int(msg.get("dropped", self.dropped))
+            for key, into in (("render_ms", self.render_ms), ("cpu_ms", self.cpu_ms)):
+                if isinstance(msg.get(key), (int, float)):
+                    into.append(float(msg[key]))
 
     def request(self, frame: FrameRequest) -> None:
         """Publish the frame's true world (the robot state of the cycle goes out on ``robot/state``)."""
@@ -214,6 +219,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-time", type=float, default=None, metavar="S", help="stop after S simulated seconds")
     p.add_argument("--no-follow", action="store_true", help="ignore stepopt/plan/current")
     return p
+
+
+def _stats(values: list[float]) -> dict[str, float] | None:
+    """Median, p99, max and count of ``values`` [ms] (``None`` when empty)."""
+    if not values:
+        return None
+    import numpy as np
+
+    a = np.asarray(values)
+    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max()),
+            "count": int(a.size)}
 
 
 def wait_alive(session: zenoh.Session, key: str, timeout: float) -> bool:
@@ -275,7 +291,9 @@ def run(scene_path: str, script: str | None, config: SimConfig, zenoh_config: Ze
             summary = sim.run().to_json()
             if link is not None and summary.get("perception") is not None:
                 summary["perception"]["service"] = {"frames_dropped": link.dropped,
-                                                    "malformed_messages": len(link.errors)}
+                                                    "malformed_messages": len(link.errors),
+                                                    "render_ms": _stats(link.render_ms),
+                                                    "cpu_ms_per_frame": _stats(link.cpu_ms)}
         finally:
             source.close()
             pub.undeclare()

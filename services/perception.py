@@ -18,8 +18,9 @@ ball, the head cameras with the configured mount error). Then, per robot prefix
   loaded with ``--calibration``); it never reads an object's or the camera's pose from
   PyBullet;
 * publication ``<prefix>/perception/objects``: ``{"version", "frame", "stamp",
-  "result": {...PerceptionResult.to_json()}, "dropped", "render_ms", "extrinsic"}`` per frame,
-  stamped with the frame's simulation time;
+  "result": {...PerceptionResult.to_json()}, "dropped", "render_ms", "cpu_ms", "extrinsic"}`` per
+  frame, stamped with the frame's simulation time (``cpu_ms``: the process's CPU time for the frame,
+  all threads: mirror, render, pipeline);
 * publication ``<prefix>/camera/left`` every ``--feed-every`` frames: the left image as
   JPEG bytes, attachment ``{"stamp", "frame", "width", "height", "encoding": "jpeg"}``;
 * liveliness token ``<prefix>/alive/perception`` once all of the above are declared.
@@ -40,6 +41,7 @@ import contextlib
 import json
 import logging
 import math
+import os
 import sys
 import tempfile
 import threading
@@ -71,6 +73,9 @@ PERCEPTION_VERSION = 1
 _JSON = zenoh.Encoding.APPLICATION_JSON
 STATE_HISTORY_S = 2.0
 """[s] Robot states kept for pairing with frames."""
+CHILD_NICE = 5
+"""The perception child of ``stepopt simulate`` runs at a lower CPU priority than the control loop: on two
+shared cores a late frame costs nothing (it is stamped), a late control cycle costs real time."""
 
 
 @dataclass(frozen=True)
@@ -113,6 +118,9 @@ def add_perception_arguments(p: argparse.ArgumentParser, with_mode: bool = True)
                         "(default: calibrate in simulation at start, about 5-10 s)")
     p.add_argument("--mount-error", nargs=2, type=float, metavar=("MM", "DEG"), default=None,
                    help="true camera mount error of the simulated robot (default 20 mm, 2 deg)")
+    if with_mode:
+        p.add_argument("--perception-trace", action="store_true",
+                       help="keep every frame's estimates and the truth in the summary (perception.trace)")
 
 
 def mount_error_of(args: argparse.Namespace) -> MountError:
@@ -178,7 +186,8 @@ def perception_for(args: argparse.Namespace, scene: Scene, config: Any,
     robot = load_robot()
     mount = mount_error_of(args)
     extrinsic = extrinsic_of(args.calibration, mount, robot)
-    config = replace(config, perception=StereoConfig(mount_error=mount, extrinsic=extrinsic))
+    config = replace(config, perception=StereoConfig(mount_error=mount, extrinsic=extrinsic,
+                                                     keep_trace=bool(getattr(args, "perception_trace", False))))
     if not child:
         yield config, ()
         return
@@ -188,7 +197,7 @@ def perception_for(args: argparse.Namespace, scene: Scene, config: Any,
         path = Path(tmp) / "extrinsic.json"
         extrinsic.save(path)
         mm, deg = 1e3 * mount.distance, math.degrees(mount.angle)
-        child_args = [args.scene, "--calibration", str(path), "--log-level", "WARNING"]
+        child_args = [args.scene, "--calibration", str(path), "--log-level", "WARNING", "--nice", str(CHILD_NICE)]
         if args.mount_error is not None:
             child_args += ["--mount-error", f"{args.mount_error[0]}", f"{args.mount_error[1]}"]
         log.debug("perception child", extra={"fields": {"mount_mm": mm, "mount_deg": deg}})
@@ -326,7 +335,7 @@ class PerceptionService:
         if q is None:
             self.no_state += 1
             return
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         self._mirror.apply(truth)
         render = self._processor.camera.render(truth.t)
         t1 = time.perf_counter()
@@ -334,7 +343,7 @@ class PerceptionService:
         self.frames += 1
         self._pub.put(encode({"version": PERCEPTION_VERSION, "frame": self.frames, "stamp": truth.t,
                               "result": result.to_json(), "dropped": self.dropped,
-                              "render_ms": 1e3 * (t1 - t0),
+                              "render_ms": 1e3 * (t1 - t0), "cpu_ms": 1e3 * (time.process_time() - c0),
                               "extrinsic": self._processor.pose.extrinsic.source}))
         if self.feed_every and self.frames % self.feed_every == 0:
             ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(render.images.left, cv2.COLOR_RGB2BGR))
@@ -351,7 +360,7 @@ class PerceptionService:
         for e in reversed(self._entities):
             try:
                 e.undeclare()
-            except Exception:  # noqa: BLE001 - already closed by a dropped session
+            except Exception:  # already closed by a dropped session
                 pass
         self._entities = []
         if self._worker is not None:
@@ -375,6 +384,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--listen", metavar="EP", action="append", help="listen endpoint, e.g. tcp/127.0.0.1:7447")
     p.add_argument("--connect", metavar="EP", action="append", help="connect endpoint")
     p.add_argument("--mode", choices=("peer", "client"), default="peer", help="Zenoh mode (default peer)")
+    p.add_argument("--nice", type=int, default=0, metavar="N",
+                   help="lower this process's CPU priority by N (the control loop comes first; default 0)")
     p.add_argument("--log-level", default="INFO", help="DEBUG, INFO (default), WARNING")
     return p
 
@@ -396,6 +407,8 @@ def main(argv: list[str] | None = None) -> int:
     """Run until SIGINT or SIGTERM. Exit 0 on a clean stop, 2 on a bad scene or option, 1 if it cannot start."""
     args = build_parser().parse_args(argv)
     setup_logging(args.log_level)
+    if args.nice > 0:
+        os.nice(args.nice)
     try:
         scene = load_scene(args.scene)
         robot = load_robot()

@@ -141,16 +141,16 @@ def test_estimates_from_the_wire_are_checked() -> None:
     assert back.ball is not None and np.allclose(back.ball.centre, [1.0, 2.0, 0.05]) and back.bar.status is Status.LOST
     bad = good.to_json()
     bad["ball"]["centre"] = [1.0, float("nan"), 0.0]
-    with pytest.raises(PerceptionError, match="ball.centre"):
+    with pytest.raises(PerceptionError, match=r"ball\.centre"):
         PerceptionResult.from_json(bad)
     bad = good.to_json()
     bad["bar"]["status"] = "maybe"
-    with pytest.raises(PerceptionError, match="bar.status"):
+    with pytest.raises(PerceptionError, match=r"bar\.status"):
         PerceptionResult.from_json(bad)
     with pytest.raises(PerceptionError, match="stamp"):
         PerceptionResult.from_json({"ball": None})
     seen_bar_without_axis = {"stamp": 1.0, "bar": {"status": "seen", "stamp": 1.0, "point": None}}
-    with pytest.raises(PerceptionError, match="bar.point"):
+    with pytest.raises(PerceptionError, match=r"bar\.point"):
         PerceptionResult.from_json(seen_bar_without_axis)
 
 
@@ -238,8 +238,9 @@ def test_the_perception_service_answers_a_frame_on_zenoh(robot: Robot, tmp_path:
                                   "joints": {"names": list(robot.joint_names), "positions": q[7:].tolist()}}))
                 truth = WorldTruth(t, q, ball, scene.obstacles)
                 world.put(encode({"version": 1, **truth.to_json()}))
+                wanted = 1 if t == 0.5 else 2
                 with arrived:
-                    assert arrived.wait_for(lambda: len(got["objects"]) >= (1 if t == 0.5 else 2), timeout=30.0)
+                    assert arrived.wait_for(lambda n=wanted: len(got["objects"]) >= n, timeout=30.0)
             for s in subs:
                 s.undeclare()
         finally:

@@ -53,7 +53,7 @@ from stepopt.geometry.obstacles import Obstacle
 from stepopt.loop.arcs import assign_arcs
 from stepopt.loop.config import LoopConfig
 from stepopt.loop.events import Event, apply_event
-from stepopt.loop.gaze import BarAhead, bar_ahead, gaze_target
+from stepopt.loop.gaze import BarAhead, NeckLimits, bar_ahead, gaze_target, reachable
 from stepopt.loop.grasp import GraspPhase
 from stepopt.loop.observation import JointCommand, ObjectObservation, Observation
 from stepopt.loop.plans import PlanSource
@@ -64,6 +64,18 @@ from stepopt.scene import HandGoal, Scene, StanceGoal
 from stepopt.walking import CommittedStepError, PatternGenerator, Stance, SwingArc, WalkingSample
 from stepopt.walking.errors import WalkingError
 from stepopt.walking.foothold import FootholdCorrection
+
+
+def _neck_limits(robot: Robot) -> NeckLimits | None:
+    """The neck's pitch and yaw ranges from the model (``None`` without those joints)."""
+    m = robot.model
+    out = []
+    for name in ("neck_pitch", "neck_yaw"):
+        if not m.existJointName(name):
+            return None
+        i = m.joints[m.getJointId(name)].idx_q
+        out.append((float(m.lowerPositionLimit[i]), float(m.upperPositionLimit[i])))
+    return NeckLimits(pitch=out[0], yaw=out[1])
 
 
 class LoopError(StepoptError):
@@ -111,6 +123,9 @@ class WalkingLoop:
         self.ball: ObjectObservation | None = None
         self._ball_sent = False
         self.gaze: np.ndarray | None = None
+        self._neck = _neck_limits(robot)
+        self._gaze_key: tuple[int, int, int] | None = None
+        self._gaze_point: np.ndarray | None = None
         self.plan_errors: list[str] = []
         self._com_prev: np.ndarray | None = None
         self._t_start = math.inf
@@ -388,9 +403,18 @@ class WalkingLoop:
     def _update_gaze(self) -> None:
         """Point the head camera at :func:`~stepopt.loop.gaze.gaze_target` (or release it)."""
         assert self.pg is not None
-        target = gaze_target(self.scene, self.pg.schedule, self.t)
+        sched = self.pg.schedule
+        key = (id(self.scene), id(sched), sched.n_started(self.t))  # the target changes with these only
+        if key != self._gaze_key:
+            self._gaze_key, self._gaze_point = key, gaze_target(self.scene, sched, self.t)
+        target = self._gaze_point
         if target is None and self.gaze is None:
             return
+        if target is not None and self._neck is not None:
+            cam = self.controller.stack.kinematics.placement(self.controller.gaze_task.frame_id).translation
+            q = self.controller.q[3:7]  # base quaternion xyzw: yaw of an upright body
+            yaw = math.atan2(2.0 * (q[3] * q[2] + q[0] * q[1]), 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]))
+            target = reachable(target, cam, yaw, self._neck)
         if target is not None and self.gaze is not None and np.array_equal(target, self.gaze):
             return
         self.gaze = None if target is None else target.copy()

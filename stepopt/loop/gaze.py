@@ -15,10 +15,18 @@ priority below the grippers, above the posture) turns the neck toward a point:
 Once the crossing steps have lifted off, a new estimate of the bar could not move them
 any more (:func:`bar_ahead` is also what decides whether bar estimates still go to the
 planner).
+
+**Reachable targets.** A point that needs the neck beyond its limits (a bar 0.8 m ahead is
+59° below the horizon, the neck pitches 45°) kept the neck on its stop every cycle, and the
+stack of tasks re-solved each cycle for the saturated joint (about 6 solves per cycle, +0.65 ms
+of a 5 ms period). :func:`reachable` moves such a target to where the neck can look, with the
+body upright at ``base_yaw``: further along the same ground direction (pitch), or turned
+toward the heading (yaw).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,3 +86,37 @@ def gaze_target(scene: Scene, schedule: Schedule, t: float) -> NDArray[np.float6
         return np.asarray(scene.goal.point, dtype=float)
     ahead = bar_ahead(scene, schedule, t)
     return None if ahead is None else ahead.point
+
+
+@dataclass(frozen=True)
+class NeckLimits:
+    """The angles the gaze can reach [rad]: neck pitch (positive looks down) and yaw ranges, with a margin."""
+
+    pitch: tuple[float, float]
+    yaw: tuple[float, float]
+    margin: float = 0.08
+
+
+def reachable(target: NDArray[np.float64], camera: NDArray[np.float64], base_yaw: float,
+              limits: NeckLimits) -> NDArray[np.float64]:
+    """``target`` [m] moved, if needed, to where the camera at ``camera`` [m] can look with the neck in ``limits``.
+
+    With ``d = target - camera``, the depression ``β = atan2(-d_z, |d_xy|)`` and the bearing ``ψ = atan2(d_y, d_x)
+    - base_yaw``: ``ψ`` is clipped to the yaw range, and a ``β`` beyond the pitch range puts the target at the
+    horizontal distance ``-d_z / tan(β_max)`` along the (clipped) bearing, at its own height.
+    """
+    d = np.asarray(target, dtype=float) - np.asarray(camera, dtype=float)
+    horiz = float(math.hypot(d[0], d[1]))
+    psi = math.remainder(math.atan2(d[1], d[0]) - base_yaw, 2.0 * math.pi) if horiz > 1e-9 else 0.0
+    m = limits.margin
+    psi_c = min(max(psi, limits.yaw[0] + m), limits.yaw[1] - m)
+    beta = math.atan2(-d[2], horiz)
+    beta_max, beta_min = limits.pitch[1] - m, limits.pitch[0] + m
+    if psi_c == psi and beta_min <= beta <= beta_max:
+        return np.asarray(target, dtype=float)
+    if beta > beta_max:
+        horiz = -d[2] / math.tan(beta_max)
+    elif beta < beta_min:
+        horiz = d[2] / math.tan(-beta_min) if beta_min < 0.0 else horiz
+    a = base_yaw + psi_c
+    return np.array([camera[0] + horiz * math.cos(a), camera[1] + horiz * math.sin(a), float(target[2])])

@@ -3,7 +3,7 @@
 Per perception result (one stereo frame's estimates, stamped with the frame's time)::
 
     bar   seen, a crossing step over it not lifted off yet (WalkingLoop.bar_ahead), the
-          crossing point inside the piece seen (± crossing_margin)
+          crossing point inside the piece seen and within crossing_reach of its middle
           → BarChangeFilter at the crossing point (threshold max(3 σ there, 1 cm), at
             most every 0.4 s)
           → sent: est.apply_to(the loop's bar) → WalkingLoop.perceive_obstacle(index, bar)
@@ -19,7 +19,9 @@ Close to the bar the neck (pitch at most 45°) cannot bring the crossing point i
 image; the piece seen is then a far end of the bar, whose yaw was 1.5-2.8° off in
 ``sim_bar_moved`` (a 2 m bar turned that much moves 1.6 cm where the foot crosses it, and
 the plan kept 2.6 mm from the true bar instead of 2 cm): an estimate changes the bar only
-where it sees it.
+where it sees it, and near the middle of what it sees (a yaw error δ moves the line by
+``s δ`` at a distance ``s`` from the estimate's point: 1.5° over 0.5 m is 1.3 cm, and one such
+send in a run through the services left 0.4 mm between a sole and the true bar).
 Near the end of the reach the hand comes into the image beside the ball and hides part of
 it; the disparities along its edge are the hand's. Estimates 0.7-1 m away were 2-9 mm off
 before, and up to 44 mm once the hand came near (``sim_grasp_ground``, 320x240), so once the
@@ -66,16 +68,16 @@ class PerceivedParams:
         rest_k_sigma: The ball is at rest when two consecutive seen estimates agree within
             ``max(rest_k_sigma σ, rest_min)``.
         rest_min: ... [m].
-        crossing_margin: A bar estimate is used when the crossing point lies within its visible
-            piece extended by this much at each end [m].
+        crossing_reach: A bar estimate is used when the crossing point lies within its visible
+            piece and at most this far from the piece's middle [m].
         hand_near: Ball estimates are not used once the gripper is this close to the ball [m].
     """
 
-    bar: ChangeFilterParams = ChangeFilterParams()
-    ball: ChangeFilterParams = ChangeFilterParams(min_change=0.005)
+    bar: ChangeFilterParams = field(default_factory=ChangeFilterParams)
+    ball: ChangeFilterParams = field(default_factory=lambda: ChangeFilterParams(min_change=0.005))
     rest_k_sigma: float = 3.0
     rest_min: float = 0.01
-    crossing_margin: float = 0.1
+    crossing_reach: float = 0.25
     hand_near: float = 0.25
 
     def __post_init__(self) -> None:
@@ -126,8 +128,7 @@ class PerceivedScene:
             return None, "no_crossing_ahead"
         assert est.point is not None and est.extent is not None
         s = float((ahead.point[:2] - est.point) @ est.direction)
-        m = self.params.crossing_margin
-        if not est.extent[0] - m <= s <= est.extent[1] + m:
+        if not (est.extent[0] <= s <= est.extent[1] and abs(s) <= self.params.crossing_reach):
             return None, "crossing_not_seen"
         d: Decision = self.bar_filter.offer(est, at=ahead.point[:2])
         if not d.send:

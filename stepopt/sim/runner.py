@@ -254,7 +254,8 @@ class Simulation:
         return obs
 
     def finished(self) -> bool:
-        """The walk (and reach) is over, no event is pending and ``settle_time`` has passed; or fallen; or ``max_time``."""
+        """The walk (and reach) is over, no event is pending and ``settle_time`` has passed; or fallen; or
+        ``max_time``."""
         cfg, rec = self.config, self.loop.recorder
         if self.t >= cfg.max_time - 1e-9:
             return True
