@@ -148,6 +148,7 @@ class ZenohPerceptionLink:
         self._done: list[PerceptionResult] = []
         self.errors: list[str] = []
         self.dropped = 0
+        self.extrinsic: Any = None  # what the service reports of the extrinsic it uses
         self.render_ms: list[float] = []
         self.cpu_ms: list[float] = []
         self._pub = session.declare_publisher(keys.sim_world, encoding=_JSON)
@@ -166,6 +167,7 @@ class ZenohPerceptionLink:
         with self._lock:
             self._done.append(result)
             self.dropped = int(msg.get("dropped", self.dropped))
+            self.extrinsic = msg.get("extrinsic", self.extrinsic)
             for key, into in (("render_ms", self.render_ms), ("cpu_ms", self.cpu_ms)):
                 if isinstance(msg.get(key), (int, float)):
                     into.append(float(msg[key]))
@@ -218,6 +220,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="publish stepopt/robot/state every N control cycles (default 1: 200 Hz)")
     p.add_argument("--max-time", type=float, default=None, metavar="S", help="stop after S simulated seconds")
     p.add_argument("--no-follow", action="store_true", help="ignore stepopt/plan/current")
+    p.add_argument("--perception", choices=("stereo", "truth"), default="truth",
+                   help="see the bar and the ball through `stepopt serve perception SCENE.json` (stereo), or tell "
+                        "the loop the ground truth (default)")
+    p.add_argument("--camera-rate", type=float, default=5.0, metavar="HZ",
+                   help="frames asked of the perception service per simulated second (default 5)")
     return p
 
 
@@ -290,7 +297,9 @@ def run(scene_path: str, script: str | None, config: SimConfig, zenoh_config: Ze
                              perception=link)
             summary = sim.run().to_json()
             if link is not None and summary.get("perception") is not None:
-                summary["perception"]["service"] = {"frames_dropped": link.dropped,
+                if config.perception is not None and config.perception.extrinsic is None:  # `serve controller`
+                    summary["calibration"] = {"perception_service": link.extrinsic}  # what the service uses
+                summary["perception"]["service"] = {"frames_dropped": link.dropped, "extrinsic": link.extrinsic,
                                                     "malformed_messages": len(link.errors),
                                                     "render_ms": _stats(link.render_ms),
                                                     "cpu_ms_per_frame": _stats(link.cpu_ms)}
@@ -308,6 +317,13 @@ def main(argv: list[str] | None = None) -> int:
     1 infeasible first plan, 3 planner unreachable."""
     args = build_parser().parse_args(argv)
     config = SimConfig() if args.max_time is None else SimConfig(max_time=args.max_time)
+    if args.perception == "stereo":  # the service renders and holds the extrinsic; this side asks and listens
+        from dataclasses import replace
+
+        from stepopt.sim.cameras import CameraParams
+        from stepopt.sim.perception_link import StereoConfig
+
+        config = replace(config, perception=StereoConfig(camera=CameraParams(rate=args.camera_rate)))
     zc = ZenohConfig(mode=args.mode, connect=tuple(args.connect or (DEFAULT_ENDPOINT,)))
     return run_and_report(
         lambda: run(args.scene, args.script, config, zc, robot=args.robot, timeout=args.timeout,

@@ -262,6 +262,9 @@ class PerceptionService:
         """Build the world, open the session, declare everything, then the liveliness token."""
         self._mirror = MirrorWorld(self.scene, self.robot)
         self._processor = StereoProcessor(self._mirror.world, self.scene, self.config)
+        ext = self._processor.pose.extrinsic
+        self._extrinsic = {"source": ext.source, "sigma_translation_m": ext.sigma.translation,
+                           "sigma_rotation_rad": ext.sigma.rotation}
         self._session = open_session(self.zenoh_config)
         s, k = self._session, self.keys
         self._pub = s.declare_publisher(k.objects, encoding=_JSON)
@@ -344,7 +347,7 @@ class PerceptionService:
         self._pub.put(encode({"version": PERCEPTION_VERSION, "frame": self.frames, "stamp": truth.t,
                               "result": result.to_json(), "dropped": self.dropped,
                               "render_ms": 1e3 * (t1 - t0), "cpu_ms": 1e3 * (time.process_time() - c0),
-                              "extrinsic": self._processor.pose.extrinsic.source}))
+                              "extrinsic": self._extrinsic}))
         if self.feed_every and self.frames % self.feed_every == 0:
             ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(render.images.left, cv2.COLOR_RGB2BGR))
             if ok:

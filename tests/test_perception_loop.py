@@ -198,3 +198,21 @@ def test_gaze_moves_the_neck_only(robot: Robot) -> None:
     cam = data.oMf[robot.model.getFrameId(robot.config.left_camera)]
     p = cam.actInv(far)
     assert math.atan2(math.hypot(p[0], p[1]), p[2]) < math.radians(1.0)
+
+
+def test_gaze_targets_past_the_neck_stops_are_moved_where_it_can_look() -> None:
+    """A bar 0.8 m ahead is 59° below the horizon; the neck pitches 45°: the target moves further along the
+    same ground direction (the stack no longer re-solves for a joint on its stop every cycle)."""
+    from stepopt.loop.gaze import NeckLimits, reachable
+
+    limits = NeckLimits(pitch=(-0.52, 0.785), yaw=(-0.785, 0.785), margin=0.08)
+    cam = np.array([0.1, 0.07, 1.4])
+    near = np.array([0.9, 0.07, 0.025])
+    moved = reachable(near, cam, 0.0, limits)
+    d = moved - cam
+    assert math.atan2(-d[2], math.hypot(d[0], d[1])) == pytest.approx(0.785 - 0.08, abs=1e-9)
+    assert moved[1] == pytest.approx(near[1]) and moved[2] == pytest.approx(near[2]) and moved[0] > near[0]
+    far = np.array([3.0, -0.5, 0.025])
+    assert np.array_equal(reachable(far, cam, 0.0, limits), far)  # reachable: unchanged
+    side = reachable(np.array([0.1, 3.0, 1.4]), cam, 0.0, limits)  # 90° to the left, at eye height
+    assert math.atan2(side[1] - cam[1], side[0] - cam[0]) == pytest.approx(0.785 - 0.08, abs=1e-9)
