@@ -106,8 +106,10 @@ def plot(summary: dict[str, Any], path: Path, event_t: float | None = 12.0) -> N
     ax = axes[2]
     ax.semilogy(s["t"], np.maximum(1e3 * s["error"], 1e-2), ".", color="tab:red", ms=4,
                 label="perceived axis (each frame)")
-    ax.semilogy(s["known_t"], np.maximum(1e3 * s["known_error"], 1e-2), "-", color="tab:blue", lw=1,
-                label="the planner's bar (last sent)")
+    first = s["t"][sent][0] if sent.any() else np.inf  # before it the planner has the scene's bar
+    k = s["known_t"] >= first
+    ax.semilogy(s["known_t"][k], np.maximum(1e3 * s["known_error"][k], 1e-2), "-", drawstyle="steps-post",
+                color="tab:blue", lw=1, label="the planner's bar when a frame arrives")
     ax.legend(fontsize=8, loc="upper right")
     ax.set_ylabel("error [mm]")
     ax.set_xlabel("time [s]")
@@ -119,7 +121,7 @@ def plot(summary: dict[str, Any], path: Path, event_t: float | None = 12.0) -> N
         for a in axes:
             a.axvline(event_t, color="gray", ls="--", lw=1)
         axes[0].annotate("bar moved 15 cm", (event_t, float(np.nanmax(s["x"])) if len(s["x"]) else 0.0),
-                         fontsize=8, xytext=(4, -12), textcoords="offset points")
+                         fontsize=8, xytext=(-90, -4), textcoords="offset points")
     fig.suptitle("Perceived bar position during sim_bar_moved (head stereo 320x240, 5 Hz, calibrated)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=90)

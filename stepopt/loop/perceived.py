@@ -221,7 +221,7 @@ class PerceptionRecorder:
     def record(self, result: PerceptionResult, truth: ObjectTruth | None, sent: Sent,
                latency_s: float | None = None, known_bar: Bar | None = None) -> None:
         """One processed frame: its estimates, the truth when it was taken, what was sent, and the bar the
-        loop knows after it (its offset from the truth goes into the trace)."""
+        loop knew when it arrived (its offset from the truth goes into the trace)."""
         self.processed += 1
         if latency_s is not None:
             self.latency_s.append(latency_s)

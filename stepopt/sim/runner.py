@@ -203,9 +203,9 @@ class Simulation:
         now = time.perf_counter()
         for result in self.perception.poll():
             truth, asked = self._frames.pop(result.stamp, (None, None))
-            sent = self.perceived.offer(result, self.loop)
             k = self.perceived.bar_index
-            known = self.loop.scene.obstacles[k] if k is not None else None
+            known = self.loop.scene.obstacles[k] if k is not None else None  # the planner's when the frame came
+            sent = self.perceived.offer(result, self.loop)
             self.perception_recorder.record(result, truth, sent, None if asked is None else now - asked,
                                             known if isinstance(known, Bar) else None)
 
