@@ -280,3 +280,24 @@ def test_a_window_at_the_left_border_is_no_crash() -> None:
     assert d.shape == (240, 320) and not np.isfinite(d).any()
     d = matcher.disparity(StereoImages(im, np.roll(im, -8, axis=1)), (150, 100, 10, 10))
     assert np.nanmedian(d[100:110, 150:160]) == pytest.approx(8.0, abs=0.5)
+
+
+@pytest.mark.service
+def test_simulate_by_default_sees_the_bar_through_the_perception_service(tmp_path: Path) -> None:
+    """`stepopt simulate` (planner and perception children, Zenoh): frames asked at 5 Hz of simulation time
+    come back stamped and counted, the bar is seen and sent, the summary says which extrinsic was used."""
+    from services.commands.simulate import simulate_main
+
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps(scene_of("bar").to_json()))
+    out = tmp_path / "summary.json"
+    assert simulate_main([str(scene), "--max-time", "2.0", "--calibration", "nominal", "--mount-error", "0", "0",
+                          "--json", str(out)]) == 0
+    s = json.loads(out.read_text())
+    p = s["perception"]
+    assert p["frames_requested"] >= 10 and p["frames_processed"] >= 0.6 * p["frames_requested"]  # some in flight at the end
+    assert p["objects"]["bar"]["frames"]["seen"] >= 5 and p["objects"]["bar"]["sent"] >= 1
+    assert p["service"]["malformed_messages"] == 0 and p["service"]["extrinsic"]["source"] == "nominal"
+    assert s["calibration"]["source"] == "nominal" and s["obstacles_perceived"] >= 1
+    worst = max(b["max_mm"] for b in p["objects"]["bar"]["error_by_range"])
+    assert worst < 20.0  # exact mount: the stereo error only
