@@ -295,7 +295,7 @@ def test_simulate_by_default_sees_the_bar_through_the_perception_service(tmp_pat
                           "--json", str(out)]) == 0
     s = json.loads(out.read_text())
     p = s["perception"]
-    assert p["frames_requested"] >= 10 and p["frames_processed"] >= 0.6 * p["frames_requested"]  # some in flight at the end
+    assert p["frames_requested"] >= 10 and p["frames_processed"] >= 0.6 * p["frames_requested"]  # some in flight
     assert p["objects"]["bar"]["frames"]["seen"] >= 5 and p["objects"]["bar"]["sent"] >= 1
     assert p["service"]["malformed_messages"] == 0 and p["service"]["extrinsic"]["source"] == "nominal"
     assert s["calibration"]["source"] == "nominal" and s["obstacles_perceived"] >= 1
