@@ -107,7 +107,7 @@ def plot(summary: dict[str, Any], path: Path, event_t: float | None = 12.0) -> N
     ax.semilogy(s["t"], np.maximum(1e3 * s["error"], 1e-2), ".", color="tab:red", ms=4,
                 label="perceived axis (each frame)")
     first = s["t"][sent][0] if sent.any() else np.inf  # before it the planner has the scene's bar
-    k = s["known_t"] >= first
+    k = s["known_t"] > first
     ax.semilogy(s["known_t"][k], np.maximum(1e3 * s["known_error"][k], 1e-2), "-", drawstyle="steps-post",
                 color="tab:blue", lw=1, label="the planner's bar when a frame arrives")
     ax.legend(fontsize=8, loc="upper right")
