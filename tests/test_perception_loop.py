@@ -201,18 +201,26 @@ def test_gaze_moves_the_neck_only(robot: Robot) -> None:
 
 
 def test_gaze_targets_past_the_neck_stops_are_moved_where_it_can_look() -> None:
-    """A bar 0.8 m ahead is 59° below the horizon; the neck pitches 45°: the target moves further along the
-    same ground direction (the stack no longer re-solves for a joint on its stop every cycle)."""
+    """A bar 0.8 m ahead is 59° below the horizon; the neck pitches 45°: the target turns up to the reachable
+    direction (the stack no longer re-solves for a joint on its stop every cycle), seen from the neck's base."""
     from stepopt.loop.gaze import NeckLimits, reachable
 
     limits = NeckLimits(pitch=(-0.52, 0.785), yaw=(-0.785, 0.785), margin=0.08)
     cam = np.array([0.1, 0.07, 1.4])
+    R = np.eye(3)
+
+    def angles(p: np.ndarray, R: np.ndarray = R) -> tuple[float, float]:
+        d = R.T @ (p - cam)
+        return math.atan2(d[1], d[0]), math.atan2(-d[2], math.hypot(d[0], d[1]))
+
     near = np.array([0.9, 0.07, 0.025])
-    moved = reachable(near, cam, 0.0, limits)
-    d = moved - cam
-    assert math.atan2(-d[2], math.hypot(d[0], d[1])) == pytest.approx(0.785 - 0.08, abs=1e-9)
-    assert moved[1] == pytest.approx(near[1]) and moved[2] == pytest.approx(near[2]) and moved[0] > near[0]
+    moved = reachable(near, cam, R, limits)
+    assert angles(moved)[1] == pytest.approx(0.785 - 0.08, abs=1e-9) and angles(moved)[0] == pytest.approx(0.0)
     far = np.array([3.0, -0.5, 0.025])
-    assert np.array_equal(reachable(far, cam, 0.0, limits), far)  # reachable: unchanged
-    side = reachable(np.array([0.1, 3.0, 1.4]), cam, 0.0, limits)  # 90° to the left, at eye height
-    assert math.atan2(side[1] - cam[1], side[0] - cam[0]) == pytest.approx(0.785 - 0.08, abs=1e-9)
+    assert np.array_equal(reachable(far, cam, R, limits), far)  # reachable: unchanged
+    side = np.array([0.6, 3.0, 1.4])  # 80° to the left, at eye height
+    assert angles(reachable(side, cam, R, limits))[0] == pytest.approx(0.785 - 0.08, abs=1e-9)
+    turned = pin.rpy.rpyToMatrix(0.0, 0.0, 1.0)  # the chest turned 57° to the left: now within reach
+    assert np.allclose(reachable(side, cam, turned, limits), side)
+    assert reachable(np.array([0.2, 0.0, 0.025]), cam, R, limits) is None  # under the head: released
+    assert reachable(np.array([-1.0, 0.3, 0.025]), cam, R, limits) is None  # behind the neck: released

@@ -66,8 +66,8 @@ from stepopt.walking.errors import WalkingError
 from stepopt.walking.foothold import FootholdCorrection
 
 
-def _neck_limits(robot: Robot) -> NeckLimits | None:
-    """The neck's pitch and yaw ranges from the model (``None`` without those joints)."""
+def _neck_limits(robot: Robot) -> tuple[NeckLimits, int] | None:
+    """The neck's pitch and yaw ranges from the model and the neck yaw joint's id (``None`` without them)."""
     m = robot.model
     out = []
     for name in ("neck_pitch", "neck_yaw"):
@@ -75,7 +75,7 @@ def _neck_limits(robot: Robot) -> NeckLimits | None:
             return None
         i = m.joints[m.getJointId(name)].idx_q
         out.append((float(m.lowerPositionLimit[i]), float(m.upperPositionLimit[i])))
-    return NeckLimits(pitch=out[0], yaw=out[1])
+    return NeckLimits(pitch=out[0], yaw=out[1]), m.getJointId("neck_yaw")
 
 
 class LoopError(StepoptError):
@@ -411,14 +411,20 @@ class WalkingLoop:
         if target is None and self.gaze is None:
             return
         if target is not None and self._neck is not None:
-            cam = self.controller.stack.kinematics.placement(self.controller.gaze_task.frame_id).translation
-            q = self.controller.q[3:7]  # base quaternion xyzw: yaw of an upright body
-            yaw = math.atan2(2.0 * (q[3] * q[2] + q[0] * q[1]), 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]))
-            target = reachable(target, cam, yaw, self._neck)
-        if target is not None and self.gaze is not None and np.array_equal(target, self.gaze):
+            limits, joint = self._neck
+            kin = self.controller.stack.kinematics  # at the configuration of the last control step
+            cam = kin.placement(self.controller.gaze_task.frame_id).translation
+            m = self.robot.model
+            neck_base = kin.data.oMi[m.parents[joint]].rotation @ m.jointPlacements[joint].rotation
+            target = reachable(target, cam, neck_base, limits)
+        if target is None:
+            if self.gaze is not None:
+                self.gaze = None
+                self.controller.set_gaze_target(None)
             return
-        self.gaze = None if target is None else target.copy()
-        self.controller.set_gaze_target(self.gaze)
+        if self.gaze is None or not np.array_equal(target, self.gaze):
+            self.gaze = target.copy()
+            self.controller.set_gaze_target(self.gaze)
 
     # ------------------------------------------------------------ status
     @property

@@ -17,11 +17,11 @@ any more (:func:`bar_ahead` is also what decides whether bar estimates still go 
 planner).
 
 **Reachable targets.** A point that needs the neck beyond its limits (a bar 0.8 m ahead is
-59° below the horizon, the neck pitches 45°) kept the neck on its stop every cycle, and the
-stack of tasks re-solved each cycle for the saturated joint (about 6 solves per cycle, +0.65 ms
-of a 5 ms period). :func:`reachable` moves such a target to where the neck can look, with the
-body upright at ``base_yaw``: further along the same ground direction (pitch), or turned
-toward the heading (yaw).
+59° below the horizon, the neck pitches 45°; a ball beside the hand during a reach is past the
+yaw stop) kept the neck on its stop every cycle, and the stack of tasks re-solved each cycle for
+the saturated joint in every level that uses the neck (about 6 solves per cycle, +0.65 ms of a
+5 ms period). :func:`reachable` turns such a target, as seen from the chest (the neck's base),
+to the nearest direction the neck can reach.
 """
 
 from __future__ import annotations
@@ -95,28 +95,33 @@ class NeckLimits:
     pitch: tuple[float, float]
     yaw: tuple[float, float]
     margin: float = 0.08
+    min_horizontal: float = 0.3
 
 
-def reachable(target: NDArray[np.float64], camera: NDArray[np.float64], base_yaw: float,
-              limits: NeckLimits) -> NDArray[np.float64]:
-    """``target`` [m] moved, if needed, to where the camera at ``camera`` [m] can look with the neck in ``limits``.
+def reachable(target: NDArray[np.float64], camera: NDArray[np.float64], R_neck: NDArray[np.float64],
+              limits: NeckLimits) -> NDArray[np.float64] | None:
+    """``target`` [m] turned, if needed, to where the camera at ``camera`` [m] can look with the neck in ``limits``.
 
-    With ``d = target - camera``, the depression ``β = atan2(-d_z, |d_xy|)`` and the bearing ``ψ = atan2(d_y, d_x)
-    - base_yaw``: ``ψ`` is clipped to the yaw range, and a ``β`` beyond the pitch range puts the target at the
-    horizontal distance ``-d_z / tan(β_max)`` along the (clipped) bearing, at its own height.
+    ``R_neck`` is the orientation of the neck's base (the frame the neck yaw turns in: the chest's, so a
+    bent or turned chest counts). With ``d = R_neckᵀ (target - camera)``, the bearing ``ψ = atan2(d_y, d_x)``
+    and the depression ``β = atan2(-d_z, |d_xy|)`` are clipped to the ranges (less the margin) and the
+    target is put at the same distance in the clipped direction. A target less than ``min_horizontal``
+    from the camera horizontally (under the head: the bar while the foot crosses it), or behind the neck
+    (``d_x <= 0``: the clipped bearing would flip between the two yaw stops), gives ``None``: nothing
+    useful is in view there.
     """
-    d = np.asarray(target, dtype=float) - np.asarray(camera, dtype=float)
+    R = np.asarray(R_neck, dtype=float)
+    d = R.T @ (np.asarray(target, dtype=float) - np.asarray(camera, dtype=float))
     horiz = float(math.hypot(d[0], d[1]))
-    psi = math.remainder(math.atan2(d[1], d[0]) - base_yaw, 2.0 * math.pi) if horiz > 1e-9 else 0.0
+    if horiz < limits.min_horizontal or d[0] <= 0.0:
+        return None
+    psi = math.atan2(d[1], d[0])
+    beta = math.atan2(-d[2], horiz)
     m = limits.margin
     psi_c = min(max(psi, limits.yaw[0] + m), limits.yaw[1] - m)
-    beta = math.atan2(-d[2], horiz)
-    beta_max, beta_min = limits.pitch[1] - m, limits.pitch[0] + m
-    if psi_c == psi and beta_min <= beta <= beta_max:
+    beta_c = min(max(beta, limits.pitch[0] + m), limits.pitch[1] - m)
+    if psi_c == psi and beta_c == beta:
         return np.asarray(target, dtype=float)
-    if beta > beta_max:
-        horiz = -d[2] / math.tan(beta_max)
-    elif beta < beta_min:
-        horiz = d[2] / math.tan(-beta_min) if beta_min < 0.0 else horiz
-    a = base_yaw + psi_c
-    return np.array([camera[0] + horiz * math.cos(a), camera[1] + horiz * math.sin(a), float(target[2])])
+    r = float(np.linalg.norm(d))
+    u = np.array([math.cos(beta_c) * math.cos(psi_c), math.cos(beta_c) * math.sin(psi_c), -math.sin(beta_c)])
+    return np.asarray(camera, dtype=float) + R @ (r * u)
