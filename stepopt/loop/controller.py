@@ -407,7 +407,7 @@ class WalkingLoop:
         key = (id(self.scene), id(sched), sched.n_started(self.t))  # the target changes with these only
         if key != self._gaze_key:
             self._gaze_key, self._gaze_point = key, gaze_target(self.scene, sched, self.t)
-        target = self._gaze_point
+        target = None if self.reaching else self._gaze_point  # the neck is the balance's during a reach
         if target is None and self.gaze is None:
             return
         if target is not None and self._neck is not None:

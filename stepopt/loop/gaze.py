@@ -5,8 +5,11 @@ floor only beyond 2.4 m; a bar 1 m ahead, or a ball on the floor, would leave th
 The walking controller's gaze task (:meth:`~stepopt.control.WalkingController.set_gaze_target`,
 priority below the grippers, above the posture) turns the neck toward a point:
 
-- a hand goal: the ball, the goal's point (its latest perceived place), all the way
-  through the reach;
+- a hand goal: the ball, the goal's point (its latest perceived place), until the reach
+  starts. During the reach the higher tasks need the neck: bending to a ball on the floor
+  (chest pitch on its stop) they tilt the head up and back; a gaze holding it pitched down
+  put the head's mass forward, the soles slid 10 cm and the hand ended 19 cm from the ball
+  (``sim_grasp_ground``, ground truth, gaze on: ZMP inside 94 %);
 - a bar: while a crossing step has not lifted off, the point of the bar's axis
   nearest to the middle of that step's swing, ``m = (p_before + p_landing) / 2``,
   projected on the axis (at the axis height ``r``): where the foot will cross it;

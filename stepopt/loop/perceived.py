@@ -9,8 +9,9 @@ Per perception result (one stereo frame's estimates, stamped with the frame's ti
           → sent: est.apply_to(the loop's bar) → WalkingLoop.perceive_obstacle(index, bar)
             (a replan with the committed steps: Algorithm 1 moves the crossing pair)
     ball  seen, at rest (within max(k σ, rest_min) of the previous seen estimate), the
-          hand not near it → BallChangeFilter → sent: WalkingLoop.observe_ball(...) → the
-          hand target (and a replan while steps remain)
+          hand not near it → the inverse-variance mean of the estimates since it came to
+          rest → BallChangeFilter → sent: WalkingLoop.observe_ball(...) → the hand target
+          (and a replan while steps remain)
     else  lost, not in view, moving, or nothing left to adapt: nothing is sent;
           the last plan stands (nothing is invented)
 
@@ -111,6 +112,7 @@ class PerceivedScene:
         self.bar_filter = BarChangeFilter(params.bar)
         self.ball_filter = BallChangeFilter(params.ball)
         self._last_ball: BallEstimate | None = None
+        self._fused: tuple[NDArray[np.float64], float, float] | None = None  # Σ c/σ², Σ 1/σ², min σ
 
     def offer(self, result: PerceptionResult, loop: WalkingLoop) -> Sent:
         """Send what ``result`` changed to ``loop`` (module docstring); return what was sent."""
@@ -139,6 +141,24 @@ class PerceivedScene:
         loop.perceive_obstacle(self.bar_index, bar)
         return bar, d.reason
 
+    def _fuse(self, est: BallEstimate) -> BallEstimate:
+        """The inverse-variance mean of the estimates since the ball came to rest where ``est`` is.
+
+        ``c = Σ c_i / σ_i² / Σ 1 / σ_i²``; its σ is the smallest ``σ_i`` (the errors of one ball seen from
+        one approach are correlated: no credit is taken for their number). An estimate farther than
+        ``max(k σ, rest_min)`` from the mean starts a new one (the ball was moved).
+        """
+        assert est.centre is not None
+        p, f = self.params, self._fused
+        if f is not None and float(np.linalg.norm(est.centre - f[0] / f[1])) > max(p.rest_k_sigma * est.sigma,
+                                                                                   p.rest_min):
+            f = None
+        w = 1.0 / max(est.sigma, 1e-6) ** 2
+        f = (est.centre * w, w, est.sigma) if f is None else (f[0] + est.centre * w, f[1] + w, min(f[2], est.sigma))
+        self._fused = f
+        centre = f[0] / f[1]
+        return BallEstimate(Status.SEEN, est.stamp, centre, (f[2] ** 2) * np.eye(3), est.points, est.range)
+
     def _offer_ball(self, est: BallEstimate | None, loop: WalkingLoop) -> tuple[NDArray[np.float64] | None, str]:
         if est is None or not isinstance(loop.scene.goal, HandGoal):
             return None, ""
@@ -152,12 +172,15 @@ class PerceivedScene:
             return None, "first_frame"
         p = self.params
         if float(np.linalg.norm(est.centre - last.centre)) > max(p.rest_k_sigma * est.sigma, p.rest_min):
+            self._fused = None
             return None, "moving"
-        d = self.ball_filter.offer(est)
+        d = self.ball_filter.offer(self._fuse(est))
         if not d.send:
             return None, d.reason
-        loop.observe_ball(ObjectObservation(est.centre.copy(), 0.0, True))
-        return est.centre.copy(), d.reason
+        fused = self.ball_filter.sent
+        assert fused is not None and fused.centre is not None
+        loop.observe_ball(ObjectObservation(fused.centre.copy(), 0.0, True))
+        return fused.centre.copy(), d.reason
 
 
 @dataclass(frozen=True)
@@ -253,7 +276,7 @@ class PerceptionRecorder:
             row["ball"] = {"status": result.ball.status.value, "sent": sent.ball is not None}
             if result.ball.status is Status.SEEN and result.ball.centre is not None:
                 row["ball"].update(centre=[float(v) for v in result.ball.centre], range=result.ball.range,
-                                   sigma=result.ball.sigma)
+                                   sigma=result.ball.sigma, reason=sent.ball_reason)
                 if truth is not None and truth.ball is not None:
                     e = float(np.linalg.norm(result.ball.centre - truth.ball))
                     st.errors.append((float(result.ball.range or 0.0), e, 0.0))
