@@ -3,7 +3,7 @@
 Each command has its own ``--help`` with its options and exit codes; failures are one JSON
 line on stderr (``{"error": {"code", "message", "field"}}``), never a traceback; Ctrl-C stops
 every child process and exits 130. The process commands (``query``, ``simulate``,
-``serve planner|router|controller``) parse their own options (their modules import Zenoh and
+``serve planner|router|controller|perception``, ``calibrate``) parse their own options (their modules import Zenoh and
 PyBullet, which a plain ``stepopt --help`` does not need).
 """
 
@@ -29,10 +29,13 @@ SERVE = {
     "planner": ("services.planner", "the planner service on Zenoh: plans for stance and hand goals, warm per client"),
     "router": ("services.router", "a Zenoh router, so that a planner and clients on several hosts meet"),
     "controller": ("services.controller", "the walking controller and its PyBullet simulation, plans from the service"),
+    "perception": ("services.perception", "stereo perception of the head cameras: bar and ball estimates on Zenoh"),
 }
 DELEGATED = {
     "query": ("services.commands.query", "main", "ask a running planner service for a plan: query SCENE.json"),
     "simulate": ("services.commands.simulate", "simulate_main", "walk a scene in PyBullet: simulate SCENE.json"),
+    "calibrate": ("services.commands.calibrate", "calibrate_main",
+                  "hand-eye calibration of the simulated head camera (the extrinsic perception loads)"),
 }
 
 
@@ -74,12 +77,12 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_parser(sub)
     for name, (_, _, text) in DELEGATED.items():
         sub.add_parser(name, help=f"{text} [--help]", add_help=False)
-    sub.add_parser("serve", help="run a process: serve planner|router|controller [--help]", add_help=False)
+    sub.add_parser("serve", help="run a process: serve planner|router|controller|perception [--help]", add_help=False)
     return p
 
 
 def build_serve_parser() -> argparse.ArgumentParser:
-    """``stepopt serve --help``: the three processes (each has its own ``--help``)."""
+    """``stepopt serve --help``: the four processes (each has its own ``--help``)."""
     p = Parser(prog="stepopt serve", description="Run one of stepopt's processes until Ctrl-C or SIGTERM. "
                                                  "Each has its own options: stepopt serve NAME --help.",
                epilog=("exit codes: 0 stopped cleanly, 2 bad configuration, 3 the Zenoh session cannot be opened "
@@ -95,25 +98,30 @@ def build_serve_parser() -> argparse.ArgumentParser:
     return p
 
 
+QUIET_PYBULLET = ("services.controller", "services.perception", "services.commands.simulate",
+                  "services.commands.calibrate")
+"""Modules that import PyBullet (directly or through perception), whose import prints a banner on stdout."""
+
+
 def _delegate(module: str, func: str, argv: list[str]) -> int:
+    if module in QUIET_PYBULLET:
+        from services.commands.common import import_pybullet_quietly
+
+        import_pybullet_quietly()
     mod = importlib.import_module(module)
     return int(getattr(mod, func)(argv) or 0)
 
 
 def _serve(argv: list[str]) -> int:
     if argv and argv[0] in SERVE:
-        if argv[0] == "controller":  # its module imports PyBullet, whose import prints a banner
-            from services.commands.common import import_pybullet_quietly
-
-            import_pybullet_quietly()
         return _delegate(SERVE[argv[0]][0], "main", argv[1:])
     p = build_serve_parser()
     if not argv or argv[0] in ("-h", "--help"):
         if not argv:
-            p.error("name the process: serve planner|router|controller")
+            p.error("name the process: serve planner|router|controller|perception")
         p.print_help()
         return Exit.OK
-    p.error(f"unknown process {argv[0]!r}; choose planner, router or controller")
+    p.error(f"unknown process {argv[0]!r}; choose planner, router, controller or perception")
     return Exit.INVALID  # not reached
 
 

@@ -19,6 +19,12 @@ for the planner's liveliness token ``stepopt/alive/planner``, asks
 - hand goals: the ball is a PyBullet body, the goal follows its measured place, the
   planner service answers with whole-body plans and the reach is
   :class:`stepopt.loop.grasp.GraspPhase`;
+- with ``--perception stereo`` the bar and the ball are seen by the perception service
+  (``stepopt serve perception``, waited for by its liveliness token): every 1/rate s of
+  simulation time the true world goes out on ``stepopt/sim/world`` (the simulated camera's
+  input) and the robot state of that cycle on ``stepopt/robot/state``; the estimates come
+  back on ``stepopt/perception/objects`` (:class:`ZenohPerceptionLink`) and reach the
+  planner through the loop's scene (:mod:`stepopt.loop.perceived`);
 - the summary (:class:`stepopt.loop.summary.Summary`) is printed on stdout at
   the end and written with ``--json FILE``.
 """
@@ -40,9 +46,12 @@ from stepopt.errors import SceneError, StepoptError
 from stepopt.footsteps.step import Footstep
 from stepopt.loop import Observation, PlanUpdate
 from stepopt.loop.events import load_events
+from stepopt.perception.errors import PerceptionError
+from stepopt.perception.pipeline import PerceptionResult
 from stepopt.planner.plan import Plan
 from stepopt.robot import Robot
 from stepopt.scene import Scene, load_scene
+from stepopt.sim.perception_link import FrameRequest, perceives
 from stepopt.sim.runner import CycleCallback, SimConfig, Simulation
 
 STATE_VERSION = 1
@@ -125,6 +134,59 @@ class ZenohPlanSource:
         self._thread.join(timeout=self.timeout)
 
 
+class ZenohPerceptionLink:
+    """Frames from the perception service: the world's truth out on ``sim/world``, estimates in on
+    ``perception/objects`` (a :class:`~stepopt.sim.perception_link.PerceptionLink`).
+
+    Args:
+        session: An open Zenoh session.
+        keys: The perception keys (:class:`services.perception.PerceptionKeys`).
+    """
+
+    def __init__(self, session: zenoh.Session, keys: Any) -> None:
+        self.keys = keys
+        self._lock = threading.Lock()
+        self._done: list[PerceptionResult] = []
+        self.errors: list[str] = []
+        self.dropped = 0
+        self.extrinsic: Any = None  # what the service reports of the extrinsic it uses
+        self.render_ms: list[float] = []
+        self.cpu_ms: list[float] = []
+        self._pub = session.declare_publisher(keys.sim_world, encoding=_JSON)
+        self._sub = session.declare_subscriber(keys.objects, self._on_objects)
+
+    def _on_objects(self, sample: zenoh.Sample) -> None:
+        import json
+
+        try:
+            msg = json.loads(sample.payload.to_bytes())
+            result = PerceptionResult.from_json(msg.get("result"), "perception/objects.result")
+        except (json.JSONDecodeError, PerceptionError, AttributeError) as exc:
+            with self._lock:
+                self.errors.append(str(exc))
+            return
+        with self._lock:
+            self._done.append(result)
+            self.dropped = int(msg.get("dropped", self.dropped))
+            self.extrinsic = msg.get("extrinsic", self.extrinsic)
+            for key, into in (("render_ms", self.render_ms), ("cpu_ms", self.cpu_ms)):
+                if isinstance(msg.get(key), (int, float)):
+                    into.append(float(msg[key]))
+
+    def request(self, frame: FrameRequest) -> None:
+        """Publish the frame's true world (the robot state of the cycle goes out on ``robot/state``)."""
+        self._pub.put(encode({"version": 1, **frame.truth.to_json()}))
+
+    def poll(self) -> list[PerceptionResult]:
+        with self._lock:
+            out, self._done = self._done, []
+        return out
+
+    def close(self) -> None:
+        self._sub.undeclare()
+        self._pub.undeclare()
+
+
 def state_message(sim: Simulation, m: Observation) -> dict[str, Any]:
     """The ``stepopt/robot/state`` message of one cycle (all from the simulation)."""
     loop = sim.loop
@@ -168,7 +230,37 @@ def build_parser() -> argparse.ArgumentParser:
                    help="publish stepopt/robot/state every N control cycles (default 1: 200 Hz)")
     p.add_argument("--max-time", type=float, default=None, metavar="S", help="stop after S simulated seconds")
     p.add_argument("--no-follow", action="store_true", help="ignore plans published on stepopt/plan/current")
+    p.add_argument("--perception", choices=("stereo", "truth"), default="truth",
+                   help="see the bar and the ball through `stepopt serve perception SCENE.json` (stereo), or tell "
+                        "the loop the ground truth (default)")
+    p.add_argument("--camera-rate", type=float, default=5.0, metavar="HZ",
+                   help="frames asked of the perception service per simulated second (default 5)")
+    from services.recording import add_record_option
+
+    add_record_option(p, "robot state, tf, CoM/ZMP, obstacles, landed steps, log; on the wall clock (the planner "
+                         "records its queries with `serve planner --record`)")
     return p
+
+
+def _stats(values: list[float]) -> dict[str, float] | None:
+    """Median, p99, max and count of ``values`` [ms] (``None`` when empty)."""
+    if not values:
+        return None
+    import numpy as np
+
+    a = np.asarray(values)
+    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max()),
+            "count": int(a.size)}
+
+
+def wait_alive(session: zenoh.Session, key: str, timeout: float) -> bool:
+    """Whether the liveliness token ``key`` is seen within ``timeout`` [s] (waited on, not slept)."""
+    seen = threading.Event()
+    sub = session.liveliness().declare_subscriber(key, lambda sample: seen.set(), history=True)
+    try:
+        return seen.wait(timeout)
+    finally:
+        sub.undeclare()
 
 
 def run(scene_path: str, script: str | None, config: SimConfig, zenoh_config: ZenohConfig,
@@ -183,11 +275,14 @@ def run(scene_path: str, script: str | None, config: SimConfig, zenoh_config: Ze
         scene: The scene of ``scene_path`` already loaded (e.g. with a robot's sole).
         on_cycle: Also called after every control cycle (progress, video).
 
+    With ``config.perception`` the bar and the ball come from the perception service.
+
     Raises:
         SceneError: invalid scene or events; InfeasibleError: no first plan;
-        StepoptError: the planner service is not reachable.
+        StepoptError: the planner (or perception) service is not reachable.
     """
     from services.client import PlannerClient
+    from services.perception import PerceptionKeys
 
     scene = scene if scene is not None else load_scene(scene_path)
     events = load_events(script, scene) if script else ()
@@ -198,21 +293,39 @@ def run(scene_path: str, script: str | None, config: SimConfig, zenoh_config: Ze
         if not client.wait_ready(timeout):
             raise StepoptError(f"no planner service alive on {keys.alive('planner')} after {timeout:g} s; "
                                "start `stepopt serve planner` or check --connect/--robot")
+        link = None
+        if config.perception is not None and perceives(scene):
+            pkeys = PerceptionKeys(keys)
+            if not wait_alive(session, pkeys.alive, timeout):
+                raise StepoptError(f"no perception service alive on {pkeys.alive} after {timeout:g} s; "
+                                   "start `stepopt serve perception SCENE.json` or use --perception truth")
+            link = ZenohPerceptionLink(session, pkeys)
+        elif config.perception is not None:
+            from dataclasses import replace
+
+            config = replace(config, perception=None)  # nothing to perceive: the ground truth
         source = ZenohPlanSource(client, timeout=timeout, follow_current=follow_current)
         pub = session.declare_publisher(keys.robot_state, encoding=_JSON)
         counter = [0]
 
         def publish(sim: Simulation, m: Observation) -> None:
             counter[0] += 1
-            if counter[0] % state_period == 0:
+            if counter[0] % state_period == 0 or sim.frame_requested_at == m.t:  # a frame needs its state
                 pub.put(encode(state_message(sim, m)))
             if on_cycle is not None:
                 on_cycle(sim, m)
 
         try:
             sim = Simulation(scene, source, events, config, robot=robot_model, gui=gui, on_cycle=publish,
-                             plan_timeout=timeout)
+                             plan_timeout=timeout, perception=link)
             summary = sim.run().to_json()
+            if link is not None and summary.get("perception") is not None:
+                if config.perception is not None and config.perception.extrinsic is None:  # `serve controller`
+                    summary["calibration"] = {"perception_service": link.extrinsic}  # what the service uses
+                summary["perception"]["service"] = {"frames_dropped": link.dropped, "extrinsic": link.extrinsic,
+                                                    "malformed_messages": len(link.errors),
+                                                    "render_ms": _stats(link.render_ms),
+                                                    "cpu_ms_per_frame": _stats(link.cpu_ms)}
         finally:
             source.close()
             pub.undeclare()
@@ -248,11 +361,21 @@ def _main(args: argparse.Namespace) -> int:
     robot = load_robot_option(args.robot_config)
     scene = read_scene(args.scene, robot)
     config = SimConfig() if args.max_time is None else SimConfig(max_time=args.max_time)
+    if args.perception == "stereo":  # the service renders and holds the extrinsic; this side asks and listens
+        from dataclasses import replace
+
+        from stepopt.sim.cameras import CameraParams
+        from stepopt.sim.perception_link import StereoConfig
+
+        config = replace(config, perception=StereoConfig(camera=CameraParams(rate=args.camera_rate)))
     zc = ZenohConfig(mode=args.mode, connect=tuple(args.connect or (DEFAULT_ENDPOINT,)))
-    with stdout_to_stderr() if args.gui else contextlib.nullcontext():
+    from services.walk_recording import controller_recording
+
+    with (stdout_to_stderr() if args.gui else contextlib.nullcontext(),
+          controller_recording(args.record, scene, robot) as recording):
         summary = run(args.scene, args.script, config, zc, robot=prefix_of(args), timeout=args.timeout,
                       state_period=max(args.state_period, 1), gui=args.gui, follow_current=not args.no_follow,
-                      robot_model=robot, scene=scene)
+                      robot_model=robot, scene=scene, on_cycle=recording)
     emit(summary_line(args.scene, summary, config.max_time), summary, args)
     return 0
 

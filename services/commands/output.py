@@ -114,6 +114,11 @@ def report_exception(exc: BaseException) -> int:
     if name == "RobotModelError":
         return error({"error": {"code": "invalid_config", "field": "--robot-config", "message": str(exc)}},
                      Exit.INVALID)
+    if name == "CalibrationError":
+        return error({"error": {"code": "calibration_failed", "message": str(exc)}}, Exit.INFEASIBLE)
+    if name == "PerceptionError":
+        return error({"error": {"code": "invalid_config", "field": "--calibration", "message": str(exc)}},
+                     Exit.INVALID)
     if name == "SimulationError":
         return error({"error": {"code": "simulation", "message": str(exc)}}, Exit.SIMULATION)
     if isinstance(exc, StepoptError):

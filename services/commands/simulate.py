@@ -10,6 +10,11 @@ summary JSON (:class:`stepopt.loop.summary.Summary`) with ``--format json``; ``-
 writes the JSON to a file. ``--video walk.mp4|walk.gif`` renders the walk headless from a
 camera that follows the robot. ``--record walk.mcap`` records the session (the controller's
 topics and every plan request and reply, on the walk's clock: :mod:`services.walk_recording`).
+
+Perception (``services/perception.py``): with ``--perception stereo`` (the default) a scene
+with a bar or a ball is seen with the robot's head cameras, in a perception service started
+as a child process (in this process with ``--inprocess``); ``--perception truth`` tells the
+loop the ground truth. ``--calibration auto|nominal|FILE``, ``--mount-error MM DEG``.
 """
 
 from __future__ import annotations
@@ -72,6 +77,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--config", metavar="PLANNER.toml", help=CONFIG_HELP)
     add_robot_option(run)
     run.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+    from services.perception import add_perception_arguments
+
+    add_perception_arguments(p.add_argument_group(
+        "perception", "the bar and the ball seen with the head cameras (docs/perception.md)"))
     view = p.add_argument_group("watching it")
     view.add_argument("--gui", action="store_true",
                       help="PyBullet GUI window (needs a display; exit 5 without one, before anything starts)")
@@ -224,6 +233,7 @@ def make_recording(args: argparse.Namespace, scene: Any, robot: Any) -> Any:
 
 def _run_inprocess(args: argparse.Namespace, config: Any, scene: Any, robot: Any, planning: tuple[Any, Any],
                    on_cycle: Any, recording: Any = None) -> dict[str, Any]:
+    from services.perception import perception_for
     from stepopt.loop import InProcessPlanner
     from stepopt.loop.events import load_events
     from stepopt.planning import GoalPlanner
@@ -232,15 +242,17 @@ def _run_inprocess(args: argparse.Namespace, config: Any, scene: Any, robot: Any
     events = load_events(args.script, scene) if args.script else ()
     goal_planner = GoalPlanner(planning[0], wholebody=planning[1])
     planner = InProcessPlanner(planner=goal_planner if recording is None else recording.planner(goal_planner))
-    sim = Simulation(scene, planner, events, config, robot=robot, gui=args.gui, on_cycle=on_cycle,
-                     plan_timeout=args.timeout)
-    return sim.run().to_json()
+    with perception_for(args, scene, config, child=False) as (cfg, _):
+        sim = Simulation(scene, planner, events, cfg, robot=robot, gui=args.gui, on_cycle=on_cycle,
+                         plan_timeout=args.timeout)
+        return sim.run().to_json()
 
 
 def _run_with_service(args: argparse.Namespace, config: Any, scene: Any, robot: Any, progress: Progress,
                       on_cycle: Any, recording: Any = None) -> dict[str, Any]:
     from services.controller import run
     from services.launch import ChildService
+    from services.perception import perception_for
     from services.zenoh_session import ZenohConfig
     from stepopt.loop.events import load_events
 
@@ -254,12 +266,18 @@ def _run_with_service(args: argparse.Namespace, config: Any, scene: Any, robot: 
     if recording is not None:
         child_args += recording.child_args()
     with contextlib.ExitStack() as stack:
+        from stepopt.sim.perception_link import perceives
+
+        seeing = args.perception == "stereo" and perceives(scene)
+        with progress.phase("perception: calibrating and starting the perception service") if seeing \
+                else contextlib.nullcontext():
+            cfg, endpoints = stack.enter_context(perception_for(args, scene, config, child=True))
         with progress.phase("starting the planner service"):
             planner = stack.enter_context(ChildService("planner", "planner", child_args, ready_timeout=args.timeout))
         progress.line(f"planner service pid {planner.proc.pid if planner.proc else '?'} on {planner.endpoint}; "
                       "waiting for the first plan")
-        return run(args.scene, args.script, config, ZenohConfig(connect=(planner.endpoint,)), timeout=args.timeout,
-                   gui=args.gui, robot_model=robot, scene=scene, on_cycle=on_cycle)
+        return run(args.scene, args.script, cfg, ZenohConfig(connect=(planner.endpoint, *endpoints)),
+                   timeout=args.timeout, gui=args.gui, robot_model=robot, scene=scene, on_cycle=on_cycle)
 
 
 def simulate(args: argparse.Namespace) -> int:

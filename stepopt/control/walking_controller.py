@@ -97,9 +97,10 @@ class WalkingController:
         self.com_task = ComTask(g.com, axes=config.com_axes)
         self.waist_task = OrientationTask(model, names.root_link, g.waist, name="waist")
         self.posture_task = PostureTask(model, robot.q0_joints, g.posture)
-        self.gaze_task = GazeTask(
-            model, names.left_camera if config.gaze_camera == "left" else names.right_camera, g.gaze
-        )
+        camera = names.left_camera if config.gaze_camera == "left" else names.right_camera
+        has_neck = model.existFrame(camera) and all(model.existJointName(j) for j in config.gaze_joints)
+        self.gaze_task: GazeTask | None = GazeTask(model, camera, g.gaze, joints=config.gaze_joints or None) \
+            if has_neck else None  # a robot without this camera or neck does not gaze
         grip_cls = FrameTask if config.gripper_orientation else PositionTask
         self.gripper_tasks = {
             "left": grip_cls(model, names.left_gripper, g.gripper, name="left_gripper"),
@@ -151,7 +152,12 @@ class WalkingController:
         return _yaw_rotation(mean_angle(sample.right.yaw, sample.left.yaw))
 
     def set_gaze_target(self, point: np.ndarray | None) -> None:
-        """Look at ``point`` (3,) [m, world] with the head camera; ``None`` drops the task."""
+        """Look at ``point`` (3,) [m, world] with the head camera; ``None`` drops the task.
+
+        A no-op on a robot without the configured camera frame and neck joints (``gaze_task`` is ``None``).
+        """
+        if self.gaze_task is None:
+            return
         if point is None:
             self.stack.remove(self.gaze_task)
         else:

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -80,6 +81,11 @@ class PerceptionParams:
             better (docs/perception.md).
         min_points: A target needs at least this many inlier points to be ``seen``.
         erode_ball, erode_bar: Erosion of the target's pixel mask [px] before taking its points.
+        bar_border: The bar's pixels this close to the image border [fraction of the image height] are
+            not used: where the border cuts the bar, a column holds part of its cross-section only and the
+            axis correction (``π r / 4`` toward the camera) is wrong there (a bar along the bottom edge
+            read 2.3 cm too low and turned 4°). 0.04 is 10 px at 240 rows, about the bar's thickness at
+            1.2 m.
         region_margin: Margin around the targets' windows where SGBM runs [px].
         bar_height_gate: A bar lies on the floor: its points (world frame) must lie within
             ``[-gate, 2 r + gate]`` of height [m]; wrong matches (a band matched with another) are far off.
@@ -95,6 +101,7 @@ class PerceptionParams:
     min_points: int = 30
     erode_ball: int = 1
     erode_bar: int = 1
+    bar_border: float = 0.04
     region_margin: int = 4
     bar_height_gate: float = 0.1
     bar_fit: str = "fused"
@@ -104,6 +111,8 @@ class PerceptionParams:
             raise PerceptionError(f"perception.bar_fit {self.bar_fit!r} must be one of {BAR_FITS}")
         if self.ball_method not in ("centroid", "sphere_fit"):
             raise PerceptionError(f"perception.ball_method {self.ball_method!r} must be 'centroid' or 'sphere_fit'")
+        if not (math.isfinite(self.bar_border) and 0.0 <= self.bar_border < 0.5):
+            raise PerceptionError(f"perception.bar_border {self.bar_border} must lie in [0, 0.5) (image height)")
         if self.min_points < 3 or self.erode_ball < 0 or self.erode_bar < 0 or self.region_margin < 0:
             raise PerceptionError(f"perception parameters {self} out of range (min_points >= 3, margins >= 0)")
 
@@ -125,6 +134,34 @@ class PerceptionResult:
     bar: BarEstimate | None
     timings_ms: dict[str, float] = field(default_factory=dict)
     windows: dict[str, tuple[int, int, int, int]] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON: ``{"stamp", "ball", "bar", "timings_ms", "windows"}`` (estimates by their ``to_json``)."""
+        return {"stamp": float(self.stamp), "ball": None if self.ball is None else self.ball.to_json(),
+                "bar": None if self.bar is None else self.bar.to_json(),
+                "timings_ms": {k: float(v) for k, v in self.timings_ms.items()},
+                "windows": {k: [int(x) for x in w] for k, w in self.windows.items()}}
+
+    @classmethod
+    def from_json(cls, obj: Any, where: str = "perception") -> PerceptionResult:
+        """Parse :meth:`to_json`'s form.
+
+        Raises:
+            PerceptionError: a field is missing or malformed (the message names it).
+        """
+        if not isinstance(obj, dict):
+            raise PerceptionError(f"{where}: expected an object, got {type(obj).__name__}")
+        stamp = obj.get("stamp")
+        if isinstance(stamp, bool) or not isinstance(stamp, (int, float)) or not math.isfinite(stamp):
+            raise PerceptionError(f"{where}.stamp: expected a finite number, got {stamp!r}")
+        ball = None if obj.get("ball") is None else BallEstimate.from_json(obj["ball"], f"{where}.ball")
+        bar = None if obj.get("bar") is None else BarEstimate.from_json(obj["bar"], f"{where}.bar")
+        timings = obj.get("timings_ms", {})
+        windows = obj.get("windows", {})
+        if not isinstance(timings, dict) or not isinstance(windows, dict):
+            raise PerceptionError(f"{where}: timings_ms and windows must be objects")
+        return cls(float(stamp), ball, bar, {str(k): float(v) for k, v in timings.items()},
+                   {str(k): tuple(int(x) for x in w) for k, w in windows.items()})  # type: ignore[misc]
 
 
 def _erode(mask: NDArray[np.bool_], px: int) -> NDArray[np.bool_]:
@@ -265,6 +302,10 @@ class Perception:
         p = self.params
         ta = time.perf_counter()
         mask = _erode(track.mask, p.erode_ball if name == "ball" else p.erode_bar)
+        if name == "bar" and p.bar_border > 0.0:
+            b = int(math.ceil(p.bar_border * mask.shape[0]))
+            mask = mask.copy()
+            mask[:b], mask[-b:], mask[:, :b], mask[:, -b:] = False, False, False, False
         P, _ = self.matcher.points(disparity, mask)
         if name == "bar" and len(P):
             assert self.bar is not None
