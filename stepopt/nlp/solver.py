@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -77,15 +78,19 @@ class IpoptSolver:
         problem: The composed NLP.
         tol: IPOPT's convergence tolerance.
         max_iter: Its iteration limit.
+        options: More IPOPT options (e.g. the whole-body planner's warm-start options); with
+            ``warm_start_init_point = "yes"`` the multipliers given to :meth:`solve` start the solve.
     """
 
     name = "ipopt"
 
-    def __init__(self, problem: SymbolicProblem, tol: float = 1e-8, max_iter: int = 200) -> None:
+    def __init__(self, problem: SymbolicProblem, tol: float = 1e-8, max_iter: int = 200,
+                 options: Mapping[str, object] | None = None) -> None:
         self.problem = problem
         self.layout = problem.layout
         self.tol = tol
         self.max_iter = max_iter
+        self.options = dict(options or {})
         self._S: ca.Function | None = None
         self._lock = threading.Lock()
 
@@ -104,13 +109,16 @@ class IpoptSolver:
             self._S = ca.nlpsol("footsteps_ipopt", "ipopt", self.problem.as_dict(),
                                 {"print_time": False, "error_on_fail": False,
                                  "ipopt": {"print_level": 0, "sb": "yes", "tol": self.tol,
-                                           "max_iter": self.max_iter}})
+                                           "max_iter": self.max_iter, **self.options}})
         return self._S
 
     def solve(self, packed: Packed, x0: NDArray[np.float64], lam_x0: NDArray[np.float64] | None = None,
               lam_g0: NDArray[np.float64] | None = None, deadline: float | None = None) -> SolveResult:
         args = dict(x0=np.clip(x0, packed.lbx, packed.ubx), p=packed.P, lbx=packed.lbx, ubx=packed.ubx,
                     lbg=packed.lbg, ubg=packed.ubg)
+        warm = lam_x0 is not None and lam_g0 is not None and self.options.get("warm_start_init_point") == "yes"
+        if warm:
+            args.update(lam_x0=lam_x0, lam_g0=lam_g0)
         with self._lock:
             S = self._solver()
             t0 = time.perf_counter()
@@ -123,4 +131,4 @@ class IpoptSolver:
         ok = (bool(st.get("success", False)) or status == "Solved_To_Acceptable_Level") and \
             violation(packed, x, g) <= FEASIBILITY and bool(np.all(np.isfinite(x)))
         return SolveResult(x, np.array(r["lam_x"]).reshape(-1), np.array(r["lam_g"]).reshape(-1), float(r["f"]),
-                           ok, status, int(st.get("iter_count", -1)), ms, self.name, False)
+                           ok, status, int(st.get("iter_count", -1)), ms, self.name, warm)

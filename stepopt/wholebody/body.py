@@ -12,6 +12,7 @@ transform. Nothing here depends on the scene.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import casadi as ca
@@ -21,6 +22,25 @@ from stepopt.footsteps.step import Side, other_side
 from stepopt.kinematics import CasadiKinematics
 from stepopt.robot import Robot
 from stepopt.wholebody.config import WholeBodyConfig
+
+
+@dataclass(frozen=True)
+class SoleFrame:
+    """The robot's quantities in the frame of sole ``A`` for some joint angles (CasADi expressions) [m].
+
+    Attributes:
+        other_position: Sole ``B``'s position ``p_B`` (3).
+        other_rotation: Sole ``B``'s rotation ``R_B`` (3×3).
+        grippers: Grasp points ``{"left", "right"}`` (3 each).
+        com: Centre of mass ``c`` (3).
+        spheres: Body sphere centres by name (3 each).
+    """
+
+    other_position: ca.SX
+    other_rotation: ca.SX
+    grippers: dict[str, ca.SX]
+    com: ca.SX
+    spheres: dict[str, ca.SX]
 
 
 @dataclass(frozen=True)
@@ -34,6 +54,12 @@ class SoleFrameKinematics:
     reference: Side
     fn: ca.Function
     sphere_names: tuple[str, ...]
+
+    def at(self, q_joints: ca.SX) -> SoleFrame:
+        """The quantities at the joint angles ``q_joints`` (symbols or expressions)."""
+        p_o, R_o, p_l, p_r, c, S = self.fn(q_joints)
+        return SoleFrame(p_o, R_o, {"left": p_l, "right": p_r}, c,
+                         {name: S[:, i] for i, name in enumerate(self.sphere_names)})
 
 
 def sole_frame_kinematics(robot: Robot, kin: CasadiKinematics, config: WholeBodyConfig,
@@ -68,3 +94,26 @@ def reference_side(first: Side, n: int) -> Side:
     """
     last = first if n % 2 == 1 else other_side(first)
     return other_side(last)
+
+
+def model_digest(robot: Robot) -> str:
+    """Digest of what fixes the robot's kinematics: joint types, axes and placements, inertias, frames, and
+    the sole and gripper frames the whole-body NLP uses (a few milliseconds: no CasADi)."""
+    model = robot.model
+    h = hashlib.sha256()
+    for j in range(model.njoints):
+        joint = model.joints[j]
+        h.update(joint.shortname().encode())
+        axis = getattr(joint, "axis", None)
+        if axis is not None:
+            h.update(np.asarray(axis, dtype=float).tobytes())
+        h.update(np.asarray(model.jointPlacements[j].homogeneous).tobytes())
+        inertia = model.inertias[j]
+        h.update(np.r_[inertia.mass, np.asarray(inertia.lever), np.asarray(inertia.inertia).ravel()].tobytes())
+    for f in model.frames:
+        h.update(f.name.encode())
+        h.update(np.int64(f.parentJoint).tobytes())
+        h.update(np.asarray(f.placement.homogeneous).tobytes())
+    rc = robot.config
+    h.update(repr((rc.left_sole, rc.right_sole, rc.left_gripper, rc.right_gripper)).encode())
+    return h.hexdigest()[:20]

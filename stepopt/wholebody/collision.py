@@ -18,6 +18,7 @@ Box obstacles (tables, shelves) are coal boxes; every robot shape is checked aga
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import coal
@@ -66,6 +67,15 @@ class CollisionReport:
         return [p for p in self.box_pairs if p.distance < clearance]
 
 
+def _no_cached_guess(request: coal.DistanceRequest) -> None:
+    """GJK from its default initial guess, not the previous call's (``enable_cached_gjk_guess``: deprecated
+    in coal, still what Pinocchio's geometry data set)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        request.enable_cached_gjk_guess = False
+    request.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
+
+
 def _transform(M: pin.SE3) -> coal.Transform3s:
     return coal.Transform3s(np.asarray(M.rotation), np.asarray(M.translation))
 
@@ -99,9 +109,18 @@ class BodyCollisionModel:
             self.geom.addCollisionPair(pin.CollisionPair(i, j))
         self.pairs: tuple[tuple[str, str], ...] = tuple((self.shape_names[i], self.shape_names[j])
                                                         for i, j in keep)
-        self._gdata = self.geom.createData()
+        self._gdata = self._deterministic(self.geom.createData())
         self._data = model.createData()
         self._request = coal.DistanceRequest()
+        _no_cached_guess(self._request)
+
+    @staticmethod
+    def _deterministic(gdata: pin.GeometryData) -> pin.GeometryData:
+        """``gdata`` with GJK started from its default guess for every pair: the distances of a configuration
+        then do not depend on the configurations checked before it (a cached guess changes them by ~1e-6 m)."""
+        for req in gdata.distanceRequests:
+            _no_cached_guess(req)
+        return gdata
 
     def _adjacent(self, i: int, j: int) -> bool:
         """Same body, or one body is the nearest shape-carrying ancestor of the other."""
@@ -121,7 +140,7 @@ class BodyCollisionModel:
 
     def _self_distances(self, q: np.ndarray) -> list[PairDistance]:
         model = self.robot.model
-        data, gdata = model.createData(), self.geom.createData()
+        data, gdata = model.createData(), self._deterministic(self.geom.createData())
         return self._distances(model, data, gdata, q)
 
     def _distances(self, model: pin.Model, data: pin.Data, gdata: pin.GeometryData,

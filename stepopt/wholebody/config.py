@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from stepopt.config import from_dict, from_toml
+from stepopt.nlp.gnsqp_options import SqpOptions
 from stepopt.planner.config import PlannerConfig
 
 
@@ -73,6 +74,8 @@ class WholeBodyWeights:
     hand: float = 100.0
     posture: float = 1e-2
     step: float = 1e-2
+    segment: float = 1e-6
+    """Weight of ``(λ - 1/2)²``, the CoM segment parameter's (it makes the Gauss–Newton model definite)."""
 
 
 @dataclass(frozen=True)
@@ -88,6 +91,26 @@ class BodyMargins:
     com: float = 0.02
     box: float = 0.02
     self: float = 0.01
+
+
+@dataclass(frozen=True)
+class BodyCapacity:
+    """Structure of the prebuilt whole-body NLP's body part (beside the footstep capacity classes).
+
+    Attributes:
+        boxes: Box slots: the boxes nearest to the target are kept away from the body spheres
+            (every box of the scene is still checked exactly).
+    """
+
+    boxes: int = 2
+
+    def __post_init__(self) -> None:
+        if self.boxes < 0:
+            raise ValueError(f"body capacity {self}: boxes must be >= 0")
+
+
+def _wholebody_sqp() -> SqpOptions:
+    return SqpOptions(max_iter=25, tol_step=1e-4, exact_viol=1e-3, screen=0.1)
 
 
 @dataclass(frozen=True)
@@ -125,8 +148,14 @@ class WholeBodyConfig:
         stance_reach: Initial guess: target this far ahead of the final stance midpoint [m].
         max_extra_steps: Step-count search: at most this many steps above the estimate.
         robot_config: Robot config TOML (``None``: the bundled HRP-2-class model).
-        warm_solver: Solver of warm replans: ``"ipopt"`` (warm-start options, primal and dual
-            start) or ``"sqp"`` (qrqp, exact Hessian: it diverges on the nonconvex FK, kept for study).
+        warm_solver: Solver of warm replans: ``"sqp"`` (the real-time SQP, :mod:`stepopt.nlp.gnsqp`, on
+            the compiled step and body blocks) or ``"ipopt"`` (warm-start options, primal and dual start).
+        solver: Solver of cold plans: ``"auto"`` (the SQP; the step-count search again with IPOPT
+            when the SQP verified nothing), ``"sqp"`` or ``"ipopt"``.
+        sqp: Options of the real-time SQP (tolerances, iterations, trust region).
+        capacity: Box slots of the body part.
+        timeout_ms: Time budget of a warm replan [ms]: past it the replan falls back to a cold plan.
+        cold_timeout_ms: Time budget of a cold plan [ms] (:class:`~stepopt.errors.PlanningTimeout`).
         ipopt_max_iter: IPOPT iteration limit of cold solves.
         warm_mu_strategy: Barrier update of warm IPOPT replans: ``"adaptive"`` (Mehrotra
             probing-free quality function: about 3x fewer iterations than ``"monotone"`` on small
@@ -160,7 +189,12 @@ class WholeBodyConfig:
     stance_reach: float = 0.38
     max_extra_steps: int = 4
     robot_config: str | None = None
-    warm_solver: Literal["sqp", "ipopt"] = "ipopt"
+    warm_solver: Literal["sqp", "ipopt"] = "sqp"
+    solver: Literal["auto", "sqp", "ipopt"] = "auto"
+    sqp: SqpOptions = field(default_factory=_wholebody_sqp)
+    capacity: BodyCapacity = field(default_factory=BodyCapacity)
+    timeout_ms: float = 60.0
+    cold_timeout_ms: float = 10000.0
     ipopt_max_iter: int = 400
     warm_mu_strategy: Literal["adaptive", "monotone"] = "adaptive"
     warm_mu_init: float = 1e-5

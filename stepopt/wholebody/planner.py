@@ -1,99 +1,176 @@
-"""The whole-body planner: footsteps and final posture for a hand goal.
+"""The whole-body planner: footsteps and final posture for a hand goal, on prebuilt NLPs from terms.
 
-``WholeBodyPlanner(config).plan(scene)``: the first call (or one whose scene structure
-changed) plans cold: footsteps are laid towards a stance from which the target is in
-reach, and the number of steps is increased from the estimate minus one until the
-gripper reaches the target within ``reach_tolerance``. Later calls with the same structure
-re-solve the same NLP warm (previous primal and dual solution). Every returned plan passed
-the core planner's exact footprint check and the independent Pinocchio posture check.
+``WholeBodyPlanner(config).plan(scene)``, the same pipeline as the footstep planner's
+(formulate → seed → solve and verify → plan):
+
+- **warm** (a warm start of the same structure: start feet, sole, first foot, hand, mode, frozen
+  posture): the previous solution, shifted with the target (:func:`~stepopt.wholebody.formulate.shifted`),
+  is re-solved with the previous multipliers by the real-time SQP; when it stops short of the
+  target, once more without them, then with one and two more active steps (steps in place: the
+  same NLP, the active count is a parameter), within ``config.timeout_ms``;
+- **cold** (or when the warm replan fails): footsteps are laid towards a stance from which the
+  target is in reach and the step count is searched upwards from the estimate minus one
+  (:func:`stepopt.planner.stepcount.search_step_count`, shared with the footstep planner) until
+  the gripper reaches the target; with ``solver = "auto"`` the search runs again with IPOPT
+  when the SQP verified nothing.
+
+The NLP (:mod:`stepopt.wholebody.problem`) is the whole body's footstep terms
+(:func:`~stepopt.wholebody.terms.step_terms`) plus body terms
+(:func:`~stepopt.wholebody.terms.default_body_terms`, or yours) in one capacity class: nothing is
+built for a new step count, obstacle or target. Every returned plan passed every footstep
+term's exact check, every body term's check on the posture as Pinocchio places it, and the
+URDF shapes' collision check (:mod:`stepopt.wholebody.verify`).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, replace
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 
 from stepopt.errors import InfeasibleError, SceneError
-from stepopt.footsteps.chain import relative_parameters
 from stepopt.footsteps.initial import choose_first, lay_footsteps, trajectory
 from stepopt.footsteps.path import stance_path
-from stepopt.footsteps.step import Footstep, Side, other_side
-from stepopt.geometry.obstacles import Bar, Box
+from stepopt.footsteps.step import Footstep, Side
 from stepopt.geometry.se2 import wrap_angle
 from stepopt.kinematics import CasadiKinematics
-from stepopt.planner.cache import BuildOnce
+from stepopt.nlp.formulation import Formulation
+from stepopt.nlp.solver import IpoptSolver, SolveResult
+from stepopt.nlp.term import Term
+from stepopt.nlp.terms import FeetSeparation, ObstacleSeparation
+from stepopt.planner.attempt import initial_point
 from stepopt.planner.plan import LevelStats, Plan, PlanStats, WholeBodyResult
-from stepopt.planner.verify import verify_plan
+from stepopt.planner.stepcount import NOTHING_VERIFIED, search_step_count
 from stepopt.robot import Robot, load_robot
-from stepopt.scene import HandGoal, Scene
-from stepopt.wholebody.body import SoleFrameKinematics, reference_side, sole_frame_kinematics
+from stepopt.scene import Scene
+from stepopt.wholebody.body import SoleFrameKinematics, model_digest, sole_frame_kinematics
+from stepopt.wholebody.cascade import Level, default_levels, solve_cascade
 from stepopt.wholebody.collision import BodyCollisionModel
 from stepopt.wholebody.config import WholeBodyConfig
-from stepopt.wholebody.nlp import WholeBodyLayout, WholeBodyNlp, build_wholebody_nlp, footstep_parameters
-from stepopt.wholebody.solve import WholeBodySolution, WholeBodySolvers
+from stepopt.wholebody.formulate import (
+    HandRequest,
+    extended,
+    formulation,
+    hand_goal_of,
+    hand_request,
+    shifted,
+    stance_goal,
+    with_slots_from,
+)
+from stepopt.wholebody.problem import BodyLayout, WholeBodyPacked
+from stepopt.wholebody.solver import (
+    AuxiliaryIpopt,
+    WholeBodySolverCache,
+    WholeBodySolvers,
+    WholeBodySqp,
+    kinematics_key,
+)
+from stepopt.wholebody.solver import WholeBodyResult as TimedResult
+from stepopt.wholebody.term import BodyFormulation, BodyTerm
+from stepopt.wholebody.terms import HandTarget, ReferencePosture, default_body_terms, step_terms
 from stepopt.wholebody.verify import PostureVerification, verify_posture
+
+__all__ = ["WholeBodyPlanner", "WholeBodySolverCache", "WholeBodyWarm"]
+
+MULTIPLIER_FLOOR = 1e-7
+"""Multipliers of a warm start smaller than this are taken as 0 (an interior point's inactive ones are ~1e-9)."""
 
 
 @dataclass
 class WholeBodyWarm:
-    """The warm start kept between calls."""
+    """The warm start kept between calls (a public record: assign one read earlier to replan from it again).
+
+    Attributes:
+        signature: What must match for a warm replan: start feet, sole, hand, first foot, mode, frozen posture.
+        formulation: The last solve's footstep formulation (its capacity, step count, slots).
+        body: Its body formulation.
+        x: Its primal solution ``(q, p, z)``; ``lam_x``, ``lam_g``: its multipliers.
+        target: The hand target it reached [m].
+    """
 
     signature: tuple
-    layout: WholeBodyLayout
-    x: np.ndarray
-    lam_x: np.ndarray | None
-    lam_g: np.ndarray | None
-    target: np.ndarray
+    formulation: Formulation
+    body: BodyFormulation
+    x: NDArray[np.float64]
+    lam_x: NDArray[np.float64] | None
+    lam_g: NDArray[np.float64] | None
+    target: NDArray[np.float64]
+
+    @property
+    def n(self) -> int:
+        return self.formulation.n
 
 
 @dataclass
-class _Attempt:
-    layout: WholeBodyLayout
-    sol: WholeBodySolution
+class WholeBodyAttempt:
+    """One solve and its exact checks.
+
+    Attributes:
+        formulation, body: What was solved.
+        packed: Its numbers.
+        result: The last solver run; ``runs``: every run (the weighted one, then the cascade's levels).
+        steps: Footsteps of the active steps.
+        violations: The footstep terms' exact violations.
+        posture: The posture's verification (``None`` when the solve failed).
+        solvers: The solvers used.
+        mode: ``"weighted"`` or ``"cascade"``.
+        cascade: The cascade's kept hand residual and level-2 slack (cascade mode).
+    """
+
+    formulation: Formulation
+    body: BodyFormulation
+    packed: WholeBodyPacked
+    result: SolveResult
+    runs: list[SolveResult]
     steps: list[Footstep]
-    posture: PostureVerification
-    footprints_ok: bool
-    footprint_violations: list[str]
-    P: np.ndarray
-    min_feet_distance: float = float("inf")
-    min_obstacle_distance: float = float("inf")
+    solvers: WholeBodySolvers
+    mode: str
+    violations: list[str] = field(default_factory=list)
+    posture: PostureVerification | None = None
+    cascade: dict[str, float] = field(default_factory=dict)
 
     @property
-    def ok(self) -> bool:
-        return self.sol.success and self.footprints_ok and self.posture.ok
+    def success(self) -> bool:
+        return all(r.success for r in self.runs)
+
+    @property
+    def verified(self) -> bool:
+        """Solved, and every exact check holds (the gripper on the target included)."""
+        return self.success and not self.violations and self.posture is not None and self.posture.ok
+
+    @property
+    def hand_error(self) -> float:
+        """Distance [m] of the gripper to the target (``inf`` when the solve failed)."""
+        return self.posture.hand_error if self.posture is not None else math.inf
 
     @property
     def why(self) -> str:
         """Why the attempt was refused: the solver status, else the first violation."""
-        if not self.sol.success:
-            return f"solver: {self.sol.status}"
-        return (self.footprint_violations + self.posture.violations + ["?"])[0]
+        if not self.success:
+            return "solver: " + "/".join(r.status for r in self.runs)
+        return (self.violations + (self.posture.violations if self.posture else []) + ["?"])[0]
 
 
-class WholeBodySolverCache:
-    """Whole-body solvers shared by several planners: one NLP build per layout (0.8 s), whoever asks first.
+@dataclass
+class _Call:
+    """Book-keeping of one planning call."""
 
-    Thread-safe map ``(layout, foot) -> WholeBodySolvers`` for one :class:`WholeBodyConfig`
-    (and the robot it names), built once per key (:class:`~stepopt.planner.cache.BuildOnce`);
-    the solvers serialize their own calls. The planner service gives one to every
-    client's :class:`WholeBodyPlanner`, so that a new client's first hand goal does not
-    rebuild the NLPs another client built.
-    """
+    t0: float
+    deadline: float
+    solves: int = 0
+    built: int = 0
+    tries: list[str] = field(default_factory=list)
 
-    def __init__(self, config: WholeBodyConfig) -> None:
-        self.config = config
-        self._built: BuildOnce[tuple, WholeBodySolvers] = BuildOnce()
+    def left_ms(self) -> float:
+        return 1e3 * (self.deadline - time.perf_counter())
 
-    def __len__(self) -> int:
-        return len(self._built)
-
-    def get(self, key: tuple, build: Callable[[], WholeBodySolvers]) -> WholeBodySolvers:
-        """The solvers of ``key``, made by ``build()`` on first use (once, even if asked from two threads)."""
-        return self._built.get(key, build)
+    def pause(self, t: float) -> None:
+        """Building took from ``t`` until now: it does not eat the budget."""
+        self.deadline += time.perf_counter() - t
 
 
 class WholeBodyPlanner:
@@ -103,25 +180,33 @@ class WholeBodyPlanner:
         config: Planner parameters.
         robot: A loaded robot (default: ``config.robot_config`` or the bundled model).
         solvers: A solver cache shared with other planners of the same config (default: a private one).
+        body_terms: The body terms (default :func:`~stepopt.wholebody.terms.default_body_terms`); add your
+            own: they are built, compiled, warm-started and verified like the built-in ones.
 
     Raises:
         ValueError: ``solvers`` was made for another configuration.
     """
 
     def __init__(self, config: WholeBodyConfig | None = None, robot: Robot | None = None,
-                 solvers: WholeBodySolverCache | None = None) -> None:
+                 solvers: WholeBodySolverCache | None = None, body_terms: Sequence[BodyTerm] | None = None) -> None:
         if solvers is not None and config is not None and solvers.config != config:
             raise ValueError("solvers: this WholeBodySolverCache was built for another WholeBodyConfig")
         config = config or (solvers.config if solvers is not None else None)
         self.config = config or WholeBodyConfig()
         self.robot = robot or load_robot(self.config.robot_config)
-        self.kin = CasadiKinematics(self.robot.model)
         self.q_ref = self.robot.q0_joints
-        self._body: dict[Side, SoleFrameKinematics] = {}
-        self._solvers = solvers if solvers is not None else WholeBodySolverCache(self.config)
-        self._warm: WholeBodyWarm | None = None
-        self.last_problem: tuple | None = None
+        self.solvers = solvers if solvers is not None else WholeBodySolverCache(self.config)
+        self.step_terms: tuple[Term, ...] = tuple(step_terms(self.config))
+        self.body_terms: tuple[BodyTerm, ...] = tuple(body_terms) if body_terms is not None else tuple(
+            default_body_terms(self.config, self.robot))
+        self.levels: tuple[Level, ...] = default_levels(self.step_terms, self.body_terms)
+        self._kin: dict[Side, SoleFrameKinematics] = {}
+        key = kinematics_key(model_digest(self.robot), self.config)
+        self.body_layout = BodyLayout(self.body_terms, self.config.capacity, self.robot.model.nq - 7, key)
+        self.warm_start: WholeBodyWarm | None = None
         self.last_warm_failure: str | None = None  # why the last warm attempt fell back to a cold plan
+        self.last_attempt: WholeBodyAttempt | None = None
+        self._request: HandRequest | None = None
         self.collision = BodyCollisionModel(self.robot) if self.config.exact_collision.enabled else None
         self._data = self.robot.model.createData()  # scratch data of the verification
         # Link-shape pairs of the NLP's self-collision sphere pairs (reported apart in the plan).
@@ -130,10 +215,23 @@ class WholeBodyPlanner:
             for pair in self.collision.pairs_between({self.config.sphere(a).frame}, {self.config.sphere(b).frame}))
 
     # ------------------------------------------------------------------ public
+    def kinematics(self) -> Mapping[Side, SoleFrameKinematics]:
+        """The robot's kinematics in the frame of either sole (built on first use; only building a library
+        needs them)."""
+        if not self._kin:
+            kin = CasadiKinematics(self.robot.model)
+            for side in ("left", "right"):
+                self._kin[side] = sole_frame_kinematics(self.robot, kin, self.config, side)  # type: ignore[index]
+        return self._kin
+
+    def prepare(self, progress: Callable[[str], None] | None = None, ipopt: bool = False) -> int:
+        """Build and compile what planning needs (:meth:`WholeBodySolverCache.prepare`) so that no call builds
+        anything; returns how many things were built."""
+        return self.solvers.prepare(self.step_terms, self.body_layout, self.kinematics, progress, ipopt)
+
     def reset(self) -> None:
-        """Forget the warm start."""
-        self._warm = None
-        self.last_problem = None
+        """Forget the warm start (the next plan is cold)."""
+        self.warm_start = None
 
     def posture_vector(self, posture: dict[str, float]) -> np.ndarray:
         """Joint vector [rad] from ``{joint name: angle}`` (missing joints: reference posture)."""
@@ -155,230 +253,271 @@ class WholeBodyPlanner:
         Raises:
             SceneError: the goal is not a hand goal, or a bar is in the scene.
             InfeasibleError: no verified plan reaches the target.
+            PlanningTimeout: the cold budget ran out before a verified plan reached the target.
         """
         t0 = time.perf_counter()
-        goal = scene.goal
-        if not isinstance(goal, HandGoal):
-            raise SceneError("goal", "the whole-body planner needs a hand goal {\"hand\": [x, y, z], \"side\"}")
-        if any(isinstance(o, Bar) for o in scene.obstacles):
-            raise SceneError("obstacles", "bars are not supported by the whole-body planner yet; "
-                                          "plan the crossing with the footstep planner first")
-        target = np.asarray(goal.point, float)
-        if target[2] < self.config.reach_min_height:
-            raise InfeasibleError(f"hand target at z = {target[2]:.2f} m is below the reachable height "
-                                  f"{self.config.reach_min_height} m")
+        goal = hand_goal_of(scene, self.config)
         qf = None if frozen_posture is None else self.posture_vector(frozen_posture)
-        w = self._warm
-        first = scene.first or (w.layout.first if w is not None else self._first(scene, target, goal.side))
+        w = self.warm_start
+        target = np.asarray(goal.point, float)
+        first = scene.first or (w.formulation.sides[0] if w is not None else self._first(scene, target, goal.side))
+        req = hand_request(scene, self.config, first, qf, self._request)
+        self._request = req
         sig = self._signature(scene, goal.side, first, qf)
-        counter = [0]
         self.last_warm_failure = None
-        if w is not None and w.signature == sig:
-            solver = "ipopt_warm" if self.config.warm_solver == "ipopt" else "sqp"
-            x0 = self._shifted(scene, w, target) if self.config.warm_shift else w.x
-            att = self._solve(scene, w.layout, target, qf, x0, w.lam_x, w.lam_g, solver, counter)
-            if att.ok:
-                return self._finish(scene, att, counter, t0, warm=True)
-            self.last_warm_failure = att.why
-        return self._plan_cold(scene, target, goal.side, first, qf, sig, counter, t0)
+        warm = w is not None and w.signature == sig
+        call = _Call(t0, t0 + 1e-3 * (self.config.timeout_ms if warm else self.config.cold_timeout_ms))
+        if warm:
+            assert w is not None
+            att = self._replan_warm(req, w, call)
+            if att is not None and att.verified:
+                return self._finish(req, sig, att, call, warm=True)
+            self.last_warm_failure = att.why if att is not None else "the warm budget ran out"
+            call.deadline = time.perf_counter() + 1e-3 * self.config.cold_timeout_ms
+        att = self._plan_cold(req, call)
+        return self._finish(req, sig, att, call, warm=False)
 
-    @property
-    def warm_start(self) -> WholeBodyWarm | None:
-        """The warm start the next :meth:`plan` call starts from (``None``: plan cold).
-
-        Assign a value read earlier to replan again from the same solution (benchmarks).
-        """
-        return self._warm
-
-    @warm_start.setter
-    def warm_start(self, value: WholeBodyWarm | None) -> None:
-        self._warm = value
-
-    def resolve_last_cold(self) -> WholeBodySolution:
-        """Re-solve the last problem cold: the benchmark baseline.
-
-        Same NLP, parameters and initial point as the last solve, no multipliers, IPOPT's default
-        (cold) options, on the same compiled derivatives as the warm solver when it has some.
-        """
-        if self.last_problem is None:
-            raise RuntimeError("no plan yet")
-        solvers, P, lbx, ubx, x0 = self.last_problem
-        return solvers.solve_weighted("ipopt_baseline", P, lbx, ubx, x0)
-
-    # ---------------------------------------------------------------- helpers
-    @staticmethod
-    def _shifted(scene: Scene, w: WholeBodyWarm, target: np.ndarray) -> np.ndarray:
-        """Warm start moved with the target: ``p_i ← p_i + min(1, i/(n-1)) Δ`` (``i = 1..n``).
-
-        ``Δ`` is the horizontal displacement [m] of the target since the warm solution. The last
-        two footprints (the final stance) move by the whole ``Δ``, so the posture, expressed in
-        the frame of the last-but-one sole, puts the gripper on the new target; earlier steps
-        take a linearly growing share (elastic band). ``q`` is recomputed from the chain; the
-        joint angles and multipliers are kept.
-        """
-        n = w.layout.n
-        if n < 2:
-            return w.x
-        x = w.x.copy()
-        poses = x[3 * n: 6 * n].reshape(n, 3).copy()
-        share = np.minimum(1.0, np.arange(1, n + 1) / (n - 1))
-        delta = np.asarray(target, float)[:2] - w.target[:2]
-        poses[:, :2] += share[:, None] * delta[None, :]
-        x[: 3 * n] = relative_parameters(scene.start_pose(other_side(w.layout.first)), poses)
-        x[3 * n: 6 * n] = poses.reshape(-1)
-        return x
-
+    # ------------------------------------------------------------------ stages
     def _first(self, scene: Scene, target: np.ndarray, side: Side) -> Side:
-        return choose_first(scene.left, scene.right, self._stance_goal(scene, target, side))
-
-    def _stance_goal(self, scene: Scene, target: np.ndarray, side: Side) -> np.ndarray:
-        """A stance ``(x, y, θ)`` from which the target is roughly in reach (initial guess only)."""
-        mid = 0.5 * (scene.left[:2] + scene.right[:2])
-        th0 = scene.right[2] + 0.5 * wrap_angle(scene.left[2] - scene.right[2])
-        d = target[:2] - mid
-        th = math.atan2(d[1], d[0]) if np.linalg.norm(d) > 0.6 else th0
-        lat = -0.2 if side == "right" else 0.2
-        r = self.config.stance_reach
-        c, s = math.cos(th), math.sin(th)
-        g = target[:2] - np.array([c * r - s * lat, s * r + c * lat])
-        return np.array([g[0], g[1], th0 + wrap_angle(th - th0)])
+        return choose_first(scene.left, scene.right, stance_goal(scene, target, side, self.config.stance_reach))
 
     def _signature(self, scene: Scene, side: Side, first: Side, qf: np.ndarray | None) -> tuple:
         return (tuple(np.round(scene.left, 9)), tuple(np.round(scene.right, 9)), scene.foot, side, first,
-                tuple(type(o).__name__ + str(len(o.rounded_polygon()[0])) for o in scene.obstacles),
                 self.config.mode, None if qf is None else tuple(np.round(qf, 9)))
 
-    def body(self, side: Side) -> SoleFrameKinematics:
-        if side not in self._body:
-            self._body[side] = sole_frame_kinematics(self.robot, self.kin, self.config, side)
-        return self._body[side]
+    def _solvers(self, f: Formulation, call: _Call) -> WholeBodySolvers:
+        t = time.perf_counter()
+        solvers, built = self.solvers.get(self.step_terms, self.body_layout, f.cap, self.kinematics)
+        if built:
+            call.built += built
+            call.pause(t)
+        return solvers
 
-    def solvers(self, layout: WholeBodyLayout, scene: Scene) -> WholeBodySolvers:
-        def build() -> WholeBodySolvers:
-            ref = reference_side(layout.first, layout.n)
-            nlp = build_wholebody_nlp(layout, scene.foot, self.config, self.body(ref), self.q_ref)
-            return WholeBodySolvers(nlp, self.config)
+    def _solve(self, req: HandRequest, f: Formulation, b: BodyFormulation, x0: NDArray[np.float64], call: _Call,
+               lam_x: NDArray[np.float64] | None = None, lam_g: NDArray[np.float64] | None = None,
+               solver: str = "sqp", share: float = 1.0) -> WholeBodyAttempt:
+        """Solve (``solver``: ``"sqp"``, ``"ipopt"`` or ``"ipopt-warm"``) and verify; if a footprint strays near an
+        obstacle it was not given, refill its slots from the solution and solve once more."""
+        att = self._solve_once(req, f, b, x0, call, lam_x, lam_g, solver, share)
+        if att.success and att.violations and _slot_miss(f, att.steps, self.step_terms):
+            f2 = with_slots_from(f, f.poses_of(att.result.x)[: f.n], req, self.config)
+            att = self._solve_once(req, f2, b, att.result.x, call, att.result.lam_x, None, solver, 1.0)
+        return att
 
-        return self._solvers.get((layout, scene.foot), build)
+    def _solve_once(self, req: HandRequest, f: Formulation, b: BodyFormulation, x0: NDArray[np.float64],
+                    call: _Call, lam_x: NDArray[np.float64] | None, lam_g: NDArray[np.float64] | None,
+                    kind: str, share: float) -> WholeBodyAttempt:
+        cfg = self.config
+        solvers = self._solvers(f, call)
+        packed = solvers.layout.pack(f, b)
+        solver: WholeBodySqp | AuxiliaryIpopt = solvers.rt
+        if kind != "sqp":
+            t = time.perf_counter()
+            solver, built = solvers.ipopt(b.reference, kind == "ipopt-warm")
+            if built:
+                call.built += 1
+                call.pause(t)
+        now = time.perf_counter()
+        deadline = min(call.deadline, now + share * max(call.deadline - now, 0.0))
+        res = solver.solve(packed, x0, lam_x, lam_g, deadline)
+        call.solves += 1
+        runs: list[SolveResult] = [res]
+        x = res.x
+        cascade: dict[str, float] = {}
+        if cfg.mode == "cascade":
+            # the weighted solution seeds the cascade (its levels then warm-start each other)
+            seed = res.x if res.success else np.clip(x0, packed.lbx, packed.ubx)
+            problem = solvers.problem(b.reference)
+            pe, xe = problem.extend(packed, seed)
+            out = solve_cascade(problem, self.levels, self._level_solvers(solvers, b.reference, call), pe, xe,
+                                cfg.cascade_tolerance)
+            runs += out.levels
+            call.solves += len(out.levels)
+            x = problem.strip(out.x)
+            hand_level = next((k for k, lv in enumerate(self.levels) if any(isinstance(t, HandTarget)
+                                                                             for t in lv.costs)), None)
+            if hand_level is not None and hand_level in out.residuals:
+                hand = next(t for t in self.levels[hand_level].costs if isinstance(t, HandTarget))
+                cascade["hand_level3"] = float(np.linalg.norm(out.residuals[hand_level])) / math.sqrt(hand.weight)
+            if 1 in out.slack:
+                cascade["level2_level2"] = out.slack[1]
+            res = SolveResult(x, problem.strip(runs[-1].lam_x), res.lam_g, runs[-1].f, out.success, runs[-1].status,
+                              runs[-1].iterations, runs[-1].solve_ms, runs[-1].solver, runs[-1].warm)
+        steps = f.footsteps(x)
+        att = WholeBodyAttempt(f, b, packed, res, runs, steps, solvers, cfg.mode, cascade=cascade)
+        if not att.success:
+            return att
+        for t in self.step_terms:
+            att.violations += t.verify(f, steps)
+        ground = np.vstack([f.support, f.poses_of(x)[: f.n]])
+        z = x[solvers.layout.z_slice()]
+        att.posture = verify_posture(self.robot, cfg, f.foot, z[self.body_layout.slices["qj"]], b.reference,
+                                     ground[f.n - 1], ground[f.n], b.hand, b.target, list(req.boxes),
+                                     self.collision, self._data, self.body_terms)
+        return att
 
-    def _layout(self, scene: Scene, n: int, first: Side, side: Side) -> WholeBodyLayout:
-        polygons = tuple(len(o.rounded_polygon()[0]) for o in scene.obstacles)
-        n_boxes = sum(isinstance(o, Box) for o in scene.obstacles)
-        return WholeBodyLayout(n, first, polygons, n_boxes, side)
+    def _level_solvers(self, solvers: WholeBodySolvers, reference: Side, call: _Call) -> list[IpoptSolver]:
+        """IPOPT on every cascade level after the first (built on first use: counted as builds)."""
+        t = time.perf_counter()
+        out, built = solvers.cascade(reference, self.levels)
+        if built:
+            call.built += built
+            call.pause(t)
+        return out
 
-    def _bounds(self, nlp: WholeBodyNlp, qf: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        lay = nlp.layout
-        lo, hi = [], []
-        for s in lay.footsteps.sides():
-            a, b = self.config.footsteps.bounds.box(s)
-            lo.append(a)
-            hi.append(b)
-        model = self.robot.model
-        qlo, qhi = model.lowerPositionLimit[7:].copy(), model.upperPositionLimit[7:].copy()
-        if qf is not None:
-            qlo, qhi = qf.copy(), qf.copy()
-        inf = np.full(3 * lay.n, np.inf)
-        lbx = np.concatenate([np.concatenate(lo), -inf, qlo, [0.0]])
-        ubx = np.concatenate([np.concatenate(hi), inf, qhi, [1.0]])
-        return lbx, ubx
+    def _initial(self, f: Formulation, b: BodyFormulation, z: NDArray[np.float64] | None) -> NDArray[np.float64]:
+        """``x = (q, p, z)`` from the formulation's poses and ``z`` (default: the reference or frozen posture)."""
+        if z is None:
+            z = self.body_layout.initial(b, self.q_ref if b.frozen is None else b.frozen)
+        return np.concatenate([initial_point(f), z])
 
-    def _parameters(self, nlp: WholeBodyNlp, scene: Scene, target: np.ndarray) -> tuple[np.ndarray, list[Box]]:
-        support = scene.start_pose(other_side(nlp.layout.first))
-        polys = [o.rounded_polygon() for o in scene.obstacles]
-        fsp = footstep_parameters(nlp.layout, support, polys)
-        boxes = [o for o in scene.obstacles if isinstance(o, Box)]
-        return fsp, boxes
+    def _replan_warm(self, req: HandRequest, w: WholeBodyWarm, call: _Call) -> WholeBodyAttempt | None:
+        """The previous solution shifted with the target, with its multipliers, then without; then with one and two
+        more active steps (in place), warm, while the budget lasts."""
+        cfg = self.config
+        f0 = w.formulation
+        N = f0.cap.steps
+        P = shifted(f0.poses_of(w.x)[: w.n], req.target - w.target)
+        z0 = w.x[6 * N:]
+        last: WholeBodyAttempt | None = None
+        for n in range(w.n, min(w.n + 3, N + 1)):
+            poses = extended(P, n, req.support)
+            f, b = formulation(req, cfg, f0.cap, n, poses, f0.goal, previous=f0)
+            x0 = self._initial(f, b, z0)
+            for duals in ((True, False) if n == w.n else (False,)):
+                if call.left_ms() <= 0:
+                    return last
+                call.tries.append(("warm" if duals else "warm-primal") + (f" {n} steps" if n != w.n else ""))
+                att = self._solve(req, f, b, x0, call, w.lam_x if duals else None, w.lam_g if duals else None,
+                                  "sqp" if cfg.warm_solver == "sqp" else "ipopt-warm", 0.5 if duals else 1.0)
+                att.result.warm = True
+                last = att
+                if att.verified:
+                    return att
+                if att.success and not att.violations and att.posture is not None \
+                        and all(v.startswith("gripper") for v in att.posture.violations):
+                    break  # a solution short of the target: more steps, not other multipliers
+        return last
 
-    def _solve(self, scene: Scene, layout: WholeBodyLayout, target: np.ndarray, qf: np.ndarray | None,
-               x0: np.ndarray, lam_x: np.ndarray | None, lam_g: np.ndarray | None, solver: str,
-               counter: list[int]) -> _Attempt:
-        solvers = self.solvers(layout, scene)
-        nlp = solvers.nlp
-        fsp, boxes = self._parameters(nlp, scene, target)
-        lbx, ubx = self._bounds(nlp, qf)
-        x0 = np.clip(x0, lbx, ubx)
-        P = nlp.pack(fsp, target, boxes)
-        counter[0] += 1
-        sol = solvers.solve_weighted(solver, P, lbx, ubx, x0, lam_x, lam_g)
-        if self.config.mode == "cascade":
-            # The weighted solution seeds the cascade (levels 2, 3, 4 then warm-start each other).
-            seed = sol.x if sol.success else x0
-            casc = solvers.solve_cascade(lambda w2, e3: nlp.pack(fsp, target, boxes, w2, e3), lbx, ubx, seed)
-            casc.levels.insert(0, sol.levels[0])
-            sol = casc
-        self.last_problem = (solvers, P, lbx, ubx, x0)
-        return self._check(scene, nlp, sol, target, boxes, P)
-
-    def _check(self, scene: Scene, nlp: WholeBodyNlp, sol: WholeBodySolution, target: np.ndarray,
-               boxes: list[Box], P: np.ndarray) -> _Attempt:
-        lay = nlp.layout
-        sl = nlp.slices()
-        poses = sol.x[sl["p"]].reshape(-1, 3)
-        steps = [Footstep(s, float(p[0]), float(p[1]), float(p[2])) for s, p in zip(lay.footsteps.sides(), poses)]
-        fp = verify_plan(steps, scene, self.config.footsteps)
-        ground = [scene.start_pose(other_side(lay.first))] + [p for p in poses]
-        side_a = reference_side(lay.first, lay.n)
-        pv = verify_posture(self.robot, self.config, scene.foot, sol.x[sl["qj"]], side_a, ground[-2],
-                            ground[-1], lay.hand, target, boxes, self.collision, self._data)
-        return _Attempt(lay, sol, steps, pv, fp.ok, fp.violations, P, fp.min_feet_distance, fp.min_obstacle_distance)
-
-    def _plan_cold(self, scene: Scene, target: np.ndarray, side: Side, first: Side, qf: np.ndarray | None,
-                   sig: tuple, counter: list[int], t0: float) -> Plan:
+    def _plan_cold(self, req: HandRequest, call: _Call) -> WholeBodyAttempt:
+        """Lay footsteps towards a stance from which the target is in reach; the fewest steps from the estimate
+        minus one that reach it (the same NLP for every count)."""
         cfg = self.config
         b = cfg.footsteps.bounds
-        stance = self._stance_goal(scene, target, side)
+        scene = req.scene
+        stance = stance_goal(scene, req.target, req.hand, cfg.stance_reach)
         mid = 0.5 * (scene.left[:2] + scene.right[:2])
         th0 = scene.right[2] + 0.5 * wrap_angle(scene.left[2] - scene.right[2])
         path = stance_path(mid, stance, list(scene.obstacles))
         traj, n_est = trajectory(path, th0, stance[2], b)
-        support = scene.start_pose(other_side(first))
-        best: _Attempt | None = None
-        failures: list[str] = []
-        for n in range(max(1, n_est - 1), n_est + cfg.max_extra_steps + 1):
-            layout = self._layout(scene, n, first, side)
-            laid = lay_footsteps(traj, n, first, b.width_nominal)
-            q0 = relative_parameters(support, laid)
-            qj0 = self.q_ref if qf is None else qf
-            x0 = np.concatenate([q0, laid.reshape(-1), qj0, [0.5]])
-            att = self._solve(scene, layout, target, qf, x0, None, None, "ipopt", counter)
-            if att.ok:
-                self._warm = WholeBodyWarm(sig, layout, att.sol.x, att.sol.levels[-1].lam_x,
-                                           att.sol.levels[-1].lam_g, target.copy())
-                return self._finish(scene, att, counter, t0, warm=False)
-            failures.append(f"{n} steps: {att.why}")
-            if best is None or att.posture.hand_error < best.posture.hand_error:
-                best = att
-        raise InfeasibleError("no verified whole-body plan reaches the target: " + "; ".join(failures[-3:]))
+        classes = cfg.footsteps.capacity
+        n0 = max(1, n_est - 1)
+        n_max = min(n_est + cfg.max_extra_steps, classes.steps[-1], cfg.footsteps.max_steps)
 
-    def _finish(self, scene: Scene, att: _Attempt, counter: list[int], t0: float, warm: bool) -> Plan:
-        sol = att.sol
-        last = sol.levels[-1]
-        if warm:
-            self._warm = replace(self._warm, x=sol.x, lam_x=last.lam_x, lam_g=last.lam_g,  # type: ignore[arg-type]
-                                 target=np.asarray(scene.goal.point, float))  # type: ignore[union-attr]
-        stats = PlanStats(solve_ms=sol.solve_ms, total_ms=1e3 * (time.perf_counter() - t0),
-                          iterations=sol.iterations, solver=last.solver, status=sol.status, warm=warm,
-                          verified=True, cost=last.f, solves=counter[0])
-        nlp = self.solvers(att.layout, scene).nlp
-        qj = sol.x[nlp.slices()["qj"]]
+        def search(ipopt: bool) -> WholeBodyAttempt:
+            def attempt(n: int) -> WholeBodyAttempt:
+                cap = classes.for_steps(max(n, 2))
+                laid = lay_footsteps(traj, n, req.first, b.width_nominal).reshape(-1, 3)
+                f, bf = formulation(req, cfg, cap, n, laid, stance)
+                return self._solve(req, f, bf, self._initial(f, bf, None), call, solver="ipopt" if ipopt else "sqp")
+
+            return search_step_count(
+                attempt, n0, max(n_max, n0), lambda a: a.verified, lambda a: a.hand_error if a.success else math.inf,
+                call.left_ms, fewer=False, describe=lambda n, a: f"{n} steps: {a.why}", verified=lambda a: a.verified,
+                budget_ms=cfg.cold_timeout_ms, tried_before=list(call.tries))
+
+        try:
+            return search(ipopt=cfg.solver == "ipopt")
+        except InfeasibleError as exc:
+            if cfg.solver != "auto" or not exc.reason.startswith(NOTHING_VERIFIED) or call.left_ms() <= 0:
+                raise InfeasibleError("no verified whole-body plan reaches the target: "
+                                      + exc.reason.removeprefix(NOTHING_VERIFIED)) from None
+            call.tries.append("IPOPT")
+            try:
+                return search(ipopt=True)  # the interior point copes with poor seeds
+            except InfeasibleError as exc2:
+                raise InfeasibleError("no verified whole-body plan reaches the target: "
+                                      + exc2.reason.removeprefix(NOTHING_VERIFIED)) from None
+
+    # ------------------------------------------------------------------ results
+    def _residuals(self, att: WholeBodyAttempt) -> dict[str, float]:
+        """Residual of every task at the solution: level-2 violation [m], hand [m], posture [rad], steps, λ."""
+        f, x, lay = att.formulation, att.result.x, att.solvers.layout
+        rows, _res = att.solvers.body_values(att.packed, x)
+        lb, ub = att.packed.lbg[lay.body_rows()], att.packed.ubg[lay.body_rows()]
+        viol = np.maximum(0.0, np.maximum(lb - rows, rows - ub))
+        level2 = [sl for t, sl in zip(lay.body.terms, lay.body.row_slices, strict=True) if t.level == 2]
+        z = x[lay.z_slice()]
+        qj = z[lay.body.slices["qj"]]
+        post = next((t for t in self.body_terms if isinstance(t, ReferencePosture)), None)
+        N = f.cap.steps
+        q = x[: 3 * N].reshape(N, 3)[: f.n]
+        nominal = np.array([[0.0, self.config.footsteps.bounds.width_nominal * (1 if s == "left" else -1), 0.0]
+                            for s in f.sides[: f.n]])
+        out = {"level2": float(max((viol[sl].max(initial=0.0) for sl in level2), default=0.0)),
+               "hand": att.hand_error,
+               "posture": float(np.linalg.norm(qj - (post.q_ref if post is not None else self.q_ref))),
+               "steps": float(np.linalg.norm(q - nominal))}
+        if "com.lam" in lay.body.slices:
+            out["lambda"] = float(z[lay.body.slices["com.lam"]][0])
+        out.update(att.cascade)
+        return out
+
+    def _finish(self, req: HandRequest, sig: tuple, att: WholeBodyAttempt, call: _Call, warm: bool) -> Plan:
+        self.last_attempt = att
+        res = att.result
+        f, b = att.formulation, att.body
+        self.warm_start = WholeBodyWarm(sig, f, b, res.x, _clean(res.lam_x), _clean(res.lam_g), req.target.copy())
+        runs = att.runs
+        stats = PlanStats(solve_ms=float(sum(r.solve_ms for r in runs)), total_ms=1e3 * (time.perf_counter() - call.t0),
+                          iterations=int(sum(r.iterations for r in runs)), solver=res.solver,
+                          status="/".join(r.status for r in runs), warm=warm, verified=True, cost=res.f,
+                          solves=call.solves, built=call.built)
         pv = att.posture
+        assert pv is not None
+        qj = res.x[att.solvers.layout.z_slice()][self.body_layout.slices["qj"]]
         result = WholeBodyResult(
             posture={name: float(v) for name, v in zip(self.robot.joint_names, qj, strict=True)},
             base=tuple(float(v) for v in pv.q[:7]),
             hand=tuple(float(v) for v in pv.hand),  # type: ignore[arg-type]
-            hand_side=att.layout.hand,
-            target=tuple(float(v) for v in scene.goal.point),  # type: ignore[arg-type,union-attr]
+            hand_side=b.hand,
+            target=tuple(float(v) for v in b.target),  # type: ignore[arg-type]
             com=tuple(float(v) for v in pv.com),  # type: ignore[arg-type]
-            residuals=dict(sol.residuals),
-            mode=sol.mode,
-            levels=tuple(LevelStats(r.status, r.iterations, r.solve_ms, r.eval_ms) for r in sol.levels),
+            residuals=self._residuals(att),
+            mode=att.mode,
+            levels=tuple(LevelStats(r.status, r.iterations, r.solve_ms, r.eval_ms if isinstance(r, TimedResult)
+                                    else 0.0) for r in runs),
             posture_check={"hand_error": pv.hand_error, "com_margin": pv.com_margin,
                            "min_box_distance": _fin(pv.min_box_distance),
                            "min_self_distance": _fin(pv.min_self_distance),
                            **_exact_json(pv, self._selected_pairs)},
         )
-        return Plan(tuple(att.steps), scene.foot, stats, pv.hand_error, 0.0, 0, (), att.min_feet_distance,
-                    att.min_obstacle_distance, result)
+        feet = next((t for t in self.step_terms if isinstance(t, FeetSeparation)), None)
+        obstacles = next((t for t in self.step_terms if isinstance(t, ObstacleSeparation)), None)
+        d_obs = obstacles.distances(f, att.steps) if obstacles is not None else np.zeros((0, 0))
+        return Plan(tuple(att.steps), req.scene.foot, stats, pv.hand_error, 0.0, 0, (),
+                    feet.min_distance(f, att.steps) if feet is not None else math.inf,
+                    float(d_obs.min()) if d_obs.size else math.inf, result)
+
+
+def _clean(lam: NDArray[np.float64], floor: float = MULTIPLIER_FLOOR) -> NDArray[np.float64]:
+    """Multipliers with the interior point's residue of inactive bounds and rows (``|λ| < floor``) set to 0: a warm
+    SQP seeds its working set from their signs."""
+    out = np.array(lam, dtype=float)
+    out[np.abs(out) < floor] = 0.0
+    return out
+
+
+def _slot_miss(f: Formulation, steps: Sequence[Footstep], terms: Sequence[Term]) -> bool:
+    """Whether an obstacle violation involves an obstacle the step was not given in its slots."""
+    obstacles = next((t for t in terms if isinstance(t, ObstacleSeparation)), None)
+    if obstacles is None:
+        return False
+    d = obstacles.distances(f, steps)
+    if d.size == 0:
+        return False
+    bad = d < obstacles.margins(f)[None, :] - 1e-6
+    return any(k not in f.slot_obstacle[i] for i, k in zip(*np.nonzero(bad), strict=True))
 
 
 def _exact_json(pv: PostureVerification, selected: frozenset[tuple[str, str]]) -> dict:

@@ -3,7 +3,10 @@
 The robot is placed with sole ``A`` on the last-but-one footprint: with the joints ``q_j``
 and the base at identity, ``oM_base = F_A · (M_A)⁻¹`` where ``M_A`` is the sole's placement
 computed by Pinocchio and ``F_A = (x_A, y_A, 0, Rz(θ_A))`` the footprint. Then, from
-Pinocchio's forward kinematics of that full configuration:
+Pinocchio's forward kinematics of that full configuration (:func:`posture_check`, one pass:
+every frame is ``oM_base`` times its placement with the base at identity), every body term's
+exact check (:meth:`~stepopt.wholebody.term.BodyTerm.verify`, by default
+:func:`~stepopt.wholebody.terms.default_body_terms`):
 
 1. the other sole lies on its footprint (position within 1e-4 m, sole normal vertical and
    heading within 1e-4 rad);
@@ -13,32 +16,34 @@ Pinocchio's forward kinematics of that full configuration:
 4. every joint is within its URDF limits;
 5. every box-sphere is at least ``margins.box`` from every box (exact point-box distance
    minus radius) and every self-collision pair of spheres at least ``margins.self`` apart;
-6. with the URDF's real collision shapes (coal, :mod:`stepopt.wholebody.collision`), when a
-   :class:`~stepopt.wholebody.collision.BodyCollisionModel` is given: every non-adjacent pair
-   of link shapes at least ``exact_collision.self_clearance`` apart and every link shape at
-   least ``exact_collision.box_clearance`` from every box.
 
-The footprints themselves are checked by :func:`stepopt.planner.verify.verify_plan`.
+and, when a :class:`~stepopt.wholebody.collision.BodyCollisionModel` is given, with the URDF's
+real collision shapes (coal, :mod:`stepopt.wholebody.collision`): every non-adjacent pair of link
+shapes at least ``exact_collision.self_clearance`` apart and every link shape at least
+``exact_collision.box_clearance`` from every box.
+
+The footprints themselves are checked by the footstep terms (:meth:`stepopt.nlp.term.Term.verify`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
-import shapely
 
 from stepopt.footsteps.step import Side
-from stepopt.geometry.exact import footprint_polygon
 from stepopt.geometry.footprint import FootSize
 from stepopt.geometry.obstacles import Box
 from stepopt.robot import Robot
 from stepopt.wholebody.collision import BodyCollisionModel, CollisionReport
 from stepopt.wholebody.config import WholeBodyConfig
+from stepopt.wholebody.term import BodyTerm, PostureCheck
+from stepopt.wholebody.terms import BodyBoxSeparation, HandTarget, SelfCollision, box_distance, com_margin
+from stepopt.wholebody.terms import default_body_terms as _default_body_terms
 
-POSE_TOL = 1e-4  # [m], [rad]
-LIMIT_TOL = 1e-6  # [rad]
+__all__ = ["PostureVerification", "box_distance", "full_configuration", "posture_check", "verify_posture"]
 
 
 @dataclass
@@ -57,16 +62,11 @@ class PostureVerification:
     exact: CollisionReport | None = None
 
 
-def box_distance(point: np.ndarray, box: Box) -> float:
-    """Euclidean distance [m] of a point to a solid box (negative inside: minus the depth)."""
-    c, s = np.cos(box.yaw), np.sin(box.yaw)
-    d = point - np.array([box.x, box.y, box.z])
-    local = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]])
-    h = 0.5 * np.array([box.sx, box.sy, box.sz])
-    out = np.abs(local) - h
-    if np.all(out <= 0):
-        return float(out.max())
-    return float(np.linalg.norm(np.maximum(out, 0.0)))
+def _base(robot: Robot, data: pin.Data, side_a: Side, pose_a: np.ndarray) -> pin.SE3:
+    """``oM_base`` with sole ``side_a`` flat on ``pose_a`` (``data`` holds the kinematics at base identity)."""
+    fid = robot.frames.left_sole if side_a == "left" else robot.frames.right_sole
+    F_a = pin.SE3(pin.utils.rpyToMatrix(0.0, 0.0, float(pose_a[2])), np.array([pose_a[0], pose_a[1], 0.0]))
+    return F_a * data.oMf[fid].inverse()
 
 
 def full_configuration(robot: Robot, q_joints: np.ndarray, side_a: Side, pose_a: np.ndarray,
@@ -79,78 +79,72 @@ def full_configuration(robot: Robot, q_joints: np.ndarray, side_a: Side, pose_a:
     data = model.createData() if data is None else data
     q = pin.neutral(model)
     q[7:] = q_joints
-    fid = robot.frames.left_sole if side_a == "left" else robot.frames.right_sole
     pin.framesForwardKinematics(model, data, q)
-    M_a = data.oMf[fid]
-    F_a = pin.SE3(pin.utils.rpyToMatrix(0.0, 0.0, float(pose_a[2])), np.array([pose_a[0], pose_a[1], 0.0]))
-    q[:7] = pin.SE3ToXYZQUAT(F_a * M_a.inverse())
+    q[:7] = pin.SE3ToXYZQUAT(_base(robot, data, side_a, pose_a))
     return q
+
+
+def posture_check(robot: Robot, config: WholeBodyConfig, foot: FootSize, q_joints: np.ndarray, side_a: Side,
+                  pose_a: np.ndarray, pose_b: np.ndarray, hand_side: Side, target: np.ndarray,
+                  boxes: Sequence[Box], data: pin.Data | None = None) -> PostureCheck:
+    """The posture standing on footprints ``pose_a`` (foot ``side_a``) and ``pose_b``, placed by Pinocchio."""
+    model = robot.model
+    data = model.createData() if data is None else data
+    q = pin.neutral(model)
+    q[7:] = q_joints
+    pin.framesForwardKinematics(model, data, q)
+    com_local = pin.centerOfMass(model, data, q, False)
+    T = _base(robot, data, side_a, pose_a)
+    q[:7] = pin.SE3ToXYZQUAT(T)
+    R, p = T.rotation, T.translation
+
+    def world(fid: int) -> pin.SE3:
+        return T * data.oMf[fid]
+
+    fid_b = robot.frames.right_sole if side_a == "left" else robot.frames.left_sole
+    Mb = world(fid_b)
+    grippers = {"left": world(robot.frames.left_gripper).translation.copy(),
+                "right": world(robot.frames.right_gripper).translation.copy()}
+    centres = {}
+    for s in config.spheres:
+        M = data.oMf[model.getFrameId(s.frame)]
+        centres[s.name] = R @ M.act(np.asarray(s.offset, float)) + p
+    return PostureCheck(q, np.asarray(q_joints, dtype=float), (np.asarray(pose_a, float), np.asarray(pose_b, float)),
+                        (Mb.translation.copy(), Mb.rotation.copy()), grippers, R @ com_local + p, centres,
+                        np.asarray(target, dtype=float), hand_side, tuple(boxes), foot)
 
 
 def verify_posture(robot: Robot, config: WholeBodyConfig, foot: FootSize, q_joints: np.ndarray,
                    side_a: Side, pose_a: np.ndarray, pose_b: np.ndarray, hand_side: Side,
                    target: np.ndarray, boxes: list[Box],
                    collision: BodyCollisionModel | None = None,
-                   data: pin.Data | None = None) -> PostureVerification:
+                   data: pin.Data | None = None, terms: Sequence[BodyTerm] | None = None) -> PostureVerification:
     """Check the final posture standing on footprints ``pose_a`` (foot ``side_a``) and ``pose_b``.
 
     Args:
-        collision: The URDF's collision shapes; ``None`` skips the exact check (6).
+        collision: The URDF's collision shapes; ``None`` skips the exact shape check.
         data: Scratch Pinocchio data of ``robot.model`` (default: a new one, about 0.3 ms).
+        terms: The body terms whose exact checks run (default: the built-in ones of ``config``).
     """
-    model = robot.model
-    data = model.createData() if data is None else data
+    terms = list(terms) if terms is not None else _default_body_terms(config, robot)
+    check = posture_check(robot, config, foot, q_joints, side_a, pose_a, pose_b, hand_side, target, boxes, data)
     v: list[str] = []
-    q = full_configuration(robot, q_joints, side_a, pose_a, data)
-    pin.framesForwardKinematics(model, data, q)
-    com = pin.centerOfMass(model, data, q).copy()
-    fid_b = robot.frames.right_sole if side_a == "left" else robot.frames.left_sole
-    M_b = data.oMf[fid_b]
-    eb = np.abs(M_b.translation - np.array([pose_b[0], pose_b[1], 0.0]))
-    tilt = float(np.linalg.norm(M_b.rotation[:2, 2]))
-    yaw_err = abs(float(np.arctan2(np.sin(np.arctan2(M_b.rotation[1, 0], M_b.rotation[0, 0]) - pose_b[2]),
-                                   np.cos(np.arctan2(M_b.rotation[1, 0], M_b.rotation[0, 0]) - pose_b[2]))))
-    if eb.max() > POSE_TOL or tilt > POSE_TOL or yaw_err > POSE_TOL:
-        v.append(f"other sole off its footprint: position error {eb.round(5).tolist()} m, "
-                 f"tilt {tilt:.2e}, yaw error {yaw_err:.2e} rad")
-    gid = robot.frames.right_gripper if hand_side == "right" else robot.frames.left_gripper
-    hand = data.oMf[gid].translation.copy()
-    herr = float(np.linalg.norm(hand - np.asarray(target, float)))
-    if herr > config.reach_tolerance:
-        v.append(f"gripper {herr * 1e3:.1f} mm from the target (> {config.reach_tolerance * 1e3:.1f} mm)")
-    hull = shapely.convex_hull(shapely.union(footprint_polygon(pose_a, foot), footprint_polygon(pose_b, foot)))
-    pt = shapely.Point(com[0], com[1])
-    margin = float(hull.exterior.distance(pt)) * (1.0 if hull.contains(pt) else -1.0)
-    if margin < config.margins.com - 1e-6:
-        v.append(f"CoM projection {margin * 1e3:.1f} mm inside the support polygon "
-                 f"(< margin {config.margins.com * 1e3:.0f} mm)")
-    lo, hi = model.lowerPositionLimit[7:], model.upperPositionLimit[7:]
-    for i in np.nonzero((q_joints < lo - LIMIT_TOL) | (q_joints > hi + LIMIT_TOL))[0]:
-        v.append(f"joint {robot.joint_names[i]} = {q_joints[i]:.4f} rad outside [{lo[i]:.4f}, {hi[i]:.4f}]")
-    centres = {}
-    for s in config.spheres:
-        M = data.oMf[model.getFrameId(s.frame)]
-        centres[s.name] = M.act(np.asarray(s.offset, float))
-    dbox = float("inf")
-    for k, b in enumerate(boxes):
-        for name in config.box_spheres:
-            d = box_distance(centres[name], b) - config.sphere(name).radius
-            dbox = min(dbox, d)
-            if d < config.margins.box - 1e-6:
-                v.append(f"body sphere {name} is {d * 1e3:.1f} mm from box {k} (< {config.margins.box * 1e3:.0f} mm)")
-    dself = float("inf")
-    for a, b in config.self_pairs:
-        d = float(np.linalg.norm(centres[a] - centres[b])) - config.sphere(a).radius - config.sphere(b).radius
-        dself = min(dself, d)
-        if d < config.margins.self - 1e-6:
-            v.append(f"self-collision: spheres {a} and {b} are {d * 1e3:.1f} mm apart")
+    for t in terms:
+        v += t.verify(check)
+    hand = next((t for t in terms if isinstance(t, HandTarget)), None)
+    herr = hand.error(check) if hand is not None else float(np.linalg.norm(check.hand_position - check.target))
+    box_t = next((t for t in terms if isinstance(t, BodyBoxSeparation)), None)
+    dbox = float(box_t.distances(check).min(initial=np.inf)) if box_t is not None else float("inf")
+    self_t = next((t for t in terms if isinstance(t, SelfCollision)), None)
+    dself = float(self_t.distances(check).min(initial=np.inf)) if self_t is not None else float("inf")
     exact = None
     if collision is not None:
         cc = config.exact_collision
-        exact = collision.report(q, boxes)
+        exact = collision.report(check.q, list(boxes))
         for p in exact.self_contacts(cc.self_clearance):
             v.append(f"self-collision of the link shapes {p.a} and {p.b}: distance {p.distance * 1e3:.1f} mm "
                      f"(< {cc.self_clearance * 1e3:.0f} mm)")
         for p in exact.box_contacts(cc.box_clearance):
             v.append(f"link shape {p.a} is {p.distance * 1e3:.1f} mm from {p.b} (< {cc.box_clearance * 1e3:.0f} mm)")
-    return PostureVerification(not v, v, hand, com, herr, margin, dbox, dself, q, exact)
+    return PostureVerification(not v, v, check.hand_position.copy(), check.com, herr, com_margin(check), dbox, dself,
+                               check.q, exact)
