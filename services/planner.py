@@ -118,7 +118,7 @@ class PlannerService:
             from stepopt.wholebody import WholeBodyConfig, WholeBodySolverCache
 
             wb = wholebody_config(self.config.planner, self.config.wholebody, self.config.robot_config)
-            self._wholebody_cache = WholeBodySolverCache(wb or WholeBodyConfig())
+            self._wholebody_cache = WholeBodySolverCache.beside(wb or WholeBodyConfig(), self._solver_cache)
         return GoalPlanner(self._planner_config, self._solver_cache, wholebody_solvers=self._wholebody_cache)
 
     # -- lifecycle

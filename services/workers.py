@@ -71,7 +71,7 @@ def _child_main(conn: Connection, setup: WorkerSetup) -> None:
             from stepopt.wholebody import WholeBodyConfig, WholeBodySolverCache
 
             wb = wholebody_config(setup.planner, setup.wholebody, setup.robot_config)
-            wholebody.append(WholeBodySolverCache(wb or WholeBodyConfig()))
+            wholebody.append(WholeBodySolverCache.beside(wb or WholeBodyConfig(), cache))
         return GoalPlanner(cache.config, cache, wholebody_solvers=wholebody[0])
 
     pools: dict[str, PlannerPool] = {}

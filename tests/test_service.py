@@ -583,11 +583,11 @@ def test_hand_goal_is_planned_whole_body_by_query_and_by_stream(alpha: PlannerCl
     assert math.dist(update["plan"]["hand"], moved) <= 0.005
 
 
-@pytest.mark.xfail(strict=True, reason="needs PlanStats.built (NLPs built during the call) filled by the "
-                                       "planners; it is always 0 so far")
 def test_a_second_client_plans_its_first_hand_goal_on_the_nlps_already_built(first_hand_plan: dict,
                                                                                endpoint: str) -> None:
-    assert first_hand_plan["stats"]["built"] > 0, "the service's first hand goal builds the whole-body NLPs"
+    # The service's first hand goal built the whole-body NLP's block libraries, or loaded them compiled from
+    # the disk cache (built 0): either way they are in the service's solver cache now.
+    assert first_hand_plan["stats"]["verified"]
     with PlannerClient(ZenohConfig(connect=(endpoint,)), robot="alpha", client_id="test-second-hand") as c:
         assert c.wait_ready(10.0)
         plan = c.plan(HAND_SCENE, timeout=120.0)

@@ -204,7 +204,7 @@ def test_colliding_posture_is_detected(planner: WholeBodyPlanner, shapes: BodyCo
 
 def test_bench_reports_table_columns_and_baseline() -> None:
     """One base grasp, one small move: the row has Table I's columns, a cold baseline on the same
-    problem (more iterations than the warm replan) and IPOPT's own time split."""
+    problem (more iterations than the warm replan), the real-time solver's time split and no build."""
     from stepopt.wholebody.bench import BenchConfig, format_table, run_wholebody_bench
 
     res = run_wholebody_bench(BenchConfig(tests=1, distances=(0.02,), compile="off", timing_samples=1,
@@ -213,7 +213,7 @@ def test_bench_reports_table_columns_and_baseline() -> None:
     assert row["success_rate"] == 1.0 and row["verified_rate"] == 1.0
     assert row["max_hand_error_m"] <= 0.005
     assert row["iterations_mean"] < row["baseline"]["iterations_mean"]
-    assert 0.0 < row["ipopt_split"]["linear_algebra"] < 1.0
+    assert 0.0 < row["qp_mean_ms"] < row["solve_mean_ms"] and row["built"] == 0
     assert 0.0 < row["eval_mean_ms"] < row["solve_mean_ms"] <= row["mean_ms"]
     assert res["walk_and_grasp"]["p50"] > 0.0
     assert "p99" in format_table(res)

@@ -200,7 +200,8 @@ class SqpSolver:
         o, ev, m, nr = self.options, self._ev, red.m, self.layout.nr
         P, lbx, ubx, lbg, ubg = red.P, red.lbx, red.ubx, red.lbg, red.ubg
         free = lbx < ubx
-        V, Fp = self._free_variables(m, free)  # free links (and extra variables), free poses
+        V = np.nonzero(free[: 3 * m])[0]  # free links
+        Fp = 3 * m + np.nonzero(free[3 * m:])[0]  # free poses
         k = Fp - 3 * m
         E = (k // 3) * nr + self._chain_row + k % 3  # the chain row of each free pose component
         live = np.isfinite(lbg) | np.isfinite(ubg)
@@ -357,12 +358,6 @@ class SqpSolver:
         viol = float(viol_all.max(initial=0.0))
         f = e.f if status != "converged" else float(ev.values(m, x, P)[0])
         return x, lam_x, lam_g, f, status, it, viol
-
-    def _free_variables(self, m: int, free: NDArray[np.bool_]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        """The QP's variables ``V`` (the free links of ``x_m = (q (3m), p (3m))``) and the free poses ``Fp``
-        (eliminated by the chain rows). A problem with more variables after the poses (the whole body's
-        joint angles) puts its free ones in ``V`` too."""
-        return np.nonzero(free[: 3 * m])[0], 3 * m + np.nonzero(free[3 * m: 6 * m])[0]
 
     @staticmethod
     def _convexified(H: NDArray[np.float64], c: NDArray[np.float64], A: NDArray[np.float64], bl: NDArray[np.float64],

@@ -8,8 +8,8 @@ from pathlib import Path
 from typing import Any, Literal
 
 from stepopt.config import from_dict, from_toml
-from stepopt.nlp.gnsqp_options import SqpOptions
 from stepopt.planner.config import PlannerConfig
+from stepopt.wholebody.sqp_options import WholeBodySqpOptions
 
 
 @dataclass(frozen=True)
@@ -74,8 +74,10 @@ class WholeBodyWeights:
     hand: float = 100.0
     posture: float = 1e-2
     step: float = 1e-2
-    segment: float = 1e-6
-    """Weight of ``(λ - 1/2)²``, the CoM segment parameter's (it makes the Gauss–Newton model definite)."""
+    segment: float = 1e-4
+    """Weight of ``(λ - 1/2)²``, the CoM segment parameter's: it makes the solvers' model of ``λ`` definite (at
+    1e-6 the real-time SQP spent its first iterations moving ``λ`` by the trust radius), and biases nothing
+    that matters (moving ``λ`` from 0.9 to 0.5 costs 1.6e-5, less than moving the CoM by a centimetre)."""
 
 
 @dataclass(frozen=True)
@@ -107,10 +109,6 @@ class BodyCapacity:
     def __post_init__(self) -> None:
         if self.boxes < 0:
             raise ValueError(f"body capacity {self}: boxes must be >= 0")
-
-
-def _wholebody_sqp() -> SqpOptions:
-    return SqpOptions(max_iter=25, tol_step=1e-4, exact_viol=1e-3, screen=0.1)
 
 
 @dataclass(frozen=True)
@@ -191,7 +189,7 @@ class WholeBodyConfig:
     robot_config: str | None = None
     warm_solver: Literal["sqp", "ipopt"] = "sqp"
     solver: Literal["auto", "sqp", "ipopt"] = "auto"
-    sqp: SqpOptions = field(default_factory=_wholebody_sqp)
+    sqp: WholeBodySqpOptions = field(default_factory=WholeBodySqpOptions)
     capacity: BodyCapacity = field(default_factory=BodyCapacity)
     timeout_ms: float = 60.0
     cold_timeout_ms: float = 10000.0

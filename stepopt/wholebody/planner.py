@@ -38,6 +38,7 @@ from stepopt.footsteps.path import stance_path
 from stepopt.footsteps.step import Footstep, Side
 from stepopt.geometry.se2 import wrap_angle
 from stepopt.kinematics import CasadiKinematics
+from stepopt.nlp.capacity import Capacity
 from stepopt.nlp.formulation import Formulation
 from stepopt.nlp.solver import IpoptSolver, SolveResult
 from stepopt.nlp.term import Term
@@ -66,10 +67,10 @@ from stepopt.wholebody.solver import (
     AuxiliaryIpopt,
     WholeBodySolverCache,
     WholeBodySolvers,
-    WholeBodySqp,
     kinematics_key,
 )
-from stepopt.wholebody.solver import WholeBodyResult as TimedResult
+from stepopt.wholebody.sqp import WholeBodyResult as TimedResult
+from stepopt.wholebody.sqp import WholeBodySqp
 from stepopt.wholebody.term import BodyFormulation, BodyTerm
 from stepopt.wholebody.terms import HandTarget, ReferencePosture, default_body_terms, step_terms
 from stepopt.wholebody.verify import PostureVerification, verify_posture
@@ -111,7 +112,7 @@ class WholeBodyAttempt:
 
     Attributes:
         formulation, body: What was solved.
-        packed: Its numbers.
+        packed: Its numbers; ``x0``: the point the solve started from.
         result: The last solver run; ``runs``: every run (the weighted one, then the cascade's levels).
         steps: Footsteps of the active steps.
         violations: The footstep terms' exact violations.
@@ -124,6 +125,7 @@ class WholeBodyAttempt:
     formulation: Formulation
     body: BodyFormulation
     packed: WholeBodyPacked
+    x0: NDArray[np.float64]
     result: SolveResult
     runs: list[SolveResult]
     steps: list[Footstep]
@@ -206,7 +208,10 @@ class WholeBodyPlanner:
         self.warm_start: WholeBodyWarm | None = None
         self.last_warm_failure: str | None = None  # why the last warm attempt fell back to a cold plan
         self.last_attempt: WholeBodyAttempt | None = None
+        """The attempt the last plan came from (its formulation, numbers, start and solver runs): a record for
+        diagnostics and benchmarks (the cold IPOPT baseline solves ``last_attempt.packed`` from ``x0``)."""
         self._request: HandRequest | None = None
+        self._by_cap: dict[Capacity, WholeBodySolvers] = {}
         self.collision = BodyCollisionModel(self.robot) if self.config.exact_collision.enabled else None
         self._data = self.robot.model.createData()  # scratch data of the verification
         # Link-shape pairs of the NLP's self-collision sphere pairs (reported apart in the plan).
@@ -286,8 +291,13 @@ class WholeBodyPlanner:
                 self.config.mode, None if qf is None else tuple(np.round(qf, 9)))
 
     def _solvers(self, f: Formulation, call: _Call) -> WholeBodySolvers:
+        """The solvers of ``f``'s capacity; building them (an unprepared process) does not eat the call's budget."""
+        solvers = self._by_cap.get(f.cap)
+        if solvers is not None:
+            return solvers
         t = time.perf_counter()
         solvers, built = self.solvers.get(self.step_terms, self.body_layout, f.cap, self.kinematics)
+        self._by_cap[f.cap] = solvers
         if built:
             call.built += built
             call.pause(t)
@@ -344,7 +354,8 @@ class WholeBodyPlanner:
             res = SolveResult(x, problem.strip(runs[-1].lam_x), res.lam_g, runs[-1].f, out.success, runs[-1].status,
                               runs[-1].iterations, runs[-1].solve_ms, runs[-1].solver, runs[-1].warm)
         steps = f.footsteps(x)
-        att = WholeBodyAttempt(f, b, packed, res, runs, steps, solvers, cfg.mode, cascade=cascade)
+        att = WholeBodyAttempt(f, b, packed, np.asarray(x0, dtype=float), res, runs, steps, solvers, cfg.mode,
+                               cascade=cascade)
         if not att.success:
             return att
         for t in self.step_terms:

@@ -20,9 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import threading
-import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -31,10 +29,8 @@ from numpy.typing import NDArray
 from stepopt.footsteps.step import Side
 from stepopt.nlp.capacity import Capacity
 from stepopt.nlp.compiled import CompiledFunctions, Compiler, library_key, library_path, load_functions
-from stepopt.nlp.gnsqp import SqpSolver, _positive_definite, _Reduced, _single_threaded_blas
-from stepopt.nlp.gnsqp_options import SqpOptions
 from stepopt.nlp.problem import ProblemLayout
-from stepopt.nlp.solver import FEASIBILITY, IpoptSolver, SolveResult
+from stepopt.nlp.solver import IpoptSolver, SolveResult
 from stepopt.nlp.term import Term
 from stepopt.planner.solvers import BuildOnce, SolverCache, StepLibrary
 from stepopt.wholebody.blocks import FEET, WholeBodyEvaluator, body_block_functions, body_function_names
@@ -48,6 +44,7 @@ from stepopt.wholebody.problem import (
     WholeBodySymbolic,
     build_wholebody_problem,
 )
+from stepopt.wholebody.sqp import WholeBodySqp
 
 BODY_SIGNATURE = ("body-1:stepopt_body_all_<foot>(stance,link,z,P,lam)->(rows,J,r,grad,Hgn,H); "
                   "stepopt_body_fg_<foot>(stance,link,z,P)->(rows,r)")
@@ -55,125 +52,6 @@ BODY_SIGNATURE = ("body-1:stepopt_body_all_<foot>(stance,link,z,P,lam)->(rows,J,
 
 Kinematics = Callable[[], Mapping[Side, SoleFrameKinematics]]
 """Makes the robot's kinematics in the frame of either sole (only when a library is built, not loaded)."""
-
-
-@dataclass
-class WholeBodyResult(SolveResult):
-    """A :class:`~stepopt.nlp.solver.SolveResult` with where the real-time solver's time went [ms]:
-    the block evaluations (C calls and their scattering) and the QPs (DAQP)."""
-
-    eval_ms: float = 0.0
-    qp_ms: float = 0.0
-
-
-class WholeBodySqp(SqpSolver):
-    """The real-time SQP on ``x = (q, p, z)`` (see the module docstring).
-
-    Args:
-        layout: The whole-body layout.
-        options: SQP options (``WholeBodyConfig.sqp``).
-        evaluator: The step and body blocks.
-    """
-
-    def __init__(self, layout: WholeBodyLayout, options: SqpOptions, evaluator: WholeBodyEvaluator) -> None:
-        super().__init__(layout.steps, options, evaluator.steps)
-        self.wb = layout
-        self._blocks = evaluator
-        qp = self._daqp
-        self._qp_s = 0.0
-
-        def timed(*args: object, **kw: object) -> object:
-            t = time.perf_counter()
-            try:
-                return qp(*args, **kw)
-            finally:
-                self._qp_s += time.perf_counter() - t
-
-        self._daqp = timed
-
-    def use_evaluator(self, evaluator: WholeBodyEvaluator) -> None:  # type: ignore[override]
-        """Switch to other blocks (compiled ones once their library is built)."""
-        self._blocks = evaluator
-
-    @property
-    def blocks(self) -> WholeBodyEvaluator:
-        """The step and body blocks in use."""
-        return self._blocks
-
-    @staticmethod
-    def _convexified(H: NDArray[np.float64], c: NDArray[np.float64], A: NDArray[np.float64], bl: NDArray[np.float64],
-                     bu: NDArray[np.float64], sense: NDArray[np.int32]
-                     ) -> tuple[NDArray[np.float64], NDArray[np.float64], str]:
-        """A positive definite QP model for an indefinite condensed Hessian ``H = V Λ Vᵀ``.
-
-        First the footstep solver's augmented model ``H + ρ A_Wᵀ A_W`` (exact on the predicted working
-        set, :meth:`SqpSolver._convexified`), else the *mirrored* Hessian ``V max(|Λ|, ε) Vᵀ``: the
-        posture's nonconvex directions (the forward kinematics' curvature times the multipliers) get
-        their curvature's magnitude, the convex ones keep theirs (a uniform shift ``H + |λ_min| I``
-        would damp the weakly regularised joint directions too, and crawl).
-        """
-        lam, V = np.linalg.eigh(H)
-        lmin = float(lam[0])
-        n = H.shape[0]
-        act = sense != 0
-        if np.any(act):
-            AW = np.vstack([np.eye(n), A])[act]
-            t = np.where((sense[act] & 2) != 0, bl[act], bu[act])
-            AtA, Atb = AW.T @ AW, AW.T @ t
-            for k in (4.0, 40.0):
-                rho = k * max(-lmin, 1e-9)
-                H2 = H + rho * AtA
-                if _positive_definite(H2):
-                    return H2, c - rho * Atb, "augmented"
-        floor = 1e-8 * max(float(np.abs(lam).max()), 1.0)
-        return (V * np.maximum(np.abs(lam), floor)) @ V.T, c, "mirrored"
-
-    def _free_variables(self, m: int, free: NDArray[np.bool_]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        links = np.nonzero(free[: 3 * m])[0]
-        body = 6 * m + np.nonzero(free[6 * m:])[0]
-        return np.concatenate([links, body]), 3 * m + np.nonzero(free[3 * m: 6 * m])[0]
-
-    def _reduce_wb(self, packed: WholeBodyPacked, ev: WholeBodyEvaluator) -> tuple[_Reduced, NDArray[np.int64]]:
-        wb, N = self.wb, self.wb.cap.steps
-        nr, nz, nbr = wb.steps.nr, wb.body.nz, wb.body.n_rows
-        m = ev.size_for(max(packed.n, 2))
-        if m > N:
-            m = N
-            if N not in ev.sizes:
-                raise ValueError(f"the library has no map of {N} steps or less for {packed.n} active steps")
-        sel = np.r_[0: 3 * m, 3 * N: 3 * N + 3 * m, 6 * N: 6 * N + nz]
-        nPs = wb.steps.shared.size + m * wb.steps.local.size
-        o = wb.n_step_params
-        P = np.concatenate([packed.P[:nPs], packed.P[o: o + wb.body.params.size]])
-        rows = np.r_[0: nr * m, nr * N: nr * N + nbr]
-        return _Reduced(m, sel, P, packed.lbx[sel], packed.ubx[sel], packed.lbg[rows], packed.ubg[rows]), rows
-
-    def solve(self, packed: WholeBodyPacked, x0: NDArray[np.float64],  # type: ignore[override]
-              lam_x0: NDArray[np.float64] | None = None, lam_g0: NDArray[np.float64] | None = None,
-              deadline: float | None = None) -> WholeBodyResult:
-        """Solve from ``x0`` (warm when multipliers are given); stop by ``deadline`` (``perf_counter``)."""
-        t0 = time.perf_counter()
-        blocks = self._blocks
-        red, rows = self._reduce_wb(packed, blocks)
-        warm = lam_g0 is not None and lam_x0 is not None
-        x = np.clip(np.asarray(x0, dtype=float)[red.sel], red.lbx, red.ubx)
-        lam_g = np.zeros(rows.size) if lam_g0 is None else np.asarray(lam_g0, dtype=float)[rows].copy()
-        lam_x = np.zeros(red.sel.size) if lam_x0 is None else np.asarray(lam_x0, dtype=float)[red.sel].copy()
-        with self._lock, _single_threaded_blas():
-            ev = blocks.bound(packed.n, packed.reference)
-            self._ev = ev  # type: ignore[assignment]
-            self._qp_s = 0.0
-            x, lam_x, lam_g, f, status, it, viol = self._run(red, x, lam_x, lam_g, warm, deadline)
-            eval_ms, qp_ms = 1e3 * ev.eval_s, 1e3 * self._qp_s
-        X = np.array(x0, dtype=float)
-        X[red.sel] = x
-        LX = np.zeros(packed.lbx.size)
-        LX[red.sel] = lam_x
-        LG = np.zeros(packed.lbg.size)
-        LG[rows] = lam_g
-        ok = viol <= (self.options.tol_viol if status == "converged" else FEASIBILITY) and bool(np.all(np.isfinite(x)))
-        return WholeBodyResult(X, LX, LG, float(f), ok, status, it, 1e3 * (time.perf_counter() - t0), self.name, warm,
-                               eval_ms, qp_ms)
 
 
 def kinematics_key(digest: str, config: WholeBodyConfig) -> str:
@@ -330,10 +208,9 @@ class WholeBodySolvers:
         N, n = self.layout.cap.steps, packed.n
         stance = x[3 * N + 3 * (n - 2): 3 * N + 3 * (n - 1)] if n >= 2 else packed.P[:3]
         o = self.layout.n_step_params
-        fn = self._body.current[f"stepopt_body_fg_{packed.reference}"]
-        rows, res = fn(stance, x[3 * (n - 1): 3 * n], x[self.layout.z_slice()],
-                       packed.P[o: o + self.layout.body.params.size])
-        return np.array(rows).reshape(-1), np.array(res).reshape(-1)
+        rows, res = self.rt.blocks.buffered(f"stepopt_body_fg_{packed.reference}")(
+            stance, x[3 * (n - 1): 3 * n], x[self.layout.z_slice()], packed.P[o: o + self.layout.body.params.size])
+        return rows.copy(), res.copy()
 
 
 def _library_of(mode: str, key: str, signature: str, names: Sequence[str],
@@ -371,6 +248,14 @@ class WholeBodySolverCache:
         self.compiler = compiler if compiler is not None else self.steps.compiler
         self._bodies: BuildOnce[str, BodyLibrary] = BuildOnce()
         self._solvers: BuildOnce[str, WholeBodySolvers] = BuildOnce()
+
+    @classmethod
+    def beside(cls, config: WholeBodyConfig, steps: SolverCache) -> WholeBodySolverCache:
+        """The whole-body cache of ``config`` sharing the footstep cache ``steps`` (one cache for both NLPs) when
+        ``steps`` is for ``config.footsteps``, else a private one with the same compiler."""
+        if steps.config == config.footsteps:
+            return cls(config, steps)
+        return cls(config, compiler=steps.compiler)
 
     def __len__(self) -> int:
         return len(self._solvers) + len(self._bodies)

@@ -125,6 +125,8 @@ class PostureCheck:
         target: The hand target [m]; ``hand``: the grasping hand.
         boxes: Every box obstacle of the scene.
         foot: Sole rectangle.
+        metrics: What the terms' checks measured (``hand_error``, ``com_margin``, ``min_box_distance``,
+            ``min_self_distance`` [m]), for the plan's report.
     """
 
     q: NDArray[np.float64]
@@ -138,6 +140,7 @@ class PostureCheck:
     hand: Side
     boxes: tuple[Box, ...]
     foot: FootSize
+    metrics: dict[str, float] = field(default_factory=dict)
 
     @property
     def hand_position(self) -> NDArray[np.float64]:

@@ -40,7 +40,7 @@ from stepopt.robot import Robot
 from stepopt.wholebody.collision import BodyCollisionModel, CollisionReport
 from stepopt.wholebody.config import WholeBodyConfig
 from stepopt.wholebody.term import BodyTerm, PostureCheck
-from stepopt.wholebody.terms import BodyBoxSeparation, HandTarget, SelfCollision, box_distance, com_margin
+from stepopt.wholebody.terms import box_distance, com_margin
 from stepopt.wholebody.terms import default_body_terms as _default_body_terms
 
 __all__ = ["PostureVerification", "box_distance", "full_configuration", "posture_check", "verify_posture"]
@@ -131,12 +131,10 @@ def verify_posture(robot: Robot, config: WholeBodyConfig, foot: FootSize, q_join
     v: list[str] = []
     for t in terms:
         v += t.verify(check)
-    hand = next((t for t in terms if isinstance(t, HandTarget)), None)
-    herr = hand.error(check) if hand is not None else float(np.linalg.norm(check.hand_position - check.target))
-    box_t = next((t for t in terms if isinstance(t, BodyBoxSeparation)), None)
-    dbox = float(box_t.distances(check).min(initial=np.inf)) if box_t is not None else float("inf")
-    self_t = next((t for t in terms if isinstance(t, SelfCollision)), None)
-    dself = float(self_t.distances(check).min(initial=np.inf)) if self_t is not None else float("inf")
+    got = check.metrics
+    herr = got.get("hand_error", float(np.linalg.norm(check.hand_position - check.target)))
+    margin = got["com_margin"] if "com_margin" in got else com_margin(check)
+    dbox, dself = got.get("min_box_distance", float("inf")), got.get("min_self_distance", float("inf"))
     exact = None
     if collision is not None:
         cc = config.exact_collision
@@ -146,5 +144,5 @@ def verify_posture(robot: Robot, config: WholeBodyConfig, foot: FootSize, q_join
                      f"(< {cc.self_clearance * 1e3:.0f} mm)")
         for p in exact.box_contacts(cc.box_clearance):
             v.append(f"link shape {p.a} is {p.distance * 1e3:.1f} mm from {p.b} (< {cc.box_clearance * 1e3:.0f} mm)")
-    return PostureVerification(not v, v, check.hand_position.copy(), check.com, herr, com_margin(check), dbox, dself,
-                               check.q, exact)
+    return PostureVerification(not v, v, check.hand_position.copy(), check.com, herr, margin, dbox, dself, check.q,
+                               exact)

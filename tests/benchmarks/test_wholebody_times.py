@@ -1,8 +1,8 @@
 """Solve times of the whole-body planner (pytest-benchmark), small for CI.
 
 Reported, not asserted as absolute limits. Asserted: every replan is warm and verified (URDF
-collision shapes included), and in the same run a warm replan takes fewer IPOPT iterations and
-less time than cold IPOPT on the same problem. Full protocol: ``stepopt bench wholebody``
+collision shapes included), and in the same run a warm replan (the real-time SQP) takes fewer
+iterations and less time than cold IPOPT on the same problem from the same point. Full protocol: ``stepopt bench wholebody``
 (docs/wholebody.md).
 """
 
@@ -47,7 +47,10 @@ def test_wholebody_warm_replan(benchmark) -> None:
     for g in goals:
         planner.warm_start = warm0
         planner.plan(g)
-        c = planner.resolve_last_cold()
+        att = planner.last_attempt
+        assert att is not None
+        solver, _built = att.solvers.ipopt(att.body.reference)
+        c = solver.solve(att.packed, att.x0)
         cold_ms.append(c.solve_ms)
         cold_it.append(c.iterations)
     solve = [p.stats.solve_ms for p in plans]

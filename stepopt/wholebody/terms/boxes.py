@@ -99,11 +99,21 @@ class BodyBoxSeparation(BodyTerm):
 
     def distances(self, check: PostureCheck) -> NDArray[np.float64]:
         """Exact distances (boxes × spheres) [m] of the spheres to every box of the scene."""
-        radius = dict(self.spheres)
-        return np.array([[box_distance(check.centres[n], o) - radius[n] for n, _r in self.spheres]
-                         for o in check.boxes]).reshape(len(check.boxes), len(self.spheres))
+        if not check.boxes or not self.spheres:
+            return np.zeros((len(check.boxes), len(self.spheres)))
+        S = np.array([check.centres[n] for n, _r in self.spheres])  # spheres × 3
+        r = np.array([r for _n, r in self.spheres])
+        B = np.array([[o.x, o.y, o.z, 0.5 * o.sx, 0.5 * o.sy, 0.5 * o.sz, o.yaw] for o in check.boxes])
+        c, s = np.cos(B[:, 6])[:, None], np.sin(B[:, 6])[:, None]
+        d = S[None, :, :] - B[:, None, :3]
+        local = np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1], d[..., 2]], axis=-1)
+        out = np.abs(local) - B[:, None, 3:6]
+        inside = np.all(out <= 0.0, axis=-1)
+        dist = np.where(inside, out.max(axis=-1), np.linalg.norm(np.maximum(out, 0.0), axis=-1))
+        return dist - r[None, :]
 
     def verify(self, check: PostureCheck) -> list[str]:
         d = self.distances(check)
+        check.metrics["min_box_distance"] = float(d.min(initial=np.inf))
         return [f"body sphere {self.spheres[j][0]} is {d[k, j] * 1e3:.1f} mm from box {k} "
                 f"(< {self.margin * 1e3:.0f} mm)" for k, j in zip(*np.nonzero(d < self.margin - TOL), strict=True)]

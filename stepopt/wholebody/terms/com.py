@@ -53,7 +53,7 @@ class ComInSupport(BodyTerm):
     level = 2
     cost_level = "lowest"  # the cost only regularises λ: it belongs with the posture, not with the balance
 
-    def __init__(self, margin: float, segment_weight: float = 1e-6) -> None:
+    def __init__(self, margin: float, segment_weight: float = 1e-4) -> None:
         self.margin = margin
         self.segment_weight = segment_weight
 
@@ -93,7 +93,7 @@ class ComInSupport(BodyTerm):
         z[f.slices["com.lam"]] = 0.5
 
     def verify(self, check: PostureCheck) -> list[str]:
-        m = com_margin(check)
+        m = check.metrics["com_margin"] = com_margin(check)
         if m < self.margin - TOL:
             return [f"CoM projection {m * 1e3:.1f} mm inside the support polygon (< margin {self.margin * 1e3:.0f} mm)"]
         return []

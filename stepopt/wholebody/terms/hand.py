@@ -58,7 +58,7 @@ class HandTarget(BodyTerm):
         return float(np.linalg.norm(check.hand_position - np.asarray(check.target, dtype=float)))
 
     def verify(self, check: PostureCheck) -> list[str]:
-        err = self.error(check)
+        err = check.metrics["hand_error"] = self.error(check)
         if err > self.tolerance:
             return [f"gripper {err * 1e3:.1f} mm from the target (> {self.tolerance * 1e3:.1f} mm)"]
         return []

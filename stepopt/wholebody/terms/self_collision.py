@@ -64,5 +64,6 @@ class SelfCollision(BodyTerm):
 
     def verify(self, check: PostureCheck) -> list[str]:
         d = self.distances(check)
+        check.metrics["min_self_distance"] = float(d.min(initial=np.inf))
         return [f"self-collision: spheres {self.pairs[i][0][0]} and {self.pairs[i][1][0]} are {d[i] * 1e3:.1f} mm apart"
                 for i in np.nonzero(d < self.margin - TOL)[0]]
