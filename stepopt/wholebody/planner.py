@@ -364,7 +364,7 @@ class WholeBodyPlanner:
         z = x[solvers.layout.z_slice()]
         att.posture = verify_posture(self.robot, cfg, f.foot, z[self.body_layout.slices["qj"]], b.reference,
                                      ground[f.n - 1], ground[f.n], b.hand, b.target, list(req.boxes),
-                                     self.collision, self._data, self.body_terms)
+                                     self.collision, self._data, self.body_terms, self._selected_pairs)
         return att
 
     def _level_solvers(self, solvers: WholeBodySolvers, reference: Side, call: _Call) -> list[IpoptSolver]:
@@ -388,7 +388,9 @@ class WholeBodyPlanner:
         cfg = self.config
         f0 = w.formulation
         N = f0.cap.steps
-        P = shifted(f0.poses_of(w.x)[: w.n], req.target - w.target)
+        P = f0.poses_of(w.x)[: w.n]
+        if cfg.warm_shift:
+            P = shifted(P, req.target - w.target)
         z0 = w.x[6 * N:]
         last: WholeBodyAttempt | None = None
         for n in range(w.n, min(w.n + 3, N + 1)):
@@ -501,7 +503,7 @@ class WholeBodyPlanner:
             posture_check={"hand_error": pv.hand_error, "com_margin": pv.com_margin,
                            "min_box_distance": _fin(pv.min_box_distance),
                            "min_self_distance": _fin(pv.min_self_distance),
-                           **_exact_json(pv, self._selected_pairs)},
+                           **_exact_json(pv)},
         )
         feet = next((t for t in self.step_terms if isinstance(t, FeetSeparation)), None)
         obstacles = next((t for t in self.step_terms if isinstance(t, ObstacleSeparation)), None)
@@ -531,17 +533,15 @@ def _slot_miss(f: Formulation, steps: Sequence[Footstep], terms: Sequence[Term])
     return any(k not in f.slot_obstacle[i] for i, k in zip(*np.nonzero(bad), strict=True))
 
 
-def _exact_json(pv: PostureVerification, selected: frozenset[tuple[str, str]]) -> dict:
+def _exact_json(pv: PostureVerification) -> dict:
     """The exact (URDF shapes) distances of a verified posture, for the plan JSON [m]:
     all checked self pairs, the pairs of the NLP's selected sphere pairs, the boxes."""
-    if pv.exact is None:
+    s = pv.exact
+    if s is None:
         return {}
-    closest = min(pv.exact.self_pairs, key=lambda p: p.distance, default=None)
-    sel = [p.distance for p in pv.exact.self_pairs if (p.a, p.b) in selected]
-    return {"exact_min_self_distance": _fin(pv.exact.min_self),
-            "exact_min_selected_self_distance": _fin(min(sel, default=float("inf"))),
-            "exact_closest_self_pair": None if closest is None else [closest.a, closest.b],
-            "exact_min_box_distance": _fin(pv.exact.min_box)}
+    return {"exact_min_self_distance": _fin(s.min_self), "exact_min_selected_self_distance": _fin(s.min_selected),
+            "exact_closest_self_pair": None if s.closest_self is None else list(s.closest_self),
+            "exact_min_box_distance": _fin(s.min_box)}
 
 
 def _fin(v: float) -> float | None:

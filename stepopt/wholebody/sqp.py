@@ -305,7 +305,7 @@ class WholeBodySqp(SqpSolver):
                         status = "line_search_failed"
                         break
                     continue
-                radius = max(alpha * dq, o.min_radius)
+                radius = max(max(alpha, 0.25) * dq, o.min_radius)  # the model held over a quarter of the step at least
             elif float(np.max(np.abs(d), initial=0.0)) >= 0.9 * radius:
                 radius = min(2.0 * radius, o.trust_radius)
             if self.trace is not None:

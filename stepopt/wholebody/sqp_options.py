@@ -16,7 +16,7 @@ class WholeBodySqpOptions(SqpOptions):
             fraction of the objective, ``-(cᵀd + ½ dᵀHd) ≤ tol_decrease · f`` (0: off).
     """
 
-    max_iter: int = 40
+    max_iter: int = 60
     tol_step: float = 1e-4
     exact_viol: float = 1e-3
     screen: float = 0.1

@@ -27,7 +27,7 @@ The footprints themselves are checked by the footstep terms (:meth:`stepopt.nlp.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,7 +37,7 @@ from stepopt.footsteps.step import Side
 from stepopt.geometry.footprint import FootSize
 from stepopt.geometry.obstacles import Box
 from stepopt.robot import Robot
-from stepopt.wholebody.collision import BodyCollisionModel, CollisionReport
+from stepopt.wholebody.collision import BodyCollisionModel, CollisionSummary
 from stepopt.wholebody.config import WholeBodyConfig
 from stepopt.wholebody.term import BodyTerm, PostureCheck
 from stepopt.wholebody.terms import box_distance, com_margin
@@ -59,7 +59,7 @@ class PostureVerification:
     min_box_distance: float = float("inf")
     min_self_distance: float = float("inf")
     q: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    exact: CollisionReport | None = None
+    exact: CollisionSummary | None = None
 
 
 def _base(robot: Robot, data: pin.Data, side_a: Side, pose_a: np.ndarray) -> pin.SE3:
@@ -118,13 +118,15 @@ def verify_posture(robot: Robot, config: WholeBodyConfig, foot: FootSize, q_join
                    side_a: Side, pose_a: np.ndarray, pose_b: np.ndarray, hand_side: Side,
                    target: np.ndarray, boxes: list[Box],
                    collision: BodyCollisionModel | None = None,
-                   data: pin.Data | None = None, terms: Sequence[BodyTerm] | None = None) -> PostureVerification:
+                   data: pin.Data | None = None, terms: Sequence[BodyTerm] | None = None,
+                   selected: Collection[tuple[str, str]] = ()) -> PostureVerification:
     """Check the final posture standing on footprints ``pose_a`` (foot ``side_a``) and ``pose_b``.
 
     Args:
         collision: The URDF's collision shapes; ``None`` skips the exact shape check.
         data: Scratch Pinocchio data of ``robot.model`` (default: a new one, about 0.3 ms).
         terms: The body terms whose exact checks run (default: the built-in ones of ``config``).
+        selected: Link-shape pairs whose smallest distance is reported apart (the NLP's sphere pairs').
     """
     terms = list(terms) if terms is not None else _default_body_terms(config, robot)
     check = posture_check(robot, config, foot, q_joints, side_a, pose_a, pose_b, hand_side, target, boxes, data)
@@ -138,11 +140,11 @@ def verify_posture(robot: Robot, config: WholeBodyConfig, foot: FootSize, q_join
     exact = None
     if collision is not None:
         cc = config.exact_collision
-        exact = collision.report(check.q, list(boxes))
-        for p in exact.self_contacts(cc.self_clearance):
+        exact = collision.summary(check.q, boxes, cc.self_clearance, cc.box_clearance, selected)
+        for p in exact.self_contacts:
             v.append(f"self-collision of the link shapes {p.a} and {p.b}: distance {p.distance * 1e3:.1f} mm "
                      f"(< {cc.self_clearance * 1e3:.0f} mm)")
-        for p in exact.box_contacts(cc.box_clearance):
+        for p in exact.box_contacts:
             v.append(f"link shape {p.a} is {p.distance * 1e3:.1f} mm from {p.b} (< {cc.box_clearance * 1e3:.0f} mm)")
     return PostureVerification(not v, v, check.hand_position.copy(), check.com, herr, margin, dbox, dself, check.q,
                                exact)
