@@ -2,8 +2,8 @@
 
 Reported, not asserted as absolute limits. Asserted: every replan is warm and verified (URDF
 collision shapes included), and in the same run a warm replan (the real-time SQP) takes fewer
-iterations and less time than cold IPOPT on the same problem from the same point. Full protocol: ``stepopt bench wholebody``
-(docs/wholebody.md).
+iterations and less time than cold IPOPT on the same problem from the same point. Full protocol:
+``stepopt bench wholebody`` (docs/wholebody.md).
 """
 
 from __future__ import annotations
