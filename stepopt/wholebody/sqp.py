@@ -64,6 +64,18 @@ class WholeBodyResult(SolveResult):
     qp_ms: float = 0.0
 
 
+def _condensed(Hp: NDArray[np.float64], grad: NDArray[np.float64], V: NDArray[np.int64], Fp: NDArray[np.int64],
+               M: NDArray[np.float64], mv: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The QP's Hessian and linear term in ``d_V`` with ``d_p = M d_V + mv`` substituted
+    (:meth:`SqpSolver._condensed`), from ``Hp``, the Hessian with rows and columns ordered ``(V, Fp)``."""
+    nV = V.size
+    Hvv, Hvp, Hpp = Hp[:nV, :nV], Hp[:nV, nV:], Hp[nV:, nV:]
+    HvpM = Hvp @ M
+    H = Hvv + HvpM + HvpM.T + M.T @ (Hpp @ M)
+    c = grad[V] + M.T @ grad[Fp] + (Hvp + M.T @ Hpp) @ mv
+    return 0.5 * (H + H.T), c
+
+
 @dataclass(frozen=True)
 class _Merit:
     """The ℓ1 merit ``φ = f + μ Σ viol`` at an iterate (``phi0``) and its directional derivative along the step."""
@@ -177,6 +189,7 @@ class WholeBodySqp(SqpSolver):
         R_all = np.nonzero(live)[0]  # the rows of the QP (before screening), and of the merit
         lo_R, hi_R = lbg[R_all], ubg[R_all]
         nV = V.size
+        order = np.concatenate([V, Fp])
 
         def project(xt: NDArray[np.float64]) -> NDArray[np.float64]:
             """The free poses back on the chain of the links: ``p_i = p_{i-1} ⊕ q_i``."""
@@ -190,6 +203,7 @@ class WholeBodySqp(SqpSolver):
 
         x = project(x.copy())
         e = evaluate(x, lam_g)
+        fx = e.f
         viol_R = _violation(e.g[R_all], lo_R, hi_R)
         if nV == 0:
             return x, lam_x, lam_g, e.f, "converged", 0, float(viol_R.max(initial=0.0))
@@ -211,22 +225,24 @@ class WholeBodySqp(SqpSolver):
                 sense[lam < -o.mult_floor] = _ACTIVE | _LOWER
             sense[nV:][eqR] = _EQ
             J = e.J
-            L = J[np.ix_(E, Fp)]
-            sol = -_solve_unit_lower(L, np.column_stack([e.g[E], J[np.ix_(E, V)]]), trans=0)
+            JE = J[np.ix_(E, order)]  # one gather each: columns (V, Fp)
+            L = JE[:, nV:]
+            sol = -_solve_unit_lower(L, np.column_stack([e.g[E], JE[:, :nV]]), trans=0)
             mv, M = sol[:, 0], sol[:, 1:]
-            JRp = J[np.ix_(R, Fp)]
-            A = J[np.ix_(R, V)] + JRp @ M
+            JR = J[np.ix_(R, order)]
+            JRp = JR[:, nV:]
+            A = JR[:, :nV] + JRp @ M
             shift = JRp @ mv
             xV = x[V]
             bl = np.concatenate([np.maximum(lbx[V] - xV, -radius), lbR - gR[near] - shift])
             bu = np.concatenate([np.minimum(ubx[V] - xV, radius), ubR - gR[near] - shift])
             if o.exact_hessian and float(viol_R.max(initial=0.0)) <= o.exact_viol:
-                H, c = self._condensed(e.H, e.grad, V, Fp, M, mv)
+                H, c = _condensed(e.H[np.ix_(order, order)], e.grad, V, Fp, M, mv)
                 model = "exact"
                 if not _positive_definite(H):
                     H, c, model = self._convexified(H, c, A, bl, bu, sense)
             else:
-                H, c = self._condensed(ev.gauss_newton(m, e), e.grad, V, Fp, M, mv)
+                H, c = _condensed(ev.gauss_newton(m, e)[np.ix_(order, order)], e.grad, V, Fp, M, mv)
                 model = "gauss-newton"
             d, lam_qp = self._qp(H, c, A, bu, bl, sense)
             if d is None and o.elastic:
@@ -242,7 +258,8 @@ class WholeBodySqp(SqpSolver):
             dx[Fp] = M @ d + mv
             lam_try = np.zeros(lbg.size)
             lam_try[R] = lam_qp[nV:]
-            r_p = e.grad[Fp] + (e.H @ dx)[Fp] + JRp.T @ lam_qp[nV:]
+            HFp = e.H[Fp]
+            r_p = e.grad[Fp] + HFp @ dx + JRp.T @ lam_qp[nV:]
             lam_try[E] = -_solve_unit_lower(L, r_p, trans=1)  # chain multipliers from stationarity
             step = float(np.max(np.abs(dx), initial=0.0))
             small = tol_decrease * max(e.f, 1e-12)
@@ -252,13 +269,9 @@ class WholeBodySqp(SqpSolver):
             merit = _Merit(e.f + mu * float(viol_R.sum()), float(e.grad @ dx) - mu * float(viol_R.sum()), mu)
             accepts = merit.accepts
 
+            # trial points are valued only (objective and rows); the derivatives come at the accepted one
             xt = project(x + dx)
-            trial: Evaluation | None = None
-            if final:
-                ft, gt = ev.values(m, xt, P)
-            else:
-                trial = evaluate(xt, lam_try)
-                ft, gt = trial.f, trial.g
+            ft, gt = ev.values(m, xt, P)
             if dropped.size:  # a screened-out row the step violates goes back in: the same QP again
                 bad = dropped[(gt[dropped] < lbg[dropped] - o.tol_viol) | (gt[dropped] > ubg[dropped] + o.tol_viol)]
                 if bad.size:
@@ -278,13 +291,13 @@ class WholeBodySqp(SqpSolver):
                     dx_s[V] = d_s
                     dx_s[Fp] = M @ d_s + mv
                     xs = project(x + dx_s)
-                    trial_s = evaluate(xs, lam_try)
-                    vs = _violation(trial_s.g[R_all], lo_R, hi_R)
-                    if accepts(trial_s.f, vs, 1.0):
-                        xt, trial, ft, gt, vt, dx, d, lam_qp = xs, trial_s, trial_s.f, trial_s.g, vs, dx_s, d_s, lam_s
+                    fs, gs = ev.values(m, xs, P)
+                    vs = _violation(gs[R_all], lo_R, hi_R)
+                    if accepts(fs, vs, 1.0):
+                        xt, ft, gt, vt, dx, d, lam_qp = xs, fs, gs, vs, dx_s, d_s, lam_s
                         lam_try = np.zeros(lbg.size)
                         lam_try[R] = lam_s[nV:]
-                        r_p = e.grad[Fp] + (e.H @ dx)[Fp] + JRp.T @ lam_s[nV:]
+                        r_p = e.grad[Fp] + HFp @ dx + JRp.T @ lam_s[nV:]
                         lam_try[E] = -_solve_unit_lower(L, r_p, trans=1)
                         model += "+soc"
             if o.line_search and not accepts(ft, vt, 1.0):
@@ -297,7 +310,6 @@ class WholeBodySqp(SqpSolver):
                     if accepts(ft, vt, alpha):
                         accepted = True
                         break
-                trial = None
                 dq = float(np.max(np.abs(d), initial=0.0))
                 if not accepted:  # no descent along d: a smaller trust region, the same point again
                     radius = 0.25 * min(radius, dq)
@@ -310,7 +322,7 @@ class WholeBodySqp(SqpSolver):
                 radius = min(2.0 * radius, o.trust_radius)
             if self.trace is not None:
                 self.trace.append(Iteration(it, step, alpha, ft, float(vt.max(initial=0.0)), int(R.size), model))
-            x = xt
+            x, fx = xt, ft
             lam_g = lam_try if alpha == 1.0 else (1 - alpha) * lam_g + alpha * lam_try
             lam_xV = lam_qp[:nV]
             viol_R = vt
@@ -321,11 +333,10 @@ class WholeBodySqp(SqpSolver):
             if deadline is not None and time.perf_counter() > deadline:
                 status = "deadline"
                 break
-            e = trial if trial is not None else evaluate(x, lam_g)
+            e = evaluate(x, lam_g)
         lam_x = np.zeros(x.size)
         lam_x[V] = lam_xV
-        f = e.f if status != "converged" else float(ev.values(m, x, P)[0])
-        return x, lam_x, lam_g, f, status, it, float(viol_R.max(initial=0.0))
+        return x, lam_x, lam_g, fx, status, it, float(viol_R.max(initial=0.0))
 
     def _convexified(self, H: NDArray[np.float64], c: NDArray[np.float64], A: NDArray[np.float64],  # type: ignore[override]
                      bl: NDArray[np.float64], bu: NDArray[np.float64], sense: NDArray[np.int32]
