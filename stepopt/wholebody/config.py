@@ -191,7 +191,7 @@ class WholeBodyConfig:
     solver: Literal["auto", "sqp", "ipopt"] = "auto"
     sqp: WholeBodySqpOptions = field(default_factory=WholeBodySqpOptions)
     capacity: BodyCapacity = field(default_factory=BodyCapacity)
-    timeout_ms: float = 60.0
+    timeout_ms: float = 100.0
     cold_timeout_ms: float = 10000.0
     ipopt_max_iter: int = 400
     warm_mu_strategy: Literal["adaptive", "monotone"] = "adaptive"

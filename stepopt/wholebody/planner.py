@@ -402,7 +402,7 @@ class WholeBodyPlanner:
                     return last
                 call.tries.append(("warm" if duals else "warm-primal") + (f" {n} steps" if n != w.n else ""))
                 att = self._solve(req, f, b, x0, call, w.lam_x if duals else None, w.lam_g if duals else None,
-                                  "sqp" if cfg.warm_solver == "sqp" else "ipopt-warm", 0.5 if duals else 1.0)
+                                  "sqp" if cfg.warm_solver == "sqp" else "ipopt-warm", 0.7 if duals else 1.0)
                 att.result.warm = True
                 last = att
                 if att.verified:
