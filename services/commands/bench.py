@@ -44,16 +44,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     wb = benches.add_parser(
         "wholebody", help="warm whole-body replanning (footsteps and posture) when the hand target moves by d",
         description="Whole-body replanning: random grasps 1 to 3 m away, the target moved by d, each replan "
-                    "warm and timed whole, beside cold-start IPOPT; then cold plans of a 2 m walk-and-grasp. "
-                    "See docs/wholebody.md.",
+                    "warm (the real-time SQP) and timed whole, beside cold-start IPOPT on a sample; then cold "
+                    "plans of a 2 m walk-and-grasp. See docs/wholebody.md.",
         epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra="example:\n  stepopt bench wholebody --tests 20"))
     _common(wb)
     wb.add_argument("--compile", choices=("off", "sync"), default="sync",
-                    help="compile the NLP derivatives to C before the timed replans (sync, needs gcc) or not (off)")
+                    help="compile the NLP's step and body blocks to C before the timed replans (sync, needs gcc; "
+                         "cached on disk, about a minute the first time) or not (off)")
     wb.add_argument("--walk-repeats", type=int, default=10, metavar="N",
                     help="cold plans of the walk-and-grasp scene after the first (default 10)")
     wb.add_argument("--timing-samples", type=int, default=20, metavar="N",
-                    help="warm replans per row re-solved with IPOPT's timing statistics (default 20)")
+                    help="warm replans per row also solved by cold-start IPOPT, the baseline (default 20)")
     wb.set_defaults(func=run_wholebody)
 
 

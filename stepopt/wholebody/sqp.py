@@ -264,7 +264,8 @@ class WholeBodySqp(SqpSolver):
             step = float(np.max(np.abs(dx), initial=0.0))
             small = tol_decrease * max(e.f, 1e-12)
             feasible = float(viol_R.max(initial=0.0)) <= o.tol_viol
-            final = step <= o.tol_step or (feasible and -(float(c @ d) + 0.5 * float(d @ (H @ d))) <= small)
+            predicted = -(float(c @ d) + 0.5 * float(d @ (H @ d)))  # the QP model's decrease of f
+            final = step <= o.tol_step or (feasible and predicted <= small)
             mu = max(mu, 1.1 * float(np.max(np.abs(lam_qp[nV:]), initial=0.0)) + 1e-3)
             merit = _Merit(e.f + mu * float(viol_R.sum()), float(e.grad @ dx) - mu * float(viol_R.sum()), mu)
             accepts = merit.accepts
@@ -326,7 +327,10 @@ class WholeBodySqp(SqpSolver):
             lam_g = lam_try if alpha == 1.0 else (1 - alpha) * lam_g + alpha * lam_try
             lam_xV = lam_qp[:nV]
             viol_R = vt
-            stalled = feasible and float(vt.max(initial=0.0)) <= o.tol_viol and abs(ft - e.f) <= small
+            # stalled: the step changed nothing and the model expected little (a flat valley the model sees as
+            # steep is no stall: stopping there left base plans that later replans crawled down)
+            stalled = feasible and float(vt.max(initial=0.0)) <= o.tol_viol and abs(ft - e.f) <= small \
+                and predicted <= 10.0 * small
             if (final and alpha == 1.0) or stalled:
                 status = "converged"
                 break
