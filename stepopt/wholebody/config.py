@@ -9,6 +9,7 @@ from typing import Any, Literal
 
 from stepopt.config import from_dict, from_toml
 from stepopt.planner.config import PlannerConfig
+from stepopt.wholebody.sqp_options import WholeBodySqpOptions
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,10 @@ class WholeBodyWeights:
     hand: float = 100.0
     posture: float = 1e-2
     step: float = 1e-2
+    segment: float = 1e-4
+    """Weight of ``(λ - 1/2)²``, the CoM segment parameter's: it makes the solvers' model of ``λ`` definite (at
+    1e-6 the real-time SQP spent its first iterations moving ``λ`` by the trust radius), and biases nothing
+    that matters (moving ``λ`` from 0.9 to 0.5 costs 1.6e-5, less than moving the CoM by a centimetre)."""
 
 
 @dataclass(frozen=True)
@@ -88,6 +93,22 @@ class BodyMargins:
     com: float = 0.02
     box: float = 0.02
     self: float = 0.01
+
+
+@dataclass(frozen=True)
+class BodyCapacity:
+    """Structure of the prebuilt whole-body NLP's body part (beside the footstep capacity classes).
+
+    Attributes:
+        boxes: Box slots: the boxes nearest to the target are kept away from the body spheres
+            (every box of the scene is still checked exactly).
+    """
+
+    boxes: int = 2
+
+    def __post_init__(self) -> None:
+        if self.boxes < 0:
+            raise ValueError(f"body capacity {self}: boxes must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -125,8 +146,14 @@ class WholeBodyConfig:
         stance_reach: Initial guess: target this far ahead of the final stance midpoint [m].
         max_extra_steps: Step-count search: at most this many steps above the estimate.
         robot_config: Robot config TOML (``None``: the bundled HRP-2-class model).
-        warm_solver: Solver of warm replans: ``"ipopt"`` (warm-start options, primal and dual
-            start) or ``"sqp"`` (qrqp, exact Hessian: it diverges on the nonconvex FK, kept for study).
+        warm_solver: Solver of warm replans: ``"sqp"`` (the real-time SQP, :mod:`stepopt.nlp.gnsqp`, on
+            the compiled step and body blocks) or ``"ipopt"`` (warm-start options, primal and dual start).
+        solver: Solver of cold plans: ``"auto"`` (the SQP; the step-count search again with IPOPT
+            when the SQP verified nothing), ``"sqp"`` or ``"ipopt"``.
+        sqp: Options of the real-time SQP (tolerances, iterations, trust region).
+        capacity: Box slots of the body part.
+        timeout_ms: Time budget of a warm replan [ms]: past it the replan falls back to a cold plan.
+        cold_timeout_ms: Time budget of a cold plan [ms] (:class:`~stepopt.errors.PlanningTimeout`).
         ipopt_max_iter: IPOPT iteration limit of cold solves.
         warm_mu_strategy: Barrier update of warm IPOPT replans: ``"adaptive"`` (Mehrotra
             probing-free quality function: about 3x fewer iterations than ``"monotone"`` on small
@@ -160,7 +187,12 @@ class WholeBodyConfig:
     stance_reach: float = 0.38
     max_extra_steps: int = 4
     robot_config: str | None = None
-    warm_solver: Literal["sqp", "ipopt"] = "ipopt"
+    warm_solver: Literal["sqp", "ipopt"] = "sqp"
+    solver: Literal["auto", "sqp", "ipopt"] = "auto"
+    sqp: WholeBodySqpOptions = field(default_factory=WholeBodySqpOptions)
+    capacity: BodyCapacity = field(default_factory=BodyCapacity)
+    timeout_ms: float = 100.0
+    cold_timeout_ms: float = 10000.0
     ipopt_max_iter: int = 400
     warm_mu_strategy: Literal["adaptive", "monotone"] = "adaptive"
     warm_mu_init: float = 1e-5
