@@ -15,7 +15,7 @@ from typing import Any
 
 from services.commands.common import CONFIG_HELP, add_robot_option, load_robot_option, planning_configs
 from services.commands.output import CommandError, Exit, add_output_options, emit, epilog, writable
-from services.commands.progress import LogToProgress, Progress
+from services.commands.progress import Progress
 
 SMALL_SAMPLE = 100
 """Below this many tests per row, the summary warns that fallbacks dominate."""
@@ -227,7 +227,7 @@ def run_table1(args: argparse.Namespace) -> int:
         progress.line(line)
 
     progress.line(f"{args.tests} tests per row, 6 rows; building the first plans (NLP, compile={config.compile})")
-    with LogToProgress(progress, "").attached("stepopt.planner.compiled"), progress.phase("running", heartbeat=10.0):
+    with progress.phase("running", heartbeat=10.0):
         result = bench(tests=args.tests, seed=args.seed, progress=on_progress, config=config, foot=foot)
     counts = fallback_counts(result)
     text = [format_table(result), "cold fallbacks / failed replans per row: " + ", ".join(
@@ -259,7 +259,7 @@ def run_wholebody(args: argparse.Namespace) -> int:
     bench_cfg = BenchConfig(tests=args.tests, seed=args.seed, compile=args.compile,
                             timing_samples=max(args.timing_samples, 0), walk_repeats=max(args.walk_repeats, 0))
     progress.line(f"{args.tests} base grasps, 6 distances each (compile={args.compile}); progress every 10 grasps")
-    with LogToProgress(progress, "").attached("stepopt.planner.compiled"), progress.phase("running", heartbeat=10.0):
+    with progress.phase("running", heartbeat=10.0):
         result = run_wholebody_bench(bench_cfg, wb or WholeBodyConfig(), progress=progress.line)
     counts = [(r["d"], r["replans"], len(r["fallbacks"])) for r in result["rows"]]
     total = sum(c for _, _, c in counts)

@@ -12,7 +12,7 @@ import sys
 import threading
 import time
 from collections.abc import Iterator
-from typing import Any, TextIO
+from typing import TextIO
 
 
 class Progress:
@@ -97,35 +97,3 @@ class Progress:
             if thread is not None:
                 thread.join(1.0)
         self.line(f"{text}: done in {time.monotonic() - t0:.1f} s")
-
-
-class LogToProgress:
-    """A ``logging.Handler``-like sink: the INFO records of a logger as progress lines (e.g. compilation)."""
-
-    def __init__(self, progress: Progress, prefix: str) -> None:
-        import logging
-
-        self.progress = progress
-        self.prefix = prefix
-
-        class _Handler(logging.Handler):
-            def emit(inner, record: logging.LogRecord) -> None:
-                progress.line(f"{prefix}{record.getMessage()}")
-
-        self.handler = _Handler(level=logging.INFO)
-
-    @contextlib.contextmanager
-    def attached(self, logger_name: str) -> Iterator[Any]:
-        """Forward ``logger_name``'s INFO records while the block runs."""
-        import logging
-
-        logger = logging.getLogger(logger_name)
-        old = logger.level
-        logger.addHandler(self.handler)
-        if logger.getEffectiveLevel() > logging.INFO:
-            logger.setLevel(logging.INFO)
-        try:
-            yield logger
-        finally:
-            logger.removeHandler(self.handler)
-            logger.setLevel(old)
