@@ -59,7 +59,8 @@ class SimulateRecording:
         params: What the walk recording keeps.
         urdf: The robot's URDF, attached to the file as ``robot.urdf`` when given.
         cameras: Also record the head cameras and what perception sees, at this rate [Hz]
-            (:class:`stepopt.record.perception.CameraRecording`; the loop is still told the truth).
+            (:class:`stepopt.record.perception.CameraRecording`: images and windows; the estimates are the
+            closed loop's own when it perceives, the recording's pipeline's when it is told the truth).
 
     Attributes:
         recorder: The open recorder (inside the ``with`` block).

@@ -1,5 +1,5 @@
 """The whole recorded ``sim_bar_moved`` walk (about 26 s simulated, the planner service in a child process, the
-head cameras recorded) passes the session check: every message validates against its schema, CRCs and summary
+bar seen by the head cameras as in every default run, the images recorded) passes the session check: every message validates against its schema, CRCs and summary
 are there, exactly one reply per request id; every topic the Foxglove layout names is in it; it replays to
 exit 0 and draws every figure of the report."""
 
@@ -44,7 +44,8 @@ def test_the_recorded_walk_passes_the_session_check(walk: tuple[Path, dict]) -> 
     report = check_session(path)
     assert report.ok, str(report)
     assert report.complete and not report.warnings  # summary, CRCs, nothing dropped
-    assert summary["steps_executed"] == 23 and not summary["fell"] and summary["sim_time_s"] > 25.0
+    assert summary["steps_executed"] == summary["steps_planned"] >= 23 and not summary["fell"]
+    assert summary["sim_time_s"] > 25.0
     rec = summary["recording"]
     assert rec["dropped"] == 0 and rec["messages"] == report.messages and rec["merged_from_planner"] > 0
     assert report.counts[T.ROBOT_STATE.name] >= 100 * 25  # 100 Hz over the whole walk
@@ -55,10 +56,11 @@ def test_exactly_one_reply_per_request_id(walk: tuple[Path, dict]) -> None:
     requests = Counter(m.data["request_id"] for m in session.messages(T.PLAN_REQUEST.name))
     replies = Counter(m.data["request_id"] for m in session.messages(T.PLAN_REPLY.name))
     assert requests == replies and set(requests.values()) == {1} and len(requests) >= 2
-    # the replan after the bar moved at 12 s comes after the move, with the steps lifted off by then committed
+    # the replan after the bar moved at 12 s comes after the move (once the cameras saw it: within 2 s at 5 Hz),
+    # with the steps lifted off by then committed
     replan = [m for m in session.messages(T.PLAN_REQUEST.name)][-1]
     moved = [m for m in session.messages(T.OBSTACLES.name)][-1]
-    assert replan.data["committed"] and abs(replan.log_time - moved.log_time) < 0.05e9
+    assert replan.data["committed"] and 0 < replan.log_time - moved.log_time < 2e9
 
 
 def test_every_topic_the_layout_names_is_in_the_session(walk: tuple[Path, dict]) -> None:
@@ -77,3 +79,14 @@ def test_the_recorded_walk_replays_and_draws_every_figure(walk: tuple[Path, dict
     assert [f.file for f in report.figures] == FIGURES and report.skipped == {}
     for name in FIGURES:
         assert matplotlib.image.imread(tmp_path / name)[..., :3].std() > 0.05, name
+
+
+def test_the_closed_loop_s_own_estimates_are_recorded(walk: tuple[Path, dict]) -> None:
+    """With perception closing the loop (the default), /stepopt/perception/objects holds the estimates the loop
+    got, one message per processed frame (not the recording's own pipeline: --record-cameras adds images only)."""
+    path, summary = walk
+    perception = summary["perception"]
+    assert perception is not None and perception["frames_processed"] > 20
+    report = check_session(path)
+    assert report.counts[T.PERCEIVED.name] == perception["frames_processed"]
+    assert report.counts[T.CAMERA_LEFT.name] >= 40  # 2 Hz over the walk

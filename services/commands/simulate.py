@@ -99,8 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
                            "control cycle); /tf at a quarter of it")
     view.add_argument("--record-cameras", type=float, metavar="HZ", default=None,
                       help="with --record: also the head cameras, the tracked windows and the bar or ball perception "
-                           "sees, HZ frames per simulated second (rendered in this process: 40-90 ms a frame; the "
-                           "loop is still told the truth)")
+                           "sees, HZ frames per simulated second (rendered in this process: 40-90 ms a frame); with "
+                           "--perception stereo the loop's own estimates are recorded without it")
     return p
 
 

@@ -5,7 +5,8 @@
 :mod:`stepopt.record.topics`: ``/stepopt/perception/objects`` and ``/stepopt/viz/perceived``
 (a seen bar as the scene's bar moved onto the perceived axis, a seen ball as its centre),
 ``/stepopt/camera/left|right/image`` (JPEG) and ``/stepopt/camera/left/annotations`` (the
-tracked windows). A closed perception loop records each result it gets with it.
+tracked windows). A closed perception loop records each result as it reaches the loop
+(:class:`~stepopt.record.simulation.WalkRecording` reads ``Simulation.perception_results``).
 
 :class:`CameraRecording` is an ``on_cycle`` callback that runs perception *for the record*
 in a simulation whose loop is told the ground truth (``stepopt simulate --record-cameras HZ``):
@@ -13,7 +14,8 @@ every ``1 / rate`` s of walk time it renders the head stereo pair in the plant's
 (:class:`~stepopt.sim.cameras.HeadStereoCamera`, TinyRenderer), takes the camera pose from
 the measured joints and the URDF's nominal mount, runs the perception pipeline on the
 scene's first bar and on the ball of a hand goal, and records it all. The loop is not told:
-what it shows is what perception would have seen. A frame costs 40-90 ms of the control
+what it shows is what perception would have seen; when the loop does perceive, only the
+images and windows are recorded from here (the estimates are the loop's own). A frame costs 40-90 ms of the control
 loop's thread (the rendering): at 2 Hz, about 10 % of the walk's wall time.
 """
 
@@ -71,7 +73,8 @@ def perceived_objects(result: PerceptionResult, obstacles: tuple[Obstacle, ...])
 
 def perception_messages(recorder: Recorder, t_ns: int, result: PerceptionResult, obstacles: tuple[Obstacle, ...],
                         images: StereoImages | None = None, frames: tuple[str, str] = ("head_cam_left",
-                                                                                      "head_cam_right")) -> None:
+                                                                                      "head_cam_right"),
+                        estimates: bool = True) -> None:
     """Record one perception result (and its images) on the perception topics at ``t_ns``.
 
     Args:
@@ -81,10 +84,13 @@ def perception_messages(recorder: Recorder, t_ns: int, result: PerceptionResult,
         obstacles: The scene's obstacles as the robot knows them (the bar's length and radius).
         images: The rectified stereo pair the result came from (RGB), to record as JPEG.
         frames: Frame ids of the left and right cameras.
+        estimates: Also the estimates (``False``: the images and windows only, when the closed loop's own
+            perception records its estimates).
     """
-    objects = perceived_objects(result, obstacles)
-    recorder.log(T.PERCEIVED, perceived_objects_message(t_ns, result.stamp, objects), t_ns)
-    recorder.log(T.PERCEIVED_VIZ, perceived_scene(t_ns, objects), t_ns)
+    if estimates:
+        objects = perceived_objects(result, obstacles)
+        recorder.log(T.PERCEIVED, perceived_objects_message(t_ns, result.stamp, objects), t_ns)
+        recorder.log(T.PERCEIVED_VIZ, perceived_scene(t_ns, objects), t_ns)
     if images is not None:
         recorder.log(T.CAMERA_LEFT, compressed_image(t_ns, images.left, frames[0], quality=JPEG_QUALITY), t_ns)
         recorder.log(T.CAMERA_RIGHT, compressed_image(t_ns, images.right, frames[1], quality=JPEG_QUALITY), t_ns)
@@ -155,6 +161,6 @@ class CameraRecording:
         images = self._camera.render(obs.t).images
         result = self._perception.process(images, self._pose.camera_pose(obs.q))
         perception_messages(self.recorder, self.time_ns(obs.t), result, tuple(sim.loop.scene.obstacles), images,
-                            self._frames)
+                            self._frames, estimates=sim.perception is None)  # else the loop's own are recorded
         self.frames += 1
         self.seconds += time.perf_counter() - c0

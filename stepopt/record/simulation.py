@@ -48,6 +48,7 @@ from stepopt.record.convert.obstacles import obstacles_scene
 from stepopt.record.convert.robot import frame_names, frame_transforms, link_frames, robot_links_scene
 from stepopt.record.convert.state import executed_step_message, robot_state_from_measurement
 from stepopt.record.errors import RecordingError
+from stepopt.record.perception import perception_messages
 from stepopt.record.writer import Recorder
 
 ZMP_SUBDIVISIONS = 4
@@ -198,6 +199,8 @@ class WalkRecording:
             rec.log(T.TF, frame_transforms(t_ns, self._model, self._data, self._frames, self._frame_names), t_ns)
         if p.com_zmp_period > 0.0 and rec.due(self._com_zmp, t_ns):
             rec.log(T.COM_ZMP, com_zmp_scene(measured_balance_entity(t_ns, obs.com, obs.zmp, obs.support)), t_ns)
+        for result in sim.perception_results:  # the closed loop's own estimates, as they reached the loop
+            perception_messages(rec, t_ns, result, tuple(loop.scene.obstacles))
         if loop.pg is not None:
             self._land(loop.pg.schedule, obs)
 

@@ -45,6 +45,7 @@ from stepopt.geometry.obstacles import Bar
 from stepopt.loop import LoopConfig, Observation, PlanSource, Summary, WalkingLoop
 from stepopt.loop.events import Event, EventScript, apply_event
 from stepopt.loop.perceived import ObjectTruth, PerceivedScene, PerceptionRecorder
+from stepopt.perception.pipeline import PerceptionResult
 from stepopt.robot import Robot, load_robot
 from stepopt.scene import HandGoal, Scene
 from stepopt.sim.perception_link import FrameRequest, InProcessStereo, PerceptionLink, StereoConfig, world_truth
@@ -123,6 +124,8 @@ class Simulation:
         self.perception: PerceptionLink | None = None
         self.perceived: PerceivedScene | None = None
         self.perception_recorder: PerceptionRecorder | None = None
+        self.perception_results: list[PerceptionResult] = []
+        """The perception results that arrived in the last cycle (oldest first), for ``on_cycle`` (a recording)."""
         try:
             self.loop = WalkingLoop(self.robot, scene, plans, loop_config)
             self._substeps = self.plant.substeps(self.dt)
@@ -201,7 +204,8 @@ class Simulation:
         """Results that arrived → the loop's scene (bar, ball) and the summary's figures."""
         assert self.perception is not None and self.perceived is not None and self.perception_recorder is not None
         now = time.perf_counter()
-        for result in self.perception.poll():
+        self.perception_results = self.perception.poll()
+        for result in self.perception_results:
             truth, asked = self._frames.pop(result.stamp, (None, None))
             k = self.perceived.bar_index
             known = self.loop.scene.obstacles[k] if k is not None else None  # the planner's when the frame came
