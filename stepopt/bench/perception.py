@@ -50,7 +50,7 @@ TABLE_HEIGHT = 0.75
 """[m] Top of the benchmark's table."""
 
 
-def scene_with(obstacles: Sequence[dict[str, Any]], ball: Sequence[float] | None = None) -> Scene:
+def scene_with(obstacles: Sequence[dict[str, Any]], ball: Sequence[float] | NDArray[np.float64] | None = None) -> Scene:
     """A scene starting at the origin with ``obstacles`` (JSON dicts) and, if given, a ball (hand goal) at ``ball``."""
     goal: dict[str, Any] = ({"hand": [float(v) for v in ball], "side": "right"} if ball is not None
                             else {"x": 0.5, "y": 0.0, "theta": 0.0})
@@ -159,6 +159,7 @@ def bench_bar(robot: Robot, distances: Sequence[float] = (1.0, 1.5, 2.0, 3.0), c
             row: dict[str, Any] = {"distance_m": D, "lateral_m": lateral, "yaw_deg": yaw_deg,
                                    "status": est.status.value if est else "none"}
             if est is not None and est.point is not None and est.yaw is not None:
+                assert est.height is not None  # fitted with the point and the yaw
                 off, dyaw = bar_errors(est.point, est.yaw, bar)
                 row.update({"offset_error_mm": 1e3 * off, "yaw_error_deg": math.degrees(dyaw),
                             "height_error_mm": 1e3 * (float(est.height) - radius),
@@ -235,7 +236,9 @@ def bench_pipeline_time(robot: Robot, frames: int = 120, camera: CameraParams | 
                      bar=BarTarget(ColourModel.from_rgb(BAR_RGBA), 0.03))
     ball = view.world.ball_position()
     assert ball is not None
-    totals, cpu, stages = [], [], {k: [] for k in ("track", "stereo", "points", "filter", "fit")}
+    totals: list[float] = []
+    cpu: list[float] = []
+    stages: dict[str, list[float]] = {k: [] for k in ("track", "stereo", "points", "filter", "fit")}
     seen = {"ball": 0, "bar": 0}
     for k in range(frames):
         s = 1.6 * k / max(frames - 1, 1)  # the robot walks 1.6 m towards the bar
@@ -357,7 +360,7 @@ def bench_calibration(robot: Robot, seeds: Sequence[int] = (0, 1, 2), poses: Seq
 
 def bench_degenerate(robot: Robot, seeds: Sequence[int] = (0, 1, 2)) -> list[dict[str, Any]]:
     """A ±5° pose set must raise (OpenCV's Tsai would return the identity)."""
-    rows = []
+    rows: list[dict[str, Any]] = []
     for seed in seeds:
         p = CalibrationRunParams(poses=15, seed=seed, rotation_range=math.radians(5.0), position_jitter=0.02,
                                  neck_yaw=(-0.25, -0.25), neck_pitch=(0.5, 0.5))

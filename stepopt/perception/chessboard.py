@@ -18,6 +18,7 @@ gives ``T_cam_board``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import cv2
 import numpy as np
@@ -112,7 +113,8 @@ def _grey(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
                               f"got {getattr(image, 'shape', None)} {getattr(image, 'dtype', type(image).__name__)}")
     if image.size == 0:
         raise PerceptionError("chessboard image is empty")
-    return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    # cvtColor keeps uint8; OpenCV's stubs type its result as MatLike.
+    return image if image.ndim == 2 else cast(NDArray[np.uint8], cv2.cvtColor(image, cv2.COLOR_RGB2GRAY))
 
 
 def find_corners(image: NDArray[np.uint8], board: ChessboardSpec,

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
 
@@ -253,7 +253,7 @@ def calibrate_hand_eye(samples: Sequence[HandEyeSample], params: HandEyeParams =
 
 
 def extrinsic_of(result: HandEyeResult, head_frame: str, camera_frame: str,
-                 extra: dict[str, object] | None = None) -> Extrinsic:
+                 extra: Mapping[str, object] | None = None) -> Extrinsic:
     """The calibrated :class:`~stepopt.perception.extrinsic.Extrinsic` of a result.
 
     Its uncertainty is the larger of the ``AX = XB`` residual and the board's spread on the hand, for the

@@ -287,9 +287,9 @@ class Perception:
             else:
                 est = self._measure(name, tr, disparity, T_world_cam, stamp, timings)
             if name == "ball":
-                ball_est = est  # type: ignore[assignment]
+                ball_est = est
             else:
-                bar_est = est  # type: ignore[assignment]
+                bar_est = est
         timings["total"] = 1e3 * (time.perf_counter() - t0)
         windows = {n: tr.window for n, tr in found.items() if tr.window is not None}
         return PerceptionResult(stamp, ball_est, bar_est, timings, windows)  # type: ignore[arg-type]

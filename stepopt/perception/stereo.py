@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import cv2
 import numpy as np
@@ -89,7 +90,7 @@ class StereoMatcher:
         self.params = params
         self.num_disparities = params.num_disparities(rig)
         bs = params.block_size
-        self._sgbm = cv2.StereoSGBM_create(minDisparity=0, numDisparities=self.num_disparities, blockSize=bs,
+        self._sgbm = cv2.StereoSGBM.create(minDisparity=0, numDisparities=self.num_disparities, blockSize=bs,
                                            P1=params.p1 * bs * bs, P2=params.p2 * bs * bs,
                                            disp12MaxDiff=params.disp12_max_diff, preFilterCap=params.pre_filter_cap,
                                            uniquenessRatio=params.uniqueness_ratio,
@@ -154,5 +155,6 @@ class StereoMatcher:
         if len(u) == 0:
             return np.zeros((0, 3)), np.zeros((0, 2))
         uvd = np.column_stack([u, v, disparity[v, u]]).astype(np.float64).reshape(-1, 1, 3)
-        P = cv2.perspectiveTransform(uvd, self.rig.Q).reshape(-1, 3)
+        # float64 in, float64 out; OpenCV's stubs type the result as MatLike.
+        P = cast(NDArray[np.float64], cv2.perspectiveTransform(uvd, self.rig.Q)).reshape(-1, 3)
         return P, np.column_stack([u, v]).astype(np.float64)

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
+from typing import cast
 
 import cv2
 import numpy as np
@@ -100,14 +101,16 @@ def to_hsv(rgb: NDArray[np.uint8]) -> NDArray[np.uint8]:
     """OpenCV HSV (hue 0-180) of an ``(H, W, 3)`` uint8 RGB image."""
     if not isinstance(rgb, np.ndarray) or rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise PerceptionError(f"tracking needs an (H, W, 3) uint8 RGB image, got {getattr(rgb, 'shape', None)}")
-    return cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+    # OpenCV's stubs type every returned image as MatLike (any dtype); cvtColor keeps uint8.
+    return cast(NDArray[np.uint8], cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV))
 
 
 def back_project(hsv: NDArray[np.uint8], colour: ColourModel,
                  histogram: NDArray[np.float32] | None = None) -> NDArray[np.uint8]:
     """Back-projection of ``colour`` on an HSV image: ``(H, W)`` uint8, 255 on the target's colour, else 0."""
     hist = colour.histogram() if histogram is None else histogram
-    bp = cv2.calcBackProject([hsv], [0, 1], hist, [0, HUE_RANGE, 0, 256], 1)
+    # MatLike in OpenCV's stubs; the back-projection of a uint8 image is uint8.
+    bp = cast(NDArray[np.uint8], cv2.calcBackProject([hsv], [0, 1], hist, [0, HUE_RANGE, 0, 256], 1))
     dark = hsv[:, :, 2] < colour.value_min
     bp[dark] = 0
     return bp
@@ -244,7 +247,7 @@ class CamShiftTracker:
                 seed = [min(ok, key=lambda k: float(np.hypot(*(centroids[k] - np.asarray(predicted)))))]
             else:
                 seed = [max(ok, key=lambda k: int(stats[k, cv2.CC_STAT_AREA]))]
-        members = self._complete(seed, stats)
+        members = self._complete(seed, cast(NDArray[np.int32], stats))  # int32 statistics; MatLike in the stubs
         is_member = np.zeros(n, dtype=bool)
         is_member[members] = True
         mask = is_member[labels]
