@@ -142,6 +142,7 @@ class StackOfTasks:
         qd = np.zeros(nv)
         Z = np.eye(nv)
         box = None
+        saturated: tuple[int, ...]
         if cfg.limits:
             box = self.limits.velocity_box(kin.q, dt, cfg)
             qd[6:] = np.clip(0.0, box[0], box[1])
@@ -204,7 +205,7 @@ class StackOfTasks:
         Zj = Z[6:]
         a = np.zeros(Z.shape[1])  # u(s) = a + s b for the current set of fixed joints
         b = svd.solve(r)
-        best = (-1.0, a, ())
+        best: tuple[float, np.ndarray, tuple[int, ...]] = (-1.0, a, ())
         locked: list[int] = []
         values: list[float] = []
         for _ in range(cfg.max_saturations + 1):

@@ -222,7 +222,7 @@ class WalkingController:
         dt = self.config.dt
         phase = getattr(sample.phase, "value", sample.phase)
         if phase in ("left", "right") and phase != self.support:
-            self._set_support(phase)
+            self._set_support("left" if phase == "left" else "right")
         self._set_targets(sample, dt)
         self.qd, self.reports = self.stack.solve(self.q, dt)
         self.q = self.stack.integrate(self.q, self.qd, dt)

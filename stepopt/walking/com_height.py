@@ -96,6 +96,7 @@ def build_com_height(schedule: Schedule, end_time: float) -> ComHeight:
         end_time: Time [s] of the final knot, when the ZMP reaches the final stance midpoint.
     """
     P = schedule.params
+    assert schedule.crossing is not None  # set by Schedule.__post_init__
     cross = [bool(c) for c in schedule.crossing]
     n = schedule.n
     knots: list[tuple[float, float]] = [(0.0, 0.0)]

@@ -30,6 +30,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from stepopt.footsteps.step import Side
 from stepopt.geometry.se2 import compose, inverse
 from stepopt.walking.errors import WalkingError
 from stepopt.walking.generator import WalkingSample
@@ -110,7 +111,7 @@ class FootholdCorrection:
         phase = getattr(sample.phase, "value", sample.phase)
         measured = {"left": np.asarray(left, float), "right": np.asarray(right, float)}
         if phase in (SupportPhase.LEFT.value, SupportPhase.RIGHT.value):
-            stance = phase
+            stance: Side = "left" if phase == SupportPhase.LEFT.value else "right"
             swing = "right" if stance == "left" else "left"
             f = sample.foot(stance)
             model = compose(self.foot_offsets[stance], np.array([f.position[0], f.position[1], f.yaw]))

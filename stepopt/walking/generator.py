@@ -270,6 +270,7 @@ class PatternGenerator:
         continues = bool(future) and nc < old.n and old.steps[nc].side == future[0].side
         last_td = float(old.touch_down[nc - 1]) if nc else 0.0
         in_ds = t > last_td  # the ZMP has left the support sole of the last step (or never stood on one)
+        assert old.crossing is not None  # set by Schedule.__post_init__
         cross = [bool(c) for c in old.crossing[:nc]]
         if future:
             horizon = t + P.preview_horizon

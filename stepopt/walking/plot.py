@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, overload
 
 import numpy as np
 
@@ -11,13 +11,22 @@ from stepopt.walking.batch import WalkTrajectory
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure, SubFigure
 
 SIDE_COLOURS = {"left": "tab:blue", "right": "tab:red"}
 
 
-def plot_walk(traj: WalkTrajectory, ax: Axes | None = None, sole: FootSize = FootSize()) -> Figure:
-    """Draw the walk from above on ``ax`` (a new Agg figure if ``None``) and return its figure.
+@overload
+def plot_walk(traj: WalkTrajectory, ax: None = None, sole: FootSize = FootSize()) -> Figure: ...
+
+
+@overload
+def plot_walk(traj: WalkTrajectory, ax: Axes, sole: FootSize = FootSize()) -> Figure | SubFigure: ...
+
+
+def plot_walk(traj: WalkTrajectory, ax: Axes | None = None, sole: FootSize = FootSize()) -> Figure | SubFigure:
+    """Draw the walk from above on ``ax`` (a new Agg figure if ``None``) and return its figure
+    (``ax.figure``: a subfigure for an axes placed in one).
 
     Start stance dashed, footprints filled and numbered, ZMP reference dashed,
     cart-table ZMP and CoM solid. Axes in [m], equal aspect.
@@ -25,6 +34,7 @@ def plot_walk(traj: WalkTrajectory, ax: Axes | None = None, sole: FootSize = Foo
     from matplotlib.figure import Figure
     from matplotlib.patches import Polygon
 
+    fig: Figure | SubFigure
     if ax is None:
         fig = Figure(figsize=(8, 6))
         ax = fig.add_subplot(1, 1, 1)

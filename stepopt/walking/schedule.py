@@ -67,16 +67,17 @@ class Schedule:
         if len(arcs) != len(self.steps):
             raise WalkingError(f"schedule: {len(self.steps)} steps but {len(arcs)} swing arcs")
         object.__setattr__(self, "arcs", arcs)
-        cr = self.crossing
-        if cr is None:
-            cr = [self.params.is_crossing(a) for a in arcs]
-        cr = np.asarray(cr, dtype=bool)
+        given = self.crossing
+        cr = np.asarray([self.params.is_crossing(a) for a in arcs] if given is None else given, dtype=bool)
         if lo.shape != (len(self.steps),) or cr.shape != lo.shape:
             raise WalkingError(f"schedule: {len(self.steps)} steps but {lo.size} lift-off times and "
                                f"{cr.size} crossing flags")
         object.__setattr__(self, "lift_off", lo)
         object.__setattr__(self, "crossing", cr)
         P = self.params
+        # Derived, not dataclass fields (no constructor argument, not in eq/repr): declared for the type checker.
+        self._single_support: np.ndarray
+        self._touch_down: np.ndarray
         ss = np.where(cr, P.crossing_single_support, P.single_support)
         object.__setattr__(self, "_single_support", ss)
         object.__setattr__(self, "_touch_down", lo + ss)

@@ -59,6 +59,7 @@ def _rolling_offsets(schedule: Schedule, i: int) -> tuple[np.ndarray, np.ndarray
     P = schedule.params
     f = schedule.steps[i]
     zero = np.zeros(2)
+    assert schedule.crossing is not None  # set by Schedule.__post_init__
     if not schedule.crossing[i]:
         return zero, zero
     d = f.xy - schedule.foot_before(i, f.side).xy
