@@ -117,7 +117,7 @@ class IpoptSolver:
         args = dict(x0=np.clip(x0, packed.lbx, packed.ubx), p=packed.P, lbx=packed.lbx, ubx=packed.ubx,
                     lbg=packed.lbg, ubg=packed.ubg)
         warm = lam_x0 is not None and lam_g0 is not None and self.options.get("warm_start_init_point") == "yes"
-        if warm:
+        if warm and lam_x0 is not None and lam_g0 is not None:  # (warm implies both; restated for mypy)
             args.update(lam_x0=lam_x0, lam_g0=lam_g0)
         with self._lock:
             S = self._solver()

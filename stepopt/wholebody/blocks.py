@@ -68,10 +68,11 @@ class _Buffered:
         self.buf, self.trigger = fn.buffer()
         self.ins = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
         self.outs = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        # numpy's stubs give ndarray its __buffer__ only for Python >= 3.12, so mypy (3.11) rejects memoryview(a).
         for i, a in enumerate(self.ins):
-            self.buf.set_arg(i, memoryview(a))
+            self.buf.set_arg(i, memoryview(a))  # type: ignore[arg-type]
         for i, a in enumerate(self.outs):
-            self.buf.set_res(i, memoryview(a))
+            self.buf.set_res(i, memoryview(a))  # type: ignore[arg-type]
 
     def __call__(self, *args: NDArray[np.float64]) -> list[NDArray[np.float64]]:
         for dst, src in zip(self.ins, args, strict=True):

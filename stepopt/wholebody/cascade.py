@@ -83,7 +83,7 @@ def cost_level_of(term: AnyTerm, lowest: int) -> int:
 def default_levels(step_terms: Sequence[Term], body_terms: Sequence[BodyTerm]) -> tuple[Level, ...]:
     """The terms by level (see the module docstring); empty levels are dropped."""
     names = {1: "hard", 2: "inequalities", 3: "hand", 4: "posture"}
-    terms = [*step_terms, *body_terms]
+    terms: list[AnyTerm] = [*step_terms, *body_terms]
     lowest = max([4, *(t.level for t in body_terms)])
     rows: dict[int, list[AnyTerm]] = {}
     costs: dict[int, list[AnyTerm]] = {}
@@ -222,7 +222,7 @@ def solve_cascade(problem: WholeBodySymbolic, levels: Sequence[Level], solvers: 
     slack: dict[int, float] = {}
     res: dict[int, NDArray[np.float64]] = {}
     for k, solver in zip(range(1, len(levels)), solvers, strict=True):
-        lp = solver.problem  # type: ignore[attr-defined]
+        lp = solver.problem
         assert isinstance(lp, LevelProblem) and lp.k == k
         g, r = (np.array(v).reshape(-1) for v in gr(x, packed.P))
         own = ix.rows[k]

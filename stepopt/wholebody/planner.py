@@ -226,7 +226,7 @@ class WholeBodyPlanner:
         if not self._kin:
             kin = CasadiKinematics(self.robot.model)
             for side in ("left", "right"):
-                self._kin[side] = sole_frame_kinematics(self.robot, kin, self.config, side)  # type: ignore[index]
+                self._kin[side] = sole_frame_kinematics(self.robot, kin, self.config, side)
         return self._kin
 
     def prepare(self, progress: Callable[[str], None] | None = None, ipopt: bool = False) -> int:
@@ -358,8 +358,8 @@ class WholeBodyPlanner:
                                cascade=cascade)
         if not att.success:
             return att
-        for t in self.step_terms:
-            att.violations += t.verify(f, steps)
+        for term in self.step_terms:
+            att.violations += term.verify(f, steps)
         ground = np.vstack([f.support, f.poses_of(x)[: f.n]])
         z = x[solvers.layout.z_slice()]
         att.posture = verify_posture(self.robot, cfg, f.foot, z[self.body_layout.slices["qj"]], b.reference,

@@ -28,7 +28,14 @@ from numpy.typing import NDArray
 
 from stepopt.footsteps.step import Side
 from stepopt.nlp.capacity import Capacity
-from stepopt.nlp.compiled import CompiledFunctions, Compiler, library_key, library_path, load_functions
+from stepopt.nlp.compiled import (
+    BackgroundCompiler,
+    CompiledFunctions,
+    Compiler,
+    library_key,
+    library_path,
+    load_functions,
+)
 from stepopt.nlp.problem import ProblemLayout
 from stepopt.nlp.solver import IpoptSolver, SolveResult
 from stepopt.nlp.term import Term
@@ -178,7 +185,7 @@ class WholeBodySolvers:
             problem = self.problem(reference)
             s = IpoptSolver(problem, c.footsteps.ipopt_tol, c.ipopt_max_iter, opts)  # type: ignore[arg-type]
             s.build()
-            return AuxiliaryIpopt(problem, s)  # type: ignore[arg-type]
+            return AuxiliaryIpopt(problem, s)
 
         return self._ipopt.get_built((reference, warm), build)
 
@@ -192,7 +199,7 @@ class WholeBodySolvers:
         out = []
         for k in range(1, len(levels)):
             def build(k: int = k) -> IpoptSolver:
-                lp = level_problem(self.problem(reference), levels, k)  # type: ignore[arg-type]
+                lp = level_problem(self.problem(reference), levels, k)
                 s = IpoptSolver(lp, c.footsteps.ipopt_tol, c.ipopt_max_iter, {"acceptable_iter": 0})  # type: ignore[arg-type]
                 s.build()
                 return s
@@ -240,7 +247,7 @@ class WholeBodySolverCache:
     """
 
     def __init__(self, config: WholeBodyConfig, steps: SolverCache | None = None,
-                 compiler: Compiler | None = None) -> None:
+                 compiler: BackgroundCompiler | None = None) -> None:
         if steps is not None and steps.config != config.footsteps:
             raise ValueError("steps: this SolverCache was built for another PlannerConfig than config.footsteps")
         self.config = config

@@ -159,7 +159,7 @@ class BodyTerm:
     name: str = "body"
     level: int = 1
 
-    def key(self) -> Hashable:
+    def key(self) -> tuple[Hashable, ...]:
         """What fixes this term's expressions (joins the solver-cache key): its class and constants."""
         return (type(self).__module__, type(self).__qualname__, self.level)
 

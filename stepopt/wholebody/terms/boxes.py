@@ -60,7 +60,7 @@ class BodyBoxSeparation(BodyTerm):
         self.margin = margin
         self.k = k
 
-    def key(self) -> Hashable:
+    def key(self) -> tuple[Hashable, ...]:
         return (*super().key(), self.spheres, self.k)
 
     def parameters(self, cap: BodyCapacity) -> Mapping[str, int]:

@@ -57,7 +57,7 @@ class ComInSupport(BodyTerm):
         self.margin = margin
         self.segment_weight = segment_weight
 
-    def key(self) -> Hashable:
+    def key(self) -> tuple[Hashable, ...]:
         return (*super().key(), self.segment_weight)
 
     def variables(self, cap: BodyCapacity) -> Mapping[str, int]:

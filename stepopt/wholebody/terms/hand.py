@@ -36,7 +36,7 @@ class HandTarget(BodyTerm):
         self.weight = weight
         self.tolerance = tolerance
 
-    def key(self) -> Hashable:
+    def key(self) -> tuple[Hashable, ...]:
         return (*super().key(), self.weight)
 
     def parameters(self, cap: BodyCapacity) -> Mapping[str, int]:

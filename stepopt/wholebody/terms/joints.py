@@ -36,7 +36,7 @@ class JointLimits(BodyTerm):
         if not (self.lower.shape == self.upper.shape == (len(self.names),)):
             raise ValueError(f"joint limits: {self.lower.shape}, {self.upper.shape} for {len(self.names)} joints")
 
-    def key(self) -> Hashable:
+    def key(self) -> tuple[Hashable, ...]:
         return super().key()  # bounds only: the expressions do not depend on them
 
     def variable_bounds(self, f: BodyFormulation, lbz: NDArray[np.float64], ubz: NDArray[np.float64]) -> None:

@@ -33,7 +33,7 @@ class ReferencePosture(BodyTerm):
         self.q_ref = np.asarray(q_ref, dtype=float).copy()
         self.weight = weight
 
-    def key(self) -> Hashable:
+    def key(self) -> tuple[Hashable, ...]:
         return (*super().key(), self.weight, tuple(np.round(self.q_ref, 12)))
 
     def n_residuals(self, cap: BodyCapacity) -> int:

@@ -38,7 +38,7 @@ class SelfCollision(BodyTerm):
         self.pairs = tuple(((str(a), float(ra)), (str(b), float(rb))) for (a, ra), (b, rb) in pairs)
         self.margin = margin
 
-    def key(self) -> Hashable:
+    def key(self) -> tuple[Hashable, ...]:
         return (*super().key(), self.pairs, self.margin)
 
     def n_rows(self, cap: BodyCapacity) -> int:
