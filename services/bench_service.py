@@ -195,6 +195,7 @@ def run_echo(n: int = 2000, work_ms: tuple[float, ...] = (0.0, 3.0)) -> dict[str
             for _ in range(n + 100):
                 t0 = time.perf_counter()
                 reply = querier.get(payload=payload).recv()
+                assert reply.ok is not None, "echo server replied with an error"
                 reply.ok.payload.to_bytes()
                 rts.append((time.perf_counter() - t0) * 1e3 - w)
             out["rows"].append({"work_ms": w, "round_trip_minus_work_ms": percentiles(rts[100:])})
@@ -215,7 +216,7 @@ def _load_client(k: int, clients: int, ep: str, rate: float, duration: float, st
     scene = json.loads(SCENE_FILE.read_text())
     rng = np.random.default_rng(k)
     sent: list[str] = []
-    answered: dict[str, int] = {}
+    answered: dict[str | None, int] = {}  # by the request_id of each reply (None: a reply without one)
     mismatched = 0
     errors: dict[str, int] = {}
     rts: list[float] = []

@@ -220,6 +220,7 @@ def _unwrap(reply: zenoh.Reply, request_id: str) -> dict[str, Any]:
             raise ServiceError(ErrorCode.INTERNAL, f"reply answers request {body.get('request_id')!r}, "
                                f"not {request_id!r}", "", request_id)
         return body
+    assert reply.err is not None  # a Zenoh reply is either ok or an error
     raw = reply.err.payload.to_bytes()
     try:
         err = decode(raw, _REPLY_LIMITS)["error"]

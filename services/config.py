@@ -50,7 +50,7 @@ from typing import Any
 import json5
 
 from services.protocol import Limits, check_robot_name
-from services.zenoh_session import ZenohConfig
+from services.zenoh_session import Mode, ZenohConfig
 from stepopt.config import ConfigError, check_keys, from_dict
 
 
@@ -168,7 +168,7 @@ def service_config_from_dict(d: dict[str, Any]) -> ServiceConfig:
 
 
 def apply_overrides(cfg: ServiceConfig, *, robots: list[str] | None = None, listen: list[str] | None = None,
-                    connect: list[str] | None = None, mode: str | None = None,
+                    connect: list[str] | None = None, mode: Mode | None = None,
                     workers: int | None = None, worker_processes: bool | None = None) -> ServiceConfig:
     """Apply command-line flags on top of a file configuration (a flag given replaces the file value)."""
     z = cfg.zenoh

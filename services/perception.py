@@ -107,7 +107,7 @@ class PerceptionKeys:
 # ------------------------------------------------------------ shared by the commands
 
 
-def add_perception_arguments(p: argparse.ArgumentParser, with_mode: bool = True) -> None:
+def add_perception_arguments(p: argparse.ArgumentParser | argparse._ArgumentGroup, with_mode: bool = True) -> None:
     """``--perception stereo|truth``, ``--calibration FILE|nominal|auto``, ``--mount-error MM DEG``."""
     if with_mode:
         p.add_argument("--perception", choices=("stereo", "truth"), default="stereo",

@@ -76,10 +76,10 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
             raise ConfigError(where, f"must be one of {', '.join(repr(c) for c in choices)}; got {value!r}")
         return value
     if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        members = [a for a in typing.get_args(tp) if a is not type(None)]
         if value is None:
             return None
-        return _convert(args[0], value, where) if len(args) == 1 else value
+        return _convert(members[0], value, where) if len(members) == 1 else value
     if origin is tuple and isinstance(value, list | tuple):
         args = typing.get_args(tp)
         if len(args) == 2 and args[1] is Ellipsis:

@@ -1028,8 +1028,9 @@ class SearchProblem:
             klist = keys.tolist()
         else:
             g = self.g
-            sel = [i for i, (kk, gg) in enumerate(zip(keys.tolist(), g2.tolist())) if g.get(kk, math.inf) > gg]
-            keys, g2, h, tie, order, b = keys[sel], g2[sel], h[sel], tie[sel], order[sel], b[sel]
+            cheaper = [i for i, (kk, gg) in enumerate(zip(keys.tolist(), g2.tolist())) if g.get(kk, math.inf) > gg]
+            keys, g2, h = keys[cheaper], g2[cheaper], h[cheaper]
+            tie, order, b = tie[cheaper], order[cheaper], b[cheaper]
             klist = keys.tolist()
             g.update(zip(klist, g2.tolist()))
         if not klist:

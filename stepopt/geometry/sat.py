@@ -114,7 +114,7 @@ class RoundedPolygons:
         """From scene obstacles (their :meth:`rounded_polygon`), in the same order."""
         return cls.from_arrays([o.rounded_polygon() for o in obstacles])
 
-    def subset(self, keep: Sequence[int]) -> RoundedPolygons:
+    def subset(self, keep: Sequence[int] | NDArray[np.integer]) -> RoundedPolygons:
         """The polygons ``keep`` (indices into this set), renumbered ``0 … len(keep)-1`` in that order."""
         idx = np.asarray(keep, dtype=np.intp)
         return RoundedPolygons(self.vertices[idx], self.edges[idx], self.radii[idx], self.centres[idx],

@@ -223,7 +223,7 @@ def rect_slot_separation(pose: Sym, half_extents: tuple[Sym | float, Sym | float
     o += 2 * M
     alpha = slot[o: o + M]
     r = slot[o + M]
-    gaps: list[Sym] = [nx * (x - ax) + ny * (y - ay) - rect_support(nx, ny, c, s, a, b, eps)  # type: ignore[arg-type]
+    gaps: list[Sym] = [nx * (x - ax) + ny * (y - ay) - rect_support(nx, ny, c, s, a, b, eps)
                        for (nx, ny), (ax, ay) in zip(N, A, strict=True)]
     for wx, wy, h in ((c, s, a), (-c, -s, a), (-s, c, b), (s, -c, b)):
         proj = ca.vertcat(*[wx * (vx - x) + wy * (vy - y) for vx, vy in V])

@@ -66,6 +66,12 @@ from stepopt.walking.errors import WalkingError
 from stepopt.walking.foothold import FootholdCorrection
 
 
+def _point3(p: np.ndarray) -> tuple[float, float, float]:
+    """A point ``(3,)`` [m] as the float triple of a :class:`~stepopt.scene.HandGoal`."""
+    x, y, z = map(float, p)
+    return x, y, z
+
+
 def _neck_limits(robot: Robot) -> tuple[NeckLimits, int] | None:
     """The neck's pitch and yaw ranges from the model and the neck yaw joint's id (``None`` without them)."""
     m = robot.model
@@ -141,14 +147,15 @@ class WalkingLoop:
         """
         self.observation = observation
         self._com_prev = observation.com.copy()
-        if isinstance(self.scene.goal, HandGoal):
-            ball = np.asarray(self.scene.goal.point, dtype=float)
+        goal = self.scene.goal
+        if isinstance(goal, HandGoal):
+            ball = np.asarray(goal.point, dtype=float)
             if observation.ball is not None:
                 self.ball = observation.ball
                 ball = observation.ball.position
-            if float(np.linalg.norm(ball - np.asarray(self.scene.goal.point))) > 1e-3:
-                self.scene = self.scene.with_goal(HandGoal(tuple(map(float, ball)), self.scene.goal.side))
-            self.grasp = GraspPhase(self.robot, self.scene.goal.side, ball, self.config.grasp)
+            if float(np.linalg.norm(ball - np.asarray(goal.point))) > 1e-3:
+                self.scene = self.scene.with_goal(HandGoal(_point3(ball), goal.side))
+            self.grasp = GraspPhase(self.robot, goal.side, ball, self.config.grasp)  # the side is kept
         self._begun = True
         self.plans.request(self.scene, [])
 
@@ -251,7 +258,7 @@ class WalkingLoop:
         if self.observation is None or not isinstance(self.scene.goal, HandGoal):
             return None
         side = self.scene.goal.side
-        g = self.controller.gripper_pose(side, self.observation.q).translation  # type: ignore[arg-type]
+        g = self.controller.gripper_pose(side, self.observation.q).translation
         return float(np.linalg.norm(g - np.asarray(point, dtype=float)))
 
     @property
@@ -316,7 +323,7 @@ class WalkingLoop:
         if (self.grasp is not None and isinstance(self.scene.goal, HandGoal)
                 and self.config.hand_correction == "encoders"):
             side = self.scene.goal.side
-            measured = self.controller.gripper_pose(side, observation.q).translation  # type: ignore[arg-type]
+            measured = self.controller.gripper_pose(side, observation.q).translation
             self.grasp.observe(measured, self.controller, self.config.gait.dt)
 
     def command(self, dt: float) -> JointCommand:
@@ -392,7 +399,7 @@ class WalkingLoop:
             d = float(np.linalg.norm(ball.position - goal))
             far = d > self.config.grasp.retarget_distance
             if far or (sent and d > 0.0):  # perception's change filter already judged a sent ball significant
-                self.scene = self.scene.with_goal(HandGoal(tuple(map(float, ball.position)), self.scene.goal.side))
+                self.scene = self.scene.with_goal(HandGoal(_point3(ball.position), self.scene.goal.side))
                 self.recorder.retargets += 1
                 goal = ball.position
                 if far and self.pg.n_committed < self.pg.schedule.n:

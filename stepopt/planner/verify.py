@@ -69,13 +69,13 @@ def verify_plan(footsteps: list[Footstep], scene: Scene, config: PlannerConfig,
         return Verification(True)
     first = footsteps[0].side
     support = scene.start_pose(other_side(first))
-    ground = [support] + [f.pose for f in footsteps]
+    poses = [support] + [f.pose for f in footsteps]
     side = first
     for i, f in enumerate(footsteps):
         if f.side != side:
             v.append(f"step {i}: side {f.side}, expected {side} (feet alternate)")
         side = other_side(side)
-    G = np.array(ground)
+    G = np.array(poses)
     c, s = np.cos(G[:-1, 2]), np.sin(G[:-1, 2])
     d = G[1:, :2] - G[:-1, :2]
     Q = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1],
@@ -83,9 +83,9 @@ def verify_plan(footsteps: list[Footstep], scene: Scene, config: PlannerConfig,
     boxes = {(sd, cr): bounds.box(sd, crossing=cr) for sd in ("left", "right") for cr in (False, True)}
     LO = np.array([boxes[(f.side, i in crossing_steps)][0] for i, f in enumerate(footsteps)])
     HI = np.array([boxes[(f.side, i in crossing_steps)][1] for i, f in enumerate(footsteps)])
-    for i in np.nonzero(np.any((Q < LO - TOL) | (Q > HI + TOL), axis=1))[0]:
-        v.append(f"step {i}: relative step {np.round(Q[i], 4).tolist()} outside bounds "
-                 f"[{np.round(LO[i], 3).tolist()}, {np.round(HI[i], 3).tolist()}]")
+    for n in np.nonzero(np.any((Q < LO - TOL) | (Q > HI + TOL), axis=1))[0]:
+        v.append(f"step {n}: relative step {np.round(Q[n], 4).tolist()} outside bounds "
+                 f"[{np.round(LO[n], 3).tolist()}, {np.round(HI[n], 3).tolist()}]")
     if bounds.coupled:
         for i, f in enumerate(footsteps):
             c = bounds.coupling(f.side, Q[i], crossing=i in crossing_steps)
@@ -105,9 +105,9 @@ def verify_plan(footsteps: list[Footstep], scene: Scene, config: PlannerConfig,
         jj = ii + 1
     dfeet = shapely.distance(polys[ii], polys[jj])
     dmin = float(dfeet.min())
-    for i, j, d in zip(ii, jj, dfeet):
+    for m, n, d in zip(ii, jj, dfeet):
         if d < config.margins.feet - TOL:
-            v.append(f"footprints {i - 1} and {j - 1} are {d:.4f} m apart (< {config.margins.feet} m)")
+            v.append(f"footprints {m - 1} and {n - 1} are {d:.4f} m apart (< {config.margins.feet} m)")
     omin = float("inf")
     if scene.obstacles:
         cores = np.array([o.ground_shape() for o in scene.obstacles], dtype=object)

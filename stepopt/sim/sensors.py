@@ -36,6 +36,7 @@ import shapely
 import shapely.geometry
 from numpy.typing import NDArray
 
+from stepopt.footsteps.step import Side
 from stepopt.loop.observation import ObjectObservation, Observation, SoleState
 from stepopt.sim.world import World
 
@@ -110,7 +111,7 @@ class Sensors:
         cfg = world.robot.config
         hl, hw = 0.5 * cfg.sole_length, 0.5 * cfg.sole_width
         self._sole_corners = np.array([[hl, hw, 0.0], [-hl, hw, 0.0], [-hl, -hw, 0.0], [hl, -hw, 0.0]])
-        self._grippers = {"left": cfg.left_gripper, "right": cfg.right_gripper}
+        self._grippers: dict[Side, str] = {"left": cfg.left_gripper, "right": cfg.right_gripper}
         self._reset_accumulator()
 
     @property

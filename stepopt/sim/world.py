@@ -151,8 +151,8 @@ def _scene_bounds(scene: Scene, margin: float) -> tuple[float, float, float, flo
     return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
 
 
-def hole_mask(obstacles: Sequence[Obstacle], x_edges: NDArray[np.float64],
-              y_edges: NDArray[np.float64]) -> NDArray[np.bool_]:
+def hole_mask(obstacles: Sequence[Obstacle], x_edges: NDArray[np.floating],
+              y_edges: NDArray[np.floating]) -> NDArray[np.bool_]:
     """Cells of the grid (``x_edges`` × ``y_edges`` [m]) that touch a hole, shape (ny, nx).
 
     A cell ``[x_i, x_i+1] × [y_j, y_j+1]`` touches a circular hole if the
@@ -235,7 +235,7 @@ def bar_placement(bar: Bar) -> tuple[tuple[float, float, float], tuple[float, fl
     # Rotate the cylinder axis z onto x (pitch +90°), then yaw about world z.
     q = pb.multiplyTransforms((0, 0, 0), _yaw_quaternion(float(yaw)),
                               (0, 0, 0), pb.getQuaternionFromEuler((0.0, 0.5 * math.pi, 0.0)))[1]
-    return (float(x), float(y), bar.radius), tuple(q)  # type: ignore[return-value]
+    return (float(x), float(y), bar.radius), tuple(q)
 
 
 @dataclass
@@ -338,10 +338,10 @@ class World:
         for i, (old, new) in enumerate(zip(self.scene.obstacles, scene.obstacles)):
             if old != new:
                 self.move_obstacle(i, new)
-        old = self.scene.goal
+        old_goal = self.scene.goal
         self.scene = scene
-        if scene.goal != old and isinstance(scene.goal, HandGoal) and self.ball_body is not None:
-            if not isinstance(old, HandGoal) or old.side != scene.goal.side:
+        if scene.goal != old_goal and isinstance(scene.goal, HandGoal) and self.ball_body is not None:
+            if not isinstance(old_goal, HandGoal) or old_goal.side != scene.goal.side:
                 self.set_grasping_hand(scene.goal.side)
             self.place_ball(np.asarray(scene.goal.point, dtype=float))
 

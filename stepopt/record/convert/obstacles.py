@@ -10,13 +10,22 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, TypedDict
 
 from stepopt.geometry.obstacles import Bar, Box, CircleHole, Obstacle, PolygonHole
 from stepopt.record import foxglove as fx
 
 HOLE_DEPTH = 0.01
 """Thickness of the dark disc or plate that marks a hole [m] (drawn just below the floor)."""
+
+
+class Primitives(TypedDict, total=False):
+    """Primitive lists of an entity: the keyword arguments of :func:`stepopt.record.foxglove.entity` that draw."""
+
+    cylinders: list[dict[str, Any]]
+    cubes: list[dict[str, Any]]
+    triangles: list[dict[str, Any]]
+    lines: list[dict[str, Any]]
 
 
 def bar_axis_quat(theta: float) -> dict[str, float]:
@@ -29,7 +38,7 @@ def bar_axis_quat(theta: float) -> dict[str, float]:
     return fx.quat(-s * a, c * a, s * a, c * a)
 
 
-def obstacle_primitives(o: Obstacle) -> dict[str, list]:
+def obstacle_primitives(o: Obstacle) -> Primitives:
     """The primitives drawing ``o`` (keyword arguments of :func:`stepopt.record.foxglove.entity`)."""
     if isinstance(o, CircleHole):
         return {"cylinders": [fx.cylinder(fx.pose(o.x, o.y, -0.5 * HOLE_DEPTH), 2.0 * o.radius, HOLE_DEPTH,
