@@ -3,20 +3,20 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 import pybullet as pb
 import pytest
 
-from stepopt.robot import Robot, load_robot
-from stepopt.scene import Scene, parse_scene
 from services.commands.simulate import simulate_main
 from stepopt.footsteps.step import Footstep
 from stepopt.loop import InProcessPlanner
 from stepopt.loop.arcs import assign_arcs
-from stepopt.loop.events import EventsError, EventScript, apply_event, parse_events
+from stepopt.loop.events import EventScript, EventsError, apply_event, parse_events
+from stepopt.robot import Robot, load_robot
+from stepopt.scene import Scene, parse_scene
 from stepopt.sim.runner import Simulation
 from stepopt.sim.sensors import Sensors, signed_distance_inside, support_polygon
 from stepopt.sim.world import World, build_world

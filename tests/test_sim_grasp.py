@@ -12,18 +12,18 @@ import pybullet as pb
 import pytest
 from shapely.geometry import Polygon
 
+from services.commands.simulate import simulate_main
 from stepopt.control import ControlError, WalkingController
 from stepopt.control.grasp import GraspMotion, GraspParams, GraspRelease, PlannedPosture
-from stepopt.robot import Robot, load_robot
-from stepopt.scene import HandGoal, Scene, load_scene, parse_scene
+from stepopt.geometry.obstacles import Box, PolygonHole
 from stepopt.loop import InProcessPlanner, Observation
 from stepopt.loop.grasp import GraspPhase
 from stepopt.planner.plan import Plan
-from stepopt.geometry.obstacles import Box, PolygonHole
 from stepopt.planning import GoalPlanner, WalkClearance, keep_out, with_walk_clearance
+from stepopt.robot import Robot, load_robot
+from stepopt.scene import HandGoal, Scene, load_scene, parse_scene
 from stepopt.sim.runner import SimConfig, Simulation
 from stepopt.sim.world import build_world
-from services.commands.simulate import simulate_main
 from stepopt.walking import PatternGenerator, Stance
 
 pytestmark = pytest.mark.sim

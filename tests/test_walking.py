@@ -8,6 +8,9 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
+from stepopt.config import ConfigError
+from stepopt.footsteps.step import Footstep
+from stepopt.geometry.footprint import FootSize
 from stepopt.walking import (
     CommittedStepError,
     GaitParams,
@@ -21,9 +24,6 @@ from stepopt.walking import (
     preview_gains,
     run,
 )
-from stepopt.config import ConfigError
-from stepopt.footsteps.step import Footstep
-from stepopt.geometry.footprint import FootSize
 from stepopt.walking.batch import PHASE_CODES
 from stepopt.walking.plot import plot_walk
 

@@ -22,9 +22,9 @@ import jsonschema
 import numpy as np
 import pinocchio as pin
 
+from stepopt.formats import load_schema
 from stepopt.perception.errors import PerceptionError
 from stepopt.perception.estimates import ExtrinsicSigma
-from stepopt.formats import load_schema
 from stepopt.robot import Robot
 
 NOMINAL_SIGMA = ExtrinsicSigma(translation=0.02, rotation=math.radians(2.0))
