@@ -26,7 +26,8 @@ START = {"left": {"x": 0, "y": 0.095, "theta": 0}, "right": {"x": 0, "y": -0.095
 
 
 def run(*args: str | Path) -> subprocess.CompletedProcess:
-    return subprocess.run([*STEPOPT, *map(str, args)], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    return subprocess.run([*STEPOPT, *map(str, args)], capture_output=True, text=True, timeout=120, cwd=ROOT,
+                          check=False)
 
 
 def scene_file(tmp_path: Path, obj: dict | str) -> Path:
@@ -56,7 +57,8 @@ SCENE = {"version": 1, "start": START, "goal": {"x": 1.0, "y": 0.0, "theta": 0.0
 
 INVALID = [
     ("bad JSON", '{"version": 1, "start": {', "file"),
-    ("NaN literal", '{"version": 1, "start": %s, "goal": {"x": NaN, "y": 0, "theta": 0}}' % json.dumps(START), "file"),
+    ("NaN literal", '{"version": 1, "start": ' + json.dumps(START) + ', "goal": {"x": NaN, "y": 0, "theta": 0}}',
+     "file"),
     ("missing field", {"version": 1, "start": START}, "goal"),
     ("mistyped field", {**SCENE, "goal": {"x": "one", "y": 0, "theta": 0}}, "goal.x"),
     ("negative radius", {**SCENE, "obstacles": [{"type": "circle_hole", "x": 0.5, "y": 0.5, "radius": -0.1}]},

@@ -288,5 +288,5 @@ def test_walking_controller_gripper_follows_waypoint_spline(robot):
 def test_config_rejects_gain_above_control_rate():
     with pytest.raises(ControlError, match="1/dt"):
         WalkingControllerConfig.from_mapping({"dt": 0.005, "gains": {"com": 500.0}})
-    with pytest.raises(ConfigError, match="controller.solver.dampin: unknown option; did you mean 'damping'"):
+    with pytest.raises(ConfigError, match=r"controller\.solver\.dampin: unknown option; did you mean 'damping'"):
         WalkingControllerConfig.from_mapping({"solver": {"dampin": 0.1}})

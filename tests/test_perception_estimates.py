@@ -114,7 +114,7 @@ def test_bar_axis_exact_on_cast_points(fit: str) -> None:
 def test_floor_constraint_removes_the_depth_error() -> None:
     """With a 2 cm depth error per point, the stereo fit moves by millimetres; the floor fit (and the fused one
     with an exact camera pose) stays within 1 mm: the error is along the rays, the constraint removes it."""
-    T, P, x0, yaw, r = bar_points(noise=0.02)
+    T, P, x0, _yaw, r = bar_points(noise=0.02)
     off = {fit: abs(estimate_bar(P, T, r, RIG, UncertaintyParams(), 0.0, fit=fit).offset_of(x0[:2]))
            for fit in ("stereo", "floor", "fused")}
     assert off["floor"] < 1e-3 and off["fused"] < 1e-3

@@ -75,7 +75,8 @@ def pb_link_frame(body: int, link: int, cid: int) -> pin.SE3:
 
 def test_generator_reproduces_committed_files() -> None:
     result = subprocess.run(
-        [sys.executable, str(ROBOT_DIR / "generate.py"), "--check"], capture_output=True, text=True, timeout=30
+        [sys.executable, str(ROBOT_DIR / "generate.py"), "--check"], capture_output=True, text=True, timeout=30,
+        check=False,
     )
     assert result.returncode == 0, result.stderr
 

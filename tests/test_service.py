@@ -465,7 +465,7 @@ def test_config_file_and_flags(tmp_path: Path) -> None:
     assert cfg.robots == ("c",) and cfg.workers == 1 and cfg.worker_processes and cfg.zenoh.listen == ()
     bad = tmp_path / "bad.json5"
     bad.write_text("{service: {workers: 2,,}}")
-    with pytest.raises(ConfigError, match="bad.json5"):
+    with pytest.raises(ConfigError, match=r"bad\.json5"):
         read_config_file(bad)
 
 

@@ -310,7 +310,7 @@ def test_plan_json_and_scene_stance_are_accepted():
 def test_gait_params_refuse_nonsense():
     with pytest.raises(WalkingError, match="double_support_fraction"):
         GaitParams(double_support_fraction=1.2)
-    with pytest.raises(ConfigError, match="gait.step_lenght: unknown option; did you mean"):
+    with pytest.raises(ConfigError, match=r"gait\.step_lenght: unknown option; did you mean"):
         GaitParams.from_dict({"step_lenght": 0.2})
     with pytest.raises(WalkingError, match="clearance"):
         SwingArc(height=0.1, clearance=0.2)

@@ -252,8 +252,8 @@ def bench_pipeline_time(robot: Robot, frames: int = 120, camera: CameraParams | 
         res = per.process(r.images, T)
         cpu.append(1e3 * (time.process_time() - c0))
         totals.append(res.timings_ms["total"])
-        for key in stages:
-            stages[key].append(res.timings_ms[key])
+        for key, times in stages.items():
+            times.append(res.timings_ms[key])
         seen["ball"] += int(res.ball is not None and res.ball.status.value == "seen")
         seen["bar"] += int(res.bar is not None and res.bar.status.value == "seen")
     view.close()
