@@ -121,7 +121,8 @@ def run_latency(n: int = 1000, connect: str | None = None, seed: int = 0, proces
 
     scene = json.loads(SCENE_FILE.read_text())
     rng = np.random.default_rng(seed)
-    with planner_process(connect, workers=2, processes=processes) as ep, PlannerClient(ZenohConfig(connect=(ep,))) as client:
+    with (planner_process(connect, workers=2, processes=processes) as ep,
+          PlannerClient(ZenohConfig(connect=(ep,))) as client):
         if not client.wait_ready(60.0):
             raise RuntimeError(f"no planner service on {ep}")
         t0 = time.perf_counter()

@@ -333,9 +333,10 @@ def run_cold(args: argparse.Namespace) -> int:
                       f"(imports {row['import_ms']:.0f}, load {row['load_ms']:.0f}, plan {row['plan_ms']:.0f} ms)")
     result["fresh"] = fresh
     ok = result["ok"]
-    text = [f"cold plans: {result['scenes']} scenes, success {result['success']:.1%}, verified {result['verified']:.1%}, "
-            f"built {result['built']}",
-            f"  all scenes:     p50 {_fmt(result['p50_ms'])}  p99 {_fmt(result['p99_ms'])}  max {_fmt(result['max_ms'])} ms",
+    text = [f"cold plans: {result['scenes']} scenes, success {result['success']:.1%}, "
+            f"verified {result['verified']:.1%}, built {result['built']}",
+            f"  all scenes:     p50 {_fmt(result['p50_ms'])}  p99 {_fmt(result['p99_ms'])}  "
+            f"max {_fmt(result['max_ms'])} ms",
             f"  planned scenes: p50 {_fmt(ok['p50_ms'])}  p99 {_fmt(ok['p99_ms'])}  max {_fmt(ok['max_ms'])} ms"]
     for f in result["failures"]:
         text.append(f"  no plan: {f['scene']}: {f['reason'][:160]}")

@@ -151,8 +151,8 @@ def encode(obj: dict[str, Any]) -> bytes:
 def _check_version(obj: dict[str, Any], request_id: str | None = None) -> None:
     v = obj.get("version")
     if "version" not in obj:
-        raise ProtocolError(ErrorCode.INVALID_REQUEST, f"missing protocol version; send \"version\": {PROTOCOL_VERSION}",
-                            "version", request_id)
+        raise ProtocolError(ErrorCode.INVALID_REQUEST,
+                            f"missing protocol version; send \"version\": {PROTOCOL_VERSION}", "version", request_id)
     if isinstance(v, bool) or v != PROTOCOL_VERSION:
         raise ProtocolError(ErrorCode.INVALID_REQUEST,
                             f"unsupported protocol version {v!r}; this service speaks version {PROTOCOL_VERSION}",

@@ -109,8 +109,8 @@ def random_scenes(n: int, seed: int = 0, params: RandomSceneParams = RandomScene
                 if _clear(o, start_soles, foot, params.clearance) and _clear(o, goal_soles, foot, params.clearance):
                     obstacles.append(obj)
                     break
-        obj = {"version": 1, "start": START, "goal": {"x": float(goal[0]), "y": float(goal[1]), "theta": float(goal[2])},
-               "obstacles": obstacles}
+        obj = {"version": 1, "start": START,
+               "goal": {"x": float(goal[0]), "y": float(goal[1]), "theta": float(goal[2])}, "obstacles": obstacles}
         out.append(parse_scene(obj))
     return out
 

@@ -78,7 +78,8 @@ def _clamp_to_polygon(polygon: np.ndarray, p: np.ndarray, margin: float) -> np.n
     if len(polygon) < 3:
         return p
     c = polygon.mean(axis=0)
-    shrunk = c + (polygon - c) * np.maximum(0.0, 1.0 - margin / np.maximum(np.linalg.norm(polygon - c, axis=1), 1e-9))[:, None]
+    scale = np.maximum(0.0, 1.0 - margin / np.maximum(np.linalg.norm(polygon - c, axis=1), 1e-9))
+    shrunk = c + (polygon - c) * scale[:, None]
     a, b = shrunk, np.roll(shrunk, -1, axis=0)
     e = b - a
     n = np.stack([-e[:, 1], e[:, 0]], axis=1)

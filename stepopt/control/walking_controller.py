@@ -78,7 +78,8 @@ class WalkingController:
         cycle_time: Wall time of the last :meth:`step` [s].
     """
 
-    def __init__(self, robot: Robot, config: WalkingControllerConfig = WalkingControllerConfig(), q: np.ndarray | None = None) -> None:
+    def __init__(self, robot: Robot, config: WalkingControllerConfig = WalkingControllerConfig(),
+                 q: np.ndarray | None = None) -> None:
         """Args:
         robot: The loaded robot (its model, frames and reference posture).
         config: Gains, solver numerics, CoM axes, camera.
@@ -124,7 +125,8 @@ class WalkingController:
 
     # --- optional tasks ----------------------------------------------------------
     def set_gripper_trajectory(self, side: Side, trajectory: WaypointTrajectory | None) -> None:
-        """Follow ``trajectory`` (times on the sample clock ``sample.t``) with the ``side`` gripper; ``None`` drops the task."""
+        """Follow ``trajectory`` (times on the sample clock ``sample.t``) with the ``side`` gripper; ``None`` drops
+        the task."""
         task = self.gripper_tasks[side]
         self._gripper_traj[side] = trajectory
         if trajectory is None:

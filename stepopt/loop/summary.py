@@ -27,8 +27,9 @@ the end :meth:`SummaryRecorder.summary` gives a :class:`Summary`:
 Extra fields: the goal error of the measured final stance, plan counts (received,
 applied to steps not started, rejected because they changed a started step),
 events applied, times the target was moved to the ball's measured place
-(``retargets``) and reaches started again after a replan (``grasp_restarts``), cycles with a link touching a bar or box, and the wall time of
-each part of the control cycle (median, p99, max [ms]).
+(``retargets``) and reaches started again after a replan (``grasp_restarts``),
+cycles with a link touching a bar or box, and the wall time of each part of the
+control cycle (median, p99, max [ms]).
 
 ``bar_clearance_m``: the smallest distance between a landed sole (measured) and a bar
 of the world (the true one; filled in by the simulation). With perception

@@ -372,7 +372,8 @@ class SqpSolver:
 
     @staticmethod
     def _convexified(H: NDArray[np.float64], c: NDArray[np.float64], A: NDArray[np.float64], bl: NDArray[np.float64],
-                     bu: NDArray[np.float64], sense: NDArray[np.int32]) -> tuple[NDArray[np.float64], NDArray[np.float64], str]:
+                     bu: NDArray[np.float64],
+                     sense: NDArray[np.int32]) -> tuple[NDArray[np.float64], NDArray[np.float64], str]:
         """A positive definite QP model for an indefinite condensed Hessian ``H``.
 
         First ``H + ρ A_Wᵀ A_W``, ``c - ρ A_Wᵀ t_W``, with ``W`` the rows and bounds predicted active (the
@@ -408,7 +409,8 @@ class SqpSolver:
         return 0.5 * (H + H.T), c
 
     def _qp(self, H: NDArray[np.float64], c: NDArray[np.float64], A: NDArray[np.float64], bu: NDArray[np.float64],
-            bl: NDArray[np.float64], sense: NDArray[np.int32]) -> tuple[NDArray[np.float64] | None, NDArray[np.float64]]:
+            bl: NDArray[np.float64],
+            sense: NDArray[np.int32]) -> tuple[NDArray[np.float64] | None, NDArray[np.float64]]:
         """DAQP on ``min ½dᵀHd + cᵀd, bl ≤ (d; A d) ≤ bu``: ``(d, multipliers)``, ``d = None`` if it failed."""
         d, _fval, flag, info = self._daqp(H, c, A, bu, bl, sense, iter_limit=self.options.qp_iter_limit)
         return (np.asarray(d) if flag >= 1 else None), np.asarray(info["lam"])

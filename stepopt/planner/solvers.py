@@ -238,8 +238,9 @@ class SolverCache:
         """Build everything ``terms`` needs before a robot walks; returns how many things were built.
 
         The block library is compiled now, by the cache's compiler if it has one (unless
-        ``config.compile == "off"``; once in the disk cache it only loads), the solvers of every capacity class are made, and with ``ipopt`` their IPOPT
-        references too (the inlined NLPs: a fraction of a second each).
+        ``config.compile == "off"``; once in the disk cache it only loads), the solvers of every
+        capacity class are made, and with ``ipopt`` their IPOPT references too (the inlined NLPs:
+        a fraction of a second each).
         """
         say = progress or (lambda _m: None)
         layout = ProblemLayout(terms, self.config.capacity.of(self.config.capacity.steps[0]))

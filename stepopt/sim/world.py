@@ -548,7 +548,8 @@ def build_world(scene: Scene, robot: Robot, params: WorldParams = WorldParams(),
         links[robot.config.root_link] = -1
         missing = [n for n in robot.joint_names if n not in names]
         if missing:
-            raise SimulationError(f"joints {missing} of the Pinocchio model are not in PyBullet's {robot.config.urdf_path.name}")
+            raise SimulationError(f"joints {missing} of the Pinocchio model are not in PyBullet's "
+                                  f"{robot.config.urdf_path.name}")
         joints = [names[n] for n in robot.joint_names]
         sole_frames = (links[robot.config.left_sole], links[robot.config.right_sole])
         # The sole frames are massless fixed children of the links that carry the sole boxes.
