@@ -89,7 +89,8 @@ def test_missing_scene_file_exits_2(tmp_path: Path) -> None:
 
 INFEASIBLE = [
     ("goal inside a hole", {**SCENE, "goal": {"x": 1.0, "y": 0.0, "theta": 0.0},
-                            "obstacles": [{"type": "circle_hole", "x": 1.0, "y": 0.05, "radius": 0.3}]}, "obstacles[0]"),
+                            "obstacles": [{"type": "circle_hole", "x": 1.0, "y": 0.05, "radius": 0.3}]},
+     "obstacles[0]"),
     ("goal kilometres away", {**SCENE, "goal": {"x": 2000.0, "y": 0.0, "theta": 0.0}}, "2000.0 m"),
 ]
 

@@ -226,7 +226,8 @@ def test_all_pairs_self_collision_keeps_every_pair_of_footprints_apart() -> None
     plan = FootstepPlanner(cfg).plan(scene)
     assert plan.stats.verified
     first = plan.footsteps[0].side
-    support = Footstep("right" if first == "left" else "left", *scene.start_pose("right" if first == "left" else "left"))
+    other = "right" if first == "left" else "left"
+    support = Footstep(other, *scene.start_pose(other))
     soles = [sole(f) for f in (support, *plan.footsteps)]
     dmin = min(soles[i].distance(soles[j]) for i in range(len(soles)) for j in range(i + 1, len(soles)))
     assert dmin >= cfg.margins.feet - 1e-6

@@ -57,7 +57,8 @@ def client() -> Iterator[int]:
 
 def pb_joints(body: int, cid: int) -> dict[str, int]:
     """Joint name -> PyBullet joint index."""
-    return {pb.getJointInfo(body, j, physicsClientId=cid)[1].decode(): j for j in range(pb.getNumJoints(body, physicsClientId=cid))}
+    return {pb.getJointInfo(body, j, physicsClientId=cid)[1].decode(): j
+            for j in range(pb.getNumJoints(body, physicsClientId=cid))}
 
 
 def pb_link_frame(body: int, link: int, cid: int) -> pin.SE3:
@@ -99,11 +100,13 @@ def test_urdf_loads_in_pybullet_without_warnings(client: int) -> None:
 
 def test_30_revolute_joints_in_the_same_order(robot: Robot, client: int) -> None:
     body = pb.loadURDF(str(URDF), physicsClientId=client)
-    infos = [pb.getJointInfo(body, j, physicsClientId=client) for j in range(pb.getNumJoints(body, physicsClientId=client))]
+    infos = [pb.getJointInfo(body, j, physicsClientId=client)
+             for j in range(pb.getNumJoints(body, physicsClientId=client))]
     revolute = tuple(i[1].decode() for i in infos if i[2] == pb.JOINT_REVOLUTE)
     assert len(revolute) == 30
     assert revolute == robot.joint_names
-    assert all(robot.model.joints[j].shortname() in ("JointModelRX", "JointModelRY", "JointModelRZ") for j in range(2, 32))
+    assert all(robot.model.joints[j].shortname() in ("JointModelRX", "JointModelRY", "JointModelRZ")
+               for j in range(2, 32))
     kinds = {i[2] for i in infos}
     assert kinds == {pb.JOINT_REVOLUTE, pb.JOINT_FIXED}
 
@@ -160,7 +163,8 @@ def test_frame_placements_match_pybullet(robot: Robot, client: int) -> None:
             pb.resetJointState(body, index[name], q[7 + k], physicsClientId=client)
         pin.framesForwardKinematics(model, data, q)
         links = [(-1, "base_link")] + [
-            (j, pb.getJointInfo(body, j, physicsClientId=client)[12].decode()) for j in range(pb.getNumJoints(body, physicsClientId=client))
+            (j, pb.getJointInfo(body, j, physicsClientId=client)[12].decode())
+            for j in range(pb.getNumJoints(body, physicsClientId=client))
         ]
         for link, link_name in links:
             expected = data.oMf[model.getFrameId(link_name, pin.BODY)]
@@ -172,7 +176,8 @@ def test_frame_placements_match_pybullet(robot: Robot, client: int) -> None:
 def test_sole_is_a_024_by_014_box_on_the_sole_plane(robot: Robot, client: int) -> None:
     assert (robot.config.sole_length, robot.config.sole_width) == (0.24, 0.14)
     body = pb.loadURDF(str(URDF), physicsClientId=client)
-    index = {pb.getJointInfo(body, j, physicsClientId=client)[12].decode(): j for j in range(pb.getNumJoints(body, physicsClientId=client))}
+    index = {pb.getJointInfo(body, j, physicsClientId=client)[12].decode(): j
+             for j in range(pb.getNumJoints(body, physicsClientId=client))}
     for side in ("l", "r"):
         (shape,) = pb.getCollisionShapeData(body, index[f"{side}_foot"], physicsClientId=client)
         assert shape[2] == pb.GEOM_BOX
@@ -209,8 +214,9 @@ def test_half_sitting_soles_flat_feet_apart_and_com_height(robot: Robot) -> None
 
 def test_standing_straight_the_robot_is_about_154_m_tall(robot: Robot, client: int) -> None:
     body = pb.loadURDF(str(URDF), basePosition=[0.0, 0.0, 0.705], physicsClientId=client)
-    top = max(pb.getAABB(body, j, physicsClientId=client)[1][2] for j in range(-1, pb.getNumJoints(body, physicsClientId=client)))
-    bottom = min(pb.getAABB(body, j, physicsClientId=client)[0][2] for j in range(-1, pb.getNumJoints(body, physicsClientId=client)))
+    links = range(-1, pb.getNumJoints(body, physicsClientId=client))
+    top = max(pb.getAABB(body, j, physicsClientId=client)[1][2] for j in links)
+    bottom = min(pb.getAABB(body, j, physicsClientId=client)[0][2] for j in links)
     assert top - bottom == pytest.approx(1.54, abs=0.03)
 
 
@@ -267,7 +273,8 @@ def test_missing_config_raises_a_domain_error(tmp_path: Path) -> None:
     with pytest.raises(RobotModelError, match="not found"):
         load_robot(tmp_path / "nope.robot.toml")
     bad = tmp_path / "bad.robot.toml"
-    bad.write_text((ROBOT_DIR / "hrp2like.robot.toml").read_text().replace('urdf = "hrp2like.urdf"', f'urdf = "{URDF}"').replace('"l_sole"', '"l_foot_typo"'))
+    text = (ROBOT_DIR / "hrp2like.robot.toml").read_text()
+    bad.write_text(text.replace('urdf = "hrp2like.urdf"', f'urdf = "{URDF}"').replace('"l_sole"', '"l_foot_typo"'))
     with pytest.raises(RobotModelError, match="l_foot_typo"):
         load_robot(bad)
 
@@ -300,8 +307,8 @@ def test_a_second_humanoid_with_other_names_and_soles_works_through_its_config(t
     config = (tmp_path / "kid.robot.toml").read_text()
     config = re.sub(r'^(\w+) = "([^"]+)"', lambda m: m[0] if m[1] == "urdf" else f'{m[1]} = "kid_{m[2]}"', config,
                     flags=re.M)
-    config = re.sub(r"^(\w+) = (-?[0-9.e-]+)", lambda m: m[0] if m[1] in ("length", "width") else f"kid_{m[1]} = {m[2]}",
-                    config, flags=re.M)
+    config = re.sub(r"^(\w+) = (-?[0-9.e-]+)",
+                    lambda m: m[0] if m[1] in ("length", "width") else f"kid_{m[1]} = {m[2]}", config, flags=re.M)
     (tmp_path / "kid.robot.toml").write_text(config)
 
     kid = load_robot(tmp_path / "kid.robot.toml")

@@ -353,7 +353,8 @@ def test_crossing_steps_are_slower_and_ordinary_steps_keep_the_period(crossing):
     np.testing.assert_allclose(ss, [PARAMS.single_support] * 3 + [PARAMS.crossing_single_support] * 2
                                + [PARAMS.single_support])
     ds = sched.lift_off[1:] - sched.touch_down[:-1]
-    np.testing.assert_allclose(ds, [PARAMS.double_support, PARAMS.double_support] + [PARAMS.crossing_double_support] * 3)
+    np.testing.assert_allclose(ds, [PARAMS.double_support, PARAMS.double_support]
+                               + [PARAMS.crossing_double_support] * 3)
     # the swing foot still lands on its footprint, at rest, at the (later) touch-down
     for i in (3, 4):
         f = _step(crossing_walk()[i])
