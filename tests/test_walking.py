@@ -8,6 +8,9 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
+from stepopt.config import ConfigError
+from stepopt.footsteps.step import Footstep
+from stepopt.geometry.footprint import FootSize
 from stepopt.walking import (
     CommittedStepError,
     GaitParams,
@@ -21,9 +24,6 @@ from stepopt.walking import (
     preview_gains,
     run,
 )
-from stepopt.config import ConfigError
-from stepopt.footsteps.step import Footstep
-from stepopt.geometry.footprint import FootSize
 from stepopt.walking.batch import PHASE_CODES
 from stepopt.walking.plot import plot_walk
 
@@ -310,7 +310,7 @@ def test_plan_json_and_scene_stance_are_accepted():
 def test_gait_params_refuse_nonsense():
     with pytest.raises(WalkingError, match="double_support_fraction"):
         GaitParams(double_support_fraction=1.2)
-    with pytest.raises(ConfigError, match="gait.step_lenght: unknown option; did you mean"):
+    with pytest.raises(ConfigError, match=r"gait\.step_lenght: unknown option; did you mean"):
         GaitParams.from_dict({"step_lenght": 0.2})
     with pytest.raises(WalkingError, match="clearance"):
         SwingArc(height=0.1, clearance=0.2)
@@ -353,7 +353,8 @@ def test_crossing_steps_are_slower_and_ordinary_steps_keep_the_period(crossing):
     np.testing.assert_allclose(ss, [PARAMS.single_support] * 3 + [PARAMS.crossing_single_support] * 2
                                + [PARAMS.single_support])
     ds = sched.lift_off[1:] - sched.touch_down[:-1]
-    np.testing.assert_allclose(ds, [PARAMS.double_support, PARAMS.double_support] + [PARAMS.crossing_double_support] * 3)
+    np.testing.assert_allclose(ds, [PARAMS.double_support, PARAMS.double_support]
+                               + [PARAMS.crossing_double_support] * 3)
     # the swing foot still lands on its footprint, at rest, at the (later) touch-down
     for i in (3, 4):
         f = _step(crossing_walk()[i])

@@ -86,14 +86,16 @@ class StackOfTasks:
         q = sot.integrate(q, qd, dt=0.005)
     """
 
-    def __init__(self, model: pin.Model, config: SolverConfig = SolverConfig(), limits: JointLimits | None = None) -> None:
+    def __init__(self, model: pin.Model, config: SolverConfig = SolverConfig(),
+                 limits: JointLimits | None = None) -> None:
         """Args:
         model: Pinocchio model with a free-flyer root (``q̇[:6]`` unbounded).
         config: Damping, rank tolerance and limit handling.
         limits: Joint limits (default: from the model's URDF limits).
         """
         if model.joints[1].nv != 6:
-            raise ControlError("StackOfTasks needs a free-flyer root joint: build the model with pin.JointModelFreeFlyer()")
+            raise ControlError("StackOfTasks needs a free-flyer root joint: "
+                               "build the model with pin.JointModelFreeFlyer()")
         self.model = model
         self.config = config
         self.limits = JointLimits.from_model(model) if limits is None else limits
@@ -142,6 +144,7 @@ class StackOfTasks:
         qd = np.zeros(nv)
         Z = np.eye(nv)
         box = None
+        saturated: tuple[int, ...]
         if cfg.limits:
             box = self.limits.velocity_box(kin.q, dt, cfg)
             qd[6:] = np.clip(0.0, box[0], box[1])
@@ -204,7 +207,7 @@ class StackOfTasks:
         Zj = Z[6:]
         a = np.zeros(Z.shape[1])  # u(s) = a + s b for the current set of fixed joints
         b = svd.solve(r)
-        best = (-1.0, a, ())
+        best: tuple[float, np.ndarray, tuple[int, ...]] = (-1.0, a, ())
         locked: list[int] = []
         values: list[float] = []
         for _ in range(cfg.max_saturations + 1):
