@@ -37,7 +37,8 @@ def test_no_library_module_imports_the_app_layer_zenoh_or_processes() -> None:
 
 
 @pytest.mark.parametrize("line", ["import zenoh", "from services.client import PlannerClient",
-                                  "def f():\n    import subprocess", "import importlib\nimportlib.import_module('services.cli')"])
+                                  "def f():\n    import subprocess",
+                                  "import importlib\nimportlib.import_module('services.cli')"])
 def test_the_check_sees_a_forbidden_import(line: str) -> None:
     """The check can fail: each of these lines, in a library module, would be refused."""
     assert imported_modules(line) & FORBIDDEN

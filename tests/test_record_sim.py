@@ -1,7 +1,7 @@
 """The whole recorded ``sim_bar_moved`` walk (about 26 s simulated, the planner service in a child process, the
-bar seen by the head cameras as in every default run, the images recorded) passes the session check: every message validates against its schema, CRCs and summary
-are there, exactly one reply per request id; every topic the Foxglove layout names is in it; it replays to
-exit 0 and draws every figure of the report."""
+bar seen by the head cameras as in every default run, the images recorded) passes the session check: every
+message validates against its schema, CRCs and summary are there, exactly one reply per request id; every topic
+the Foxglove layout names is in it; it replays to exit 0 and draws every figure of the report."""
 
 from __future__ import annotations
 
