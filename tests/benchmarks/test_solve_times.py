@@ -28,12 +28,8 @@ def scene() -> Scene:
     return load_scene(ROOT / "models/scenes/example.json")
 
 
-@pytest.fixture(scope="module")
-def cold_times() -> list[float]:
-    return []
 
-
-def test_cold_plan(benchmark, scene: Scene, cold_times: list[float]) -> None:
+def test_cold_plan(benchmark, scene: Scene) -> None:
     """Cold plan (stance path, step-count search, solves, verification); NLPs already built."""
     planner = FootstepPlanner()
     planner.plan(scene)  # build the NLPs of the sizes the search visits
@@ -45,14 +41,18 @@ def test_cold_plan(benchmark, scene: Scene, cold_times: list[float]) -> None:
     plans: list[Plan] = []
     benchmark.pedantic(lambda: plans.append(cold()), rounds=ROUNDS, iterations=1)
     assert all(p.stats.verified and not p.stats.warm for p in plans)
-    cold_times.extend(p.stats.total_ms for p in plans)
-    benchmark.extra_info["total_ms_median"] = float(np.median(cold_times))
+    benchmark.extra_info["total_ms_median"] = float(np.median([p.stats.total_ms for p in plans]))
 
 
-def test_warm_replan(benchmark, scene: Scene, cold_times: list[float]) -> None:
-    """Warm replan after the goal moves by 5 cm in a new direction each round."""
+def test_warm_replan(benchmark, scene: Scene) -> None:
+    """Warm replan after the goal moves by 5 cm in a new direction each round; in the same run, faster than a
+    cold plan of the same scene on the same (prepared) planner."""
     planner = FootstepPlanner()
     planner.plan(scene)
+    cold = []
+    for _ in range(5):  # the reference, measured here: this test stands alone
+        planner.reset()
+        cold.append(planner.plan(scene).stats.total_ms)
     rng = np.random.default_rng(1)
     g0 = scene.goal.pose  # type: ignore[union-attr]
     goals = [scene.with_goal(StanceGoal(g0[0] + 0.05 * math.cos(a), g0[1] + 0.05 * math.sin(a), g0[2]))
@@ -65,5 +65,5 @@ def test_warm_replan(benchmark, scene: Scene, cold_times: list[float]) -> None:
     warm = [p.stats.total_ms for p in plans]
     benchmark.extra_info.update({"total_ms_median": float(np.median(warm)),
                                  "iterations_max": max(p.stats.iterations for p in plans)})
-    if cold_times:  # ratio in the same run, not an absolute limit
-        assert np.median(warm) < np.median(cold_times)
+    benchmark.extra_info["cold_total_ms_median"] = float(np.median(cold))
+    assert np.median(warm) < np.median(cold)  # a ratio in the same run, not an absolute limit
