@@ -66,4 +66,5 @@ def test_warm_replan(benchmark, scene: Scene) -> None:
     benchmark.extra_info.update({"total_ms_median": float(np.median(warm)),
                                  "iterations_max": max(p.stats.iterations for p in plans)})
     benchmark.extra_info["cold_total_ms_median"] = float(np.median(cold))
-    assert np.median(warm) < np.median(cold)  # a ratio in the same run, not an absolute limit
+    # a ratio in the same run, not an absolute limit: a warm replan is about a tenth of a cold plan here
+    assert np.median(warm) < 0.5 * np.median(cold)
