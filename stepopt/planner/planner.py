@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,6 +37,7 @@ from stepopt.nlp.solver import Solver
 from stepopt.nlp.term import Term
 from stepopt.nlp.terms import FeetSeparation, ObstacleSeparation
 from stepopt.planner.attempt import Attempt, initial_point, solve_and_verify
+from stepopt.planner.call import Call
 from stepopt.planner.config import PlannerConfig
 from stepopt.planner.formulate import Request, formulation, request_of, with_crossings
 from stepopt.planner.global_seed import GlobalSeeder
@@ -88,20 +89,6 @@ class WarmStart:
         P = f.poses_of(self.x)
         prev = P[f.n - 2] if f.n >= 2 else f.support
         return midpose(P[f.n - 1], prev)
-
-
-@dataclass
-class _Call:
-    """Book-keeping of one planning call."""
-
-    t0: float
-    deadline: float
-    solves: int = 0
-    built: int = 0
-    tries: list[str] = field(default_factory=list)
-
-    def left_ms(self) -> float:
-        return 1e3 * (self.deadline - time.perf_counter())
 
 
 def structure_of(scene: Scene, first: Side, req: Request) -> tuple:
@@ -176,7 +163,7 @@ class FootstepPlanner:
         warm = w is not None and w.structure == structure and req.k < w.n
         budget = timeout_ms if timeout_ms is not None else (
             self.config.timeout_ms if warm else self.config.cold_timeout_ms)
-        call = _Call(t0, t0 + 1e-3 * budget)
+        call = Call(t0, t0 + 1e-3 * budget)
         if warm:
             assert w is not None
             att = self._replan_warm(req, w, call, min_steps)
@@ -193,7 +180,7 @@ class FootstepPlanner:
         return self._finish(used, structure, att, call, warm=False, searched=used is not req)
 
     # ------------------------------------------------------------------ stages
-    def _solvers(self, cap: Capacity, call: _Call) -> ProblemSolvers:
+    def _solvers(self, cap: Capacity, call: Call) -> ProblemSolvers:
         """The solvers of ``cap``; building them (an unprepared process) does not eat the call's budget."""
         solvers = self._by_cap.get(cap)
         if solvers is not None:
@@ -203,10 +190,10 @@ class FootstepPlanner:
         self._by_cap[cap] = solvers
         if built:
             call.built += 1
-            call.deadline += time.perf_counter() - t
+            call.pause(t)
         return solvers
 
-    def _solver(self, solvers: ProblemSolvers, call: _Call, ipopt: bool = False) -> Solver:
+    def _solver(self, solvers: ProblemSolvers, call: Call, ipopt: bool = False) -> Solver:
         """The solver of this call: the real-time SQP, or IPOPT (``config.solver == "ipopt"``, or the
         cold fallback); building IPOPT's NLP counts as a build and does not eat the budget."""
         if not ipopt and self.config.solver != "ipopt":
@@ -215,10 +202,10 @@ class FootstepPlanner:
             t = time.perf_counter()
             solvers.ipopt.build()
             call.built += 1
-            call.deadline += time.perf_counter() - t
+            call.pause(t)
         return solvers.ipopt
 
-    def _solve(self, req: Request, f: Formulation, call: _Call, lam_x: NDArray[np.float64] | None = None,
+    def _solve(self, req: Request, f: Formulation, call: Call, lam_x: NDArray[np.float64] | None = None,
                lam_g: NDArray[np.float64] | None = None, share: float = 1.0, ipopt: bool = False) -> Attempt:
         """Solve and verify ``f`` from its poses, within ``share`` of the call's time left; if a step strays
         near an obstacle it was not given, refill its slots from the solution and solve once more."""
@@ -236,7 +223,7 @@ class FootstepPlanner:
             call.solves += 1
         return att
 
-    def _replan_warm(self, req: Request, w: WarmStart, call: _Call, min_steps: int | None) -> Attempt | None:
+    def _replan_warm(self, req: Request, w: WarmStart, call: Call, min_steps: int | None) -> Attempt | None:
         """The same NLP from the previous solution (primal and dual), then without the multipliers; when
         a verified solve stops short of the goal, one and then two more active steps, warm (the parked
         steps are there: the same NLP)."""
@@ -269,7 +256,7 @@ class FootstepPlanner:
                 return None
         return None
 
-    def _plan_cold(self, req: Request, call: _Call, keep: int | None, exact: bool) -> tuple[Attempt, Request]:
+    def _plan_cold(self, req: Request, call: Call, keep: int | None, exact: bool) -> tuple[Attempt, Request]:
         """Lay footsteps along the stance path; the fewest steps that reach the goal (the same NLP for every
         count). When no count gives the SQP a verified plan (a poor seed: e.g. laid through a narrow
         passage), the search runs again with IPOPT if enough of the budget is left (``solver = "auto"``)."""
@@ -323,7 +310,7 @@ class FootstepPlanner:
             return search(ipopt=True), req  # the interior point copes with poor seeds
         raise local
 
-    def _plan_global(self, req: Request, call: _Call) -> tuple[Attempt, Request] | None:
+    def _plan_global(self, req: Request, call: Call) -> tuple[Attempt, Request] | None:
         """The global fallback (:mod:`stepopt.planner.global_seed`): the lattice search's plan seeds the NLP."""
         cfg = self.config
         call.tries.append("search")
@@ -341,7 +328,7 @@ class FootstepPlanner:
         return (att, req2) if att.reached(tol_xy, tol_th) else None
 
     # ------------------------------------------------------------------ results
-    def _finish(self, req: Request, structure: tuple, att: Attempt, call: _Call, warm: bool,
+    def _finish(self, req: Request, structure: tuple, att: Attempt, call: Call, warm: bool,
                 searched: bool = False) -> Plan:
         f, res = att.formulation, att.result
         anchors = []

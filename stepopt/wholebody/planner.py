@@ -44,6 +44,7 @@ from stepopt.nlp.solver import IpoptSolver, SolveResult
 from stepopt.nlp.term import Term
 from stepopt.nlp.terms import FeetSeparation, ObstacleSeparation
 from stepopt.planner.attempt import initial_point
+from stepopt.planner.call import Call
 from stepopt.planner.plan import LevelStats, Plan, PlanStats, WholeBodyResult
 from stepopt.planner.stepcount import NOTHING_VERIFIED, search_step_count
 from stepopt.robot import Robot, load_robot
@@ -157,24 +158,6 @@ class WholeBodyAttempt:
         return (self.violations + (self.posture.violations if self.posture else []) + ["?"])[0]
 
 
-@dataclass
-class _Call:
-    """Book-keeping of one planning call."""
-
-    t0: float
-    deadline: float
-    solves: int = 0
-    built: int = 0
-    tries: list[str] = field(default_factory=list)
-
-    def left_ms(self) -> float:
-        return 1e3 * (self.deadline - time.perf_counter())
-
-    def pause(self, t: float) -> None:
-        """Building took from ``t`` until now: it does not eat the budget."""
-        self.deadline += time.perf_counter() - t
-
-
 class WholeBodyPlanner:
     """Plans footsteps and the final posture for hand goals; holds the warm start.
 
@@ -271,7 +254,7 @@ class WholeBodyPlanner:
         sig = self._signature(scene, goal.side, first, qf)
         self.last_warm_failure = None
         warm = w is not None and w.signature == sig
-        call = _Call(t0, t0 + 1e-3 * (self.config.timeout_ms if warm else self.config.cold_timeout_ms))
+        call = Call(t0, t0 + 1e-3 * (self.config.timeout_ms if warm else self.config.cold_timeout_ms))
         if warm:
             assert w is not None
             att = self._replan_warm(req, w, call)
@@ -290,7 +273,7 @@ class WholeBodyPlanner:
         return (tuple(np.round(scene.left, 9)), tuple(np.round(scene.right, 9)), scene.foot, side, first,
                 self.config.mode, None if qf is None else tuple(np.round(qf, 9)))
 
-    def _solvers(self, f: Formulation, call: _Call) -> WholeBodySolvers:
+    def _solvers(self, f: Formulation, call: Call) -> WholeBodySolvers:
         """The solvers of ``f``'s capacity; building them (an unprepared process) does not eat the call's budget."""
         solvers = self._by_cap.get(f.cap)
         if solvers is not None:
@@ -303,7 +286,7 @@ class WholeBodyPlanner:
             call.pause(t)
         return solvers
 
-    def _solve(self, req: HandRequest, f: Formulation, b: BodyFormulation, x0: NDArray[np.float64], call: _Call,
+    def _solve(self, req: HandRequest, f: Formulation, b: BodyFormulation, x0: NDArray[np.float64], call: Call,
                lam_x: NDArray[np.float64] | None = None, lam_g: NDArray[np.float64] | None = None,
                solver: str = "sqp", share: float = 1.0) -> WholeBodyAttempt:
         """Solve (``solver``: ``"sqp"``, ``"ipopt"`` or ``"ipopt-warm"``) and verify; if a footprint strays near an
@@ -315,7 +298,7 @@ class WholeBodyPlanner:
         return att
 
     def _solve_once(self, req: HandRequest, f: Formulation, b: BodyFormulation, x0: NDArray[np.float64],
-                    call: _Call, lam_x: NDArray[np.float64] | None, lam_g: NDArray[np.float64] | None,
+                    call: Call, lam_x: NDArray[np.float64] | None, lam_g: NDArray[np.float64] | None,
                     kind: str, share: float) -> WholeBodyAttempt:
         cfg = self.config
         solvers = self._solvers(f, call)
@@ -367,7 +350,7 @@ class WholeBodyPlanner:
                                      self.collision, self._data, self.body_terms, self._selected_pairs)
         return att
 
-    def _level_solvers(self, solvers: WholeBodySolvers, reference: Side, call: _Call) -> list[IpoptSolver]:
+    def _level_solvers(self, solvers: WholeBodySolvers, reference: Side, call: Call) -> list[IpoptSolver]:
         """IPOPT on every cascade level after the first (built on first use: counted as builds)."""
         t = time.perf_counter()
         out, built = solvers.cascade(reference, self.levels)
@@ -382,7 +365,7 @@ class WholeBodyPlanner:
             z = self.body_layout.initial(b, self.q_ref if b.frozen is None else b.frozen)
         return np.concatenate([initial_point(f), z])
 
-    def _replan_warm(self, req: HandRequest, w: WholeBodyWarm, call: _Call) -> WholeBodyAttempt | None:
+    def _replan_warm(self, req: HandRequest, w: WholeBodyWarm, call: Call) -> WholeBodyAttempt | None:
         """The previous solution shifted with the target, with its multipliers, then without; then with one and two
         more active steps (in place), warm, while the budget lasts."""
         cfg = self.config
@@ -412,7 +395,7 @@ class WholeBodyPlanner:
                     break  # a solution short of the target: more steps, not other multipliers
         return last
 
-    def _plan_cold(self, req: HandRequest, call: _Call) -> WholeBodyAttempt:
+    def _plan_cold(self, req: HandRequest, call: Call) -> WholeBodyAttempt:
         """Lay footsteps towards a stance from which the target is in reach; the fewest steps from the estimate
         minus one that reach it (the same NLP for every count)."""
         cfg = self.config
@@ -476,7 +459,7 @@ class WholeBodyPlanner:
         out.update(att.cascade)
         return out
 
-    def _finish(self, req: HandRequest, sig: tuple, att: WholeBodyAttempt, call: _Call, warm: bool) -> Plan:
+    def _finish(self, req: HandRequest, sig: tuple, att: WholeBodyAttempt, call: Call, warm: bool) -> Plan:
         self.last_attempt = att
         res = att.result
         f, b = att.formulation, att.body
