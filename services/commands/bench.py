@@ -150,6 +150,27 @@ def small_sample_warning(tests: int, fallbacks: int) -> str | None:
             "is 180 tests per row (--tests 180)")
 
 
+def _flag_small_sample(tests: int, fallbacks: int, text: list[str], result: dict[str, Any]) -> None:
+    """Record :func:`small_sample_warning` as ``result["small_sample_warning"]`` (``None`` when the sample is
+    large enough) and, when there is one, append it to the ``text`` report."""
+    warning = small_sample_warning(tests, fallbacks)
+    if warning:
+        text.append(warning)
+    result["small_sample_warning"] = warning
+
+
+def _report(text: list[str], line: str, result: dict[str, Any], args: argparse.Namespace) -> int:
+    """Print the ``text`` report (``--format text``), then :func:`emit` the summary ``line`` or ``result``.
+
+    Returns:
+        :attr:`Exit.OK`, the command's exit code.
+    """
+    if args.format == "text":
+        print("\n".join(text))
+    emit(line, result, args)
+    return Exit.OK
+
+
 def run_table1_service(args: argparse.Namespace, progress: Progress) -> int:
     """``bench table1 --service``: the protocol through a planner service in this process, on loopback."""
     import socket
@@ -197,10 +218,7 @@ def run_table1_service(args: argparse.Namespace, progress: Progress) -> int:
     means = [r["mean_ms"] for r in rows]
     line = (f"table1 --service: {args.tests} tests x 6 rows, round trip mean {min(means):.2f} to {max(means):.2f} ms, "
             f"success {min(r['success_rate'] for r in rows):.0%} to {max(r['success_rate'] for r in rows):.0%}")
-    if args.format == "text":
-        print("\n".join(lines))
-    emit(line, result, args)
-    return Exit.OK
+    return _report(lines, line, result, args)
 
 
 def run_table1(args: argparse.Namespace) -> int:
@@ -233,20 +251,14 @@ def run_table1(args: argparse.Namespace) -> int:
     text = [format_table(result), "cold fallbacks / failed replans per row: " + ", ".join(
         f"d={d:g}: {c}/{f}" for d, _, c, f in counts)]
     total = sum(c + f for _, _, c, f in counts)
-    warning = small_sample_warning(args.tests, total)
-    if warning:
-        text.append(warning)
     means = [r["mean_ms"] for r in result["rows"]]
     speedups = [r["speedup"] for r in result["rows"] if r["speedup"]]
     line = (f"table1: {args.tests} tests x 6 rows, warm replan mean {min(means):.2f} to {max(means):.2f} ms "
             f"(paper 10.7 to 33.6 ms), speed-up over cold IPOPT {min(speedups, default=math.nan):.1f} to "
             f"{max(speedups, default=math.nan):.1f}x, {total} cold fallbacks or failures")
     result["fallbacks"] = [{"d": d, "tests": n, "cold": c, "failed": f} for d, n, c, f in counts]
-    result["small_sample_warning"] = warning
-    if args.format == "text":
-        print("\n".join(text))
-    emit(line, result, args)
-    return Exit.OK
+    _flag_small_sample(args.tests, total, text, result)
+    return _report(text, line, result, args)
 
 
 def run_wholebody(args: argparse.Namespace) -> int:
@@ -264,18 +276,12 @@ def run_wholebody(args: argparse.Namespace) -> int:
     counts = [(r["d"], r["replans"], len(r["fallbacks"])) for r in result["rows"]]
     total = sum(c for _, _, c in counts)
     text = [format_table(result), "cold fallbacks per row: " + ", ".join(f"d={d:g}: {c}/{n}" for d, n, c in counts)]
-    warning = small_sample_warning(args.tests, total)
-    if warning:
-        text.append(warning)
     means = [r["mean_ms"] for r in result["rows"] if not math.isnan(r["mean_ms"])]
     line = (f"wholebody: {args.tests} grasps x 6 distances, warm replan mean "
             f"{min(means, default=math.nan):.1f} to {max(means, default=math.nan):.1f} ms, {total} cold fallbacks, "
             f"{result['infeasible_bases']} bases infeasible")
-    result["small_sample_warning"] = warning
-    if args.format == "text":
-        print("\n".join(text))
-    emit(line, result, args)
-    return Exit.OK
+    _flag_small_sample(args.tests, total, text, result)
+    return _report(text, line, result, args)
 
 
 def _named_scenes(args: argparse.Namespace) -> list[tuple[str, Any]]:
@@ -346,10 +352,7 @@ def run_cold(args: argparse.Namespace) -> int:
                     f"({len(ms)} runs)")
     line = (f"cold: {result['scenes']} scenes, success {result['success']:.1%}, p50 {_fmt(result['p50_ms'])} ms, "
             f"p99 {_fmt(result['p99_ms'])} ms, max {_fmt(result['max_ms'])} ms, built {result['built']}")
-    if args.format == "text":
-        print("\n".join(text))
-    emit(line, result, args)
-    return Exit.OK
+    return _report(text, line, result, args)
 
 
 def run_changes(args: argparse.Namespace) -> int:
@@ -367,10 +370,7 @@ def run_changes(args: argparse.Namespace) -> int:
             f"mean {_fmt(result['mean_ms'])} ms, {len(result['failures'])} without a plan"]
     line = (f"changes: {result['replans']} replans, p50 {_fmt(result['p50_ms'])} ms, p99 {_fmt(result['p99_ms'])} ms, "
             f"max {_fmt(result['max_ms'])} ms, built {result['built']}")
-    if args.format == "text":
-        print("\n".join(text))
-    emit(line, result, args)
-    return Exit.OK
+    return _report(text, line, result, args)
 
 
 def run_traps(args: argparse.Namespace) -> int:
@@ -438,7 +438,4 @@ def run_traps(args: argparse.Namespace) -> int:
     line = (f"traps: planner {pct(result['planner_success'])} of {len(reach)} reachable (NLP only "
             f"{pct(result['nlp_only_success'])}), enclosed answered {pct(result['unreachable_answered'])}, "
             f"p50 {_fmt(result['time_p50_ms'])} ms, max {_fmt(result['time_max_ms'])} ms")
-    if args.format == "text":
-        print("\n".join(text))
-    emit(line, result, args)
-    return Exit.OK
+    return _report(text, line, result, args)
