@@ -15,8 +15,9 @@ from importlib import resources
 from typing import Any
 
 import jsonschema
-from referencing import Registry, Resource
-from referencing.jsonschema import DRAFT202012
+from referencing import Registry
+
+from stepopt.record.schemas import registry_of
 
 BASE_URI = "https://stepopt.dev/schemas/"
 """Base URI of the protocol schemas' ``$id``; sibling files resolve against it."""
@@ -56,15 +57,7 @@ def load_schema(file_name: str) -> dict[str, Any]:
 
 def registry() -> Registry:
     """All schema files, each under ``BASE_URI + file name`` and its own ``$id``."""
-    reg: Registry = Registry()
-    for entry in _schema_files().values():
-        contents = json.loads(entry.read_text(encoding="utf-8"))
-        resource = Resource.from_contents(contents, default_specification=DRAFT202012)
-        reg = reg.with_resource(BASE_URI + entry.name, resource)
-        own_id = contents.get("$id")
-        if isinstance(own_id, str) and own_id != BASE_URI + entry.name:
-            reg = reg.with_resource(own_id, resource)
-    return reg
+    return registry_of(_schema_files().values(), BASE_URI)
 
 
 def validator(message: str) -> jsonschema.protocols.Validator:

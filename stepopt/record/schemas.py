@@ -25,8 +25,9 @@ viewer-friendly ``properties`` and put the full protocol contract in a combinato
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from importlib import resources
+from importlib.resources.abc import Traversable
 from typing import Any
 from urllib.parse import urldefrag, urljoin
 
@@ -78,20 +79,26 @@ def load_schema(name: str) -> dict[str, Any]:
     return schema
 
 
-def formats_registry() -> Registry:
-    """The library's file formats (``stepopt/schemas/*.schema.json``), each under ``FORMATS_BASE_URI + file name``
-    and its own ``$id``: what a recorded schema may reference without the app layer."""
+def registry_of(entries: Iterable[Traversable], base_uri: str) -> Registry:
+    """A registry of the schema files ``entries`` (JSON Schema 2020-12 by default), each under
+    ``base_uri + file name`` and, when it differs, its own ``$id``; entries not ending in ``.json`` are skipped."""
     reg: Registry = Registry()
-    for entry in resources.files("stepopt").joinpath("schemas").iterdir():
+    for entry in entries:
         if not entry.name.endswith(".json"):
             continue
         contents = json.loads(entry.read_text(encoding="utf-8"))
         resource = Resource.from_contents(contents, default_specification=DRAFT202012)
-        reg = reg.with_resource(FORMATS_BASE_URI + entry.name, resource)
+        reg = reg.with_resource(base_uri + entry.name, resource)
         own_id = contents.get("$id")
-        if isinstance(own_id, str) and own_id != FORMATS_BASE_URI + entry.name:
+        if isinstance(own_id, str) and own_id != base_uri + entry.name:
             reg = reg.with_resource(own_id, resource)
     return reg
+
+
+def formats_registry() -> Registry:
+    """The library's file formats (``stepopt/schemas/*.schema.json``), each under ``FORMATS_BASE_URI + file name``
+    and its own ``$id``: what a recorded schema may reference without the app layer."""
+    return registry_of(resources.files("stepopt").joinpath("schemas").iterdir(), FORMATS_BASE_URI)
 
 
 def iter_refs(schema: Any, base: str = "") -> Iterator[tuple[str, str]]:
