@@ -71,8 +71,9 @@ def random_obstacles(rng: np.random.Generator) -> list:
     return obs
 
 
-def shapely_distances(poses: np.ndarray, obstacles: list) -> np.ndarray:
-    """``distance(rectangle, core) - r`` computed by shapely from the obstacles' own fields."""
+def shapely_cores(obstacles: list) -> tuple[np.ndarray, np.ndarray]:
+    """Each obstacle as shapely sees it, from its own fields: its core (point, segment or polygon, an object
+    array) and its radius [m] (0 for polygons and boxes)."""
     cores, radii = [], []
     for o in obstacles:
         if isinstance(o, CircleHole):
@@ -87,7 +88,13 @@ def shapely_distances(poses: np.ndarray, obstacles: list) -> np.ndarray:
         else:
             cores.append(Polygon(o.corners()))
             radii.append(0.0)
-    return shapely.distance(rectangles(poses)[:, None], np.array(cores, dtype=object)[None, :]) - np.array(radii)
+    return np.array(cores, dtype=object), np.array(radii)
+
+
+def shapely_distances(poses: np.ndarray, obstacles: list) -> np.ndarray:
+    """``distance(rectangle, core) - r`` computed by shapely from the obstacles' own fields."""
+    cores, radii = shapely_cores(obstacles)
+    return shapely.distance(rectangles(poses)[:, None], cores[None, :]) - radii
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -123,22 +130,9 @@ def test_point_distances_match_shapely() -> None:
 
 def shapely_distances_points(pts: np.ndarray, obstacles: list) -> np.ndarray:
     """``distance(point, core) - r`` by shapely."""
-    cores, radii = [], []
-    for o in obstacles:
-        if isinstance(o, CircleHole):
-            cores.append(Point(o.x, o.y))
-            radii.append(o.radius)
-        elif isinstance(o, Bar):
-            cores.append(LineString([(o.x0, o.y0), (o.x1, o.y1)]))
-            radii.append(o.radius)
-        elif isinstance(o, PolygonHole):
-            cores.append(Polygon(o.vertices))
-            radii.append(0.0)
-        else:
-            cores.append(Polygon(o.corners()))
-            radii.append(0.0)
+    cores, radii = shapely_cores(obstacles)
     points = np.array([Point(*p) for p in pts], dtype=object)
-    return shapely.distance(points[:, None], np.array(cores, dtype=object)[None, :]) - np.array(radii)
+    return shapely.distance(points[:, None], cores[None, :]) - radii
 
 
 def test_near_contact_pairs_match_shapely() -> None:
