@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 from mcap.writer import CompressionType, Writer
@@ -183,10 +184,11 @@ def test_corruption_and_truncation_are_caught(tmp_path: Path) -> None:
     assert check_session(not_mcap).kinds() == {"structure"}
 
 
-def test_files_without_crcs_are_flagged(tmp_path: Path) -> None:
-    path = tmp_path / "nocrc.mcap"
+def _one_log_session(path: Path, **writer_options: Any) -> Path:
+    """A minimal session written by hand with ``Writer(**writer_options)``: the session metadata, a config
+    attachment and one ``foxglove.Log`` message at t = 0 ns."""
     with open(path, "wb") as fh:
-        w = Writer(fh, compression=CompressionType.NONE, enable_crcs=False)
+        w = Writer(fh, **writer_options)
         w.start()
         w.add_metadata("stepopt.session", SessionInfo.create("r").metadata())
         w.add_attachment(0, 0, "config.json", "application/json", b"{}")
@@ -195,6 +197,11 @@ def test_files_without_crcs_are_flagged(tmp_path: Path) -> None:
         w.add_message(cid, 0, json.dumps({"timestamp": stamp(0), "level": 2, "message": "m", "name": "n",
                                           "file": "", "line": 0}).encode(), 0)
         w.finish()
+    return path
+
+
+def test_files_without_crcs_are_flagged(tmp_path: Path) -> None:
+    path = _one_log_session(tmp_path / "nocrc.mcap", compression=CompressionType.NONE, enable_crcs=False)
     report = check_session(path)
     assert report.kinds() == {"crc"}
     assert {e.where for e in report.errors} >= {"chunk 1", "DataEnd", "Footer"}
@@ -203,17 +210,7 @@ def test_files_without_crcs_are_flagged(tmp_path: Path) -> None:
 def test_a_summary_without_indexes_is_flagged(tmp_path: Path) -> None:
     from mcap.writer import IndexType
 
-    path = tmp_path / "noindex.mcap"
-    with open(path, "wb") as fh:
-        w = Writer(fh, index_types=IndexType.NONE, enable_data_crcs=True)
-        w.start()
-        w.add_metadata("stepopt.session", SessionInfo.create("r").metadata())
-        w.add_attachment(0, 0, "config.json", "application/json", b"{}")
-        sid = w.register_schema("foxglove.Log", "jsonschema", recorded_schema("foxglove.Log"))
-        cid = w.register_channel(T.LOG.name, "json", sid)
-        w.add_message(cid, 0, json.dumps({"timestamp": stamp(0), "level": 2, "message": "m", "name": "n",
-                                          "file": "", "line": 0}).encode(), 0)
-        w.finish()
+    path = _one_log_session(tmp_path / "noindex.mcap", index_types=IndexType.NONE, enable_data_crcs=True)
     report = check_session(path)
     assert report.kinds() == {"summary"}
     assert {e.where for e in report.errors} == {"ChunkIndex", "MetadataIndex", "AttachmentIndex"}
