@@ -13,6 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from loopkit import CountingPlanner
 
 from stepopt.geometry.obstacles import Bar
 from stepopt.loop import InProcessPlanner
@@ -48,16 +49,6 @@ def scene_of(kind: str) -> Scene:
 @pytest.fixture(scope="module")
 def robot() -> Robot:
     return load_robot()
-
-
-class CountingPlanner(InProcessPlanner):
-    def __init__(self) -> None:
-        super().__init__()
-        self.requests = 0
-
-    def request(self, scene, committed) -> None:  # type: ignore[no-untyped-def]
-        self.requests += 1
-        super().request(scene, committed)
 
 
 def start(robot: Robot, kind: str) -> tuple[Simulation, CountingPlanner]:

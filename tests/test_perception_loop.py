@@ -14,6 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 import pytest
+from loopkit import CountingPlanner
 from shapely.geometry import LineString, Polygon
 
 from stepopt.footsteps.step import Footstep
@@ -64,18 +65,6 @@ def sole_gap(robot: Robot, steps: Sequence[Footstep], bar: Bar) -> float:
         sole = Polygon(corners @ R.T + np.array([f.x, f.y]))
         gaps.append(sole.distance(axis) - bar.radius if not sole.intersects(axis) else -bar.radius)
     return min(gaps)
-
-
-class CountingPlanner(InProcessPlanner):
-    """The real in-process planner, counting the requests."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.requests = 0
-
-    def request(self, scene, committed) -> None:  # type: ignore[no-untyped-def]
-        self.requests += 1
-        super().request(scene, committed)
 
 
 def test_a_bar_moved_unseen_is_perceived_and_the_crossing_steps_follow_it(robot: Robot) -> None:
