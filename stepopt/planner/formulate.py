@@ -175,6 +175,18 @@ def sides_of(first: Side, n: int) -> tuple[Side, ...]:
     return tuple(out)
 
 
+def extended(P: NDArray[np.float64], n: int, support: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The poses ``P`` (m×3, [m, m, rad]) cut or extended to ``n``: extra steps step in place (they repeat the
+    last stance, ``p_{m-2}, p_{m-1}, …``, as the parked steps do), so the final stance stays where it was;
+    ``support`` (the start support foot's pose) stands for ``p_{m-2}`` when ``m < 2``."""
+    m = len(P)
+    if n <= m:
+        return P[:n].copy()
+    a = P[m - 2] if m >= 2 else np.asarray(support, dtype=float)
+    extra = [a if k % 2 == 0 else P[m - 1] for k in range(n - m)]
+    return np.vstack([P, np.array(extra)])
+
+
 def formulation(req: Request, config: PlannerConfig, cap: Capacity, n: int, seed: NDArray[np.float64],
                 goal: NDArray[np.float64], bar_sides: Sequence[NDArray[np.float64]] = (),
                 strides: Sequence[int] = (), pins: Mapping[int, NDArray[np.float64]] | None = None,

@@ -39,7 +39,7 @@ from stepopt.nlp.terms import FeetSeparation, ObstacleSeparation
 from stepopt.planner.attempt import Attempt, initial_point, solve_and_verify
 from stepopt.planner.call import Call
 from stepopt.planner.config import PlannerConfig
-from stepopt.planner.formulate import Request, formulation, request_of, with_crossings
+from stepopt.planner.formulate import Request, extended, formulation, request_of, with_crossings
 from stepopt.planner.global_seed import GlobalSeeder
 from stepopt.planner.plan import Plan, PlanCrossing, PlanStats
 from stepopt.planner.seed import cold_seed, stance_prior, warm_seed
@@ -232,7 +232,7 @@ class FootstepPlanner:
         tol_xy, tol_th = cfg.goal_tolerance_xy, cfg.goal_tolerance_theta
         n0 = max(w.n, min_steps or 0)
         for n in range(n0, min(n0 + 3, f0.cap.steps + 1)):
-            poses = _extended(P, n, req.support)
+            poses = extended(P, n, req.support)
             bar_sides = tuple(np.concatenate([b.sides[: w.n], np.full(max(n - w.n, 0), b.sides[w.n - 1])])[:n]
                               for b in f0.bars)
             strides = tuple(b.step for b in f0.bars)
@@ -275,7 +275,7 @@ class FootstepPlanner:
                     # a verified plan of one step more or less: its poses, cut or extended, are a better
                     # seed than a fresh laid one (a few iterations instead of a cold solve)
                     P = near.formulation.poses_of(near.result.x)[: near.formulation.n]
-                    f = formulation(req, cfg, cap, n, _extended(P, n, req.support), prior.goal)
+                    f = formulation(req, cfg, cap, n, extended(P, n, req.support), prior.goal)
                     att = self._solve(req, f, call)
                     if att.verified:
                         done[m] = att
@@ -348,17 +348,6 @@ class FootstepPlanner:
                     float(d_obs.min()) if d_obs.size else math.inf)
         self.warm_start = WarmStart(structure, f, res.x, res.lam_x, res.lam_g, tuple(anchors), plan, searched)
         return plan
-
-
-def _extended(P: NDArray[np.float64], n: int, support: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The poses ``P`` (m×3) cut or extended to ``n``: extra steps step in place (they repeat the last
-    stance, ``p_{m-2}, p_{m-1}, …``, as the parked steps do)."""
-    m = len(P)
-    if n <= m:
-        return P[:n].copy()
-    a = P[m - 2] if m >= 2 else np.asarray(support, dtype=float)
-    extra = [a if k % 2 == 0 else P[m - 1] for k in range(n - m)]
-    return np.vstack([P, np.array(extra)])
 
 
 def _slot_miss(f: Formulation, att: Attempt, terms: Sequence[Term]) -> bool:

@@ -176,17 +176,6 @@ def shifted(poses: NDArray[np.float64], delta: NDArray[np.float64]) -> NDArray[n
     return P
 
 
-def extended(P: NDArray[np.float64], n: int, support: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The poses ``P`` (m×3) cut or extended to ``n``: extra steps step in place (they repeat the last
-    stance, ``p_{m-2}, p_{m-1}, …``): the final stance, hence the posture, stays where it was."""
-    m = len(P)
-    if n <= m:
-        return P[:n].copy()
-    a = P[m - 2] if m >= 2 else np.asarray(support, dtype=float)
-    extra = [a if k % 2 == 0 else P[m - 1] for k in range(n - m)]
-    return np.vstack([P, np.array(extra)])
-
-
 def links_of(support: NDArray[np.float64], poses: NDArray[np.float64]) -> NDArray[np.float64]:
     """``q`` (3n) of the poses (n×3) chained from the start support."""
     return relative_parameters(support, poses)

@@ -45,6 +45,7 @@ from stepopt.nlp.term import Term
 from stepopt.nlp.terms import FeetSeparation, ObstacleSeparation
 from stepopt.planner.attempt import initial_point
 from stepopt.planner.call import Call
+from stepopt.planner.formulate import extended
 from stepopt.planner.plan import LevelStats, Plan, PlanStats, WholeBodyResult
 from stepopt.planner.stepcount import NOTHING_VERIFIED, search_step_count
 from stepopt.robot import Robot, load_robot
@@ -55,7 +56,6 @@ from stepopt.wholebody.collision import BodyCollisionModel
 from stepopt.wholebody.config import WholeBodyConfig
 from stepopt.wholebody.formulate import (
     HandRequest,
-    extended,
     formulation,
     hand_goal_of,
     hand_request,
