@@ -71,6 +71,15 @@ def stance_scene(goal: tuple[float, float, float], obstacles: list[dict] | tuple
                         "goal": dict(zip(("x", "y", "theta"), goal)), "obstacles": list(obstacles)})
 
 
+def every_kind_scene() -> Scene:
+    """A goal 2 m ahead past one obstacle of each kind: a circle hole, a polygon hole, a box and a bar."""
+    return stance_scene((2.0, 0.3, 0.5), [
+        {"type": "circle_hole", "x": 0.7, "y": 0.1, "radius": 0.15},
+        {"type": "polygon_hole", "vertices": [[1.2, -0.6], [1.5, -0.6], [1.5, -0.2], [1.2, -0.25]]},
+        {"type": "box", "x": 1.0, "y": 0.8, "z": 0.4, "sx": 0.4, "sy": 0.3, "sz": 0.8, "yaw": 0.3},
+        {"type": "bar", "x0": 1.6, "y0": -1.0, "x1": 1.7, "y1": 1.0, "radius": 0.03}])
+
+
 def bfs_steps(problem: SearchProblem, limit: int = 40) -> float:
     """Fewest steps by breadth-first search over the problem's successors and closings (no heuristic)."""
     frontier = problem.start_keys()
@@ -124,11 +133,7 @@ def test_lattice_parameters_are_checked() -> None:
 
 def test_successors_pass_the_plan_verification(default: FootstepSearch) -> None:
     """Successors of states reached in a scene with holes, a box and a bar are one-step plans verify_plan accepts."""
-    scene = stance_scene((2.0, 0.3, 0.5), [
-        {"type": "circle_hole", "x": 0.7, "y": 0.1, "radius": 0.15},
-        {"type": "polygon_hole", "vertices": [[1.2, -0.6], [1.5, -0.6], [1.5, -0.2], [1.2, -0.25]]},
-        {"type": "box", "x": 1.0, "y": 0.8, "z": 0.4, "sx": 0.4, "sy": 0.3, "sz": 0.8, "yaw": 0.3},
-        {"type": "bar", "x0": 1.6, "y0": -1.0, "x1": 1.7, "y1": 1.0, "radius": 0.03}])
+    scene = every_kind_scene()
     problem = default.problem(scene)
     result = problem.run()
     assert result.status == "found" and result.crossings
@@ -347,11 +352,7 @@ def test_cell_classes_agree_with_the_exact_checks(default: FootstepSearch) -> No
     the sole at each of the 48 headings; the cells left to the exact check are the ones near an edge."""
     from stepopt.geometry.sat import rect_polygon_overlaps
 
-    scene = stance_scene((2.0, 0.3, 0.5), [
-        {"type": "circle_hole", "x": 0.7, "y": 0.1, "radius": 0.15},
-        {"type": "polygon_hole", "vertices": [[1.2, -0.6], [1.5, -0.6], [1.5, -0.2], [1.2, -0.25]]},
-        {"type": "box", "x": 1.0, "y": 0.8, "z": 0.4, "sx": 0.4, "sy": 0.3, "sz": 0.8, "yaw": 0.3},
-        {"type": "bar", "x0": 1.6, "y0": -1.0, "x1": 1.7, "y1": 1.0, "radius": 0.03}])
+    scene = every_kind_scene()
     problem = default.problem(scene)
     rng = np.random.default_rng(11)
     x = rng.uniform(0.2, 2.0, 3000)
