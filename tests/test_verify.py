@@ -11,18 +11,49 @@ import math
 import re
 from typing import Any
 
+import numpy as np
 import pytest
 
 from stepopt.footsteps import Footstep
 from stepopt.footsteps.bounds import StepBounds
 from stepopt.planner.config import Margins, PlannerConfig
-from stepopt.planner.verify import Verification, goal_error, verify_plan
+from stepopt.planner.formulate import formulation, request_of, sides_of, unwrap_goal
+from stepopt.planner.terms import default_terms
+from stepopt.planner.verify import Verification, goal_error
+from stepopt.planner.verify import verify_plan as _verify_plan
 from stepopt.scene import Scene, parse_scene
 
 CONFIG = PlannerConfig()
 WALK = [Footstep("left", 0.2, 0.095), Footstep("right", 0.4, -0.095),
         Footstep("left", 0.6, 0.095), Footstep("right", 0.6, -0.095)]
 """Three strides of 0.2 m and a closing step: accepted in an empty scene."""
+
+
+def planner_violations(steps: list[Footstep], scene: Scene, config: PlannerConfig) -> list[str] | None:
+    """What the planner's own exact check says of ``steps``: every default term's ``verify`` on a
+    formulation of ``len(steps)`` active steps seeded with them (as :func:`stepopt.planner.attempt.
+    solve_and_verify` runs it on a solution before it may leave the planner); ``None`` for a scene whose
+    bar lies across the way."""
+    req = request_of(scene, [], config, previous_first=steps[0].side)  # the plan's first foot
+    if req.crossed:  # a bar across the way: the formulation needs each step's side of it (not compared here)
+        return None
+    seed = np.array([[st.x, st.y, st.theta] for st in steps], dtype=float).reshape(-1, 3)
+    f = formulation(req, config, config.capacity.for_steps(len(steps)), len(steps), seed,
+                    unwrap_goal(req.goal, float(req.stance[2])))
+    return [v for t in default_terms(config) for v in t.verify(f, steps)]
+
+
+def verify_plan(steps: list[Footstep], scene: Scene, config: PlannerConfig,
+                crossing_steps: set[int] | None = None) -> Verification:
+    """:func:`stepopt.planner.verify.verify_plan`, checked to agree with the planner's term checks
+    (:func:`planner_violations`) on every plan of this file without a bar stride: a rule broken in
+    either fails these tests."""
+    ver = _verify_plan(steps, scene, config, crossing_steps or set())
+    if not crossing_steps and steps and tuple(st.side for st in steps) == sides_of(steps[0].side, len(steps)):
+        mine = planner_violations(steps, scene, config)
+        assert mine is None or bool(mine) != ver.ok, \
+            f"verify_plan ok={ver.ok} but the planner's terms say {mine or 'nothing'}"
+    return ver
 
 
 def scene(*obstacles: dict[str, Any], goal: tuple[float, float, float] = (0.6, 0.0, 0.0)) -> Scene:
