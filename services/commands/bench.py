@@ -1,4 +1,4 @@
-"""``stepopt bench table1|wholebody|cold|changes``: Table I (footsteps or whole body), cold plans, mid-walk changes.
+"""``stepopt bench table1|wholebody|cold|changes|traps``: Table I (footsteps or whole body), cold plans, changes, traps.
 
 Rows are printed on stderr as they finish (table1), progress while the first plans are built
 and compiled; stdout gets the table and a one-line summary, or the result JSON with
@@ -22,7 +22,7 @@ SMALL_SAMPLE = 100
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    pb = sub.add_parser("bench", help="benchmarks: bench table1|wholebody|cold|changes [--help]",
+    pb = sub.add_parser("bench", help="benchmarks: bench table1|wholebody|cold|changes|traps [--help]",
                         description=(__doc__ or "").split("\n\n", 1)[1],
                         epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra=(
                             "examples:\n  stepopt bench table1 --json table1.json        # 180 tests per row\n"
