@@ -3,8 +3,8 @@
 Each command has its own ``--help`` with its options and exit codes; failures are one JSON
 line on stderr (``{"error": {"code", "message", "field"}}``), never a traceback; Ctrl-C stops
 every child process and exits 130. The process commands (``query``, ``simulate``,
-``serve planner|router|controller|perception``, ``calibrate``) parse their own options (their modules import Zenoh and
-PyBullet, which a plain ``stepopt --help`` does not need).
+``serve planner|router|controller|perception``, ``calibrate``, ``record``) parse their own options (their
+modules import Zenoh and PyBullet, which a plain ``stepopt --help`` does not need).
 """
 
 from __future__ import annotations
@@ -36,6 +36,8 @@ DELEGATED = {
     "simulate": ("services.commands.simulate", "simulate_main", "walk a scene in PyBullet: simulate SCENE.json"),
     "calibrate": ("services.commands.calibrate", "calibrate_main",
                   "hand-eye calibration of the simulated head camera (the extrinsic perception loads)"),
+    "record": ("services.commands.record", "record_main",
+               "record the Zenoh publications under stepopt/** to a session: record OUT.mcap"),
 }
 
 

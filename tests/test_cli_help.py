@@ -14,7 +14,7 @@ from services import cli
 from services.commands.output import Exit
 
 COMMANDS = [["plan"], ["validate"], ["demo"], ["bench", "table1"], ["bench", "wholebody"], ["simulate"], ["query"],
-            ["serve", "planner"], ["serve", "router"], ["serve", "controller"]]
+            ["serve", "planner"], ["serve", "router"], ["serve", "controller"], ["record"]]
 
 
 def help_of(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
@@ -38,6 +38,10 @@ def parser_of(argv: list[str]) -> argparse.ArgumentParser:
         from services.commands.query import build_query_parser
 
         return build_query_parser()
+    if argv[0] == "record":
+        from services.commands.record import build_parser as build_record_parser
+
+        return build_record_parser()
     p = cli.build_parser()
     for name in argv:
         sub = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
