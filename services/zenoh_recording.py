@@ -193,6 +193,12 @@ class ZenohRecording:
             return len(self._counts.keys)
 
     @property
+    def liveliness(self) -> int:
+        """Liveliness tokens seen appearing or disappearing so far."""
+        with self._lock:
+            return self._counts.liveliness
+
+    @property
     def failed(self) -> int:
         """Samples that could not be queued (not JSON-serialisable, ...)."""
         with self._lock:

@@ -45,6 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "several")
     p.add_argument("--mode", choices=("peer", "client"), default="peer", help="Zenoh mode (default peer)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: at Ctrl-C/SIGTERM)")
+    p.add_argument("--progress", type=float, default=5.0, metavar="S",
+                   help="a progress line on stderr every S seconds: samples received so far (default 5)")
     add_output_options(p, "summary")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
     return p
@@ -78,6 +80,8 @@ def run(args: argparse.Namespace) -> int:
         writable(args.json, "--json")
     if args.duration is not None and not args.duration > 0:
         raise CommandError(Exit.INVALID, "usage", f"--duration {args.duration:g}: give a time > 0 [s]", "--duration")
+    if not args.progress > 0:
+        raise CommandError(Exit.INVALID, "usage", f"--progress {args.progress:g}: give a period > 0 [s]", "--progress")
     prefix = prefix_of(args)
     try:
         keys = Keys(prefix)
@@ -101,13 +105,14 @@ def run(args: argparse.Namespace) -> int:
     progress = Progress("record", enabled=not args.quiet)
 
     def report(rec: ZenohRecording, elapsed: float) -> None:
-        progress.status(f"{rec.received} messages from {rec.keys} keys in {elapsed:.0f} s", force=True)
+        progress.status(f"{rec.received} messages from {rec.keys} keys, {rec.liveliness} liveliness changes in "
+                        f"{elapsed:.0f} s", force=True)
 
     progress.line(f"recording {key_expr} to {path} (Ctrl-C to stop)")
     with stop_on_signals() as stop:
         try:
             result = record(path, zc, key_expr, keys.alive("recorder"), stop, duration=args.duration,
-                            progress=report, config={"cli": sys.argv[1:]})
+                            progress=report, progress_period=args.progress, config={"cli": sys.argv[1:]})
         except ConnectionError as exc:
             raise CommandError(Exit.UNAVAILABLE, "unavailable", str(exc), "--connect") from None
         except RecordingError as exc:
