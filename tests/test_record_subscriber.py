@@ -149,3 +149,49 @@ def test_record_refuses_bad_input_with_one_json_error(tmp_path: Path, args: list
     err = error_of(proc)
     assert err["field"] == field, err
     assert proc.stdout == "" and not list(tmp_path.iterdir())
+
+
+class FakeSample:
+    """What :class:`ZenohRecording` reads of a ``zenoh.Sample``."""
+
+    def __init__(self, key: str, payload: bytes, delete: bool = False) -> None:
+        import zenoh
+
+        self.key_expr = key
+        self.payload = zenoh.ZBytes(payload)
+        self.kind = zenoh.SampleKind.DELETE if delete else zenoh.SampleKind.PUT
+        self.encoding = zenoh.Encoding.APPLICATION_JSON if payload[:1] == b"{" else zenoh.Encoding.ZENOH_BYTES
+        self.timestamp = None
+
+
+def test_keys_map_to_topics_with_and_without_a_robot_prefix(tmp_path: Path) -> None:
+    from services.recording import open_recording
+    from services.zenoh_recording import ZenohRecording, key_kind
+
+    assert [key_kind(k) for k in ("stepopt/robot/state", "stepopt/hrp2a/robot/state", "stepopt/sim/world",
+                                  "stepopt/sim/sim/world", "stepopt/hrp2a/alive/planner", "stepopt/hrp2a/target",
+                                  "stepopt/foo/bar", "other/robot/state")] == [
+        "robot/state", "robot/state", "sim/world", "sim/world", "alive/planner", "target", None, None]
+    out = tmp_path / "mapped.mcap"
+    target = {"version": 1, "seq": 3, "stamp": 12.5, "goal": {"x": 1.0, "y": 0.0, "theta": 0.0}}
+    with open_recording(out, "recorder", {}, robot="unknown") as recorder:
+        rec = ZenohRecording(recorder, clock=lambda sample: 1_000)
+        rec.on_sample(FakeSample("stepopt/hrp2a/robot/state", encode(state(1))))  # type: ignore[arg-type]
+        rec.on_sample(FakeSample("stepopt/hrp2a/target", encode(target)))  # type: ignore[arg-type]
+        rec.on_sample(FakeSample("stepopt/hrp2a/target", b"[1, 2]"))  # type: ignore[arg-type]  # not an object
+        rec.on_sample(FakeSample("stepopt/x", b"hello"))  # type: ignore[arg-type]
+        rec.on_sample(FakeSample("stepopt/x", b'{"a": 1}'))  # type: ignore[arg-type]
+        assert (rec.received, rec.keys, rec.failed) == (5, 3, 0)
+    assert check_session(out).ok
+    wire = open_mcap(out)
+    assert {name: info.schema for name, info in wire.topics.items() if name != T.LOG.name} == {
+        "/zenoh/stepopt/hrp2a/robot/state": "stepopt.ControllerState",
+        "/zenoh/stepopt/hrp2a/target": "stepopt.TargetUpdate",
+        "/zenoh/stepopt/hrp2a/target#bytes": "stepopt.ZenohBytes",
+        "/zenoh/stepopt/x": "stepopt.ZenohBytes",
+        "/zenoh/stepopt/x#json": "stepopt.ZenohJson"}
+    assert [m.data for m in wire.messages("/zenoh/stepopt/hrp2a/target")] == [target]
+    assert {m.log_time for m in wire.messages() if m.topic != T.LOG.name} == {1_000}
+    logs = [m.data["message"] for m in wire.messages(T.LOG.name)]
+    assert sum("stepopt/x" in line for line in logs) == 1  # one warning for the unknown key
+    assert any("stepopt/hrp2a/target" in line and "not a JSON object" in line for line in logs)
