@@ -40,8 +40,8 @@ RECEIVED = re.compile(r"\[record\] (\d+) messages from (\d+) keys, (\d+) livelin
 def state(i: int) -> dict[str, Any]:
     """A robot state as ``services.controller.state_message`` builds it."""
     return {"version": 1, "t": 0.005 * i, "base": {"position": [0.01 * i, 0.0, 0.8], "orientation": [0, 0, 0, 1]},
-            "joints": {"names": ["l_hip_y", "r_hip_y"], "positions": [0.1 * i, -0.1 * i]}, "phase": "single_left",
-            "step_index": i // 10, "com": [0.01 * i, 0.0, 0.78], "zmp": None if i == 0 else [0.01 * i, 0.0, 0.0],
+            "joints": {"names": ["l_hip_y", "r_hip_y"], "positions": [0.1 * i, -0.1 * i]}, "phase": "left",
+            "step_index": i // 10 - 1, "com": [0.01 * i, 0.0, 0.78], "zmp": None if i == 0 else [0.01 * i, 0.0],
             "fell": False}
 
 
