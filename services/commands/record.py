@@ -43,6 +43,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--connect", metavar="EP", action="append",
                    help=f"endpoint of the planner, controller or router (default {DEFAULT_ENDPOINT}); repeat for "
                         "several")
+    p.add_argument("--listen", metavar="EP", action="append",
+                   help="also listen on EP (default nowhere): a peer that connects only to the planner (the "
+                        "controller) reaches the recorder through it by gossip, or connects to EP itself; repeat for "
+                        "several")
     p.add_argument("--mode", choices=("peer", "client"), default="peer", help="Zenoh mode (default peer)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: at Ctrl-C/SIGTERM)")
     p.add_argument("--progress", type=float, default=5.0, metavar="S",
@@ -92,7 +96,8 @@ def run(args: argparse.Namespace) -> int:
         import zenoh
 
         zenoh.KeyExpr(key_expr)
-        zc = ZenohConfig(mode=args.mode, connect=tuple(args.connect or (DEFAULT_ENDPOINT,)))
+        zc = ZenohConfig(mode=args.mode, listen=tuple(args.listen or ()),
+                         connect=tuple(args.connect or (DEFAULT_ENDPOINT,)))
     except ValueError as exc:
         raise CommandError(Exit.INVALID, "usage", str(exc), "--connect") from None
     except zenoh.ZError as exc:
