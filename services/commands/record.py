@@ -20,6 +20,8 @@ from typing import Any
 from services.commands.output import CommandError, Exit, Parser, add_output_options, emit, epilog, guarded, writable
 
 OUT = "OUT.mcap"
+LISTEN = "tcp/127.0.0.1:0"
+"""The recorder's default listener: an ephemeral port on loopback."""
 
 EXAMPLES = """examples:
   stepopt serve planner --record planner.mcap &
@@ -44,9 +46,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"endpoint of the planner, controller or router (default {DEFAULT_ENDPOINT}); repeat for "
                         "several")
     p.add_argument("--listen", metavar="EP", action="append",
-                   help="also listen on EP (default nowhere): a peer that connects only to the planner (the "
-                        "controller) reaches the recorder through it by gossip, or connects to EP itself; repeat for "
-                        "several")
+                   help=f"listen on EP (peer mode; default {LISTEN}: a free loopback port, so that a peer "
+                        "connected only to the planner, as the controller is, learns of the recorder by gossip and "
+                        "links to it; without a listener the recorder hears only the peers it connects to); repeat "
+                        "for several")
     p.add_argument("--mode", choices=("peer", "client"), default="peer", help="Zenoh mode (default peer)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: at Ctrl-C/SIGTERM)")
     p.add_argument("--progress", type=float, default=5.0, metavar="S",
@@ -96,8 +99,8 @@ def run(args: argparse.Namespace) -> int:
         import zenoh
 
         zenoh.KeyExpr(key_expr)
-        zc = ZenohConfig(mode=args.mode, listen=tuple(args.listen or ()),
-                         connect=tuple(args.connect or (DEFAULT_ENDPOINT,)))
+        listen = tuple(args.listen or ((LISTEN,) if args.mode == "peer" else ()))  # a client goes through its router
+        zc = ZenohConfig(mode=args.mode, listen=listen, connect=tuple(args.connect or (DEFAULT_ENDPOINT,)))
     except ValueError as exc:
         raise CommandError(Exit.INVALID, "usage", str(exc), "--connect") from None
     except zenoh.ZError as exc:
