@@ -62,39 +62,53 @@ def progress(log: JsonLog) -> tuple[int, int, int]:
 
 
 def test_record_writes_every_publication_it_receives(tmp_path: Path) -> None:
+    """The layout of the services: the "planner" session listens, the "controller" session connects to it only
+    (it listens nowhere) and the recorder connects to the planner: the controller's robot states still reach the
+    recorder (its default loopback listener, learnt by gossip)."""
     keys = Keys()
     endpoint = free_endpoint()
     out = tmp_path / "wire.mcap"
     update = plan_update(7, 1.5, plan=a_plan(), coalesced=1)
     validator("plan-update").validate(update)  # what is published is the protocol's message
-    session = open_session(ZenohConfig(mode="peer", listen=(endpoint,), connect=()))
-    ready = threading.Event()
-    watch = session.liveliness().declare_subscriber(keys.alive("recorder"), lambda s: ready.set(), history=True)
-    planner_token = session.liveliness().declare_token(keys.alive("planner"))  # alive before the recorder starts
+    planner = open_session(ZenohConfig(mode="peer", listen=(endpoint,), connect=()))
+    controller = open_session(ZenohConfig(connect=(endpoint,)))
+    seen = {"planner": threading.Event(), "controller": threading.Event()}
+    watches = [s.liveliness().declare_subscriber(keys.alive("recorder"), lambda _, e=seen[name]: e.set(),
+                                                 history=True)
+               for name, s in (("planner", planner), ("controller", controller))]
+    planner_token = planner.liveliness().declare_token(keys.alive("planner"))  # alive before the recorder starts
     proc = subprocess.Popen([*STEPOPT, "record", str(out), "--connect", endpoint, "--progress", "0.05"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=marked_env(), cwd=ROOT)
     try:
         assert proc.stderr is not None and proc.stdout is not None
         log = JsonLog(proc.stderr)
-        assert wait_for(lambda: ready.is_set() or proc.poll() is not None, 30.0) and ready.is_set(), log.lines
-        pub = session.declare_publisher(keys.robot_state)
+        ready = lambda: all(e.is_set() for e in seen.values())  # noqa: E731
+        assert wait_for(lambda: ready() or proc.poll() is not None, 30.0) and ready(), log.lines
+        pub = controller.declare_publisher(keys.robot_state)
         for i in range(N_STATES):
             pub.put(encode(state(i)))
-        session.put(keys.plan_current, encode(update))
-        session.put("stepopt/experiment/note", encode({"note": "not a protocol key"}))
-        session.put("stepopt/camera/left", JPEG)
+        planner.put(keys.plan_current, encode(update))
+        planner.put("stepopt/experiment/note", encode({"note": "not a protocol key"}))
+        planner.put("stepopt/camera/left", JPEG)
         planner_token.undeclare()
-        # received: every sample; liveliness: planner appeared, the recorder's own token, planner disappeared
-        assert wait_for(lambda: progress(log) >= (N_STATES + 3, 4, 3), 30.0), log.lines[-3:]
+
+        def received_all() -> bool:  # every sample, from 4 keys; planner appeared, the recorder's own, planner gone
+            n, n_keys, changes = progress(log)
+            return n >= N_STATES + 3 and n_keys >= 4 and changes >= 3
+
+        assert wait_for(received_all, 30.0), log.lines[-3:]
         proc.send_signal(signal.SIGINT)
-        stdout, _ = proc.communicate(timeout=30)
+        proc.wait(timeout=30)
+        stdout = proc.stdout.read()
         log.close()
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-        watch.undeclare()
-        session.close()
+        for w in watches:
+            w.undeclare()
+        controller.close()
+        planner.close()
     assert proc.returncode == 0, log.lines[-5:]
 
     report = check_session(out)
