@@ -284,40 +284,43 @@ def record(path: str | Path, zenoh_config: ZenohConfig, key_expr: str, alive_key
         RecordingError: the file cannot be created or finished.
         ConnectionError: the Zenoh session cannot be opened.
     """
-    cfg = {"recorder": {"key_expr": key_expr, "mode": zenoh_config.mode, "connect": list(zenoh_config.connect),
-                        "duration_s": duration}, **(config or {})}
+    cfg = {"recorder": {"key_expr": key_expr, "mode": zenoh_config.mode, "listen": list(zenoh_config.listen),
+                        "connect": list(zenoh_config.connect), "duration_s": duration}, **(config or {})}
     topics = [T.LOG] + [wire_topic("", schema, "") for schema in {s for s, _ in KINDS.values()} | {JSON_SCHEMA}]
-    with open_recording(path, "recorder", cfg, robot="unknown", topics=topics) as recorder:
-        rec = ZenohRecording(recorder)
-        session = open_session(zenoh_config)
-        t0 = time.monotonic()
-        stopped = "signal"
-        try:
-            sub = session.declare_subscriber(key_expr, rec.on_sample)
-            alive = session.liveliness().declare_subscriber(key_expr, rec.on_liveliness, history=True)
-            token = session.liveliness().declare_token(alive_key)
-            log.info(f"recording {key_expr} to {path}", extra={"fields": {"key_expr": key_expr, "file": str(path)}})
+    session = open_session(zenoh_config)  # first: a session that cannot be opened leaves no file
+    try:
+        with open_recording(path, "recorder", cfg, robot="unknown", topics=topics) as recorder:
+            rec = ZenohRecording(recorder)
+            t0 = time.monotonic()
+            stopped = "signal"
             try:
-                while True:
-                    elapsed = time.monotonic() - t0
-                    left = None if duration is None else duration - elapsed
-                    if left is not None and left <= 0:
-                        stopped = "duration"
-                        break
-                    if stop.wait(progress_period if left is None else min(progress_period, left)):
-                        break
-                    if progress is not None and (left is None or left > 0):
-                        progress(rec, time.monotonic() - t0)
+                sub = session.declare_subscriber(key_expr, rec.on_sample)
+                alive = session.liveliness().declare_subscriber(key_expr, rec.on_liveliness, history=True)
+                token = session.liveliness().declare_token(alive_key)
+                log.info(f"recording {key_expr} to {path}",
+                         extra={"fields": {"key_expr": key_expr, "file": str(path)}})
+                try:
+                    while True:
+                        elapsed = time.monotonic() - t0
+                        left = None if duration is None else duration - elapsed
+                        if left is not None and left <= 0:
+                            stopped = "duration"
+                            break
+                        if stop.wait(progress_period if left is None else min(progress_period, left)):
+                            break
+                        if progress is not None and (left is None or left > 0):
+                            progress(rec, time.monotonic() - t0)
+                finally:
+                    token.undeclare()
+                    sub.undeclare()
+                    alive.undeclare()
+                elapsed = time.monotonic() - t0
+                log.info(f"stopped recording after {elapsed:.1f} s ({stopped})",
+                         extra={"fields": {"received": rec.received, "stopped": stopped}})
             finally:
-                token.undeclare()
-                sub.undeclare()
-                alive.undeclare()
-            elapsed = time.monotonic() - t0
-            log.info(f"stopped recording after {elapsed:.1f} s ({stopped})",
-                     extra={"fields": {"received": rec.received, "stopped": stopped}})
-        finally:
-            rec.close()
-            session.close()
+                rec.close()  # a callback still running after the undeclare is ignored, the file is finished
+    finally:
+        session.close()
     stats = recorder.stats
     return RecordResult(Path(path), Path(path).stat().st_size, stats, rec.received, rec.keys, elapsed, stopped)
 

@@ -155,6 +155,7 @@ def test_record_stops_after_its_duration(tmp_path: Path) -> None:
     (["out.mcap", "--duration", "0"], 2, "--duration"),
     (["out.mcap", "--key-expr", "stepopt/#"], 2, "--key-expr"),
     (["out.mcap", "--prefix", "plan"], 2, "--prefix"),
+    (["out.mcap", "--mode", "client", "--connect", "tcp/127.0.0.1:9"], 3, "--connect"),  # no router: 5 s
 ])
 def test_record_refuses_bad_input_with_one_json_error(tmp_path: Path, args: list[str], code: int,
                                                       field: str) -> None:
