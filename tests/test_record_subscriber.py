@@ -140,6 +140,29 @@ def test_record_writes_every_publication_it_receives(tmp_path: Path) -> None:
     assert "/zenoh/stepopt/plan/current 1" in line and "kB" in line and "0 dropped" in line, line
 
 
+def test_sigterm_finishes_the_file_and_exits_0(tmp_path: Path) -> None:
+    endpoint = free_endpoint()
+    out = tmp_path / "term.mcap"
+    session = open_session(ZenohConfig(mode="peer", listen=(endpoint,), connect=()))
+    ready = threading.Event()
+    watch = session.liveliness().declare_subscriber(Keys("r2").alive("recorder"), lambda _: ready.set(), history=True)
+    proc = subprocess.Popen([*STEPOPT, "record", str(out), "--connect", endpoint, "--prefix", "r2", "-q"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=marked_env(), cwd=ROOT)
+    try:
+        assert wait_for(lambda: ready.is_set() or proc.poll() is not None, 30.0) and ready.is_set()
+        proc.send_signal(signal.SIGTERM)
+        stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        watch.undeclare()
+        session.close()
+    assert proc.returncode == 0 and stderr == b"", stderr
+    assert stdout.decode().startswith(f"{out}: ")
+    assert check_session(out).ok and open_mcap(out).config["recorder"]["key_expr"] == "stepopt/r2/**"
+
+
 def test_record_stops_after_its_duration(tmp_path: Path) -> None:
     out = tmp_path / "quiet.mcap"
     proc = run("record", out, "--connect", free_endpoint(), "--duration", "0.3", "--format", "json", timeout=60)
