@@ -53,14 +53,18 @@ class SensorParams:
 
     Attributes:
         contact_force: A sole is in contact when its normal force is at least this [N].
-        fall_height: The robot has fallen when its base frame is below this height [m].
+        fall_height: The robot has fallen when its base frame is below this height [m]. Standing
+            (half-sitting), the base is at 0.65 m; a whole-body grasp of a ball on the floor bends it
+            down to 0.50 m (``sim_grasp_ground_moved``: 0.5004 m, the ZMP inside throughout, no other
+            link on the ground); a fallen robot's base lies under 0.3 m, and a link on the floor is
+            caught by the contact rule.
         zmp_margin: The ZMP counts as inside the support polygon when it lies at
             least this far inside its boundary [m]; a ZMP on an edge means the
             sole is tipping about that edge.
     """
 
     contact_force: float = 20.0
-    fall_height: float = 0.5
+    fall_height: float = 0.35
     zmp_margin: float = 0.005
 
 
