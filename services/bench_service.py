@@ -70,8 +70,21 @@ def planner_process(connect: str | None, workers: int, processes: bool = False) 
         yield connect
         return
     ep = free_endpoint()
-    proc = subprocess.Popen([sys.executable, "-m", "services.planner", "--listen", ep, "--workers", str(workers),
-                             "--log-level", "WARNING", *(["--processes"] if processes else [])], cwd=ROOT)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "services.planner",
+            "--listen",
+            ep,
+            "--workers",
+            str(workers),
+            "--log-level",
+            "WARNING",
+            *(["--processes"] if processes else []),
+        ],
+        cwd=ROOT,
+    )
     try:
         yield ep
     finally:
@@ -88,8 +101,13 @@ def percentiles(v: np.ndarray | list[float]) -> dict[str, float]:
     a = np.asarray(v, dtype=float)
     if a.size == 0:
         return {}
-    return {"p50": float(np.percentile(a, 50)), "p90": float(np.percentile(a, 90)),
-            "p99": float(np.percentile(a, 99)), "max": float(a.max()), "mean": float(a.mean())}
+    return {
+        "p50": float(np.percentile(a, 50)),
+        "p90": float(np.percentile(a, 90)),
+        "p99": float(np.percentile(a, 99)),
+        "max": float(a.max()),
+        "mean": float(a.mean()),
+    }
 
 
 def machine() -> dict[str, Any]:
@@ -102,8 +120,7 @@ def machine() -> dict[str, Any]:
                 break
     except OSError:
         pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
-            "platform": platform.platform()}
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()}
 
 
 def moved_goal(scene: dict[str, Any], rng: np.random.Generator, sigma: float = 0.02) -> dict[str, Any]:
@@ -121,8 +138,10 @@ def run_latency(n: int = 1000, connect: str | None = None, seed: int = 0, proces
 
     scene = json.loads(SCENE_FILE.read_text())
     rng = np.random.default_rng(seed)
-    with (planner_process(connect, workers=2, processes=processes) as ep,
-          PlannerClient(ZenohConfig(connect=(ep,))) as client):
+    with (
+        planner_process(connect, workers=2, processes=processes) as ep,
+        PlannerClient(ZenohConfig(connect=(ep,))) as client,
+    ):
         if not client.wait_ready(60.0):
             raise RuntimeError(f"no planner service on {ep}")
         t0 = time.perf_counter()
@@ -145,9 +164,15 @@ def run_latency(n: int = 1000, connect: str | None = None, seed: int = 0, proces
             second_cold_ms = (time.perf_counter() - t0) * 1e3
     rt_a, solve_a, plan_a, handled_a = np.array(rt), np.array(solve), np.array(plan_ms), np.array(handled)
     return {
-        "n": n, "warm": warm, "worker_processes": processes, "cold_ms": cold_ms,
-        "second_client_cold_ms": second_cold_ms, "machine": machine(),
-        "round_trip_ms": percentiles(rt_a), "solve_ms": percentiles(solve_a), "plan_call_ms": percentiles(plan_a),
+        "n": n,
+        "warm": warm,
+        "worker_processes": processes,
+        "cold_ms": cold_ms,
+        "second_client_cold_ms": second_cold_ms,
+        "machine": machine(),
+        "round_trip_ms": percentiles(rt_a),
+        "solve_ms": percentiles(solve_a),
+        "plan_call_ms": percentiles(plan_a),
         "overhead_vs_solve_ms": percentiles(rt_a - solve_a),
         "overhead_vs_plan_call_ms": percentiles(rt_a - plan_a),
         "service_decode_ms": percentiles(handled_a - plan_a),
@@ -207,8 +232,9 @@ def run_echo(n: int = 2000, work_ms: tuple[float, ...] = (0.0, 3.0)) -> dict[str
         proc.wait(10)
 
 
-def _load_client(k: int, clients: int, ep: str, rate: float, duration: float, stagger: bool, ready: Any,
-                 out: Any) -> None:
+def _load_client(
+    k: int, clients: int, ep: str, rate: float, duration: float, stagger: bool, ready: Any, out: Any
+) -> None:
     """One load client (own process): warm up, wait for the others (``ready`` barrier), then query
     at ``rate`` Hz. Like a controller, a period that is already over is skipped, not caught up."""
     from services.client import PlannerClient, ServiceError
@@ -251,20 +277,38 @@ def _load_client(k: int, clients: int, ep: str, rate: float, duration: float, st
             i += 1
             next_slot = max(i, int((time.perf_counter() - t_start) / period) + 1)  # skip missed periods
             time.sleep(max(0.0, t_start + next_slot * period - time.perf_counter()))
-    out.put({"client": k, "sent": len(sent), "answered": len(answered),
-             "duplicated": sum(v - 1 for v in answered.values()), "mismatched": mismatched,
-             "lost": len(set(sent) - set(answered)) - sum(errors.values()), "errors": errors, "rt_ms": rts})
+    out.put(
+        {
+            "client": k,
+            "sent": len(sent),
+            "answered": len(answered),
+            "duplicated": sum(v - 1 for v in answered.values()),
+            "mismatched": mismatched,
+            "lost": len(set(sent) - set(answered)) - sum(errors.values()),
+            "errors": errors,
+            "rt_ms": rts,
+        }
+    )
 
 
-def run_load(clients: int = 4, rate: float = 20.0, duration: float = 60.0, workers: int = 4,
-             connect: str | None = None, stagger: bool = False, processes: bool = False) -> dict[str, Any]:
+def run_load(
+    clients: int = 4,
+    rate: float = 20.0,
+    duration: float = 60.0,
+    workers: int = 4,
+    connect: str | None = None,
+    stagger: bool = False,
+    processes: bool = False,
+) -> dict[str, Any]:
     """``clients`` processes at ``rate`` Hz each for ``duration`` s; return the figures (see module doc)."""
     ctx = mp.get_context("spawn")
     with planner_process(connect, workers=workers, processes=processes) as ep:
         out = ctx.Queue()
         ready = ctx.Barrier(clients)  # every client warm (cold plan done) before the measured phase
-        procs = [ctx.Process(target=_load_client, args=(k, clients, ep, rate, duration, stagger, ready, out))
-                 for k in range(clients)]
+        procs = [
+            ctx.Process(target=_load_client, args=(k, clients, ep, rate, duration, stagger, ready, out))
+            for k in range(clients)
+        ]
         for p in procs:
             p.start()
         results = [out.get(timeout=duration + 300) for _ in procs]
@@ -276,13 +320,21 @@ def run_load(clients: int = 4, rate: float = 20.0, duration: float = 60.0, worke
         for code, n in r["errors"].items():
             errors[code] = errors.get(code, 0) + n
     return {
-        "clients": clients, "rate_hz": rate, "duration_s": duration, "workers": workers, "stagger": stagger,
+        "clients": clients,
+        "rate_hz": rate,
+        "duration_s": duration,
+        "workers": workers,
+        "stagger": stagger,
         "worker_processes": processes,
         "machine": machine(),
-        "sent": sum(r["sent"] for r in results), "answered": sum(r["answered"] for r in results),
-        "lost": sum(r["lost"] for r in results), "duplicated": sum(r["duplicated"] for r in results),
-        "mismatched": sum(r["mismatched"] for r in results), "errors": errors,
-        "round_trip_ms": percentiles(rt), "per_client": sorted(results, key=lambda r: r["client"]),
+        "sent": sum(r["sent"] for r in results),
+        "answered": sum(r["answered"] for r in results),
+        "lost": sum(r["lost"] for r in results),
+        "duplicated": sum(r["duplicated"] for r in results),
+        "mismatched": sum(r["mismatched"] for r in results),
+        "errors": errors,
+        "round_trip_ms": percentiles(rt),
+        "per_client": sorted(results, key=lambda r: r["client"]),
     }
 
 
@@ -296,12 +348,20 @@ def main(argv: list[str] | None = None) -> int:
     load.add_argument("--rate", type=float, default=20.0, help="queries per second per client [Hz]")
     load.add_argument("--duration", type=float, default=60.0, help="[s]")
     load.add_argument("--workers", type=int, default=4)
-    load.add_argument("--stagger", action="store_true",
-                      help="spread the clients' phases over one period (default: all in phase, the worst case)")
+    load.add_argument(
+        "--stagger",
+        action="store_true",
+        help="spread the clients' phases over one period (default: all in phase, the worst case)",
+    )
     echo = sub.add_parser("echo", help="the floor: a bare Zenoh echo in another process")
     echo.add_argument("-n", type=int, default=2000)
-    echo.add_argument("--work-ms", type=float, nargs="+", default=[0.0, 3.0],
-                      help="server busy time before replying [ms] (a replan's planning call is about 3 ms)")
+    echo.add_argument(
+        "--work-ms",
+        type=float,
+        nargs="+",
+        default=[0.0, 3.0],
+        help="server busy time before replying [ms] (a replan's planning call is about 3 ms)",
+    )
     echo.add_argument("--json", metavar="FILE", help="also write the figures to FILE")
     srv = sub.add_parser("echo-server", help=argparse.SUPPRESS)
     srv.add_argument("listen")
@@ -318,8 +378,7 @@ def main(argv: list[str] | None = None) -> int:
     elif args.what == "latency":
         res = run_latency(args.n, args.connect, processes=args.processes)
     else:
-        res = run_load(args.clients, args.rate, args.duration, args.workers, args.connect, args.stagger,
-                       args.processes)
+        res = run_load(args.clients, args.rate, args.duration, args.workers, args.connect, args.stagger, args.processes)
     text = json.dumps(res, indent=2)
     print(text)
     if args.json:

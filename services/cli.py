@@ -34,10 +34,16 @@ SERVE = {
 DELEGATED = {
     "query": ("services.commands.query", "main", "ask a running planner service for a plan: query SCENE.json"),
     "simulate": ("services.commands.simulate", "simulate_main", "walk a scene in PyBullet: simulate SCENE.json"),
-    "calibrate": ("services.commands.calibrate", "calibrate_main",
-                  "hand-eye calibration of the simulated head camera (the extrinsic perception loads)"),
-    "record": ("services.commands.record", "record_main",
-               "record the Zenoh publications under stepopt/** to a session: record OUT.mcap"),
+    "calibrate": (
+        "services.commands.calibrate",
+        "calibrate_main",
+        "hand-eye calibration of the simulated head camera (the extrinsic perception loads)",
+    ),
+    "record": (
+        "services.commands.record",
+        "record_main",
+        "record the Zenoh publications under stepopt/** to a session: record OUT.mcap",
+    ),
 }
 
 
@@ -57,13 +63,14 @@ def version() -> str:
 
 def _epilog() -> str:
     codes = "\n".join(code_line(c) for c in Exit)
-    return ("exit codes (each command lists its own in COMMAND --help):\n" + codes +
-            "\n\nexamples:\n"
-            "  stepopt plan models/scenes/example.json --plot plan.png\n"
-            "  stepopt simulate models/scenes/sim_bar_moved.json --script models/scenes/sim_bar_moved.events.json "
-            "--video walk.gif\n"
-            "  stepopt serve planner &  stepopt query models/scenes/example.json --client-id me\n"
-            "docs: README.md, docs/cli.md (all commands), docs/scene.md, docs/robots.md")
+    return (
+        "exit codes (each command lists its own in COMMAND --help):\n" + codes + "\n\nexamples:\n"
+        "  stepopt plan models/scenes/example.json --plot plan.png\n"
+        "  stepopt simulate models/scenes/sim_bar_moved.json --script models/scenes/sim_bar_moved.events.json "
+        "--video walk.gif\n"
+        "  stepopt serve planner &  stepopt query models/scenes/example.json --client-id me\n"
+        "docs: README.md, docs/cli.md (all commands), docs/scene.md, docs/robots.md"
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -85,23 +92,32 @@ def build_parser() -> argparse.ArgumentParser:
 
 def build_serve_parser() -> argparse.ArgumentParser:
     """``stepopt serve --help``: the four processes (each has its own ``--help``)."""
-    p = Parser(prog="stepopt serve", description="Run one of stepopt's processes until Ctrl-C or SIGTERM. "
-                                                 "Each has its own options: stepopt serve NAME --help.",
-               epilog=("exit codes: 0 stopped cleanly, 2 bad configuration, 3 the Zenoh session cannot be opened "
-                       "(port in use); see docs/cli.md.\n\n"
-                       "example (two hosts):\n"
-                       "  host A: stepopt serve router --listen tcp/10.0.0.1:7447\n"
-                       "  host A: stepopt serve planner --mode client --connect tcp/10.0.0.1:7447\n"
-                       "  host B: stepopt query scene.json --mode client --connect tcp/10.0.0.1:7447\n"
-                       "configuration file format: docs/service_config.md"))
+    p = Parser(
+        prog="stepopt serve",
+        description="Run one of stepopt's processes until Ctrl-C or SIGTERM. "
+        "Each has its own options: stepopt serve NAME --help.",
+        epilog=(
+            "exit codes: 0 stopped cleanly, 2 bad configuration, 3 the Zenoh session cannot be opened "
+            "(port in use); see docs/cli.md.\n\n"
+            "example (two hosts):\n"
+            "  host A: stepopt serve router --listen tcp/10.0.0.1:7447\n"
+            "  host A: stepopt serve planner --mode client --connect tcp/10.0.0.1:7447\n"
+            "  host B: stepopt query scene.json --mode client --connect tcp/10.0.0.1:7447\n"
+            "configuration file format: docs/service_config.md"
+        ),
+    )
     sub = p.add_subparsers(dest="process", metavar="NAME", required=True, parser_class=Parser)
     for name, (_, text) in SERVE.items():
         sub.add_parser(name, help=text, add_help=False)
     return p
 
 
-QUIET_PYBULLET = ("services.controller", "services.perception", "services.commands.simulate",
-                  "services.commands.calibrate")
+QUIET_PYBULLET = (
+    "services.controller",
+    "services.perception",
+    "services.commands.simulate",
+    "services.commands.calibrate",
+)
 """Modules that import PyBullet (directly or through perception), whose import prints a banner on stdout."""
 
 

@@ -69,8 +69,13 @@ class PlannerClient:
             session's Zenoh id.
     """
 
-    def __init__(self, config: ZenohConfig | None = None, robot: str | None = None,
-                 session: zenoh.Session | None = None, client_id: str | None = None) -> None:
+    def __init__(
+        self,
+        config: ZenohConfig | None = None,
+        robot: str | None = None,
+        session: zenoh.Session | None = None,
+        client_id: str | None = None,
+    ) -> None:
         self.keys = Keys(robot)
         self._own_session = session is None
         self._session = session if session is not None else open_session(config or ZenohConfig())
@@ -82,7 +87,8 @@ class PlannerClient:
         self._subscribers: list[Any] = []
         self._queriers: dict[float, Any] = {}
         self._liveliness = self._session.liveliness().declare_subscriber(
-            self.keys.alive("planner"), self._on_liveliness, history=True)
+            self.keys.alive("planner"), self._on_liveliness, history=True
+        )
 
     # -- liveliness
 
@@ -114,9 +120,14 @@ class PlannerClient:
         """A request id unique to this client: ``<client_id>-<n>``."""
         return f"{self.client_id[:16]}-{next(self._counter)}"
 
-    def plan(self, scene: dict[str, Any], committed: Sequence[Footstep | dict[str, Any]] | None = None,
-             timeout: float = 2.0, request_id: str | None = None,
-             solve_timeout_ms: float | None = None) -> dict[str, Any]:
+    def plan(
+        self,
+        scene: dict[str, Any],
+        committed: Sequence[Footstep | dict[str, Any]] | None = None,
+        timeout: float = 2.0,
+        request_id: str | None = None,
+        solve_timeout_ms: float | None = None,
+    ) -> dict[str, Any]:
         """Ask for a plan and wait for it.
 
         Args:
@@ -135,12 +146,16 @@ class PlannerClient:
         """
         deadline = time.monotonic() + timeout
         if not self._alive.is_set() and not self._alive.wait(timeout):
-            raise ServiceError(ErrorCode.UNAVAILABLE, f"no planner service alive on {self.keys.alive('planner')} "
-                               f"after {timeout:g} s; start `stepopt serve planner` or check --connect/--robot")
+            raise ServiceError(
+                ErrorCode.UNAVAILABLE,
+                f"no planner service alive on {self.keys.alive('planner')} "
+                f"after {timeout:g} s; start `stepopt serve planner` or check --connect/--robot",
+            )
         rid = request_id or self.next_request_id()
         steps = [s.to_json() if isinstance(s, Footstep) else dict(s) for s in committed or ()]
-        req = PlanRequest(scene=scene, committed=tuple(steps), request_id=rid, client_id=self.client_id,
-                          timeout_ms=solve_timeout_ms)
+        req = PlanRequest(
+            scene=scene, committed=tuple(steps), request_id=rid, client_id=self.client_id, timeout_ms=solve_timeout_ms
+        )
         replies = self._querier(timeout, deadline).get(payload=encode(req.to_json()), encoding=_JSON)
         for reply in replies:
             return _unwrap(reply, rid)
@@ -159,13 +174,26 @@ class PlannerClient:
 
     # -- streams
 
-    def publish_target(self, goal: dict[str, Any], seq: int, stamp: float | None = None, *,
-                       scene: dict[str, Any] | None = None, obstacles: list[Any] | None = None,
-                       committed: Sequence[Footstep | dict[str, Any]] | None = None) -> None:
+    def publish_target(
+        self,
+        goal: dict[str, Any],
+        seq: int,
+        stamp: float | None = None,
+        *,
+        scene: dict[str, Any] | None = None,
+        obstacles: list[Any] | None = None,
+        committed: Sequence[Footstep | dict[str, Any]] | None = None,
+    ) -> None:
         """Put a target update on ``<prefix>/target`` (``stamp`` [s] defaults to now)."""
         steps = tuple(s.to_json() if isinstance(s, Footstep) else dict(s) for s in committed or ())
-        msg = TargetUpdate(seq=seq, stamp=time.time() if stamp is None else stamp, goal=goal, scene=scene,
-                           obstacles=None if obstacles is None else tuple(obstacles), committed=steps)
+        msg = TargetUpdate(
+            seq=seq,
+            stamp=time.time() if stamp is None else stamp,
+            goal=goal,
+            scene=scene,
+            obstacles=None if obstacles is None else tuple(obstacles),
+            committed=steps,
+        )
         self._session.put(self.keys.target, encode(msg.to_json()), encoding=_JSON)
 
     def subscribe_plans(self, callback: Callable[[dict[str, Any]], None]) -> Any:
@@ -174,6 +202,7 @@ class PlannerClient:
         ``update`` is ``{"version", "seq", "stamp", "coalesced", "plan" | "error"}``.
         Returns the subscriber (``.undeclare()`` to stop); it is closed with the client.
         """
+
         def on_sample(sample: zenoh.Sample) -> None:
             callback(decode(sample.payload.to_bytes(), _REPLY_LIMITS))
 
@@ -217,8 +246,12 @@ def _unwrap(reply: zenoh.Reply, request_id: str) -> dict[str, Any]:
     if reply.ok is not None:
         body = decode(reply.ok.payload.to_bytes(), _REPLY_LIMITS)
         if body.get("request_id") != request_id:
-            raise ServiceError(ErrorCode.INTERNAL, f"reply answers request {body.get('request_id')!r}, "
-                               f"not {request_id!r}", "", request_id)
+            raise ServiceError(
+                ErrorCode.INTERNAL,
+                f"reply answers request {body.get('request_id')!r}, not {request_id!r}",
+                "",
+                request_id,
+            )
         return body
     assert reply.err is not None  # a Zenoh reply is either ok or an error
     raw = reply.err.payload.to_bytes()
@@ -228,8 +261,12 @@ def _unwrap(reply: zenoh.Reply, request_id: str) -> dict[str, Any]:
     except (KeyError, TypeError, StepoptError):
         text = raw.decode("utf-8", "replace")[:200]
         if text.strip().lower() == "timeout":  # Zenoh's own error reply when the query times out
-            raise ServiceError(ErrorCode.TIMEOUT, "no reply within the query timeout (the solve may still be "
-                               "running: raise --timeout / timeout)", "", request_id) from None
+            raise ServiceError(
+                ErrorCode.TIMEOUT,
+                "no reply within the query timeout (the solve may still be running: raise --timeout / timeout)",
+                "",
+                request_id,
+            ) from None
         raise ServiceError(ErrorCode.INTERNAL, f"unreadable error reply: {text!r}", "", request_id) from None
     raise ServiceError(code, message, field, request_id)
 

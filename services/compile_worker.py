@@ -55,8 +55,9 @@ class ChildProcessCompiler:
         functions = solver.functions()
         key = library_key(layout_key, solver.signature())
         job = pickle.dumps({"key": key, "functions": [f.serialize() for f in functions]})
-        proc = subprocess.run([sys.executable, "-m", "services.compile_worker"], input=job, capture_output=True,
-                              timeout=1800, check=False)
+        proc = subprocess.run(
+            [sys.executable, "-m", "services.compile_worker"], input=job, capture_output=True, timeout=1800, check=False
+        )
         lines = proc.stdout.decode().strip().splitlines()
         out = json.loads(lines[-1]) if lines else {"error": proc.stderr.decode()[-500:]}
         if "error" in out:

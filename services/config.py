@@ -160,16 +160,25 @@ def service_config_from_dict(d: dict[str, Any]) -> ServiceConfig:
     service = dict(d.get("service", {}))
     if "robots" in service:
         service["robots"] = tuple(service["robots"])
-    check_keys(service, {f.name for f in fields(ServiceConfig)} - {"zenoh", "limits", "planner", "wholebody"},
-               "service")
+    check_keys(
+        service, {f.name for f in fields(ServiceConfig)} - {"zenoh", "limits", "planner", "wholebody"}, "service"
+    )
     limits = from_dict(Limits, d.get("limits", {}), "limits")
-    return ServiceConfig(zenoh=z, limits=limits, planner=dict(d.get("planner", {})),
-                         wholebody=dict(d.get("wholebody", {})), **service)
+    return ServiceConfig(
+        zenoh=z, limits=limits, planner=dict(d.get("planner", {})), wholebody=dict(d.get("wholebody", {})), **service
+    )
 
 
-def apply_overrides(cfg: ServiceConfig, *, robots: list[str] | None = None, listen: list[str] | None = None,
-                    connect: list[str] | None = None, mode: Mode | None = None,
-                    workers: int | None = None, worker_processes: bool | None = None) -> ServiceConfig:
+def apply_overrides(
+    cfg: ServiceConfig,
+    *,
+    robots: list[str] | None = None,
+    listen: list[str] | None = None,
+    connect: list[str] | None = None,
+    mode: Mode | None = None,
+    workers: int | None = None,
+    worker_processes: bool | None = None,
+) -> ServiceConfig:
     """Apply command-line flags on top of a file configuration (a flag given replaces the file value)."""
     z = cfg.zenoh
     try:

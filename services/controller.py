@@ -210,35 +210,70 @@ def build_parser() -> argparse.ArgumentParser:
     from services.commands.output import Exit, Parser, add_output_options, epilog
     from services.commands.query import add_prefix_option
 
-    p = Parser(prog="stepopt serve controller", description=(__doc__ or "").split("\n\n")[0] + " Waits for the "
-               "planner's liveliness token, walks the scene with plans from the service, prints a one-line summary.",
-               epilog=epilog(Exit.INFEASIBLE, Exit.INVALID, Exit.UNAVAILABLE, Exit.NO_DISPLAY, Exit.SIMULATION,
-                             extra="example:\n  stepopt serve planner &\n  stepopt serve controller "
-                                   "models/scenes/sim_holes.json --state-period 10"))
+    p = Parser(
+        prog="stepopt serve controller",
+        description=(__doc__ or "").split("\n\n")[0] + " Waits for the "
+        "planner's liveliness token, walks the scene with plans from the service, prints a one-line summary.",
+        epilog=epilog(
+            Exit.INFEASIBLE,
+            Exit.INVALID,
+            Exit.UNAVAILABLE,
+            Exit.NO_DISPLAY,
+            Exit.SIMULATION,
+            extra="example:\n  stepopt serve planner &\n  stepopt serve controller "
+            "models/scenes/sim_holes.json --state-period 10",
+        ),
+    )
     p.add_argument("scene", metavar="SCENE.json", help="scene to walk (format v1, docs/scene.md)")
     p.add_argument("--script", metavar="EVENTS.json", help="scripted scene changes (docs/simulation.md)")
     add_output_options(p, "summary")
     p.add_argument("--gui", action="store_true", help="PyBullet GUI (needs a display) instead of DIRECT")
     add_robot_option(p)
     add_prefix_option(p)
-    p.add_argument("--connect", metavar="EP", action="append",
-                   help=f"endpoint of the planner or router (default {DEFAULT_ENDPOINT})")
+    p.add_argument(
+        "--connect",
+        metavar="EP",
+        action="append",
+        help=f"endpoint of the planner or router (default {DEFAULT_ENDPOINT})",
+    )
     p.add_argument("--mode", choices=("peer", "client"), default="peer", help="Zenoh mode (default peer)")
-    p.add_argument("--timeout", type=float, default=10.0, metavar="S",
-                   help="wait at most S seconds for the planner and each reply (default 10)")
-    p.add_argument("--state-period", type=int, default=1, metavar="N",
-                   help="publish stepopt/robot/state every N control cycles (default 1: 200 Hz)")
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="wait at most S seconds for the planner and each reply (default 10)",
+    )
+    p.add_argument(
+        "--state-period",
+        type=int,
+        default=1,
+        metavar="N",
+        help="publish stepopt/robot/state every N control cycles (default 1: 200 Hz)",
+    )
     p.add_argument("--max-time", type=float, default=None, metavar="S", help="stop after S simulated seconds")
     p.add_argument("--no-follow", action="store_true", help="ignore plans published on stepopt/plan/current")
-    p.add_argument("--perception", choices=("stereo", "truth"), default="truth",
-                   help="see the bar and the ball through `stepopt serve perception SCENE.json` (stereo), or tell "
-                        "the loop the ground truth (default)")
-    p.add_argument("--camera-rate", type=float, default=5.0, metavar="HZ",
-                   help="frames asked of the perception service per simulated second (default 5)")
+    p.add_argument(
+        "--perception",
+        choices=("stereo", "truth"),
+        default="truth",
+        help="see the bar and the ball through `stepopt serve perception SCENE.json` (stereo), or tell "
+        "the loop the ground truth (default)",
+    )
+    p.add_argument(
+        "--camera-rate",
+        type=float,
+        default=5.0,
+        metavar="HZ",
+        help="frames asked of the perception service per simulated second (default 5)",
+    )
     from services.recording import add_record_option
 
-    add_record_option(p, "robot state, tf, CoM/ZMP, obstacles, landed steps, log; on the wall clock (the planner "
-                         "records its queries with `serve planner --record`)")
+    add_record_option(
+        p,
+        "robot state, tf, CoM/ZMP, obstacles, landed steps, log; on the wall clock (the planner "
+        "records its queries with `serve planner --record`)",
+    )
     return p
 
 
@@ -249,8 +284,12 @@ def _stats(values: list[float]) -> dict[str, float] | None:
     import numpy as np
 
     a = np.asarray(values)
-    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max()),
-            "count": int(a.size)}
+    return {
+        "median": float(np.median(a)),
+        "p99": float(np.percentile(a, 99)),
+        "max": float(a.max()),
+        "count": int(a.size),
+    }
 
 
 def wait_alive(session: zenoh.Session, key: str, timeout: float) -> bool:
@@ -263,10 +302,20 @@ def wait_alive(session: zenoh.Session, key: str, timeout: float) -> bool:
         sub.undeclare()
 
 
-def run(scene_path: str, script: str | None, config: SimConfig, zenoh_config: ZenohConfig,
-        robot: str | None = None, timeout: float = 10.0, state_period: int = 1, gui: bool = False,
-        follow_current: bool = True, robot_model: Robot | None = None, scene: Scene | None = None,
-        on_cycle: CycleCallback | None = None) -> dict[str, Any]:
+def run(
+    scene_path: str,
+    script: str | None,
+    config: SimConfig,
+    zenoh_config: ZenohConfig,
+    robot: str | None = None,
+    timeout: float = 10.0,
+    state_period: int = 1,
+    gui: bool = False,
+    follow_current: bool = True,
+    robot_model: Robot | None = None,
+    scene: Scene | None = None,
+    on_cycle: CycleCallback | None = None,
+) -> dict[str, Any]:
     """Walk ``scene_path`` with plans from the service; return the summary JSON.
 
     Args:
@@ -291,14 +340,18 @@ def run(scene_path: str, script: str | None, config: SimConfig, zenoh_config: Ze
     try:
         client = PlannerClient(session=session, robot=robot)
         if not client.wait_ready(timeout):
-            raise StepoptError(f"no planner service alive on {keys.alive('planner')} after {timeout:g} s; "
-                               "start `stepopt serve planner` or check --connect/--robot")
+            raise StepoptError(
+                f"no planner service alive on {keys.alive('planner')} after {timeout:g} s; "
+                "start `stepopt serve planner` or check --connect/--robot"
+            )
         link = None
         if config.perception is not None and perceives(scene):
             pkeys = PerceptionKeys(keys)
             if not wait_alive(session, pkeys.alive, timeout):
-                raise StepoptError(f"no perception service alive on {pkeys.alive} after {timeout:g} s; "
-                                   "start `stepopt serve perception SCENE.json` or use --perception truth")
+                raise StepoptError(
+                    f"no perception service alive on {pkeys.alive} after {timeout:g} s; "
+                    "start `stepopt serve perception SCENE.json` or use --perception truth"
+                )
             link = ZenohPerceptionLink(session, pkeys)
         elif config.perception is not None:
             from dataclasses import replace
@@ -316,16 +369,28 @@ def run(scene_path: str, script: str | None, config: SimConfig, zenoh_config: Ze
                 on_cycle(sim, m)
 
         try:
-            sim = Simulation(scene, source, events, config, robot=robot_model, gui=gui, on_cycle=publish,
-                             plan_timeout=timeout, perception=link)
+            sim = Simulation(
+                scene,
+                source,
+                events,
+                config,
+                robot=robot_model,
+                gui=gui,
+                on_cycle=publish,
+                plan_timeout=timeout,
+                perception=link,
+            )
             summary = sim.run().to_json()
             if link is not None and summary.get("perception") is not None:
                 if config.perception is not None and config.perception.extrinsic is None:  # `serve controller`
                     summary["calibration"] = {"perception_service": link.extrinsic}  # what the service uses
-                summary["perception"]["service"] = {"frames_dropped": link.dropped, "extrinsic": link.extrinsic,
-                                                    "malformed_messages": len(link.errors),
-                                                    "render_ms": _stats(link.render_ms),
-                                                    "cpu_ms_per_frame": _stats(link.cpu_ms)}
+                summary["perception"]["service"] = {
+                    "frames_dropped": link.dropped,
+                    "extrinsic": link.extrinsic,
+                    "malformed_messages": len(link.errors),
+                    "render_ms": _stats(link.render_ms),
+                    "cpu_ms_per_frame": _stats(link.cpu_ms),
+                }
         finally:
             source.close()
             pub.undeclare()
@@ -371,11 +436,24 @@ def _main(args: argparse.Namespace) -> int:
     zc = ZenohConfig(mode=args.mode, connect=tuple(args.connect or (DEFAULT_ENDPOINT,)))
     from services.walk_recording import controller_recording
 
-    with (stdout_to_stderr() if args.gui else contextlib.nullcontext(),
-          controller_recording(args.record, scene, robot) as recording):
-        summary = run(args.scene, args.script, config, zc, robot=prefix_of(args), timeout=args.timeout,
-                      state_period=max(args.state_period, 1), gui=args.gui, follow_current=not args.no_follow,
-                      robot_model=robot, scene=scene, on_cycle=recording)
+    with (
+        stdout_to_stderr() if args.gui else contextlib.nullcontext(),
+        controller_recording(args.record, scene, robot) as recording,
+    ):
+        summary = run(
+            args.scene,
+            args.script,
+            config,
+            zc,
+            robot=prefix_of(args),
+            timeout=args.timeout,
+            state_period=max(args.state_period, 1),
+            gui=args.gui,
+            follow_current=not args.no_follow,
+            robot_model=robot,
+            scene=scene,
+            on_cycle=recording,
+        )
     emit(summary_line(args.scene, summary, config.max_time), summary, args)
     return 0
 

@@ -60,8 +60,14 @@ class ChildService:
             (its last stderr lines are in the message).
     """
 
-    def __init__(self, module: str, service: str, args: Sequence[str] = (), endpoint: str | None = None,
-                 ready_timeout: float = 30.0) -> None:
+    def __init__(
+        self,
+        module: str,
+        service: str,
+        args: Sequence[str] = (),
+        endpoint: str | None = None,
+        ready_timeout: float = 30.0,
+    ) -> None:
         self.module = module
         self.service = service
         self.endpoint = endpoint or free_endpoint()
@@ -71,8 +77,13 @@ class ChildService:
 
     def __enter__(self) -> ChildService:
         cmd = [sys.executable, "-m", f"services.{self.module}", "--listen", self.endpoint, *self.args]
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                                     preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
+        self.proc = subprocess.Popen(
+            cmd,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
+        )
         try:
             self._wait_ready()
         except BaseException:
@@ -87,12 +98,15 @@ class ChildService:
         session = open_session(ZenohConfig(connect=(self.endpoint,)))
         try:
             token = session.liveliness().declare_subscriber(
-                Keys(None).alive(self.service), lambda sample: seen.set(), history=True)
+                Keys(None).alive(self.service), lambda sample: seen.set(), history=True
+            )
             deadline = time.monotonic() + self.ready_timeout
             while not seen.wait(0.05):
                 if self.proc.poll() is not None:
-                    raise LaunchError(f"the {self.service} service exited at start (code {self.proc.returncode}): "
-                                      f"{self._stderr_tail()}")
+                    raise LaunchError(
+                        f"the {self.service} service exited at start (code {self.proc.returncode}): "
+                        f"{self._stderr_tail()}"
+                    )
                 if time.monotonic() > deadline:
                     raise LaunchError(f"the {self.service} service was not ready after {self.ready_timeout:g} s")
             token.undeclare()
@@ -119,6 +133,7 @@ class ChildService:
             proc.kill()
             proc.wait()
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self.stop()

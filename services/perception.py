@@ -110,17 +110,34 @@ class PerceptionKeys:
 def add_perception_arguments(p: argparse.ArgumentParser | argparse._ArgumentGroup, with_mode: bool = True) -> None:
     """``--perception stereo|truth``, ``--calibration FILE|nominal|auto``, ``--mount-error MM DEG``."""
     if with_mode:
-        p.add_argument("--perception", choices=("stereo", "truth"), default="stereo",
-                       help="see the bar and the ball with the head cameras (default, when the scene has one) "
-                            "or tell the loop the ground truth")
-    p.add_argument("--calibration", metavar="FILE|nominal|auto", default="auto",
-                   help="camera extrinsic: a file of `stepopt calibrate`, `nominal` (the URDF's mount) or `auto` "
-                        "(default: calibrate in simulation at start, about 5-10 s)")
-    p.add_argument("--mount-error", nargs=2, type=float, metavar=("MM", "DEG"), default=None,
-                   help="true camera mount error of the simulated robot (default 20 mm, 2 deg)")
+        p.add_argument(
+            "--perception",
+            choices=("stereo", "truth"),
+            default="stereo",
+            help="see the bar and the ball with the head cameras (default, when the scene has one) "
+            "or tell the loop the ground truth",
+        )
+    p.add_argument(
+        "--calibration",
+        metavar="FILE|nominal|auto",
+        default="auto",
+        help="camera extrinsic: a file of `stepopt calibrate`, `nominal` (the URDF's mount) or `auto` "
+        "(default: calibrate in simulation at start, about 5-10 s)",
+    )
+    p.add_argument(
+        "--mount-error",
+        nargs=2,
+        type=float,
+        metavar=("MM", "DEG"),
+        default=None,
+        help="true camera mount error of the simulated robot (default 20 mm, 2 deg)",
+    )
     if with_mode:
-        p.add_argument("--perception-trace", action="store_true",
-                       help="keep every frame's estimates and the truth in the summary (perception.trace)")
+        p.add_argument(
+            "--perception-trace",
+            action="store_true",
+            help="keep every frame's estimates and the truth in the summary (perception.trace)",
+        )
 
 
 def mount_error_of(args: argparse.Namespace) -> MountError:
@@ -131,8 +148,9 @@ def mount_error_of(args: argparse.Namespace) -> MountError:
     return MountError.of_size(1e-3 * mm, math.radians(deg))
 
 
-def run_calibration(mount_error: MountError, poses: int = 18, robot: Robot | None = None,
-                    progress: Any = None, seed: int = 0) -> Any:
+def run_calibration(
+    mount_error: MountError, poses: int = 18, robot: Robot | None = None, progress: Any = None, seed: int = 0
+) -> Any:
     """The simulated hand-eye calibration (:func:`~stepopt.sim.calibration.calibrate_in_simulation`) with
     one progress line per attempt on ``progress`` (a text stream, default stderr)."""
     from stepopt.sim.calibration import CalibrationProgress, CalibrationRunParams, calibrate_in_simulation
@@ -140,8 +158,19 @@ def run_calibration(mount_error: MountError, poses: int = 18, robot: Robot | Non
     stream = sys.stderr if progress is None else progress
 
     def report(p: CalibrationProgress) -> None:
-        stream.write(json.dumps({"calibration": {"accepted": p.accepted, "wanted": p.wanted,
-                                                 "attempts": p.attempts, "outcome": p.outcome}}) + "\n")
+        stream.write(
+            json.dumps(
+                {
+                    "calibration": {
+                        "accepted": p.accepted,
+                        "wanted": p.wanted,
+                        "attempts": p.attempts,
+                        "outcome": p.outcome,
+                    }
+                }
+            )
+            + "\n"
+        )
         stream.flush()
 
     return calibrate_in_simulation(mount_error, CalibrationRunParams(poses=poses, seed=seed), robot, report)
@@ -161,8 +190,9 @@ def extrinsic_of(calibration: str, mount_error: MountError, robot: Robot, progre
 
 
 @contextlib.contextmanager
-def perception_for(args: argparse.Namespace, scene: Scene, config: Any,
-                   child: bool) -> Iterator[tuple[Any, tuple[str, ...]]]:
+def perception_for(
+    args: argparse.Namespace, scene: Scene, config: Any, child: bool
+) -> Iterator[tuple[Any, tuple[str, ...]]]:
     """The simulation's configuration with perception, and with ``child`` the perception service started.
 
     Perception is on with ``--perception stereo`` (the default) when the scene has a bar or a
@@ -186,8 +216,12 @@ def perception_for(args: argparse.Namespace, scene: Scene, config: Any,
     robot = load_robot()
     mount = mount_error_of(args)
     extrinsic = extrinsic_of(args.calibration, mount, robot)
-    config = replace(config, perception=StereoConfig(mount_error=mount, extrinsic=extrinsic,
-                                                     keep_trace=bool(getattr(args, "perception_trace", False))))
+    config = replace(
+        config,
+        perception=StereoConfig(
+            mount_error=mount, extrinsic=extrinsic, keep_trace=bool(getattr(args, "perception_trace", False))
+        ),
+    )
     if not child:
         yield config, ()
         return
@@ -238,8 +272,15 @@ class PerceptionService:
         robot: The robot model.
     """
 
-    def __init__(self, scene: Scene, config: StereoConfig, zenoh_config: ZenohConfig, robot_name: str | None = None,
-                 feed_every: int = 5, robot: Robot | None = None) -> None:
+    def __init__(
+        self,
+        scene: Scene,
+        config: StereoConfig,
+        zenoh_config: ZenohConfig,
+        robot_name: str | None = None,
+        feed_every: int = 5,
+        robot: Robot | None = None,
+    ) -> None:
         self.scene = scene
         self.config = config
         self.zenoh_config = zenoh_config
@@ -263,21 +304,34 @@ class PerceptionService:
         self._mirror = MirrorWorld(self.scene, self.robot)
         self._processor = StereoProcessor(self._mirror.world, self.scene, self.config)
         ext = self._processor.pose.extrinsic
-        self._extrinsic = {"source": ext.source, "sigma_translation_m": ext.sigma.translation,
-                           "sigma_rotation_rad": ext.sigma.rotation}
+        self._extrinsic = {
+            "source": ext.source,
+            "sigma_translation_m": ext.sigma.translation,
+            "sigma_rotation_rad": ext.sigma.rotation,
+        }
         self._session = open_session(self.zenoh_config)
         s, k = self._session, self.keys
         self._pub = s.declare_publisher(k.objects, encoding=_JSON)
         self._feed = s.declare_publisher(k.camera_left)
-        self._entities += [self._pub, self._feed,
-                           s.declare_subscriber(k.keys.robot_state, self._on_state),
-                           s.declare_subscriber(k.sim_world, self._on_world)]
+        self._entities += [
+            self._pub,
+            self._feed,
+            s.declare_subscriber(k.keys.robot_state, self._on_state),
+            s.declare_subscriber(k.sim_world, self._on_world),
+        ]
         self._worker = threading.Thread(target=self._work, name="perception", daemon=True)
         self._worker.start()
         self._entities.append(s.liveliness().declare_token(k.alive))
-        log.info("ready", extra={"fields": {"objects": k.objects, "camera": f"{self.config.camera.width}x"
-                                            f"{self.config.camera.height}",
-                                            "extrinsic": self.config.extrinsic_for(self.robot).source}})
+        log.info(
+            "ready",
+            extra={
+                "fields": {
+                    "objects": k.objects,
+                    "camera": f"{self.config.camera.width}x{self.config.camera.height}",
+                    "extrinsic": self.config.extrinsic_for(self.robot).source,
+                }
+            },
+        )
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         try:
@@ -305,6 +359,7 @@ class PerceptionService:
 
     def _state_at(self, t: float, timeout: float = 0.5) -> NDArray[np.float64] | None:
         """The measured configuration stamped ``t`` [s] (waited for up to ``timeout``), else the newest before it."""
+
         def exact() -> NDArray[np.float64] | None:
             for ts, q in reversed(self._states):
                 if abs(ts - t) < 1e-9:
@@ -344,15 +399,30 @@ class PerceptionService:
         t1 = time.perf_counter()
         result = self._processor.perception.process(render.images, self._processor.pose.camera_pose(q))
         self.frames += 1
-        self._pub.put(encode({"version": PERCEPTION_VERSION, "frame": self.frames, "stamp": truth.t,
-                              "result": result.to_json(), "dropped": self.dropped,
-                              "render_ms": 1e3 * (t1 - t0), "cpu_ms": 1e3 * (time.process_time() - c0),
-                              "extrinsic": self._extrinsic}))
+        self._pub.put(
+            encode(
+                {
+                    "version": PERCEPTION_VERSION,
+                    "frame": self.frames,
+                    "stamp": truth.t,
+                    "result": result.to_json(),
+                    "dropped": self.dropped,
+                    "render_ms": 1e3 * (t1 - t0),
+                    "cpu_ms": 1e3 * (time.process_time() - c0),
+                    "extrinsic": self._extrinsic,
+                }
+            )
+        )
         if self.feed_every and self.frames % self.feed_every == 0:
             ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(render.images.left, cv2.COLOR_RGB2BGR))
             if ok:
-                att = {"stamp": truth.t, "frame": self.frames, "width": self.config.camera.width,
-                       "height": self.config.camera.height, "encoding": "jpeg"}
+                att = {
+                    "stamp": truth.t,
+                    "frame": self.frames,
+                    "width": self.config.camera.width,
+                    "height": self.config.camera.height,
+                    "encoding": "jpeg",
+                }
                 self._feed.put(jpg.tobytes(), attachment=json.dumps(att).encode())
 
     def stop(self) -> None:
@@ -381,14 +451,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scene", metavar="SCENE.json", help="the scene the simulation walks (format v1)")
     add_perception_arguments(p, with_mode=False)
     p.add_argument("--size", default="320x240", metavar="WxH", help="image size (default 320x240)")
-    p.add_argument("--feed-every", type=int, default=5, metavar="N",
-                   help="publish the left image every N frames on stepopt/camera/left (0: never; default 5)")
+    p.add_argument(
+        "--feed-every",
+        type=int,
+        default=5,
+        metavar="N",
+        help="publish the left image every N frames on stepopt/camera/left (0: never; default 5)",
+    )
     p.add_argument("--robot", metavar="NAME", help="robot key prefix stepopt/NAME/...")
     p.add_argument("--listen", metavar="EP", action="append", help="listen endpoint, e.g. tcp/127.0.0.1:7447")
     p.add_argument("--connect", metavar="EP", action="append", help="connect endpoint")
     p.add_argument("--mode", choices=("peer", "client"), default="peer", help="Zenoh mode (default peer)")
-    p.add_argument("--nice", type=int, default=0, metavar="N",
-                   help="lower this process's CPU priority by N (the control loop comes first; default 0)")
+    p.add_argument(
+        "--nice",
+        type=int,
+        default=0,
+        metavar="N",
+        help="lower this process's CPU priority by N (the control loop comes first; default 0)",
+    )
     p.add_argument("--log-level", default="INFO", help="DEBUG, INFO (default), WARNING")
     return p
 
@@ -416,12 +496,19 @@ def main(argv: list[str] | None = None) -> int:
         scene = load_scene(args.scene)
         robot = load_robot()
         mount = mount_error_of(args)
-        config = StereoConfig(camera=camera_of(args.size), mount_error=mount,
-                              extrinsic=extrinsic_of(args.calibration, mount, robot))
+        config = StereoConfig(
+            camera=camera_of(args.size), mount_error=mount, extrinsic=extrinsic_of(args.calibration, mount, robot)
+        )
         listen = tuple(args.listen or ())
         connect = tuple(args.connect or (() if listen else (DEFAULT_ENDPOINT,)))
-        service = PerceptionService(scene, config, ZenohConfig(mode=args.mode, listen=listen, connect=connect),
-                                    args.robot, args.feed_every, robot)
+        service = PerceptionService(
+            scene,
+            config,
+            ZenohConfig(mode=args.mode, listen=listen, connect=connect),
+            args.robot,
+            args.feed_every,
+            robot,
+        )
     except StepoptError as exc:
         log.error("bad configuration", extra={"fields": {"message": str(exc)}})
         return 2
@@ -436,7 +523,6 @@ def main(argv: list[str] | None = None) -> int:
         log.info("stopping", extra={"fields": {"frames": service.frames, "dropped": service.dropped}})
         service.stop()
         return 0
-
 
 
 if __name__ == "__main__":

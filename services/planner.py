@@ -102,9 +102,14 @@ class PlannerService:
         self.recording = recording
         """Records every query answered (request, reply, solve stats), when given (``--record``)."""
         self._planner_config = PlannerConfig.from_dict(config.planner, "planner")
-        self._solver_cache = SolverCache(self._planner_config, ChildProcessCompiler(
-            on_error=lambda why: log.error("compiling the footstep NLP failed; serving uncompiled",
-                                           extra={"fields": {"reason": why}})))
+        self._solver_cache = SolverCache(
+            self._planner_config,
+            ChildProcessCompiler(
+                on_error=lambda why: log.error(
+                    "compiling the footstep NLP failed; serving uncompiled", extra={"fields": {"reason": why}}
+                )
+            ),
+        )
         self._wholebody_cache: WholeBodySolverCache | None = None  # made on the first hand goal's planner
         self._session: zenoh.Session | None = None
         self._robots: list[_Robot] = []
@@ -150,47 +155,67 @@ class PlannerService:
         names: tuple[str | None, ...] = self.config.robots or (None,)
         for name in names:
             keys = Keys(name)
-            pub = self._session.declare_publisher(keys.plan_current, encoding=JSON,
-                                                  congestion_control=zenoh.CongestionControl.BLOCK)
-            stream = TargetStream(keys, self.make_planner(), functools.partial(_publish, pub),
-                                  self.config.limits, base_scene)
+            pub = self._session.declare_publisher(
+                keys.plan_current, encoding=JSON, congestion_control=zenoh.CongestionControl.BLOCK
+            )
+            stream = TargetStream(
+                keys, self.make_planner(), functools.partial(_publish, pub), self.config.limits, base_scene
+            )
             robot = _Robot(keys, PlannerPool(self.make_planner, self.config.max_clients), stream, [])
             # The queryable's callback admits or refuses on Zenoh's thread and hands admitted
             # queries to the workers (a FIFO channel polled by Python threads costs ~0.1 ms more).
-            robot.entities += [pub, self._session.declare_queryable(keys.plan, functools.partial(self._admit, robot)),
-                               self._session.declare_subscriber(keys.target, stream.on_sample)]
+            robot.entities += [
+                pub,
+                self._session.declare_queryable(keys.plan, functools.partial(self._admit, robot)),
+                self._session.declare_subscriber(keys.target, stream.on_sample),
+            ]
             stream.start()
             self._robots.append(robot)
         for robot in self._robots:
             self._tokens.append(self._session.liveliness().declare_token(robot.keys.alive("planner")))
-        log.info("ready", extra={"fields": {
-            "robots": [r.keys.prefix for r in self._robots], "mode": self.config.zenoh.mode,
-            "listen": list(self.config.zenoh.listen), "connect": list(self.config.zenoh.connect),
-            "workers": self.config.workers, "worker_processes": [w.pid for w in self._processes],
-            "zid": str(self._session.zid())}})
+        log.info(
+            "ready",
+            extra={
+                "fields": {
+                    "robots": [r.keys.prefix for r in self._robots],
+                    "mode": self.config.zenoh.mode,
+                    "listen": list(self.config.zenoh.listen),
+                    "connect": list(self.config.zenoh.connect),
+                    "workers": self.config.workers,
+                    "worker_processes": [w.pid for w in self._processes],
+                    "zid": str(self._session.zid()),
+                }
+            },
+        )
 
     def _prepare(self) -> None:
         """Load (or, once per machine and config, compile in a child process) the footstep NLP before
         the first query: no request pays a build, and worker processes load the same library."""
         t0 = time.perf_counter()
-        built = self._solver_cache.prepare(default_terms(self._planner_config),
-                                           progress=log.info)
+        built = self._solver_cache.prepare(default_terms(self._planner_config), progress=log.info)
         log.info("footstep NLP ready", extra={"fields": {"built": built, "s": round(time.perf_counter() - t0, 3)}})
 
     def _start_workers(self) -> None:
         """Worker threads, and their processes when ``worker_processes`` is set (ready before any query)."""
         n = self.config.workers
         if self.config.worker_processes:
-            setup = WorkerSetup(self.config.planner, self.config.limits, self.config.max_clients,
-                                self.config.default_timeout_ms, self.config.log_level, self.config.robot_config,
-                                self.config.wholebody)
+            setup = WorkerSetup(
+                self.config.planner,
+                self.config.limits,
+                self.config.max_clients,
+                self.config.default_timeout_ms,
+                self.config.log_level,
+                self.config.robot_config,
+                self.config.wholebody,
+            )
             self._processes = [WorkerProcess(i, setup) for i in range(n)]
             for w in self._processes:
                 w.start()
             self._affinity = Affinity(self._processes)
             self._inboxes = [queue.SimpleQueue() for _ in range(n)]
             targets: list[tuple[queue.SimpleQueue[_Item], WorkerProcess | None]] = [
-                (self._inboxes[i], self._processes[i]) for i in range(n)]
+                (self._inboxes[i], self._processes[i]) for i in range(n)
+            ]
         else:
             self._inboxes = [queue.SimpleQueue()]
             targets = [(self._inboxes[0], None)] * n
@@ -227,8 +252,10 @@ class PlannerService:
         for t in self._threads:
             t.join(max(deadline - time.monotonic(), 0.1))
         self._session.close()
-        log.info("stopped", extra={"fields": {"robots": [r.keys.prefix for r in self._robots],
-                                              "drained": held == self.config.workers}})
+        log.info(
+            "stopped",
+            extra={"fields": {"robots": [r.keys.prefix for r in self._robots], "drained": held == self.config.workers}},
+        )
         self._stopped.set()
 
     def wait(self, timeout_s: float | None = None) -> bool:
@@ -279,8 +306,9 @@ class PlannerService:
                 slot.release()
 
     def _refuse(self, robot: _Robot, query: zenoh.Query, t_recv: float) -> None:
-        reason = "service is shutting down" if self._draining else \
-            f"all {self.config.workers} workers are busy; retry later"
+        reason = (
+            "service is shutting down" if self._draining else f"all {self.config.workers} workers are busy; retry later"
+        )
         payload = query.payload.to_bytes() if query.payload is not None else b""
         err = ProtocolError(ErrorCode.OVERLOADED, reason, "", peek_request_id(payload))
         t_sent = time.perf_counter()
@@ -290,8 +318,9 @@ class PlannerService:
             self.recording.service_call(payload, err.to_json(), t_recv, peek_client_id(payload), t_sent)
         self._log_request(robot, err.request_id, len(payload), t_recv, t_recv, None, err.code)
 
-    def _serve(self, robot: _Robot, query: zenoh.Query, t_recv: float, slot: _Slot,
-               worker: WorkerProcess | None) -> None:
+    def _serve(
+        self, robot: _Robot, query: zenoh.Query, t_recv: float, slot: _Slot, worker: WorkerProcess | None
+    ) -> None:
         """Solve (here or in ``worker``) and reply; always finalizes the query.
 
         The worker slot is freed as soon as the solve is over, before the reply is sent:
@@ -306,8 +335,9 @@ class PlannerService:
             payload = query.payload.to_bytes() if query.payload is not None else b""
             source = _source_client(query)
             if worker is None:
-                out = handle_plan_request(robot.pool, payload, source, self.config.limits,
-                                          self.config.default_timeout_ms, solved=slot.release)
+                out = handle_plan_request(
+                    robot.pool, payload, source, self.config.limits, self.config.default_timeout_ms, solved=slot.release
+                )
             else:
                 try:
                     out = worker.call(robot.keys.prefix, payload, source)
@@ -333,18 +363,35 @@ class PlannerService:
         finally:
             query.drop()
         if self.recording is not None:
-            self.recording.service_call(payload, out.body if out.body is not None else (out.error or {}), t_recv,
-                                        out.client or source, t_sent)
-        self._log_request(robot, out.request_id, len(payload), t_recv, t_start, out.solve_ms, out.code,
-                          out.field, out.client)
+            self.recording.service_call(
+                payload, out.body if out.body is not None else (out.error or {}), t_recv, out.client or source, t_sent
+            )
+        self._log_request(
+            robot, out.request_id, len(payload), t_recv, t_start, out.solve_ms, out.code, out.field, out.client
+        )
 
-    def _log_request(self, robot: _Robot, request_id: str | None, size: int, t_recv: float, t_start: float,
-                     solve_ms: float | None, code: str | None, field: str = "", client: str | None = None) -> None:
+    def _log_request(
+        self,
+        robot: _Robot,
+        request_id: str | None,
+        size: int,
+        t_recv: float,
+        t_start: float,
+        solve_ms: float | None,
+        code: str | None,
+        field: str = "",
+        client: str | None = None,
+    ) -> None:
         now = time.perf_counter()
         fields: dict[str, Any] = {
-            "robot": robot.keys.robot, "request_id": request_id, "client": client, "bytes": size,
-            "status": "ok" if code is None else "error", "code": code,
-            "solve_ms": solve_ms, "queue_ms": round((t_start - t_recv) * 1e3, 3),
+            "robot": robot.keys.robot,
+            "request_id": request_id,
+            "client": client,
+            "bytes": size,
+            "status": "ok" if code is None else "error",
+            "code": code,
+            "solve_ms": solve_ms,
+            "queue_ms": round((t_start - t_recv) * 1e3, 3),
             "total_ms": round((now - t_recv) * 1e3, 3),
         }
         if field:
@@ -383,38 +430,73 @@ def build_parser() -> argparse.ArgumentParser:
     from services.commands.output import Parser
     from services.commands.query import add_prefix_option
 
-    p = Parser(prog="stepopt serve planner", description=(__doc__ or "").split("\n\n")[0] + " Logs are JSON lines "
-               "on stderr; it runs until Ctrl-C or SIGTERM, answering the queries in flight before it stops.",
-               epilog=("exit codes:\n  0    stopped cleanly (SIGINT, SIGTERM)\n"
-                       "  2    bad configuration (a JSON log line 'bad configuration' says what)\n"
-                       "  3    the Zenoh session cannot be opened (port in use, no router)\n"
-                       "  4    the --record file cannot be written\n\n"
-                       "examples:\n  stepopt serve planner                      # loopback tcp/127.0.0.1:7447\n"
-                       "  stepopt serve planner --processes --workers 2 --prefix hrp2a\n"
-                       "  stepopt serve planner --robot-config kid.robot.toml --planner-config kid.planner.toml\n"
-                       "  stepopt serve planner --record planner.mcap   # then: stepopt replay planner.mcap\n"
-                       "configuration file: docs/service_config.md; protocol: docs/protocol.md"))
-    p.add_argument("--config", metavar="FILE",
-                   help="service configuration, TOML, JSON5 or JSON: tables [zenoh], [service], [limits], [planner], "
-                        "[wholebody]; format in docs/service_config.md. Flags override it")
+    p = Parser(
+        prog="stepopt serve planner",
+        description=(__doc__ or "").split("\n\n")[0] + " Logs are JSON lines "
+        "on stderr; it runs until Ctrl-C or SIGTERM, answering the queries in flight before it stops.",
+        epilog=(
+            "exit codes:\n  0    stopped cleanly (SIGINT, SIGTERM)\n"
+            "  2    bad configuration (a JSON log line 'bad configuration' says what)\n"
+            "  3    the Zenoh session cannot be opened (port in use, no router)\n"
+            "  4    the --record file cannot be written\n\n"
+            "examples:\n  stepopt serve planner                      # loopback tcp/127.0.0.1:7447\n"
+            "  stepopt serve planner --processes --workers 2 --prefix hrp2a\n"
+            "  stepopt serve planner --robot-config kid.robot.toml --planner-config kid.planner.toml\n"
+            "  stepopt serve planner --record planner.mcap   # then: stepopt replay planner.mcap\n"
+            "configuration file: docs/service_config.md; protocol: docs/protocol.md"
+        ),
+    )
+    p.add_argument(
+        "--config",
+        metavar="FILE",
+        help="service configuration, TOML, JSON5 or JSON: tables [zenoh], [service], [limits], [planner], "
+        "[wholebody]; format in docs/service_config.md. Flags override it",
+    )
     add_prefix_option(p, many=True)
-    p.add_argument("--listen", metavar="EP", action="append",
-                   help="listen endpoint (default tcp/127.0.0.1:7447); repeat for several")
+    p.add_argument(
+        "--listen",
+        metavar="EP",
+        action="append",
+        help="listen endpoint (default tcp/127.0.0.1:7447); repeat for several",
+    )
     p.add_argument("--connect", metavar="EP", action="append", help="connect endpoint, e.g. tcp/10.0.0.1:7447")
     p.add_argument("--mode", choices=("peer", "client"), help="Zenoh mode (default peer; client: through a router)")
-    p.add_argument("--workers", type=int, metavar="N",
-                   help="queries solved at once (default 2); one more is answered 'overloaded' at once")
-    p.add_argument("--processes", action="store_true", default=None,
-                   help="solve in worker processes, in parallel (default: threads; CasADi holds the GIL)")
-    p.add_argument("--stream-scene", metavar="SCENE.json",
-                   help="base scene of the target stream (stepopt/target updates then need only a goal)")
-    p.add_argument("--robot-config", metavar="FILE.robot.toml", help=ROBOT_HELP.split(". Scenes")[0] +
-                   " (hand goals; footstep plans use the sole size the request's scene gives)")
-    p.add_argument("--planner-config", metavar="PLANNER.toml",
-                   help="planner parameters as for stepopt plan --config: PlannerConfig options and an optional "
-                        "[wholebody] table (replaces the [planner] and [wholebody] tables of --config)")
-    p.add_argument("--log-level", default=None, choices=("DEBUG", "INFO", "WARNING", "ERROR"),
-                   type=str.upper, help="log level (default INFO)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="queries solved at once (default 2); one more is answered 'overloaded' at once",
+    )
+    p.add_argument(
+        "--processes",
+        action="store_true",
+        default=None,
+        help="solve in worker processes, in parallel (default: threads; CasADi holds the GIL)",
+    )
+    p.add_argument(
+        "--stream-scene",
+        metavar="SCENE.json",
+        help="base scene of the target stream (stepopt/target updates then need only a goal)",
+    )
+    p.add_argument(
+        "--robot-config",
+        metavar="FILE.robot.toml",
+        help=ROBOT_HELP.split(". Scenes")[0]
+        + " (hand goals; footstep plans use the sole size the request's scene gives)",
+    )
+    p.add_argument(
+        "--planner-config",
+        metavar="PLANNER.toml",
+        help="planner parameters as for stepopt plan --config: PlannerConfig options and an optional "
+        "[wholebody] table (replaces the [planner] and [wholebody] tables of --config)",
+    )
+    p.add_argument(
+        "--log-level",
+        default=None,
+        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+        type=str.upper,
+        help="log level (default INFO)",
+    )
     from services.recording import add_record_option
 
     add_record_option(p, "every query answered: request, reply, solve stats, footsteps; closed on Ctrl-C/SIGTERM")
@@ -428,11 +510,19 @@ def load_config(args: argparse.Namespace) -> ServiceConfig:
     from services.commands.query import prefix_of
 
     cfg = service_config_from_dict(read_config_file(args.config)) if args.config else ServiceConfig()
-    cfg = apply_overrides(cfg, robots=prefix_of(args), listen=args.listen, connect=args.connect, mode=args.mode,
-                          workers=args.workers, worker_processes=args.processes)
+    cfg = apply_overrides(
+        cfg,
+        robots=prefix_of(args),
+        listen=args.listen,
+        connect=args.connect,
+        mode=args.mode,
+        workers=args.workers,
+        worker_processes=args.processes,
+    )
     if args.stream_scene is not None or args.log_level is not None:
-        cfg = replace(cfg, stream_scene=args.stream_scene or cfg.stream_scene,
-                      log_level=args.log_level or cfg.log_level)
+        cfg = replace(
+            cfg, stream_scene=args.stream_scene or cfg.stream_scene, log_level=args.log_level or cfg.log_level
+        )
     if args.planner_config is not None:
         from stepopt.config import read_toml
 

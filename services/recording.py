@@ -75,15 +75,20 @@ def protocol_schemas() -> Registry:
 # ---------------------------------------------------------------- wire payloads
 
 
-def plan_request_message(scene: Scene | Mapping[str, Any], committed: Sequence[Footstep], request_id: str, *,
-                         client_id: str | None = None, timeout_ms: float | None = None) -> dict[str, Any]:
+def plan_request_message(
+    scene: Scene | Mapping[str, Any],
+    committed: Sequence[Footstep],
+    request_id: str,
+    *,
+    client_id: str | None = None,
+    timeout_ms: float | None = None,
+) -> dict[str, Any]:
     """The request ``plan(scene, committed)`` as its wire payload (protocol v1), with ``request_id``.
 
     ``scene`` is a :class:`~stepopt.scene.Scene` or already its JSON (format v1).
     """
     scene_json = scene.to_json() if isinstance(scene, Scene) else dict(scene)
-    return PlanRequest(scene_json, tuple(s.to_json() for s in committed), request_id, client_id,
-                       timeout_ms).to_json()
+    return PlanRequest(scene_json, tuple(s.to_json() for s in committed), request_id, client_id, timeout_ms).to_json()
 
 
 def plan_reply_message(plan: Plan, request_id: str, plan_ms: float | None = None) -> dict[str, Any]:
@@ -144,8 +149,15 @@ class PlannerRecording:
         self.calls = 0
         self.seconds = 0.0
 
-    def call(self, request: Mapping[str, Any] | None, reply: Mapping[str, Any], t_request_ns: int,
-             t_reply_ns: int, wall_ms: float, client_id: str | None = None) -> str:
+    def call(
+        self,
+        request: Mapping[str, Any] | None,
+        reply: Mapping[str, Any],
+        t_request_ns: int,
+        t_reply_ns: int,
+        wall_ms: float,
+        client_id: str | None = None,
+    ) -> str:
         """Record one call; returns the request id recorded.
 
         Args:
@@ -163,8 +175,10 @@ class PlannerRecording:
             rec = self.recorder
             status = reply_status(reply)
             if request is None or status == ErrorCode.INVALID_REQUEST:
-                log.warning("unreadable plan request not recorded", extra={"fields": {
-                    "request_id": rid, "error": (reply.get("error") or {}).get("message", "")}})
+                log.warning(
+                    "unreadable plan request not recorded",
+                    extra={"fields": {"request_id": rid, "error": (reply.get("error") or {}).get("message", "")}},
+                )
             else:
                 req = dict(request)
                 req["request_id"] = rid
@@ -181,8 +195,14 @@ class PlannerRecording:
                 self.calls += 1
                 self.seconds += time.perf_counter() - c0
 
-    def service_call(self, payload: bytes, reply: Mapping[str, Any], t_recv: float, client_id: str | None,
-                     t_sent: float | None = None) -> None:
+    def service_call(
+        self,
+        payload: bytes,
+        reply: Mapping[str, Any],
+        t_recv: float,
+        client_id: str | None,
+        t_sent: float | None = None,
+    ) -> None:
         """What the planner service calls once a query is answered (never raises).
 
         Args:
@@ -246,14 +266,22 @@ class RecordingPlanner:
 # ---------------------------------------------------------------- sessions
 
 
-def session_config(planner: Mapping[str, Any] | None = None, wholebody: Mapping[str, Any] | None = None,
-                   robot_config: str | None = None, resolved: Any = None, **extra: Any) -> dict[str, Any]:
+def session_config(
+    planner: Mapping[str, Any] | None = None,
+    wholebody: Mapping[str, Any] | None = None,
+    robot_config: str | None = None,
+    resolved: Any = None,
+    **extra: Any,
+) -> dict[str, Any]:
     """The ``config.json`` of a session (module docstring): planner options as given, and ``extra`` entries.
 
     ``resolved`` is the :class:`~stepopt.planner.PlannerConfig` the process ran with (kept as ``planner_resolved``).
     """
-    out: dict[str, Any] = {"planner": dict(planner or {}), "wholebody": dict(wholebody or {}),
-                           "robot_config": robot_config}
+    out: dict[str, Any] = {
+        "planner": dict(planner or {}),
+        "wholebody": dict(wholebody or {}),
+        "robot_config": robot_config,
+    }
     if resolved is not None:
         out["planner_resolved"] = asdict(resolved)
     out.update(extra)
@@ -268,10 +296,17 @@ def robot_name(robot: Any = None) -> str:
 
 
 @contextmanager
-def open_recording(path: str | Path, role: str, config: Mapping[str, Any], robot: str = "hrp2like",
-                   clock: Callable[[], int] = time.time_ns, params: RecorderParams = RecorderParams(),
-                   extra: Mapping[str, str] | None = None, forward_logs: bool = True,
-                   topics: Iterable[T.Topic] = PLANNER_TOPICS) -> Iterator[Recorder]:
+def open_recording(
+    path: str | Path,
+    role: str,
+    config: Mapping[str, Any],
+    robot: str = "hrp2like",
+    clock: Callable[[], int] = time.time_ns,
+    params: RecorderParams = RecorderParams(),
+    extra: Mapping[str, str] | None = None,
+    forward_logs: bool = True,
+    topics: Iterable[T.Topic] = PLANNER_TOPICS,
+) -> Iterator[Recorder]:
     """A session being written to ``path``, closed (summary, CRCs) when the block ends, also on an error.
 
     Args:
@@ -323,11 +358,18 @@ def service_recording(path: str | Path | None, config: Any) -> Iterator[PlannerR
 
     target = record_path(str(path))
     assert target is not None
-    cfg = session_config(config.planner, config.wholebody, config.robot_config,
-                         resolved=PlannerConfig.from_dict(config.planner, "planner"),
-                         service={"robots": list(config.robots), "workers": config.workers,
-                                  "worker_processes": config.worker_processes,
-                                  "default_timeout_ms": config.default_timeout_ms})
+    cfg = session_config(
+        config.planner,
+        config.wholebody,
+        config.robot_config,
+        resolved=PlannerConfig.from_dict(config.planner, "planner"),
+        service={
+            "robots": list(config.robots),
+            "workers": config.workers,
+            "worker_processes": config.worker_processes,
+            "default_timeout_ms": config.default_timeout_ms,
+        },
+    )
     robot = "hrp2like" if config.robot_config is None else Path(config.robot_config).stem.split(".")[0]
     with open_recording(target, "planner", cfg, robot=robot) as recorder:
         yield PlannerRecording(recorder, id_prefix="planner")
@@ -335,9 +377,12 @@ def service_recording(path: str | Path | None, config: Any) -> Iterator[PlannerR
 
 def add_record_option(p: argparse.ArgumentParser | argparse._ArgumentGroup, what: str) -> None:
     """``--record FILE.mcap``."""
-    p.add_argument("--record", metavar="FILE.mcap",
-                   help=f"record the session to FILE.mcap ({what}); open it in Foxglove or Lichtblick with the "
-                        "layout docs/foxglove_layout.json (docs/recording.md)")
+    p.add_argument(
+        "--record",
+        metavar="FILE.mcap",
+        help=f"record the session to FILE.mcap ({what}); open it in Foxglove or Lichtblick with the "
+        "layout docs/foxglove_layout.json (docs/recording.md)",
+    )
 
 
 def record_path(path: str | None, option: str = "--record") -> Path | None:
@@ -393,9 +438,12 @@ class TimeMap:
         return self.t0_ns + s0 + (s1 - s0) * (wall_ns - w0) // max(w1 - w0, 1)
 
 
-def merge_session(source: str | Path, recorder: Recorder, to_ns: Callable[[int], int],
-                  topics: Sequence[T.Topic] = (T.PLAN_REQUEST, T.PLAN_REPLY, T.SOLVE_STATS, T.FOOTSTEPS,
-                                                T.LOG)) -> int:
+def merge_session(
+    source: str | Path,
+    recorder: Recorder,
+    to_ns: Callable[[int], int],
+    topics: Sequence[T.Topic] = (T.PLAN_REQUEST, T.PLAN_REPLY, T.SOLVE_STATS, T.FOOTSTEPS, T.LOG),
+) -> int:
     """Copy ``topics`` of the session ``source`` into ``recorder``, each ``log_time`` mapped by ``to_ns``.
 
     The messages' own ``timestamp`` fields (solve stats, drawings, log) are rewritten to the
@@ -422,7 +470,18 @@ def merge_session(source: str | Path, recorder: Recorder, to_ns: Callable[[int],
 
 
 __all__ = [
-    "PlannerRecording", "RecordingPlanner", "TimeMap", "add_record_option", "error_code", "error_reply_message",
-    "merge_session", "open_recording", "plan_reply_message", "plan_request_message", "protocol_schemas",
-    "record_path", "robot_name", "session_config",
+    "PlannerRecording",
+    "RecordingPlanner",
+    "TimeMap",
+    "add_record_option",
+    "error_code",
+    "error_reply_message",
+    "merge_session",
+    "open_recording",
+    "plan_reply_message",
+    "plan_request_message",
+    "protocol_schemas",
+    "record_path",
+    "robot_name",
+    "session_config",
 ]

@@ -72,7 +72,7 @@ class Perturbation:
             return reply
         s = dict(steps[self.step])
         s.update(x=s["x"] + self.dx, y=s["y"] + self.dy, theta=s["theta"] + self.dtheta)
-        return {**reply, "footsteps": [*steps[:self.step], s, *steps[self.step + 1:]]}
+        return {**reply, "footsteps": [*steps[: self.step], s, *steps[self.step + 1 :]]}
 
 
 def planner_maker(config: Mapping[str, Any] | None) -> Callable[[], Planner]:
@@ -99,8 +99,9 @@ def planner_maker(config: Mapping[str, Any] | None) -> Callable[[], Planner]:
     return lambda: GoalPlanner(footsteps, solvers, wholebody_solvers=wb_solvers)
 
 
-def service_replanner(config: Mapping[str, Any] | None, perturb: Perturbation | None = None,
-                      make: Callable[[], Planner] | None = None) -> Replanner:
+def service_replanner(
+    config: Mapping[str, Any] | None, perturb: Perturbation | None = None, make: Callable[[], Planner] | None = None
+) -> Replanner:
     """The replanner of the planner service for a recorded ``config`` (module docstring).
 
     Args:
@@ -120,9 +121,14 @@ def service_replanner(config: Mapping[str, Any] | None, perturb: Perturbation | 
     return replan
 
 
-def replay(session: str | Path, report: str | Path | None = None, output: str | Path | None = None,
-           tolerances: str | Path | None = None, perturb: Perturbation | None = None,
-           make: Callable[[], Planner] | None = None) -> tuple[int, ReplayResult]:
+def replay(
+    session: str | Path,
+    report: str | Path | None = None,
+    output: str | Path | None = None,
+    tolerances: str | Path | None = None,
+    perturb: Perturbation | None = None,
+    make: Callable[[], Planner] | None = None,
+) -> tuple[int, ReplayResult]:
     """What ``stepopt replay`` does: :func:`stepopt.record.replay.run_replay` with :func:`service_replanner`.
 
     Returns ``(exit code, result)``.
@@ -131,8 +137,14 @@ def replay(session: str | Path, report: str | Path | None = None, output: str | 
         RecordingError: unreadable session or tolerances, or nothing to replay.
         ConfigError: the recorded planner options are unknown to this build.
     """
-    return run_replay(session, lambda config: service_replanner(config, perturb, make), report, output, tolerances,
-                      references=protocol_schemas())
+    return run_replay(
+        session,
+        lambda config: service_replanner(config, perturb, make),
+        report,
+        output,
+        tolerances,
+        references=protocol_schemas(),
+    )
 
 
 __all__ = ["Perturbation", "planner_maker", "replay", "service_replanner"]

@@ -55,8 +55,9 @@ def parse_request(payload: bytes, limits: Limits) -> tuple[PlanRequest, Scene, l
     return req, scene, committed
 
 
-def solve(planner: Planner, scene: Scene, committed: list[Footstep],
-          request_id: str | None, timeout_ms: float) -> dict[str, Any]:
+def solve(
+    planner: Planner, scene: Scene, committed: list[Footstep], request_id: str | None, timeout_ms: float
+) -> dict[str, Any]:
     """Plan and return the reply payload.
 
     Raises:
@@ -80,7 +81,8 @@ def solve(planner: Planner, scene: Scene, committed: list[Footstep],
             ErrorCode.TIMEOUT,
             f"solve took {plan.stats.solve_ms:.1f} ms, over the deadline of {timeout_ms:g} ms; plan discarded "
             "(raise timeout_ms or simplify the scene)",
-            "timeout_ms", request_id,
+            "timeout_ms",
+            request_id,
         )
     plan_ms = (time.perf_counter() - t0) * 1e3
     return plan_reply(plan.to_json(), request_id, plan_ms=plan_ms)
@@ -146,8 +148,14 @@ class Outcome:
         return "" if self.error is None else self.error["error"].get("field", "")
 
 
-def handle_plan_request(pool: PlannerPool, payload: bytes, source_client: str, limits: Limits,
-                        default_timeout_ms: float, solved: Callable[[], None] = lambda: None) -> Outcome:
+def handle_plan_request(
+    pool: PlannerPool,
+    payload: bytes,
+    source_client: str,
+    limits: Limits,
+    default_timeout_ms: float,
+    solved: Callable[[], None] = lambda: None,
+) -> Outcome:
     """Serve one plan request; never raises.
 
     Args:

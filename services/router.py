@@ -24,22 +24,36 @@ log = logging.getLogger("stepopt.service.router")
 def build_parser() -> argparse.ArgumentParser:
     from services.commands.output import Parser
 
-    p = Parser(prog="stepopt serve router",
-               description="Run a Zenoh router for stepopt, so that a planner and clients on several hosts meet. "
-                           "By default it listens on tcp/127.0.0.1:7447 only, multicast scouting off.",
-               epilog=("exit codes:\n  0    stopped cleanly (SIGINT, SIGTERM)\n  2    bad configuration\n"
-                       "  3    cannot listen (port in use)\n\n"
-                       "example (two hosts):\n  host A: stepopt serve router --listen tcp/10.0.0.1:7447\n"
-                       "  host A: stepopt serve planner --mode client --connect tcp/10.0.0.1:7447\n"
-                       "  host B: stepopt query scene.json --mode client --connect tcp/10.0.0.1:7447\n"
-                       "configuration file: docs/service_config.md"))
-    p.add_argument("--config", metavar="FILE",
-                   help="TOML, JSON5 or JSON file whose [zenoh] table is used (docs/service_config.md)")
-    p.add_argument("--listen", metavar="EP", action="append",
-                   help="listen endpoint (default tcp/127.0.0.1:7447); repeat for several")
+    p = Parser(
+        prog="stepopt serve router",
+        description="Run a Zenoh router for stepopt, so that a planner and clients on several hosts meet. "
+        "By default it listens on tcp/127.0.0.1:7447 only, multicast scouting off.",
+        epilog=(
+            "exit codes:\n  0    stopped cleanly (SIGINT, SIGTERM)\n  2    bad configuration\n"
+            "  3    cannot listen (port in use)\n\n"
+            "example (two hosts):\n  host A: stepopt serve router --listen tcp/10.0.0.1:7447\n"
+            "  host A: stepopt serve planner --mode client --connect tcp/10.0.0.1:7447\n"
+            "  host B: stepopt query scene.json --mode client --connect tcp/10.0.0.1:7447\n"
+            "configuration file: docs/service_config.md"
+        ),
+    )
+    p.add_argument(
+        "--config", metavar="FILE", help="TOML, JSON5 or JSON file whose [zenoh] table is used (docs/service_config.md)"
+    )
+    p.add_argument(
+        "--listen",
+        metavar="EP",
+        action="append",
+        help="listen endpoint (default tcp/127.0.0.1:7447); repeat for several",
+    )
     p.add_argument("--connect", metavar="EP", action="append", help="another router to connect to")
-    p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"), type=str.upper,
-                   help="log level of the JSON log lines on stderr (default INFO)")
+    p.add_argument(
+        "--log-level",
+        default="INFO",
+        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+        type=str.upper,
+        help="log level of the JSON log lines on stderr (default INFO)",
+    )
     return p
 
 
@@ -72,8 +86,17 @@ def main(argv: list[str] | None = None) -> int:
         except ConnectionError as e:
             log.error("cannot start", extra={"fields": {"message": str(e)}})
             return 3
-        log.info("ready", extra={"fields": {"mode": "router", "listen": list(cfg.listen),
-                                            "connect": list(cfg.connect), "zid": str(session.zid())}})
+        log.info(
+            "ready",
+            extra={
+                "fields": {
+                    "mode": "router",
+                    "listen": list(cfg.listen),
+                    "connect": list(cfg.connect),
+                    "zid": str(session.zid()),
+                }
+            },
+        )
         stop.wait()
         session.close()
         log.info("stopped", extra={"fields": {}})

@@ -31,8 +31,14 @@ class TargetStream:
     older one (coalescing), so the solver always works on the newest target.
     """
 
-    def __init__(self, keys: Keys, planner: Planner, publish: Callable[[dict[str, Any]], None],
-                 limits: Limits, base_scene: dict[str, Any] | None) -> None:
+    def __init__(
+        self,
+        keys: Keys,
+        planner: Planner,
+        publish: Callable[[dict[str, Any]], None],
+        limits: Limits,
+        base_scene: dict[str, Any] | None,
+    ) -> None:
         self._keys = keys
         self._planner = planner
         self._publish = publish
@@ -60,8 +66,18 @@ class TargetStream:
         try:
             update = TargetUpdate.from_json(decode(payload, self._limits), self._limits)
         except ProtocolError as e:
-            log.info("target", extra={"fields": {"robot": self._keys.robot, "status": "error", "code": e.code,
-                                                 "field": e.field, "bytes": len(payload)}})
+            log.info(
+                "target",
+                extra={
+                    "fields": {
+                        "robot": self._keys.robot,
+                        "status": "error",
+                        "code": e.code,
+                        "field": e.field,
+                        "bytes": len(payload),
+                    }
+                },
+            )
             self._publish(plan_update(_peek_seq(payload), None, error=e.to_json()["error"]))
             return
         with self._cond:
@@ -90,9 +106,11 @@ class TargetStream:
                 raise scene_error(e, None, "scene.") from None
             base = dict(update.scene)
         if base is None:
-            raise ProtocolError(ErrorCode.INVALID_REQUEST,
-                                "no base scene yet: send one target with a \"scene\", or start the service "
-                                "with service.stream_scene", "scene")
+            raise ProtocolError(
+                ErrorCode.INVALID_REQUEST,
+                'no base scene yet: send one target with a "scene", or start the service with service.stream_scene',
+                "scene",
+            )
         if update.obstacles is not None:
             base = {**base, "obstacles": list(update.obstacles)}
         try:

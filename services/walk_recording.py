@@ -69,9 +69,15 @@ class SimulateRecording:
         merged: Planner messages merged from the child's file at the end.
     """
 
-    def __init__(self, path: Path, config: Mapping[str, Any], robot: str = "hrp2like",
-                 params: WalkRecordingParams = WalkRecordingParams(), urdf: Path | None = None,
-                 cameras: float | None = None) -> None:
+    def __init__(
+        self,
+        path: Path,
+        config: Mapping[str, Any],
+        robot: str = "hrp2like",
+        params: WalkRecordingParams = WalkRecordingParams(),
+        urdf: Path | None = None,
+        cameras: float | None = None,
+    ) -> None:
         self.path = path
         self.config = config
         self.robot = robot
@@ -94,8 +100,14 @@ class SimulateRecording:
         return self.t0_ns + round(self._walk_t * 1e9)
 
     def __enter__(self) -> SimulateRecording:
-        self._context = open_recording(self.path, "simulate", self.config, robot=self.robot, clock=self.clock,
-                                       topics=PLANNER_TOPICS + CONTROLLER_TOPICS)
+        self._context = open_recording(
+            self.path,
+            "simulate",
+            self.config,
+            robot=self.robot,
+            clock=self.clock,
+            topics=PLANNER_TOPICS + CONTROLLER_TOPICS,
+        )
         self.recorder = self._context.__enter__()
         if self.urdf is not None:
             self.recorder.attach("robot.urdf", "application/xml", self.urdf.read_bytes(), self.t0_ns)
@@ -129,8 +141,9 @@ class SimulateRecording:
         """Arguments for the planner service child: record to :attr:`planner_side`."""
         return ["--record", str(self.planner_side)]
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         try:
             if self.planner_side.exists() and self.recorder is not None:
                 try:
@@ -150,11 +163,10 @@ class SimulateRecording:
         return walk + (self._planner.seconds if self._planner is not None else 0.0)
 
 
-
-
 @contextmanager
-def controller_recording(path: str | Path | None, scene: Any, robot: Any = None,
-                         params: WalkRecordingParams = WalkRecordingParams()) -> Iterator[WalkRecording | None]:
+def controller_recording(
+    path: str | Path | None, scene: Any, robot: Any = None, params: WalkRecordingParams = WalkRecordingParams()
+) -> Iterator[WalkRecording | None]:
     """The recording of ``stepopt serve controller --record FILE``: the controller's topics on the wall clock.
 
     Yields the ``on_cycle`` callback to give :func:`services.controller.run` (``None`` without a path). The

@@ -115,8 +115,9 @@ class WorkerProcess:
             RuntimeError: it did not get ready within :data:`_READY_TIMEOUT_S`.
         """
         parent, child = self._ctx.Pipe()
-        self._proc = self._ctx.Process(target=_child_main, args=(child, self._setup),
-                                       name=f"stepopt-planner-worker-{self.index}", daemon=True)
+        self._proc = self._ctx.Process(
+            target=_child_main, args=(child, self._setup), name=f"stepopt-planner-worker-{self.index}", daemon=True
+        )
         self._proc.start()
         child.close()
         self._conn = parent
@@ -143,8 +144,10 @@ class WorkerProcess:
             code = self._proc.exitcode if self._proc is not None else None
             log.error("worker process died", extra={"fields": {"worker": self.index, "exitcode": code}})
             self._restart()
-            raise WorkerDied(f"planner worker process {self.index} exited (code {code}) while solving; "
-                             "it was restarted and its clients' warm starts are lost") from None
+            raise WorkerDied(
+                f"planner worker process {self.index} exited (code {code}) while solving; "
+                "it was restarted and its clients' warm starts are lost"
+            ) from None
 
     def _restart(self) -> None:
         try:

@@ -153,8 +153,12 @@ class ZenohRecording:
                 topic = self._topic(key, "json")
             else:
                 topic = self._topic(key, "bytes")
-                message = {"key": key, "encoding": str(sample.encoding), "size": len(payload),
-                           "data": base64.b64encode(payload).decode("ascii")}
+                message = {
+                    "key": key,
+                    "encoding": str(sample.encoding),
+                    "size": len(payload),
+                    "data": base64.b64encode(payload).decode("ascii"),
+                }
             self._note(key)
             self.recorder.log(topic, message, t)
         except RecordingError:
@@ -235,11 +239,15 @@ class ZenohRecording:
             self._by_key[(key, form)] = topic
             self.topics[topic.name] = topic
         if kind is None and first:
-            log.warning(f"recording {key}: a key the protocol does not name, as {topic.name} ({schema})",
-                        extra={"fields": {"key": key, "topic": topic.name, "schema": schema}})
+            log.warning(
+                f"recording {key}: a key the protocol does not name, as {topic.name} ({schema})",
+                extra={"fields": {"key": key, "topic": topic.name, "schema": schema}},
+            )
         elif form == "bytes" and kind is not None and kind in KINDS and KINDS[kind][0] != BYTES_SCHEMA:
-            log.warning(f"recording {key}: a payload that is not a JSON object, base64 on {topic.name}",
-                        extra={"fields": {"key": key, "topic": topic.name}})
+            log.warning(
+                f"recording {key}: a payload that is not a JSON object, base64 on {topic.name}",
+                extra={"fields": {"key": key, "topic": topic.name}},
+            )
         return topic
 
 
@@ -265,15 +273,30 @@ class RecordResult:
     stopped: str
 
     def to_json(self) -> dict[str, Any]:
-        return {"file": str(self.path), "bytes": self.bytes, "messages": dict(self.stats.written),
-                "messages_total": sum(self.stats.written.values()), "dropped": dict(self.stats.dropped),
-                "received": self.received, "keys": self.keys, "duration_s": round(self.duration_s, 3),
-                "stopped": self.stopped}
+        return {
+            "file": str(self.path),
+            "bytes": self.bytes,
+            "messages": dict(self.stats.written),
+            "messages_total": sum(self.stats.written.values()),
+            "dropped": dict(self.stats.dropped),
+            "received": self.received,
+            "keys": self.keys,
+            "duration_s": round(self.duration_s, 3),
+            "stopped": self.stopped,
+        }
 
 
-def record(path: str | Path, zenoh_config: ZenohConfig, key_expr: str, alive_key: str, stop: threading.Event,
-           duration: float | None = None, progress: Callable[[ZenohRecording, float], None] | None = None,
-           progress_period: float = 5.0, config: Mapping[str, Any] | None = None) -> RecordResult:
+def record(
+    path: str | Path,
+    zenoh_config: ZenohConfig,
+    key_expr: str,
+    alive_key: str,
+    stop: threading.Event,
+    duration: float | None = None,
+    progress: Callable[[ZenohRecording, float], None] | None = None,
+    progress_period: float = 5.0,
+    config: Mapping[str, Any] | None = None,
+) -> RecordResult:
     """Record the samples of ``key_expr`` to ``path`` until ``stop`` is set or ``duration`` [s] has passed.
 
     The liveliness token ``alive_key`` is declared once the subscribers are: a client (a test)
@@ -284,8 +307,16 @@ def record(path: str | Path, zenoh_config: ZenohConfig, key_expr: str, alive_key
         RecordingError: the file cannot be created or finished.
         ConnectionError: the Zenoh session cannot be opened.
     """
-    cfg = {"recorder": {"key_expr": key_expr, "mode": zenoh_config.mode, "listen": list(zenoh_config.listen),
-                        "connect": list(zenoh_config.connect), "duration_s": duration}, **(config or {})}
+    cfg = {
+        "recorder": {
+            "key_expr": key_expr,
+            "mode": zenoh_config.mode,
+            "listen": list(zenoh_config.listen),
+            "connect": list(zenoh_config.connect),
+            "duration_s": duration,
+        },
+        **(config or {}),
+    }
     topics = [T.LOG] + [wire_topic("", schema, "") for schema in {s for s, _ in KINDS.values()} | {JSON_SCHEMA}]
     session = open_session(zenoh_config)  # first: a session that cannot be opened leaves no file
     try:
@@ -297,8 +328,7 @@ def record(path: str | Path, zenoh_config: ZenohConfig, key_expr: str, alive_key
                 sub = session.declare_subscriber(key_expr, rec.on_sample)
                 alive = session.liveliness().declare_subscriber(key_expr, rec.on_liveliness, history=True)
                 token = session.liveliness().declare_token(alive_key)
-                log.info(f"recording {key_expr} to {path}",
-                         extra={"fields": {"key_expr": key_expr, "file": str(path)}})
+                log.info(f"recording {key_expr} to {path}", extra={"fields": {"key_expr": key_expr, "file": str(path)}})
                 try:
                     while True:
                         elapsed = time.monotonic() - t0
@@ -315,8 +345,10 @@ def record(path: str | Path, zenoh_config: ZenohConfig, key_expr: str, alive_key
                     sub.undeclare()
                     alive.undeclare()
                 elapsed = time.monotonic() - t0
-                log.info(f"stopped recording after {elapsed:.1f} s ({stopped})",
-                         extra={"fields": {"received": rec.received, "stopped": stopped}})
+                log.info(
+                    f"stopped recording after {elapsed:.1f} s ({stopped})",
+                    extra={"fields": {"received": rec.received, "stopped": stopped}},
+                )
             finally:
                 rec.close()  # a callback still running after the undeclare is ignored, the file is finished
     finally:

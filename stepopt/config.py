@@ -60,8 +60,10 @@ def check_keys(table: Mapping[str, Any], known: typing.Collection[str], where: s
     """Raise :class:`ConfigError` for the first key of ``table`` not in ``known``, with a suggestion."""
     for key in table:
         if key not in known:
-            raise ConfigError(f"{where}.{key}" if where else str(key),
-                              f"unknown option; {suggestion(str(key), known)}(known: {', '.join(sorted(known))})")
+            raise ConfigError(
+                f"{where}.{key}" if where else str(key),
+                f"unknown option; {suggestion(str(key), known)}(known: {', '.join(sorted(known))})",
+            )
 
 
 def _convert(tp: Any, value: Any, where: str) -> Any:
@@ -86,8 +88,11 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
             return tuple(_convert(args[0], v, f"{where}[{i}]") for i, v in enumerate(value))
         if args and len(args) != len(value):
             raise ConfigError(where, f"expected {len(args)} values, got {len(value)}")
-        return tuple(_convert(a, v, f"{where}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=False))) \
-            if args else tuple(value)
+        return (
+            tuple(_convert(a, v, f"{where}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=False)))
+            if args
+            else tuple(value)
+        )
     if tp is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     if tp in (float, int) and isinstance(value, bool):

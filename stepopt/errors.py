@@ -56,9 +56,11 @@ class PlanningTimeout(StepoptError):
     """
 
     def __init__(self, budget_ms: float, tried: list[str]) -> None:
-        super().__init__(f"no verified plan reaching the goal within the {budget_ms:.0f} ms budget "
-                         f"(tried: {', '.join(tried) or 'nothing'}); keep the previous plan or give a larger "
-                         "timeout_ms")
+        super().__init__(
+            f"no verified plan reaching the goal within the {budget_ms:.0f} ms budget "
+            f"(tried: {', '.join(tried) or 'nothing'}); keep the previous plan or give a larger "
+            "timeout_ms"
+        )
         self.budget_ms = budget_ms
         self.tried = tried
 

@@ -82,8 +82,11 @@ def keep_out(box: Box, distance: float) -> PolygonHole:
 
 def with_walk_clearance(scene: Scene, params: WalkClearance) -> Scene:
     """``scene`` with a keep-out :func:`keep_out` added for every box taller than ``params.min_height``."""
-    extra = tuple(keep_out(o, params.distance) for o in scene.obstacles
-                  if isinstance(o, Box) and o.z + 0.5 * o.sz > params.min_height)
+    extra = tuple(
+        keep_out(o, params.distance)
+        for o in scene.obstacles
+        if isinstance(o, Box) and o.z + 0.5 * o.sz > params.min_height
+    )
     return scene.with_obstacles(scene.obstacles + extra) if extra else scene
 
 
@@ -99,9 +102,14 @@ class GoalPlanner:
             config is used when ``wholebody`` is not given).
     """
 
-    def __init__(self, config: PlannerConfig | None = None, solvers: SolverCache | None = None,
-                 wholebody: WholeBodyConfig | None = None, clearance: WalkClearance = WalkClearance(),
-                 wholebody_solvers: WholeBodySolverCache | None = None) -> None:
+    def __init__(
+        self,
+        config: PlannerConfig | None = None,
+        solvers: SolverCache | None = None,
+        wholebody: WholeBodyConfig | None = None,
+        clearance: WalkClearance = WalkClearance(),
+        wholebody_solvers: WholeBodySolverCache | None = None,
+    ) -> None:
         self.footsteps = FootstepPlanner(config, solvers)
         self.config = self.footsteps.config
         self.clearance = clearance

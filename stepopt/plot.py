@@ -45,9 +45,16 @@ def margin_of(obstacle: Obstacle, margins: Margins) -> float:
     return margins.bar if obstacle.kind == "bar" else margins.obstacle
 
 
-def plot_plan(scene: Scene, footsteps: list[Footstep], path: str | Path, title: str = "", *,
-              margins: Margins | None = None, wholebody: WholeBodyResult | None = None,
-              robot: Robot | None = None) -> None:
+def plot_plan(
+    scene: Scene,
+    footsteps: list[Footstep],
+    path: str | Path,
+    title: str = "",
+    *,
+    margins: Margins | None = None,
+    wholebody: WholeBodyResult | None = None,
+    robot: Robot | None = None,
+) -> None:
     """Draw ``footsteps`` in ``scene`` (:func:`draw_plan`) and save the picture to ``path`` (PNG, SVG, PDF by suffix).
 
     Raises:
@@ -67,9 +74,16 @@ def plot_plan(scene: Scene, footsteps: list[Footstep], path: str | Path, title: 
         plt.close(fig)
 
 
-def draw_plan(ax: Any, scene: Scene, footsteps: list[Footstep], title: str = "", *,
-              margins: Margins | None = None, wholebody: WholeBodyResult | None = None,
-              robot: Robot | None = None) -> list[str]:
+def draw_plan(
+    ax: Any,
+    scene: Scene,
+    footsteps: list[Footstep],
+    title: str = "",
+    *,
+    margins: Margins | None = None,
+    wholebody: WholeBodyResult | None = None,
+    robot: Robot | None = None,
+) -> list[str]:
     """Draw the plan on the matplotlib axes ``ax`` (see the module docstring); return the legend's labels.
 
     Args:
@@ -97,21 +111,37 @@ def draw_plan(ax: Any, scene: Scene, footsteps: list[Footstep], title: str = "",
         xy = np.asarray(getattr(grown, "exterior", grown).coords)
         ax.plot(xy[:, 0], xy[:, 1], ls="--", lw=0.8, color="0.35", zorder=1, gid="margin")
     if scene.obstacles:
-        legend["margin"] = Line2D([], [], ls="--", lw=0.8, color="0.35",
-                                  label=f"margin ({margins.obstacle * 100:g} cm; bars {margins.bar * 100:g} cm)")
+        legend["margin"] = Line2D(
+            [],
+            [],
+            ls="--",
+            lw=0.8,
+            color="0.35",
+            label=f"margin ({margins.obstacle * 100:g} cm; bars {margins.bar * 100:g} cm)",
+        )
     for side, pose in (("left", scene.left), ("right", scene.right)):
         ax.add_patch(Polygon(scene.foot.corners(pose), closed=True, fill=False, ls="--", ec=COLORS[side], zorder=2))
     legend["start"] = Patch(fill=False, ls="--", ec="k", label="start soles")
     alphas = step_alphas(len(footsteps))
     for i, f in enumerate(footsteps):
         c = COLORS[f.side]
-        ax.add_patch(Polygon(scene.foot.corners(f.pose), closed=True, fc=c, alpha=float(alphas[i]), ec="none",
-                             zorder=3 + i, gid=f"step {i + 1}"))
+        ax.add_patch(
+            Polygon(
+                scene.foot.corners(f.pose),
+                closed=True,
+                fc=c,
+                alpha=float(alphas[i]),
+                ec="none",
+                zorder=3 + i,
+                gid=f"step {i + 1}",
+            )
+        )
         ax.add_patch(Polygon(scene.foot.corners(f.pose), closed=True, fill=False, ec=c, lw=0.9, zorder=3 + i))
         ax.text(f.x, f.y, str(i + 1), ha="center", va="center", fontsize=7, zorder=4 + len(footsteps))
     for side in ("left", "right"):
-        legend[side] = Patch(fc=COLORS[side], alpha=ALPHA_LAST, ec=COLORS[side],
-                             label=f"{side} steps (numbered; older lighter)")
+        legend[side] = Patch(
+            fc=COLORS[side], alpha=ALPHA_LAST, ec=COLORS[side], label=f"{side} steps (numbered; older lighter)"
+        )
     top = 5 + len(footsteps)
     if isinstance(scene.goal, StanceGoal):
         g = scene.goal
@@ -122,8 +152,9 @@ def draw_plan(ax: Any, scene: Scene, footsteps: list[Footstep], title: str = "",
         t = scene.goal.point
         ax.plot(t[0], t[1], marker="*", ls="", color="#2ca02c", ms=14, mec="k", zorder=top, gid="target")
         ax.annotate(f"z = {t[2]:.2f} m", (t[0], t[1]), xytext=(8, 8), textcoords="offset points", fontsize=8)
-        legend["target"] = Line2D([], [], marker="*", ls="", color="#2ca02c", mec="k", ms=11,
-                                  label=f"hand target ({scene.goal.side} hand)")
+        legend["target"] = Line2D(
+            [], [], marker="*", ls="", color="#2ca02c", mec="k", ms=11, label=f"hand target ({scene.goal.side} hand)"
+        )
         if wholebody is not None:
             _draw_wholebody(ax, wholebody, robot, top, legend)
     ax.set_aspect("equal")
@@ -133,8 +164,7 @@ def draw_plan(ax: Any, scene: Scene, footsteps: list[Footstep], title: str = "",
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(title or f"{len(footsteps)} steps")
-    ax.legend(handles=list(legend.values()), loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8,
-              frameon=False)
+    ax.legend(handles=list(legend.values()), loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     return [h.get_label() for h in legend.values()]
 
 
@@ -156,10 +186,12 @@ def _draw_wholebody(ax: Any, wb: WholeBodyResult, robot: Robot | None, z: int, l
     h, c = wb.hand, wb.com
     ax.plot(h[0], h[1], marker="x", ls="", color="k", ms=9, mew=2, zorder=z + 1, gid="hand")
     ax.plot(c[0], c[1], marker="o", ls="", mfc="none", mec="#9467bd", ms=9, mew=2, zorder=z + 1, gid="com")
-    legend["hand"] = Line2D([], [], marker="x", ls="", color="k", ms=8, mew=2,
-                            label=f"predicted gripper ({1e3 * wb.hand_error:.1f} mm off)")
-    legend["com"] = Line2D([], [], marker="o", ls="", mfc="none", mec="#9467bd", ms=8, mew=2,
-                           label=f"predicted CoM (z = {c[2]:.2f} m)")
+    legend["hand"] = Line2D(
+        [], [], marker="x", ls="", color="k", ms=8, mew=2, label=f"predicted gripper ({1e3 * wb.hand_error:.1f} mm off)"
+    )
+    legend["com"] = Line2D(
+        [], [], marker="o", ls="", mfc="none", mec="#9467bd", ms=8, mew=2, label=f"predicted CoM (z = {c[2]:.2f} m)"
+    )
     if len(wb.base) >= 7:
         x, y, qx, qy, qz, qw = wb.base[0], wb.base[1], *wb.base[3:7]
         yaw = float(np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz)))
@@ -179,5 +211,7 @@ def posture_segments(robot: Robot, wb: WholeBodyResult) -> list[tuple[np.ndarray
             q[7 + k] = float(wb.posture[name])
     data = robot.model.createData()
     pin.forwardKinematics(robot.model, data, q)
-    return [(np.asarray(data.oMi[robot.model.parents[j]].translation), np.asarray(data.oMi[j].translation))
-            for j in range(2, robot.model.njoints)]
+    return [
+        (np.asarray(data.oMi[robot.model.parents[j]].translation), np.asarray(data.oMi[j].translation))
+        for j in range(2, robot.model.njoints)
+    ]

@@ -265,8 +265,9 @@ def load_robot(config_path: Path | str | None = None) -> Robot:
     frames = RobotFrames(**ids)
     multi_dof = [model.names[j] for j in range(2, model.njoints) if model.joints[j].nq != 1]
     if multi_dof:
-        raise RobotModelError(f"joints {multi_dof} of {config.urdf_path.name} are not 1-dof; "
-                              "stepopt needs revolute/prismatic joints")
+        raise RobotModelError(
+            f"joints {multi_dof} of {config.urdf_path.name} are not 1-dof; stepopt needs revolute/prismatic joints"
+        )
     data = model.createData()
     q0 = reference_configuration(model, data, config, frames)
     q0.flags.writeable = False

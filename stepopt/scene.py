@@ -134,8 +134,11 @@ def parse_goal(g: Any, field: str = "goal") -> Goal:
     if "hand" in g:
         check_fields(g, HAND_GOAL_KEYS, field, "a hand goal")
         h = g["hand"]
-        if (not isinstance(h, list) or len(h) != 3
-                or any(isinstance(c, bool) or not isinstance(c, (int, float)) for c in h)):
+        if (
+            not isinstance(h, list)
+            or len(h) != 3
+            or any(isinstance(c, bool) or not isinstance(c, (int, float)) for c in h)
+        ):
             raise SceneError(f"{field}.hand", "expected [x, y, z] numbers")
         if not all(math.isfinite(c) for c in h):
             raise SceneError(f"{field}.hand", "must be finite")
@@ -169,7 +172,7 @@ def parse_scene(obj: Any, default_foot: FootSize | None = None) -> Scene:
         raise SceneError("version", f"unsupported scene version {version!r}; this planner reads version 1")
     start = _obj(obj.get("start"), "start") if "start" in obj else None
     if start is None:
-        raise SceneError("start", "missing start stance {\"left\": pose, \"right\": pose}")
+        raise SceneError("start", 'missing start stance {"left": pose, "right": pose}')
     check_fields(start, ("left", "right"), "start", "the start stance")
     for key in ("left", "right"):
         if key not in start:
@@ -177,7 +180,7 @@ def parse_scene(obj: Any, default_foot: FootSize | None = None) -> Scene:
     left = _pose(start["left"], "start.left")
     right = _pose(start["right"], "start.right")
     if "goal" not in obj:
-        raise SceneError("goal", "missing goal: {\"x\",\"y\",\"theta\"} or {\"hand\": [x,y,z]}")
+        raise SceneError("goal", 'missing goal: {"x","y","theta"} or {"hand": [x,y,z]}')
     goal = parse_goal(obj["goal"])
     foot = default_foot or FootSize()
     if "foot" in obj:

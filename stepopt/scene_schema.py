@@ -56,11 +56,16 @@ def _schema(kinds: tuple[tuple[str, int], ...]) -> dict[str, Any]:
     branches = []
     for name, cls in obstacle_kinds().items():
         own = getattr(cls, "schema", None)
-        then: Mapping[str, Any] = own if own is not None else (
-            {"$ref": f"#/$defs/{name}"} if name in defs else {"type": "object"})
+        then: Mapping[str, Any] = (
+            own if own is not None else ({"$ref": f"#/$defs/{name}"} if name in defs else {"type": "object"})
+        )
         branches.append({"if": {"properties": {"type": {"const": name}}, "required": ["type"]}, "then": dict(then)})
-    defs["obstacle"] = {"type": "object", "required": ["type"],
-                        "properties": {"type": {"enum": [name for name, _ in kinds]}}, "allOf": branches}
+    defs["obstacle"] = {
+        "type": "object",
+        "required": ["type"],
+        "properties": {"type": {"enum": [name for name, _ in kinds]}},
+        "allOf": branches,
+    }
     return schema
 
 
@@ -118,15 +123,22 @@ def _to_scene_error(e: jsonschema.ValidationError) -> SceneError:
     if v == "required" and isinstance(inst, dict):
         key = next(k for k in e.validator_value if k not in inst)
         return SceneError(path_text([*path, key]), "missing (required)")
-    if not isinstance(inst, dict | list) and path and isinstance(path[-1], int) and (
+    if (
+        not isinstance(inst, dict | list)
+        and path
+        and isinstance(path[-1], int)
+        and (
             (len(path) >= 2 and path[-2] == "hand")
-            or (len(path) >= 3 and isinstance(path[-2], int) and path[-3] == "vertices")):
+            or (len(path) >= 3 and isinstance(path[-2], int) and path[-3] == "vertices")
+        )
+    ):
         # a coordinate of a point ([x, y, z] hand, [x, y] vertex): name the point
         return SceneError(path_text(path[:-1]), f"expected numbers, got {_json_type(inst)} at index {path[-1]}")
     if v == "type":
         names = {"array": "list", "integer": "integer", "number": "number", "object": "object", "string": "string"}
-        want = " or ".join(names.get(t, t) for t in ([e.validator_value] if isinstance(e.validator_value, str)
-                                                     else e.validator_value))
+        want = " or ".join(
+            names.get(t, t) for t in ([e.validator_value] if isinstance(e.validator_value, str) else e.validator_value)
+        )
         return SceneError(where or "scene", f"expected {_article(want)}, got {_json_type(inst)}")
     if v == "const" and path == ["version"]:
         return SceneError("version", f"unsupported scene version {inst!r}; this planner reads version 1")
@@ -141,8 +153,11 @@ def _to_scene_error(e: jsonschema.ValidationError) -> SceneError:
         return SceneError(where, f"must be > {e.validator_value}, got {inst!r}")
     if v in ("minItems", "maxItems") and isinstance(inst, list):
         items = e.schema.get("minItems"), e.schema.get("maxItems")
-        span = f"{items[0]} to {items[1]}" if None not in items else (f"at least {items[0]}" if items[0] is not None
-                                                                       else f"at most {items[1]}")
+        span = (
+            f"{items[0]} to {items[1]}"
+            if None not in items
+            else (f"at least {items[0]}" if items[0] is not None else f"at most {items[1]}")
+        )
         return SceneError(where, f"expected {span} items, got {len(inst)}")
     return SceneError(where or "scene", e.message)
 

@@ -30,11 +30,19 @@ def marked_env(mark: str | None = None, **extra: str) -> dict[str, str]:
     return env
 
 
-def run(*args: str | Path, env: dict[str, str] | None = None, timeout: float = 180.0,
-        cwd: Path = ROOT) -> subprocess.CompletedProcess[str]:
+def run(
+    *args: str | Path, env: dict[str, str] | None = None, timeout: float = 180.0, cwd: Path = ROOT
+) -> subprocess.CompletedProcess[str]:
     """``stepopt ARGS`` to completion; stdout and stderr captured as text."""
-    return subprocess.run([*STEPOPT, *map(str, args)], capture_output=True, text=True, timeout=timeout, cwd=cwd,
-                          env=env or marked_env(), check=False)
+    return subprocess.run(
+        [*STEPOPT, *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=cwd,
+        env=env or marked_env(),
+        check=False,
+    )
 
 
 def error_of(proc: subprocess.CompletedProcess[str]) -> dict[str, Any]:

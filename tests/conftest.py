@@ -1,8 +1,8 @@
 """Markers that select parts of the suite; the default run (``python -m pytest``) runs them all.
 
-    python -m pytest -m "not sim"            # no PyBullet walks
-    python -m pytest -m "not service"        # no Zenoh service, no child processes
-    python -m pytest -m "not slow"           # the quick loop
+python -m pytest -m "not sim"            # no PyBullet walks
+python -m pytest -m "not service"        # no Zenoh service, no child processes
+python -m pytest -m "not slow"           # the quick loop
 """
 
 from __future__ import annotations

@@ -97,11 +97,13 @@ def build_session(path: Path, robot: Robot | None = None, state_dt: float = 0.02
     rng = np.random.default_rng(7)
     scene = load_scene(SCENE)
     planner = FootstepPlanner()
-    info = SessionInfo.create("hrp2like", {"planner": planner_config_json(planner.config), "scene": SCENE.name},
-                              role="test", commit="0" * 40)
+    info = SessionInfo.create(
+        "hrp2like", {"planner": planner_config_json(planner.config), "scene": SCENE.name}, role="test", commit="0" * 40
+    )
 
-    def plan_call(rec: Recorder, t: int, sc: Scene, committed: list[Footstep], rid: str,
-                  client: str) -> Plan | StepoptError:
+    def plan_call(
+        rec: Recorder, t: int, sc: Scene, committed: list[Footstep], rid: str, client: str
+    ) -> Plan | StepoptError:
         rec.log(T.PLAN_REQUEST, plan_request_message(sc, committed, rid, client_id=client), t)
         t_wall = time.perf_counter()
         try:
@@ -114,8 +116,9 @@ def build_session(path: Path, robot: Robot | None = None, state_dt: float = 0.02
         if isinstance(outcome, Plan):
             reply = plan_reply_message(outcome, rid, wall_ms)
             rec.log(T.PLAN_REPLY, reply, t_reply)
-            rec.log(T.FOOTSTEPS, footsteps_scene(t_reply, outcome.footsteps, outcome.foot, outcome.committed, rid),
-                    t_reply)
+            rec.log(
+                T.FOOTSTEPS, footsteps_scene(t_reply, outcome.footsteps, outcome.foot, outcome.committed, rid), t_reply
+            )
         else:
             reply = error_reply_message(outcome, rid)
             rec.log(T.PLAN_REPLY, reply, t_reply)
@@ -165,11 +168,35 @@ def build_session(path: Path, robot: Robot | None = None, state_dt: float = 0.02
                 inside = shapely.contains(shapely.Polygon(support), Point(*zmp))
                 q = q0.copy()
                 q[:2] += com[:2] - walk.com[0, :2]
-                soles = [Sole(float(s[0]), float(s[1]), float(s[2]), float(s[3]), on, mg * (0.5 if phase == 0 else 1.0)
-                              if on else 0.0) for s, on in ((walk.left[i], phase in (0, 1)),
-                                                            (walk.right[i], phase in (0, 2)))]
-                rec.log(T.ROBOT_STATE, robot_state_message(t_ns, t, q, robot.joint_names, com, walk.com[i], zmp,
-                                                           walk.zmp_ref[i], soles[0], soles[1], support, inside), t_ns)
+                soles = [
+                    Sole(
+                        float(s[0]),
+                        float(s[1]),
+                        float(s[2]),
+                        float(s[3]),
+                        on,
+                        mg * (0.5 if phase == 0 else 1.0) if on else 0.0,
+                    )
+                    for s, on in ((walk.left[i], phase in (0, 1)), (walk.right[i], phase in (0, 2)))
+                ]
+                rec.log(
+                    T.ROBOT_STATE,
+                    robot_state_message(
+                        t_ns,
+                        t,
+                        q,
+                        robot.joint_names,
+                        com,
+                        walk.com[i],
+                        zmp,
+                        walk.zmp_ref[i],
+                        soles[0],
+                        soles[1],
+                        support,
+                        inside,
+                    ),
+                    t_ns,
+                )
                 if i % 2 == 0:
                     pin.framesForwardKinematics(robot.model, data, q)
                     rec.log(T.TF, frame_transforms(t_ns, robot.model, data, frames), t_ns)
@@ -185,8 +212,14 @@ def build_session(path: Path, robot: Robot | None = None, state_dt: float = 0.02
                 t_ns = T0 + round(t * 1e9)
                 truth = (moved_bar if t >= MOVE_AT + 0.3 else bar).pose
                 xy = truth[:2] + rng.normal(0.0, 0.005, 2)
-                obj = PerceivedObject("bar-0", "bar", (float(xy[0]), float(xy[1]), bar.radius),
-                                      float(truth[2] + rng.normal(0.0, 0.01)), obstacle=0, confidence=0.9)
+                obj = PerceivedObject(
+                    "bar-0",
+                    "bar",
+                    (float(xy[0]), float(xy[1]), bar.radius),
+                    float(truth[2] + rng.normal(0.0, 0.01)),
+                    obstacle=0,
+                    confidence=0.9,
+                )
                 rec.log(T.PERCEIVED, perceived_objects_message(t_ns, t, [obj]), t_ns)
                 rec.log(T.PERCEIVED_VIZ, perceived_scene(t_ns, [obj]), t_ns)
                 if round(t * 10) % 5 == 0:
@@ -194,14 +227,15 @@ def build_session(path: Path, robot: Robot | None = None, state_dt: float = 0.02
                     rec.log(T.CAMERA_LEFT, compressed_image(t_ns, img, robot.config.left_camera), t_ns)
                     rec.log(T.CAMERA_RIGHT, compressed_image(t_ns, img, robot.config.right_camera, fmt="png"), t_ns)
                     rows = np.where(img[:, 80, 0] == 255)[0]
-                    rec.log(T.CAMERA_LEFT_ANNOTATIONS,
-                            tracked_windows(t_ns, [(10.0, float(rows.min()), 140.0, float(np.ptp(rows) + 1))], ["bar"]),
-                            t_ns)
+                    rec.log(
+                        T.CAMERA_LEFT_ANNOTATIONS,
+                        tracked_windows(t_ns, [(10.0, float(rows.min()), 140.0, float(np.ptp(rows) + 1))], ["bar"]),
+                        t_ns,
+                    )
             log.info("walk over after %.1f s", duration)
         finally:
             log.removeHandler(handler)
-    return BuiltSession(path, scene, moved, (plan1, plan2), ("walk-1", "probe-far", "walk-2"), k, len(walk.t),
-                        duration)
+    return BuiltSession(path, scene, moved, (plan1, plan2), ("walk-1", "probe-far", "walk-2"), k, len(walk.t), duration)
 
 
 def step_heading_error(plan: Plan) -> float:

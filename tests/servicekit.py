@@ -129,9 +129,9 @@ class Replies:
         """``(label, ok, body)`` per reply, in the order the replies arrived."""
         self._done: set[str] = set()
 
-    def query(self, session: zenoh.Session, key: str, label: str, request: dict[str, Any],
-              timeout: float) -> None:
+    def query(self, session: zenoh.Session, key: str, label: str, request: dict[str, Any], timeout: float) -> None:
         """Send ``request`` to ``key``; its reply is recorded under ``label``."""
+
         def on_reply(reply: zenoh.Reply) -> None:
             sample = reply.ok if reply.ok is not None else reply.err
             raw = sample.payload.to_bytes() if sample is not None else b""
@@ -154,6 +154,7 @@ class Replies:
 
     def wait(self, label: str, timeout: float) -> tuple[bool, dict[str, Any]] | None:
         """The reply ``(ok, body)`` to ``label``, or ``None`` if the query ended without one [s]."""
+
         def got() -> tuple[bool, dict[str, Any]] | None:
             return next(((ok, body) for lb, ok, body in self.arrived if lb == label), None)
 
@@ -163,6 +164,7 @@ class Replies:
 
     def wait_all(self, labels: list[str], timeout: float) -> dict[str, tuple[bool, dict[str, Any]]]:
         """The replies to ``labels`` that arrive (or have arrived) within ``timeout`` [s], by label."""
+
         def got() -> dict[str, tuple[bool, dict[str, Any]]]:
             return {lb: (ok, body) for lb, ok, body in self.arrived if lb in labels}
 
@@ -176,8 +178,7 @@ class Replies:
             return [lb for lb, _, _ in self.arrived]
 
 
-def probe(session: zenoh.Session, replies: Replies, label: str, robot: str | None = None,
-          timeout: float = 20.0) -> str:
+def probe(session: zenoh.Session, replies: Replies, label: str, robot: str | None = None, timeout: float = 20.0) -> str:
     """Ask the service what it does with a request now: ``free``, ``busy``, ``draining`` or ``gone``.
 
     The probe has no scene: a worker that takes it answers ``invalid_request`` at once.
@@ -228,6 +229,7 @@ class JsonLog:
 
     def wait_event(self, event: str, timeout: float) -> dict[str, Any] | None:
         """The first record whose ``event`` is ``event``, waiting for it up to ``timeout`` [s]."""
+
         def find() -> dict[str, Any] | None:
             return next((r for r in self.records if r.get("event") == event), None)
 

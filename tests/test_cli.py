@@ -26,8 +26,9 @@ START = {"left": {"x": 0, "y": 0.095, "theta": 0}, "right": {"x": 0, "y": -0.095
 
 
 def run(*args: str | Path) -> subprocess.CompletedProcess:
-    return subprocess.run([*STEPOPT, *map(str, args)], capture_output=True, text=True, timeout=120, cwd=ROOT,
-                          check=False)
+    return subprocess.run(
+        [*STEPOPT, *map(str, args)], capture_output=True, text=True, timeout=120, cwd=ROOT, check=False
+    )
 
 
 def scene_file(tmp_path: Path, obj: dict | str) -> Path:
@@ -57,17 +58,34 @@ SCENE = {"version": 1, "start": START, "goal": {"x": 1.0, "y": 0.0, "theta": 0.0
 
 INVALID = [
     ("bad JSON", '{"version": 1, "start": {', "file"),
-    ("NaN literal", '{"version": 1, "start": ' + json.dumps(START) + ', "goal": {"x": NaN, "y": 0, "theta": 0}}',
-     "file"),
+    (
+        "NaN literal",
+        '{"version": 1, "start": ' + json.dumps(START) + ', "goal": {"x": NaN, "y": 0, "theta": 0}}',
+        "file",
+    ),
     ("missing field", {"version": 1, "start": START}, "goal"),
     ("mistyped field", {**SCENE, "goal": {"x": "one", "y": 0, "theta": 0}}, "goal.x"),
-    ("negative radius", {**SCENE, "obstacles": [{"type": "circle_hole", "x": 0.5, "y": 0.5, "radius": -0.1}]},
-     "obstacles[0].radius"),
+    (
+        "negative radius",
+        {**SCENE, "obstacles": [{"type": "circle_hole", "x": 0.5, "y": 0.5, "radius": -0.1}]},
+        "obstacles[0].radius",
+    ),
     ("unknown obstacle type", {**SCENE, "obstacles": [{"type": "lava", "x": 0.5, "y": 0.5}]}, "obstacles[0].type"),
-    ("overlapping start feet", {**SCENE, "start": {"left": {"x": 0, "y": 0.05, "theta": 0},
-                                                   "right": {"x": 0, "y": -0.05, "theta": 0}}}, "start"),
-    ("non-convex polygon", {**SCENE, "obstacles": [{"type": "polygon_hole", "vertices": [
-        [0.5, 0.3], [0.9, 0.3], [0.7, 0.5], [0.9, 0.7], [0.5, 0.7]]}]}, "obstacles[0].vertices"),
+    (
+        "overlapping start feet",
+        {**SCENE, "start": {"left": {"x": 0, "y": 0.05, "theta": 0}, "right": {"x": 0, "y": -0.05, "theta": 0}}},
+        "start",
+    ),
+    (
+        "non-convex polygon",
+        {
+            **SCENE,
+            "obstacles": [
+                {"type": "polygon_hole", "vertices": [[0.5, 0.3], [0.9, 0.3], [0.7, 0.5], [0.9, 0.7], [0.5, 0.7]]}
+            ],
+        },
+        "obstacles[0].vertices",
+    ),
 ]
 
 
@@ -88,9 +106,15 @@ def test_missing_scene_file_exits_2(tmp_path: Path) -> None:
 
 
 INFEASIBLE = [
-    ("goal inside a hole", {**SCENE, "goal": {"x": 1.0, "y": 0.0, "theta": 0.0},
-                            "obstacles": [{"type": "circle_hole", "x": 1.0, "y": 0.05, "radius": 0.3}]},
-     "obstacles[0]"),
+    (
+        "goal inside a hole",
+        {
+            **SCENE,
+            "goal": {"x": 1.0, "y": 0.0, "theta": 0.0},
+            "obstacles": [{"type": "circle_hole", "x": 1.0, "y": 0.05, "radius": 0.3}],
+        },
+        "obstacles[0]",
+    ),
     ("goal kilometres away", {**SCENE, "goal": {"x": 2000.0, "y": 0.0, "theta": 0.0}}, "2000.0 m"),
 ]
 

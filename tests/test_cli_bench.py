@@ -16,8 +16,9 @@ def test_table1_prints_rows_as_they_finish_and_warns_on_a_small_sample() -> None
     proc = run("bench", "table1", "--tests", "2", "--compile", "off")
     assert proc.returncode == 0, proc.stderr
     err = proc.stderr.splitlines()
-    rows = [i for i, line in enumerate(err)
-            if line.startswith("[bench table1]") and "|" in line and "d [m]" not in line]
+    rows = [
+        i for i, line in enumerate(err) if line.startswith("[bench table1]") and "|" in line and "d [m]" not in line
+    ]
     done = next(i for i, line in enumerate(err) if "running: done" in line)
     header = next(i for i, line in enumerate(err) if "d [m]" in line)
     assert len(rows) == 6 and header < rows[0] and rows[-1] < done, "the header, then each row before the end"
@@ -28,8 +29,12 @@ def test_table1_prints_rows_as_they_finish_and_warns_on_a_small_sample() -> None
 
 
 def test_fallbacks_are_counted_from_the_warm_and_success_rates() -> None:
-    result = {"rows": [{"goal_modification_m": 0.01, "tests": 20, "success_rate": 1.0, "warm_rate": 0.85},
-                       {"goal_modification_m": 0.5, "tests": 20, "success_rate": 0.9, "warm_rate": 0.9}]}
+    result = {
+        "rows": [
+            {"goal_modification_m": 0.01, "tests": 20, "success_rate": 1.0, "warm_rate": 0.85},
+            {"goal_modification_m": 0.5, "tests": 20, "success_rate": 0.9, "warm_rate": 0.9},
+        ]
+    }
     assert fallback_counts(result) == [(0.01, 20, 3, 0), (0.5, 20, 0, 2)]
 
 

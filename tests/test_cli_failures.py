@@ -30,9 +30,15 @@ def test_a_plot_that_cannot_be_written_fails_with_exit_4_after_the_plan_is_print
 
 def test_a_goal_in_a_small_hole_is_infeasible_and_the_error_names_the_hole(tmp_path: Path) -> None:
     """The issue's case: a goal at the centre of a hole too small for the planner's own check."""
-    scene = {"version": 1, "start": START, "goal": {"x": 1.2, "y": 0.0, "theta": 0.0},
-             "obstacles": [{"type": "box", "x": 0.6, "y": 1.5, "z": 0.3, "sx": 0.2, "sy": 0.2, "sz": 0.6},
-                           {"type": "circle_hole", "x": 1.2, "y": 0.0, "radius": 0.12}]}
+    scene = {
+        "version": 1,
+        "start": START,
+        "goal": {"x": 1.2, "y": 0.0, "theta": 0.0},
+        "obstacles": [
+            {"type": "box", "x": 0.6, "y": 1.5, "z": 0.3, "sx": 0.2, "sy": 0.2, "sz": 0.6},
+            {"type": "circle_hole", "x": 1.2, "y": 0.0, "radius": 0.12},
+        ],
+    }
     f = tmp_path / "s.json"
     f.write_text(json.dumps(scene))
     proc = run("plan", f)
@@ -118,9 +124,15 @@ class Lines:
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["Ctrl-C", "SIGTERM"])
 def test_an_interrupted_simulation_exits_130_without_a_traceback_and_stops_the_planner(sig: signal.Signals) -> None:
     mark = "int-" + os.urandom(4).hex()
-    proc = subprocess.Popen([*STEPOPT, "simulate", str(SCENES / "sim_holes.json"), "--max-time", "60"], cwd=ROOT,
-                            env=marked_env(mark), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        [*STEPOPT, "simulate", str(SCENES / "sim_holes.json"), "--max-time", "60"],
+        cwd=ROOT,
+        env=marked_env(mark),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     assert proc.stderr is not None
     err = Lines(proc.stderr)
     try:

@@ -13,8 +13,19 @@ from clikit import run
 from services import cli
 from services.commands.output import Exit
 
-COMMANDS = [["plan"], ["validate"], ["demo"], ["bench", "table1"], ["bench", "wholebody"], ["simulate"], ["query"],
-            ["serve", "planner"], ["serve", "router"], ["serve", "controller"], ["record"]]
+COMMANDS = [
+    ["plan"],
+    ["validate"],
+    ["demo"],
+    ["bench", "table1"],
+    ["bench", "wholebody"],
+    ["simulate"],
+    ["query"],
+    ["serve", "planner"],
+    ["serve", "router"],
+    ["serve", "controller"],
+    ["record"],
+]
 
 
 def help_of(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
@@ -76,8 +87,9 @@ def test_every_command_has_help_with_its_exit_codes(argv: list[str], capsys: pyt
 @pytest.mark.parametrize("argv", COMMANDS, ids=[" ".join(c) for c in COMMANDS])
 def test_every_option_has_help_text(argv: list[str]) -> None:
     p = parser_of(argv)
-    missing = [a.option_strings or a.dest for a in p._actions
-               if not isinstance(a, argparse._SubParsersAction) and not a.help]
+    missing = [
+        a.option_strings or a.dest for a in p._actions if not isinstance(a, argparse._SubParsersAction) and not a.help
+    ]
     assert not missing, f"options without help: {missing}"
 
 
@@ -95,20 +107,28 @@ def test_bench_table1_help_is_not_the_bench_page(capsys: pytest.CaptureFixture[s
 
 def test_plan_help_describes_the_scene_argument(capsys: pytest.CaptureFixture[str]) -> None:
     text = help_of(["plan"], capsys)
-    block = text[text.index("SCENE.json  "):]
+    block = text[text.index("SCENE.json  ") :]
     assert "docs/scene.md" in block and "goal" in block and "obstacles" in block
 
 
 def test_serve_planner_config_help_points_to_a_doc_page(capsys: pytest.CaptureFixture[str]) -> None:
     text = " ".join(help_of(["serve", "planner"], capsys).split())
-    config_help = text[text.index("--config FILE service configuration"):][:300]
+    config_help = text[text.index("--config FILE service configuration") :][:300]
     assert "docs/service_config.md" in config_help and ".py" not in config_help
 
 
-@pytest.mark.parametrize("argv", [["plan"], ["bench", "table1", "--tests", "x"], ["frobnicate"], ["serve"],
-                                  ["serve", "planer"], ["simulate", "a.json", "--video-fps"]],
-                         ids=["missing scene", "bad number", "unknown command", "serve alone", "serve typo",
-                              "simulate missing value"])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["plan"],
+        ["bench", "table1", "--tests", "x"],
+        ["frobnicate"],
+        ["serve"],
+        ["serve", "planer"],
+        ["simulate", "a.json", "--video-fps"],
+    ],
+    ids=["missing scene", "bad number", "unknown command", "serve alone", "serve typo", "simulate missing value"],
+)
 def test_a_usage_error_is_one_json_line_and_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(argv) == Exit.INVALID
     out = capsys.readouterr()

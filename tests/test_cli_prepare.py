@@ -55,5 +55,6 @@ def test_bench_table1_through_the_service_replans_warm(tmp_path: Path) -> None:
     rows = json.loads(out.read_text())["rows"]
     assert len(rows) == 6
     assert all(r["success_rate"] == 1.0 and r["verified_rate"] == 1.0 for r in rows)
-    assert all(r["plan_ms"]["max_ms"] <= r["max_ms"] for r in rows), \
+    assert all(r["plan_ms"]["max_ms"] <= r["max_ms"] for r in rows), (
         "the service's planning time is inside the round trip"
+    )

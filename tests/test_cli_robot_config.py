@@ -49,8 +49,20 @@ def test_a_hand_goal_without_the_robots_body_spheres_is_refused(kid: tuple[Path,
 def test_simulate_walks_the_kid(kid: tuple[Path, Path], tmp_path: Path) -> None:
     robot, planner = kid
     out = tmp_path / "s.json"
-    proc = run("simulate", SCENES / "sim_holes.json", "--inprocess", "--max-time", "2", "--robot-config", robot,
-               "--config", planner, "--json", out, "-q")
+    proc = run(
+        "simulate",
+        SCENES / "sim_holes.json",
+        "--inprocess",
+        "--max-time",
+        "2",
+        "--robot-config",
+        robot,
+        "--config",
+        planner,
+        "--json",
+        out,
+        "-q",
+    )
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(out.read_text())
     assert not summary["fell"] and summary["steps_executed"] >= 1
@@ -60,8 +72,7 @@ def test_simulate_walks_the_kid(kid: tuple[Path, Path], tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_bench_table1_runs_with_the_kids_sole(kid: tuple[Path, Path]) -> None:
     robot, _ = kid
-    proc = run("bench", "table1", "--tests", "2", "--compile", "off", "--robot-config", robot, "--format", "json",
-               "-q")
+    proc = run("bench", "table1", "--tests", "2", "--compile", "off", "--robot-config", robot, "--format", "json", "-q")
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout)
     assert len(result["rows"]) == 6 and all(r["tests"] == 2 for r in result["rows"])
@@ -76,12 +87,22 @@ def test_the_service_and_its_worker_processes_plan_hand_goals_for_the_kid(kid: t
     from services.zenoh_session import ZenohConfig
 
     robot, planner = kid
-    args = ["--robot-config", str(robot), "--planner-config", str(planner), "--processes", "--workers", "1",
-            "--log-level", "WARNING"]
-    with ChildService("planner", "planner", args, ready_timeout=120.0) as svc, \
-            PlannerClient(ZenohConfig(connect=(svc.endpoint,))) as client:
+    args = [
+        "--robot-config",
+        str(robot),
+        "--planner-config",
+        str(planner),
+        "--processes",
+        "--workers",
+        "1",
+        "--log-level",
+        "WARNING",
+    ]
+    with (
+        ChildService("planner", "planner", args, ready_timeout=120.0) as svc,
+        PlannerClient(ZenohConfig(connect=(svc.endpoint,))) as client,
+    ):
         assert client.wait_ready(30.0)
         plan = client.plan(json.loads((SCENES / "grasp_table_front.json").read_text()), timeout=120.0)
     assert plan["posture"] and all(name.startswith("kid_") for name in plan["posture"]), "the worker has the kid"
     assert plan["service"]["worker"] == 0
-

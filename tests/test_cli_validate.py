@@ -52,8 +52,9 @@ def write(tmp_path: Path, obj: dict[str, Any]) -> Path:
 
 
 @pytest.mark.parametrize("edit, field, says", TYPOS, ids=[t[0] for t in TYPOS])
-def test_validate_names_the_key_written_and_suggests_the_known_one(edit: str, field: str, says: str, tmp_path: Path,
-                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+def test_validate_names_the_key_written_and_suggests_the_known_one(
+    edit: str, field: str, says: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert cli.main(["validate", str(write(tmp_path, typo(edit)))]) == 2
     out = capsys.readouterr()
     err = json.loads(out.err)["error"]

@@ -17,8 +17,20 @@ from stepopt.sim.video import FrameWriter, VideoError, VideoParams
 @pytest.mark.slow
 def test_simulate_video_writes_an_mp4_that_opencv_plays_back(tmp_path: Path) -> None:
     video = tmp_path / "walk.mp4"
-    proc = run("simulate", SCENES / "sim_holes.json", "--inprocess", "--max-time", "2", "--video", video,
-               "--video-fps", "10", "--video-size", "160x120", "-q")
+    proc = run(
+        "simulate",
+        SCENES / "sim_holes.json",
+        "--inprocess",
+        "--max-time",
+        "2",
+        "--video",
+        video,
+        "--video-fps",
+        "10",
+        "--video-size",
+        "160x120",
+        "-q",
+    )
     assert proc.returncode == 0, proc.stderr
     cap = cv2.VideoCapture(str(video))
     assert cap.get(cv2.CAP_PROP_FPS) == pytest.approx(10.0)

@@ -79,12 +79,16 @@ def test_query_prints_the_plan_and_exits_0(endpoint: str, capsys: pytest.Capture
     assert plan["stats"]["verified"] and len(plan["footsteps"]) >= 2
 
 
-@pytest.mark.parametrize(("goal", "rc", "code"), [
-    ({"x": 40.0, "y": 0.0, "theta": 0.0}, 1, "infeasible"),
-    ({"x": "far", "y": 0.0, "theta": 0.0}, 2, "invalid_request"),
-])
-def test_query_exit_code_and_error_json_on_stderr(goal: dict, rc: int, code: str, endpoint: str, tmp_path: Path,
-                                                 capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(
+    ("goal", "rc", "code"),
+    [
+        ({"x": 40.0, "y": 0.0, "theta": 0.0}, 1, "infeasible"),
+        ({"x": "far", "y": 0.0, "theta": 0.0}, 2, "invalid_request"),
+    ],
+)
+def test_query_exit_code_and_error_json_on_stderr(
+    goal: dict, rc: int, code: str, endpoint: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     scene = {**json.loads(SCENE_FILE.read_text()), "goal": goal}
     f = tmp_path / "scene.json"
     f.write_text(json.dumps(scene))

@@ -22,8 +22,9 @@ SCENE = ROOT / "models/scenes/suite_short.json"
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler (gcc) to build compiled NLPs")
 
 
-def test_background_compilation_serves_then_switches_to_the_same_library(tmp_path: Path,
-                                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+def test_background_compilation_serves_then_switches_to_the_same_library(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     monkeypatch.setenv("STEPOPT_CACHE", str(tmp_path))
     scene = load_scene(SCENE)
     g = scene.goal

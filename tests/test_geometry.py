@@ -57,8 +57,9 @@ def exact_region_distance(obstacle, rect: Polygon) -> float:
         return rect.distance(Polygon(obstacle.vertices))
     a, b = obstacle.sx / 2, obstacle.sy / 2
     c, s = math.cos(obstacle.yaw), math.sin(obstacle.yaw)
-    box = Polygon([(obstacle.x + c * u - s * v, obstacle.y + s * u + c * v)
-                   for u, v in ((a, b), (-a, b), (-a, -b), (a, -b))])
+    box = Polygon(
+        [(obstacle.x + c * u - s * v, obstacle.y + s * u + c * v) for u, v in ((a, b), (-a, b), (-a, -b), (a, -b))]
+    )
     return rect.distance(box)
 
 
@@ -182,11 +183,13 @@ def test_consecutive_feet_separation_is_conservative_for_reachable_steps(side: f
     f = ca.Function("sep", [pp, pn], [consecutive_feet_separation(pp, pn, HALF, side, K)])
     rng = np.random.default_rng(5)
     prev = random_poses(rng, (0.0, 0.0), 1.0, N_POSES)
-    q = np.column_stack([rng.uniform(-0.3, 0.45, N_POSES), side * rng.uniform(0.05, 0.35, N_POSES),
-                         rng.uniform(-0.45, 0.45, N_POSES)])
+    q = np.column_stack(
+        [rng.uniform(-0.3, 0.45, N_POSES), side * rng.uniform(0.05, 0.35, N_POSES), rng.uniform(-0.45, 0.45, N_POSES)]
+    )
     c, s = np.cos(prev[:, 2]), np.sin(prev[:, 2])
-    nxt = np.column_stack([prev[:, 0] + c * q[:, 0] - s * q[:, 1], prev[:, 1] + s * q[:, 0] + c * q[:, 1],
-                           prev[:, 2] + q[:, 2]])
+    nxt = np.column_stack(
+        [prev[:, 0] + c * q[:, 0] - s * q[:, 1], prev[:, 1] + s * q[:, 0] + c * q[:, 1], prev[:, 2] + q[:, 2]]
+    )
     smooth = np.array([float(f(a, b)) for a, b in zip(prev, nxt)])
     exact = np.array([rectangle(a).distance(rectangle(b)) for a, b in zip(prev, nxt)])
     apart = exact > 0

@@ -22,8 +22,12 @@ def imported_modules(source: str, filename: str = "<source>") -> set[str]:
             out |= {a.name.split(".")[0] for a in node.names}
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             out.add(node.module.split(".")[0])
-        elif isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) in (
-                "import_module", "__import__") and node.args and isinstance(node.args[0], ast.Constant):
+        elif (
+            isinstance(node, ast.Call)
+            and getattr(node.func, "attr", getattr(node.func, "id", "")) in ("import_module", "__import__")
+            and node.args
+            and isinstance(node.args[0], ast.Constant)
+        ):
             out.add(str(node.args[0].value).split(".")[0])
     return out
 
@@ -31,14 +35,22 @@ def imported_modules(source: str, filename: str = "<source>") -> set[str]:
 def test_no_library_module_imports_the_app_layer_zenoh_or_processes() -> None:
     modules = sorted(LIBRARY.rglob("*.py"))
     assert len(modules) > 100  # the whole library, not an empty glob
-    bad = {str(p.relative_to(ROOT)): sorted(imported_modules(p.read_text(encoding="utf-8"), str(p)) & FORBIDDEN)
-           for p in modules}
+    bad = {
+        str(p.relative_to(ROOT)): sorted(imported_modules(p.read_text(encoding="utf-8"), str(p)) & FORBIDDEN)
+        for p in modules
+    }
     assert {k: v for k, v in bad.items() if v} == {}
 
 
-@pytest.mark.parametrize("line", ["import zenoh", "from services.client import PlannerClient",
-                                  "def f():\n    import subprocess",
-                                  "import importlib\nimportlib.import_module('services.cli')"])
+@pytest.mark.parametrize(
+    "line",
+    [
+        "import zenoh",
+        "from services.client import PlannerClient",
+        "def f():\n    import subprocess",
+        "import importlib\nimportlib.import_module('services.cli')",
+    ],
+)
 def test_the_check_sees_a_forbidden_import(line: str) -> None:
     """The check can fail: each of these lines, in a library module, would be refused."""
     assert imported_modules(line) & FORBIDDEN

@@ -19,8 +19,13 @@ def test_notebook_runs_in_a_kernel(path: Path) -> None:
     nb = nbformat.read(path, as_version=4)
     # A kernel of this interpreter (jupyter_client runs the "python" of the kernel spec as sys.executable),
     # started in notebooks/; a failing cell raises CellExecutionError with its source and traceback.
-    client = NotebookClient(nb, timeout=CELL_TIMEOUT_S, kernel_name="python3", allow_errors=False,
-                            resources={"metadata": {"path": str(path.parent)}})
+    client = NotebookClient(
+        nb,
+        timeout=CELL_TIMEOUT_S,
+        kernel_name="python3",
+        allow_errors=False,
+        resources={"metadata": {"path": str(path.parent)}},
+    )
     client.execute()
     code = [c for c in nb.cells if c.cell_type == "code"]
     assert code and all(c.execution_count for c in code), "every code cell ran"

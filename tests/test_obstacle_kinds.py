@@ -40,10 +40,17 @@ class SquareHole:
     kind: ClassVar[str] = "square_hole"
     label: ClassVar[str] = "hole"
     schema: ClassVar[Mapping[str, Any] | None] = {
-        "type": "object", "required": ["type", "x", "y", "side"], "additionalProperties": False,
-        "properties": {"type": {"const": "square_hole"}, "x": {"$ref": "#/$defs/number"},
-                       "y": {"$ref": "#/$defs/number"}, "side": {"$ref": "#/$defs/positive"},
-                       "yaw": {"$ref": "#/$defs/number"}}}
+        "type": "object",
+        "required": ["type", "x", "y", "side"],
+        "additionalProperties": False,
+        "properties": {
+            "type": {"const": "square_hole"},
+            "x": {"$ref": "#/$defs/number"},
+            "y": {"$ref": "#/$defs/number"},
+            "side": {"$ref": "#/$defs/positive"},
+            "yaw": {"$ref": "#/$defs/number"},
+        },
+    }
 
     def corners(self) -> NDArray[np.float64]:
         h = 0.5 * self.side
@@ -67,8 +74,12 @@ class SquareHole:
     @classmethod
     def from_json(cls, obj: Mapping[str, Any], field: str) -> SquareHole:
         check_fields(obj, ("type", "x", "y", "side", "yaw"), field, "a square_hole")
-        return cls(number(obj, "x", field), number(obj, "y", field), number(obj, "side", field, positive=True),
-                   number(obj, "yaw", field) if "yaw" in obj else 0.0)
+        return cls(
+            number(obj, "x", field),
+            number(obj, "y", field),
+            number(obj, "side", field, positive=True),
+            number(obj, "yaw", field) if "yaw" in obj else 0.0,
+        )
 
     def moved(self, dx: float, dy: float, dtheta: float) -> SquareHole:
         c = rotate_about(np.array([self.x, self.y]), np.array([self.x, self.y]), dtheta)
@@ -86,8 +97,12 @@ def square_kind() -> Iterator[type[SquareHole]]:
 
 
 START = {"left": {"x": 0, "y": 0.095, "theta": 0}, "right": {"x": 0, "y": -0.095, "theta": 0}}
-SCENE = {"version": 1, "start": START, "goal": {"x": 1.6, "y": 0.0, "theta": 0.0},
-         "obstacles": [{"type": "square_hole", "x": 0.8, "y": 0.05, "side": 0.3, "yaw": 0.4}]}
+SCENE = {
+    "version": 1,
+    "start": START,
+    "goal": {"x": 1.6, "y": 0.0, "theta": 0.0},
+    "obstacles": [{"type": "square_hole", "x": 0.8, "y": 0.05, "side": 0.3, "yaw": 0.4}],
+}
 
 
 def write(tmp_path: Path, obj: dict[str, Any]) -> Path:

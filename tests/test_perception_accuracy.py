@@ -34,8 +34,9 @@ def robot() -> Robot:
 
 @pytest.fixture(scope="module")
 def bar_rows(robot: Robot) -> list[dict]:
-    return bench_bar(robot, distances=(1.0, 1.5, 3.0), placements=BAR_PLACEMENTS[:2],
-                     params=PerceptionParams(bar_fit="stereo"))
+    return bench_bar(
+        robot, distances=(1.0, 1.5, 3.0), placements=BAR_PLACEMENTS[:2], params=PerceptionParams(bar_fit="stereo")
+    )
 
 
 def errors_at(rows: list[dict], D: float, key: str) -> list[float]:

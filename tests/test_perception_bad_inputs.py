@@ -36,8 +36,11 @@ def view(robot: Robot) -> Iterator[View]:
 
 
 def perception(view: View) -> Perception:
-    return Perception(view.camera.rig, ball=BallTarget(ColourModel.from_rgb(BALL_RGBA), 0.05),
-                      bar=BarTarget(ColourModel.from_rgb(BAR_RGBA), 0.03))
+    return Perception(
+        view.camera.rig,
+        ball=BallTarget(ColourModel.from_rgb(BALL_RGBA), 0.05),
+        bar=BarTarget(ColourModel.from_rgb(BAR_RGBA), 0.03),
+    )
 
 
 def test_black_images_give_lost_targets(view: View) -> None:
@@ -49,8 +52,15 @@ def test_black_images_give_lost_targets(view: View) -> None:
     assert res.windows == {}
 
 
-@pytest.mark.parametrize("bad", [np.zeros((240, 320), np.uint8), np.zeros((240, 320, 3), np.float32),
-                                 np.zeros((0, 0, 3), np.uint8), "not an image"])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        np.zeros((240, 320), np.uint8),
+        np.zeros((240, 320, 3), np.float32),
+        np.zeros((0, 0, 3), np.uint8),
+        "not an image",
+    ],
+)
 def test_malformed_images_are_errors(bad: object) -> None:
     good = np.zeros((240, 320, 3), np.uint8)
     with pytest.raises(PerceptionError, match="stereo left image"):
@@ -94,8 +104,9 @@ def test_ball_cut_by_the_image_border_is_not_measured(view: View) -> None:
     view.aim(ball)
     q = view.q.copy()
     for dyaw in np.linspace(0.0, 0.8, 41):  # turn the head until the ball touches the image's border
-        q[7 + view.world.robot.joint_names.index("neck_yaw")] = view.q[7 + view.world.robot.joint_names.index(
-            "neck_yaw")] + dyaw
+        q[7 + view.world.robot.joint_names.index("neck_yaw")] = (
+            view.q[7 + view.world.robot.joint_names.index("neck_yaw")] + dyaw
+        )
         view.world.set_configuration(q)
         res = per.process(view.camera.render().images, view.pose_model.camera_pose(q))
         assert res.ball is not None
@@ -118,8 +129,14 @@ def test_board_not_detected_is_none(view: View) -> None:
 
 def test_calibration_without_a_visible_board_raises(robot: Robot) -> None:
     """The arm held down out of view: the board is never seen, the calibration says so."""
-    p = CalibrationRunParams(poses=6, attempts_per_pose=1, camera=CameraParams(),
-                             arm_seed=(0.3, -0.2, 0.0, -0.2, 0.0, 0.0), rotation_range=0.0, position_jitter=0.0)
+    p = CalibrationRunParams(
+        poses=6,
+        attempts_per_pose=1,
+        camera=CameraParams(),
+        arm_seed=(0.3, -0.2, 0.0, -0.2, 0.0, 0.0),
+        rotation_range=0.0,
+        position_jitter=0.0,
+    )
     with pytest.raises(CalibrationError, match="detected in 0 poses"):
         calibrate_in_simulation(MountError(), p, robot)
 

@@ -88,8 +88,9 @@ def test_calibration_removes_the_mount_error_from_perception(robot: Robot, calib
     nominal = Extrinsic.nominal(robot)
     err = {}
     for name, ext in (("nominal", nominal), ("calibrated", calibration.extrinsic)):
-        bar = bench_bar(robot, distances=(2.0,), camera=CameraParams(), placements=((0.0, 90.0),),
-                        mount_error=MOUNT, extrinsic=ext)[0]
+        bar = bench_bar(
+            robot, distances=(2.0,), camera=CameraParams(), placements=((0.0, 90.0),), mount_error=MOUNT, extrinsic=ext
+        )[0]
         ball = bench_ball(robot, ranges=(0.8,), laterals=(0.0,), mount_error=MOUNT, extrinsic=ext)[0]
         err[name] = (bar["offset_error_mm"], ball["sphere_fit_error_mm"])
     assert min(err["nominal"]) > 20.0
@@ -98,15 +99,26 @@ def test_calibration_removes_the_mount_error_from_perception(robot: Robot, calib
 
 def test_five_degree_pose_set_raises(robot: Robot) -> None:
     """Poses within ±5° of each other: OpenCV's Tsai returns the identity silently; ours raises."""
-    p = CalibrationRunParams(poses=15, seed=0, rotation_range=math.radians(5.0), position_jitter=0.02,
-                             neck_yaw=(-0.25, -0.25), neck_pitch=(0.5, 0.5), camera=CameraParams())
+    p = CalibrationRunParams(
+        poses=15,
+        seed=0,
+        rotation_range=math.radians(5.0),
+        position_jitter=0.02,
+        neck_yaw=(-0.25, -0.25),
+        neck_pitch=(0.5, 0.5),
+        camera=CameraParams(),
+    )
     samples = collect_in_simulation(MOUNT, p, robot)[0].samples
     assert len(samples) >= 10
     assert np.max(pair_angles(samples)) < math.radians(20.0)
     Ainv = [s.T_head_hand.inverse() for s in samples]
-    R, t = cv2.calibrateHandEye([a.rotation for a in Ainv], [a.translation for a in Ainv],
-                                [s.T_cam_board.rotation for s in samples],
-                                [s.T_cam_board.translation for s in samples], method=cv2.CALIB_HAND_EYE_TSAI)
+    R, t = cv2.calibrateHandEye(
+        [a.rotation for a in Ainv],
+        [a.translation for a in Ainv],
+        [s.T_cam_board.rotation for s in samples],
+        [s.T_cam_board.translation for s in samples],
+        method=cv2.CALIB_HAND_EYE_TSAI,
+    )
     assert np.allclose(R, np.eye(3)) and np.allclose(t, 0.0)  # the trap
     with pytest.raises(CalibrationError, match="pose pairs rotate"):
         calibrate_hand_eye(samples)

@@ -87,8 +87,10 @@ def test_cap_centroid_needs_the_whole_cap() -> None:
 def bar_points(noise: float = 0.0, seed: int = 0) -> tuple[pin.SE3, np.ndarray, np.ndarray, float, float]:
     """A bar lying on the floor seen from 1.4 m, pitched down 0.6 rad; points moved along their rays by
     ``N(0, noise)`` [m] (a stereo depth error)."""
-    T = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.6, 0.0) @ np.column_stack([[0, -1, 0], [0, 0, -1], [1, 0, 0]]),
-                np.array([0.0, 0.0, 1.4]))
+    T = pin.SE3(
+        pin.rpy.rpyToMatrix(0.0, 0.6, 0.0) @ np.column_stack([[0, -1, 0], [0, 0, -1], [1, 0, 0]]),
+        np.array([0.0, 0.0, 1.4]),
+    )
     r, yaw = 0.03, math.radians(80.0)
     a = np.array([math.cos(yaw), math.sin(yaw), 0.0])
     x0 = np.array([1.8, 0.1, r])
@@ -115,8 +117,10 @@ def test_floor_constraint_removes_the_depth_error() -> None:
     """With a 2 cm depth error per point, the stereo fit moves by millimetres; the floor fit (and the fused one
     with an exact camera pose) stays within 1 mm: the error is along the rays, the constraint removes it."""
     T, P, x0, _yaw, r = bar_points(noise=0.02)
-    off = {fit: abs(estimate_bar(P, T, r, RIG, UncertaintyParams(), 0.0, fit=fit).offset_of(x0[:2]))
-           for fit in ("stereo", "floor", "fused")}
+    off = {
+        fit: abs(estimate_bar(P, T, r, RIG, UncertaintyParams(), 0.0, fit=fit).offset_of(x0[:2]))
+        for fit in ("stereo", "floor", "fused")
+    }
     assert off["floor"] < 1e-3 and off["fused"] < 1e-3
     assert off["stereo"] > 2.0 * off["floor"]
 

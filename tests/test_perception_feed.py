@@ -40,10 +40,12 @@ BAR = {"type": "bar", "x0": 1.2, "y0": -1.0, "x1": 1.2, "y1": 1.0, "radius": 0.0
 def scene_of(kind: str) -> Scene:
     """A bar to step over, or a ball on the floor to grasp (the whole-body planner takes no bars)."""
     if kind == "bar":
-        return parse_scene({"version": 1, "start": START, "goal": {"x": 2.0, "y": 0.0, "theta": 0.0},
-                            "obstacles": [BAR]})
-    return parse_scene({"version": 1, "start": START, "goal": {"hand": [1.6, -0.2, 0.05], "side": "right"},
-                        "obstacles": []})
+        return parse_scene(
+            {"version": 1, "start": START, "goal": {"x": 2.0, "y": 0.0, "theta": 0.0}, "obstacles": [BAR]}
+        )
+    return parse_scene(
+        {"version": 1, "start": START, "goal": {"hand": [1.6, -0.2, 0.05], "side": "right"}, "obstacles": []}
+    )
 
 
 @pytest.fixture(scope="module")
@@ -126,8 +128,11 @@ def test_a_bar_piece_away_from_the_crossing_changes_nothing(robot: Robot) -> Non
 
 
 def test_estimates_from_the_wire_are_checked() -> None:
-    good = PerceptionResult(1.0, BallEstimate(Status.SEEN, 1.0, np.array([1.0, 2.0, 0.05]), 1e-6 * np.eye(3), 50, 1.5),
-                            BarEstimate(Status.LOST, 1.0))
+    good = PerceptionResult(
+        1.0,
+        BallEstimate(Status.SEEN, 1.0, np.array([1.0, 2.0, 0.05]), 1e-6 * np.eye(3), 50, 1.5),
+        BarEstimate(Status.LOST, 1.0),
+    )
     back = PerceptionResult.from_json(json.loads(json.dumps(good.to_json())))
     assert back.ball is not None and np.allclose(back.ball.centre, [1.0, 2.0, 0.05]) and back.bar.status is Status.LOST
     bad = good.to_json()
@@ -147,8 +152,9 @@ def test_estimates_from_the_wire_are_checked() -> None:
 
 def test_world_truth_from_the_wire_is_checked(robot: Robot) -> None:
     nq = robot.model.nq
-    truth = WorldTruth(0.5, robot.q0.copy(), np.array([1.0, 0.0, 0.05, 0.0, 0.0, 0.0, 1.0]),
-                       (Bar(1.0, -1.0, 1.0, 1.0, 0.025),))
+    truth = WorldTruth(
+        0.5, robot.q0.copy(), np.array([1.0, 0.0, 0.05, 0.0, 0.0, 0.0, 1.0]), (Bar(1.0, -1.0, 1.0, 1.0, 0.025),)
+    )
     back = WorldTruth.from_json(json.loads(json.dumps(truth.to_json())), nq)
     assert back.obstacles == truth.obstacles and np.allclose(back.q, truth.q)
     doc = truth.to_json()
@@ -173,8 +179,9 @@ def test_calibrate_reports_a_failed_calibration(tmp_path: Path, capsys: pytest.C
     assert err["code"] == "calibration_failed" and "need" in err["message"] and not out.exists()
 
 
-def test_simulate_with_a_missing_calibration_file_fails_before_walking(tmp_path: Path,
-                                                                      capsys: pytest.CaptureFixture[str]) -> None:
+def test_simulate_with_a_missing_calibration_file_fails_before_walking(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     from services.commands.simulate import simulate_main
 
     scene = tmp_path / "scene.json"
@@ -195,8 +202,9 @@ def test_the_perception_service_answers_a_frame_on_zenoh(robot: Robot, tmp_path:
     from services.protocol import Keys, encode
     from services.zenoh_session import ZenohConfig, open_session
 
-    scene = parse_scene({"version": 1, "start": START, "goal": {"hand": [2.0, -0.2, 0.05], "side": "right"},
-                         "obstacles": [BAR]})  # never planned here: both targets in view
+    scene = parse_scene(
+        {"version": 1, "start": START, "goal": {"hand": [2.0, -0.2, 0.05], "side": "right"}, "obstacles": [BAR]}
+    )  # never planned here: both targets in view
     path = tmp_path / "scene.json"
     path.write_text(json.dumps(scene.to_json()))
     q = robot.standing_at(scene.left, scene.right)
@@ -211,23 +219,47 @@ def test_the_perception_service_answers_a_frame_on_zenoh(robot: Robot, tmp_path:
             with arrived:
                 got[kind].append(sample)
                 arrived.notify_all()
+
         return cb
 
-    with ChildService("perception", "perception", [str(path), "--calibration", "nominal", "--mount-error", "0", "0",
-                                                   "--feed-every", "1", "--log-level", "WARNING"]) as child:
+    with ChildService(
+        "perception",
+        "perception",
+        [
+            str(path),
+            "--calibration",
+            "nominal",
+            "--mount-error",
+            "0",
+            "0",
+            "--feed-every",
+            "1",
+            "--log-level",
+            "WARNING",
+        ],
+    ) as child:
         session = open_session(ZenohConfig(connect=(child.endpoint,)))
         try:
-            subs = [session.declare_subscriber(keys.objects, on("objects")),
-                    session.declare_subscriber(keys.camera_left, on("feed"))]
+            subs = [
+                session.declare_subscriber(keys.objects, on("objects")),
+                session.declare_subscriber(keys.camera_left, on("feed")),
+            ]
             state = session.declare_publisher(keys.keys.robot_state)
             world = session.declare_publisher(keys.sim_world)
             for t in (0.5, 0.7):
                 if t == 0.7:
                     world.put(b"{not json")
                     world.put(encode({"version": 1, "t": 0.6, "q": [0.0]}))  # malformed: no answer
-                state.put(encode({"version": STATE_VERSION, "t": t,
-                                  "base": {"position": q[:3].tolist(), "orientation": q[3:7].tolist()},
-                                  "joints": {"names": list(robot.joint_names), "positions": q[7:].tolist()}}))
+                state.put(
+                    encode(
+                        {
+                            "version": STATE_VERSION,
+                            "t": t,
+                            "base": {"position": q[:3].tolist(), "orientation": q[3:7].tolist()},
+                            "joints": {"names": list(robot.joint_names), "positions": q[7:].tolist()},
+                        }
+                    )
+                )
                 truth = WorldTruth(t, q, ball, scene.obstacles)
                 world.put(encode({"version": 1, **truth.to_json()}))
                 wanted = 1 if t == 0.5 else 2
@@ -250,8 +282,13 @@ def test_the_perception_service_answers_a_frame_on_zenoh(robot: Robot, tmp_path:
 
 
 def test_world_truth_of_the_plant_carries_the_ball_pose(robot: Robot) -> None:
-    sim = Simulation(scene_of("ball"), InProcessPlanner(), (), SimConfig(perception=StereoConfig(
-        camera=CameraParams(), mount_error=MountError())), robot=robot)
+    sim = Simulation(
+        scene_of("ball"),
+        InProcessPlanner(),
+        (),
+        SimConfig(perception=StereoConfig(camera=CameraParams(), mount_error=MountError())),
+        robot=robot,
+    )
     try:
         t = world_truth(sim.plant.world, robot.q0, 0.0)
         assert t.ball is not None and t.ball.shape == (7,) and abs(t.ball[2] - 0.05) < 2e-3
@@ -283,8 +320,12 @@ def test_simulate_by_default_sees_the_bar_through_the_perception_service(tmp_pat
     scene = tmp_path / "scene.json"
     scene.write_text(json.dumps(scene_of("bar").to_json()))
     out = tmp_path / "summary.json"
-    assert simulate_main([str(scene), "--max-time", "2.0", "--calibration", "nominal", "--mount-error", "0", "0",
-                          "--json", str(out)]) == 0
+    assert (
+        simulate_main(
+            [str(scene), "--max-time", "2.0", "--calibration", "nominal", "--mount-error", "0", "0", "--json", str(out)]
+        )
+        == 0
+    )
     s = json.loads(out.read_text())
     p = s["perception"]
     assert p["frames_requested"] >= 10 and p["frames_processed"] >= 0.6 * p["frames_requested"]  # some in flight

@@ -49,9 +49,14 @@ def exact_stereo(robot: Robot, trace: bool = True) -> StereoConfig:
 
 
 def bar_scene() -> Scene:
-    return parse_scene({"version": 1, "start": START, "goal": {"x": 1.6, "y": 0.0, "theta": 0.0},
-                        "obstacles": [{"type": "bar", "x0": BAR_X, "y0": -1.0, "x1": BAR_X, "y1": 1.0,
-                                       "radius": 0.025}]})
+    return parse_scene(
+        {
+            "version": 1,
+            "start": START,
+            "goal": {"x": 1.6, "y": 0.0, "theta": 0.0},
+            "obstacles": [{"type": "bar", "x0": BAR_X, "y0": -1.0, "x1": BAR_X, "y1": 1.0, "radius": 0.025}],
+        }
+    )
 
 
 def sole_gap(robot: Robot, steps: Sequence[Footstep], bar: Bar) -> float:
@@ -75,8 +80,9 @@ def test_a_bar_moved_unseen_is_perceived_and_the_crossing_steps_follow_it(robot:
     told = GoalPlanner().plan(scene)
     assert sole_gap(robot, told.footsteps, true_bar) < 0.0  # the property is not given for free
     config = SimConfig(max_time=2.0, perception=exact_stereo(robot))
-    sim = Simulation(scene, InProcessPlanner(config.loop.planner), (Event(0.0, move=Move(0, dx=MOVE)),), config,
-                     robot=robot)
+    sim = Simulation(
+        scene, InProcessPlanner(config.loop.planner), (Event(0.0, move=Move(0, dx=MOVE)),), config, robot=robot
+    )
     axis_error: list[float] = []
 
     def look(s: Simulation, m) -> None:  # type: ignore[no-untyped-def]
@@ -108,8 +114,7 @@ def test_a_ball_moved_unseen_becomes_the_hand_target(robot: Robot) -> None:
     """The ball lies 10 cm left of where the loop is told: the perceived centre becomes the goal (replanned),
     within the error of a ball seen 1.7 m away on the floor (1-3 cm at 320x240), not the truth itself."""
     told = (1.3, -0.25, 0.05)
-    scene = parse_scene({"version": 1, "start": START, "goal": {"hand": list(told), "side": "right"},
-                         "obstacles": []})
+    scene = parse_scene({"version": 1, "start": START, "goal": {"hand": list(told), "side": "right"}, "obstacles": []})
     moved = HandGoal((1.3, -0.15, 0.05), "right")
     planner = CountingPlanner()
     config = SimConfig(max_time=2.5, perception=exact_stereo(robot))
@@ -128,9 +133,14 @@ def test_a_ball_moved_unseen_becomes_the_hand_target(robot: Robot) -> None:
 
 def test_the_mirror_world_renders_what_the_plant_renders(robot: Robot) -> None:
     """The perception process's own world, set to the simulation's truth, gives the same images."""
-    scene = parse_scene({"version": 1, "start": START, "goal": {"hand": [1.2, -0.2, 0.05], "side": "right"},
-                         "obstacles": [{"type": "bar", "x0": 0.9, "y0": -1.0, "x1": 0.9, "y1": 1.0,
-                                        "radius": 0.025}]})
+    scene = parse_scene(
+        {
+            "version": 1,
+            "start": START,
+            "goal": {"hand": [1.2, -0.2, 0.05], "side": "right"},
+            "obstacles": [{"type": "bar", "x0": 0.9, "y0": -1.0, "x1": 0.9, "y1": 1.0, "radius": 0.025}],
+        }
+    )
     config = exact_stereo(robot, trace=False)
     sim = Simulation(scene, InProcessPlanner(), (), SimConfig(perception=config), robot=robot)
     mirror = MirrorWorld(scene, robot)

@@ -83,8 +83,9 @@ def test_plan_json_matches_the_plan_schema(cold: Plan) -> None:
     jsonschema.validate(cold.to_json(), schema)
 
 
-def test_warm_replan_takes_fewer_iterations_than_a_cold_solve(planner: FootstepPlanner, cold: Plan,
-                                                             example: Scene) -> None:
+def test_warm_replan_takes_fewer_iterations_than_a_cold_solve(
+    planner: FootstepPlanner, cold: Plan, example: Scene
+) -> None:
     """Goal moved by 5 cm: the replan is warm, and re-solving the same problem cold with IPOPT
     (same NLP, same parameters, no multipliers) needs more iterations to reach the same optimum."""
     warm = planner.plan(moved(example, 0.04, -0.03))
@@ -120,8 +121,9 @@ def test_committed_steps_stay_fixed(planner: FootstepPlanner, cold: Plan, exampl
         assert b.pose == pytest.approx(a.pose, abs=1e-9)
 
 
-def test_replan_with_committed_steps_reaches_the_moved_goal(planner: FootstepPlanner, cold: Plan,
-                                                            example: Scene) -> None:
+def test_replan_with_committed_steps_reaches_the_moved_goal(
+    planner: FootstepPlanner, cold: Plan, example: Scene
+) -> None:
     scene = moved(example, 0.12, -0.08, 0.1)
     plan = planner.plan(scene, committed=list(cold.footsteps[:3]))
     assert plan.stats.verified
@@ -175,8 +177,7 @@ def test_bar_is_crossed_with_one_step_on_each_side(bar_plan: Plan, bar_scene: Sc
     assert all(sole(f).distance(axis) > bar.radius for f in bar_plan.footsteps)
 
 
-def test_moved_bar_carries_the_crossing_steps(bar_planner: FootstepPlanner, bar_plan: Plan,
-                                               bar_scene: Scene) -> None:
+def test_moved_bar_carries_the_crossing_steps(bar_planner: FootstepPlanner, bar_plan: Plan, bar_scene: Scene) -> None:
     """Algorithm 1: the bar moves by (0.1, 0.05) m: the two crossing steps move by exactly that
     (x = x0 + y - y0), the rest is re-solved warm and the plan is verified."""
     bar = bar_scene.obstacles[0]
@@ -192,9 +193,11 @@ def test_moved_bar_carries_the_crossing_steps(bar_planner: FootstepPlanner, bar_
 
 
 # --------------------------------------------------------------------------- refused requests
-@pytest.mark.parametrize("obstacle", [CircleHole(2.0, 0.3, 0.3),
-                                      PolygonHole(((1.7, 0.0), (2.3, 0.0), (2.3, 0.6), (1.7, 0.6)))],
-                         ids=["circle", "polygon"])
+@pytest.mark.parametrize(
+    "obstacle",
+    [CircleHole(2.0, 0.3, 0.3), PolygonHole(((1.7, 0.0), (2.3, 0.0), (2.3, 0.6), (1.7, 0.6)))],
+    ids=["circle", "polygon"],
+)
 def test_goal_inside_a_hole_is_infeasible(planner: FootstepPlanner, example: Scene, obstacle) -> None:
     scene = example.with_obstacles(example.obstacles + (obstacle,))
     with pytest.raises(InfeasibleError) as err:
@@ -242,8 +245,9 @@ def test_planners_sharing_a_solver_cache_build_each_nlp_once(example: Scene) -> 
     assert built >= 1
     second = FootstepPlanner(solvers=cache).plan(example)
     assert len(cache) == built  # nothing rebuilt for the second client
-    np.testing.assert_allclose([[s.x, s.y, s.theta] for s in second.footsteps],
-                               [[s.x, s.y, s.theta] for s in first.footsteps], atol=1e-9)
+    np.testing.assert_allclose(
+        [[s.x, s.y, s.theta] for s in second.footsteps], [[s.x, s.y, s.theta] for s in first.footsteps], atol=1e-9
+    )
 
 
 def test_concurrent_requests_for_a_new_layout_build_it_once(example: Scene) -> None:

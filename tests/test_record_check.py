@@ -44,8 +44,9 @@ def test_a_recorded_session_passes_and_holds_every_topic(built: BuiltSession) ->
 def test_every_message_validates_with_the_reference_validator_too(built: BuiltSession) -> None:
     """The check compiles schemas with jsonschema-rs; python-jsonschema must agree on the first and last messages."""
     by_topic = open_session(built.path).by_topic()
-    validators = {name: validator(json.loads(recorded_schema(name, protocol_schemas())))
-                  for name in {t.schema for t in T.TOPICS}}
+    validators = {
+        name: validator(json.loads(recorded_schema(name, protocol_schemas()))) for name in {t.schema for t in T.TOPICS}
+    }
     for topic, msgs in by_topic.items():
         v = validators[T.topic_named(topic).schema]
         for m in (msgs[0], msgs[-1]):
@@ -59,8 +60,12 @@ def test_the_layout_topics_exist_in_the_session(built: BuiltSession) -> None:
 
 
 def _session(path: Path, write, compression: str = "zstd") -> Path:
-    with Recorder(path, SessionInfo.create("hrp2like", {}, role="test"), RecorderParams(compression=compression),
-                  references=protocol_schemas()) as rec:
+    with Recorder(
+        path,
+        SessionInfo.create("hrp2like", {}, role="test"),
+        RecorderParams(compression=compression),
+        references=protocol_schemas(),
+    ) as rec:
         write(rec)
     return path
 
@@ -75,15 +80,31 @@ def _error_reply(rid: str) -> dict:
 
 
 def _cube_scene(t: int, cube: dict) -> dict:
-    entity = {"timestamp": stamp(t), "frame_id": "world", "id": "e", "lifetime": {"sec": 0, "nsec": 0},
-              "frame_locked": False, "metadata": [], "arrows": [], "cubes": [cube], "spheres": [], "cylinders": [],
-              "lines": [], "triangles": [], "texts": [], "models": []}
+    entity = {
+        "timestamp": stamp(t),
+        "frame_id": "world",
+        "id": "e",
+        "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": False,
+        "metadata": [],
+        "arrows": [],
+        "cubes": [cube],
+        "spheres": [],
+        "cylinders": [],
+        "lines": [],
+        "triangles": [],
+        "texts": [],
+        "models": [],
+    }
     return {"deletions": [], "entities": [entity]}
 
 
 def test_a_bad_message_is_named_with_its_topic_and_path(tmp_path: Path) -> None:
-    good = {"pose": {"position": {"x": 0, "y": 0, "z": 0}, "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}},
-            "size": {"x": 1, "y": 1, "z": 1}, "color": {"r": 1, "g": 0, "b": 0, "a": 1}}
+    good = {
+        "pose": {"position": {"x": 0, "y": 0, "z": 0}, "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}},
+        "size": {"x": 1, "y": 1, "z": 1},
+        "color": {"r": 1, "g": 0, "b": 0, "a": 1},
+    }
 
     def write(rec: Recorder) -> None:
         rec.log(T.FOOTSTEPS, _cube_scene(T0, good), T0)
@@ -93,17 +114,22 @@ def test_a_bad_message_is_named_with_its_topic_and_path(tmp_path: Path) -> None:
     report = check_session(_session(tmp_path / "bad.mcap", write))
     assert report.kinds() == {"message"}
     where = {(e.where, e.message.split(":")[0]) for e in report.errors}
-    assert where == {(T.FOOTSTEPS.name, "#1 at 1700000000000000001 ns"),
-                     (T.SOLVE_STATS.name, "#0 at 1700000000000000000 ns")}
+    assert where == {
+        (T.FOOTSTEPS.name, "#1 at 1700000000000000001 ns"),
+        (T.SOLVE_STATS.name, "#0 at 1700000000000000000 ns"),
+    }
     assert any("$.entities[0].cubes[0]" in e.message and "pose" in e.message for e in report.errors)
 
 
-@pytest.mark.parametrize("case, expected", [
-    ("missing", "no reply to request 'r2'"),
-    ("duplicate", "2 replies to request 'r1'; expected exactly one"),
-    ("orphan", "reply to request 'r9', which was not recorded"),
-    ("reused", "request id 'r1' used by 2 requests"),
-])
+@pytest.mark.parametrize(
+    "case, expected",
+    [
+        ("missing", "no reply to request 'r2'"),
+        ("duplicate", "2 replies to request 'r1'; expected exactly one"),
+        ("orphan", "reply to request 'r9', which was not recorded"),
+        ("reused", "request id 'r1' used by 2 requests"),
+    ],
+)
 def test_each_request_needs_exactly_one_reply(tmp_path: Path, case: str, expected: str) -> None:
     requests = {"missing": ["r1", "r2"], "duplicate": ["r1"], "orphan": ["r1"], "reused": ["r1", "r1"]}[case]
     replies = {"missing": ["r1"], "duplicate": ["r1", "r1"], "orphan": ["r1", "r9"], "reused": ["r1"]}[case]
@@ -119,8 +145,9 @@ def test_each_request_needs_exactly_one_reply(tmp_path: Path, case: str, expecte
     assert [e.message for e in report.errors] == [expected]
 
 
-def _raw_file(path: Path, schema_name: str, schema: dict, topic: str, messages: list[dict],
-              metadata: bool = True) -> Path:
+def _raw_file(
+    path: Path, schema_name: str, schema: dict, topic: str, messages: list[dict], metadata: bool = True
+) -> Path:
     with open(path, "wb") as fh:
         w = Writer(fh, enable_data_crcs=True)
         w.start()
@@ -138,8 +165,9 @@ def _raw_file(path: Path, schema_name: str, schema: dict, topic: str, messages: 
 def test_a_missing_referenced_schema_is_an_error(tmp_path: Path) -> None:
     schema = json.loads(recorded_schema("stepopt.PlanRequest", protocol_schemas()))
     del schema["$defs"]["https://stepopt.dev/schemas/scene.schema.json"]
-    report = check_session(_raw_file(tmp_path / "ref.mcap", "stepopt.PlanRequest", schema, T.PLAN_REQUEST.name,
-                                     [_request("r1")]))
+    report = check_session(
+        _raw_file(tmp_path / "ref.mcap", "stepopt.PlanRequest", schema, T.PLAN_REQUEST.name, [_request("r1")])
+    )
     assert "schema" in report.kinds()
     assert any("'scene.schema.json' does not resolve" in e.message for e in report.errors_of("schema"))
 
@@ -149,19 +177,31 @@ def test_schema_problems_a_viewer_or_the_contract_would_trip_on(tmp_path: Path) 
     report = check_session(_raw_file(tmp_path / "viewer.mcap", "stepopt.X", nullable, "/stepopt/x", [{"a": None}]))
     assert report.kinds() == {"viewer"}
     assert [w.kind for w in report.warnings] == ["topic"]  # not in the contract
-    wrong = check_session(_raw_file(tmp_path / "topic.mcap", "foxglove.Log", load_schema("foxglove.Log"),
-                                    T.FOOTSTEPS.name, []))
+    wrong = check_session(
+        _raw_file(tmp_path / "topic.mcap", "foxglove.Log", load_schema("foxglove.Log"), T.FOOTSTEPS.name, [])
+    )
     assert wrong.kinds() == {"topic"}
-    bare = check_session(_raw_file(tmp_path / "bare.mcap", "foxglove.Log", load_schema("foxglove.Log"), T.LOG.name,
-                                   [], metadata=False))
+    bare = check_session(
+        _raw_file(tmp_path / "bare.mcap", "foxglove.Log", load_schema("foxglove.Log"), T.LOG.name, [], metadata=False)
+    )
     assert bare.kinds() == {"metadata"}
 
 
 def test_corruption_and_truncation_are_caught(tmp_path: Path) -> None:
     def write(rec: Recorder) -> None:
         for i in range(200):
-            rec.log(T.LOG, {"timestamp": stamp(T0 + i), "level": 2, "message": f"line {i} " * 4, "name": "n",
-                            "file": "", "line": i}, T0 + i)
+            rec.log(
+                T.LOG,
+                {
+                    "timestamp": stamp(T0 + i),
+                    "level": 2,
+                    "message": f"line {i} " * 4,
+                    "name": "n",
+                    "file": "",
+                    "line": i,
+                },
+                T0 + i,
+            )
 
     for compression in ("none", "zstd"):
         path = _session(tmp_path / f"good-{compression}.mcap", write, compression)
@@ -194,8 +234,14 @@ def _one_log_session(path: Path, **writer_options: Any) -> Path:
         w.add_attachment(0, 0, "config.json", "application/json", b"{}")
         sid = w.register_schema("foxglove.Log", "jsonschema", recorded_schema("foxglove.Log"))
         cid = w.register_channel(T.LOG.name, "json", sid)
-        w.add_message(cid, 0, json.dumps({"timestamp": stamp(0), "level": 2, "message": "m", "name": "n",
-                                          "file": "", "line": 0}).encode(), 0)
+        w.add_message(
+            cid,
+            0,
+            json.dumps(
+                {"timestamp": stamp(0), "level": 2, "message": "m", "name": "n", "file": "", "line": 0}
+            ).encode(),
+            0,
+        )
         w.finish()
     return path
 

@@ -35,8 +35,9 @@ def _error(capsys: pytest.CaptureFixture[str]) -> dict:
 
 
 @pytest.mark.parametrize("name", ["replay", "report"])
-def test_replay_and_report_have_help_with_an_example_and_their_exit_codes(name: str,
-                                                                          capsys: pytest.CaptureFixture[str]) -> None:
+def test_replay_and_report_have_help_with_an_example_and_their_exit_codes(
+    name: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert cli.main([name, "--help"]) == Exit.OK
     text = capsys.readouterr().out
     assert text.startswith(f"usage: stepopt {name}") and "exit codes:" in text and f"stepopt {name} " in text
@@ -59,33 +60,68 @@ def test_the_record_options_are_explained_on_every_command_that_records(capsys: 
     assert "1    a replayed request differs" in (_parser("replay").epilog or "")
 
 
-@pytest.mark.parametrize(("argv", "code", "error", "field"), [
-    (["replay", "nothing.mcap"], Exit.INVALID, "invalid_session", "session"),
-    (["replay", str(SESSION), "--perturb", "five"], Exit.INVALID, "usage", "--perturb"),
-    (["replay", str(SESSION), "--tolerances", "none.toml"], Exit.INVALID, "invalid_config", "--tolerances"),
-    (["replay", str(SESSION), "-o", "/nonexistent/dir/r.mcap"], Exit.OUTPUT, "output", "--output"),
-    (["replay", str(SESSION), "-o", "result.json"], Exit.INVALID, "usage", "-o"),
-    (["report", str(ROOT / "README.md"), "-o", "{tmp}/out"], Exit.INVALID, "invalid_session", "session"),
-    (["report", str(SESSION), "-o", str(ROOT / "README.md")], Exit.OUTPUT, "output", "--out"),
-    (["simulate", str(SCENES / "sim_holes.json"), "--record", "walk.json"], Exit.OUTPUT, "output", "--record"),
-    (["simulate", str(SCENES / "sim_holes.json"), "--record-cameras", "2"], Exit.INVALID, "usage",
-     "--record-cameras"),
-], ids=["no file", "bad perturb", "no tolerances", "unwritable output", "output not mcap", "not mcap",
-        "out is a file", "record not mcap", "cameras without record"])
-def test_a_failure_is_one_json_line_with_its_exit_code(argv: list[str], code: int, error: str, field: str,
-                                                       tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(
+    ("argv", "code", "error", "field"),
+    [
+        (["replay", "nothing.mcap"], Exit.INVALID, "invalid_session", "session"),
+        (["replay", str(SESSION), "--perturb", "five"], Exit.INVALID, "usage", "--perturb"),
+        (["replay", str(SESSION), "--tolerances", "none.toml"], Exit.INVALID, "invalid_config", "--tolerances"),
+        (["replay", str(SESSION), "-o", "/nonexistent/dir/r.mcap"], Exit.OUTPUT, "output", "--output"),
+        (["replay", str(SESSION), "-o", "result.json"], Exit.INVALID, "usage", "-o"),
+        (["report", str(ROOT / "README.md"), "-o", "{tmp}/out"], Exit.INVALID, "invalid_session", "session"),
+        (["report", str(SESSION), "-o", str(ROOT / "README.md")], Exit.OUTPUT, "output", "--out"),
+        (["simulate", str(SCENES / "sim_holes.json"), "--record", "walk.json"], Exit.OUTPUT, "output", "--record"),
+        (
+            ["simulate", str(SCENES / "sim_holes.json"), "--record-cameras", "2"],
+            Exit.INVALID,
+            "usage",
+            "--record-cameras",
+        ),
+    ],
+    ids=[
+        "no file",
+        "bad perturb",
+        "no tolerances",
+        "unwritable output",
+        "output not mcap",
+        "not mcap",
+        "out is a file",
+        "record not mcap",
+        "cameras without record",
+    ],
+)
+def test_a_failure_is_one_json_line_with_its_exit_code(
+    argv: list[str], code: int, error: str, field: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert cli.main([a.replace("{tmp}", str(tmp_path)) for a in argv]) == code
     err = _error(capsys)
     assert (err["code"], err.get("field")) == (error, field), err
 
 
 @pytest.mark.sim
-def test_simulate_inprocess_record_gives_a_session_that_checks_and_replays(tmp_path: Path,
-                                                                           capsys: pytest.CaptureFixture[str]) -> None:
+def test_simulate_inprocess_record_gives_a_session_that_checks_and_replays(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     path = tmp_path / "holes.mcap"
-    assert cli.main(["simulate", str(SCENES / "sim_goal_moving.json"), "--script",
-                     str(SCENES / "sim_goal_moving.events.json"), "--inprocess", "--max-time", "6",
-                     "--record", str(path), "--format", "json", "-q"]) == Exit.OK
+    assert (
+        cli.main(
+            [
+                "simulate",
+                str(SCENES / "sim_goal_moving.json"),
+                "--script",
+                str(SCENES / "sim_goal_moving.events.json"),
+                "--inprocess",
+                "--max-time",
+                "6",
+                "--record",
+                str(path),
+                "--format",
+                "json",
+                "-q",
+            ]
+        )
+        == Exit.OK
+    )
     summary = json.loads(capsys.readouterr().out)
     assert summary["recording"]["file"] == str(path) and summary["recording"]["dropped"] == 0
     report = check_session(path)
@@ -100,8 +136,9 @@ def test_simulate_inprocess_record_gives_a_session_that_checks_and_replays(tmp_p
     assert "0 different" in capsys.readouterr().out
 
 
-def test_the_demo_records_its_plans_and_says_how_to_open_the_session(tmp_path: Path,
-                                                                     capsys: pytest.CaptureFixture[str]) -> None:
+def test_the_demo_records_its_plans_and_says_how_to_open_the_session(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert cli.main(["demo", "--no-service", "--out", str(tmp_path), "-q"]) == Exit.OK
     out = capsys.readouterr().out
     path = tmp_path / "demo.mcap"
@@ -116,13 +153,13 @@ def test_the_demo_records_its_plans_and_says_how_to_open_the_session(tmp_path: P
 
 
 @pytest.mark.sim
-def test_report_draws_from_a_recorded_session_and_lists_what_it_could_not(tmp_path: Path,
-                                                                           capsys: pytest.CaptureFixture[str]) -> None:
+def test_report_draws_from_a_recorded_session_and_lists_what_it_could_not(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "report"
     assert cli.main(["report", str(SESSION), "-o", str(out), "--format", "json", "-q"]) == Exit.OK
     result = json.loads(capsys.readouterr().out)
-    assert [f["file"] for f in result["figures"]] == ["walk.png", "balance.png", "solve_times.png",
-                                                       "final_posture.png"]
+    assert [f["file"] for f in result["figures"]] == ["walk.png", "balance.png", "solve_times.png", "final_posture.png"]
     assert "/stepopt/perception/objects" in result["skipped"]["perceived_bar.png"]
     page = (out / "index.html").read_text()
     assert all(f'src="{f["file"]}"' in page for f in result["figures"]) and "Not drawn" in page

@@ -35,10 +35,19 @@ def test_controller_and_planner_sessions_share_the_wall_clock(tmp_path: Path) ->
     endpoint = free_endpoint()
     cfg = ServiceConfig(zenoh=ZenohConfig(mode="peer", listen=(endpoint,), connect=()), log_level="WARNING")
     planner_file, controller_file = tmp_path / "planner.mcap", tmp_path / "controller.mcap"
-    with service_recording(planner_file, cfg) as recording, PlannerService(cfg, recording), \
-            controller_recording(controller_file, load_scene(SCENE)) as on_cycle:
-        summary = run(str(SCENE), str(EVENTS), SimConfig(max_time=6.0), ZenohConfig(connect=(endpoint,)),
-                      timeout=30.0, on_cycle=on_cycle)
+    with (
+        service_recording(planner_file, cfg) as recording,
+        PlannerService(cfg, recording),
+        controller_recording(controller_file, load_scene(SCENE)) as on_cycle,
+    ):
+        summary = run(
+            str(SCENE),
+            str(EVENTS),
+            SimConfig(max_time=6.0),
+            ZenohConfig(connect=(endpoint,)),
+            timeout=30.0,
+            on_cycle=on_cycle,
+        )
     assert summary["plans_received"] >= 2
     for path in (planner_file, controller_file):
         report = check_session(path)

@@ -55,8 +55,14 @@ def test_plan_messages_are_the_wire_payloads_and_validate(plan_and_scene) -> Non
     plan, scene = plan_and_scene
     committed = list(plan.footsteps[:1])
     request = plan_request_message(scene, committed, "r1", client_id="c", timeout_ms=500.0)
-    assert request == {"version": 1, "scene": scene.to_json(), "committed": [committed[0].to_json()],
-                       "request_id": "r1", "client_id": "c", "timeout_ms": 500.0}
+    assert request == {
+        "version": 1,
+        "scene": scene.to_json(),
+        "committed": [committed[0].to_json()],
+        "request_id": "r1",
+        "client_id": "c",
+        "timeout_ms": 500.0,
+    }
     assert_valid(T.PLAN_REQUEST, request)
     reply = plan_reply_message(plan, "r1", 12.5)
     assert reply["request_id"] == "r1" and reply["footsteps"] == [f.to_json() for f in plan.footsteps]
@@ -64,17 +70,23 @@ def test_plan_messages_are_the_wire_payloads_and_validate(plan_and_scene) -> Non
     assert_valid(T.PLAN_REPLY, reply)
     stats = solve_stats_message(T0, "r1", reply, 12.5, built=2)
     assert (stats["status"], stats["solve_ms"], stats["built"], stats["steps"], stats["iterations"]) == (
-        "ok", plan.stats.solve_ms, 2, len(plan.footsteps), plan.stats.iterations)
+        "ok",
+        plan.stats.solve_ms,
+        2,
+        len(plan.footsteps),
+        plan.stats.iterations,
+    )
     assert solve_stats_message(T0, "r1", reply, 12.5)["built"] == plan.stats.built  # read from the reply
     assert_valid(T.SOLVE_STATS, stats)
     steps, foot, committed = reply_footsteps(reply)
     assert (steps, foot, committed) == (plan.footsteps, plan.foot, plan.committed)
     assert reply_footsteps_scene(T0, reply) == footsteps_scene(T0, plan.footsteps, plan.foot, plan.committed, "r1")
-    for error, code, field in [(InfeasibleError("blocked"), "infeasible", ""),
-                               (SceneError("obstacles[0].radius", "must be > 0"), "invalid_request",
-                                "scene.obstacles[0].radius"),
-                               (SceneError("committed[1]", "bad side"), "invalid_request", "committed[1]"),
-                               (ProtocolError(ErrorCode.TIMEOUT, "slow", "timeout_ms"), "timeout", "timeout_ms")]:
+    for error, code, field in [
+        (InfeasibleError("blocked"), "infeasible", ""),
+        (SceneError("obstacles[0].radius", "must be > 0"), "invalid_request", "scene.obstacles[0].radius"),
+        (SceneError("committed[1]", "bad side"), "invalid_request", "committed[1]"),
+        (ProtocolError(ErrorCode.TIMEOUT, "slow", "timeout_ms"), "timeout", "timeout_ms"),
+    ]:
         err = error_reply_message(error, "r2")
         assert (reply_status(err), err["error"]["field"], err["request_id"]) == (code, field, "r2")
         assert_valid(T.PLAN_REPLY, err)
@@ -124,8 +136,12 @@ def test_a_bar_cylinder_lies_along_the_bar(theta: float) -> None:
 
 
 def test_obstacles_draw_every_kind_and_carry_their_exact_json() -> None:
-    obstacles = (CircleHole(1.0, 0.5, 0.2), PolygonHole(((2.0, 0.0), (3.0, 0.0), (3.0, 1.0), (2.0, 1.0))),
-                 Bar(4.6, -1.0, 4.6, 1.0, 0.025), Box(6.0, 0.0, 0.4, 0.8, 1.2, 0.8, 0.3))
+    obstacles = (
+        CircleHole(1.0, 0.5, 0.2),
+        PolygonHole(((2.0, 0.0), (3.0, 0.0), (3.0, 1.0), (2.0, 1.0))),
+        Bar(4.6, -1.0, 4.6, 1.0, 0.025),
+        Box(6.0, 0.0, 0.4, 0.8, 1.2, 0.8, 0.3),
+    )
     msg = obstacles_scene(T0, obstacles)
     assert_valid(T.OBSTACLES, msg)
     assert msg["deletions"][0]["type"] == 1  # everything older is replaced
@@ -175,27 +191,44 @@ def test_robot_links_draw_every_visual_in_its_link_frame(robot) -> None:
 def test_robot_state_message(robot) -> None:
     left, right = Sole(0.0, 0.1, 0.0, 0.0, True, 300.0), Sole(0.0, -0.1, 0.0, 0.0, False, 0.0)
     support = [(0.12, 0.17), (-0.12, 0.17), (-0.12, 0.03), (0.12, 0.03)]
-    msg = robot_state_message(T0, 1.5, robot.q0, robot.joint_names, [0.01, 0.05, 0.8], [0.0, 0.05, 0.81],
-                              [0.03, 0.14], [0.0, 0.1], left, right, support, True)
+    msg = robot_state_message(
+        T0,
+        1.5,
+        robot.q0,
+        robot.joint_names,
+        [0.01, 0.05, 0.8],
+        [0.0, 0.05, 0.81],
+        [0.03, 0.14],
+        [0.0, 0.1],
+        left,
+        right,
+        support,
+        True,
+    )
     assert_valid(T.ROBOT_STATE, msg)
     assert msg["zmp_error"] == pytest.approx(0.05) and msg["zmp_valid"]
     assert msg["joint_names"] == list(robot.joint_names) and len(msg["joint_positions"]) == len(robot.joint_names)
-    off = robot_state_message(T0, 1.5, robot.q0, robot.joint_names, [0, 0, 0.8], [0, 0, 0.8], None, [0, 0],
-                              left, right, [], False)
+    off = robot_state_message(
+        T0, 1.5, robot.q0, robot.joint_names, [0, 0, 0.8], [0, 0, 0.8], None, [0, 0], left, right, [], False
+    )
     assert_valid(T.ROBOT_STATE, off)
     assert (off["zmp_valid"], off["zmp_error"], off["support"]) == (False, 0.0, [])
     with pytest.raises(ValueError, match="q"):
-        robot_state_message(T0, 0.0, robot.q0[:-1], robot.joint_names, [0, 0, 0], [0, 0, 0], None, [0, 0],
-                            left, right, [], False)
+        robot_state_message(
+            T0, 0.0, robot.q0[:-1], robot.joint_names, [0, 0, 0], [0, 0, 0], None, [0, 0], left, right, [], False
+        )
     with pytest.raises(ValueError, match="com"):
-        robot_state_message(T0, 0.0, robot.q0, robot.joint_names, [0, np.nan, 0], [0, 0, 0], None, [0, 0],
-                            left, right, [], False)
+        robot_state_message(
+            T0, 0.0, robot.q0, robot.joint_names, [0, np.nan, 0], [0, 0, 0], None, [0, 0], left, right, [], False
+        )
 
 
 def test_balance_scene() -> None:
     com = np.column_stack([np.linspace(0, 1, 50), np.zeros(50), np.full(50, 0.81)])
-    msg = com_zmp_scene(planned_balance_entity(T0, com, com[:, :2]),
-                        measured_balance_entity(T0, com[10], com[10, :2], [(0, 0), (1, 0), (1, 1)]))
+    msg = com_zmp_scene(
+        planned_balance_entity(T0, com, com[:, :2]),
+        measured_balance_entity(T0, com[10], com[10, :2], [(0, 0), (1, 0), (1, 1)]),
+    )
     assert_valid(T.COM_ZMP, msg)
     planned, measured = msg["entities"]
     assert [len(line["points"]) for line in planned["lines"]] == [50, 50]
@@ -228,8 +261,10 @@ def test_images_round_trip_through_opencv_in_the_right_channel_order() -> None:
 
 
 def test_perception_messages() -> None:
-    objs = [PerceivedObject("bar-0", "bar", (4.6, 0.0, 0.025), 1.57, obstacle=0, confidence=0.8),
-            PerceivedObject("ball", "ball", (1.0, 0.2, 0.8))]
+    objs = [
+        PerceivedObject("bar-0", "bar", (4.6, 0.0, 0.025), 1.57, obstacle=0, confidence=0.8),
+        PerceivedObject("ball", "ball", (1.0, 0.2, 0.8)),
+    ]
     msg = perceived_objects_message(T0, 3.0, objs)
     assert_valid(T.PERCEIVED, msg)
     assert_valid(T.PERCEIVED_VIZ, perceived_scene(T0, objs))

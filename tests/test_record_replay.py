@@ -75,8 +75,7 @@ def test_replay_against_the_same_build_exits_0(session: Path, tmp_path: Path) ->
     assert open_session(output).session["replay_of"] == str(session)
 
 
-def test_a_planner_that_moves_a_step_by_5_mm_exits_1_naming_the_request_and_step(session: Path,
-                                                                                   tmp_path: Path) -> None:
+def test_a_planner_that_moves_a_step_by_5_mm_exits_1_naming_the_request_and_step(session: Path, tmp_path: Path) -> None:
     code, result = replay(session, report=tmp_path / "diff.json", perturb=Perturbation(SHIFTED_STEP, 0.005))
     assert code == 1
     first = result.first_difference
@@ -97,8 +96,12 @@ def test_a_change_within_the_tolerance_file_is_the_same(session: Path, tmp_path:
 
 def test_tolerance_files_are_versioned_and_strict(tmp_path: Path) -> None:
     assert Tolerances.load() == Tolerances(0.002, 0.01)
-    for text, match in [("version = 2\n", "version 2"), ("version = 1\n[footsteps]\nz = 1\n", "footsteps.z"),
-                        ("version = 1\n[footsteps]\nxy = -1\n", "> 0"), ("version = ", "TOML")]:
+    for text, match in [
+        ("version = 2\n", "version 2"),
+        ("version = 1\n[footsteps]\nz = 1\n", "footsteps.z"),
+        ("version = 1\n[footsteps]\nxy = -1\n", "> 0"),
+        ("version = ", "TOML"),
+    ]:
         p = tmp_path / "t.toml"
         p.write_text(text)
         with pytest.raises(RecordingError, match=match):
@@ -108,9 +111,13 @@ def test_tolerance_files_are_versioned_and_strict(tmp_path: Path) -> None:
 
 
 def _reply(steps: list[tuple[str, float, float, float]], solve_ms: float = 1.0) -> dict:
-    return {"version": 1, "request_id": "q", "footsteps": [{"side": s, "x": x, "y": y, "theta": th}
-                                                           for s, x, y, th in steps],
-            "foot": {"length": 0.24, "width": 0.14}, "stats": {"solve_ms": solve_ms}}
+    return {
+        "version": 1,
+        "request_id": "q",
+        "footsteps": [{"side": s, "x": x, "y": y, "theta": th} for s, x, y, th in steps],
+        "foot": {"length": 0.24, "width": 0.14},
+        "stats": {"solve_ms": solve_ms},
+    }
 
 
 def test_diff_order_status_count_sides_then_poses() -> None:

@@ -58,8 +58,9 @@ def test_every_figure_is_drawn_from_the_session(built: BuiltSession, tmp_path: P
 def test_figures_without_their_data_are_skipped_with_the_reason(tmp_path: Path) -> None:
     path = tmp_path / "empty.mcap"
     with Recorder(path, SessionInfo.create("hrp2like")) as rec:
-        rec.log(T.LOG, {"timestamp": {"sec": 1, "nsec": 0}, "level": 2, "message": "m", "name": "n", "file": "",
-                        "line": 0})
+        rec.log(
+            T.LOG, {"timestamp": {"sec": 1, "nsec": 0}, "level": 2, "message": "m", "name": "n", "file": "", "line": 0}
+        )
     report = write_report(path, tmp_path / "out")
     assert report.figures == ()
     assert set(report.skipped) == set(FIGURES)

@@ -67,22 +67,29 @@ def test_the_library_bundles_without_the_app_layer_and_names_what_plan_topics_ne
 
 def test_bundling_embeds_the_protocol_schemas_a_record_schema_references() -> None:
     schema = bundled(load_schema("stepopt.PlanReply"), protocol_schemas())
-    assert sorted(schema["$defs"]) == sorted(f"https://stepopt.dev/schemas/{f}" for f in (
-        "protocol-plan-reply.schema.json", "protocol-error.schema.json", "plan.schema.json"))
+    assert sorted(schema["$defs"]) == sorted(
+        f"https://stepopt.dev/schemas/{f}"
+        for f in ("protocol-plan-reply.schema.json", "protocol-error.schema.json", "plan.schema.json")
+    )
     v = fast_validator(schema)
-    reply = {"version": 1, "request_id": "a", "footsteps": [{"side": "left", "x": 0.0, "y": 0.1, "theta": 0.0}],
-             "foot": {"length": 0.24, "width": 0.14},
-             "stats": {"solve_ms": 1.0, "iterations": 3, "solver": "sqp", "status": "ok", "warm": True,
-                       "verified": True}}
+    reply = {
+        "version": 1,
+        "request_id": "a",
+        "footsteps": [{"side": "left", "x": 0.0, "y": 0.1, "theta": 0.0}],
+        "foot": {"length": 0.24, "width": 0.14},
+        "stats": {"solve_ms": 1.0, "iterations": 3, "solver": "sqp", "status": "ok", "warm": True, "verified": True},
+    }
     error = {"version": 1, "request_id": "a", "error": {"code": "infeasible", "message": "m", "field": ""}}
     assert v.is_valid(reply) and v.is_valid(error)
     assert not v.is_valid({**reply, "footsteps": [{"side": "up", "x": 0.0, "y": 0.1, "theta": 0.0}]})
     assert not v.is_valid({**error, "error": {"code": "boom", "message": "m", "field": ""}})
     assert not v.is_valid({k: v for k, v in reply.items() if k != "request_id"})
     request = fast_validator(bundled(load_schema("stepopt.PlanRequest"), protocol_schemas()))
-    scene = {"start": {"left": {"x": 0, "y": 0.1, "theta": 0}, "right": {"x": 0, "y": -0.1, "theta": 0}},
-             "goal": {"x": 1, "y": 0, "theta": 0},
-             "obstacles": [{"type": "polygon_hole", "vertices": [[1, 1], [2, 1], [2, 2]]}]}
+    scene = {
+        "start": {"left": {"x": 0, "y": 0.1, "theta": 0}, "right": {"x": 0, "y": -0.1, "theta": 0}},
+        "goal": {"x": 1, "y": 0, "theta": 0},
+        "obstacles": [{"type": "polygon_hole", "vertices": [[1, 1], [2, 1], [2, 2]]}],
+    }
     assert request.is_valid({"version": 1, "scene": scene, "request_id": "a"})
     assert not request.is_valid({"version": 1, "scene": scene})  # a recorded request carries its id
     assert not request.is_valid({"version": 1, "scene": {**scene, "obstacles": [{"type": "pit"}]}, "request_id": "a"})
@@ -96,17 +103,32 @@ def test_a_missing_referenced_schema_is_an_error_not_a_warning() -> None:
     with pytest.raises(RecordingError, match="cannot be compiled"):
         fast_validator(broken)
     with pytest.raises(RecordingError, match="registry does not hold"):
-        bundled({"title": "stepopt.X", "type": "object", "properties": {},
-                 "allOf": [{"$ref": "https://stepopt.dev/schemas/nothing.schema.json"}]}, protocol_schemas())
+        bundled(
+            {
+                "title": "stepopt.X",
+                "type": "object",
+                "properties": {},
+                "allOf": [{"$ref": "https://stepopt.dev/schemas/nothing.schema.json"}],
+            },
+            protocol_schemas(),
+        )
 
 
 def test_viewer_rules_refuse_what_the_viewer_parser_throws_on() -> None:
     # The wire protocol's own request schema uses $ref in properties: the viewers would refuse the topic.
-    assert any("scene" in p for p in viewer_problems(bundled(load_protocol_schema("protocol-plan-request.schema.json"),
-                                                              protocol_schemas())))
-    ok = {"type": "object", "properties": {"a": {"type": "number"}, "b": {"type": "array", "items": {"type": "string"}},
-                                           "e": {"oneOf": [{"const": 0}, {"const": 1}]},
-                                           "d": {"type": "string", "contentEncoding": "base64"}}}
+    assert any(
+        "scene" in p
+        for p in viewer_problems(bundled(load_protocol_schema("protocol-plan-request.schema.json"), protocol_schemas()))
+    )
+    ok = {
+        "type": "object",
+        "properties": {
+            "a": {"type": "number"},
+            "b": {"type": "array", "items": {"type": "string"}},
+            "e": {"oneOf": [{"const": 0}, {"const": 1}]},
+            "d": {"type": "string", "contentEncoding": "base64"},
+        },
+    }
     assert viewer_problems(ok) == []
     bad = {
         "nullable": {"type": ["number", "null"]},

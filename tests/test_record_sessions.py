@@ -28,8 +28,9 @@ def test_there_are_small_recorded_sessions() -> None:
 
 
 @pytest.mark.parametrize("path", SESSIONS, ids=[p.stem for p in SESSIONS])
-def test_a_recorded_session_is_valid_and_replays_to_exit_0(path: Path, tmp_path: Path,
-                                                           capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_recorded_session_is_valid_and_replays_to_exit_0(
+    path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     report = check_session(path)
     assert report.ok, str(report)
     assert report.requests == report.replies >= 1
@@ -44,7 +45,8 @@ def test_a_recorded_session_is_valid_and_replays_to_exit_0(path: Path, tmp_path:
 
 
 def test_a_planner_change_moving_a_step_by_5_mm_exits_1_naming_the_request_and_step(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     path = next(p for p in SESSIONS if p.stem == "bar_moved")
     first_id = next(open_session(path).messages(PLAN_REQUEST.name)).data["request_id"]
     diff = tmp_path / "diff.json"
@@ -57,7 +59,8 @@ def test_a_planner_change_moving_a_step_by_5_mm_exits_1_naming_the_request_and_s
 
 
 def test_a_change_under_the_tolerance_is_the_same_and_the_tolerance_file_decides(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     path = next(p for p in SESSIONS if p.stem == "goal_moving")
     assert cli.main(["replay", str(path), "--perturb", "3:0.0015", "-q"]) == Exit.OK
     tight = tmp_path / "tight.toml"

@@ -32,9 +32,21 @@ pytestmark = [pytest.mark.slow, pytest.mark.sim, pytest.mark.service]
 def walk(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     path = tmp_path_factory.mktemp("walk") / "bar_moved.mcap"
     summary = tmp_path_factory.getbasetemp() / "summary.json"
-    code = cli.main(["simulate", str(SCENES / "sim_bar_moved.json"), "--script",
-                     str(SCENES / "sim_bar_moved.events.json"), "--record", str(path), "--record-cameras", "2",
-                     "--json", str(summary), "-q"])
+    code = cli.main(
+        [
+            "simulate",
+            str(SCENES / "sim_bar_moved.json"),
+            "--script",
+            str(SCENES / "sim_bar_moved.events.json"),
+            "--record",
+            str(path),
+            "--record-cameras",
+            "2",
+            "--json",
+            str(summary),
+            "-q",
+        ]
+    )
     assert code == Exit.OK
     return path, json.loads(summary.read_text())
 

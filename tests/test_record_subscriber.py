@@ -39,16 +39,26 @@ RECEIVED = re.compile(r"\[record\] (\d+) messages from (\d+) keys, (\d+) livelin
 
 def state(i: int) -> dict[str, Any]:
     """A robot state as ``services.controller.state_message`` builds it."""
-    return {"version": 1, "t": 0.005 * i, "base": {"position": [0.01 * i, 0.0, 0.8], "orientation": [0, 0, 0, 1]},
-            "joints": {"names": ["l_hip_y", "r_hip_y"], "positions": [0.1 * i, -0.1 * i]}, "phase": "left",
-            "step_index": i // 10 - 1, "com": [0.01 * i, 0.0, 0.78], "zmp": None if i == 0 else [0.01 * i, 0.0],
-            "fell": False}
+    return {
+        "version": 1,
+        "t": 0.005 * i,
+        "base": {"position": [0.01 * i, 0.0, 0.8], "orientation": [0, 0, 0, 1]},
+        "joints": {"names": ["l_hip_y", "r_hip_y"], "positions": [0.1 * i, -0.1 * i]},
+        "phase": "left",
+        "step_index": i // 10 - 1,
+        "com": [0.01 * i, 0.0, 0.78],
+        "zmp": None if i == 0 else [0.01 * i, 0.0],
+        "fell": False,
+    }
 
 
 def a_plan() -> dict[str, Any]:
     """A real plan (format v1): the first reply of a recorded regression session."""
-    reply = next(m.data for m in open_mcap(ROOT / "tests" / "sessions" / "goal_moving.mcap").messages(
-        T.PLAN_REPLY.name) if "footsteps" in m.data)
+    reply = next(
+        m.data
+        for m in open_mcap(ROOT / "tests" / "sessions" / "goal_moving.mcap").messages(T.PLAN_REPLY.name)
+        if "footsteps" in m.data
+    )
     return {k: v for k, v in reply.items() if k not in ("request_id", "service")}
 
 
@@ -73,12 +83,18 @@ def test_record_writes_every_publication_it_receives(tmp_path: Path) -> None:
     planner = open_session(ZenohConfig(mode="peer", listen=(endpoint,), connect=()))
     controller = open_session(ZenohConfig(connect=(endpoint,)))
     seen = {"planner": threading.Event(), "controller": threading.Event()}
-    watches = [s.liveliness().declare_subscriber(keys.alive("recorder"), lambda _, e=seen[name]: e.set(),
-                                                 history=True)
-               for name, s in (("planner", planner), ("controller", controller))]
+    watches = [
+        s.liveliness().declare_subscriber(keys.alive("recorder"), lambda _, e=seen[name]: e.set(), history=True)
+        for name, s in (("planner", planner), ("controller", controller))
+    ]
     planner_token = planner.liveliness().declare_token(keys.alive("planner"))  # alive before the recorder starts
-    proc = subprocess.Popen([*STEPOPT, "record", str(out), "--connect", endpoint, "--progress", "0.05"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=marked_env(), cwd=ROOT)
+    proc = subprocess.Popen(
+        [*STEPOPT, "record", str(out), "--connect", endpoint, "--progress", "0.05"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=marked_env(),
+        cwd=ROOT,
+    )
     try:
         assert proc.stderr is not None and proc.stdout is not None
         log = JsonLog(proc.stderr)
@@ -123,13 +139,19 @@ def test_record_writes_every_publication_it_receives(tmp_path: Path) -> None:
     assert got["/zenoh/stepopt/experiment/note"] == [{"note": "not a protocol key"}]
     (jpeg,) = got["/zenoh/stepopt/camera/left"]
     assert (base64.b64decode(jpeg["data"]), jpeg["size"], jpeg["key"]) == (JPEG, len(JPEG), "stepopt/camera/left")
-    assert set(got) == {"/zenoh/stepopt/robot/state", "/zenoh/stepopt/plan/current", "/zenoh/stepopt/experiment/note",
-                        "/zenoh/stepopt/camera/left", T.LOG.name}
+    assert set(got) == {
+        "/zenoh/stepopt/robot/state",
+        "/zenoh/stepopt/plan/current",
+        "/zenoh/stepopt/experiment/note",
+        "/zenoh/stepopt/camera/left",
+        T.LOG.name,
+    }
     assert {name: (info.schema, info.count) for name, info in wire.topics.items() if name != T.LOG.name} == {
         "/zenoh/stepopt/robot/state": ("stepopt.ControllerState", N_STATES),
         "/zenoh/stepopt/plan/current": ("stepopt.PlanUpdate", 1),
         "/zenoh/stepopt/experiment/note": ("stepopt.ZenohJson", 1),
-        "/zenoh/stepopt/camera/left": ("stepopt.ZenohBytes", 1)}
+        "/zenoh/stepopt/camera/left": ("stepopt.ZenohBytes", 1),
+    }
     logs = [m["message"] for m in got[T.LOG.name]]
     assert "liveliness token stepopt/alive/planner appeared" in logs
     assert "liveliness token stepopt/alive/planner disappeared" in logs
@@ -146,8 +168,13 @@ def test_sigterm_finishes_the_file_and_exits_0(tmp_path: Path) -> None:
     session = open_session(ZenohConfig(mode="peer", listen=(endpoint,), connect=()))
     ready = threading.Event()
     watch = session.liveliness().declare_subscriber(Keys("r2").alive("recorder"), lambda _: ready.set(), history=True)
-    proc = subprocess.Popen([*STEPOPT, "record", str(out), "--connect", endpoint, "--prefix", "r2", "-q"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=marked_env(), cwd=ROOT)
+    proc = subprocess.Popen(
+        [*STEPOPT, "record", str(out), "--connect", endpoint, "--prefix", "r2", "-q"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=marked_env(),
+        cwd=ROOT,
+    )
     try:
         assert wait_for(lambda: ready.is_set() or proc.poll() is not None, 30.0) and ready.is_set()
         proc.send_signal(signal.SIGTERM)
@@ -172,16 +199,18 @@ def test_record_stops_after_its_duration(tmp_path: Path) -> None:
     assert check_session(out).ok
 
 
-@pytest.mark.parametrize(("args", "code", "field"), [
-    (["out.json"], 4, "OUT.mcap"),
-    (["no/such/folder/out.mcap"], 4, "OUT.mcap"),
-    (["out.mcap", "--duration", "0"], 2, "--duration"),
-    (["out.mcap", "--key-expr", "stepopt/#"], 2, "--key-expr"),
-    (["out.mcap", "--prefix", "plan"], 2, "--prefix"),
-    (["out.mcap", "--mode", "client", "--connect", "tcp/127.0.0.1:9"], 3, "--connect"),  # no router: 5 s
-])
-def test_record_refuses_bad_input_with_one_json_error(tmp_path: Path, args: list[str], code: int,
-                                                      field: str) -> None:
+@pytest.mark.parametrize(
+    ("args", "code", "field"),
+    [
+        (["out.json"], 4, "OUT.mcap"),
+        (["no/such/folder/out.mcap"], 4, "OUT.mcap"),
+        (["out.mcap", "--duration", "0"], 2, "--duration"),
+        (["out.mcap", "--key-expr", "stepopt/#"], 2, "--key-expr"),
+        (["out.mcap", "--prefix", "plan"], 2, "--prefix"),
+        (["out.mcap", "--mode", "client", "--connect", "tcp/127.0.0.1:9"], 3, "--connect"),  # no router: 5 s
+    ],
+)
+def test_record_refuses_bad_input_with_one_json_error(tmp_path: Path, args: list[str], code: int, field: str) -> None:
     proc = run("record", *args, cwd=tmp_path, timeout=60)
     assert proc.returncode == code, proc.stderr
     err = error_of(proc)
@@ -206,10 +235,19 @@ def test_keys_map_to_topics_with_and_without_a_robot_prefix(tmp_path: Path) -> N
     from services.recording import open_recording
     from services.zenoh_recording import ZenohRecording, key_kind
 
-    assert [key_kind(k) for k in ("stepopt/robot/state", "stepopt/hrp2a/robot/state", "stepopt/sim/world",
-                                  "stepopt/sim/sim/world", "stepopt/hrp2a/alive/planner", "stepopt/hrp2a/target",
-                                  "stepopt/foo/bar", "other/robot/state")] == [
-        "robot/state", "robot/state", "sim/world", "sim/world", "alive/planner", "target", None, None]
+    assert [
+        key_kind(k)
+        for k in (
+            "stepopt/robot/state",
+            "stepopt/hrp2a/robot/state",
+            "stepopt/sim/world",
+            "stepopt/sim/sim/world",
+            "stepopt/hrp2a/alive/planner",
+            "stepopt/hrp2a/target",
+            "stepopt/foo/bar",
+            "other/robot/state",
+        )
+    ] == ["robot/state", "robot/state", "sim/world", "sim/world", "alive/planner", "target", None, None]
     out = tmp_path / "mapped.mcap"
     target = {"version": 1, "seq": 3, "stamp": 12.5, "goal": {"x": 1.0, "y": 0.0, "theta": 0.0}}
     with open_recording(out, "recorder", {}, robot="unknown") as recorder:
@@ -227,7 +265,8 @@ def test_keys_map_to_topics_with_and_without_a_robot_prefix(tmp_path: Path) -> N
         "/zenoh/stepopt/hrp2a/target": "stepopt.TargetUpdate",
         "/zenoh/stepopt/hrp2a/target#bytes": "stepopt.ZenohBytes",
         "/zenoh/stepopt/x": "stepopt.ZenohBytes",
-        "/zenoh/stepopt/x#json": "stepopt.ZenohJson"}
+        "/zenoh/stepopt/x#json": "stepopt.ZenohJson",
+    }
     assert [m.data for m in wire.messages("/zenoh/stepopt/hrp2a/target")] == [target]
     assert {m.log_time for m in wire.messages() if m.topic != T.LOG.name} == {1_000}
     logs = [m.data["message"] for m in wire.messages(T.LOG.name)]

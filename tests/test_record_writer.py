@@ -29,9 +29,20 @@ def _info() -> SessionInfo:
 
 
 def _stats(i: int, t: int) -> dict:
-    return {"timestamp": stamp(t), "request_id": f"r{i}", "status": "ok", "solve_ms": 0.5 + i, "total_ms": 1.0 + i,
-            "iterations": i, "built": 0, "warm": i > 0, "steps": 10, "committed": 0, "solver": "sqp",
-            "solver_status": "Solve_Succeeded"}
+    return {
+        "timestamp": stamp(t),
+        "request_id": f"r{i}",
+        "status": "ok",
+        "solve_ms": 0.5 + i,
+        "total_ms": 1.0 + i,
+        "iterations": i,
+        "built": 0,
+        "warm": i > 0,
+        "steps": 10,
+        "committed": 0,
+        "solver": "sqp",
+        "solver_status": "Solve_Succeeded",
+    }
 
 
 def _log(i: int, t: int) -> dict:
@@ -60,7 +71,9 @@ def test_round_trip_keeps_messages_times_metadata_and_config(tmp_path: Path) -> 
     s = open_session(path)
     assert s.complete
     assert {k: (v.schema, v.encoding, v.count) for k, v in s.topics.items()} == {
-        T.SOLVE_STATS.name: ("stepopt.SolveStats", "json", 50), T.LOG.name: ("foxglove.Log", "json", 50)}
+        T.SOLVE_STATS.name: ("stepopt.SolveStats", "json", 50),
+        T.LOG.name: ("foxglove.Log", "json", 50),
+    }
     stats = [m for m in s.messages(T.SOLVE_STATS.name)]
     assert [m.data for m in stats] == [_stats(i, T0 + i * 10_000_000) for i in range(50)]
     assert [m.sequence for m in stats] == list(range(50))
@@ -93,6 +106,7 @@ def test_producers_in_many_threads_lose_nothing_and_keep_per_topic_order(tmp_pat
     path = tmp_path / "threads.mcap"
     n_threads, n = 6, 400
     with Recorder(path, _info(), RecorderParams(chunk_size=8 * 1024)) as rec:
+
         def produce(k: int) -> None:
             for i in range(n):
                 rec.log(T.LOG, _log(k * n + i, T0 + k * n + i))
@@ -127,8 +141,10 @@ def test_a_full_queue_drops_and_counts_without_blocking_droppable_topics(tmp_pat
     assert json.loads(meta["dropped"]) == {T.CAMERA_LEFT.name: 1, T.PLAN_REQUEST.name: 1}
     report = check_session(path)
     assert report.ok
-    assert {(w.kind, w.where) for w in report.warnings} >= {("drops", T.CAMERA_LEFT.name),
-                                                            ("drops", T.PLAN_REQUEST.name)}
+    assert {(w.kind, w.where) for w in report.warnings} >= {
+        ("drops", T.CAMERA_LEFT.name),
+        ("drops", T.PLAN_REQUEST.name),
+    }
 
 
 def test_a_schema_whose_references_the_recorder_lacks_fails_the_producer_not_the_file(tmp_path: Path) -> None:
@@ -209,7 +225,10 @@ def test_log_handler_forwards_python_logging(tmp_path: Path) -> None:
             logging.getLogger("stepopt.record.writer").removeHandler(handler)
     msgs = [m.data for m in open_session(path).messages(T.LOG.name)]
     assert [(m["level"], m["message"].splitlines()[0]) for m in msgs] == [
-        (2, "planned 12 steps"), (3, "slow solve"), (4, "failed")]
+        (2, "planned 12 steps"),
+        (3, "slow solve"),
+        (4, "failed"),
+    ]
     assert "ValueError: boom" in msgs[2]["message"]
     assert msgs[0]["name"] == "stepopt.test.recorder" and msgs[0]["file"].endswith("test_record_writer.py")
     assert check_session(path).ok

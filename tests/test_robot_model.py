@@ -57,8 +57,10 @@ def client() -> Iterator[int]:
 
 def pb_joints(body: int, cid: int) -> dict[str, int]:
     """Joint name -> PyBullet joint index."""
-    return {pb.getJointInfo(body, j, physicsClientId=cid)[1].decode(): j
-            for j in range(pb.getNumJoints(body, physicsClientId=cid))}
+    return {
+        pb.getJointInfo(body, j, physicsClientId=cid)[1].decode(): j
+        for j in range(pb.getNumJoints(body, physicsClientId=cid))
+    }
 
 
 def pb_link_frame(body: int, link: int, cid: int) -> pin.SE3:
@@ -76,7 +78,10 @@ def pb_link_frame(body: int, link: int, cid: int) -> pin.SE3:
 
 def test_generator_reproduces_committed_files() -> None:
     result = subprocess.run(
-        [sys.executable, str(ROBOT_DIR / "generate.py"), "--check"], capture_output=True, text=True, timeout=30,
+        [sys.executable, str(ROBOT_DIR / "generate.py"), "--check"],
+        capture_output=True,
+        text=True,
+        timeout=30,
         check=False,
     )
     assert result.returncode == 0, result.stderr
@@ -100,13 +105,15 @@ def test_urdf_loads_in_pybullet_without_warnings(client: int) -> None:
 
 def test_30_revolute_joints_in_the_same_order(robot: Robot, client: int) -> None:
     body = pb.loadURDF(str(URDF), physicsClientId=client)
-    infos = [pb.getJointInfo(body, j, physicsClientId=client)
-             for j in range(pb.getNumJoints(body, physicsClientId=client))]
+    infos = [
+        pb.getJointInfo(body, j, physicsClientId=client) for j in range(pb.getNumJoints(body, physicsClientId=client))
+    ]
     revolute = tuple(i[1].decode() for i in infos if i[2] == pb.JOINT_REVOLUTE)
     assert len(revolute) == 30
     assert revolute == robot.joint_names
-    assert all(robot.model.joints[j].shortname() in ("JointModelRX", "JointModelRY", "JointModelRZ")
-               for j in range(2, 32))
+    assert all(
+        robot.model.joints[j].shortname() in ("JointModelRX", "JointModelRY", "JointModelRZ") for j in range(2, 32)
+    )
     kinds = {i[2] for i in infos}
     assert kinds == {pb.JOINT_REVOLUTE, pb.JOINT_FIXED}
 
@@ -176,8 +183,10 @@ def test_frame_placements_match_pybullet(robot: Robot, client: int) -> None:
 def test_sole_is_a_024_by_014_box_on_the_sole_plane(robot: Robot, client: int) -> None:
     assert (robot.config.sole_length, robot.config.sole_width) == (0.24, 0.14)
     body = pb.loadURDF(str(URDF), physicsClientId=client)
-    index = {pb.getJointInfo(body, j, physicsClientId=client)[12].decode(): j
-             for j in range(pb.getNumJoints(body, physicsClientId=client))}
+    index = {
+        pb.getJointInfo(body, j, physicsClientId=client)[12].decode(): j
+        for j in range(pb.getNumJoints(body, physicsClientId=client))
+    }
     for side in ("l", "r"):
         (shape,) = pb.getCollisionShapeData(body, index[f"{side}_foot"], physicsClientId=client)
         assert shape[2] == pb.GEOM_BOX
@@ -299,16 +308,24 @@ def test_a_second_humanoid_with_other_names_and_soles_works_through_its_config(t
     text = (ROBOT_DIR / "hrp2like.toml").read_text()
     text = text.replace('name = "hrp2like"', 'name = "kid"').replace("length = 0.24 ", "length = 0.18 ")
     params.write_text(text.replace("width = 0.14 ", "width = 0.10 "))
-    subprocess.run([sys.executable, str(ROBOT_DIR / "generate.py"), "--params", str(params), "--out-dir",
-                    str(tmp_path)], check=True, capture_output=True)
+    subprocess.run(
+        [sys.executable, str(ROBOT_DIR / "generate.py"), "--params", str(params), "--out-dir", str(tmp_path)],
+        check=True,
+        capture_output=True,
+    )
     urdf = re.sub(r'(name|link)="([^"]+)"', lambda m: f'{m[1]}="kid_{m[2]}"', (tmp_path / "kid.urdf").read_text())
     urdf = urdf.replace('<robot name="kid_kid"', '<robot name="kid"')
     (tmp_path / "kid.urdf").write_text(urdf)
     config = (tmp_path / "kid.robot.toml").read_text()
-    config = re.sub(r'^(\w+) = "([^"]+)"', lambda m: m[0] if m[1] == "urdf" else f'{m[1]} = "kid_{m[2]}"', config,
-                    flags=re.M)
-    config = re.sub(r"^(\w+) = (-?[0-9.e-]+)",
-                    lambda m: m[0] if m[1] in ("length", "width") else f"kid_{m[1]} = {m[2]}", config, flags=re.M)
+    config = re.sub(
+        r'^(\w+) = "([^"]+)"', lambda m: m[0] if m[1] == "urdf" else f'{m[1]} = "kid_{m[2]}"', config, flags=re.M
+    )
+    config = re.sub(
+        r"^(\w+) = (-?[0-9.e-]+)",
+        lambda m: m[0] if m[1] in ("length", "width") else f"kid_{m[1]} = {m[2]}",
+        config,
+        flags=re.M,
+    )
     (tmp_path / "kid.robot.toml").write_text(config)
 
     kid = load_robot(tmp_path / "kid.robot.toml")
@@ -318,8 +335,11 @@ def test_a_second_humanoid_with_other_names_and_soles_works_through_its_config(t
     left, right = kid.data.oMf[kid.frames.left_sole], kid.data.oMf[kid.frames.right_sole]
     assert abs(left.translation[2]) < 1e-9 and abs(right.translation[2]) < 1e-9  # standing on z = 0
     body = pb.loadURDF(str(tmp_path / "kid.urdf"), physicsClientId=client)
-    revolute = [n for n, j in sorted(pb_joints(body, client).items(), key=lambda kv: kv[1])
-                if pb.getJointInfo(body, j, physicsClientId=client)[2] == pb.JOINT_REVOLUTE]
+    revolute = [
+        n
+        for n, j in sorted(pb_joints(body, client).items(), key=lambda kv: kv[1])
+        if pb.getJointInfo(body, j, physicsClientId=client)[2] == pb.JOINT_REVOLUTE
+    ]
     assert revolute == list(kid.joint_names)
     kin = CasadiKinematics(kid.model)
     rng = np.random.default_rng(5)

@@ -77,27 +77,67 @@ def test_query_from_another_namespace_is_planned_through_the_router(two_hosts) -
     router_ep = f"tcp/{addr_a}:{PORT}"
     procs = []
     try:
-        router = _in_ns(ns_a, "-m", "services.router", "--listen", router_ep,
-                        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        router = _in_ns(
+            ns_a, "-m", "services.router", "--listen", router_ep, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+        )
         procs.append(router)
         assert router.stderr is not None
         router_log = JsonLog(router.stderr)
-        assert router_log.wait_event("ready", 60.0) is not None, \
+        assert router_log.wait_event("ready", 60.0) is not None, (
             f"the router listens on {router_ep} before the planner connects: {router_log.lines[-5:]}"
-        procs.append(_in_ns(ns_a, "-m", "services.planner", "--mode", "client", "--connect", router_ep,
-                            "--prefix", "far", stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        code = ("import sys; from services.commands.query import main; "
-                "sys.exit(main(sys.argv[1:]))")
-        q = _in_ns(ns_b, "-c", code, str(SCENE_FILE), "--mode", "client", "--connect", router_ep,
-                   "--prefix", "far", "--timeout", "60", stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        )
+        procs.append(
+            _in_ns(
+                ns_a,
+                "-m",
+                "services.planner",
+                "--mode",
+                "client",
+                "--connect",
+                router_ep,
+                "--prefix",
+                "far",
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        )
+        code = "import sys; from services.commands.query import main; sys.exit(main(sys.argv[1:]))"
+        q = _in_ns(
+            ns_b,
+            "-c",
+            code,
+            str(SCENE_FILE),
+            "--mode",
+            "client",
+            "--connect",
+            router_ep,
+            "--prefix",
+            "far",
+            "--timeout",
+            "60",
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+        )
         out, err = q.communicate(timeout=120)
         assert q.returncode == 0, err.decode()
         plan = json.loads(out)
         assert plan["stats"]["verified"] and len(plan["footsteps"]) >= 2
 
         # The client namespace has no route to the planner except the router: nothing listens there.
-        direct = _in_ns(ns_b, "-c", code, str(SCENE_FILE), "--connect", f"tcp/{addr_a}:{PORT + 1}",
-                        "--prefix", "far", "--timeout", "1", stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        direct = _in_ns(
+            ns_b,
+            "-c",
+            code,
+            str(SCENE_FILE),
+            "--connect",
+            f"tcp/{addr_a}:{PORT + 1}",
+            "--prefix",
+            "far",
+            "--timeout",
+            "1",
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+        )
         _, err = direct.communicate(timeout=60)
         assert direct.returncode == 3, "no planner reachable without the router"
     finally:

@@ -227,5 +227,9 @@ def test_subset_keeps_the_order_asked() -> None:
     rp = RoundedPolygons.from_obstacles(obstacles)
     keep = [5, 0, 17, 2]
     poses = random_poses(rng, 200)
-    assert np.abs(rect_polygon_distances(poses, HALF, rp.subset(keep))
-                  - rect_polygon_distances(poses, HALF, rp)[:, keep]).max() < TOL
+    assert (
+        np.abs(
+            rect_polygon_distances(poses, HALF, rp.subset(keep)) - rect_polygon_distances(poses, HALF, rp)[:, keep]
+        ).max()
+        < TOL
+    )

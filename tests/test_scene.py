@@ -58,6 +58,7 @@ def _set(path: list, value: Any) -> Callable[[dict], None]:
         for k in path[:-1]:
             d = d[k]
         d[path[-1]] = value
+
     return f
 
 
@@ -67,6 +68,7 @@ def _del(path: list) -> Callable[[dict], None]:
         for k in path[:-1]:
             d = d[k]
         del d[path[-1]]
+
     return f
 
 
@@ -93,12 +95,24 @@ BAD = [
     ("unsupported version", _set(["version"], 2), "version", True),
     ("bad first foot", _set(["first"], "middle"), "first", True),
     ("overlapping start feet", _set(["start", "left", "y"], -0.05), "start", False),
-    ("zero-area polygon", _set(["obstacles", 1, "vertices"], [[0.9, 0.0], [1.1, 0.0], [1.3, 0.0]]),
-     "obstacles[1].vertices", False),
-    ("repeated polygon vertex", _set(["obstacles", 1, "vertices"], [[0.9, -0.3], [1.3, -0.3], [1.3, -0.3],
-                                                                   [1.1, 0.2]]), "obstacles[1].vertices", False),
-    ("non-convex polygon", _set(["obstacles", 1, "vertices"], [[0.9, -0.35], [1.4, -0.3], [1.0, 0.0], [1.35, 0.25],
-                                                              [0.95, 0.3]]), "obstacles[1].vertices", False),
+    (
+        "zero-area polygon",
+        _set(["obstacles", 1, "vertices"], [[0.9, 0.0], [1.1, 0.0], [1.3, 0.0]]),
+        "obstacles[1].vertices",
+        False,
+    ),
+    (
+        "repeated polygon vertex",
+        _set(["obstacles", 1, "vertices"], [[0.9, -0.3], [1.3, -0.3], [1.3, -0.3], [1.1, 0.2]]),
+        "obstacles[1].vertices",
+        False,
+    ),
+    (
+        "non-convex polygon",
+        _set(["obstacles", 1, "vertices"], [[0.9, -0.35], [1.4, -0.3], [1.0, 0.0], [1.35, 0.25], [0.95, 0.3]]),
+        "obstacles[1].vertices",
+        False,
+    ),
 ]
 
 
@@ -127,11 +141,15 @@ def test_scene_is_not_an_object() -> None:
     assert err.value.field == "scene"
 
 
-@pytest.mark.parametrize("text, what", [
-    ('{"version": 1, "start": ', "invalid JSON"),
-    ('{"version": 1, "goal": {"x": NaN, "y": 0, "theta": 0}}', "NaN"),
-    ('{"version": 1, "goal": {"x": Infinity, "y": 0, "theta": 0}}', "Infinity"),
-], ids=["truncated", "NaN literal", "Infinity literal"])
+@pytest.mark.parametrize(
+    "text, what",
+    [
+        ('{"version": 1, "start": ', "invalid JSON"),
+        ('{"version": 1, "goal": {"x": NaN, "y": 0, "theta": 0}}', "NaN"),
+        ('{"version": 1, "goal": {"x": Infinity, "y": 0, "theta": 0}}', "Infinity"),
+    ],
+    ids=["truncated", "NaN literal", "Infinity literal"],
+)
 def test_load_scene_refuses_bad_json_text(tmp_path: Path, text: str, what: str) -> None:
     p = tmp_path / "bad.json"
     p.write_text(text)

@@ -46,8 +46,9 @@ CFG = PlannerConfig()
 BOUNDS = CFG.bounds
 FOOT = FootSize()
 SMALL = LatticeParams(xy_resolution=0.05, headings=16, dx_samples=3, dy_samples=2, crossing_dx_samples=2)
-EXACT = SearchParams(lattice=SMALL, guide=0.0, epsilon=1.0, anytime=False, padding=0.3,
-                     max_expansions=10**6, time_budget=120.0)
+EXACT = SearchParams(
+    lattice=SMALL, guide=0.0, epsilon=1.0, anytime=False, padding=0.3, max_expansions=10**6, time_budget=120.0
+)
 
 
 @pytest.fixture(scope="module")
@@ -61,23 +62,37 @@ def default() -> FootstepSearch:
     return FootstepSearch(BOUNDS, CFG.margins)
 
 
-def stance_scene(goal: tuple[float, float, float], obstacles: list[dict] | tuple = (),
-                 start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Scene:
+def stance_scene(
+    goal: tuple[float, float, float],
+    obstacles: list[dict] | tuple = (),
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> Scene:
     x, y, th = start
     c, s = math.cos(th), math.sin(th)
-    return parse_scene({"version": 1,
-                        "start": {"left": {"x": x - s * 0.095, "y": y + c * 0.095, "theta": th},
-                                  "right": {"x": x + s * 0.095, "y": y - c * 0.095, "theta": th}},
-                        "goal": dict(zip(("x", "y", "theta"), goal)), "obstacles": list(obstacles)})
+    return parse_scene(
+        {
+            "version": 1,
+            "start": {
+                "left": {"x": x - s * 0.095, "y": y + c * 0.095, "theta": th},
+                "right": {"x": x + s * 0.095, "y": y - c * 0.095, "theta": th},
+            },
+            "goal": dict(zip(("x", "y", "theta"), goal)),
+            "obstacles": list(obstacles),
+        }
+    )
 
 
 def every_kind_scene() -> Scene:
     """A goal 2 m ahead past one obstacle of each kind: a circle hole, a polygon hole, a box and a bar."""
-    return stance_scene((2.0, 0.3, 0.5), [
-        {"type": "circle_hole", "x": 0.7, "y": 0.1, "radius": 0.15},
-        {"type": "polygon_hole", "vertices": [[1.2, -0.6], [1.5, -0.6], [1.5, -0.2], [1.2, -0.25]]},
-        {"type": "box", "x": 1.0, "y": 0.8, "z": 0.4, "sx": 0.4, "sy": 0.3, "sz": 0.8, "yaw": 0.3},
-        {"type": "bar", "x0": 1.6, "y0": -1.0, "x1": 1.7, "y1": 1.0, "radius": 0.03}])
+    return stance_scene(
+        (2.0, 0.3, 0.5),
+        [
+            {"type": "circle_hole", "x": 0.7, "y": 0.1, "radius": 0.15},
+            {"type": "polygon_hole", "vertices": [[1.2, -0.6], [1.5, -0.6], [1.5, -0.2], [1.2, -0.25]]},
+            {"type": "box", "x": 1.0, "y": 0.8, "z": 0.4, "sx": 0.4, "sy": 0.3, "sz": 0.8, "yaw": 0.3},
+            {"type": "bar", "x0": 1.6, "y0": -1.0, "x1": 1.7, "y1": 1.0, "radius": 0.03},
+        ],
+    )
 
 
 def bfs_steps(problem: SearchProblem, limit: int = 40) -> float:
@@ -148,10 +163,14 @@ def test_successors_pass_the_plan_verification(default: FootstepSearch) -> None:
         _, poses, flags, _, sj = problem.successors(key)
         side = ("left", "right")[si]
         other = compose(pose, np.array([0.0, -0.19 if side == "left" else 0.19, 0.0]))
-        start = Scene(pose if side == "left" else other, other if side == "left" else pose, scene.goal,
-                      scene.obstacles, scene.foot)
-        pick = (np.nonzero(flags == AFTER)[0] if strides_only
-                else np.arange(0, len(poses), max(1, len(poses) // 15)))
+        start = Scene(
+            pose if side == "left" else other,
+            other if side == "left" else pose,
+            scene.goal,
+            scene.obstacles,
+            scene.foot,
+        )
+        pick = np.nonzero(flags == AFTER)[0] if strides_only else np.arange(0, len(poses), max(1, len(poses) // 15))
         for p, f in zip(poses[pick], flags[pick], strict=True):
             th = float(pose[2] + wrap_angle(p[2] - pose[2]))
             step = Footstep(("left", "right")[sj], float(p[0]), float(p[1]), th)
@@ -168,12 +187,16 @@ def test_successors_pass_the_plan_verification(default: FootstepSearch) -> None:
 
 
 # ------------------------------------------------------------------ optimality
-@pytest.mark.parametrize("goal, obstacles", [
-    ((0.7, 0.1, 0.0), []),
-    ((0.2, 0.4, 0.8), []),
-    ((0.75, 0.0, 0.0), [{"type": "circle_hole", "x": 0.38, "y": -0.05, "radius": 0.08}]),
-    ((0.5, 0.05, 0.0), [{"type": "bar", "x0": 0.25, "y0": -0.4, "x1": 0.25, "y1": 0.4, "radius": 0.02}]),
-], ids=["ahead", "turn_left", "hole", "bar"])
+@pytest.mark.parametrize(
+    "goal, obstacles",
+    [
+        ((0.7, 0.1, 0.0), []),
+        ((0.2, 0.4, 0.8), []),
+        ((0.75, 0.0, 0.0), [{"type": "circle_hole", "x": 0.38, "y": -0.05, "radius": 0.08}]),
+        ((0.5, 0.05, 0.0), [{"type": "bar", "x0": 0.25, "y0": -0.4, "x1": 0.25, "y1": 0.4, "radius": 0.02}]),
+    ],
+    ids=["ahead", "turn_left", "hole", "bar"],
+)
 def test_fewest_steps_equal_a_breadth_first_count(exact: FootstepSearch, goal, obstacles) -> None:
     """A* (ε = 1, admissible bound) returns exactly the breadth-first fewest steps, and a verified plan."""
     scene = stance_scene(goal, obstacles)
@@ -205,13 +228,13 @@ def test_heuristic_is_admissible_on_random_states(exact: FootstepSearch) -> None
     assert finite >= 2
 
 
-@pytest.mark.parametrize("name", ["trap_u_wall_000", "trap_gap_wall_000", "trap_zigzag_000", "trap_bar_holes_000",
-                                  None])
+@pytest.mark.parametrize(
+    "name", ["trap_u_wall_000", "trap_gap_wall_000", "trap_zigzag_000", "trap_bar_holes_000", None]
+)
 def test_the_bound_never_exceeds_the_steps_left_on_found_plans(default: FootstepSearch, name: str | None) -> None:
     """Along any feasible plan, the steps left bound the fewest steps left, so the heuristic must not exceed them
     (traps: the reachability bound at work; ``None``: a 3 m walk in the open, where the distance bounds are tight)."""
-    scene = (load_scene(ROOT / "models/scenes" / f"{name}.json") if name
-             else stance_scene((3.0, 0.4, 0.3)))
+    scene = load_scene(ROOT / "models/scenes" / f"{name}.json") if name else stance_scene((3.0, 0.4, 0.3))
     result = default.search(scene)
     assert result.status == "found"
     problem = default.problem(scene)
@@ -223,8 +246,9 @@ def test_the_bound_never_exceeds_the_steps_left_on_found_plans(default: Footstep
     worst = 0.0
     for i, f in enumerate(steps):
         flag = AFTER if i in strides else (1 if problem.nb and q[i, 0] <= BOUNDS.dx_max_beside_bar + 1e-9 else 0)
-        h, _ = problem.heuristic(np.array([f.x]), np.array([f.y]), np.array([f.theta]), 0 if f.side == "left" else 1,
-                                 flag)
+        h, _ = problem.heuristic(
+            np.array([f.x]), np.array([f.y]), np.array([f.theta]), 0 if f.side == "left" else 1, flag
+        )
         assert h[0] <= n - 1 - i
         worst = max(worst, h[0] / max(n - 1 - i, 1))
     assert worst > 0.5  # and it is not vacuous
@@ -235,11 +259,15 @@ def test_step_extents_bound_random_valid_steps() -> None:
     ext = StepExtents.from_bounds(BOUNDS)
     rules = StepRules(BOUNDS, FOOT, 0.0)
     rng = np.random.default_rng(2)
-    Q = np.column_stack([rng.uniform(-0.2, 0.45, 400_000), rng.uniform(0.1, 0.35, 400_000),
-                         rng.uniform(-0.2, 0.45, 400_000)])
+    Q = np.column_stack(
+        [rng.uniform(-0.2, 0.45, 400_000), rng.uniform(0.1, 0.35, 400_000), rng.uniform(-0.2, 0.45, 400_000)]
+    )
     w2 = 0.5 * BOUNDS.width_nominal
-    for crossing, short, d_c, d_1 in ((False, False, ext.d_c, ext.d_1), (True, False, ext.d_c_cross, ext.d_1_cross),
-                                      (False, True, ext.d_c_short, ext.d_1_short)):
+    for crossing, short, d_c, d_1 in (
+        (False, False, ext.d_c, ext.d_1),
+        (True, False, ext.d_c_cross, ext.d_1_cross),
+        (False, True, ext.d_c_short, ext.d_1_short),
+    ):
         ok = rules.valid("left", Q, crossing=crossing)
         if short:
             ok &= rules.short(Q)
@@ -305,6 +333,7 @@ def test_reach_field_bound_holds_for_walks_around_a_hole() -> None:
     rules = StepRules(BOUNDS, FOOT, CFG.margins.feet)
     holes = [CircleHole(0.8, 0.5, 0.25), CircleHole(1.7, -0.5, 0.2)]  # beside the way: walks push past them
     from stepopt.geometry.sat import RoundedPolygons, rect_polygon_overlaps
+
     rp = RoundedPolygons.from_obstacles(holes)
     rng = np.random.default_rng(5)
     grid = Grid((-0.5, -1.5), 0.04, (115, 76))
@@ -339,8 +368,16 @@ def test_batched_expansion_keeps_the_fewest_steps() -> None:
     scene = stance_scene((0.75, 0.0, 0.0), [{"type": "circle_hole", "x": 0.38, "y": -0.05, "radius": 0.08}])
     counts = []
     for batch in (1, 16):
-        params = SearchParams(lattice=SMALL, guide=0.0, epsilon=1.0, anytime=False, padding=0.3, batch=batch,
-                              max_expansions=10**6, time_budget=120.0)
+        params = SearchParams(
+            lattice=SMALL,
+            guide=0.0,
+            epsilon=1.0,
+            anytime=False,
+            padding=0.3,
+            batch=batch,
+            max_expansions=10**6,
+            time_budget=120.0,
+        )
         r = FootstepSearch(BOUNDS, CFG.margins, params).search(scene)
         assert r.status == "found" and r.epsilon == 1.0
         counts.append(len(r.footsteps))
@@ -367,12 +404,15 @@ def test_cell_classes_agree_with_the_exact_checks(default: FootstepSearch) -> No
     K = problem.K
     xs, ys = (ix[sure] + problem.i0) * problem.h, (iy[sure] + problem.j0) * problem.h
     P = np.column_stack([np.repeat(xs, K), np.repeat(ys, K), np.tile(np.arange(K) * problem.dth, sure.size)])
-    hit = (rect_polygon_overlaps(P, problem.half, problem.holes, problem.m_hole).any(axis=1)
-           | rect_polygon_overlaps(P, problem.half, problem.bars, problem.m_bar).any(axis=1))
+    hit = rect_polygon_overlaps(P, problem.half, problem.holes, problem.m_hole).any(axis=1) | rect_polygon_overlaps(
+        P, problem.half, problem.bars, problem.m_bar
+    ).any(axis=1)
     want = np.repeat(state[sure] == 2, K)
     assert (hit == want).all()
-    assert (problem.free[np.repeat(ix[sure], K), np.repeat(iy[sure], K), np.tile(np.arange(K), sure.size)]
-            == np.where(want, 2, 1)).all()
+    assert (
+        problem.free[np.repeat(ix[sure], K), np.repeat(iy[sure], K), np.tile(np.arange(K), sure.size)]
+        == np.where(want, 2, 1)
+    ).all()
 
 
 def test_closing_footprints_close_on_the_goal(default: FootstepSearch) -> None:
@@ -398,8 +438,11 @@ def test_closing_footprints_close_on_the_goal(default: FootstepSearch) -> None:
                 q = relative_parameters(p, nxt[None]).reshape(3)
                 assert rules.valid(side, q[None])[0], (cost, q)
                 names = ("left", "right")
-                steps = ([Footstep(names[si], *a), Footstep(names[sj], *b)] if cost == 1
-                         else [Footstep(names[sj], *a), Footstep(names[si], *b)])
+                steps = (
+                    [Footstep(names[si], *a), Footstep(names[sj], *b)]
+                    if cost == 1
+                    else [Footstep(names[sj], *a), Footstep(names[si], *b)]
+                )
                 exy, eth = goal_error(steps, scene)
                 assert exy < 1e-9 and eth < 1e-9
                 checked += 1
@@ -429,8 +472,10 @@ def test_an_enclosed_goal_is_unreachable_before_any_search(default: FootstepSear
 
 def test_unreachable_when_the_lattice_is_exhausted(exact: FootstepSearch) -> None:
     """A goal inside a ring too thin for the relaxation to see, yet not crossable: every state explored, no path."""
-    ring = [{"type": "circle_hole", "x": 0.9 + 0.34 * math.cos(a), "y": 0.34 * math.sin(a), "radius": 0.06}
-            for a in np.linspace(0, 2 * math.pi, 24)[:-1]]
+    ring = [
+        {"type": "circle_hole", "x": 0.9 + 0.34 * math.cos(a), "y": 0.34 * math.sin(a), "radius": 0.06}
+        for a in np.linspace(0, 2 * math.pi, 24)[:-1]
+    ]
     result = exact.search(stance_scene((0.9, 0.0, 0.0), ring))
     assert result.status == "unreachable" and result.proof == "lattice" and result.expanded > 1000
     assert "every lattice state" in result.reason
@@ -454,16 +499,19 @@ def test_relaxed_free_cells_hold_every_step_segment() -> None:
     rng = np.random.default_rng(8)
     holes = [CircleHole(float(x), float(y), 0.04) for x, y in rng.uniform(-0.8, 0.8, (12, 2))]
     rp = RoundedPolygons.from_obstacles(holes)
-    raster = free_raster(Grid((-1.2, -1.2), 0.04, (61, 61)), holes, FOOT.width / 2 + CFG.margins.obstacle,
-                         np.zeros((0, 2)))
+    raster = free_raster(
+        Grid((-1.2, -1.2), 0.04, (61, 61)), holes, FOOT.width / 2 + CFG.margins.obstacle, np.zeros((0, 2))
+    )
     field = reach_field(raster, 0.5 * ext.d_1, ext.d_1, np.zeros(2), 0.2, np.zeros((0, 2)))
     ordinary, _ = body_samples(BOUNDS, "left", LatticeParams(headings=64, dx_samples=7, dy_samples=4))
     q = ordinary[rules.valid("left", ordinary)]
     P = np.column_stack([rng.uniform(-0.9, 0.9, (4000, 2)), rng.uniform(-math.pi, math.pi, 4000)])
     Q = q[rng.integers(len(q), size=4000)]
     P2 = np.array([compose(p, qq) for p, qq in zip(P, Q, strict=True)])
-    clear = ~(rect_polygon_overlaps(P, FOOT.half_extents, rp, CFG.margins.obstacle).any(axis=1)
-              | rect_polygon_overlaps(P2, FOOT.half_extents, rp, CFG.margins.obstacle).any(axis=1))
+    clear = ~(
+        rect_polygon_overlaps(P, FOOT.half_extents, rp, CFG.margins.obstacle).any(axis=1)
+        | rect_polygon_overlaps(P2, FOOT.half_extents, rp, CFG.margins.obstacle).any(axis=1)
+    )
     t = np.linspace(0.0, 1.0, 25)
     pts = P[clear, None, :2] + t[None, :, None] * (P2[clear, None, :2] - P[clear, None, :2])
     i, j = field.grid.cell(pts[..., 0].ravel(), pts[..., 1].ravel())
@@ -529,6 +577,7 @@ def test_the_moving_goal_switches_sides_of_the_hole(default: FootstepSearch) -> 
     scene = trap.parsed()
     hole = scene.obstacles[0]
     from stepopt.scene import StanceGoal
+
     sides = []
     for g in (trap.goals[0], trap.goals[-1]):
         r = default.search(scene.with_goal(StanceGoal(g["x"], g["y"], g["theta"])))

@@ -86,8 +86,9 @@ def endpoint() -> str:
 
 @pytest.fixture(scope="module")
 def service(endpoint: str):
-    cfg = ServiceConfig(zenoh=ZenohConfig(mode="peer", listen=(endpoint,), connect=()),
-                        robots=("alpha", "beta"), workers=2)
+    cfg = ServiceConfig(
+        zenoh=ZenohConfig(mode="peer", listen=(endpoint,), connect=()), robots=("alpha", "beta"), workers=2
+    )
     with GatedPlannerService(cfg) as svc:
         yield svc
 
@@ -152,29 +153,54 @@ BAD_PAYLOADS = {
     "not an object": (b"[1, 2, 3]", ""),
     "not UTF-8": (b"\xff\xfe{}", ""),
     "NaN": (json.dumps({"version": 1, "scene": SCENE}).replace('"x": 2.0', '"x": NaN').encode(), ""),
-    "overflowing number": (json.dumps({"version": 1, "scene": SCENE}).replace('"x": 2.0', '"x": 1e999').encode(),
-                           "scene.goal.x"),
-    "wrong type": (json.dumps({"version": 1, "scene": {**SCENE, "obstacles": [{"type": "circle_hole", "x": 1,
-                                                                              "y": 0, "radius": "big"}]}}).encode(),
-                   "scene.obstacles[0].radius"),
+    "overflowing number": (
+        json.dumps({"version": 1, "scene": SCENE}).replace('"x": 2.0', '"x": 1e999').encode(),
+        "scene.goal.x",
+    ),
+    "wrong type": (
+        json.dumps(
+            {"version": 1, "scene": {**SCENE, "obstacles": [{"type": "circle_hole", "x": 1, "y": 0, "radius": "big"}]}}
+        ).encode(),
+        "scene.obstacles[0].radius",
+    ),
     "missing scene": (json.dumps({"version": 1}).encode(), "scene"),
     "unknown version": (json.dumps({"version": 7, "scene": SCENE}).encode(), "version"),
-    "huge obstacle array": (json.dumps({"version": 1, "scene": {**SCENE, "obstacles": [
-        {"type": "circle_hole", "x": 5.0 + i, "y": 0.0, "radius": 0.1} for i in range(1000)]}}).encode(),
-        "scene.obstacles"),
-    "huge committed array": (json.dumps({"version": 1, "scene": SCENE, "committed": [
-        {"side": "left", "x": 0.0, "y": 0.1, "theta": 0.0}] * 500}).encode(), "committed"),
+    "huge obstacle array": (
+        json.dumps(
+            {
+                "version": 1,
+                "scene": {
+                    **SCENE,
+                    "obstacles": [{"type": "circle_hole", "x": 5.0 + i, "y": 0.0, "radius": 0.1} for i in range(1000)],
+                },
+            }
+        ).encode(),
+        "scene.obstacles",
+    ),
+    "huge committed array": (
+        json.dumps(
+            {"version": 1, "scene": SCENE, "committed": [{"side": "left", "x": 0.0, "y": 0.1, "theta": 0.0}] * 500}
+        ).encode(),
+        "committed",
+    ),
     "oversized payload": (json.dumps({"version": 1, "scene": SCENE, "pad": "x" * 400_000}).encode(), ""),
-    "bad committed step": (json.dumps({"version": 1, "scene": SCENE, "committed": [
-        {"side": "middle", "x": 0.0, "y": 0.1, "theta": 0.0}]}).encode(), "committed[0].side"),
-    "hand goal with a bad side": (json.dumps({"version": 1, "scene": {**SCENE, "goal": {
-        "hand": [1.0, 0.0, 0.8], "side": "middle"}}}).encode(), "scene.goal.side"),
+    "bad committed step": (
+        json.dumps(
+            {"version": 1, "scene": SCENE, "committed": [{"side": "middle", "x": 0.0, "y": 0.1, "theta": 0.0}]}
+        ).encode(),
+        "committed[0].side",
+    ),
+    "hand goal with a bad side": (
+        json.dumps({"version": 1, "scene": {**SCENE, "goal": {"hand": [1.0, 0.0, 0.8], "side": "middle"}}}).encode(),
+        "scene.goal.side",
+    ),
 }
 
 
 @pytest.mark.parametrize("case", list(BAD_PAYLOADS))
-def test_bad_request_gets_invalid_request_then_service_still_plans(case: str, raw: zenoh.Session,
-                                                                   alpha: PlannerClient) -> None:
+def test_bad_request_gets_invalid_request_then_service_still_plans(
+    case: str, raw: zenoh.Session, alpha: PlannerClient
+) -> None:
     payload, field = BAD_PAYLOADS[case]
     ok, body = raw_query(raw, payload)
     assert not ok
@@ -211,8 +237,9 @@ def test_two_robot_prefixes_are_planned_independently(alpha: PlannerClient, endp
     assert math.hypot(final_stance(pa)[0] - 2.0, final_stance(pa)[1] - 0.3) < 0.02
 
 
-def test_queries_beyond_the_workers_are_answered_overloaded_at_once(raw: zenoh.Session, gate: Gate,
-                                                                    alpha: PlannerClient) -> None:
+def test_queries_beyond_the_workers_are_answered_overloaded_at_once(
+    raw: zenoh.Session, gate: Gate, alpha: PlannerClient
+) -> None:
     key = Keys("alpha").plan
     replies = Replies()
     with gate.closed():
@@ -275,8 +302,9 @@ def test_100_targets_arriving_during_a_solve_coalesce_to_the_newest(alpha: Plann
         assert wait_for(lambda: any(u["seq"] == 3000 for u in got), 30.0)
     finally:
         sub.undeclare()
-    assert [u["seq"] for u in got] == [2100, 2000, 2099, 3000], \
+    assert [u["seq"] for u in got] == [2100, 2000, 2099, 3000], (
         "the solve held at the gate, then only the newest target, and nothing else before the next one"
+    )
     assert got[0]["error"]["code"] == "invalid_request" and got[0]["error"]["field"] == "goal"
     plans = got[1:3]
     assert [u["coalesced"] for u in plans] == [0, 98], "the 98 targets between were skipped, and counted"
@@ -308,8 +336,9 @@ def test_four_clients_at_once_get_every_reply_once_matched_to_its_request() -> N
                 rid = f"load-{k}-{i}"
                 sent.append(rid)
                 try:
-                    seen.append(c.plan(scene_with_goal(2.0 + 0.01 * (i % 5), 0.3), request_id=rid,
-                                       timeout=60.0)["request_id"])
+                    seen.append(
+                        c.plan(scene_with_goal(2.0 + 0.01 * (i % 5), 0.3), request_id=rid, timeout=60.0)["request_id"]
+                    )
                 except ServiceError as e:
                     errors.append((rid, e.code))
         results[k] = {"sent": sent, "seen": seen, "errors": errors}
@@ -332,8 +361,13 @@ def test_four_clients_at_once_get_every_reply_once_matched_to_its_request() -> N
 def start_service(endpoint: str, *extra: str) -> tuple[subprocess.Popen, JsonLog]:
     """``python -m services.planner`` listening on ``endpoint``, and its JSON log (stderr) as it comes."""
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen([sys.executable, "-m", "services.planner", "--listen", endpoint, *extra],
-                            cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "services.planner", "--listen", endpoint, *extra],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     assert proc.stderr is not None
     return proc, JsonLog(proc.stderr)
 
@@ -350,8 +384,9 @@ def stop_process(proc: subprocess.Popen) -> None:
 
 def test_internal_solver_failure_is_reported_and_the_service_keeps_serving() -> None:
     ep = free_endpoint()
-    cfg = ServiceConfig(zenoh=ZenohConfig(mode="peer", listen=(ep,), connect=()),
-                        planner={"max_iter": -1, "solver": "ipopt"})  # IPOPT refuses this option
+    cfg = ServiceConfig(
+        zenoh=ZenohConfig(mode="peer", listen=(ep,), connect=()), planner={"max_iter": -1, "solver": "ipopt"}
+    )  # IPOPT refuses this option
     with PlannerService(cfg), PlannerClient(ZenohConfig(connect=(ep,))) as c:
         for _ in range(2):
             with pytest.raises(ServiceError) as e:
@@ -383,8 +418,9 @@ def test_sigterm_answers_the_query_in_flight_withdraws_the_token_and_exits_0() -
                 assert got is not None and got[0], f"the query in flight is answered with its plan: {got}"
                 assert got[1]["request_id"] == "in-flight" and got[1]["stats"]["verified"]
                 order = replies.order()
-                assert order.index(f"probe-{n}") < order.index("in-flight"), \
+                assert order.index(f"probe-{n}") < order.index("in-flight"), (
                     "the plan was answered after the service had begun to drain: it was in flight at the signal"
+                )
                 assert wait_for(lambda: False in tokens, 10.0), "token withdrawn at shutdown"
         finally:
             session.close()
@@ -402,7 +438,8 @@ def test_sigterm_answers_the_query_in_flight_withdraws_the_token_and_exits_0() -
 
 
 def test_sigkill_during_a_stream_is_noticed_from_the_closed_link_and_clients_recover_after_restart(
-        tmp_path: Path) -> None:
+    tmp_path: Path,
+) -> None:
     ep = free_endpoint()
     scene_file = tmp_path / "scene.json"
     scene_file.write_text(json.dumps(SCENE))
@@ -447,8 +484,10 @@ def test_config_file_and_flags(tmp_path: Path) -> None:
     from services.config import ConfigError, apply_overrides, read_config_file, service_config_from_dict
 
     f = tmp_path / "planner.toml"
-    f.write_text('[zenoh]\nmode = "peer"\nlisten = ["tcp/127.0.0.1:7999"]\n'
-                 '[service]\nrobots = ["a", "b"]\nworkers = 3\n[planner]\nsolver = "ipopt"\n')
+    f.write_text(
+        '[zenoh]\nmode = "peer"\nlisten = ["tcp/127.0.0.1:7999"]\n'
+        '[service]\nrobots = ["a", "b"]\nworkers = 3\n[planner]\nsolver = "ipopt"\n'
+    )
     cfg = service_config_from_dict(read_config_file(f))
     assert cfg.robots == ("a", "b") and cfg.workers == 3 and cfg.zenoh.listen == ("tcp/127.0.0.1:7999",)
     assert not cfg.zenoh.multicast_scouting
@@ -459,8 +498,10 @@ def test_config_file_and_flags(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="robot name"):
         service_config_from_dict({"service": {"robots": ["a/b"]}})
     j = tmp_path / "planner.json5"
-    j.write_text('// JSON5: comments, unquoted keys, trailing commas\n'
-                 '{service: {robots: ["c"], workers: 1, worker_processes: true,}, zenoh: {listen: []},}\n')
+    j.write_text(
+        "// JSON5: comments, unquoted keys, trailing commas\n"
+        '{service: {robots: ["c"], workers: 1, worker_processes: true,}, zenoh: {listen: []},}\n'
+    )
     cfg = service_config_from_dict(read_config_file(j))
     assert cfg.robots == ("c",) and cfg.workers == 1 and cfg.worker_processes and cfg.zenoh.listen == ()
     bad = tmp_path / "bad.json5"
@@ -483,8 +524,11 @@ def test_messages_the_client_sends_match_their_schemas() -> None:
 
     step = {"side": "left", "x": 0.2, "y": 0.1, "theta": 0.0}
     validator("plan-request").validate(PlanRequest(scene=SCENE, committed=(step,), request_id="r").to_json())
-    validator("target").validate(TargetUpdate(seq=3, stamp=1.5, goal={"x": 1.0, "y": 0.0, "theta": 0.0},
-                                              scene=SCENE, obstacles=tuple(SCENE["obstacles"])).to_json())
+    validator("target").validate(
+        TargetUpdate(
+            seq=3, stamp=1.5, goal={"x": 1.0, "y": 0.0, "theta": 0.0}, scene=SCENE, obstacles=tuple(SCENE["obstacles"])
+        ).to_json()
+    )
 
 
 # ---------------------------------------------------------------- worker processes
@@ -493,20 +537,25 @@ def test_messages_the_client_sends_match_their_schemas() -> None:
 @pytest.fixture(scope="module")
 def process_service():
     ep = free_endpoint()
-    cfg = ServiceConfig(zenoh=ZenohConfig(mode="peer", listen=(ep,), connect=()), workers=2, worker_processes=True,
-                        log_level="WARNING")
+    cfg = ServiceConfig(
+        zenoh=ZenohConfig(mode="peer", listen=(ep,), connect=()), workers=2, worker_processes=True, log_level="WARNING"
+    )
     with PlannerService(cfg) as svc:
         yield svc, ep
 
 
 def test_worker_processes_serve_clients_in_separate_processes_and_keep_warm_starts(process_service) -> None:
     _, ep = process_service
-    with PlannerClient(ZenohConfig(connect=(ep,)), client_id="proc-a") as a, \
-            PlannerClient(ZenohConfig(connect=(ep,)), client_id="proc-b") as b:
+    with (
+        PlannerClient(ZenohConfig(connect=(ep,)), client_id="proc-a") as a,
+        PlannerClient(ZenohConfig(connect=(ep,)), client_id="proc-b") as b,
+    ):
         assert a.wait_ready(10.0) and b.wait_ready(10.0)
         plans: dict[str, dict] = {}
-        threads = [threading.Thread(target=lambda c=c, k=k: plans.__setitem__(k, c.plan(SCENE, timeout=60.0)))
-                   for k, c in (("a", a), ("b", b))]
+        threads = [
+            threading.Thread(target=lambda c=c, k=k: plans.__setitem__(k, c.plan(SCENE, timeout=60.0)))
+            for k, c in (("a", a), ("b", b))
+        ]
         for t in threads:
             t.start()
         for t in threads:
@@ -524,8 +573,9 @@ def one_worker_process():
     """A service with one worker process; yields its endpoint and the process id of the worker."""
     ep = free_endpoint()
     before = {p.pid for p in multiprocessing.active_children()}
-    cfg = ServiceConfig(zenoh=ZenohConfig(mode="peer", listen=(ep,), connect=()), workers=1, worker_processes=True,
-                        log_level="WARNING")
+    cfg = ServiceConfig(
+        zenoh=ZenohConfig(mode="peer", listen=(ep,), connect=()), workers=1, worker_processes=True, log_level="WARNING"
+    )
     with PlannerService(cfg):
         workers = {p.pid for p in multiprocessing.active_children()} - before
         assert len(workers) == 1
@@ -541,8 +591,9 @@ def test_a_worker_process_killed_while_solving_is_answered_internal_and_restarte
             assert c.wait_ready(10.0)
             # The worker's first plan builds its NLPs (seconds); the probe after it is refused
             # "busy" while the only worker holds it.
-            replies.query(session, Keys(None).plan, "victim", plan_request(SCENE, "victim", "proc-victim"),
-                          timeout=120.0)
+            replies.query(
+                session, Keys(None).plan, "victim", plan_request(SCENE, "victim", "proc-victim"), timeout=120.0
+            )
             assert probe(session, replies, "probe") == "busy", "the request is with the worker process"
             os.kill(victim, signal.SIGKILL)
             got = replies.wait("victim", 120.0)
@@ -583,8 +634,9 @@ def test_hand_goal_is_planned_whole_body_by_query_and_by_stream(alpha: PlannerCl
     assert math.dist(update["plan"]["hand"], moved) <= 0.005
 
 
-def test_a_second_client_plans_its_first_hand_goal_on_the_nlps_already_built(first_hand_plan: dict,
-                                                                               endpoint: str) -> None:
+def test_a_second_client_plans_its_first_hand_goal_on_the_nlps_already_built(
+    first_hand_plan: dict, endpoint: str
+) -> None:
     # The service's first hand goal built the whole-body NLP's block libraries, or loaded them compiled from
     # the disk cache (built 0): either way they are in the service's solver cache now.
     assert first_hand_plan["stats"]["verified"]

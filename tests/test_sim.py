@@ -25,13 +25,22 @@ from stepopt.walking import Stance
 START = {"left": {"x": 0.0, "y": 0.095, "theta": 0.0}, "right": {"x": 0.0, "y": -0.095, "theta": 0.0}}
 pytestmark = pytest.mark.sim
 
-SUMMARY_FIELDS = ("fell", "steps_executed", "landing_error_max_m", "zmp_in_support_ratio", "grasp_error_m",
-                  "sim_time_s", "wall_time_s", "real_time_factor")
+SUMMARY_FIELDS = (
+    "fell",
+    "steps_executed",
+    "landing_error_max_m",
+    "zmp_in_support_ratio",
+    "grasp_error_m",
+    "sim_time_s",
+    "wall_time_s",
+    "real_time_factor",
+)
 
 
 def scene_of(obstacles: list[dict], goal: dict | None = None) -> Scene:
-    return parse_scene({"version": 1, "start": START, "goal": goal or {"x": 0.8, "y": 0.0, "theta": 0.0},
-                        "obstacles": obstacles})
+    return parse_scene(
+        {"version": 1, "start": START, "goal": goal or {"x": 0.8, "y": 0.0, "theta": 0.0}, "obstacles": obstacles}
+    )
 
 
 @pytest.fixture(scope="module")
@@ -41,10 +50,14 @@ def robot() -> Robot:
 
 @pytest.fixture()
 def holes_world(robot: Robot) -> Iterator[World]:
-    scene = scene_of([{"type": "circle_hole", "x": 0.7, "y": 0.0, "radius": 0.15},
-                      {"type": "polygon_hole", "vertices": [[1.2, -0.4], [1.5, -0.3], [1.4, 0.0]]},
-                      {"type": "bar", "x0": 2.0, "y0": -0.5, "x1": 2.0, "y1": 0.5, "radius": 0.03}],
-                     goal={"x": 2.5, "y": 0.0, "theta": 0.0})
+    scene = scene_of(
+        [
+            {"type": "circle_hole", "x": 0.7, "y": 0.0, "radius": 0.15},
+            {"type": "polygon_hole", "vertices": [[1.2, -0.4], [1.5, -0.3], [1.4, 0.0]]},
+            {"type": "bar", "x0": 2.0, "y0": -0.5, "x1": 2.0, "y1": 0.5, "radius": 0.03},
+        ],
+        goal={"x": 2.5, "y": 0.0, "theta": 0.0},
+    )
     with build_world(scene, robot) as world:
         yield world
 
@@ -84,8 +97,12 @@ def test_holes_are_pits_and_the_floor_is_flat_elsewhere(holes_world: World) -> N
 
 def test_an_object_over_a_hole_falls_in(holes_world: World) -> None:
     c = holes_world.client
-    box = pb.createMultiBody(1.0, pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[0.05] * 3, physicsClientId=c),
-                             basePosition=[0.7, 0.0, 0.1], physicsClientId=c)
+    box = pb.createMultiBody(
+        1.0,
+        pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[0.05] * 3, physicsClientId=c),
+        basePosition=[0.7, 0.0, 0.1],
+        physicsClientId=c,
+    )
     holes_world.step(1000)
     assert pb.getBasePositionAndOrientation(box, physicsClientId=c)[0][2] < -0.4
 
@@ -118,8 +135,10 @@ def test_zmp_inside_polygon_geometry() -> None:
 
 
 def test_events_move_obstacles_in_the_scene_and_the_world(holes_world: World) -> None:
-    events = parse_events([{"t": 2.0, "move": {"obstacle": 2, "dx": 0.15}},
-                           {"t": 1.0, "goal": {"x": 3.0, "y": 0.5, "theta": 0.0}}], holes_world.scene)
+    events = parse_events(
+        [{"t": 2.0, "move": {"obstacle": 2, "dx": 0.15}}, {"t": 1.0, "goal": {"x": 3.0, "y": 0.5, "theta": 0.0}}],
+        holes_world.scene,
+    )
     script = EventScript(events)
     assert script.due(0.5) == []
     (goal,) = script.due(1.0)
@@ -138,8 +157,12 @@ def test_events_move_obstacles_in_the_scene_and_the_world(holes_world: World) ->
 
 def test_steps_over_a_bar_get_a_high_arc() -> None:
     scene = scene_of([{"type": "bar", "x0": 0.4, "y0": -1.0, "x1": 0.4, "y1": 1.0, "radius": 0.03}])
-    steps = [Footstep("right", 0.2, -0.095), Footstep("left", 0.7, 0.095), Footstep("right", 0.7, -0.095),
-             Footstep("left", 1.0, 0.095)]
+    steps = [
+        Footstep("right", 0.2, -0.095),
+        Footstep("left", 0.7, 0.095),
+        Footstep("right", 0.7, -0.095),
+        Footstep("left", 1.0, 0.095),
+    ]
     arcs = assign_arcs(Stance.of(scene.left, scene.right), steps, scene)
     assert arcs[0] is None and arcs[3] is None
     assert arcs[1] is not None and arcs[2] is not None and arcs[1].clearance > 0.06
@@ -176,8 +199,20 @@ def test_simulate_inprocess_writes_the_summary(tmp_path: Path, capsys: pytest.Ca
     events = tmp_path / "events.json"
     events.write_text(json.dumps([{"t": 0.5, "goal": {"x": 0.6, "y": 0.0, "theta": 0.0}}]))
     out = tmp_path / "summary.json"
-    code = simulate_main([str(scene), "--inprocess", "--script", str(events), "--json", str(out), "--max-time", "1.5",
-                          "--format", "json"])
+    code = simulate_main(
+        [
+            str(scene),
+            "--inprocess",
+            "--script",
+            str(events),
+            "--json",
+            str(out),
+            "--max-time",
+            "1.5",
+            "--format",
+            "json",
+        ]
+    )
     assert code == 0
     d = json.loads(out.read_text())
     assert all(k in d for k in SUMMARY_FIELDS)
@@ -196,8 +231,10 @@ def test_stabilizer_moves_the_com_reference_against_a_forward_dcm_error() -> Non
     from stepopt.control.stabilizer import Stabilizer, StabilizerParams
     from stepopt.walking import PatternGenerator
 
-    pg = PatternGenerator(Stance(Footstep("left", 0.0, 0.095), Footstep("right", 0.0, -0.095)),
-                          [Footstep("right", 0.2, -0.095), Footstep("left", 0.2, 0.095)])
+    pg = PatternGenerator(
+        Stance(Footstep("left", 0.0, 0.095), Footstep("right", 0.0, -0.095)),
+        [Footstep("right", 0.2, -0.095), Footstep("left", 0.2, 0.095)],
+    )
     stab = Stabilizer(StabilizerParams(), com_height=0.81, dt=0.005)
     support = support_polygon(np.array([[0.12, 0.165], [-0.12, 0.165], [-0.12, -0.165], [0.12, -0.165]]))
     sample = pg.sample()
@@ -217,8 +254,12 @@ def test_walk_among_holes_with_the_stabilizer_does_not_fall(robot: Robot) -> Non
     from stepopt.sim.runner import SimConfig
 
     root = Path(__file__).resolve().parents[1]
-    s = Simulation(load_scene(root / "models/scenes/sim_holes.json"), InProcessPlanner(), robot=robot,
-                   config=SimConfig(max_time=7.0)).run()
+    s = Simulation(
+        load_scene(root / "models/scenes/sim_holes.json"),
+        InProcessPlanner(),
+        robot=robot,
+        config=SimConfig(max_time=7.0),
+    ).run()
     assert not s.fell, s.fall_reason
     assert s.steps_executed >= 6
     assert s.landing_error_max_m < 0.03

@@ -43,8 +43,7 @@ def planner() -> GoalPlanner:
 
 
 def ground_scene(x: float = 0.9, y: float = -0.25) -> Scene:
-    return parse_scene({"version": 1, "start": START, "goal": {"hand": [x, y, 0.05], "side": "right"},
-                        "obstacles": []})
+    return parse_scene({"version": 1, "start": START, "goal": {"hand": [x, y, 0.05], "side": "right"}, "obstacles": []})
 
 
 def _gripper(robot: Robot, q: np.ndarray) -> pin.SE3:
@@ -113,9 +112,16 @@ def test_a_reach_given_up_returns_continuously_to_the_walk(robot: Robot) -> None
     """CoM blend and posture reference are continuous when the reach is given up, and back to the walk after."""
     q = robot.q0.copy()
     q[7:] += 0.2  # some other final posture
-    plan = Plan.from_json({"footsteps": [], "posture": dict(zip(robot.joint_names, q[7:].tolist())),
-                           "base": q[:7].tolist(), "hand": [0.0, 0.0, 0.0], "target": [0.0, 0.0, 0.0],
-                           "com": [0.0, 0.0, 0.0]})
+    plan = Plan.from_json(
+        {
+            "footsteps": [],
+            "posture": dict(zip(robot.joint_names, q[7:].tolist())),
+            "base": q[:7].tolist(),
+            "hand": [0.0, 0.0, 0.0],
+            "target": [0.0, 0.0, 0.0],
+            "com": [0.0, 0.0, 0.0],
+        }
+    )
     planned = PlannedPosture.from_plan(robot, plan, "right")
     scene = ground_scene()
     pg = PatternGenerator(Stance.of(scene.left, scene.right), [])
@@ -137,8 +143,9 @@ def test_a_reach_given_up_returns_continuously_to_the_walk(robot: Robot) -> None
     assert not release.done(sample.t)
     later = replace(sample, t=sample.t + 0.5)
     assert release.done(later.t)
-    assert np.allclose(release.blend(later).com, later.com) and np.allclose(release.posture_reference(later.t),
-                                                                            robot.q0_joints)
+    assert np.allclose(release.blend(later).com, later.com) and np.allclose(
+        release.posture_reference(later.t), robot.q0_joints
+    )
 
 
 def test_grasp_params_and_plan_errors_name_the_problem(robot: Robot) -> None:
@@ -168,9 +175,14 @@ def test_tall_boxes_get_a_walking_keep_out_for_the_footprints_only() -> None:
 @pytest.mark.slow
 def test_a_ball_far_in_on_a_table_is_planned_without_the_walking_clearance() -> None:
     """0.6 m in from the edge it is out of reach from 0.35 m off the table: the plan (and its replan) goes closer."""
-    scene = parse_scene({"version": 1, "start": START, "goal": {"hand": [2.15, -0.15, 0.8], "side": "right"},
-                         "obstacles": [{"type": "box", "x": 2.15, "y": 0.0, "z": 0.375, "sx": 1.2, "sy": 1.2,
-                                        "sz": 0.75}]})
+    scene = parse_scene(
+        {
+            "version": 1,
+            "start": START,
+            "goal": {"hand": [2.15, -0.15, 0.8], "side": "right"},
+            "obstacles": [{"type": "box", "x": 2.15, "y": 0.0, "z": 0.375, "sx": 1.2, "sy": 1.2, "sz": 0.75}],
+        }
+    )
     planner = GoalPlanner()
     plan = planner.plan(scene)
     assert planner.clearance_dropped == 1
@@ -200,9 +212,14 @@ def test_a_hand_below_a_raised_way_point_rises_first(robot: Robot) -> None:
 
 
 def test_a_ball_put_on_a_table_edge_falls_and_rests_on_the_floor_before_the_first_plan(robot: Robot) -> None:
-    scene = parse_scene({"version": 1, "start": START, "goal": {"hand": [-1.5, 0.1, 0.78], "side": "right"},
-                         "obstacles": [{"type": "box", "x": -1.8, "y": 0.0, "z": 0.375, "sx": 0.6, "sy": 1.0,
-                                        "sz": 0.75}]})
+    scene = parse_scene(
+        {
+            "version": 1,
+            "start": START,
+            "goal": {"hand": [-1.5, 0.1, 0.78], "side": "right"},
+            "obstacles": [{"type": "box", "x": -1.8, "y": 0.0, "z": 0.375, "sx": 0.6, "sy": 1.0, "sz": 0.75}],
+        }
+    )
     with build_world(scene, robot) as world:
         ball = world.ball_position()
         assert world.ball_speed() < 0.01
@@ -249,8 +266,9 @@ def test_grasp_on_the_ground_meets_the_done_criteria_and_the_error_is_measured()
     def spy(sim: Simulation, m: Observation) -> None:  # read PyBullet directly, apart from the summary code
         w = sim.world
         link = w.link_index[sim.robot.config.right_gripper]
-        last["hand"] = np.array(pb.getLinkState(w.body, link, computeForwardKinematics=True,
-                                                physicsClientId=w.client)[4])
+        last["hand"] = np.array(
+            pb.getLinkState(w.body, link, computeForwardKinematics=True, physicsClientId=w.client)[4]
+        )
         last["ball"] = np.array(pb.getBasePositionAndOrientation(w.ball_body, physicsClientId=w.client)[0])
 
     config = SimConfig()

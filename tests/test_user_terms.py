@@ -33,8 +33,9 @@ def final_heading_off(plan: Plan, scene: Scene, point: np.ndarray) -> float:
 
 
 # Facing a point replaces the goal's heading: its weight is zero and its tolerance opened.
-FACING = dataclasses.replace(CONFIG, goal_tolerance_theta=math.pi,
-                             weights=dataclasses.replace(CONFIG.weights, goal_theta=0.0))
+FACING = dataclasses.replace(
+    CONFIG, goal_tolerance_theta=math.pi, weights=dataclasses.replace(CONFIG.weights, goal_theta=0.0)
+)
 
 
 def test_the_final_stance_faces_the_point(straight: Scene) -> None:

@@ -24,8 +24,12 @@ from stepopt.planner.verify import verify_plan as _verify_plan
 from stepopt.scene import Scene, parse_scene
 
 CONFIG = PlannerConfig()
-WALK = [Footstep("left", 0.2, 0.095), Footstep("right", 0.4, -0.095),
-        Footstep("left", 0.6, 0.095), Footstep("right", 0.6, -0.095)]
+WALK = [
+    Footstep("left", 0.2, 0.095),
+    Footstep("right", 0.4, -0.095),
+    Footstep("left", 0.6, 0.095),
+    Footstep("right", 0.6, -0.095),
+]
 """Three strides of 0.2 m and a closing step: accepted in an empty scene."""
 
 
@@ -38,30 +42,41 @@ def planner_violations(steps: list[Footstep], scene: Scene, config: PlannerConfi
     if req.crossed:  # a bar across the way: the formulation needs each step's side of it (not compared here)
         return None
     seed = np.array([[st.x, st.y, st.theta] for st in steps], dtype=float).reshape(-1, 3)
-    f = formulation(req, config, config.capacity.for_steps(len(steps)), len(steps), seed,
-                    unwrap_goal(req.goal, float(req.stance[2])))
+    f = formulation(
+        req,
+        config,
+        config.capacity.for_steps(len(steps)),
+        len(steps),
+        seed,
+        unwrap_goal(req.goal, float(req.stance[2])),
+    )
     return [v for t in default_terms(config) for v in t.verify(f, steps)]
 
 
-def verify_plan(steps: list[Footstep], scene: Scene, config: PlannerConfig,
-                crossing_steps: set[int] | None = None) -> Verification:
+def verify_plan(
+    steps: list[Footstep], scene: Scene, config: PlannerConfig, crossing_steps: set[int] | None = None
+) -> Verification:
     """:func:`stepopt.planner.verify.verify_plan`, checked to agree with the planner's term checks
     (:func:`planner_violations`) on every plan of this file without a bar stride: a rule broken in
     either fails these tests."""
     ver = _verify_plan(steps, scene, config, crossing_steps or set())
     if not crossing_steps and steps and tuple(st.side for st in steps) == sides_of(steps[0].side, len(steps)):
         mine = planner_violations(steps, scene, config)
-        assert mine is None or bool(mine) != ver.ok, \
+        assert mine is None or bool(mine) != ver.ok, (
             f"verify_plan ok={ver.ok} but the planner's terms say {mine or 'nothing'}"
+        )
     return ver
 
 
 def scene(*obstacles: dict[str, Any], goal: tuple[float, float, float] = (0.6, 0.0, 0.0)) -> Scene:
-    return parse_scene({"version": 1,
-                        "start": {"left": {"x": 0.0, "y": 0.095, "theta": 0.0},
-                                  "right": {"x": 0.0, "y": -0.095, "theta": 0.0}},
-                        "goal": {"x": goal[0], "y": goal[1], "theta": goal[2]},
-                        "obstacles": list(obstacles)})
+    return parse_scene(
+        {
+            "version": 1,
+            "start": {"left": {"x": 0.0, "y": 0.095, "theta": 0.0}, "right": {"x": 0.0, "y": -0.095, "theta": 0.0}},
+            "goal": {"x": goal[0], "y": goal[1], "theta": goal[2]},
+            "obstacles": list(obstacles),
+        }
+    )
 
 
 def replace_step(steps: list[Footstep], i: int, x: float, y: float, theta: float = 0.0) -> list[Footstep]:
@@ -97,8 +112,12 @@ def test_consecutive_footprints_that_overlap_are_refused() -> None:
     narrow = PlannerConfig(bounds=StepBounds(width_min=0.10))
 
     def walk(width: float) -> list[Footstep]:  # the second step lands `width` beside the first
-        return [Footstep("left", 0.2, 0.095), Footstep("right", 0.4, 0.095 - width),
-                Footstep("left", 0.6, 0.095 - width + 0.19), Footstep("right", 0.6, 0.095 - width)]
+        return [
+            Footstep("left", 0.2, 0.095),
+            Footstep("right", 0.4, 0.095 - width),
+            Footstep("left", 0.6, 0.095 - width + 0.19),
+            Footstep("right", 0.6, 0.095 - width),
+        ]
 
     ver = verify_plan(walk(0.12), scene(), narrow)
     assert_refused_for(ver, "footprints 0 and 1", "0.0000 m apart")
@@ -107,8 +126,12 @@ def test_consecutive_footprints_that_overlap_are_refused() -> None:
 
 
 def test_footprints_closer_than_the_feet_margin_are_refused() -> None:
-    steps = [Footstep("left", 0.2, 0.095), Footstep("right", 0.4, -0.065),  # 0.16 m apart: a 0.02 m gap
-             Footstep("left", 0.6, 0.125), Footstep("right", 0.6, -0.065)]
+    steps = [
+        Footstep("left", 0.2, 0.095),
+        Footstep("right", 0.4, -0.065),  # 0.16 m apart: a 0.02 m gap
+        Footstep("left", 0.6, 0.125),
+        Footstep("right", 0.6, -0.065),
+    ]
     assert verify_plan(steps, scene(), CONFIG).ok  # default margin 0.01 m
     ver = verify_plan(steps, scene(), PlannerConfig(margins=Margins(feet=0.03)))
     assert_refused_for(ver, "footprints 0 and 1", "0.0200 m apart (< 0.03 m)")
@@ -127,8 +150,7 @@ def test_a_foot_landing_on_an_earlier_footprint_is_refused_when_every_pair_is_ch
 
 HOLES_UNDER_A_STEP: dict[str, tuple[dict[str, Any], int]] = {
     "circle_hole": ({"type": "circle_hole", "x": 0.4, "y": -0.095, "radius": 0.05}, 1),
-    "polygon_hole": ({"type": "polygon_hole", "vertices": [[0.55, 0.05], [0.65, 0.05], [0.65, 0.14], [0.55, 0.14]]},
-                     2),
+    "polygon_hole": ({"type": "polygon_hole", "vertices": [[0.55, 0.05], [0.65, 0.05], [0.65, 0.14], [0.55, 0.14]]}, 2),
     "box": ({"type": "box", "x": 0.6, "y": -0.095, "z": 0.4, "sx": 0.1, "sy": 0.1, "sz": 0.8}, 3),
     "bar": ({"type": "bar", "x0": 0.2, "y0": 0.3, "x1": 0.2, "y1": -0.3, "radius": 0.02}, 0),
 }
@@ -183,14 +205,17 @@ def test_a_right_foot_landing_left_of_the_support_is_refused() -> None:
     steps = replace_step(WALK, 1, 0.4, 0.3)  # crossing the legs: dy = +0.205 m for a right step
     ver = verify_plan(steps, scene(), CONFIG)
     assert not ver.ok
-    assert any(v.startswith("step 1: relative step") and "outside bounds" in v for v in ver.violations), \
-        ver.violations
+    assert any(v.startswith("step 1: relative step") and "outside bounds" in v for v in ver.violations), ver.violations
 
 
 def test_a_step_long_and_wide_at_once_is_refused_by_the_coupled_reach() -> None:
     # Step 1: dx = 0.2 m (≤ 0.25) and |dy| = 0.27 m (≤ 0.30), each within its bound, not both at once.
-    steps = [Footstep("left", 0.2, 0.095), Footstep("right", 0.4, -0.175),
-             Footstep("left", 0.6, 0.015), Footstep("right", 0.6, -0.175)]
+    steps = [
+        Footstep("left", 0.2, 0.095),
+        Footstep("right", 0.4, -0.175),
+        Footstep("left", 0.6, 0.015),
+        Footstep("right", 0.6, -0.175),
+    ]
     ver = verify_plan(steps, scene(), CONFIG)
     assert_refused_for(ver, "step 1", "too long and too wide at once (coupled reach 1.527 > 1)")
     assert verify_plan(steps, scene(), PlannerConfig(bounds=StepBounds(coupled=False))).ok
@@ -226,14 +251,18 @@ def test_goal_error_is_zero_on_the_goal_stance() -> None:
     assert goal_error(WALK, scene(goal=(0.6, 0.0, 0.0))) == pytest.approx((0.0, 0.0), abs=1e-12)
 
 
-@pytest.mark.parametrize(("goal", "expected"), [
-    ((0.7, 0.0, 0.0), (0.1, 0.0)),
-    ((0.6, 0.03, 0.04), (0.03, 0.04)),
-    ((0.6, -0.04, 2 * math.pi - 0.05), (0.04, 0.05)),  # heading error wrapped to [-π, π]
-    ((3.6, 4.0, 0.0), (5.0, 0.0)),
-])
-def test_a_missed_goal_is_reported_with_its_distance_and_heading_error(goal: tuple[float, float, float],
-                                                                       expected: tuple[float, float]) -> None:
+@pytest.mark.parametrize(
+    ("goal", "expected"),
+    [
+        ((0.7, 0.0, 0.0), (0.1, 0.0)),
+        ((0.6, 0.03, 0.04), (0.03, 0.04)),
+        ((0.6, -0.04, 2 * math.pi - 0.05), (0.04, 0.05)),  # heading error wrapped to [-π, π]
+        ((3.6, 4.0, 0.0), (5.0, 0.0)),
+    ],
+)
+def test_a_missed_goal_is_reported_with_its_distance_and_heading_error(
+    goal: tuple[float, float, float], expected: tuple[float, float]
+) -> None:
     assert goal_error(WALK, scene(goal=goal)) == pytest.approx(expected, abs=1e-12)
 
 

@@ -37,8 +37,12 @@ def _step(d: dict) -> Footstep:
 
 def arcs_of(steps: list[dict]) -> list[SwingArc | None]:
     """The swing arcs that plan dicts ask for with ``step_height`` [m] and ``clearance`` [m]."""
-    return [SwingArc(height=d["step_height"], clearance=d.get("clearance", 0.0)) if "step_height" in d else None
-            for d in steps]
+    return [
+        SwingArc(height=d["step_height"], clearance=d.get("clearance", 0.0)) if "step_height" in d else None
+        for d in steps
+    ]
+
+
 SOLE = FootSize(0.24, 0.14)
 PARAMS = GaitParams()
 
@@ -48,8 +52,9 @@ def footprints_from_centres(centres: list[tuple[str, float, float, float]]) -> l
     out = []
     for side, x, y, th in centres:
         s = 1.0 if side == "left" else -1.0
-        out.append({"side": side, "x": x - s * HALF_WIDTH * math.sin(th),
-                    "y": y + s * HALF_WIDTH * math.cos(th), "theta": th})
+        out.append(
+            {"side": side, "x": x - s * HALF_WIDTH * math.sin(th), "y": y + s * HALF_WIDTH * math.cos(th), "theta": th}
+        )
     return out
 
 
@@ -100,8 +105,7 @@ def support_hull(traj: WalkTrajectory, k: int) -> ConvexHull:
     """Convex hull of the soles on the ground at sample k."""
     feet = {"left": traj.left[k], "right": traj.right[k]}
     phase = traj.phase[k]
-    on_ground = [s for s in feet if phase == PHASE_CODES[SupportPhase.DOUBLE]
-                 or phase == PHASE_CODES[SupportPhase(s)]]
+    on_ground = [s for s in feet if phase == PHASE_CODES[SupportPhase.DOUBLE] or phase == PHASE_CODES[SupportPhase(s)]]
     pts = np.vstack([SOLE.corners(np.array([feet[s][0], feet[s][1], feet[s][3]])) for s in on_ground])
     return ConvexHull(pts)
 
@@ -181,8 +185,11 @@ def test_high_arc_reaches_its_height_and_holds_clearance_while_moving():
     assert left[:, 2].max() == pytest.approx(0.25, abs=1e-4)
     assert moving.sum() > 10
     assert left[moving, 2].min() >= 0.2 - 1e-9
-    np.testing.assert_allclose(traj.left[-1, :3], [steps[-1]["x"] if steps[-1]["side"] == "left" else steps[-2]["x"],
-                                                   HALF_WIDTH, 0.0], atol=1e-12)
+    np.testing.assert_allclose(
+        traj.left[-1, :3],
+        [steps[-1]["x"] if steps[-1]["side"] == "left" else steps[-2]["x"], HALF_WIDTH, 0.0],
+        atol=1e-12,
+    )
 
 
 def test_support_phase_and_step_index_follow_the_schedule():
@@ -218,7 +225,7 @@ def test_replacing_future_footprints_keeps_com_continuous(t_change):
     assert pg.footsteps[nc:] == tuple(_step(d) for d in new)
     for attr in ("com", "com_vel"):
         d = increments(samples, attr)
-        around = d[k_change - 2: k_change + 3]
+        around = d[k_change - 2 : k_change + 3]
         rest = np.delete(d, np.arange(k_change - 10, k_change + 10))
         assert around.max() <= 1.05 * rest.max(), attr
     # the new plan is walked: the swing foot lands on the new footprints
@@ -275,7 +282,7 @@ def test_extending_a_finished_walk_starts_again_smoothly():
     samples += run(pg)[1:]
     assert np.linalg.norm(samples[-1].com[:2] - [0.4, 0.0]) < 1e-3
     d = increments(samples, "com_vel")
-    assert d[k_change - 2: k_change + 3].max() <= d.max()
+    assert d[k_change - 2 : k_change + 3].max() <= d.max()
 
 
 def test_gains_are_computed_once_per_parameter_set():
@@ -332,8 +339,16 @@ BAR_ARC = {"step_height": 0.13, "clearance": 0.10}
 
 def crossing_walk() -> list[dict]:
     """Feet together, a 0.38 m stride over a bar with each foot (high arcs), feet together again."""
-    steps = footprints_from_centres([("right", 0.05, 0.0, 0.0), ("left", 0.05, 0.0, 0.0), ("right", 0.25, 0.0, 0.0),
-                                     ("left", 0.45, 0.0, 0.0), ("right", 0.45, 0.0, 0.0), ("left", 0.5, 0.0, 0.0)])
+    steps = footprints_from_centres(
+        [
+            ("right", 0.05, 0.0, 0.0),
+            ("left", 0.05, 0.0, 0.0),
+            ("right", 0.25, 0.0, 0.0),
+            ("left", 0.45, 0.0, 0.0),
+            ("right", 0.45, 0.0, 0.0),
+            ("left", 0.5, 0.0, 0.0),
+        ]
+    )
     # centres 0.05 -> 0.45: the sole centres move 0.40 m; steps 3 (left) and 4 (right) swing over x = 0.3
     steps[2] = {**steps[2], "x": 0.1}
     for i in (3, 4):
@@ -350,11 +365,13 @@ def test_crossing_steps_are_slower_and_ordinary_steps_keep_the_period(crossing):
     pg = PatternGenerator(Stance.from_pose(), crossing_walk(), PARAMS, arcs_of(crossing_walk()))
     sched = pg.schedule
     ss = sched.touch_down - sched.lift_off
-    np.testing.assert_allclose(ss, [PARAMS.single_support] * 3 + [PARAMS.crossing_single_support] * 2
-                               + [PARAMS.single_support])
+    np.testing.assert_allclose(
+        ss, [PARAMS.single_support] * 3 + [PARAMS.crossing_single_support] * 2 + [PARAMS.single_support]
+    )
     ds = sched.lift_off[1:] - sched.touch_down[:-1]
-    np.testing.assert_allclose(ds, [PARAMS.double_support, PARAMS.double_support]
-                               + [PARAMS.crossing_double_support] * 3)
+    np.testing.assert_allclose(
+        ds, [PARAMS.double_support, PARAMS.double_support] + [PARAMS.crossing_double_support] * 3
+    )
     # the swing foot still lands on its footprint, at rest, at the (later) touch-down
     for i in (3, 4):
         f = _step(crossing_walk()[i])
@@ -411,7 +428,9 @@ def test_a_replan_that_adds_a_crossing_keeps_the_com_continuous(ahead):
     samples += run(pg)[1:]
     for attr in ("com", "com_vel"):
         d = increments(samples, attr)
-        assert d[k_change - 2: k_change + 3].max() <= 1.05 * np.delete(d, np.arange(k_change - 10, k_change + 10)).max()
+        assert (
+            d[k_change - 2 : k_change + 3].max() <= 1.05 * np.delete(d, np.arange(k_change - 10, k_change + 10)).max()
+        )
     assert samples[-1].foot(new[i]["side"]).position[2] == 0.0
 
 
@@ -425,6 +444,7 @@ def test_gait_params_refuse_nonsense_crossing_timing():
 
 
 # --- foothold correction --------------------------------------------------------------------
+
 
 def _pose(f) -> np.ndarray:
     return np.array([f.position[0], f.position[1], f.yaw])

@@ -48,8 +48,9 @@ def _check_independently(planner: WholeBodyPlanner, scene: Scene, plan_json: dic
         p = pose_of[side]
         assert np.allclose(M.translation, [p[0], p[1], 0.0], atol=1e-4)
         assert np.allclose(M.rotation[:, 2], [0, 0, 1], atol=1e-4)
-    hull = shapely.convex_hull(shapely.union(footprint_polygon(feet[-1], scene.foot),
-                                             footprint_polygon(feet[-2], scene.foot)))
+    hull = shapely.convex_hull(
+        shapely.union(footprint_polygon(feet[-1], scene.foot), footprint_polygon(feet[-2], scene.foot))
+    )
     assert hull.contains(shapely.Point(com[:2]).buffer(0.019))
     lo, hi = model.lowerPositionLimit[7:], model.upperPositionLimit[7:]
     assert np.all(q[7:] >= lo - 1e-6) and np.all(q[7:] <= hi + 1e-6)
@@ -87,8 +88,9 @@ def test_cascade_lower_level_cannot_degrade_hand() -> None:
     scene = load_scene(SCENES[0].parent / "grasp_table_front.json")
     heavy = WholeBodyWeights(hand=1.0, posture=10.0, step=1.0)
     weighted = WholeBodyPlanner(WholeBodyConfig(weights=heavy, max_extra_steps=0))
-    cascade = WholeBodyPlanner(replace(WholeBodyConfig(weights=heavy, max_extra_steps=0), mode="cascade"),
-                               robot=weighted.robot)
+    cascade = WholeBodyPlanner(
+        replace(WholeBodyConfig(weights=heavy, max_extra_steps=0), mode="cascade"), robot=weighted.robot
+    )
     with pytest.raises(InfeasibleError):
         weighted.plan(scene)  # the posture pulls the gripper more than 5 mm off: refused
     plan = cascade.plan(scene).to_json()
@@ -151,8 +153,7 @@ def test_collision_pairs_skip_adjacent_links(shapes: BodyCollisionModel) -> None
     assert ("chest_0", "r_hand_0") in shapes.pairs_between({"r_hand"}, {"chest"})
 
 
-def test_box_distance_matches_sphere_shape_analytically(planner: WholeBodyPlanner,
-                                                        shapes: BodyCollisionModel) -> None:
+def test_box_distance_matches_sphere_shape_analytically(planner: WholeBodyPlanner, shapes: BodyCollisionModel) -> None:
     """A box 0.1 m in front of the shoulder sphere's centre: distance = 0.1 - radius."""
     q = planner.robot.q0
     model, data = planner.robot.model, planner.robot.model.createData()
@@ -178,7 +179,8 @@ def test_colliding_posture_is_detected(planner: WholeBodyPlanner, shapes: BodyCo
     assert ("l_thigh_0", "r_thigh_0") in contacts
     arm = _posture(planner, r_shoulder_yaw=1.0, r_elbow=-2.2)  # forearm and hand folded into the chest
     assert {("chest_0", "r_forearm_0"), ("chest_0", "r_hand_0")} <= {
-        (p.a, p.b) for p in shapes.report(arm, []).self_contacts()}
+        (p.a, p.b) for p in shapes.report(arm, []).self_contacts()
+    }
     assert shapes.report(planner.robot.q0, []).self_contacts() == []
     shin_box = Box(0.0, 0.0, 0.25, 0.1, 0.6, 0.1)
     touched = {p.a for p in shapes.report(planner.robot.q0, [shin_box]).box_contacts()}
@@ -194,8 +196,15 @@ def test_colliding_posture_is_detected(planner: WholeBodyPlanner, shapes: BodyCo
     gid = planner.robot.frames.right_gripper
     pin.framesForwardKinematics(model, data, crossed)
     target = data.oMf[gid].translation.copy()
-    kw = dict(foot=scene.foot, side_a="left", pose_a=np.array([pl[0], pl[1], 0.0]),
-              pose_b=np.array([pr[0], pr[1], 0.0]), hand_side="right", target=target, boxes=[])
+    kw = dict(
+        foot=scene.foot,
+        side_a="left",
+        pose_a=np.array([pl[0], pl[1], 0.0]),
+        pose_b=np.array([pr[0], pr[1], 0.0]),
+        hand_side="right",
+        target=target,
+        boxes=[],
+    )
     v = verify_posture(planner.robot, planner.config, q_joints=crossed[7:], collision=shapes, **kw)
     assert not v.ok
     assert any("l_thigh_0 and r_thigh_0" in s for s in v.violations)
@@ -207,8 +216,7 @@ def test_bench_reports_table_columns_and_baseline() -> None:
     problem (more iterations than the warm replan), the real-time solver's time split and no build."""
     from stepopt.wholebody.bench import BenchConfig, format_table, run_wholebody_bench
 
-    res = run_wholebody_bench(BenchConfig(tests=1, distances=(0.02,), compile="off", timing_samples=1,
-                                          walk_repeats=1))
+    res = run_wholebody_bench(BenchConfig(tests=1, distances=(0.02,), compile="off", timing_samples=1, walk_repeats=1))
     (row,) = res["rows"]
     assert row["success_rate"] == 1.0 and row["verified_rate"] == 1.0
     assert row["max_hand_error_m"] <= 0.005
@@ -229,7 +237,8 @@ def test_planners_sharing_a_solver_cache_build_each_nlp_once() -> None:
     second = WholeBodyPlanner(solvers=cache).plan(scene)
     assert len(cache) == built
     assert second.stats.verified and len(second.footsteps) == len(first.footsteps)
-    np.testing.assert_allclose([[f.x, f.y, f.theta] for f in second.footsteps],
-                               [[f.x, f.y, f.theta] for f in first.footsteps], atol=1e-9)
+    np.testing.assert_allclose(
+        [[f.x, f.y, f.theta] for f in second.footsteps], [[f.x, f.y, f.theta] for f in first.footsteps], atol=1e-9
+    )
     with pytest.raises(ValueError, match="another WholeBodyConfig"):
         WholeBodyPlanner(replace(WholeBodyConfig(), ipopt_max_iter=7), solvers=cache)

@@ -86,8 +86,9 @@ def test_a_user_body_term_is_solved_and_verified(planner: WholeBodyPlanner, conf
     scene = load_scene(TABLE)
     free = planner.plan(scene)
     assert free.goal_error_xy <= 0.005 and _left_hand_z(planner) > 0.5
-    low = WholeBodyPlanner(config, robot=planner.robot,
-                           body_terms=default_body_terms(config, planner.robot) + [LeftHandBelow(0.45)])
+    low = WholeBodyPlanner(
+        config, robot=planner.robot, body_terms=default_body_terms(config, planner.robot) + [LeftHandBelow(0.45)]
+    )
     plan = low.plan(scene)
     assert plan.stats.verified and plan.goal_error_xy <= 0.005
     assert _left_hand_z(low) <= 0.45 + 1e-6
@@ -97,8 +98,19 @@ def test_a_user_body_term_is_solved_and_verified(planner: WholeBodyPlanner, conf
     lay, x, f = ref.solvers.layout, ref.result.x, ref.formulation
     qj = x[lay.z_slice()][lay.body.slices["qj"]]
     ground = np.vstack([f.support, f.poses_of(x)[: f.n]])
-    v = verify_posture(planner.robot, config, scene.foot, qj, ref.body.reference, ground[f.n - 1], ground[f.n],
-                       ref.body.hand, ref.body.target, [], terms=[LeftHandBelow(0.45)])
+    v = verify_posture(
+        planner.robot,
+        config,
+        scene.foot,
+        qj,
+        ref.body.reference,
+        ground[f.n - 1],
+        ground[f.n],
+        ref.body.hand,
+        ref.body.target,
+        [],
+        terms=[LeftHandBelow(0.45)],
+    )
     assert not v.ok and "left hand" in v.violations[0]
 
 
@@ -136,17 +148,23 @@ def test_the_cascade_is_a_list_of_levels_of_terms(planner: WholeBodyPlanner) -> 
     assert names == ["hard", "inequalities", "hand", "posture"]
     by = {lv.name: lv for lv in levels}
     assert any(isinstance(t, SoleOnFootprint) for t in by["hard"].rows)
-    assert all(type(t).__name__ in ("Chain", "Reach", "FeetSeparation", "ObstacleSeparation") or t.level == 1
-               for t in by["hard"].rows)
+    assert all(
+        type(t).__name__ in ("Chain", "Reach", "FeetSeparation", "ObstacleSeparation") or t.level == 1
+        for t in by["hard"].rows
+    )
     assert any(isinstance(t, ComInSupport) for t in by["inequalities"].rows)
     assert [type(t) for t in by["hand"].costs] == [HandTarget]
     # the CoM term's cost only regularises its auxiliary variable: it sits with the posture
-    assert {type(t).__name__ for t in by["posture"].costs} == {"StepRegularization", ReferencePosture.__name__,
-                                                              ComInSupport.__name__}
+    assert {type(t).__name__ for t in by["posture"].costs} == {
+        "StepRegularization",
+        ReferencePosture.__name__,
+        ComInSupport.__name__,
+    }
 
 
-def test_plan_stats_count_the_nlps_built_during_the_call(config: WholeBodyConfig, tmp_path: Path,
-                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+def test_plan_stats_count_the_nlps_built_during_the_call(
+    config: WholeBodyConfig, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """A fresh cache (an empty disk cache) builds the step and body blocks on the first hand goal; another
     planner on the same cache, and the next replans, build nothing."""
     monkeypatch.setenv("STEPOPT_CACHE", str(tmp_path))
@@ -173,16 +191,18 @@ def test_pruned_shape_distances_equal_the_full_report(planner: WholeBodyPlanner)
         q = robot.q0.copy()
         q[7:] += rng.normal(0.0, 0.5, q.size - 7)
         q[:2] = rng.normal(0.0, 1.0, 2)
-        boxes = [Box(q[0] + rng.uniform(-0.6, 0.6), q[1] + rng.uniform(-0.6, 0.6), 0.5, 0.6, 0.4, 0.8,
-                     rng.uniform(-1.0, 1.0))]
+        boxes = [
+            Box(
+                q[0] + rng.uniform(-0.6, 0.6), q[1] + rng.uniform(-0.6, 0.6), 0.5, 0.6, 0.4, 0.8, rng.uniform(-1.0, 1.0)
+            )
+        ]
         rep = shapes.report(q, boxes)
         s = shapes.summary(q, boxes, 0.01, 0.01, sel)
         assert s.min_self == pytest.approx(rep.min_self, abs=1e-12)
         assert s.min_box == pytest.approx(rep.min_box, abs=1e-12)
         closest = min(rep.self_pairs, key=lambda p: p.distance)
         assert s.closest_self == (closest.a, closest.b)
-        assert s.min_selected == pytest.approx(min(p.distance for p in rep.self_pairs if (p.a, p.b) in sel),
-                                               abs=1e-12)
+        assert s.min_selected == pytest.approx(min(p.distance for p in rep.self_pairs if (p.a, p.b) in sel), abs=1e-12)
         assert sorted((p.a, p.b) for p in s.self_contacts) == sorted((p.a, p.b) for p in rep.self_contacts(0.01))
         assert sorted((p.a, p.b) for p in s.box_contacts) == sorted((p.a, p.b) for p in rep.box_contacts(0.01))
         computed.append(s.computed)

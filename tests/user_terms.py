@@ -66,8 +66,11 @@ class FacePoint(Term):
         m = midpose(feet["left"], feet["right"])
         u = self.point - m[:2]
         off = abs(math.atan2(math.sin(math.atan2(u[1], u[0]) - m[2]), math.cos(math.atan2(u[1], u[0]) - m[2])))
-        return [] if off <= self.max_angle + 1e-6 else [f"final stance heads {off:.3f} rad off the point "
-                                                        f"{self.point.tolist()} (> {self.max_angle})"]
+        return (
+            []
+            if off <= self.max_angle + 1e-6
+            else [f"final stance heads {off:.3f} rad off the point {self.point.tolist()} (> {self.max_angle})"]
+        )
 
 
 class Corridor(Term):
@@ -98,9 +101,13 @@ class Corridor(Term):
         ex, ey = ca.vertcat(ca.cos(th), ca.sin(th)), ca.vertcat(-ca.sin(th), ca.cos(th))
         out = []
         for e in range(len(self.polygon)):
-            n, c = E[3 * e: 3 * e + 2], E[3 * e + 2]
-            out.append(c - ca.dot(n, s.pose[0:2]) - a * ca.sqrt(ca.dot(n, ex) ** 2 + 1e-6)
-                       - b * ca.sqrt(ca.dot(n, ey) ** 2 + 1e-6))
+            n, c = E[3 * e : 3 * e + 2], E[3 * e + 2]
+            out.append(
+                c
+                - ca.dot(n, s.pose[0:2])
+                - a * ca.sqrt(ca.dot(n, ex) ** 2 + 1e-6)
+                - b * ca.sqrt(ca.dot(n, ey) ** 2 + 1e-6)
+            )
         return ca.vertcat(*out)
 
     def values(self, f: Formulation) -> Mapping[str, NDArray[np.float64]]:

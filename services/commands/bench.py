@@ -22,73 +22,117 @@ SMALL_SAMPLE = 100
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    pb = sub.add_parser("bench", help="benchmarks: bench table1|wholebody|cold|changes|traps [--help]",
-                        description=(__doc__ or "").split("\n\n", 1)[1],
-                        epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra=(
-                            "examples:\n  stepopt bench table1 --json table1.json        # 180 tests per row\n"
-                            "  stepopt bench table1 --tests 20 --compile off     # quick look, small sample\n"
-                            "  stepopt bench wholebody --tests 10 --walk-repeats 2")))
+    pb = sub.add_parser(
+        "bench",
+        help="benchmarks: bench table1|wholebody|cold|changes|traps [--help]",
+        description=(__doc__ or "").split("\n\n", 1)[1],
+        epilog=epilog(
+            Exit.INVALID,
+            Exit.OUTPUT,
+            extra=(
+                "examples:\n  stepopt bench table1 --json table1.json        # 180 tests per row\n"
+                "  stepopt bench table1 --tests 20 --compile off     # quick look, small sample\n"
+                "  stepopt bench wholebody --tests 10 --walk-repeats 2"
+            ),
+        ),
+    )
     benches = pb.add_subparsers(dest="name", metavar="BENCH", required=True, parser_class=type(pb))
     t1 = benches.add_parser(
-        "table1", help="warm footstep replanning when the goal moves by d (the paper's Table I, 180 tests)",
+        "table1",
+        help="warm footstep replanning when the goal moves by d (the paper's Table I, 180 tests)",
         description="The paper's Table I protocol for footsteps: a scene with four holes, the goal moved by "
-                    "d in {0.01, 0.02, 0.05, 0.1, 0.2, 0.5} m from the previous goal, each replan warm and "
-                    "timed whole (parameters, solve, exact verification), beside cold-start IPOPT on the same "
-                    "problem. See docs/benchmarks.md.",
-        epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra="example:\n  stepopt bench table1 --tests 180 --json t.json"))
+        "d in {0.01, 0.02, 0.05, 0.1, 0.2, 0.5} m from the previous goal, each replan warm and "
+        "timed whole (parameters, solve, exact verification), beside cold-start IPOPT on the same "
+        "problem. See docs/benchmarks.md.",
+        epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra="example:\n  stepopt bench table1 --tests 180 --json t.json"),
+    )
     _common(t1)
-    t1.add_argument("--service", action="store_true",
-                    help="as a user meets it: another scene with four holes, through a planner service on loopback "
-                         "(one client id: warm), the step count chosen by the planner; times are round trips and "
-                         "the service's plan_ms; no IPOPT baseline")
-    t1.add_argument("--compile", choices=("off", "sync"), default="sync",
-                    help="compile the NLP's step blocks to C before the timed replans (sync: once per machine, "
-                         "then loaded from the disk cache; off: CasADi's virtual machine, several times slower; "
-                         "needs gcc) (default sync)")
+    t1.add_argument(
+        "--service",
+        action="store_true",
+        help="as a user meets it: another scene with four holes, through a planner service on loopback "
+        "(one client id: warm), the step count chosen by the planner; times are round trips and "
+        "the service's plan_ms; no IPOPT baseline",
+    )
+    t1.add_argument(
+        "--compile",
+        choices=("off", "sync"),
+        default="sync",
+        help="compile the NLP's step blocks to C before the timed replans (sync: once per machine, "
+        "then loaded from the disk cache; off: CasADi's virtual machine, several times slower; "
+        "needs gcc) (default sync)",
+    )
     t1.set_defaults(func=run_table1)
     wb = benches.add_parser(
-        "wholebody", help="warm whole-body replanning (footsteps and posture) when the hand target moves by d",
+        "wholebody",
+        help="warm whole-body replanning (footsteps and posture) when the hand target moves by d",
         description="Whole-body replanning: random grasps 1 to 3 m away, the target moved by d, each replan "
-                    "warm (the real-time SQP) and timed whole, beside cold-start IPOPT on a sample; then cold "
-                    "plans of a 2 m walk-and-grasp. See docs/wholebody.md.",
-        epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra="example:\n  stepopt bench wholebody --tests 20"))
+        "warm (the real-time SQP) and timed whole, beside cold-start IPOPT on a sample; then cold "
+        "plans of a 2 m walk-and-grasp. See docs/wholebody.md.",
+        epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra="example:\n  stepopt bench wholebody --tests 20"),
+    )
     _common(wb)
-    wb.add_argument("--compile", choices=("off", "sync"), default="sync",
-                    help="compile the NLP's step and body blocks to C before the timed replans (sync, needs gcc; "
-                         "cached on disk, about a minute the first time) or not (off)")
-    wb.add_argument("--walk-repeats", type=int, default=10, metavar="N",
-                    help="cold plans of the walk-and-grasp scene after the first (default 10)")
-    wb.add_argument("--timing-samples", type=int, default=20, metavar="N",
-                    help="warm replans per row also solved by cold-start IPOPT, the baseline (default 20)")
+    wb.add_argument(
+        "--compile",
+        choices=("off", "sync"),
+        default="sync",
+        help="compile the NLP's step and body blocks to C before the timed replans (sync, needs gcc; "
+        "cached on disk, about a minute the first time) or not (off)",
+    )
+    wb.add_argument(
+        "--walk-repeats",
+        type=int,
+        default=10,
+        metavar="N",
+        help="cold plans of the walk-and-grasp scene after the first (default 10)",
+    )
+    wb.add_argument(
+        "--timing-samples",
+        type=int,
+        default=20,
+        metavar="N",
+        help="warm replans per row also solved by cold-start IPOPT, the baseline (default 20)",
+    )
     wb.set_defaults(func=run_wholebody)
     cold = benches.add_parser(
-        "cold", help="cold footstep plans: every scene of models/scenes and seeded random scenes",
+        "cold",
+        help="cold footstep plans: every scene of models/scenes and seeded random scenes",
         description="One cold plan per scene on a prepared planner (the NLP library loaded, every capacity made): "
-                    "the stance-goal scenes of models/scenes and --random seeded scenes (up to 6 holes of every "
-                    "kind and bars, goals 0.3-4 m away in every direction, turns up to 180 deg). Reports p50, p99, "
-                    "max, success, verified and NLPs built, then the first plan of --fresh new processes. A scene "
-                    "without a plan is listed with the planner's reason (e.g. the search's proof that the goal "
-                    "is enclosed). See docs/benchmarks.md.",
-        epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra="example:\n  stepopt bench cold --random 200 --json cold.json"))
+        "the stance-goal scenes of models/scenes and --random seeded scenes (up to 6 holes of every "
+        "kind and bars, goals 0.3-4 m away in every direction, turns up to 180 deg). Reports p50, p99, "
+        "max, success, verified and NLPs built, then the first plan of --fresh new processes. A scene "
+        "without a plan is listed with the planner's reason (e.g. the search's proof that the goal "
+        "is enclosed). See docs/benchmarks.md.",
+        epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra="example:\n  stepopt bench cold --random 200 --json cold.json"),
+    )
     _scenes(cold)
-    cold.add_argument("--fresh", type=int, default=5, metavar="N",
-                      help="fresh processes timed from interpreter start to their first plan (default 5; 0: none)")
+    cold.add_argument(
+        "--fresh",
+        type=int,
+        default=5,
+        metavar="N",
+        help="fresh processes timed from interpreter start to their first plan (default 5; 0: none)",
+    )
     cold.set_defaults(func=run_cold)
     ch = benches.add_parser(
-        "changes", help="mid-walk replans while obstacles appear, disappear or move by 1-30 cm",
+        "changes",
+        help="mid-walk replans while obstacles appear, disappear or move by 1-30 cm",
         description="Per scene with a plan, --changes times: an obstacle moves by 1-30 cm, a circle hole appears "
-                    "0.3-0.8 m from a step not started, or an added one disappears; each replan keeps the first "
-                    "two steps committed (what perception sends while the robot walks). Reports p50, p99, max and "
-                    "NLPs built. See docs/benchmarks.md.",
-        epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra="example:\n  stepopt bench changes --random 40 --changes 20"))
+        "0.3-0.8 m from a step not started, or an added one disappears; each replan keeps the first "
+        "two steps committed (what perception sends while the robot walks). Reports p50, p99, max and "
+        "NLPs built. See docs/benchmarks.md.",
+        epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra="example:\n  stepopt bench changes --random 40 --changes 20"),
+    )
     _scenes(ch, random_default=40)
     tr = benches.add_parser(
-        "traps", help="trap scenes (U walls, gaps, zigzags, enclosed goals, bars, moving goals): global fallback",
+        "traps",
+        help="trap scenes (U walls, gaps, zigzags, enclosed goals, bars, moving goals): global fallback",
         description="Seeded trap scenes (stepopt/bench/traps.py): the lattice search alone, the planner with its "
-                    "global fallback, and the NLP-only planner (fallback off), one cold plan each; enclosed goals "
-                    "must be answered infeasible; moving goals replan warm while the goal slides behind a hole. "
-                    "See docs/search.md.",
-        epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra="example:\n  stepopt bench traps --count 100 --unreachable 20"))
+        "global fallback, and the NLP-only planner (fallback off), one cold plan each; enclosed goals "
+        "must be answered infeasible; moving goals replan warm while the goal slides behind a hole. "
+        "See docs/search.md.",
+        epilog=epilog(Exit.INVALID, Exit.OUTPUT, extra="example:\n  stepopt bench traps --count 100 --unreachable 20"),
+    )
     tr.add_argument("--count", type=int, default=100, metavar="N", help="reachable trap scenes (default 100)")
     tr.add_argument("--unreachable", type=int, default=20, metavar="N", help="enclosed-goal scenes (default 20)")
     tr.add_argument("--moving", type=int, default=10, metavar="N", help="moving-goal scenes (default 10)")
@@ -102,8 +146,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _scenes(p: argparse.ArgumentParser, random_default: int = 200) -> None:
-    p.add_argument("--random", type=int, default=random_default, metavar="N",
-                   help=f"seeded random scenes besides the repository's (default {random_default})")
+    p.add_argument(
+        "--random",
+        type=int,
+        default=random_default,
+        metavar="N",
+        help=f"seeded random scenes besides the repository's (default {random_default})",
+    )
     p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed of the scenes (default 0)")
     p.add_argument("--no-repository", action="store_true", help="only the random scenes")
     add_output_options(p, "result")
@@ -112,8 +161,13 @@ def _scenes(p: argparse.ArgumentParser, random_default: int = 200) -> None:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--tests", type=int, default=180, metavar="N",
-                   help=f"tests per row (default 180, as in the paper; below {SMALL_SAMPLE} the summary warns)")
+    p.add_argument(
+        "--tests",
+        type=int,
+        default=180,
+        metavar="N",
+        help=f"tests per row (default 180, as in the paper; below {SMALL_SAMPLE} the summary warns)",
+    )
     p.add_argument("--seed", type=int, default=1, metavar="S", help="random seed of the goal moves (default 1)")
     add_output_options(p, "result")
     p.add_argument("--config", metavar="PLANNER.toml", help=CONFIG_HELP)
@@ -145,9 +199,11 @@ def small_sample_warning(tests: int, fallbacks: int) -> str | None:
     """The warning of a small sample (``None`` from :data:`SMALL_SAMPLE` tests on)."""
     if tests >= SMALL_SAMPLE:
         return None
-    return (f"warning: {tests} tests per row is a small sample: a cold fallback costs tens of warm replans, so a "
-            f"few of them dominate a row's mean, max and speed-up (this run had {fallbacks}); the paper's protocol "
-            "is 180 tests per row (--tests 180)")
+    return (
+        f"warning: {tests} tests per row is a small sample: a cold fallback costs tens of warm replans, so a "
+        f"few of them dominate a row's mean, max and speed-up (this run had {fallbacks}); the paper's protocol "
+        "is 180 tests per row (--tests 180)"
+    )
 
 
 def _flag_small_sample(tests: int, fallbacks: int, text: list[str], result: dict[str, Any]) -> None:
@@ -202,22 +258,33 @@ def run_table1_service(args: argparse.Namespace, progress: Progress) -> int:
                 return Replan(1e3 * (time.perf_counter() - t0), None, False, False, None, f"{e.code}: {e.message}")
             ms = 1e3 * (time.perf_counter() - t0)
             stats = plan.get("stats", {})
-            return Replan(ms, plan.get("service", {}).get("plan_ms"), bool(stats.get("warm")),
-                          bool(stats.get("verified")), stats.get("iterations"))
+            return Replan(
+                ms,
+                plan.get("service", {}).get("plan_ms"),
+                bool(stats.get("warm")),
+                bool(stats.get("verified")),
+                stats.get("iterations"),
+            )
 
         with progress.phase("running", heartbeat=10.0):
             result = run_table1_through(replan, scene, tests=args.tests, seed=args.seed, progress=progress.line)
     rows = result["rows"]
-    lines = [f"Table I through the planner service ({args.tests} tests per row, automatic step count), times [ms]:",
-             f"{'d [m]':>6} {'mean':>7} {'p50':>7} {'max':>7} | {'plan mean':>9} {'plan max':>8} | succ  warm"]
+    lines = [
+        f"Table I through the planner service ({args.tests} tests per row, automatic step count), times [ms]:",
+        f"{'d [m]':>6} {'mean':>7} {'p50':>7} {'max':>7} | {'plan mean':>9} {'plan max':>8} | succ  warm",
+    ]
     for r in rows:
         pm = r["plan_ms"] or {}
-        lines.append(f"{r['goal_modification_m']:>6} {r['mean_ms']:7.2f} {r['p50_ms']:7.2f} {r['max_ms']:7.2f} | "
-                     f"{pm.get('mean_ms', float('nan')):9.2f} {pm.get('max_ms', float('nan')):8.2f} | "
-                     f"{r['success_rate']:4.0%} {r['warm_rate']:5.0%}")
+        lines.append(
+            f"{r['goal_modification_m']:>6} {r['mean_ms']:7.2f} {r['p50_ms']:7.2f} {r['max_ms']:7.2f} | "
+            f"{pm.get('mean_ms', float('nan')):9.2f} {pm.get('max_ms', float('nan')):8.2f} | "
+            f"{r['success_rate']:4.0%} {r['warm_rate']:5.0%}"
+        )
     means = [r["mean_ms"] for r in rows]
-    line = (f"table1 --service: {args.tests} tests x 6 rows, round trip mean {min(means):.2f} to {max(means):.2f} ms, "
-            f"success {min(r['success_rate'] for r in rows):.0%} to {max(r['success_rate'] for r in rows):.0%}")
+    line = (
+        f"table1 --service: {args.tests} tests x 6 rows, round trip mean {min(means):.2f} to {max(means):.2f} ms, "
+        f"success {min(r['success_rate'] for r in rows):.0%} to {max(r['success_rate'] for r in rows):.0%}"
+    )
     return _report(lines, line, result, args)
 
 
@@ -248,14 +315,18 @@ def run_table1(args: argparse.Namespace) -> int:
     with progress.phase("running", heartbeat=10.0):
         result = bench(tests=args.tests, seed=args.seed, progress=on_progress, config=config, foot=foot)
     counts = fallback_counts(result)
-    text = [format_table(result), "cold fallbacks / failed replans per row: " + ", ".join(
-        f"d={d:g}: {c}/{f}" for d, _, c, f in counts)]
+    text = [
+        format_table(result),
+        "cold fallbacks / failed replans per row: " + ", ".join(f"d={d:g}: {c}/{f}" for d, _, c, f in counts),
+    ]
     total = sum(c + f for _, _, c, f in counts)
     means = [r["mean_ms"] for r in result["rows"]]
     speedups = [r["speedup"] for r in result["rows"] if r["speedup"]]
-    line = (f"table1: {args.tests} tests x 6 rows, warm replan mean {min(means):.2f} to {max(means):.2f} ms "
-            f"(paper 10.7 to 33.6 ms), speed-up over cold IPOPT {min(speedups, default=math.nan):.1f} to "
-            f"{max(speedups, default=math.nan):.1f}x, {total} cold fallbacks or failures")
+    line = (
+        f"table1: {args.tests} tests x 6 rows, warm replan mean {min(means):.2f} to {max(means):.2f} ms "
+        f"(paper 10.7 to 33.6 ms), speed-up over cold IPOPT {min(speedups, default=math.nan):.1f} to "
+        f"{max(speedups, default=math.nan):.1f}x, {total} cold fallbacks or failures"
+    )
     result["fallbacks"] = [{"d": d, "tests": n, "cold": c, "failed": f} for d, n, c, f in counts]
     _flag_small_sample(args.tests, total, text, result)
     return _report(text, line, result, args)
@@ -268,8 +339,13 @@ def run_wholebody(args: argparse.Namespace) -> int:
     progress = _check(args)
     robot = load_robot_option(args.robot_config)
     _, wb = planning_configs(args.config, robot)
-    bench_cfg = BenchConfig(tests=args.tests, seed=args.seed, compile=args.compile,
-                            timing_samples=max(args.timing_samples, 0), walk_repeats=max(args.walk_repeats, 0))
+    bench_cfg = BenchConfig(
+        tests=args.tests,
+        seed=args.seed,
+        compile=args.compile,
+        timing_samples=max(args.timing_samples, 0),
+        walk_repeats=max(args.walk_repeats, 0),
+    )
     progress.line(f"{args.tests} base grasps, 6 distances each (compile={args.compile}); progress every 10 grasps")
     with progress.phase("running", heartbeat=10.0):
         result = run_wholebody_bench(bench_cfg, wb or WholeBodyConfig(), progress=progress.line)
@@ -277,9 +353,11 @@ def run_wholebody(args: argparse.Namespace) -> int:
     total = sum(c for _, _, c in counts)
     text = [format_table(result), "cold fallbacks per row: " + ", ".join(f"d={d:g}: {c}/{n}" for d, n, c in counts)]
     means = [r["mean_ms"] for r in result["rows"] if not math.isnan(r["mean_ms"])]
-    line = (f"wholebody: {args.tests} grasps x 6 distances, warm replan mean "
-            f"{min(means, default=math.nan):.1f} to {max(means, default=math.nan):.1f} ms, {total} cold fallbacks, "
-            f"{result['infeasible_bases']} bases infeasible")
+    line = (
+        f"wholebody: {args.tests} grasps x 6 distances, warm replan mean "
+        f"{min(means, default=math.nan):.1f} to {max(means, default=math.nan):.1f} ms, {total} cold fallbacks, "
+        f"{result['infeasible_bases']} bases infeasible"
+    )
     _flag_small_sample(args.tests, total, text, result)
     return _report(text, line, result, args)
 
@@ -326,8 +404,9 @@ def run_cold(args: argparse.Namespace) -> int:
     fresh = []
     for i in range(max(args.fresh, 0)):
         t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-m", "stepopt.bench.fresh"], capture_output=True, text=True,
-                              timeout=300, check=False)
+        proc = subprocess.run(
+            [sys.executable, "-m", "stepopt.bench.fresh"], capture_output=True, text=True, timeout=300, check=False
+        )
         wall = 1e3 * (time.perf_counter() - t0)
         try:
             row = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -335,23 +414,31 @@ def run_cold(args: argparse.Namespace) -> int:
             raise CommandError(Exit.INTERNAL, "internal", f"fresh process {i} failed: {proc.stderr[-500:]}") from None
         row["process_ms"] = wall
         fresh.append(row)
-        progress.line(f"fresh process {i + 1}: {wall:.0f} ms from start to its first plan "
-                      f"(imports {row['import_ms']:.0f}, load {row['load_ms']:.0f}, plan {row['plan_ms']:.0f} ms)")
+        progress.line(
+            f"fresh process {i + 1}: {wall:.0f} ms from start to its first plan "
+            f"(imports {row['import_ms']:.0f}, load {row['load_ms']:.0f}, plan {row['plan_ms']:.0f} ms)"
+        )
     result["fresh"] = fresh
     ok = result["ok"]
-    text = [f"cold plans: {result['scenes']} scenes, success {result['success']:.1%}, "
-            f"verified {result['verified']:.1%}, built {result['built']}",
-            f"  all scenes:     p50 {_fmt(result['p50_ms'])}  p99 {_fmt(result['p99_ms'])}  "
-            f"max {_fmt(result['max_ms'])} ms",
-            f"  planned scenes: p50 {_fmt(ok['p50_ms'])}  p99 {_fmt(ok['p99_ms'])}  max {_fmt(ok['max_ms'])} ms"]
+    text = [
+        f"cold plans: {result['scenes']} scenes, success {result['success']:.1%}, "
+        f"verified {result['verified']:.1%}, built {result['built']}",
+        f"  all scenes:     p50 {_fmt(result['p50_ms'])}  p99 {_fmt(result['p99_ms'])}  "
+        f"max {_fmt(result['max_ms'])} ms",
+        f"  planned scenes: p50 {_fmt(ok['p50_ms'])}  p99 {_fmt(ok['p99_ms'])}  max {_fmt(ok['max_ms'])} ms",
+    ]
     for f in result["failures"]:
         text.append(f"  no plan: {f['scene']}: {f['reason'][:160]}")
     if fresh:
         ms = sorted(r["process_ms"] for r in fresh)
-        text.append(f"  fresh process, start to first plan: median {ms[len(ms) // 2]:.0f} ms, max {ms[-1]:.0f} ms "
-                    f"({len(ms)} runs)")
-    line = (f"cold: {result['scenes']} scenes, success {result['success']:.1%}, p50 {_fmt(result['p50_ms'])} ms, "
-            f"p99 {_fmt(result['p99_ms'])} ms, max {_fmt(result['max_ms'])} ms, built {result['built']}")
+        text.append(
+            f"  fresh process, start to first plan: median {ms[len(ms) // 2]:.0f} ms, max {ms[-1]:.0f} ms "
+            f"({len(ms)} runs)"
+        )
+    line = (
+        f"cold: {result['scenes']} scenes, success {result['success']:.1%}, p50 {_fmt(result['p50_ms'])} ms, "
+        f"p99 {_fmt(result['p99_ms'])} ms, max {_fmt(result['max_ms'])} ms, built {result['built']}"
+    )
     return _report(text, line, result, args)
 
 
@@ -365,11 +452,15 @@ def run_changes(args: argparse.Namespace) -> int:
     planner = _prepared(args, progress)
     with progress.phase("replanning", heartbeat=10.0):
         result = bench_changes(named, planner, changes=args.changes, seed=args.seed, progress=progress.line)
-    text = [f"changes: {result['replans']} replans with 2 steps committed, built {result['built']}",
-            f"  p50 {_fmt(result['p50_ms'])}  p99 {_fmt(result['p99_ms'])}  max {_fmt(result['max_ms'])}  "
-            f"mean {_fmt(result['mean_ms'])} ms, {len(result['failures'])} without a plan"]
-    line = (f"changes: {result['replans']} replans, p50 {_fmt(result['p50_ms'])} ms, p99 {_fmt(result['p99_ms'])} ms, "
-            f"max {_fmt(result['max_ms'])} ms, built {result['built']}")
+    text = [
+        f"changes: {result['replans']} replans with 2 steps committed, built {result['built']}",
+        f"  p50 {_fmt(result['p50_ms'])}  p99 {_fmt(result['p99_ms'])}  max {_fmt(result['max_ms'])}  "
+        f"mean {_fmt(result['mean_ms'])} ms, {len(result['failures'])} without a plan",
+    ]
+    line = (
+        f"changes: {result['replans']} replans, p50 {_fmt(result['p50_ms'])} ms, p99 {_fmt(result['p99_ms'])} ms, "
+        f"max {_fmt(result['max_ms'])} ms, built {result['built']}"
+    )
     return _report(text, line, result, args)
 
 
@@ -408,34 +499,43 @@ def run_traps(args: argparse.Namespace) -> int:
     unreach = [rows[t.name()] for t in enclosed]
     replans = [rp for t in moving for rp in rows[t.name()].get("replans", [])]
     result: dict[str, Any] = {
-        "reachable": len(reach), "planner_success": rate(planner["rows"], reach_names),
+        "reachable": len(reach),
+        "planner_success": rate(planner["rows"], reach_names),
         "search_success": rate(search["rows"], reach_names),
         "nlp_only_success": rate(nlp["rows"], reach_names) if nlp else None,
         "unreachable": len(enclosed),
         "unreachable_answered": sum(r["status"] == "infeasible" for r in unreach) / max(len(unreach), 1),
         "unreachable_max_ms": max((r["time_ms"] for r in unreach), default=None),
-        "steps_at_most_search": fewer, "searched_share": sum(rows[n]["searched"] for n in reach_names) / max(
-            len(reach_names), 1),
+        "steps_at_most_search": fewer,
+        "searched_share": sum(rows[n]["searched"] for n in reach_names) / max(len(reach_names), 1),
         "time_p50_ms": float(np.percentile(times, 50)) if times.size else None,
         "time_max_ms": float(times.max()) if times.size else None,
-        "moving_replans": len(replans), "moving_success": sum(r["ok"] for r in replans) / max(len(replans), 1),
+        "moving_replans": len(replans),
+        "moving_success": sum(r["ok"] for r in replans) / max(len(replans), 1),
         "moving_max_ms": max((r["ms"] for r in replans), default=None),
-        "search": search, "planner": planner, "nlp_only": nlp}
+        "search": search,
+        "planner": planner,
+        "nlp_only": nlp,
+    }
     pct = lambda v: "-" if v is None else f"{v:.0%}"  # noqa: E731
-    text = [f"traps: {len(reach)} reachable, {len(enclosed)} enclosed, {len(moving)} moving goals (seed {args.seed})",
-            f"  reachable: planner {pct(result['planner_success'])} (global seed on {pct(result['searched_share'])}), "
-            f"search alone {pct(result['search_success'])}, NLP only {pct(result['nlp_only_success'])}",
-            f"  enclosed: answered infeasible {pct(result['unreachable_answered'])}, max "
-            f"{_fmt(result['unreachable_max_ms'])} ms",
-            f"  steps <= the search's on {pct(fewer)} of {len(solved)} solved by both",
-            f"  cold plan time (reachable and enclosed): p50 {_fmt(result['time_p50_ms'])} ms, max "
-            f"{_fmt(result['time_max_ms'])} ms",
-            f"  moving goal: {len(replans)} warm replans, {pct(result['moving_success'])} verified, max "
-            f"{_fmt(result['moving_max_ms'])} ms"]
+    text = [
+        f"traps: {len(reach)} reachable, {len(enclosed)} enclosed, {len(moving)} moving goals (seed {args.seed})",
+        f"  reachable: planner {pct(result['planner_success'])} (global seed on {pct(result['searched_share'])}), "
+        f"search alone {pct(result['search_success'])}, NLP only {pct(result['nlp_only_success'])}",
+        f"  enclosed: answered infeasible {pct(result['unreachable_answered'])}, max "
+        f"{_fmt(result['unreachable_max_ms'])} ms",
+        f"  steps <= the search's on {pct(fewer)} of {len(solved)} solved by both",
+        f"  cold plan time (reachable and enclosed): p50 {_fmt(result['time_p50_ms'])} ms, max "
+        f"{_fmt(result['time_max_ms'])} ms",
+        f"  moving goal: {len(replans)} warm replans, {pct(result['moving_success'])} verified, max "
+        f"{_fmt(result['moving_max_ms'])} ms",
+    ]
     for r in planner["rows"]:
         if r["reachable"] and not r["verified"]:
             text.append(f"  not solved: {r['name']}: {r['status']} {r['reason'][:120]}")
-    line = (f"traps: planner {pct(result['planner_success'])} of {len(reach)} reachable (NLP only "
-            f"{pct(result['nlp_only_success'])}), enclosed answered {pct(result['unreachable_answered'])}, "
-            f"p50 {_fmt(result['time_p50_ms'])} ms, max {_fmt(result['time_max_ms'])} ms")
+    line = (
+        f"traps: planner {pct(result['planner_success'])} of {len(reach)} reachable (NLP only "
+        f"{pct(result['nlp_only_success'])}), enclosed answered {pct(result['unreachable_answered'])}, "
+        f"p50 {_fmt(result['time_p50_ms'])} ms, max {_fmt(result['time_max_ms'])} ms"
+    )
     return _report(text, line, result, args)

@@ -24,10 +24,14 @@ if TYPE_CHECKING:
     from stepopt.scene import Scene
     from stepopt.wholebody import WholeBodyConfig
 
-ROBOT_HELP = ("robot model: a *.robot.toml (URDF, sole/gripper/camera frames, sole size, reference posture; "
-              "see docs/robots.md); default: the bundled HRP-2-class model. Scenes without 'foot' get its sole")
-CONFIG_HELP = ("planner parameters (TOML): PlannerConfig options and tables [bounds], [margins], ...; an optional "
-               "[wholebody] table (body spheres, ...) for hand goals; see docs/scene.md and docs/robots.md")
+ROBOT_HELP = (
+    "robot model: a *.robot.toml (URDF, sole/gripper/camera frames, sole size, reference posture; "
+    "see docs/robots.md); default: the bundled HRP-2-class model. Scenes without 'foot' get its sole"
+)
+CONFIG_HELP = (
+    "planner parameters (TOML): PlannerConfig options and tables [bounds], [margins], ...; an optional "
+    "[wholebody] table (body spheres, ...) for hand goals; see docs/scene.md and docs/robots.md"
+)
 
 
 def add_robot_option(p: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
@@ -51,8 +55,9 @@ def load_robot_option(path: str | None) -> Robot | None:
         raise CommandError(Exit.INVALID, "invalid_config", str(exc), "--robot-config") from None
 
 
-def planning_configs(config_path: str | None, robot: Robot | None,
-                     base: PlannerConfig | None = None) -> tuple[PlannerConfig, WholeBodyConfig | None]:
+def planning_configs(
+    config_path: str | None, robot: Robot | None, base: PlannerConfig | None = None
+) -> tuple[PlannerConfig, WholeBodyConfig | None]:
     """The footstep planner's parameters of ``--config`` and, for hand goals, the whole-body ones.
 
     The file holds :class:`~stepopt.planner.PlannerConfig` options; its optional ``[wholebody]``
@@ -97,10 +102,12 @@ def check_body_frames(wb: WholeBodyConfig, robot: Robot) -> None:
     """
     for s in wb.spheres:
         if not robot.model.existFrame(s.frame):
-            raise ConfigError("config.wholebody.spheres",
-                              f"body sphere {s.name!r} is on frame {s.frame!r}, which {robot.config.urdf_path.name} "
-                              "does not have: give this robot's [[wholebody.spheres]] in --config "
-                              "(see docs/robots.md)")
+            raise ConfigError(
+                "config.wholebody.spheres",
+                f"body sphere {s.name!r} is on frame {s.frame!r}, which {robot.config.urdf_path.name} "
+                "does not have: give this robot's [[wholebody.spheres]] in --config "
+                "(see docs/robots.md)",
+            )
 
 
 def read_scene(path: str, robot: Robot | None) -> Scene:
@@ -114,9 +121,12 @@ def read_scene(path: str, robot: Robot | None) -> Scene:
     sole = FootSize(robot.config.sole_length, robot.config.sole_width) if robot is not None else None
     scene = load_scene(path, default_foot=sole)
     if sole is not None and scene.foot != sole:
-        print(f"[stepopt] warning: the scene's foot {scene.foot.length:g} x {scene.foot.width:g} m differs from the "
-              f"sole of {robot.config.config_path.name} ({sole.length:g} x {sole.width:g} m); planning with the "  # type: ignore[union-attr]
-              "scene's", file=sys.stderr)
+        print(
+            f"[stepopt] warning: the scene's foot {scene.foot.length:g} x {scene.foot.width:g} m differs from the "
+            f"sole of {robot.config.config_path.name} ({sole.length:g} x {sole.width:g} m); planning with the "  # type: ignore[union-attr]
+            "scene's",
+            file=sys.stderr,
+        )
     return scene
 
 
@@ -144,8 +154,10 @@ def explain_infeasible(reason: str, scene: Scene) -> str:
     if inside is None:
         return reason
     g = scene.goal
-    return (f"the goal stance centre ({g.x:.3f}, {g.y:.3f}) lies inside {inside}: move the goal out of it "  # type: ignore[union-attr]
-            f"(a stance can only straddle a small hole); planner: {reason}")
+    return (
+        f"the goal stance centre ({g.x:.3f}, {g.y:.3f}) lies inside {inside}: move the goal out of it "  # type: ignore[union-attr]
+        f"(a stance can only straddle a small hole); planner: {reason}"
+    )
 
 
 def import_pybullet_quietly() -> None:
@@ -204,8 +216,9 @@ def check_display() -> None:
     display = os.environ.get("DISPLAY")
     hint = "run without --gui (headless), or with --video FILE.mp4 to watch the walk afterwards"
     if not display:
-        raise CommandError(Exit.NO_DISPLAY, "no_display", f"--gui needs a display and DISPLAY is not set; {hint}",
-                           "--gui")
+        raise CommandError(
+            Exit.NO_DISPLAY, "no_display", f"--gui needs a display and DISPLAY is not set; {hint}", "--gui"
+        )
     name = ctypes.util.find_library("X11")
     if name is None:
         return  # cannot check; PyBullet will say
@@ -217,8 +230,9 @@ def check_display() -> None:
     except OSError:
         return
     if not handle:
-        raise CommandError(Exit.NO_DISPLAY, "no_display", f"--gui: cannot open the display {display!r}; {hint}",
-                           "--gui")
+        raise CommandError(
+            Exit.NO_DISPLAY, "no_display", f"--gui: cannot open the display {display!r}; {hint}", "--gui"
+        )
     x11.XCloseDisplay.argtypes = [ctypes.c_void_p]
     x11.XCloseDisplay(handle)
 

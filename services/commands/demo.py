@@ -26,21 +26,32 @@ IMAGE_SUFFIXES = (".png", ".svg", ".pdf")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    pd = sub.add_parser("demo", help="plan the example scene (picture), query the planner service on loopback, "
-                                     "walk in PyBullet",
-                        description=(__doc__ or "").split("\n\n", 1)[1],
-                        epilog=epilog(Exit.INFEASIBLE, Exit.INVALID, Exit.UNAVAILABLE, Exit.OUTPUT, Exit.SIMULATION))
-    pd.add_argument("--scene", default=None, metavar="SCENE.json",
-                    help="scene of part 1 (default models/scenes/example.json)")
-    pd.add_argument("--out", default="out", metavar="DIR|FILE.png",
-                    help="where the plan picture goes: a folder (created; the picture is DIR/demo_plan.png) or a "
-                         ".png/.svg/.pdf file (default out/)")
+    pd = sub.add_parser(
+        "demo",
+        help="plan the example scene (picture), query the planner service on loopback, walk in PyBullet",
+        description=(__doc__ or "").split("\n\n", 1)[1],
+        epilog=epilog(Exit.INFEASIBLE, Exit.INVALID, Exit.UNAVAILABLE, Exit.OUTPUT, Exit.SIMULATION),
+    )
+    pd.add_argument(
+        "--scene", default=None, metavar="SCENE.json", help="scene of part 1 (default models/scenes/example.json)"
+    )
+    pd.add_argument(
+        "--out",
+        default="out",
+        metavar="DIR|FILE.png",
+        help="where the plan picture goes: a folder (created; the picture is DIR/demo_plan.png) or a "
+        ".png/.svg/.pdf file (default out/)",
+    )
     pd.add_argument("--no-service", action="store_true", help="only plan in this process (no Zenoh, no walk)")
     pd.add_argument("--no-walk", action="store_true", help="skip the PyBullet walk")
     pd.add_argument("--json", metavar="FILE", help="also write the figures of every part as JSON to FILE")
-    pd.add_argument("--record", metavar="FILE.mcap", default=None,
-                    help="the session file (default DIR/demo.mcap next to the picture): every plan request and "
-                         "reply, and the walk; open it in Foxglove or Lichtblick with docs/foxglove_layout.json")
+    pd.add_argument(
+        "--record",
+        metavar="FILE.mcap",
+        default=None,
+        help="the session file (default DIR/demo.mcap next to the picture): every plan request and "
+        "reply, and the walk; open it in Foxglove or Lichtblick with docs/foxglove_layout.json",
+    )
     pd.add_argument("--no-record", action="store_true", help="record nothing")
     pd.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     pd.set_defaults(func=run)
@@ -61,8 +72,9 @@ def picture_path(out: str) -> Path:
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise CommandError(Exit.OUTPUT, "output", f"cannot create the folder {folder}: {exc.strerror}", "--out") \
-            from None
+        raise CommandError(
+            Exit.OUTPUT, "output", f"cannot create the folder {folder}: {exc.strerror}", "--out"
+        ) from None
     return writable(path, "--out")
 
 
@@ -85,9 +97,12 @@ def run(args: argparse.Namespace) -> int:
     except RecordingError as exc:
         raise CommandError(Exit.OUTPUT, "output", str(exc), "--record") from None
     n = sum(rec.stats.written.values())
-    print(f"session    {path}: {n} messages, {path.stat().st_size / 1e6:.1f} MB. Open it in Foxglove or Lichtblick "
-          "(Open local file), then Layouts > Import docs/foxglove_layout.json; or: stepopt report "
-          f"{path} -o {path.parent / 'report'}; stepopt replay {path}", flush=True)
+    print(
+        f"session    {path}: {n} messages, {path.stat().st_size / 1e6:.1f} MB. Open it in Foxglove or Lichtblick "
+        "(Open local file), then Layouts > Import docs/foxglove_layout.json; or: stepopt report "
+        f"{path} -o {path.parent / 'report'}; stepopt replay {path}",
+        flush=True,
+    )
     return code
 
 
@@ -112,17 +127,21 @@ def _run(args: argparse.Namespace, out: Path, rec: Any) -> int:
     print(f"scene      {scene_path}")
     print(f"footsteps  {len(plan.footsteps)} (first: {plan.footsteps[0].side})")
     print(f"goal error {plan.goal_error_xy * 1000:.1f} mm, {plan.goal_error_theta:.4f} rad")
-    print(f"clearance  feet {plan.min_feet_distance * 1000:.1f} mm, "
-          f"obstacles {plan.min_obstacle_distance * 1000:.1f} mm")
-    print(f"cold plan  {s.total_ms:.0f} ms ({s.solves} solves, last {s.solver} {s.iterations} it, "
-          f"verified={s.verified})")
+    print(
+        f"clearance  feet {plan.min_feet_distance * 1000:.1f} mm, obstacles {plan.min_obstacle_distance * 1000:.1f} mm"
+    )
+    print(
+        f"cold plan  {s.total_ms:.0f} ms ({s.solves} solves, last {s.solver} {s.iterations} it, verified={s.verified})"
+    )
     g = scene.goal.pose  # type: ignore[union-attr]
     moved = scene.with_goal(type(scene.goal)(g[0] + 0.05, g[1] - 0.05, g[2]))  # type: ignore[call-arg]
     warm = planner.plan(moved)
     report["warm_replan"] = warm.to_json()["stats"]
-    print(f"warm replan after a 7 cm goal move: {warm.stats.total_ms:.2f} ms "
-          f"({warm.stats.solver}, {warm.stats.iterations} it, warm={warm.stats.warm}, verified={warm.stats.verified})",
-          flush=True)
+    print(
+        f"warm replan after a 7 cm goal move: {warm.stats.total_ms:.2f} ms "
+        f"({warm.stats.solver}, {warm.stats.iterations} it, warm={warm.stats.warm}, verified={warm.stats.verified})",
+        flush=True,
+    )
     try:
         plot_plan(scene, list(plan.footsteps), out, margins=footsteps.config.margins)
     except OSError as exc:
@@ -165,21 +184,35 @@ def _demo_service(scene_path: Path, walk: bool, progress: Progress, rec: Any = N
         t0 = time.perf_counter()
         p = client.plan(scene, timeout=10.0)
         rt = 1e3 * (time.perf_counter() - t0)
-        print(f"service    {endpoint}: warm replan by query {rt:.2f} ms round trip "
-              f"(planning {p['service']['plan_ms']:.2f} ms, warm={p['stats']['warm']})", flush=True)
-        report["service"] = {"endpoint": endpoint, "round_trip_ms": rt, "plan_ms": p["service"]["plan_ms"],
-                             "warm": p["stats"]["warm"]}
+        print(
+            f"service    {endpoint}: warm replan by query {rt:.2f} ms round trip "
+            f"(planning {p['service']['plan_ms']:.2f} ms, warm={p['stats']['warm']})",
+            flush=True,
+        )
+        report["service"] = {
+            "endpoint": endpoint,
+            "round_trip_ms": rt,
+            "plan_ms": p["service"]["plan_ms"],
+            "warm": p["stats"]["warm"],
+        }
         grasp_path = repo_file("models/scenes/grasp_table_front.json")
         t0 = time.perf_counter()
         with progress.phase(f"hand goal {grasp_path.name}: footsteps and posture (whole body)"):
             g = client.plan(json.loads(grasp_path.read_text()), timeout=120.0)
         err = sum((a - b) ** 2 for a, b in zip(g["hand"], g["target"], strict=True)) ** 0.5
         ms = 1e3 * (time.perf_counter() - t0)
-        print(f"hand goal  {grasp_path.name}: {len(g['footsteps'])} steps and a posture of {len(g['posture'])} "
-              f"joints in {ms:.0f} ms, hand {1e3 * err:.2f} mm from the ball, verified={g['stats']['verified']}",
-              flush=True)
-        report["hand_goal"] = {"scene": grasp_path.name, "steps": len(g["footsteps"]), "ms": ms, "hand_error_m": err,
-                               "verified": g["stats"]["verified"]}
+        print(
+            f"hand goal  {grasp_path.name}: {len(g['footsteps'])} steps and a posture of {len(g['posture'])} "
+            f"joints in {ms:.0f} ms, hand {1e3 * err:.2f} mm from the ball, verified={g['stats']['verified']}",
+            flush=True,
+        )
+        report["hand_goal"] = {
+            "scene": grasp_path.name,
+            "steps": len(g["footsteps"]),
+            "ms": ms,
+            "hand_error_m": err,
+            "verified": g["stats"]["verified"],
+        }
         if not walk:
             return report
         from stepopt.sim.runner import SimConfig
@@ -195,16 +228,19 @@ def _demo_service(scene_path: Path, walk: bool, progress: Progress, rec: Any = N
 
             on_cycle = chain(on_cycle, WalkRecording(rec, lambda t: rec.now()))  # type: ignore[assignment]
         try:
-            summary = walk_with_service(str(walk_scene), str(events), config, ZenohConfig(connect=(endpoint,)),
-                                        timeout=30.0, on_cycle=on_cycle)
+            summary = walk_with_service(
+                str(walk_scene), str(events), config, ZenohConfig(connect=(endpoint,)), timeout=30.0, on_cycle=on_cycle
+            )
         finally:
             progress.close()
-        print(f"walk       {walk_scene.name} (goal moved at 3 s and 5.5 s), PyBullet DIRECT, plans over Zenoh: "
-              f"fell={summary['fell']}, {summary['steps_executed']} steps, "
-              f"landing error max {1e3 * summary['landing_error_max_m']:.1f} mm, "
-              f"ZMP in support {100 * summary['zmp_in_support_ratio']:.1f} %, "
-              f"{summary['plan_changes_applied']} plan changes, real-time factor {summary['real_time_factor']:.2f}",
-              flush=True)
+        print(
+            f"walk       {walk_scene.name} (goal moved at 3 s and 5.5 s), PyBullet DIRECT, plans over Zenoh: "
+            f"fell={summary['fell']}, {summary['steps_executed']} steps, "
+            f"landing error max {1e3 * summary['landing_error_max_m']:.1f} mm, "
+            f"ZMP in support {100 * summary['zmp_in_support_ratio']:.1f} %, "
+            f"{summary['plan_changes_applied']} plan changes, real-time factor {summary['real_time_factor']:.2f}",
+            flush=True,
+        )
         report["walk"] = summary
     return report
 

@@ -39,12 +39,12 @@ class Exit(IntEnum):
 MEANING: dict[Exit, str] = {
     Exit.OK: "success",
     Exit.INFEASIBLE: "infeasible: no verified plan reaches the goal (the reason names the obstacle "
-                     "when the goal lies in one)",
+    "when the goal lies in one)",
     Exit.INVALID: "invalid input: command line (code usage), scene (invalid_scene, the field named), "
-                  "events (invalid_events), planner or robot config (invalid_config)",
+    "events (invalid_events), planner or robot config (invalid_config)",
     Exit.UNAVAILABLE: "the planner service could not be started, reached or answer in time",
     Exit.OUTPUT: "an output file (--plot, --json, --video, --out) cannot be written; what was computed "
-                 "before is still printed",
+    "before is still printed",
     Exit.NO_DISPLAY: "--gui without a display (DISPLAY unset): nothing was started",
     Exit.SIMULATION: "PyBullet could not set up or run the simulation",
     Exit.INTERNAL: "a bug: an unexpected exception (STEPOPT_DEBUG=1 prints its traceback)",
@@ -100,8 +100,9 @@ def report_exception(exc: BaseException) -> int:
     from stepopt.config import ConfigError
 
     if isinstance(exc, KeyboardInterrupt):
-        return error({"error": {"code": "interrupted", "message": "interrupted; child processes stopped"}},
-                     Exit.INTERRUPTED)
+        return error(
+            {"error": {"code": "interrupted", "message": "interrupted; child processes stopped"}}, Exit.INTERRUPTED
+        )
     if isinstance(exc, CommandError):
         return error(exc.to_json(), exc.exit_code)
     if isinstance(exc, SceneError):
@@ -112,13 +113,13 @@ def report_exception(exc: BaseException) -> int:
         return error(exc.to_json(), Exit.INFEASIBLE)
     name = type(exc).__name__
     if name == "RobotModelError":
-        return error({"error": {"code": "invalid_config", "field": "--robot-config", "message": str(exc)}},
-                     Exit.INVALID)
+        return error(
+            {"error": {"code": "invalid_config", "field": "--robot-config", "message": str(exc)}}, Exit.INVALID
+        )
     if name == "CalibrationError":
         return error({"error": {"code": "calibration_failed", "message": str(exc)}}, Exit.INFEASIBLE)
     if name == "PerceptionError":
-        return error({"error": {"code": "invalid_config", "field": "--calibration", "message": str(exc)}},
-                     Exit.INVALID)
+        return error({"error": {"code": "invalid_config", "field": "--calibration", "message": str(exc)}}, Exit.INVALID)
     if name == "SimulationError":
         return error({"error": {"code": "simulation", "message": str(exc)}}, Exit.SIMULATION)
     if isinstance(exc, StepoptError):
@@ -157,8 +158,11 @@ class HelpFormatter(argparse.HelpFormatter):
             if any(line.startswith((" ", "-")) for line in lines[1:]) or para.startswith(" "):
                 out.append("\n".join(indent + line for line in lines))
             else:
-                out.append(textwrap.fill(" ".join(line.strip() for line in lines), width, initial_indent=indent,
-                                         subsequent_indent=indent))
+                out.append(
+                    textwrap.fill(
+                        " ".join(line.strip() for line in lines), width, initial_indent=indent, subsequent_indent=indent
+                    )
+                )
         return "\n\n".join(out)
 
 
@@ -170,8 +174,19 @@ class Parser(argparse.ArgumentParser):
         super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:
-        print(json.dumps({"error": {"code": "usage", "message": f"{self.prog}: {message}",
-                                    "usage": " ".join(self.format_usage().split())}}), file=sys.stderr, flush=True)
+        print(
+            json.dumps(
+                {
+                    "error": {
+                        "code": "usage",
+                        "message": f"{self.prog}: {message}",
+                        "usage": " ".join(self.format_usage().split()),
+                    }
+                }
+            ),
+            file=sys.stderr,
+            flush=True,
+        )
         raise SystemExit(Exit.INVALID)
 
 
@@ -220,8 +235,12 @@ def write_json(path: str | Path, obj: Any, option: str = "--json") -> None:
 def add_output_options(p: argparse.ArgumentParser, what: str) -> None:
     """``--json FILE`` and ``--format text|json``: the one-line summary, or ``what`` as JSON."""
     p.add_argument("--json", metavar="FILE", help=f"also write the {what} as JSON to FILE")
-    p.add_argument("--format", choices=("text", "json"), default="text",
-                   help=f"stdout: a one-line human summary (text, default) or the {what} as JSON (json)")
+    p.add_argument(
+        "--format",
+        choices=("text", "json"),
+        default="text",
+        help=f"stdout: a one-line human summary (text, default) or the {what} as JSON (json)",
+    )
 
 
 def emit(summary_line: str, obj: Any, args: argparse.Namespace) -> None:
@@ -232,4 +251,3 @@ def emit(summary_line: str, obj: Any, args: argparse.Namespace) -> None:
         print(to_json_text(obj), flush=True)
     else:
         print(summary_line, flush=True)
-

@@ -25,9 +25,11 @@ from stepopt.errors import InfeasibleError
 if TYPE_CHECKING:
     from stepopt.planner import PlannerConfig
 
-SCENE_HELP = ("scene file (JSON, format v1): start stance, goal (a stance {x, y, theta} or a hand target "
-              "{hand: [x, y, z]}), obstacles (circle_hole, polygon_hole, bar, box), optional foot size; "
-              "see docs/scene.md. It is checked against stepopt/schemas/scene.schema.json")
+SCENE_HELP = (
+    "scene file (JSON, format v1): start stance, goal (a stance {x, y, theta} or a hand target "
+    "{hand: [x, y, z]}), obstacles (circle_hole, polygon_hole, bar, box), optional foot size; "
+    "see docs/scene.md. It is checked against stepopt/schemas/scene.schema.json"
+)
 
 
 def load_planner_config(path: str | None) -> PlannerConfig:
@@ -40,17 +42,28 @@ def load_planner_config(path: str | None) -> PlannerConfig:
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    pp = sub.add_parser("plan", help="plan a scene file; the plan JSON goes to stdout",
-                        description="Plan a scene in this process and print the plan (format v1, "
-                                    "docs/scene.md) as JSON on stdout.",
-                        epilog=epilog(Exit.INFEASIBLE, Exit.INVALID, Exit.OUTPUT, extra=(
-                            "examples:\n"
-                            "  stepopt plan models/scenes/example.json --plot plan.png\n"
-                            "  stepopt plan scene.json --robot-config kid.robot.toml --config kid.planner.toml")))
+    pp = sub.add_parser(
+        "plan",
+        help="plan a scene file; the plan JSON goes to stdout",
+        description="Plan a scene in this process and print the plan (format v1, docs/scene.md) as JSON on stdout.",
+        epilog=epilog(
+            Exit.INFEASIBLE,
+            Exit.INVALID,
+            Exit.OUTPUT,
+            extra=(
+                "examples:\n"
+                "  stepopt plan models/scenes/example.json --plot plan.png\n"
+                "  stepopt plan scene.json --robot-config kid.robot.toml --config kid.planner.toml"
+            ),
+        ),
+    )
     pp.add_argument("scene", metavar="SCENE.json", help=SCENE_HELP)
-    pp.add_argument("--plot", metavar="FILE.png",
-                    help="after printing the plan, draw it (footprints in order, obstacles with their margins, "
-                         "goal; hand goals: target, predicted hand and CoM, final posture) to FILE (.png, .svg, .pdf)")
+    pp.add_argument(
+        "--plot",
+        metavar="FILE.png",
+        help="after printing the plan, draw it (footprints in order, obstacles with their margins, "
+        "goal; hand goals: target, predicted hand and CoM, final posture) to FILE (.png, .svg, .pdf)",
+    )
     pp.add_argument("--config", metavar="PLANNER.toml", help=CONFIG_HELP)
     add_robot_option(pp)
     pp.add_argument("--compact", action="store_true", help="one-line JSON instead of indented")
@@ -76,10 +89,15 @@ def run(args: argparse.Namespace) -> int:
 
             robot = load_robot()
         try:
-            plot_plan(scene, list(plan.footsteps), args.plot, margins=footsteps.margins, wholebody=plan.wholebody,
-                      robot=robot)
+            plot_plan(
+                scene, list(plan.footsteps), args.plot, margins=footsteps.margins, wholebody=plan.wholebody, robot=robot
+            )
         except (OSError, ValueError) as exc:
             reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-            raise CommandError(Exit.OUTPUT, "output", f"the plan is printed above, but the plot cannot be written "
-                                                      f"to {args.plot}: {reason}", "--plot") from None
+            raise CommandError(
+                Exit.OUTPUT,
+                "output",
+                f"the plan is printed above, but the plot cannot be written to {args.plot}: {reason}",
+                "--plot",
+            ) from None
     return Exit.OK

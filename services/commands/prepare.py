@@ -21,10 +21,14 @@ from services.commands.progress import Progress
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    pp = sub.add_parser("prepare", help="compile the planner's NLP into the disk cache (once per machine)",
-                        description=(__doc__ or "").split("\n\n", 1)[1],
-                        epilog=epilog(Exit.INVALID, extra=(
-                            "examples:\n  stepopt prepare\n  stepopt prepare --config planner.toml --ipopt")))
+    pp = sub.add_parser(
+        "prepare",
+        help="compile the planner's NLP into the disk cache (once per machine)",
+        description=(__doc__ or "").split("\n\n", 1)[1],
+        epilog=epilog(
+            Exit.INVALID, extra=("examples:\n  stepopt prepare\n  stepopt prepare --config planner.toml --ipopt")
+        ),
+    )
     pp.add_argument("--config", metavar="PLANNER.toml", help=CONFIG_HELP)
     pp.add_argument("--ipopt", action="store_true", help="also build the IPOPT reference of every capacity")
     add_output_options(pp, "summary")
@@ -47,8 +51,20 @@ def run(args: argparse.Namespace) -> int:
     lib, _ = planner.solvers.library(planner.terms)
     seconds = time.perf_counter() - t0
     caps = ", ".join(c.name for c in config.capacity.all())
-    line = (f"prepared: footstep NLP {'compiled' if lib.compiled else 'NOT compiled (no C compiler)'} for capacities "
-            f"{caps} in {seconds:.1f} s ({built} built); cache {cache_dir()}")
-    emit(line, {"compiled": lib.compiled, "built": built, "seconds": seconds, "cache": str(cache_dir()),
-                "capacities": [c.name for c in config.capacity.all()], "library_key": lib.key}, args)
+    line = (
+        f"prepared: footstep NLP {'compiled' if lib.compiled else 'NOT compiled (no C compiler)'} for capacities "
+        f"{caps} in {seconds:.1f} s ({built} built); cache {cache_dir()}"
+    )
+    emit(
+        line,
+        {
+            "compiled": lib.compiled,
+            "built": built,
+            "seconds": seconds,
+            "cache": str(cache_dir()),
+            "capacities": [c.name for c in config.capacity.all()],
+            "library_key": lib.key,
+        },
+        args,
+    )
     return Exit.OK

@@ -35,20 +35,44 @@ def _exit_code(code: str) -> int:
 
 def add_prefix_option(p: argparse.ArgumentParser, many: bool = False) -> None:
     """``--prefix NAME`` (Zenoh keys ``stepopt/NAME/...``) and its deprecated alias ``--robot``."""
-    what = ("serve keys stepopt/NAME/...; repeat for several robots (default: unprefixed stepopt/...)" if many
-            else "Zenoh key prefix: talk to stepopt/NAME/... (default: unprefixed stepopt/...)")
-    p.add_argument("--prefix", "--key-prefix", metavar="NAME", dest="prefix", action="append" if many else "store",
-                   help=what + "; not a robot model (that is --robot-config)")
-    p.add_argument("--robot", metavar="NAME", dest="prefix_deprecated", action="append" if many else "store",
-                   help="deprecated alias of --prefix")
+    what = (
+        "serve keys stepopt/NAME/...; repeat for several robots (default: unprefixed stepopt/...)"
+        if many
+        else "Zenoh key prefix: talk to stepopt/NAME/... (default: unprefixed stepopt/...)"
+    )
+    p.add_argument(
+        "--prefix",
+        "--key-prefix",
+        metavar="NAME",
+        dest="prefix",
+        action="append" if many else "store",
+        help=what + "; not a robot model (that is --robot-config)",
+    )
+    p.add_argument(
+        "--robot",
+        metavar="NAME",
+        dest="prefix_deprecated",
+        action="append" if many else "store",
+        help="deprecated alias of --prefix",
+    )
 
 
 def prefix_of(args: argparse.Namespace) -> Any:
     """The ``--prefix`` value, taking the deprecated ``--robot`` with a warning on stderr."""
     old = getattr(args, "prefix_deprecated", None)
     if old:
-        print(json.dumps({"warning": {"code": "deprecated", "message": "--robot NAME is deprecated (it is a Zenoh "
-                                      "key prefix, not a robot model): use --prefix NAME"}}), file=sys.stderr)
+        print(
+            json.dumps(
+                {
+                    "warning": {
+                        "code": "deprecated",
+                        "message": "--robot NAME is deprecated (it is a Zenoh "
+                        "key prefix, not a robot model): use --prefix NAME",
+                    }
+                }
+            ),
+            file=sys.stderr,
+        )
         if args.prefix is None:
             return old
         return [*args.prefix, *old] if isinstance(args.prefix, list) else args.prefix
@@ -56,24 +80,50 @@ def prefix_of(args: argparse.Namespace) -> Any:
 
 
 def build_query_parser() -> argparse.ArgumentParser:
-    p = Parser(prog="stepopt query", description="Ask a running planner service (stepopt serve planner) for a plan; "
-                                                 "the plan JSON (format v1 + request_id, service) goes to stdout.",
-               epilog=epilog(Exit.INFEASIBLE, Exit.INVALID, Exit.UNAVAILABLE, extra="\n".join(
-                   (__doc__ or "").split("\n\n", 1)[1].splitlines())))
+    p = Parser(
+        prog="stepopt query",
+        description="Ask a running planner service (stepopt serve planner) for a plan; "
+        "the plan JSON (format v1 + request_id, service) goes to stdout.",
+        epilog=epilog(
+            Exit.INFEASIBLE,
+            Exit.INVALID,
+            Exit.UNAVAILABLE,
+            extra="\n".join((__doc__ or "").split("\n\n", 1)[1].splitlines()),
+        ),
+    )
     p.add_argument("scene", metavar="SCENE.json", help="scene file, format v1, docs/scene.md ('-' for stdin)")
-    p.add_argument("--timeout", type=float, default=5.0, metavar="S",
-                   help="wait at most S seconds for the service and its reply (default 5)")
-    p.add_argument("--client-id", metavar="ID",
-                   help="name of this client's warm-start state on the service: repeated queries with the same ID "
-                        "replan warm (default: a new id per call, so every call is cold)")
-    p.add_argument("--committed", metavar="STEPS.json",
-                   help="steps being executed, held fixed: a JSON list of footsteps {side, x, y, theta}, or a "
-                        "previous plan (its footsteps; with --commit N)")
-    p.add_argument("--commit", type=int, metavar="N",
-                   help="with --committed PLAN.json: hold its first N steps (default: all of a list)")
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="wait at most S seconds for the service and its reply (default 5)",
+    )
+    p.add_argument(
+        "--client-id",
+        metavar="ID",
+        help="name of this client's warm-start state on the service: repeated queries with the same ID "
+        "replan warm (default: a new id per call, so every call is cold)",
+    )
+    p.add_argument(
+        "--committed",
+        metavar="STEPS.json",
+        help="steps being executed, held fixed: a JSON list of footsteps {side, x, y, theta}, or a "
+        "previous plan (its footsteps; with --commit N)",
+    )
+    p.add_argument(
+        "--commit",
+        type=int,
+        metavar="N",
+        help="with --committed PLAN.json: hold its first N steps (default: all of a list)",
+    )
     add_prefix_option(p)
-    p.add_argument("--connect", metavar="EP", action="append",
-                   help=f"endpoint of the service or router (default {DEFAULT_ENDPOINT}); repeat for several")
+    p.add_argument(
+        "--connect",
+        metavar="EP",
+        action="append",
+        help=f"endpoint of the service or router (default {DEFAULT_ENDPOINT}); repeat for several",
+    )
     p.add_argument("--mode", choices=("peer", "client"), default="peer", help="Zenoh mode (default peer)")
     return p
 

@@ -34,26 +34,50 @@ def build_parser() -> argparse.ArgumentParser:
     from services.commands.query import add_prefix_option
     from services.zenoh_session import DEFAULT_ENDPOINT
 
-    p = Parser(prog="stepopt record", description=(__doc__ or "").split(": ", 1)[1],
-               epilog=epilog(Exit.INVALID, Exit.UNAVAILABLE, Exit.OUTPUT, extra=(
-                   "exit 0 after Ctrl-C, SIGTERM or --duration (the file is complete); 3 here: the Zenoh session "
-                   "cannot be opened.\n\n" + EXAMPLES)))
+    p = Parser(
+        prog="stepopt record",
+        description=(__doc__ or "").split(": ", 1)[1],
+        epilog=epilog(
+            Exit.INVALID,
+            Exit.UNAVAILABLE,
+            Exit.OUTPUT,
+            extra=(
+                "exit 0 after Ctrl-C, SIGTERM or --duration (the file is complete); 3 here: the Zenoh session "
+                "cannot be opened.\n\n" + EXAMPLES
+            ),
+        ),
+    )
     p.add_argument("out", metavar=OUT, help="the session file to write (replaced if it exists)")
     add_prefix_option(p)
-    p.add_argument("--key-expr", metavar="EXPR",
-                   help="what to subscribe to (default stepopt/** or stepopt/NAME/** with --prefix NAME)")
-    p.add_argument("--connect", metavar="EP", action="append",
-                   help=f"endpoint of the planner, controller or router (default {DEFAULT_ENDPOINT}); repeat for "
-                        "several")
-    p.add_argument("--listen", metavar="EP", action="append",
-                   help=f"listen on EP (peer mode; default {LISTEN}: a free loopback port, so that a peer "
-                        "connected only to the planner, as the controller is, learns of the recorder by gossip and "
-                        "links to it; without a listener the recorder hears only the peers it connects to); repeat "
-                        "for several")
+    p.add_argument(
+        "--key-expr",
+        metavar="EXPR",
+        help="what to subscribe to (default stepopt/** or stepopt/NAME/** with --prefix NAME)",
+    )
+    p.add_argument(
+        "--connect",
+        metavar="EP",
+        action="append",
+        help=f"endpoint of the planner, controller or router (default {DEFAULT_ENDPOINT}); repeat for several",
+    )
+    p.add_argument(
+        "--listen",
+        metavar="EP",
+        action="append",
+        help=f"listen on EP (peer mode; default {LISTEN}: a free loopback port, so that a peer "
+        "connected only to the planner, as the controller is, learns of the recorder by gossip and "
+        "links to it; without a listener the recorder hears only the peers it connects to); repeat "
+        "for several",
+    )
     p.add_argument("--mode", choices=("peer", "client"), default="peer", help="Zenoh mode (default peer)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: at Ctrl-C/SIGTERM)")
-    p.add_argument("--progress", type=float, default=5.0, metavar="S",
-                   help="a progress line on stderr every S seconds: samples received so far (default 5)")
+    p.add_argument(
+        "--progress",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="a progress line on stderr every S seconds: samples received so far (default 5)",
+    )
     add_output_options(p, "summary")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
     return p
@@ -64,8 +88,10 @@ def summary_line(result: Any) -> str:
     written = dict(result.stats.written)
     per_topic = ", ".join(f"{name} {n}" for name, n in sorted(written.items()))
     dropped = sum(result.stats.dropped.values())
-    return (f"{result.path}: {sum(written.values())} messages ({per_topic or 'none'}), {dropped} dropped, "
-            f"{result.bytes / 1e3:.1f} kB in {result.duration_s:.1f} s")
+    return (
+        f"{result.path}: {sum(written.values())} messages ({per_topic or 'none'}), {dropped} dropped, "
+        f"{result.bytes / 1e3:.1f} kB in {result.duration_s:.1f} s"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -104,8 +130,9 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise CommandError(Exit.INVALID, "usage", str(exc), "--connect") from None
     except zenoh.ZError as exc:
-        raise CommandError(Exit.INVALID, "usage", f"--key-expr {key_expr!r}: not a Zenoh key expression ({exc})",
-                           "--key-expr") from None
+        raise CommandError(
+            Exit.INVALID, "usage", f"--key-expr {key_expr!r}: not a Zenoh key expression ({exc})", "--key-expr"
+        ) from None
 
     from services.zenoh_recording import ZenohRecording, record
 
@@ -113,14 +140,25 @@ def run(args: argparse.Namespace) -> int:
     progress = Progress("record", enabled=not args.quiet)
 
     def report(rec: ZenohRecording, elapsed: float) -> None:
-        progress.status(f"{rec.received} messages from {rec.keys} keys, {rec.liveliness} liveliness changes in "
-                        f"{elapsed:.0f} s", force=True)
+        progress.status(
+            f"{rec.received} messages from {rec.keys} keys, {rec.liveliness} liveliness changes in {elapsed:.0f} s",
+            force=True,
+        )
 
     progress.line(f"recording {key_expr} to {path} (Ctrl-C to stop)")
     with stop_on_signals() as stop:
         try:
-            result = record(path, zc, key_expr, keys.alive("recorder"), stop, duration=args.duration,
-                            progress=report, progress_period=args.progress, config={"cli": sys.argv[1:]})
+            result = record(
+                path,
+                zc,
+                key_expr,
+                keys.alive("recorder"),
+                stop,
+                duration=args.duration,
+                progress=report,
+                progress_period=args.progress,
+                config={"cli": sys.argv[1:]},
+            )
         except ConnectionError as exc:
             raise CommandError(Exit.UNAVAILABLE, "unavailable", str(exc), "--connect") from None
         except RecordingError as exc:

@@ -33,22 +33,39 @@ examples:
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("replay", help="re-plan a recorded session's requests with this build and diff the replies "
-                                      "(a regression test)",
-                       description=(__doc__ or "").split("\n\n", 1)[1], epilog=EPILOG)
+    p = sub.add_parser(
+        "replay",
+        help="re-plan a recorded session's requests with this build and diff the replies (a regression test)",
+        description=(__doc__ or "").split("\n\n", 1)[1],
+        epilog=EPILOG,
+    )
     p.add_argument("session", metavar="SESSION.mcap", help="a session recorded with --record (docs/recording.md)")
     p.add_argument("--report", metavar="diff.json", help="write the differences, per request, as JSON")
-    p.add_argument("-o", "--output", metavar="result.mcap",
-                   help="record the replayed requests, replies, solve stats and footsteps (to view beside the "
-                        "original in Foxglove)")
-    p.add_argument("--tolerances", metavar="FILE.toml",
-                   help="per-step bounds instead of the packaged stepopt/record/replay_tolerances.toml (version 1: "
-                        "[footsteps] xy [m], theta [rad])")
-    p.add_argument("--perturb", metavar="STEP:DX[:DY[:DTHETA]]",
-                   help="test hook: move step STEP (0-based) of every replayed plan by DX, DY [m] and DTHETA [rad], "
-                        "to check that a planner change of that size is caught (services/replay.py)")
-    p.add_argument("--format", choices=("text", "json"), default="text",
-                   help="stdout: the summary lines (text) or the whole diff as JSON (json)")
+    p.add_argument(
+        "-o",
+        "--output",
+        metavar="result.mcap",
+        help="record the replayed requests, replies, solve stats and footsteps (to view beside the "
+        "original in Foxglove)",
+    )
+    p.add_argument(
+        "--tolerances",
+        metavar="FILE.toml",
+        help="per-step bounds instead of the packaged stepopt/record/replay_tolerances.toml (version 1: "
+        "[footsteps] xy [m], theta [rad])",
+    )
+    p.add_argument(
+        "--perturb",
+        metavar="STEP:DX[:DY[:DTHETA]]",
+        help="test hook: move step STEP (0-based) of every replayed plan by DX, DY [m] and DTHETA [rad], "
+        "to check that a planner change of that size is caught (services/replay.py)",
+    )
+    p.add_argument(
+        "--format",
+        choices=("text", "json"),
+        default="text",
+        help="stdout: the summary lines (text) or the whole diff as JSON (json)",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=run)
 
@@ -71,20 +88,27 @@ def run(args: argparse.Namespace) -> int:
         session = open_session(args.session)
         n = session.topics.get(PLAN_REQUEST.name)
         commit = (session.session.get("git_commit") or "")[:12] or "?"
-        progress.line(f"{args.session}: {n.count if n else 0} plan requests, recorded by "
-                      f"{session.session.get('role') or '?'} at commit {commit}"
-                      + (f"; perturbed: step {perturb.step} by ({perturb.dx:g}, {perturb.dy:g}) m, "
-                         f"{perturb.dtheta:g} rad" if perturb else ""))
+        progress.line(
+            f"{args.session}: {n.count if n else 0} plan requests, recorded by "
+            f"{session.session.get('role') or '?'} at commit {commit}"
+            + (
+                f"; perturbed: step {perturb.step} by ({perturb.dx:g}, {perturb.dy:g}) m, {perturb.dtheta:g} rad"
+                if perturb
+                else ""
+            )
+        )
         with progress.phase("replaying"):
-            code, result = replay(args.session, report=None, output=args.output, tolerances=args.tolerances,
-                                  perturb=perturb)
+            code, result = replay(
+                args.session, report=None, output=args.output, tolerances=args.tolerances, perturb=perturb
+            )
     except RecordingError as exc:
         field = "--tolerances" if "tolerances" in str(exc) else "--perturb" if "--perturb" in str(exc) else "session"
         code_name = {"--tolerances": "invalid_config", "--perturb": "usage"}.get(field, "invalid_session")
         raise CommandError(Exit.INVALID, code_name, str(exc), field) from None
     except ConfigError as exc:
-        raise CommandError(Exit.INVALID, "invalid_config", f"the session's recorded planner options: {exc}",
-                           "config.json") from None
+        raise CommandError(
+            Exit.INVALID, "invalid_config", f"the session's recorded planner options: {exc}", "config.json"
+        ) from None
     report: dict[str, Any] = result.to_json()
     if args.report:
         write_json(args.report, report, "--report")

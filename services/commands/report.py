@@ -17,17 +17,29 @@ from services.commands.progress import Progress
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("report", help="draw the paper's figures from a recorded session: PNGs and index.html",
-                       description=(__doc__ or "").split("\n\n", 1)[1],
-                       epilog=epilog(Exit.INVALID, Exit.OUTPUT, Exit.SIMULATION, extra=(
-                           "examples:\n"
-                           "  stepopt simulate models/scenes/sim_grasp_table.json --inprocess --record grasp.mcap\n"
-                           "  stepopt report grasp.mcap -o report/ && xdg-open report/index.html")))
+    p = sub.add_parser(
+        "report",
+        help="draw the paper's figures from a recorded session: PNGs and index.html",
+        description=(__doc__ or "").split("\n\n", 1)[1],
+        epilog=epilog(
+            Exit.INVALID,
+            Exit.OUTPUT,
+            Exit.SIMULATION,
+            extra=(
+                "examples:\n"
+                "  stepopt simulate models/scenes/sim_grasp_table.json --inprocess --record grasp.mcap\n"
+                "  stepopt report grasp.mcap -o report/ && xdg-open report/index.html"
+            ),
+        ),
+    )
     p.add_argument("session", metavar="SESSION.mcap", help="a session recorded with --record (docs/recording.md)")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="folder for the PNGs and index.html (created)")
     p.add_argument("--no-render", action="store_true", help="skip the PyBullet rendering of the final posture")
-    p.add_argument("--robot-config", metavar="FILE.robot.toml",
-                   help="robot of the rendering (default: the bundled model; the session's robot must match)")
+    p.add_argument(
+        "--robot-config",
+        metavar="FILE.robot.toml",
+        help="robot of the rendering (default: the bundled model; the session's robot must match)",
+    )
     add_output_options(p, "list of figures")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=run)
@@ -60,6 +72,10 @@ def run(args: argparse.Namespace) -> int:
         progress.line(f"not drawn: {name}: {why}")
     obj = {"index": str(report.index), "figures": [f.__dict__ for f in report.figures], "skipped": report.skipped}
     names = ", ".join(f.file for f in report.figures) or "none"
-    emit(f"{report.index}: {len(report.figures)} figures ({names})"
-         + (f", {len(report.skipped)} not drawn (see index.html)" if report.skipped else ""), obj, args)
+    emit(
+        f"{report.index}: {len(report.figures)} figures ({names})"
+        + (f", {len(report.skipped)} not drawn (see index.html)" if report.skipped else ""),
+        obj,
+        args,
+    )
     return Exit.OK

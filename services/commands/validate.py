@@ -16,11 +16,18 @@ from services.commands.output import Exit, epilog
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    pv = sub.add_parser("validate", help="check a scene file (JSON Schema and parser) without planning",
-                        description=(__doc__ or "").split("\n\n")[0],
-                        epilog=epilog(Exit.INVALID, extra=(
-                            "example:\n  stepopt validate models/scenes/sim_bar_moved.json "
-                            "--events models/scenes/sim_bar_moved.events.json")))
+    pv = sub.add_parser(
+        "validate",
+        help="check a scene file (JSON Schema and parser) without planning",
+        description=(__doc__ or "").split("\n\n")[0],
+        epilog=epilog(
+            Exit.INVALID,
+            extra=(
+                "example:\n  stepopt validate models/scenes/sim_bar_moved.json "
+                "--events models/scenes/sim_bar_moved.events.json"
+            ),
+        ),
+    )
     pv.add_argument("scene", metavar="SCENE.json", help="scene file, format v1 (docs/scene.md)")
     pv.add_argument("--events", metavar="EVENTS.json", help="also check a scripted-events file against the scene")
     pv.add_argument("--all", action="store_true", help="list every schema violation on stderr, not only the first")
@@ -36,8 +43,10 @@ def run(args: argparse.Namespace) -> int:
     if errors:
         if args.all:
             for e in errors[1:]:
-                print(json.dumps({"warning": {"code": "invalid_scene", "field": e.field, "message": e.message}}),
-                      file=sys.stderr)
+                print(
+                    json.dumps({"warning": {"code": "invalid_scene", "field": e.field, "message": e.message}}),
+                    file=sys.stderr,
+                )
         raise errors[0]
     scene = parse_scene(obj)
     n_events = 0

@@ -22,10 +22,7 @@ def check_robot_name(robot: str) -> str:
     top-level key words (``plan``, ``target``, ``robot``, ``alive``).
     """
     if not _ROBOT_RE.match(robot) or robot in _RESERVED:
-        raise ValueError(
-            f"robot name {robot!r}: use 1-64 letters, digits, '_' or '-', "
-            f"and none of {sorted(_RESERVED)}"
-        )
+        raise ValueError(f"robot name {robot!r}: use 1-64 letters, digits, '_' or '-', and none of {sorted(_RESERVED)}")
     return robot
 
 

@@ -151,12 +151,19 @@ def encode(obj: dict[str, Any]) -> bytes:
 def _check_version(obj: dict[str, Any], request_id: str | None = None) -> None:
     v = obj.get("version")
     if "version" not in obj:
-        raise ProtocolError(ErrorCode.INVALID_REQUEST,
-                            f"missing protocol version; send \"version\": {PROTOCOL_VERSION}", "version", request_id)
+        raise ProtocolError(
+            ErrorCode.INVALID_REQUEST,
+            f'missing protocol version; send "version": {PROTOCOL_VERSION}',
+            "version",
+            request_id,
+        )
     if isinstance(v, bool) or v != PROTOCOL_VERSION:
-        raise ProtocolError(ErrorCode.INVALID_REQUEST,
-                            f"unsupported protocol version {v!r}; this service speaks version {PROTOCOL_VERSION}",
-                            "version", request_id)
+        raise ProtocolError(
+            ErrorCode.INVALID_REQUEST,
+            f"unsupported protocol version {v!r}; this service speaks version {PROTOCOL_VERSION}",
+            "version",
+            request_id,
+        )
 
 
 def _opt_str(obj: dict[str, Any], key: str, limits: Limits, request_id: str | None = None) -> str | None:
@@ -166,8 +173,9 @@ def _opt_str(obj: dict[str, Any], key: str, limits: Limits, request_id: str | No
     if not isinstance(v, str):
         raise ProtocolError(ErrorCode.INVALID_REQUEST, f"expected a string, got {type(v).__name__}", key, request_id)
     if len(v) > limits.max_request_id_chars:
-        raise ProtocolError(ErrorCode.INVALID_REQUEST,
-                            f"{len(v)} characters; at most {limits.max_request_id_chars}", key, request_id)
+        raise ProtocolError(
+            ErrorCode.INVALID_REQUEST, f"{len(v)} characters; at most {limits.max_request_id_chars}", key, request_id
+        )
     return v
 
 
@@ -185,15 +193,24 @@ def _committed(obj: dict[str, Any], limits: Limits, request_id: str | None) -> t
     if c is None:
         return ()
     if not isinstance(c, list):
-        raise ProtocolError(ErrorCode.INVALID_REQUEST, f"expected a list of footsteps, got {type(c).__name__}",
-                            "committed", request_id)
+        raise ProtocolError(
+            ErrorCode.INVALID_REQUEST, f"expected a list of footsteps, got {type(c).__name__}", "committed", request_id
+        )
     if len(c) > limits.max_committed:
-        raise ProtocolError(ErrorCode.INVALID_REQUEST,
-                            f"{len(c)} committed steps; at most {limits.max_committed}", "committed", request_id)
+        raise ProtocolError(
+            ErrorCode.INVALID_REQUEST,
+            f"{len(c)} committed steps; at most {limits.max_committed}",
+            "committed",
+            request_id,
+        )
     for i, s in enumerate(c):
         if not isinstance(s, dict):
-            raise ProtocolError(ErrorCode.INVALID_REQUEST, f"expected a footstep object, got {type(s).__name__}",
-                                f"committed[{i}]", request_id)
+            raise ProtocolError(
+                ErrorCode.INVALID_REQUEST,
+                f"expected a footstep object, got {type(s).__name__}",
+                f"committed[{i}]",
+                request_id,
+            )
     return tuple(c)
 
 
@@ -240,13 +257,20 @@ class PlanRequest:
         _check_version(obj, request_id)
         unknown = sorted(set(obj) - _REQUEST_FIELDS)
         if unknown:
-            raise ProtocolError(ErrorCode.INVALID_REQUEST,
-                                f"unknown field; a plan request has {sorted(_REQUEST_FIELDS)}", unknown[0], request_id)
+            raise ProtocolError(
+                ErrorCode.INVALID_REQUEST,
+                f"unknown field; a plan request has {sorted(_REQUEST_FIELDS)}",
+                unknown[0],
+                request_id,
+            )
         timeout_ms = _opt_number(obj, "timeout_ms", request_id)
         if timeout_ms is not None and not 0 < timeout_ms <= limits.max_timeout_ms:
-            raise ProtocolError(ErrorCode.INVALID_REQUEST,
-                                f"must be in (0, {limits.max_timeout_ms:g}] ms, got {timeout_ms:g}", "timeout_ms",
-                                request_id)
+            raise ProtocolError(
+                ErrorCode.INVALID_REQUEST,
+                f"must be in (0, {limits.max_timeout_ms:g}] ms, got {timeout_ms:g}",
+                "timeout_ms",
+                request_id,
+            )
         return cls(
             scene=_object(obj, "scene", request_id, required=True) or {},
             committed=_committed(obj, limits, request_id),
@@ -297,8 +321,9 @@ class TargetUpdate:
             raise ProtocolError(ErrorCode.INVALID_REQUEST, "missing time stamp [s]", "stamp")
         obstacles = obj.get("obstacles")
         if obstacles is not None and not isinstance(obstacles, list):
-            raise ProtocolError(ErrorCode.INVALID_REQUEST, f"expected a list, got {type(obstacles).__name__}",
-                                "obstacles")
+            raise ProtocolError(
+                ErrorCode.INVALID_REQUEST, f"expected a list, got {type(obstacles).__name__}", "obstacles"
+            )
         return cls(
             seq=seq,
             stamp=stamp,
@@ -319,11 +344,14 @@ class TargetUpdate:
         return out
 
 
-def error_message(code: ErrorCode | str, message: str, field: str = "",
-                  request_id: str | None = None) -> dict[str, Any]:
+def error_message(
+    code: ErrorCode | str, message: str, field: str = "", request_id: str | None = None
+) -> dict[str, Any]:
     """Error reply payload: ``{"version", "request_id"?, "error": {"code", "message", "field"}}``."""
-    out: dict[str, Any] = {"version": PROTOCOL_VERSION,
-                           "error": {"code": str(code), "message": message, "field": field}}
+    out: dict[str, Any] = {
+        "version": PROTOCOL_VERSION,
+        "error": {"code": str(code), "message": message, "field": field},
+    }
     if request_id is not None:
         out["request_id"] = request_id
     return out
@@ -346,8 +374,14 @@ def plan_reply(plan: dict[str, Any], request_id: str | None, plan_ms: float | No
     return out
 
 
-def plan_update(seq: int | None, stamp: float | None, *, plan: dict[str, Any] | None = None,
-                error: dict[str, Any] | None = None, coalesced: int = 0) -> dict[str, Any]:
+def plan_update(
+    seq: int | None,
+    stamp: float | None,
+    *,
+    plan: dict[str, Any] | None = None,
+    error: dict[str, Any] | None = None,
+    coalesced: int = 0,
+) -> dict[str, Any]:
     """Payload on ``<prefix>/plan/current``.
 
     Args:

@@ -62,13 +62,27 @@ def _random_obstacle(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray) -
         return {"type": "polygon_hole", "vertices": V.round(4).tolist()}
     if kind == "box":
         sz = float(rng.uniform(0.3, 1.0))
-        return {"type": "box", "x": float(c[0]), "y": float(c[1]), "z": 0.5 * sz, "sx": float(rng.uniform(0.2, 0.7)),
-                "sy": float(rng.uniform(0.2, 0.7)), "sz": sz, "yaw": float(rng.uniform(-math.pi, math.pi))}
+        return {
+            "type": "box",
+            "x": float(c[0]),
+            "y": float(c[1]),
+            "z": 0.5 * sz,
+            "sx": float(rng.uniform(0.2, 0.7)),
+            "sy": float(rng.uniform(0.2, 0.7)),
+            "sz": sz,
+            "yaw": float(rng.uniform(-math.pi, math.pi)),
+        }
     half = 0.5 * rng.uniform(0.4, 1.6)
     a = rng.uniform(-math.pi, math.pi)
     d = half * np.array([math.cos(a), math.sin(a)])
-    return {"type": "bar", "x0": float(c[0] - d[0]), "y0": float(c[1] - d[1]), "x1": float(c[0] + d[0]),
-            "y1": float(c[1] + d[1]), "radius": float(rng.uniform(0.02, 0.04))}
+    return {
+        "type": "bar",
+        "x0": float(c[0] - d[0]),
+        "y0": float(c[1] - d[1]),
+        "x1": float(c[0] + d[0]),
+        "y1": float(c[1] + d[1]),
+        "radius": float(rng.uniform(0.02, 0.04)),
+    }
 
 
 def _stance_soles(goal: np.ndarray, width: float = 0.19) -> np.ndarray:
@@ -102,15 +116,20 @@ def random_scenes(n: int, seed: int = 0, params: RandomSceneParams = RandomScene
             for _try in range(20):
                 obj = _random_obstacle(rng, lo, hi)
                 try:
-                    o = parse_scene({"version": 1, "start": START, "goal": {"x": 1.0, "y": 0.0, "theta": 0.0},
-                                     "obstacles": [obj]}).obstacles[0]
+                    o = parse_scene(
+                        {"version": 1, "start": START, "goal": {"x": 1.0, "y": 0.0, "theta": 0.0}, "obstacles": [obj]}
+                    ).obstacles[0]
                 except SceneError:
                     continue
                 if _clear(o, start_soles, foot, params.clearance) and _clear(o, goal_soles, foot, params.clearance):
                     obstacles.append(obj)
                     break
-        obj = {"version": 1, "start": START,
-               "goal": {"x": float(goal[0]), "y": float(goal[1]), "theta": float(goal[2])}, "obstacles": obstacles}
+        obj = {
+            "version": 1,
+            "start": START,
+            "goal": {"x": float(goal[0]), "y": float(goal[1]), "theta": float(goal[2])},
+            "obstacles": obstacles,
+        }
         out.append(parse_scene(obj))
     return out
 
@@ -134,12 +153,17 @@ def _stats(ms: Sequence[float]) -> dict[str, float | None]:
     if not ms:
         return {"p50_ms": None, "p99_ms": None, "max_ms": None, "mean_ms": None}
     a = np.asarray(ms)
-    return {"p50_ms": float(np.percentile(a, 50)), "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max()),
-            "mean_ms": float(a.mean())}
+    return {
+        "p50_ms": float(np.percentile(a, 50)),
+        "p99_ms": float(np.percentile(a, 99)),
+        "max_ms": float(a.max()),
+        "mean_ms": float(a.mean()),
+    }
 
 
-def bench_cold(named: Sequence[tuple[str, Scene]], planner: FootstepPlanner,
-               progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+def bench_cold(
+    named: Sequence[tuple[str, Scene]], planner: FootstepPlanner, progress: Callable[[str], None] | None = None
+) -> dict[str, Any]:
     """One cold plan per scene (``planner.reset()`` before each): figures and the failures with reasons."""
     rows = []
     for i, (name, scene) in enumerate(named):
@@ -148,8 +172,14 @@ def bench_cold(named: Sequence[tuple[str, Scene]], planner: FootstepPlanner,
         row: dict[str, Any] = {"scene": name}
         try:
             plan = planner.plan(scene)
-            row.update(ok=True, verified=plan.stats.verified, built=plan.stats.built, steps=len(plan.footsteps),
-                       solves=plan.stats.solves, goal_error_m=plan.goal_error_xy)
+            row.update(
+                ok=True,
+                verified=plan.stats.verified,
+                built=plan.stats.built,
+                steps=len(plan.footsteps),
+                solves=plan.stats.solves,
+                goal_error_m=plan.goal_error_xy,
+            )
         except (InfeasibleError, PlanningTimeout) as exc:
             row.update(ok=False, verified=False, built=0, reason=str(exc), code=type(exc).__name__)
         row["ms"] = 1e3 * (time.perf_counter() - t0)
@@ -157,14 +187,26 @@ def bench_cold(named: Sequence[tuple[str, Scene]], planner: FootstepPlanner,
         if progress is not None and (i + 1) % 20 == 0:
             progress(f"  {i + 1}/{len(named)} scenes, p50 {np.median([r['ms'] for r in rows]):.1f} ms")
     ok = [r for r in rows if r["ok"]]
-    return {"machine": machine_note(), "scenes": len(rows), "success": len(ok) / max(len(rows), 1),
-            "verified": sum(r["verified"] for r in rows) / max(len(rows), 1),
-            "built": int(sum(r["built"] for r in rows)), **_stats([r["ms"] for r in rows]),
-            "ok": _stats([r["ms"] for r in ok]), "failures": [r for r in rows if not r["ok"]], "rows": rows}
+    return {
+        "machine": machine_note(),
+        "scenes": len(rows),
+        "success": len(ok) / max(len(rows), 1),
+        "verified": sum(r["verified"] for r in rows) / max(len(rows), 1),
+        "built": int(sum(r["built"] for r in rows)),
+        **_stats([r["ms"] for r in rows]),
+        "ok": _stats([r["ms"] for r in ok]),
+        "failures": [r for r in rows if not r["ok"]],
+        "rows": rows,
+    }
 
 
-def bench_changes(named: Sequence[tuple[str, Scene]], planner: FootstepPlanner, changes: int = 20, seed: int = 0,
-                  progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+def bench_changes(
+    named: Sequence[tuple[str, Scene]],
+    planner: FootstepPlanner,
+    changes: int = 20,
+    seed: int = 0,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
     """Replans with the first two steps committed while obstacles near the path change.
 
     Per scene (with a plan): ``changes`` times, one of: an obstacle moves by 1–30 cm, a new
@@ -223,8 +265,14 @@ def bench_changes(named: Sequence[tuple[str, Scene]], planner: FootstepPlanner, 
                 rows.append({"scene": name, "change": what, "ms": ms, "built": b})
         if progress is not None:
             progress(f"  {name}: {len(times)} replans, p50 {np.median(times):.2f} ms")
-    return {"machine": machine_note(), "replans": len(times), "built": built, **_stats(times),
-            "failures": [r for r in rows if "error" in r], "rows": rows}
+    return {
+        "machine": machine_note(),
+        "replans": len(times),
+        "built": built,
+        **_stats(times),
+        "failures": [r for r in rows if "error" in r],
+        "rows": rows,
+    }
 
 
 def prepared_planner(config: PlannerConfig | None = None) -> FootstepPlanner:

@@ -75,13 +75,17 @@ def series(summary: dict[str, Any]) -> dict[str, np.ndarray]:
         out["range"].append(float(b.get("range") or math.nan))
         out["sent"].append(1.0 if b.get("sent") else 0.0)
     trace = summary["perception"]["trace"]
-    truth = [(r["t"], r["bar_true"]["x0"], 0.5 * (r["bar_true"]["y0"] + r["bar_true"]["y1"]))
-             for r in trace if "bar_true" in r]
+    truth = [
+        (r["t"], r["bar_true"]["x0"], 0.5 * (r["bar_true"]["y0"] + r["bar_true"]["y1"]))
+        for r in trace
+        if "bar_true" in r
+    ]
     res = {k: np.array(v) for k, v in out.items()}
     known = [(r["t"], r["bar_known_error"]) for r in trace if "bar_known_error" in r]
     res["known_t"], res["known_error"] = (np.array(v) for v in zip(*known)) if known else (np.zeros(0), np.zeros(0))
-    res["truth_t"], res["truth_x"], res["truth_y"] = (np.array(v) for v in zip(*truth)) if truth else \
-        (np.zeros(0), np.zeros(0), np.zeros(0))
+    res["truth_t"], res["truth_x"], res["truth_y"] = (
+        (np.array(v) for v in zip(*truth)) if truth else (np.zeros(0), np.zeros(0), np.zeros(0))
+    )
     return res
 
 
@@ -104,12 +108,20 @@ def plot(summary: dict[str, Any], path: Path, event_t: float | None = 12.0) -> N
     axes[0].legend(fontsize=8, loc="lower right")
     axes[1].set_title("y: middle of the piece in view (the ends leave the image near the bar)", fontsize=9)
     ax = axes[2]
-    ax.semilogy(s["t"], np.maximum(1e3 * s["error"], 1e-2), ".", color="tab:red", ms=4,
-                label="perceived axis (each frame)")
+    ax.semilogy(
+        s["t"], np.maximum(1e3 * s["error"], 1e-2), ".", color="tab:red", ms=4, label="perceived axis (each frame)"
+    )
     first = s["t"][sent][0] if sent.any() else np.inf  # before it the planner has the scene's bar
     k = s["known_t"] > first
-    ax.semilogy(s["known_t"][k], np.maximum(1e3 * s["known_error"][k], 1e-2), "-", drawstyle="steps-post",
-                color="tab:blue", lw=1, label="the planner's bar when a frame arrives")
+    ax.semilogy(
+        s["known_t"][k],
+        np.maximum(1e3 * s["known_error"][k], 1e-2),
+        "-",
+        drawstyle="steps-post",
+        color="tab:blue",
+        lw=1,
+        label="the planner's bar when a frame arrives",
+    )
     ax.legend(fontsize=8, loc="upper right")
     ax.set_ylabel("error [mm]")
     ax.set_xlabel("time [s]")
@@ -120,8 +132,13 @@ def plot(summary: dict[str, Any], path: Path, event_t: float | None = 12.0) -> N
     if event_t is not None:
         for a in axes:
             a.axvline(event_t, color="gray", ls="--", lw=1)
-        axes[0].annotate("bar moved 15 cm", (event_t, float(np.nanmax(s["x"])) if len(s["x"]) else 0.0),
-                         fontsize=8, xytext=(-90, -4), textcoords="offset points")
+        axes[0].annotate(
+            "bar moved 15 cm",
+            (event_t, float(np.nanmax(s["x"])) if len(s["x"]) else 0.0),
+            fontsize=8,
+            xytext=(-90, -4),
+            textcoords="offset points",
+        )
     fig.suptitle("Perceived bar position during sim_bar_moved (head stereo 320x240, 5 Hz, calibrated)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
@@ -143,11 +160,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     s = series(summary)
     near = s["range"] < 2.0
     far = s["range"] >= 3.0
-    print(json.dumps({"frames_seen": int(len(s["t"])), "sent": int(s["sent"].sum()),
-                      "error_mm_median_far_ge_3m": float(1e3 * np.nanmedian(s["error"][far])) if far.any() else None,
-                      "error_mm_median_near_lt_2m": float(1e3 * np.nanmedian(s["error"][near])) if near.any() else None,
-                      "fell": summary["fell"], "bar_clearance_m": summary.get("bar_clearance_m"),
-                      "real_time_factor": summary["real_time_factor"]}, indent=1))
+    print(
+        json.dumps(
+            {
+                "frames_seen": int(len(s["t"])),
+                "sent": int(s["sent"].sum()),
+                "error_mm_median_far_ge_3m": float(1e3 * np.nanmedian(s["error"][far])) if far.any() else None,
+                "error_mm_median_near_lt_2m": float(1e3 * np.nanmedian(s["error"][near])) if near.any() else None,
+                "fell": summary["fell"],
+                "bar_clearance_m": summary.get("bar_clearance_m"),
+                "real_time_factor": summary["real_time_factor"],
+            },
+            indent=1,
+        )
+    )
     if args.plot:
         plot(summary, args.plot)
     return 0

@@ -30,8 +30,18 @@ def main() -> None:
     t2 = time.perf_counter()
     plan = planner.plan(scene)
     t3 = time.perf_counter()
-    print(json.dumps({"import_ms": 1e3 * (t1 - T0), "load_ms": 1e3 * (t2 - t1), "plan_ms": 1e3 * (t3 - t2),
-                      "total_ms": 1e3 * (t3 - T0), "built": plan.stats.built, "steps": len(plan.footsteps)}))
+    print(
+        json.dumps(
+            {
+                "import_ms": 1e3 * (t1 - T0),
+                "load_ms": 1e3 * (t2 - t1),
+                "plan_ms": 1e3 * (t3 - t2),
+                "total_ms": 1e3 * (t3 - T0),
+                "built": plan.stats.built,
+                "steps": len(plan.footsteps),
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

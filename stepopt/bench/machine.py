@@ -22,5 +22,10 @@ def machine_note() -> dict:
     """CPU, core count, Python and CasADi versions."""
     import casadi
 
-    return {"cpu": cpu_name(), "cores": os.cpu_count(), "python": platform.python_version(),
-            "casadi": casadi.__version__, "platform": platform.platform()}
+    return {
+        "cpu": cpu_name(),
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "casadi": casadi.__version__,
+        "platform": platform.platform(),
+    }

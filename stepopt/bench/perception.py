@@ -52,8 +52,9 @@ TABLE_HEIGHT = 0.75
 
 def scene_with(obstacles: Sequence[dict[str, Any]], ball: Sequence[float] | NDArray[np.float64] | None = None) -> Scene:
     """A scene starting at the origin with ``obstacles`` (JSON dicts) and, if given, a ball (hand goal) at ``ball``."""
-    goal: dict[str, Any] = ({"hand": [float(v) for v in ball], "side": "right"} if ball is not None
-                            else {"x": 0.5, "y": 0.0, "theta": 0.0})
+    goal: dict[str, Any] = (
+        {"hand": [float(v) for v in ball], "side": "right"} if ball is not None else {"x": 0.5, "y": 0.0, "theta": 0.0}
+    )
     return parse_scene({"version": 1, "start": START, "goal": goal, "obstacles": list(obstacles)})
 
 
@@ -90,8 +91,14 @@ class View:
         self.world.close()
 
 
-def make_view(robot: Robot, scene: Scene, camera: CameraParams, textured: bool = True,
-              mount_error: MountError = MountError(), extrinsic: Extrinsic | None = None) -> View:
+def make_view(
+    robot: Robot,
+    scene: Scene,
+    camera: CameraParams,
+    textured: bool = True,
+    mount_error: MountError = MountError(),
+    extrinsic: Extrinsic | None = None,
+) -> View:
     """Build the world of ``scene`` with the robot at its start and the head cameras.
 
     Perception's camera model uses ``extrinsic`` (default: the URDF's mount, taken as exact: zero sigma).
@@ -106,14 +113,22 @@ def make_view(robot: Robot, scene: Scene, camera: CameraParams, textured: bool =
 
 def bar_perception(view: View, radius: float, params: PerceptionParams = PerceptionParams()) -> Perception:
     """A perception of the bar (colour model from the nominal bar colour)."""
-    return Perception(view.camera.rig, params, bar=BarTarget(ColourModel.from_rgb(BAR_RGBA), radius),
-                      extrinsic_sigma=view.pose_model.extrinsic.sigma)
+    return Perception(
+        view.camera.rig,
+        params,
+        bar=BarTarget(ColourModel.from_rgb(BAR_RGBA), radius),
+        extrinsic_sigma=view.pose_model.extrinsic.sigma,
+    )
 
 
 def ball_perception(view: View, radius: float, params: PerceptionParams = PerceptionParams()) -> Perception:
     """A perception of the ball (colour model from the nominal ball colour)."""
-    return Perception(view.camera.rig, params, ball=BallTarget(ColourModel.from_rgb(BALL_RGBA), radius),
-                      extrinsic_sigma=view.pose_model.extrinsic.sigma)
+    return Perception(
+        view.camera.rig,
+        params,
+        ball=BallTarget(ColourModel.from_rgb(BALL_RGBA), radius),
+        extrinsic_sigma=view.pose_model.extrinsic.sigma,
+    )
 
 
 def bar_errors(est_point: NDArray[np.float64], est_yaw: float, bar: Bar) -> tuple[float, float]:
@@ -127,10 +142,16 @@ BAR_PLACEMENTS = ((0.0, 90.0), (0.15, 75.0), (-0.15, 105.0), (0.3, 90.0))
 """(lateral offset [m], yaw [deg]) of the bars of :func:`bench_bar`: across the path, and turned by ±15°."""
 
 
-def bench_bar(robot: Robot, distances: Sequence[float] = (1.0, 1.5, 2.0, 3.0), camera: CameraParams | None = None,
-              placements: Sequence[tuple[float, float]] = BAR_PLACEMENTS, radius: float = 0.03,
-              params: PerceptionParams = PerceptionParams(), mount_error: MountError = MountError(),
-              extrinsic: Extrinsic | None = None) -> list[dict[str, Any]]:
+def bench_bar(
+    robot: Robot,
+    distances: Sequence[float] = (1.0, 1.5, 2.0, 3.0),
+    camera: CameraParams | None = None,
+    placements: Sequence[tuple[float, float]] = BAR_PLACEMENTS,
+    radius: float = 0.03,
+    params: PerceptionParams = PerceptionParams(),
+    mount_error: MountError = MountError(),
+    extrinsic: Extrinsic | None = None,
+) -> list[dict[str, Any]]:
     """Bar axis error and yaw error at each horizontal distance [m] from the left camera, for each placement.
 
     The cameras render with ``mount_error``; perception uses ``extrinsic`` (default: the URDF's, exact).
@@ -156,24 +177,42 @@ def bench_bar(robot: Robot, distances: Sequence[float] = (1.0, 1.5, 2.0, 3.0), c
             r = view.camera.render()
             res = per.process(r.images, view.camera_pose())
             est = res.bar
-            row: dict[str, Any] = {"distance_m": D, "lateral_m": lateral, "yaw_deg": yaw_deg,
-                                   "status": est.status.value if est else "none"}
+            row: dict[str, Any] = {
+                "distance_m": D,
+                "lateral_m": lateral,
+                "yaw_deg": yaw_deg,
+                "status": est.status.value if est else "none",
+            }
             if est is not None and est.point is not None and est.yaw is not None:
                 assert est.height is not None  # fitted with the point and the yaw
                 off, dyaw = bar_errors(est.point, est.yaw, bar)
-                row.update({"offset_error_mm": 1e3 * off, "yaw_error_deg": math.degrees(dyaw),
-                            "height_error_mm": 1e3 * (float(est.height) - radius),
-                            "sigma_offset_mm": 1e3 * est.sigma_offset, "sigma_yaw_deg": math.degrees(est.sigma_yaw),
-                            "points": est.points, "range_m": est.range})
+                row.update(
+                    {
+                        "offset_error_mm": 1e3 * off,
+                        "yaw_error_deg": math.degrees(dyaw),
+                        "height_error_mm": 1e3 * (float(est.height) - radius),
+                        "sigma_offset_mm": 1e3 * est.sigma_offset,
+                        "sigma_yaw_deg": math.degrees(est.sigma_yaw),
+                        "points": est.points,
+                        "range_m": est.range,
+                    }
+                )
             rows.append(row)
             view.close()
     return rows
 
 
-def bench_ball(robot: Robot, ranges: Sequence[float] = (0.7, 0.8, 0.9, 1.0), camera: CameraParams | None = None,
-               laterals: Sequence[float] = (-0.1, 0.0, 0.1), radius: float = 0.05, textured: bool = True,
-               params: PerceptionParams = PerceptionParams(), mount_error: MountError = MountError(),
-               extrinsic: Extrinsic | None = None) -> list[dict[str, Any]]:
+def bench_ball(
+    robot: Robot,
+    ranges: Sequence[float] = (0.7, 0.8, 0.9, 1.0),
+    camera: CameraParams | None = None,
+    laterals: Sequence[float] = (-0.1, 0.0, 0.1),
+    radius: float = 0.05,
+    textured: bool = True,
+    params: PerceptionParams = PerceptionParams(),
+    mount_error: MountError = MountError(),
+    extrinsic: Extrinsic | None = None,
+) -> list[dict[str, Any]]:
     """Ball centre error of both estimators, the ball on a table at each range [m] from the left camera.
 
     The cameras render with ``mount_error``; perception uses ``extrinsic`` (default: the URDF's, exact).
@@ -188,7 +227,7 @@ def bench_ball(robot: Robot, ranges: Sequence[float] = (0.7, 0.8, 0.9, 1.0), cam
             for _ in range(5):  # the camera moves when the neck aims it: place the ball at the range seen
                 c = probe.pose_model.camera_pose(probe.pose_model.look_at(probe.q, ball)).translation
                 d = ball - c
-                ball[0] = c[0] + math.sqrt(max(rng * rng - d[1] ** 2 - d[2] ** 2, 0.05 ** 2))
+                ball[0] = c[0] + math.sqrt(max(rng * rng - d[1] ** 2 - d[2] ** 2, 0.05**2))
             ball[2] += 0.002  # settles onto the table
             scene = scene_with([table_json(float(ball[0]) + 0.15, 0.0)], ball)
             view = make_view(robot, scene, camera, textured=textured, mount_error=mount_error, extrinsic=extrinsic)
@@ -196,8 +235,11 @@ def bench_ball(robot: Robot, ranges: Sequence[float] = (0.7, 0.8, 0.9, 1.0), cam
             assert true is not None
             view.aim(true)
             r = view.camera.render()
-            row: dict[str, Any] = {"range_m": float(np.linalg.norm(true - view.camera_pose().translation)),
-                                   "lateral_m": lateral, "textured": textured}
+            row: dict[str, Any] = {
+                "range_m": float(np.linalg.norm(true - view.camera_pose().translation)),
+                "lateral_m": lateral,
+                "textured": textured,
+            }
             for method in ("centroid", "sphere_fit"):
                 per = ball_perception(view, radius, replace(params, ball_method=method))
                 res = per.process(r.images, view.camera_pose())
@@ -226,14 +268,19 @@ def approach_scene(bar_x: float = 3.2, ball: Sequence[float] = (3.9, -0.1, 0.8))
     return scene_with([bar_json(bar_x, 0.0, math.pi / 2), table_json(float(ball[0]) + 0.2, 0.0)], ball)
 
 
-def bench_pipeline_time(robot: Robot, frames: int = 120, camera: CameraParams | None = None,
-                        params: PerceptionParams = PerceptionParams()) -> dict[str, Any]:
+def bench_pipeline_time(
+    robot: Robot, frames: int = 120, camera: CameraParams | None = None, params: PerceptionParams = PerceptionParams()
+) -> dict[str, Any]:
     """Time per stereo frame of the pipeline (tracking, SGBM, filter, fit of the bar and the ball), walking in."""
     camera = CameraParams() if camera is None else camera
     scene = approach_scene()
     view = make_view(robot, scene, camera)
-    per = Perception(view.camera.rig, params, ball=BallTarget(ColourModel.from_rgb(BALL_RGBA), 0.05),
-                     bar=BarTarget(ColourModel.from_rgb(BAR_RGBA), 0.03))
+    per = Perception(
+        view.camera.rig,
+        params,
+        ball=BallTarget(ColourModel.from_rgb(BALL_RGBA), 0.05),
+        bar=BarTarget(ColourModel.from_rgb(BAR_RGBA), 0.03),
+    )
     ball = view.world.ball_position()
     assert ball is not None
     totals: list[float] = []
@@ -257,10 +304,14 @@ def bench_pipeline_time(robot: Robot, frames: int = 120, camera: CameraParams | 
         seen["ball"] += int(res.ball is not None and res.ball.status.value == "seen")
         seen["bar"] += int(res.bar is not None and res.bar.status.value == "seen")
     view.close()
-    return {"camera": f"{camera.width}x{camera.height}", "total_ms": percentiles(totals),
-            "cpu_ms": percentiles(cpu),
-            "stage_ms_p50": {k: float(np.median(v)) for k, v in stages.items()}, "frames_seen": seen,
-            "frames": frames}
+    return {
+        "camera": f"{camera.width}x{camera.height}",
+        "total_ms": percentiles(totals),
+        "cpu_ms": percentiles(cpu),
+        "stage_ms_p50": {k: float(np.median(v)) for k, v in stages.items()},
+        "frames_seen": seen,
+        "frames": frames,
+    }
 
 
 def bench_render_time(robot: Robot, frames: int = 30) -> dict[str, Any]:
@@ -324,35 +375,57 @@ def bench_render_gil(robot: Robot, seconds: float = 3.0) -> dict[str, Any]:
     th.join()
     view.close()
     rates = [float(np.sum((stamps > a) & (stamps < b))) / (b - a) for a, b in intervals[1:] if b - a > 0.005]
-    return {"alone_per_s": alone, "during_render_per_s": float(np.median(rates)) if rates else None,
-            "ratio": float(np.median(rates)) / alone if rates else None, "renders": len(intervals),
-            "render_ms": percentiles([1e3 * (b - a) for a, b in intervals]) if intervals else None,
-            "loadavg": os.getloadavg()}
+    return {
+        "alone_per_s": alone,
+        "during_render_per_s": float(np.median(rates)) if rates else None,
+        "ratio": float(np.median(rates)) / alone if rates else None,
+        "renders": len(intervals),
+        "render_ms": percentiles([1e3 * (b - a) for a, b in intervals]) if intervals else None,
+        "loadavg": os.getloadavg(),
+    }
 
 
-def bench_calibration(robot: Robot, seeds: Sequence[int] = (0, 1, 2), poses: Sequence[int] = (15, 20),
-                      mount_error: MountError | None = None, encoder_noise: float = 0.0,
-                      camera: CameraParams | None = None) -> list[dict[str, Any]]:
+def bench_calibration(
+    robot: Robot,
+    seeds: Sequence[int] = (0, 1, 2),
+    poses: Sequence[int] = (15, 20),
+    mount_error: MountError | None = None,
+    encoder_noise: float = 0.0,
+    camera: CameraParams | None = None,
+) -> list[dict[str, Any]]:
     """Tsai's error against the true mount, per seed and number of poses, and the residuals."""
     mount_error = MountError.of_size(0.02, math.radians(2.0)) if mount_error is None else mount_error
     rows = []
     for n in poses:
         for seed in seeds:
-            p = CalibrationRunParams(poses=n, seed=seed, encoder_noise=encoder_noise,
-                                     camera=CameraParams.accuracy() if camera is None else camera)
+            p = CalibrationRunParams(
+                poses=n,
+                seed=seed,
+                encoder_noise=encoder_noise,
+                camera=CameraParams.accuracy() if camera is None else camera,
+            )
             t = time.perf_counter()
-            row: dict[str, Any] = {"poses": n, "seed": seed, "encoder_noise_rad": encoder_noise,
-                                   "camera": f"{p.camera.width}x{p.camera.height}"}
+            row: dict[str, Any] = {
+                "poses": n,
+                "seed": seed,
+                "encoder_noise_rad": encoder_noise,
+                "camera": f"{p.camera.width}x{p.camera.height}",
+            }
             try:
                 sim = calibrate_in_simulation(mount_error, p, robot)
             except CalibrationError as exc:
                 row["error"] = str(exc)
             else:
-                row.update({"error_translation_mm": 1e3 * sim.error_translation,
-                            "error_rotation_deg": math.degrees(sim.error_rotation),
-                            "nominal_error_translation_mm": 1e3 * sim.nominal_error_translation,
-                            "nominal_error_rotation_deg": math.degrees(sim.nominal_error_rotation),
-                            "attempts": sim.collected.outcomes, **sim.result.summary()})
+                row.update(
+                    {
+                        "error_translation_mm": 1e3 * sim.error_translation,
+                        "error_rotation_deg": math.degrees(sim.error_rotation),
+                        "nominal_error_translation_mm": 1e3 * sim.nominal_error_translation,
+                        "nominal_error_rotation_deg": math.degrees(sim.nominal_error_rotation),
+                        "attempts": sim.collected.outcomes,
+                        **sim.result.summary(),
+                    }
+                )
             row["wall_s"] = time.perf_counter() - t
             rows.append(row)
     return rows
@@ -362,8 +435,14 @@ def bench_degenerate(robot: Robot, seeds: Sequence[int] = (0, 1, 2)) -> list[dic
     """A ±5° pose set must raise (OpenCV's Tsai would return the identity)."""
     rows: list[dict[str, Any]] = []
     for seed in seeds:
-        p = CalibrationRunParams(poses=15, seed=seed, rotation_range=math.radians(5.0), position_jitter=0.02,
-                                 neck_yaw=(-0.25, -0.25), neck_pitch=(0.5, 0.5))
+        p = CalibrationRunParams(
+            poses=15,
+            seed=seed,
+            rotation_range=math.radians(5.0),
+            position_jitter=0.02,
+            neck_yaw=(-0.25, -0.25),
+            neck_pitch=(0.5, 0.5),
+        )
         try:
             calibrate_in_simulation(MountError.of_size(0.02, math.radians(2.0)), p, robot)
             rows.append({"seed": seed, "raised": False})
@@ -385,8 +464,15 @@ def run(parts: Sequence[str], quick: bool = False) -> Report:
     ``degenerate``)."""
     robot = load_robot()
     calibrated: Extrinsic | None = None
-    rep = Report(machine={"cpu": cpu_name(), "cores": os.cpu_count(), "opencv": cv2.__version__,
-                          "pybullet_api": pb.getAPIVersion(), "loadavg_start": os.getloadavg()})
+    rep = Report(
+        machine={
+            "cpu": cpu_name(),
+            "cores": os.cpu_count(),
+            "opencv": cv2.__version__,
+            "pybullet_api": pb.getAPIVersion(),
+            "loadavg_start": os.getloadavg(),
+        }
+    )
     for part in parts:
         t = time.perf_counter()
         if part in ("bar", "ball") and calibrated is None:
@@ -398,30 +484,37 @@ def run(parts: Sequence[str], quick: bool = False) -> Report:
             pl = BAR_PLACEMENTS[:2] if quick else BAR_PLACEMENTS
             stereo = PerceptionParams(bar_fit="stereo")
             rep.results["bar_640_stereo_exact"] = bench_bar(robot, placements=pl, params=stereo)
-            rep.results["bar_640_fused_calibrated"] = bench_bar(robot, placements=pl, mount_error=mount,
-                                                                extrinsic=calibrated)
-            rep.results["bar_640_fused_uncalibrated"] = bench_bar(robot, placements=pl[:2], mount_error=mount,
-                                                                  extrinsic=nominal)
-            rep.results["bar_640_stereo_uncalibrated"] = bench_bar(robot, placements=pl[:2], mount_error=mount,
-                                                                   extrinsic=nominal, params=stereo)
-            rep.results["bar_320_stereo_exact"] = bench_bar(robot, camera=CameraParams(), placements=pl,
-                                                            params=stereo)
-            rep.results["bar_320_fused_calibrated"] = bench_bar(robot, camera=CameraParams(), placements=pl,
-                                                                mount_error=mount, extrinsic=calibrated)
+            rep.results["bar_640_fused_calibrated"] = bench_bar(
+                robot, placements=pl, mount_error=mount, extrinsic=calibrated
+            )
+            rep.results["bar_640_fused_uncalibrated"] = bench_bar(
+                robot, placements=pl[:2], mount_error=mount, extrinsic=nominal
+            )
+            rep.results["bar_640_stereo_uncalibrated"] = bench_bar(
+                robot, placements=pl[:2], mount_error=mount, extrinsic=nominal, params=stereo
+            )
+            rep.results["bar_320_stereo_exact"] = bench_bar(robot, camera=CameraParams(), placements=pl, params=stereo)
+            rep.results["bar_320_fused_calibrated"] = bench_bar(
+                robot, camera=CameraParams(), placements=pl, mount_error=mount, extrinsic=calibrated
+            )
         elif part == "ball":
             lat = (0.0,) if quick else (-0.1, 0.0, 0.1)
             rep.results["ball_640_exact"] = bench_ball(robot, laterals=lat)
-            rep.results["ball_640_calibrated"] = bench_ball(robot, laterals=lat, mount_error=mount,
-                                                            extrinsic=calibrated)
-            rep.results["ball_640_uncalibrated"] = bench_ball(robot, laterals=(0.0,), mount_error=mount,
-                                                              extrinsic=nominal)
-            rep.results["ball_320_calibrated"] = bench_ball(robot, camera=CameraParams(), laterals=lat,
-                                                            mount_error=mount, extrinsic=calibrated)
+            rep.results["ball_640_calibrated"] = bench_ball(
+                robot, laterals=lat, mount_error=mount, extrinsic=calibrated
+            )
+            rep.results["ball_640_uncalibrated"] = bench_ball(
+                robot, laterals=(0.0,), mount_error=mount, extrinsic=nominal
+            )
+            rep.results["ball_320_calibrated"] = bench_ball(
+                robot, camera=CameraParams(), laterals=lat, mount_error=mount, extrinsic=calibrated
+            )
             rep.results["ball_640_untextured"] = bench_ball(robot, laterals=(0.0,), textured=False)
         elif part == "pipeline":
             rep.results["pipeline_320"] = bench_pipeline_time(robot, frames=40 if quick else 120)
-            rep.results["pipeline_640"] = bench_pipeline_time(robot, frames=20 if quick else 40,
-                                                              camera=CameraParams.accuracy())
+            rep.results["pipeline_640"] = bench_pipeline_time(
+                robot, frames=20 if quick else 40, camera=CameraParams.accuracy()
+            )
         elif part == "render":
             rep.results["render"] = bench_render_time(robot, frames=10 if quick else 30)
         elif part == "gil":
@@ -429,10 +522,12 @@ def run(parts: Sequence[str], quick: bool = False) -> Report:
         elif part == "calibration":
             seeds = (0,) if quick else (0, 1, 2, 3, 4)
             rep.results["calibration"] = bench_calibration(robot, seeds=seeds, poses=(15, 18, 20))
-            rep.results["calibration_encoder_noise"] = bench_calibration(robot, seeds=seeds[:3], poses=(18,),
-                                                                         encoder_noise=1e-3)
-            rep.results["calibration_320"] = bench_calibration(robot, seeds=seeds[:3], poses=(18,),
-                                                               camera=CameraParams())
+            rep.results["calibration_encoder_noise"] = bench_calibration(
+                robot, seeds=seeds[:3], poses=(18,), encoder_noise=1e-3
+            )
+            rep.results["calibration_320"] = bench_calibration(
+                robot, seeds=seeds[:3], poses=(18,), camera=CameraParams()
+            )
         elif part == "degenerate":
             rep.results["degenerate_5deg"] = bench_degenerate(robot, seeds=(0,) if quick else (0, 1, 2))
         else:
@@ -448,19 +543,23 @@ def _summary(rep: Report) -> str:
         rows = rep.results.get(key)
         if not rows:
             continue
-        lines.append(f"{key}: distance -> offset error max / RMS [mm], max yaw error [deg], "
-                     "max free-height error [mm], max error/sigma (offset, yaw)")
+        lines.append(
+            f"{key}: distance -> offset error max / RMS [mm], max yaw error [deg], "
+            "max free-height error [mm], max error/sigma (offset, yaw)"
+        )
         for D in sorted({r["distance_m"] for r in rows}):
             rr = [r for r in rows if r["distance_m"] == D and "offset_error_mm" in r]
             lost = sum(1 for r in rows if r["distance_m"] == D and "offset_error_mm" not in r)
             if rr:
                 rms = math.sqrt(float(np.mean([r["offset_error_mm"] ** 2 for r in rr])))
-                lines.append(f"  {D:.1f} m: {max(r['offset_error_mm'] for r in rr):6.1f} / {rms:5.1f}  "
-                             f"{max(r['yaw_error_deg'] for r in rr):5.2f}  "
-                             f"{max(abs(r['height_error_mm']) for r in rr):5.1f}  "
-                             f"{max(r['offset_error_mm'] / r['sigma_offset_mm'] for r in rr):4.1f} "
-                             f"{max(r['yaw_error_deg'] / r['sigma_yaw_deg'] for r in rr):4.1f}"
-                             + (f"  ({lost} not seen)" if lost else ""))
+                lines.append(
+                    f"  {D:.1f} m: {max(r['offset_error_mm'] for r in rr):6.1f} / {rms:5.1f}  "
+                    f"{max(r['yaw_error_deg'] for r in rr):5.2f}  "
+                    f"{max(abs(r['height_error_mm']) for r in rr):5.1f}  "
+                    f"{max(r['offset_error_mm'] / r['sigma_offset_mm'] for r in rr):4.1f} "
+                    f"{max(r['yaw_error_deg'] / r['sigma_yaw_deg'] for r in rr):4.1f}"
+                    + (f"  ({lost} not seen)" if lost else "")
+                )
     for key in [k for k in rep.results if k.startswith("ball_")]:
         rows = rep.results.get(key)
         if not rows:
@@ -469,34 +568,43 @@ def _summary(rep: Report) -> str:
             e = [r[f"{m}_error_mm"] for r in rows if f"{m}_error_mm" in r]
             if e:
                 ratio = max(r[f"{m}_error_mm"] / r[f"{m}_sigma_mm"] for r in rows if f"{m}_error_mm" in r)
-                lines.append(f"{key} {m}: error [mm] median {np.median(e):.1f} max {max(e):.1f} (n={len(e)}), "
-                             f"max error/sigma {ratio:.1f}")
+                lines.append(
+                    f"{key} {m}: error [mm] median {np.median(e):.1f} max {max(e):.1f} (n={len(e)}), "
+                    f"max error/sigma {ratio:.1f}"
+                )
     for key in ("pipeline_320", "pipeline_640"):
         if key in rep.results:
             t = rep.results[key]["total_ms"]
             c = rep.results[key]["cpu_ms"]
             stages = {k: round(v, 2) for k, v in rep.results[key]["stage_ms_p50"].items()}
-            lines.append(f"{key}: wall p50 {t['p50']:.1f} ms, p99 {t['p99']:.1f} ms, max {t['max']:.1f} ms "
-                         f"(n={t['n']}); CPU p50 {c['p50']:.1f} ms, p99 {c['p99']:.1f} ms; stages p50 {stages}; "
-                         f"frames seen {rep.results[key]['frames_seen']}")
+            lines.append(
+                f"{key}: wall p50 {t['p50']:.1f} ms, p99 {t['p99']:.1f} ms, max {t['max']:.1f} ms "
+                f"(n={t['n']}); CPU p50 {c['p50']:.1f} ms, p99 {c['p99']:.1f} ms; stages p50 {stages}; "
+                f"frames seen {rep.results[key]['frames_seen']}"
+            )
     if "render_gil" in rep.results:
         g = rep.results["render_gil"]
-        lines.append(f"render in a thread: the main thread runs at {g['ratio']:.2f} of its rate alone during a "
-                     f"render (render p50 {g['render_ms']['p50']:.1f} ms, load {g['loadavg']})")
+        lines.append(
+            f"render in a thread: the main thread runs at {g['ratio']:.2f} of its rate alone during a "
+            f"render (render p50 {g['render_ms']['p50']:.1f} ms, load {g['loadavg']})"
+        )
     if "render" in rep.results:
         for size, t in rep.results["render"].items():
-            lines.append(f"render {size} (stereo, or mirror): p50 {t['p50']:.2f} ms, p99 {t['p99']:.2f}, "
-                         f"max {t['max']:.2f}")
+            lines.append(
+                f"render {size} (stereo, or mirror): p50 {t['p50']:.2f} ms, p99 {t['p99']:.2f}, max {t['max']:.2f}"
+            )
     for key in ("calibration", "calibration_encoder_noise", "calibration_320"):
         for r in rep.results.get(key, []):
             if "error" in r:
                 lines.append(f"{key} n={r['poses']} seed={r['seed']}: FAILED {r['error']}")
             else:
-                lines.append(f"{key} n={r['poses']} seed={r['seed']}: {r['error_translation_mm']:.2f} mm "
-                             f"{r['error_rotation_deg']:.3f} deg (nominal {r['nominal_error_translation_mm']:.1f} mm "
-                             f"{r['nominal_error_rotation_deg']:.2f} deg); "
-                             f"AX=XB {r['ax_xb_translation_rms_mm']:.2f} mm {r['ax_xb_rotation_rms_deg']:.3f} deg; "
-                             f"pairs {r['informative_pairs']}; {r['wall_s']:.1f} s")
+                lines.append(
+                    f"{key} n={r['poses']} seed={r['seed']}: {r['error_translation_mm']:.2f} mm "
+                    f"{r['error_rotation_deg']:.3f} deg (nominal {r['nominal_error_translation_mm']:.1f} mm "
+                    f"{r['nominal_error_rotation_deg']:.2f} deg); "
+                    f"AX=XB {r['ax_xb_translation_rms_mm']:.2f} mm {r['ax_xb_rotation_rms_deg']:.3f} deg; "
+                    f"pairs {r['informative_pairs']}; {r['wall_s']:.1f} s"
+                )
     for r in rep.results.get("degenerate_5deg", []):
         lines.append(f"degenerate ±5° seed={r['seed']}: raised={r['raised']}")
     lines.append(f"machine: {rep.machine}")
@@ -519,8 +627,11 @@ def plot(rep: Report, path: Path, robot: Robot | None = None) -> None:
     ball = view.world.ball_position()
     assert ball is not None
     view.aim(0.5 * (np.array([3.2, 0.0, 0.0]) + ball))
-    per = Perception(view.camera.rig, ball=BallTarget(ColourModel.from_rgb(BALL_RGBA), 0.05),
-                     bar=BarTarget(ColourModel.from_rgb(BAR_RGBA), 0.03))
+    per = Perception(
+        view.camera.rig,
+        ball=BallTarget(ColourModel.from_rgb(BALL_RGBA), 0.05),
+        bar=BarTarget(ColourModel.from_rgb(BAR_RGBA), 0.03),
+    )
     images = view.camera.render().images
     res = per.process(images, view.camera_pose())
     view.close()
@@ -531,9 +642,13 @@ def plot(rep: Report, path: Path, robot: Robot | None = None) -> None:
         ax0.text(x, y - 3, name, color="cyan", fontsize=9)
     ax0.set_title("left camera 320x240, CAMShift windows")
     ax0.axis("off")
-    for key, style in (("bar_640_stereo_exact", "o-"), ("bar_640_fused_calibrated", "s-"),
-                       ("bar_320_stereo_exact", "o--"), ("bar_320_fused_calibrated", "s--"),
-                       ("bar_640_fused_uncalibrated", "x:")):
+    for key, style in (
+        ("bar_640_stereo_exact", "o-"),
+        ("bar_640_fused_calibrated", "s-"),
+        ("bar_320_stereo_exact", "o--"),
+        ("bar_320_fused_calibrated", "s--"),
+        ("bar_640_fused_uncalibrated", "x:"),
+    ):
         rows = [r for r in rep.results.get(key, []) if "offset_error_mm" in r]
         if not rows:
             continue

@@ -32,8 +32,14 @@ from stepopt.planner import FootstepPlanner, PlannerConfig
 from stepopt.planner.attempt import initial_point
 from stepopt.scene import Scene, StanceGoal, parse_scene
 
-PAPER = {0.01: (10.7, 16, 8), 0.02: (11.4, 38, 7), 0.05: (11.0, 12, 9), 0.1: (15.5, 48, 9),
-         0.2: (20.0, 23, 11), 0.5: (33.6, 117, 15)}  # mean, max, min [ms]
+PAPER = {
+    0.01: (10.7, 16, 8),
+    0.02: (11.4, 38, 7),
+    0.05: (11.0, 12, 9),
+    0.1: (15.5, 48, 9),
+    0.2: (20.0, 23, 11),
+    0.5: (33.6, 117, 15),
+}  # mean, max, min [ms]
 
 SCENE = {
     "version": 1,
@@ -84,16 +90,20 @@ def stance_clear(scene: Scene, goal: np.ndarray, width: float) -> bool:
     return True
 
 
-def goal_sequence(scene: Scene, d: float, tests: int, rng: np.random.Generator, start: np.ndarray,
-                  region: Region, width: float) -> list[np.ndarray]:
+def goal_sequence(
+    scene: Scene, d: float, tests: int, rng: np.random.Generator, start: np.ndarray, region: Region, width: float
+) -> list[np.ndarray]:
     """``tests`` goals, each exactly ``d`` from the previous one, in the region and off the holes."""
     out, g = [], start.copy()
     for _ in range(tests):
         for _attempt in range(1000):
             a = rng.uniform(-math.pi, math.pi)
             cand = np.array([g[0] + d * math.cos(a), g[1] + d * math.sin(a), g[2]])
-            if (region.x_min <= cand[0] <= region.x_max and abs(cand[1]) <= region.y_abs
-                    and stance_clear(scene, cand, width)):
+            if (
+                region.x_min <= cand[0] <= region.x_max
+                and abs(cand[1]) <= region.y_abs
+                and stance_clear(scene, cand, width)
+            ):
                 break
         else:
             raise RuntimeError("no admissible goal direction found")
@@ -104,12 +114,22 @@ def goal_sequence(scene: Scene, d: float, tests: int, rng: np.random.Generator, 
 
 def _stats(ms: list[float]) -> dict:
     a = np.array(ms)
-    return {"min_ms": float(a.min()), "mean_ms": float(a.mean()), "p50_ms": float(np.percentile(a, 50)),
-            "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max())}
+    return {
+        "min_ms": float(a.min()),
+        "mean_ms": float(a.mean()),
+        "p50_ms": float(np.percentile(a, 50)),
+        "p99_ms": float(np.percentile(a, 99)),
+        "max_ms": float(a.max()),
+    }
 
 
-def run_table1(tests: int = 180, seed: int = 1, progress: Callable[[str], None] | None = None,
-               config: PlannerConfig | None = None, foot: FootSize | None = None) -> dict:
+def run_table1(
+    tests: int = 180,
+    seed: int = 1,
+    progress: Callable[[str], None] | None = None,
+    config: PlannerConfig | None = None,
+    foot: FootSize | None = None,
+) -> dict:
     """Run the protocol; returns ``{"machine", "rows": [...], "compile_s", "cold_plan_ms"}``.
 
     Args:
@@ -166,48 +186,72 @@ def run_table1(tests: int = 180, seed: int = 1, progress: Callable[[str], None] 
             if ref.success:
                 dcost.append(abs(ref.f - cost))
                 excess.append(cost - ref.f)
-        row = {"goal_modification_m": d, "tests": tests, **_stats(times),
-               "solve_mean_ms": float(np.mean(solve_ms)) if solve_ms else None,
-               "iterations_mean": float(np.mean(iters)) if iters else None,
-               "success_rate": ok / tests, "verified_rate": verified / tests, "warm_rate": warm / tests,
-               "baseline_mean_ms": float(np.mean(base_ms)) if base_ms else None,
-               "max_cost_difference": float(np.max(dcost)) if dcost else None,
-               "max_cost_excess": float(np.max(excess)) if excess else None,
-               "baseline_feasible": len(excess),
-               "paper_mean_ms": PAPER[d][0], "paper_max_ms": PAPER[d][1], "failures": failures[:5]}
+        row = {
+            "goal_modification_m": d,
+            "tests": tests,
+            **_stats(times),
+            "solve_mean_ms": float(np.mean(solve_ms)) if solve_ms else None,
+            "iterations_mean": float(np.mean(iters)) if iters else None,
+            "success_rate": ok / tests,
+            "verified_rate": verified / tests,
+            "warm_rate": warm / tests,
+            "baseline_mean_ms": float(np.mean(base_ms)) if base_ms else None,
+            "max_cost_difference": float(np.max(dcost)) if dcost else None,
+            "max_cost_excess": float(np.max(excess)) if excess else None,
+            "baseline_feasible": len(excess),
+            "paper_mean_ms": PAPER[d][0],
+            "paper_max_ms": PAPER[d][1],
+            "failures": failures[:5],
+        }
         row["speedup"] = (row["baseline_mean_ms"] / row["mean_ms"]) if row["baseline_mean_ms"] else None
         rows.append(row)
         if progress is not None:
             progress(format_row(row))
-    return {"machine": machine_note(), "tests": tests, "seed": seed, "n_steps": len(first.footsteps),
-            "first_plan_s": prep_s, "solver": config.solver, "compile": config.compile, "rows": rows}
+    return {
+        "machine": machine_note(),
+        "tests": tests,
+        "seed": seed,
+        "n_steps": len(first.footsteps),
+        "first_plan_s": prep_s,
+        "solver": config.solver,
+        "compile": config.compile,
+        "rows": rows,
+    }
 
 
-COLUMNS = (f"{'d [m]':>6} {'min':>6} {'mean':>6} {'p50':>6} {'p99':>6} {'max':>6} {'iter':>5} {'succ':>5} "
-           f"{'verif':>5} {'warm':>5} {'IPOPT':>7} {'speedup':>7} {'Δcost':>8} | {'paper mean':>10} {'max':>5}")
+COLUMNS = (
+    f"{'d [m]':>6} {'min':>6} {'mean':>6} {'p50':>6} {'p99':>6} {'max':>6} {'iter':>5} {'succ':>5} "
+    f"{'verif':>5} {'warm':>5} {'IPOPT':>7} {'speedup':>7} {'Δcost':>8} | {'paper mean':>10} {'max':>5}"
+)
 """The column header of :func:`format_row`."""
 
 
 def format_row(r: dict) -> str:
     """One row of the table as text (the columns of :func:`format_table`)."""
-    return (f"{r['goal_modification_m']:>6} {r['min_ms']:6.2f} {r['mean_ms']:6.2f} {r['p50_ms']:6.2f} "
-            f"{r['p99_ms']:6.2f} {r['max_ms']:6.2f} {r['iterations_mean'] or 0:5.1f} {r['success_rate']:5.0%} "
-            f"{r['verified_rate']:5.0%} {r['warm_rate']:5.0%} {r['baseline_mean_ms'] or float('nan'):7.2f} "
-            f"{r['speedup'] or float('nan'):6.1f}x {r.get('max_cost_excess') or 0:8.1e} | "
-            f"{r['paper_mean_ms']:10.1f} {r['paper_max_ms']:5.0f}")
+    return (
+        f"{r['goal_modification_m']:>6} {r['min_ms']:6.2f} {r['mean_ms']:6.2f} {r['p50_ms']:6.2f} "
+        f"{r['p99_ms']:6.2f} {r['max_ms']:6.2f} {r['iterations_mean'] or 0:5.1f} {r['success_rate']:5.0%} "
+        f"{r['verified_rate']:5.0%} {r['warm_rate']:5.0%} {r['baseline_mean_ms'] or float('nan'):7.2f} "
+        f"{r['speedup'] or float('nan'):6.1f}x {r.get('max_cost_excess') or 0:8.1e} | "
+        f"{r['paper_mean_ms']:10.1f} {r['paper_max_ms']:5.0f}"
+    )
 
 
 def format_table(result: dict) -> str:
     """The table as text, beside the paper's numbers."""
     m = result["machine"]
-    lines = [f"Table I protocol: {result['tests']} tests per row, {result['n_steps']} steps, seed {result['seed']}, "
-             f"solver {result['solver']} (compile={result['compile']})",
-             f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, CasADi {m['casadi']}",
-             COLUMNS]
+    lines = [
+        f"Table I protocol: {result['tests']} tests per row, {result['n_steps']} steps, seed {result['seed']}, "
+        f"solver {result['solver']} (compile={result['compile']})",
+        f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, CasADi {m['casadi']}",
+        COLUMNS,
+    ]
     lines += [format_row(r) for r in result["rows"]]
-    lines.append("times [ms] are whole FootstepPlanner.plan calls (parameters, solve, exact verification); "
-                 "IPOPT = cold-start IPOPT on the same problem; Δcost = max over the replans of our cost minus "
-                 "IPOPT's (≤ 0: ours is lower)")
+    lines.append(
+        "times [ms] are whole FootstepPlanner.plan calls (parameters, solve, exact verification); "
+        "IPOPT = cold-start IPOPT on the same problem; Δcost = max over the replans of our cost minus "
+        "IPOPT's (≤ 0: ours is lower)"
+    )
     return "\n".join(lines)
 
 
@@ -224,8 +268,14 @@ class Replan:
     error: str | None = None
 
 
-def run_table1_through(replan: Callable[[Scene], Replan], scene: Scene, tests: int = 180, seed: int = 1,
-                       progress: Callable[[str], None] | None = None, width: float = 0.19) -> dict:
+def run_table1_through(
+    replan: Callable[[Scene], Replan],
+    scene: Scene,
+    tests: int = 180,
+    seed: int = 1,
+    progress: Callable[[str], None] | None = None,
+    width: float = 0.19,
+) -> dict:
     """The protocol through any planner front end (a service client): the same goal moves, the step
     count chosen by the planner (no ``min_steps``), each replan timed by ``replan``; no IPOPT baseline.
 
@@ -246,17 +296,25 @@ def run_table1_through(replan: Callable[[Scene], Replan], scene: Scene, tests: i
         out = [replan(scene.with_goal(StanceGoal(float(g[0]), float(g[1]), float(g[2])))) for g in goals]
         ok = [r for r in out if r.error is None]
         plan_ms = [r.plan_ms for r in ok if r.plan_ms is not None]
-        row = {"goal_modification_m": d, "tests": tests, **_stats([r.ms for r in out]),
-               "plan_ms": _stats(plan_ms) if plan_ms else None,
-               "iterations_mean": float(np.mean([r.iterations for r in ok if r.iterations is not None]))
-               if ok else None,
-               "success_rate": len(ok) / tests, "verified_rate": sum(r.verified for r in ok) / tests,
-               "warm_rate": sum(r.warm for r in ok) / tests, "paper_mean_ms": PAPER[d][0],
-               "paper_max_ms": PAPER[d][1], "failures": [r.error for r in out if r.error][:5]}
+        row = {
+            "goal_modification_m": d,
+            "tests": tests,
+            **_stats([r.ms for r in out]),
+            "plan_ms": _stats(plan_ms) if plan_ms else None,
+            "iterations_mean": float(np.mean([r.iterations for r in ok if r.iterations is not None])) if ok else None,
+            "success_rate": len(ok) / tests,
+            "verified_rate": sum(r.verified for r in ok) / tests,
+            "warm_rate": sum(r.warm for r in ok) / tests,
+            "paper_mean_ms": PAPER[d][0],
+            "paper_max_ms": PAPER[d][1],
+            "failures": [r.error for r in out if r.error][:5],
+        }
         rows.append(row)
         if progress is not None:
             pm = row["plan_ms"] or {}
-            progress(f"{d:>6} round trip mean {row['mean_ms']:6.2f} max {row['max_ms']:6.2f} ms | planner mean "
-                     f"{pm.get('mean_ms', float('nan')):6.2f} max {pm.get('max_ms', float('nan')):6.2f} ms | "
-                     f"success {row['success_rate']:.0%} warm {row['warm_rate']:.0%}")
+            progress(
+                f"{d:>6} round trip mean {row['mean_ms']:6.2f} max {row['max_ms']:6.2f} ms | planner mean "
+                f"{pm.get('mean_ms', float('nan')):6.2f} max {pm.get('max_ms', float('nan')):6.2f} ms | "
+                f"success {row['success_rate']:.0%} warm {row['warm_rate']:.0%}"
+            )
     return {"machine": machine_note(), "tests": tests, "seed": seed, "first_steps": None, "rows": rows}

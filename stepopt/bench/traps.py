@@ -118,8 +118,16 @@ class _Builder:
         self.obstacles.append({"type": "polygon_hole", "vertices": [[float(p[0]), float(p[1])] for p in pts]})
 
     def bar(self, a: Any, b: Any, radius: float) -> None:
-        self.obstacles.append({"type": "bar", "x0": float(a[0]), "y0": float(a[1]), "x1": float(b[0]),
-                               "y1": float(b[1]), "radius": radius})
+        self.obstacles.append(
+            {
+                "type": "bar",
+                "x0": float(a[0]),
+                "y0": float(a[1]),
+                "x1": float(b[0]),
+                "y1": float(b[1]),
+                "radius": radius,
+            }
+        )
 
 
 def _u_wall(rng: np.random.Generator, B: _Builder, t: float) -> tuple[list[float], bool]:
@@ -183,8 +191,12 @@ def _enclosed(rng: np.random.Generator, B: _Builder, t: float) -> tuple[list[flo
             a0, a1 = phase + 2 * math.pi * k / 8, phase + 2 * math.pi * (k + 1) / 8
             # inner corners on the circle's circumscribed octagon so the ring has no slit
             ri = R_in / math.cos(math.pi / 8)
-            pts = [c + ri * np.array([math.cos(a0), math.sin(a0)]), c + R_out * np.array([math.cos(a0), math.sin(a0)]),
-                   c + R_out * np.array([math.cos(a1), math.sin(a1)]), c + ri * np.array([math.cos(a1), math.sin(a1)])]
+            pts = [
+                c + ri * np.array([math.cos(a0), math.sin(a0)]),
+                c + R_out * np.array([math.cos(a0), math.sin(a0)]),
+                c + R_out * np.array([math.cos(a1), math.sin(a1)]),
+                c + ri * np.array([math.cos(a1), math.sin(a1)]),
+            ]
             B.polygon(pts)
     return [float(c[0]), float(c[1]), rng.uniform(-math.pi, math.pi)], False
 
@@ -203,8 +215,11 @@ def _bar_holes(rng: np.random.Generator, B: _Builder, t: float) -> tuple[list[fl
         out = end + (r * 1.4) * (end - centre) / np.linalg.norm(end - centre)
         B.circle(float(out[0]), float(out[1]), r)
     if rng.random() < 0.5:  # a hole behind the bar, off the straight line
-        B.circle(float(D + rng.uniform(0.7, 1.0)), float(rng.choice([-1, 1]) * rng.uniform(0.3, 0.5)),
-                 float(rng.uniform(0.12, 0.2)))
+        B.circle(
+            float(D + rng.uniform(0.7, 1.0)),
+            float(rng.choice([-1, 1]) * rng.uniform(0.3, 0.5)),
+            float(rng.uniform(0.12, 0.2)),
+        )
     return [D + rng.uniform(1.1, 1.6), rng.uniform(-0.3, 0.3), rng.uniform(-0.4, 0.4)], True
 
 
@@ -215,13 +230,18 @@ def _moving_goal(rng: np.random.Generator, B: _Builder, t: float) -> tuple[list[
 
 
 _KIND_FN: dict[str, Callable[[np.random.Generator, _Builder, float], tuple[list[float], bool]]] = {
-    "u_wall": _u_wall, "gap_wall": _gap_wall, "zigzag": _zigzag, "enclosed": _enclosed,
-    "bar_holes": _bar_holes, "moving_goal": _moving_goal,
+    "u_wall": _u_wall,
+    "gap_wall": _gap_wall,
+    "zigzag": _zigzag,
+    "enclosed": _enclosed,
+    "bar_holes": _bar_holes,
+    "moving_goal": _moving_goal,
 }
 
 
 def _transform(obj: dict[str, Any], c: float, s: float, tx: float, ty: float) -> dict[str, Any]:
     """An obstacle dict moved by the rigid motion ``(R(φ), t)``."""
+
     def p(x: float, y: float) -> tuple[float, float]:
         return c * x - s * y + tx, s * x + c * y + ty
 
@@ -237,8 +257,12 @@ def _transform(obj: dict[str, Any], c: float, s: float, tx: float, ty: float) ->
 
 def _stance(goal: Sequence[float]) -> np.ndarray:
     x, y, th = goal
-    return np.array([[x - HALF_WIDTH * math.sin(th), y + HALF_WIDTH * math.cos(th), th],
-                     [x + HALF_WIDTH * math.sin(th), y - HALF_WIDTH * math.cos(th), th]])
+    return np.array(
+        [
+            [x - HALF_WIDTH * math.sin(th), y + HALF_WIDTH * math.cos(th), th],
+            [x + HALF_WIDTH * math.sin(th), y - HALF_WIDTH * math.cos(th), th],
+        ]
+    )
 
 
 def _clear(obstacles: list[Obstacle], soles: np.ndarray, foot: FootSize, margin: float) -> bool:
@@ -286,16 +310,18 @@ def make_trap(kind: str, seed: int, params: TrapParams = TrapParams()) -> Trap:
         parsed = [parse_obstacle(o, f"obstacles[{i}]") for i, o in enumerate(obstacles)]
         start_ok = _clear(parsed, np.array([left, right]), foot, params.start_clearance)
         goal_list = [obj["goal"]] + goals
-        goal_ok = all(_clear(parsed, _stance((g["x"], g["y"], g["theta"])), foot, params.goal_clearance)
-                      for g in goal_list)
+        goal_ok = all(
+            _clear(parsed, _stance((g["x"], g["y"], g["theta"])), foot, params.goal_clearance) for g in goal_list
+        )
         if start_ok and goal_ok:
             parse_scene(obj)
             return Trap(kind, seed, obj, reachable, tuple(goals))
     raise SceneError("seed", f"no clear {kind} scene in {params.max_tries} draws for seed {seed}")
 
 
-def trap_suite(n: int, seed: int = 0, kinds: Sequence[str] = REACHABLE_KINDS,
-               params: TrapParams = TrapParams()) -> list[Trap]:
+def trap_suite(
+    n: int, seed: int = 0, kinds: Sequence[str] = REACHABLE_KINDS, params: TrapParams = TrapParams()
+) -> list[Trap]:
     """``n`` trap scenes cycling through ``kinds``, seeds ``seed, seed + 1, …`` per kind."""
     return [make_trap(kinds[i % len(kinds)], seed + i // len(kinds), params) for i in range(n)]
 
@@ -309,8 +335,9 @@ def write_scene(trap: Trap, directory: Path) -> list[Path]:
     out = [path]
     if trap.goals:
         ev = directory / f"{trap.name()}.events.json"
-        ev.write_text(json.dumps([{"t": 0.8 * (i + 1), "goal": g} for i, g in enumerate(trap.goals[1:])],
-                                 indent=1) + "\n")
+        ev.write_text(
+            json.dumps([{"t": 0.8 * (i + 1), "goal": g} for i, g in enumerate(trap.goals[1:])], indent=1) + "\n"
+        )
         out.append(ev)
     return out
 
@@ -319,8 +346,13 @@ def _percentiles(v: Sequence[float]) -> dict[str, float]:
     a = np.asarray(v, dtype=float)
     if a.size == 0:
         return {"n": 0}
-    return {"n": int(a.size), "p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
-            "max": float(a.max()), "mean": float(a.mean())}
+    return {
+        "n": int(a.size),
+        "p50": float(np.percentile(a, 50)),
+        "p99": float(np.percentile(a, 99)),
+        "max": float(a.max()),
+        "mean": float(a.mean()),
+    }
 
 
 def bench_search(traps: Sequence[Trap], progress: Callable[[str], None] | None = None) -> dict[str, Any]:
@@ -339,17 +371,30 @@ def bench_search(traps: Sequence[Trap], progress: Callable[[str], None] | None =
         r = search.search(scene)
         cpu_ms = 1e3 * (time.process_time() - c0)  # this process's CPU time: less sensitive to a loaded machine
         ok = r.status == "found" and verify_plan(list(r.footsteps), scene, cfg, r.crossing_steps).ok
-        rows.append({"name": tr.name(), "kind": tr.kind, "reachable": tr.reachable, "status": r.status,
-                     "verified": ok, "steps": len(r.footsteps), "expanded": r.expanded, "time_ms": r.time_ms,
-                     "cpu_ms": cpu_ms,
-                     "epsilon": r.epsilon, "goal_error": r.goal_error, "reason": r.reason})
+        rows.append(
+            {
+                "name": tr.name(),
+                "kind": tr.kind,
+                "reachable": tr.reachable,
+                "status": r.status,
+                "verified": ok,
+                "steps": len(r.footsteps),
+                "expanded": r.expanded,
+                "time_ms": r.time_ms,
+                "cpu_ms": cpu_ms,
+                "epsilon": r.epsilon,
+                "goal_error": r.goal_error,
+                "reason": r.reason,
+            }
+        )
         if progress:
             progress(f"{tr.name()}: {r.status} {len(r.footsteps)} steps {r.expanded} expanded {r.time_ms:.1f} ms")
     return {"rows": rows, "summary": _summary(rows)}
 
 
-def bench_planner(traps: Sequence[Trap], progress: Callable[[str], None] | None = None,
-                  global_search: bool = True, config: Any = None) -> dict[str, Any]:
+def bench_planner(
+    traps: Sequence[Trap], progress: Callable[[str], None] | None = None, global_search: bool = True, config: Any = None
+) -> dict[str, Any]:
     """Plan every trap cold with the planner (prepared: nothing built while timing), its global fallback on
     (``global_search``) or off (the NLP-only planner); the moving-goal traps then replan every goal warm."""
     from dataclasses import replace
@@ -370,8 +415,11 @@ def bench_planner(traps: Sequence[Trap], progress: Callable[[str], None] | None 
         searched = False
         try:
             plan = planner.plan(scene)
-            ok = (plan.stats.verified and plan.goal_error_xy <= cfg.goal_tolerance_xy
-                  and plan.goal_error_theta <= cfg.goal_tolerance_theta)
+            ok = (
+                plan.stats.verified
+                and plan.goal_error_xy <= cfg.goal_tolerance_xy
+                and plan.goal_error_theta <= cfg.goal_tolerance_theta
+            )
             status, steps, reason = ("found" if ok else "off_goal"), len(plan.footsteps), ""
             w = planner.footsteps.warm_start
             searched = bool(w is not None and w.searched)
@@ -379,9 +427,18 @@ def bench_planner(traps: Sequence[Trap], progress: Callable[[str], None] | None 
             status = "infeasible" if isinstance(exc, InfeasibleError) else "timeout"
             steps, reason, ok = 0, str(exc), False
         ms, cpu = 1e3 * (time.perf_counter() - t0), 1e3 * (time.process_time() - c0)
-        row: dict[str, Any] = {"name": tr.name(), "kind": tr.kind, "reachable": tr.reachable, "status": status,
-                               "verified": ok, "steps": steps, "time_ms": ms, "cpu_ms": cpu, "searched": searched,
-                               "reason": reason}
+        row: dict[str, Any] = {
+            "name": tr.name(),
+            "kind": tr.kind,
+            "reachable": tr.reachable,
+            "status": status,
+            "verified": ok,
+            "steps": steps,
+            "time_ms": ms,
+            "cpu_ms": cpu,
+            "searched": searched,
+            "reason": reason,
+        }
         if tr.goals and ok:  # the moving goal: Table I-style replans sliding behind a hole
             replans = []
             for g in tr.goals[1:]:
@@ -395,8 +452,10 @@ def bench_planner(traps: Sequence[Trap], progress: Callable[[str], None] | None 
             row["replans"] = replans
         rows.append(row)
         if progress:
-            progress(f"{tr.name()}: planner {status} {steps} steps {ms:.0f} ms{' (search seed)' if searched else ''}"
-                     f" {reason[:80]}")
+            progress(
+                f"{tr.name()}: planner {status} {steps} steps {ms:.0f} ms{' (search seed)' if searched else ''}"
+                f" {reason[:80]}"
+            )
     return {"rows": rows, "summary": _summary(rows)}
 
 
@@ -408,10 +467,14 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
             continue
         key = "reachable" if reach else "unreachable"
         good = [r for r in sub if (r["verified"] if reach else r["status"] in ("unreachable", "infeasible"))]
-        out[key] = {"count": len(sub), "success": len(good), "time_ms": _percentiles([r["time_ms"] for r in sub]),
-                    "cpu_ms": _percentiles([r["cpu_ms"] for r in sub if "cpu_ms" in r]),
-                    "steps": _percentiles([r["steps"] for r in good if reach]),
-                    "expanded": _percentiles([r.get("expanded", 0) for r in sub])}
+        out[key] = {
+            "count": len(sub),
+            "success": len(good),
+            "time_ms": _percentiles([r["time_ms"] for r in sub]),
+            "cpu_ms": _percentiles([r["cpu_ms"] for r in sub if "cpu_ms" in r]),
+            "steps": _percentiles([r["steps"] for r in good if reach]),
+            "expanded": _percentiles([r.get("expanded", 0) for r in sub]),
+        }
     return out
 
 
@@ -434,8 +497,10 @@ def plot_traps(path: Path, seed: int = 0) -> None:
     for ax, kind in zip(axes.ravel(), KINDS, strict=True):
         trap = make_trap(kind, seed)
         scene = trap.parsed()
-        goals = [StanceGoal(g["x"], g["y"], g["theta"])
-                 for g in ([trap.scene["goal"]] if not trap.goals else [trap.goals[0], trap.goals[-1]])]
+        goals = [
+            StanceGoal(g["x"], g["y"], g["theta"])
+            for g in ([trap.scene["goal"]] if not trap.goals else [trap.goals[0], trap.goals[-1]])
+        ]
         for o in scene.obstacles:
             if isinstance(o, CircleHole):
                 ax.add_patch(Circle((o.x, o.y), o.radius, color="0.3", alpha=0.8))
@@ -468,8 +533,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--unreachable", type=int, default=10, help="enclosed-goal scenes (default 10)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--write", type=Path, help="write the scenes into this directory and exit")
-    ap.add_argument("--planner", type=int, default=0,
-                    help="also run the planner (global fallback on, and off: NLP only) on this many scenes")
+    ap.add_argument(
+        "--planner",
+        type=int,
+        default=0,
+        help="also run the planner (global fallback on, and off: NLP only) on this many scenes",
+    )
     ap.add_argument("--json", type=Path, help="write the results to this file")
     ap.add_argument("--figure", type=Path, help="draw the search's plans on one trap of each kind into this PNG")
     ap.add_argument("--quiet", action="store_true")
@@ -487,7 +556,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     result: dict[str, Any] = {"search": bench_search(traps, say)}
     if args.planner:
         step = max(1, args.count // args.planner)
-        sample = traps[: args.count][::step][: args.planner] + traps[args.count:][: max(1, args.planner // 10)]
+        sample = traps[: args.count][::step][: args.planner] + traps[args.count :][: max(1, args.planner // 10)]
         result["planner"] = bench_planner(sample, say)
         result["nlp_only"] = bench_planner(sample, say, global_search=False)
     print(json.dumps({k: v["summary"] for k, v in result.items()}, indent=1))

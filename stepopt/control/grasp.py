@@ -93,9 +93,17 @@ class GraspParams:
     servo_max: float = 0.06
 
     def __post_init__(self) -> None:
-        for name in ("duration", "approach", "lift", "retarget_distance", "min_retarget_time", "start_delay",
-                     "release_time",
-                     "servo_time_constant", "servo_max"):
+        for name in (
+            "duration",
+            "approach",
+            "lift",
+            "retarget_distance",
+            "min_retarget_time",
+            "start_delay",
+            "release_time",
+            "servo_time_constant",
+            "servo_max",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ControlError(f"grasp.{name}: {v} must be a finite number >= 0")
@@ -104,8 +112,10 @@ class GraspParams:
         if not 0.0 < self.waypoint_fraction < 1.0:
             raise ControlError(f"grasp.waypoint_fraction: {self.waypoint_fraction} must be in (0, 1)")
         if not 0.0 < self.rise_fraction < self.waypoint_fraction:
-            raise ControlError(f"grasp.rise_fraction: {self.rise_fraction} must be in (0, waypoint_fraction = "
-                               f"{self.waypoint_fraction})")
+            raise ControlError(
+                f"grasp.rise_fraction: {self.rise_fraction} must be in (0, waypoint_fraction = "
+                f"{self.waypoint_fraction})"
+            )
         if not (math.isfinite(self.rise_min) and self.rise_min >= 0.0):
             raise ControlError(f"grasp.rise_min: {self.rise_min} must be a finite number >= 0")
 
@@ -146,8 +156,9 @@ class PlannedPosture:
         """
         wb = plan.wholebody
         if wb is None:
-            raise ControlError("grasp: the plan has no final posture; "
-                               "hand goals need a plan from the whole-body planner")
+            raise ControlError(
+                "grasp: the plan has no final posture; hand goals need a plan from the whole-body planner"
+            )
         unknown = sorted(set(wb.posture) - set(robot.joint_names))
         if unknown:
             raise ControlError(f"grasp: plan.posture names unknown joints {unknown}")
@@ -181,8 +192,15 @@ class GraspMotion:
         params: Timing and shape.
     """
 
-    def __init__(self, planned: PlannedPosture, target: np.ndarray, t0: float, t_prep: float,
-                 posture0: np.ndarray, params: GraspParams = GraspParams()) -> None:
+    def __init__(
+        self,
+        planned: PlannedPosture,
+        target: np.ndarray,
+        t0: float,
+        t_prep: float,
+        posture0: np.ndarray,
+        params: GraspParams = GraspParams(),
+    ) -> None:
         if t_prep > t0 + 1e-9:
             raise ControlError(f"grasp: preparation start {t_prep} s is after the reach start {t0} s")
         self.params = params
@@ -203,8 +221,9 @@ class GraspMotion:
     def start(self, gripper0: pin.SE3, waist0: np.ndarray) -> None:
         """Begin the reach at ``t0`` from the gripper placement and the waist orientation (3, 3) then."""
         self.hand = self._hand_path(gripper0, self.target, self.t0, self.t1)
-        self.waist = WaypointTrajectory(pin.SE3(np.asarray(waist0), np.zeros(3)),
-                                        pin.SE3(self.planned.base_rotation, np.zeros(3)), self.t0, self.t1)
+        self.waist = WaypointTrajectory(
+            pin.SE3(np.asarray(waist0), np.zeros(3)), pin.SE3(self.planned.base_rotation, np.zeros(3)), self.t0, self.t1
+        )
 
     def _hand_path(self, start: pin.SE3, target: np.ndarray, t0: float, t1: float) -> WaypointTrajectory:
         P = self.params
@@ -304,16 +323,18 @@ class GraspRelease:
         waist_walk: Walking waist orientation reference (3, 3) (upright, heading of the feet).
     """
 
-    def __init__(self, motion: GraspMotion, t: float, joints: np.ndarray, waist: np.ndarray,
-                 waist_walk: np.ndarray) -> None:
+    def __init__(
+        self, motion: GraspMotion, t: float, joints: np.ndarray, waist: np.ndarray, waist_walk: np.ndarray
+    ) -> None:
         self.t0 = float(t)
         self.t1 = self.t0 + motion.params.release_time
         self.sigma, self.sigma_rate = motion.com_weight(t)
         self.com = motion.planned.com.copy()
         self.posture_start = np.asarray(joints, dtype=float).copy()
         self.posture0 = motion.posture0.copy()
-        self.waist = WaypointTrajectory(pin.SE3(np.asarray(waist), np.zeros(3)),
-                                        pin.SE3(np.asarray(waist_walk), np.zeros(3)), self.t0, self.t1)
+        self.waist = WaypointTrajectory(
+            pin.SE3(np.asarray(waist), np.zeros(3)), pin.SE3(np.asarray(waist_walk), np.zeros(3)), self.t0, self.t1
+        )
 
     def done(self, t: float) -> bool:
         """The walking references are back at ``t`` [s]."""

@@ -66,8 +66,17 @@ class StabilizerParams:
     support_margin: float = 0.02
 
     def __post_init__(self) -> None:
-        for name in ("dcm_gain", "zmp_gain", "com_gain", "zmp_filter", "com_vel_filter", "leak",
-                     "max_offset", "max_velocity", "support_margin"):
+        for name in (
+            "dcm_gain",
+            "zmp_gain",
+            "com_gain",
+            "zmp_filter",
+            "com_vel_filter",
+            "leak",
+            "max_offset",
+            "max_velocity",
+            "support_margin",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ControlError(f"stabilizer.{name}: {v} must be a finite number >= 0")
@@ -119,8 +128,9 @@ class Stabilizer:
         a = self.dt / (tau + self.dt)
         return old + a * (new - old)
 
-    def correct(self, sample: WalkingSample, com: np.ndarray, com_vel: np.ndarray, zmp: np.ndarray | None,
-                support: np.ndarray) -> WalkingSample:
+    def correct(
+        self, sample: WalkingSample, com: np.ndarray, com_vel: np.ndarray, zmp: np.ndarray | None, support: np.ndarray
+    ) -> WalkingSample:
         """``sample`` with its CoM moved by the feedback.
 
         Args:
@@ -148,8 +158,11 @@ class Stabilizer:
             dv = dv - P.zmp_gain * (p_d - self.zmp_filtered)
         dv = np.clip(dv, -P.max_velocity, P.max_velocity)
         self.velocity = dv
-        self.offset = np.clip((1.0 - dt / P.leak) * self.offset + dt * dv if P.leak > 0 else self.offset + dt * dv,
-                              -P.max_offset, P.max_offset)
+        self.offset = np.clip(
+            (1.0 - dt / P.leak) * self.offset + dt * dv if P.leak > 0 else self.offset + dt * dv,
+            -P.max_offset,
+            P.max_offset,
+        )
         com_cmd = np.array(sample.com, dtype=float)
         com_cmd[:2] += self.offset
         vel_cmd = np.array(sample.com_vel, dtype=float)

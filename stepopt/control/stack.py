@@ -86,16 +86,18 @@ class StackOfTasks:
         q = sot.integrate(q, qd, dt=0.005)
     """
 
-    def __init__(self, model: pin.Model, config: SolverConfig = SolverConfig(),
-                 limits: JointLimits | None = None) -> None:
+    def __init__(
+        self, model: pin.Model, config: SolverConfig = SolverConfig(), limits: JointLimits | None = None
+    ) -> None:
         """Args:
         model: Pinocchio model with a free-flyer root (``q̇[:6]`` unbounded).
         config: Damping, rank tolerance and limit handling.
         limits: Joint limits (default: from the model's URDF limits).
         """
         if model.joints[1].nv != 6:
-            raise ControlError("StackOfTasks needs a free-flyer root joint: "
-                               "build the model with pin.JointModelFreeFlyer()")
+            raise ControlError(
+                "StackOfTasks needs a free-flyer root joint: build the model with pin.JointModelFreeFlyer()"
+            )
         self.model = model
         self.config = config
         self.limits = JointLimits.from_model(model) if limits is None else limits

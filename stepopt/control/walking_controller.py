@@ -78,8 +78,9 @@ class WalkingController:
         cycle_time: Wall time of the last :meth:`step` [s].
     """
 
-    def __init__(self, robot: Robot, config: WalkingControllerConfig = WalkingControllerConfig(),
-                 q: np.ndarray | None = None) -> None:
+    def __init__(
+        self, robot: Robot, config: WalkingControllerConfig = WalkingControllerConfig(), q: np.ndarray | None = None
+    ) -> None:
         """Args:
         robot: The loaded robot (its model, frames and reference posture).
         config: Gains, solver numerics, CoM axes, camera.
@@ -100,8 +101,9 @@ class WalkingController:
         self.posture_task = PostureTask(model, robot.q0_joints, g.posture)
         camera = names.left_camera if config.gaze_camera == "left" else names.right_camera
         has_neck = model.existFrame(camera) and all(model.existJointName(j) for j in config.gaze_joints)
-        self.gaze_task: GazeTask | None = GazeTask(model, camera, g.gaze, joints=config.gaze_joints or None) \
-            if has_neck else None  # a robot without this camera or neck does not gaze
+        self.gaze_task: GazeTask | None = (
+            GazeTask(model, camera, g.gaze, joints=config.gaze_joints or None) if has_neck else None
+        )  # a robot without this camera or neck does not gaze
         grip_cls = FrameTask if config.gripper_orientation else PositionTask
         self.gripper_tasks = {
             "left": grip_cls(model, names.left_gripper, g.gripper, name="left_gripper"),
@@ -199,8 +201,9 @@ class WalkingController:
         else:  # upright, heading = circular mean of the sole yaws
             yaw = mean_angle(sample.right.yaw, sample.left.yaw)
             rate = 0.5 * (sample.left.yaw_rate + sample.right.yaw_rate)
-            self.waist_task.set_target(pin.SE3(_yaw_rotation(yaw - lead * rate), np.zeros(3)),
-                                       np.array([0, 0, 0, 0, 0, rate]))
+            self.waist_task.set_target(
+                pin.SE3(_yaw_rotation(yaw - lead * rate), np.zeros(3)), np.array([0, 0, 0, 0, 0, rate])
+            )
         for side, traj in self._gripper_traj.items():
             if traj is not None:
                 ps = traj(sample.t - lead)

@@ -52,10 +52,14 @@ class StepBounds:
         """Lower and upper bounds of ``(dx, dy, dθ)`` for a step of foot ``side``."""
         dx_max = self.dx_max_crossing if crossing else self.dx_max
         if side == "left":
-            return (np.array([self.dx_min, self.width_min, -self.dtheta_in]),
-                    np.array([dx_max, self.width_max, self.dtheta_out]))
-        return (np.array([self.dx_min, -self.width_max, -self.dtheta_out]),
-                np.array([dx_max, -self.width_min, self.dtheta_in]))
+            return (
+                np.array([self.dx_min, self.width_min, -self.dtheta_in]),
+                np.array([dx_max, self.width_max, self.dtheta_out]),
+            )
+        return (
+            np.array([self.dx_min, -self.width_max, -self.dtheta_out]),
+            np.array([dx_max, -self.width_min, self.dtheta_in]),
+        )
 
     def coupling(self, side: Side, q: np.ndarray, crossing: bool = False) -> float:
         """``dx/dx_max + (σ dy - w_nom)/(w_max - w_nom)`` of a step ``q`` (must be ≤ 1 when coupled)."""

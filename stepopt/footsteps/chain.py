@@ -22,7 +22,7 @@ def chain_poses_sym(p0: ca.SX, q: ca.SX, n: int) -> list[ca.SX]:
     poses = []
     p = p0
     for i in range(n):
-        p = compose(p, q[3 * i: 3 * i + 3])
+        p = compose(p, q[3 * i : 3 * i + 3])
         poses.append(p)
     return poses
 

@@ -44,8 +44,9 @@ class CrossedBar:
     goal_side: float
 
 
-def crossed_bars(obstacles: Sequence[Obstacle], start: NDArray[np.float64], goal: NDArray[np.float64]
-                 ) -> tuple[list[CrossedBar], list[int]]:
+def crossed_bars(
+    obstacles: Sequence[Obstacle], start: NDArray[np.float64], goal: NDArray[np.float64]
+) -> tuple[list[CrossedBar], list[int]]:
     """Bars across the segment from the start stance ``start`` to the goal ``goal`` [m] are crossed;
     every other obstacle (index) is kept away. Returns ``(crossed, kept)``."""
     line = LineString([np.asarray(start, float)[:2], np.asarray(goal, float)[:2]])
@@ -68,8 +69,9 @@ def crossing(bar: Bar, obstacle: int, goal: NDArray[np.float64]) -> CrossedBar:
     return CrossedBar(obstacle, a, n, bar.radius, sg)
 
 
-def assign_sides(crossed: Sequence[CrossedBar], poses: NDArray[np.float64], k: int, half_length: float,
-                 clearance: float) -> tuple[list[NDArray[np.float64]], list[int], NDArray[np.float64]]:
+def assign_sides(
+    crossed: Sequence[CrossedBar], poses: NDArray[np.float64], k: int, half_length: float, clearance: float
+) -> tuple[list[NDArray[np.float64]], list[int], NDArray[np.float64]]:
     """The side of every step for each crossed bar, the stride step of each, and the poses pushed off it.
 
     The stride ``j`` is the first laid step on the goal side (at least the first uncommitted one,

@@ -95,8 +95,11 @@ class StanceTrajectory:
         hg = h1 + wrap_angle(self.theta_goal - h1)
         tan = self._tangents(s) - h0
         mid = h0 + np.arctan2(np.sin(tan), np.cos(tan))
-        out[:, 2] = np.where(t < 0.2, self.theta_start + (t / 0.2) * (h0 - self.theta_start),
-                             np.where(t > 0.8, h1 + ((t - 0.8) / 0.2) * (hg - h1), mid))
+        out[:, 2] = np.where(
+            t < 0.2,
+            self.theta_start + (t / 0.2) * (h0 - self.theta_start),
+            np.where(t > 0.8, h1 + ((t - 0.8) / 0.2) * (hg - h1), mid),
+        )
         return out
 
 
@@ -132,8 +135,9 @@ def estimate_steps(traj: StanceTrajectory, bounds: StepBounds) -> int:
     return max(2, int(math.ceil(n)) + 1)
 
 
-def trajectory(path: NDArray[np.float64], theta_start: float, theta_goal: float,
-               bounds: StepBounds) -> tuple[StanceTrajectory, int]:
+def trajectory(
+    path: NDArray[np.float64], theta_start: float, theta_goal: float, bounds: StepBounds
+) -> tuple[StanceTrajectory, int]:
     """The cheaper of the two heading profiles along ``path`` and its step estimate."""
     best: tuple[StanceTrajectory, int] | None = None
     profiles: tuple[Profile, ...] = ("keeping", "facing")
@@ -161,8 +165,9 @@ def lay_footsteps(traj: StanceTrajectory, n: int, first: Side, width: float) -> 
     return out
 
 
-def initial_parameters(p0: NDArray[np.float64], poses: NDArray[np.float64],
-                       sides: list[Side], bounds: StepBounds) -> NDArray[np.float64]:
+def initial_parameters(
+    p0: NDArray[np.float64], poses: NDArray[np.float64], sides: list[Side], bounds: StepBounds
+) -> NDArray[np.float64]:
     """Relative parameters (3n) of laid footprints, clipped into the step bounds."""
     q = relative_parameters(p0, poses).reshape(-1, 3)
     for i, s in enumerate(sides):
@@ -171,8 +176,7 @@ def initial_parameters(p0: NDArray[np.float64], poses: NDArray[np.float64],
     return q.reshape(-1)
 
 
-def choose_first(p_left: NDArray[np.float64], p_right: NDArray[np.float64],
-                 goal: NDArray[np.float64]) -> Side:
+def choose_first(p_left: NDArray[np.float64], p_right: NDArray[np.float64], goal: NDArray[np.float64]) -> Side:
     """Which foot starts: the one on the side the goal lies or turns to (right when straight)."""
     mid = 0.5 * (p_left[:2] + p_right[:2])
     th = 0.5 * (p_left[2] + p_right[2])
@@ -183,8 +187,9 @@ def choose_first(p_left: NDArray[np.float64], p_right: NDArray[np.float64],
     return "left" if score > 0.02 else "right"
 
 
-def elastic_band(poses: NDArray[np.float64], k: int, support: NDArray[np.float64], dxy: NDArray[np.float64],
-                 dth: float) -> NDArray[np.float64]:
+def elastic_band(
+    poses: NDArray[np.float64], k: int, support: NDArray[np.float64], dxy: NDArray[np.float64], dth: float
+) -> NDArray[np.float64]:
     """Warm start moved with the goal: spread the goal displacement along the free steps.
 
     ``p_i ← p_i + w_i (Δx, Δy, Δθ)`` with ``w_i = (i - k + 1)/(n - k)`` for the uncommitted

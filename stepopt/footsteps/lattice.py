@@ -163,10 +163,17 @@ def body_samples(bounds: StepBounds, side: Side, params: LatticeParams) -> tuple
     """
     sgn = 1.0 if side == "left" else -1.0
     dth = params.dtheta
-    dx = np.unique(np.concatenate([np.linspace(bounds.dx_min, bounds.dx_max, params.dx_samples),
-                                   [0.0, min(bounds.dx_max_beside_bar, bounds.dx_max)]]))
-    dy = np.unique(np.concatenate([np.linspace(bounds.width_min, bounds.width_max, params.dy_samples),
-                                   [bounds.width_nominal]]))
+    dx = np.unique(
+        np.concatenate(
+            [
+                np.linspace(bounds.dx_min, bounds.dx_max, params.dx_samples),
+                [0.0, min(bounds.dx_max_beside_bar, bounds.dx_max)],
+            ]
+        )
+    )
+    dy = np.unique(
+        np.concatenate([np.linspace(bounds.width_min, bounds.width_max, params.dy_samples), [bounds.width_nominal]])
+    )
     k_out = int(math.floor(bounds.dtheta_out / dth + 1e-9))
     k_in = int(math.floor(bounds.dtheta_in / dth + 1e-9))
     turns = np.arange(-k_in, k_out + 1) * dth * sgn
@@ -180,8 +187,9 @@ def body_samples(bounds: StepBounds, side: Side, params: LatticeParams) -> tuple
     return ordinary, crossing
 
 
-def _snap(rules: StepRules, side: Side, S: FloatArray, crossing: bool, params: LatticeParams
-          ) -> tuple[IntArray, IntArray, FloatArray]:
+def _snap(
+    rules: StepRules, side: Side, S: FloatArray, crossing: bool, params: LatticeParams
+) -> tuple[IntArray, IntArray, FloatArray]:
     """Grid offsets of samples ``S`` from every heading bin: ``(K, n, 2)`` offsets, ``(K, n)`` kept, ``(K, n, 3)`` q.
 
     Each sample is rotated into bin ``k`` and rounded; if the rounded step breaks a rule, the valid
@@ -206,8 +214,9 @@ def _snap(rules: StepRules, side: Side, S: FloatArray, crossing: bool, params: L
     return cand[kk, nn, best], keep, Q[kk, nn, best]
 
 
-def build_lattice(bounds: StepBounds, foot: FootSize, feet_margin: float,
-                  params: LatticeParams = LatticeParams()) -> Lattice:
+def build_lattice(
+    bounds: StepBounds, foot: FootSize, feet_margin: float, params: LatticeParams = LatticeParams()
+) -> Lattice:
     """The moves of both feet from every heading bin (module docstring)."""
     rules = StepRules(bounds, foot, feet_margin)
     K, dth = params.headings, params.dtheta
@@ -216,8 +225,11 @@ def build_lattice(bounds: StepBounds, foot: FootSize, feet_margin: float,
     for side in SIDES:
         ordinary, crossing = body_samples(bounds, side, params)
         samples.append(np.vstack([ordinary, crossing]))
-        parts = [_snap(rules, side, S, cr, params) + (np.rint(S[:, 2] / dth).astype(np.int64),)
-                 for S, cr in ((ordinary, False), (crossing, True)) if S.shape[0]]
+        parts = [
+            _snap(rules, side, S, cr, params) + (np.rint(S[:, 2] / dth).astype(np.int64),)
+            for S, cr in ((ordinary, False), (crossing, True))
+            if S.shape[0]
+        ]
         chosen = []
         for k in range(K):
             off = np.vstack([p[0][k][p[1][k]] for p in parts])
@@ -230,11 +242,14 @@ def build_lattice(bounds: StepBounds, foot: FootSize, feet_margin: float,
         allq = np.vstack([c[2] for c in chosen])
         normal, crossing_ok, short = rules.valid(side, allq), rules.valid(side, allq, crossing=True), rules.short(allq)
         splits = np.cumsum([len(c[1]) for c in chosen])[:-1]
-        moves = [Moves(off[:, 0], off[:, 1], dk, q, n, c, sh) for (off, dk, q), n, c, sh in zip(
-            chosen, np.split(normal, splits), np.split(crossing_ok, splits), np.split(short, splits), strict=True)]
+        moves = [
+            Moves(off[:, 0], off[:, 1], dk, q, n, c, sh)
+            for (off, dk, q), n, c, sh in zip(
+                chosen, np.split(normal, splits), np.split(crossing_ok, splits), np.split(short, splits), strict=True
+            )
+        ]
         per_side.append(moves)
-    return Lattice(params, rules, tuple((per_side[0][k], per_side[1][k]) for k in range(K)),
-                   (samples[0], samples[1]))
+    return Lattice(params, rules, tuple((per_side[0][k], per_side[1][k]) for k in range(K)), (samples[0], samples[1]))
 
 
 @dataclass(frozen=True)
@@ -269,8 +284,7 @@ def move_table(lattice: Lattice, bars: bool) -> MoveTable:
         row = []
         for sj in (0, 1):
             m = lattice.moves[k][sj]
-            masks = ((m.normal, m.normal | m.crossing, m.normal & m.short) if bars
-                     else (m.normal, m.normal, m.normal))
+            masks = (m.normal, m.normal | m.crossing, m.normal & m.short) if bars else (m.normal, m.normal, m.normal)
             row.append([np.nonzero(mask)[0] for mask in masks])
         sel.append(row)
     M = max(len(i) for row in sel for pair in row for i in pair)
@@ -286,6 +300,9 @@ def move_table(lattice: Lattice, bars: bool) -> MoveTable:
                 di[k, sj, f, :n], dj[k, sj, f, :n] = m.di[idx], m.dj[idx]
                 k2[k, sj, f, :n] = (k + m.dk[idx]) % K
                 normal[k, sj, f, :n], crossing[k, sj, f, :n], short[k, sj, f, :n] = (
-                    m.normal[idx], m.crossing[idx], m.short[idx])
+                    m.normal[idx],
+                    m.crossing[idx],
+                    m.short[idx],
+                )
                 valid[k, sj, f, :n] = True
     return MoveTable(di, dj, k2, normal, crossing, short, valid)

@@ -48,7 +48,9 @@ def inflated_region(obstacles: list[Obstacle], inflation: float) -> BaseGeometry
 
 
 def stance_path(
-    start: NDArray[np.float64], goal: NDArray[np.float64], obstacles: list[Obstacle],
+    start: NDArray[np.float64],
+    goal: NDArray[np.float64],
+    obstacles: list[Obstacle],
     params: PathParams = PathParams(),
 ) -> NDArray[np.float64]:
     """Polyline (K×2) from ``start`` to ``goal`` [m] for the stance centre, avoiding ``obstacles``.
@@ -68,12 +70,13 @@ def stance_path(
     return straight
 
 
-def _grid_path(start: np.ndarray, goal: np.ndarray, region: BaseGeometry,
-               params: PathParams) -> NDArray[np.float64] | None:
+def _grid_path(
+    start: np.ndarray, goal: np.ndarray, region: BaseGeometry, params: PathParams
+) -> NDArray[np.float64] | None:
     r = params.resolution
     lo = np.minimum(start, goal) - params.padding
     hi = np.maximum(start, goal) + params.padding
-    nx, ny = (np.ceil((hi - lo) / r).astype(int) + 1)
+    nx, ny = np.ceil((hi - lo) / r).astype(int) + 1
     if nx * ny > params.max_cells:
         return None
     xs, ys = lo[0] + r * np.arange(nx), lo[1] + r * np.arange(ny)
@@ -85,8 +88,8 @@ def _grid_path(start: np.ndarray, goal: np.ndarray, region: BaseGeometry,
     blocked[si] = blocked[gi] = False  # start or goal may sit in the inflated zone
     rows, cols, w = [], [], []
     for dx, dy in ((1, 0), (0, 1), (1, 1), (1, -1)):
-        a = idx[max(0, -dx): nx - max(0, dx), max(0, -dy): ny - max(0, dy)]
-        b = idx[max(0, dx): nx - max(0, -dx) or None, max(0, dy): ny - max(0, -dy) or None]
+        a = idx[max(0, -dx) : nx - max(0, dx), max(0, -dy) : ny - max(0, dy)]
+        b = idx[max(0, dx) : nx - max(0, -dx) or None, max(0, dy) : ny - max(0, -dy) or None]
         free = ~blocked.ravel()[a.ravel()] & ~blocked.ravel()[b.ravel()]
         rows.append(a.ravel()[free])
         cols.append(b.ravel()[free])

@@ -89,8 +89,7 @@ def _clip(poly: list[tuple[float, float]], a: float, b: float, c: float) -> list
     return out
 
 
-def step_polygon(bounds: StepBounds, dtheta: float, crossing: bool = False, short: bool = False
-                 ) -> FloatArray:
+def step_polygon(bounds: StepBounds, dtheta: float, crossing: bool = False, short: bool = False) -> FloatArray:
     """Vertices ``(dx, |dy|)`` (m×2) of the allowed steps of a foot at turn ``dθ`` (left-foot convention).
 
     The box ``[dx_min, dx_max] × [w_min, w_max]`` cut by the coupled reach and the stride–turn
@@ -100,8 +99,12 @@ def step_polygon(bounds: StepBounds, dtheta: float, crossing: bool = False, shor
     if not -bounds.dtheta_in - 1e-12 <= dtheta <= bounds.dtheta_out + 1e-12:
         return np.zeros((0, 2))
     R = bounds.dx_max_crossing if crossing else bounds.dx_max
-    poly = [(bounds.dx_min, bounds.width_min), (R, bounds.width_min), (R, bounds.width_max),
-            (bounds.dx_min, bounds.width_max)]
+    poly = [
+        (bounds.dx_min, bounds.width_min),
+        (R, bounds.width_min),
+        (R, bounds.width_max),
+        (bounds.dx_min, bounds.width_max),
+    ]
     if bounds.coupled:
         span = bounds.width_max - bounds.width_nominal
         poly = _clip(poly, 1.0 / R, 1.0 / span, 1.0 + bounds.width_nominal / span)
@@ -156,8 +159,17 @@ class StepExtents:
                 best["1" + key] = max(best["1" + key], float(np.hypot(V[:, 0], V[:, 1]).max()))
                 if key == "":
                     best["e"] = max(best["e"], float(np.hypot(0.5 * V[:, 0] + w2 * s, 0.5 * V[:, 1] - w2 * c).max()))
-        return cls(best["c"] + slack, best["cs"] + slack, best["cx"] + slack, best["e"] + slack,
-                   best["1"], best["1s"], best["1x"], bounds.dtheta_out, bounds.dtheta_in)
+        return cls(
+            best["c"] + slack,
+            best["cs"] + slack,
+            best["cx"] + slack,
+            best["e"] + slack,
+            best["1"],
+            best["1s"],
+            best["1x"],
+            bounds.dtheta_out,
+            bounds.dtheta_in,
+        )
 
     def per_step(self, bars: bool) -> tuple[float, float, float, float]:
         """``(D_c, bonus_c, D_1, bonus_1)``: per-step bounds and the one-off bonus of a stride next."""
@@ -168,8 +180,9 @@ class StepExtents:
         return dc, max(self.d_c_cross - dc, 0.0), d1, max(self.d_1_cross - d1, 0.0)
 
 
-def progress_support(bounds: StepBounds, angles: FloatArray, crossing: bool = False, short: bool = False,
-                     side: int = 0) -> FloatArray:
+def progress_support(
+    bounds: StepBounds, angles: FloatArray, crossing: bool = False, short: bool = False, side: int = 0
+) -> FloatArray:
     """``S(α)``: the largest progress of the virtual centre along direction ``α`` [rad] of the support's frame
     in one step of foot ``side`` (0 left, 1 right): ``max (Δc_x cos α + Δc_y sin α)`` over allowed steps.
 
@@ -216,8 +229,16 @@ class ProgressTable:
         return self.steps[np.asarray(s), a, k]
 
 
-def progress_table(bounds: StepBounds, ext: StepExtents, bars: bool, bins: int = 128, fine: int = 720,
-                   m_max: int = 400, d_max: float = 16.0, dd: float = 0.01) -> ProgressTable:
+def progress_table(
+    bounds: StepBounds,
+    ext: StepExtents,
+    bars: bool,
+    bins: int = 128,
+    fine: int = 720,
+    m_max: int = 400,
+    d_max: float = 16.0,
+    dd: float = 0.01,
+) -> ProgressTable:
     """The :class:`ProgressTable` of ``bounds`` (``bars``: any step may be a stride over a bar)."""
     ang = np.arange(fine) * 2.0 * math.pi / fine
     S = []
@@ -265,12 +286,11 @@ def turn_table(ext: StepExtents, m_max: int) -> FloatArray:
             tau = [ext.turn_out if (s + j) % 2 == d else ext.turn_in for j in range(m_max + 1)]
             T[s, d, 0] = 0.5 * ext.turn_out
             for m in range(1, m_max + 1):
-                T[s, d, m] = sum(tau[:m - 1]) + 0.5 * tau[m - 1]
+                T[s, d, m] = sum(tau[: m - 1]) + 0.5 * tau[m - 1]
     return T
 
 
-def turn_steps(T: FloatArray, s: NDArray[np.int64] | int, need_left: FloatArray, tol: float
-               ) -> NDArray[np.int64]:
+def turn_steps(T: FloatArray, s: NDArray[np.int64] | int, need_left: FloatArray, tol: float) -> NDArray[np.int64]:
     """Fewest steps (lower bound) that turn the stance by ``need_left`` [rad, wrapped to (-π, π]] within ``tol``.
 
     Either way round: ``min(m_left(Δ - tol), m_right(2π - Δ - tol))`` for ``Δ ≥ 0`` and the mirror
@@ -353,8 +373,9 @@ class FreeRaster:
         return self.grid.h / self.sub
 
 
-def free_raster(grid: Grid, holes: Sequence[Obstacle], clearance: float, start_points: FloatArray,
-                sub: int = 4) -> FreeRaster:
+def free_raster(
+    grid: Grid, holes: Sequence[Obstacle], clearance: float, start_points: FloatArray, sub: int = 4
+) -> FreeRaster:
     """Rasterize ``F = {x : d(x, holes) ≥ clearance}`` conservatively and take its distance transform.
 
     A pixel is marked outside ``F`` only if it lies wholly inside some hole grown by ``clearance``:
@@ -384,8 +405,14 @@ def free_raster(grid: Grid, holes: Sequence[Obstacle], clearance: float, start_p
     return FreeRaster(grid, sub, (d * px).T)
 
 
-def reach_field(raster: FreeRaster, reach: float, per_step_length: float, goal_xy: FloatArray,
-                goal_radius: float, start_points: FloatArray) -> ReachField:
+def reach_field(
+    raster: FreeRaster,
+    reach: float,
+    per_step_length: float,
+    goal_xy: FloatArray,
+    goal_radius: float,
+    start_points: FloatArray,
+) -> ReachField:
     """The relaxed reachability of module docstring (3) for a point that moves at most ``per_step_length``
     per step along segments lying within ``reach`` of ``F``.
 
@@ -413,8 +440,9 @@ def reach_field(raster: FreeRaster, reach: float, per_step_length: float, goal_x
     border = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
     goal_labels = np.unique(lab[goal])
     start_labels = np.unique(lab[si, sj])
-    enclosed = bool(goal_labels.size == 0 or not np.isin(goal_labels, border).any()
-                    or not np.isin(start_labels, border).any())
+    enclosed = bool(
+        goal_labels.size == 0 or not np.isin(goal_labels, border).any() or not np.isin(start_labels, border).any()
+    )
     return ReachField(grid, G, KAPPA * per_step_length + math.sqrt(2.0) * grid.h, enclosed, free)
 
 
@@ -467,8 +495,9 @@ class GuideField:
         return self.steps[i, j, a]
 
 
-def guide_field(region: Grid, holes: RoundedPolygons, keep_out: float, sources: FloatArray,
-                params: GuideParams = GuideParams()) -> GuideField:
+def guide_field(
+    region: Grid, holes: RoundedPolygons, keep_out: float, sources: FloatArray, params: GuideParams = GuideParams()
+) -> GuideField:
     """The :class:`GuideField`: Dijkstra on the reversed move graph from the goal's sources (SciPy).
 
     Moves from heading ``φ``: a step forward, backward or to either side (cost 1 each), a turn by one
@@ -497,17 +526,28 @@ def guide_field(region: Grid, holes: RoundedPolygons, keep_out: float, sources: 
     sa = np.rint(np.mod(src[:, 2], 2.0 * math.pi) * (A / (2.0 * math.pi))).astype(np.int64) % A
     free[si, sj] = True
     phi = np.arange(A) * 2.0 * math.pi / A
-    kinds = [(params.forward, 0.0, 0, 1.0), (-params.backward, 0.0, 0, 1.0), (0.0, params.sideways, 0, 1.0),
-             (0.0, -params.sideways, 0, 1.0), (0.0, 0.0, 1, params.turn_cost), (0.0, 0.0, -1, params.turn_cost),
-             (0.7 * params.forward, 0.0, 1, 1.0 + 0.5 * params.turn_cost),
-             (0.7 * params.forward, 0.0, -1, 1.0 + 0.5 * params.turn_cost)]
-    offs = [(np.rint((np.cos(phi) * fx - np.sin(phi) * fy) / h).astype(np.int64),
-             np.rint((np.sin(phi) * fx + np.cos(phi) * fy) / h).astype(np.int64)) for fx, fy, _, _ in kinds]
+    kinds = [
+        (params.forward, 0.0, 0, 1.0),
+        (-params.backward, 0.0, 0, 1.0),
+        (0.0, params.sideways, 0, 1.0),
+        (0.0, -params.sideways, 0, 1.0),
+        (0.0, 0.0, 1, params.turn_cost),
+        (0.0, 0.0, -1, params.turn_cost),
+        (0.7 * params.forward, 0.0, 1, 1.0 + 0.5 * params.turn_cost),
+        (0.7 * params.forward, 0.0, -1, 1.0 + 0.5 * params.turn_cost),
+    ]
+    offs = [
+        (
+            np.rint((np.cos(phi) * fx - np.sin(phi) * fy) / h).astype(np.int64),
+            np.rint((np.sin(phi) * fx + np.cos(phi) * fy) / h).astype(np.int64),
+        )
+        for fx, fy, _, _ in kinds
+    ]
     # padded by a border of cells that are not free, so that no move needs a bounds check
     R = int(max(max(np.abs(di).max(), np.abs(dj).max()) for di, dj in offs))
     nx, ny = shape[0] + 2 * R, shape[1] + 2 * R
     freep = np.zeros((nx, ny), dtype=bool)
-    freep[R:-R or None, R:-R or None] = free
+    freep[R : -R or None, R : -R or None] = free
     fc = freep.ravel()
     n = nx * ny * A
     deg = len(kinds)
@@ -527,14 +567,14 @@ def guide_field(region: Grid, holes: RoundedPolygons, keep_out: float, sources: 
         ok = fc[:, None] & fc[np.clip(ucell, 0, nx * ny - 1)]
         cols[..., m] = np.where(ok, ucell * A + au.astype(np.int32), n)
         w[..., m] = np.where(ok, cost, 1e30)
-    indices[deg * n:] = src_cols
-    data[deg * n:] = src[:, 3] + 1e-6
+    indices[deg * n :] = src_cols
+    data[deg * n :] = src[:, 3] + 1e-6
     indptr = np.empty(n + 2, dtype=np.int32)
     indptr[: n + 1] = np.arange(0, deg * n + 1, deg, dtype=np.int32)
     indptr[n + 1] = nnz
     graph = csr_matrix((data, indices, indptr), shape=(n + 1, n + 1))
     dist = dijkstra(graph, directed=True, indices=n)
-    out = np.asarray(dist)[:n].reshape(nx, ny, A)[R:nx - R, R:ny - R]
+    out = np.asarray(dist)[:n].reshape(nx, ny, A)[R : nx - R, R : ny - R]
     out[out >= 1e29] = np.inf
     # A real stance fits where the model's does not (narrow stances, sideways past a wall): there, the
     # nearest finite cell, one step more per ring of cells.
@@ -547,8 +587,7 @@ def guide_field(region: Grid, holes: RoundedPolygons, keep_out: float, sources: 
     return GuideField(grid, A, out)
 
 
-def _octile_distance(free: NDArray[np.bool_], sources: NDArray[np.bool_], h: float, predecessors: bool = False
-                     ) -> Any:
+def _octile_distance(free: NDArray[np.bool_], sources: NDArray[np.bool_], h: float, predecessors: bool = False) -> Any:
     """Shortest 8-connected path lengths [m] (edges ``h`` and ``√2 h``) from any source cell over free cells
     (and, if asked, each cell's predecessor towards the sources, flat index, negative for none)."""
     nx, ny = free.shape
@@ -558,15 +597,16 @@ def _octile_distance(free: NDArray[np.bool_], sources: NDArray[np.bool_], h: flo
     idx = np.arange(nx * ny).reshape(nx, ny)
     rows, cols, w = [], [], []
     for dx, dy in ((1, 0), (0, 1), (1, 1), (1, -1)):
-        a = idx[max(0, -dx): nx - max(0, dx), max(0, -dy): ny - max(0, dy)]
-        b = idx[max(0, dx): nx - max(0, -dx) or None, max(0, dy): ny - max(0, -dy) or None]
+        a = idx[max(0, -dx) : nx - max(0, dx), max(0, -dy) : ny - max(0, dy)]
+        b = idx[max(0, dx) : nx - max(0, -dx) or None, max(0, dy) : ny - max(0, -dy) or None]
         fa, fb = free.ravel()[a.ravel()], free.ravel()[b.ravel()]
         keep = fa & fb
         rows.append(a.ravel()[keep])
         cols.append(b.ravel()[keep])
         w.append(np.full(int(keep.sum()), h * math.hypot(dx, dy)))
-    graph = coo_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(nx * ny, nx * ny)).tocsr()
+    graph = coo_matrix(
+        (np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))), shape=(nx * ny, nx * ny)
+    ).tocsr()
     src = idx[sources]
     if predecessors:
         dist, pred, _ = dijkstra(graph, directed=False, indices=src, min_only=True, return_predecessors=True)

@@ -223,11 +223,18 @@ class SearchResult:
         return {j for _, j in self.crossings}
 
     def to_json(self) -> dict:
-        return {"status": self.status, "footsteps": [f.to_json() for f in self.footsteps],
-                "crossings": [{"obstacle": k, "step": j} for k, j in self.crossings],
-                "expanded": self.expanded, "generated": self.generated, "time_ms": self.time_ms,
-                "reason": self.reason, "epsilon": self.epsilon, "proof": self.proof,
-                "goal_error": {"xy": self.goal_error[0], "theta": self.goal_error[1]}}
+        return {
+            "status": self.status,
+            "footsteps": [f.to_json() for f in self.footsteps],
+            "crossings": [{"obstacle": k, "step": j} for k, j in self.crossings],
+            "expanded": self.expanded,
+            "generated": self.generated,
+            "time_ms": self.time_ms,
+            "reason": self.reason,
+            "epsilon": self.epsilon,
+            "proof": self.proof,
+            "goal_error": {"xy": self.goal_error[0], "theta": self.goal_error[1]},
+        }
 
 
 class FootstepSearch:
@@ -264,8 +271,18 @@ class FootstepSearch:
             out = []
             for side in SIDE_NAMES:
                 lo, hi = b.box(side)
-                Q = np.array(np.meshgrid(np.linspace(lo[0], hi[0], 9), np.linspace(lo[1], hi[1], 5),
-                                         np.linspace(lo[2], hi[2], 9), indexing="ij")).reshape(3, -1).T
+                Q = (
+                    np.array(
+                        np.meshgrid(
+                            np.linspace(lo[0], hi[0], 9),
+                            np.linspace(lo[1], hi[1], 5),
+                            np.linspace(lo[2], hi[2], 9),
+                            indexing="ij",
+                        )
+                    )
+                    .reshape(3, -1)
+                    .T
+                )
                 Q = Q[StepRules(b, FootSize(), 0.0).valid(side, Q)]
                 out.append(Q)
             self._closing = (out[0], out[1])
@@ -274,8 +291,9 @@ class FootstepSearch:
     def lattice(self, foot: FootSize) -> Lattice:
         """The lattice for soles of size ``foot`` (built once, about 0.2 s)."""
         if foot not in self._lattices:
-            self._lattices[foot] = build_lattice(self.bounds, foot, self.margins.feet + self.params.clearance,
-                                                 self.params.lattice)
+            self._lattices[foot] = build_lattice(
+                self.bounds, foot, self.margins.feet + self.params.clearance, self.params.lattice
+            )
         return self._lattices[foot]
 
     def prepare(self, foot: FootSize = FootSize()) -> None:
@@ -370,7 +388,7 @@ class SearchProblem:
         self.cell_state = np.zeros((self.NX, self.NY), dtype=np.uint8)  # 0 unknown, 1 free, 2 blocked, 3 mixed
         self.barside = np.zeros((self.nb, self.NX, self.NY, self.K), dtype=np.int8)
         self.NF = 3 if self.nb else 1
-        self.NS = 5 ** self.nb
+        self.NS = 5**self.nb
 
         # Heuristic.
         ext = owner.extents
@@ -380,14 +398,24 @@ class SearchProblem:
         hr = p.heuristic_resolution
         shape = (int(math.ceil((hi[0] - lo[0]) / hr)) + 1, int(math.ceil((hi[1] - lo[1]) / hr)) + 1)
         feet = np.array([scene.left, scene.right])
-        self.raster = raster = free_raster(Grid((lo[0], lo[1]), hr, shape), [obstacles[i] for i in hole_idx],
-                             self.half[1] + owner.margins.obstacle, feet[:, :2], sub=p.heuristic_subdivision)
+        self.raster = raster = free_raster(
+            Grid((lo[0], lo[1]), hr, shape),
+            [obstacles[i] for i in hole_idx],
+            self.half[1] + owner.margins.obstacle,
+            feet[:, :2],
+            sub=p.heuristic_subdivision,
+        )
         d1_max = max(ext.d_1, ext.d_1_cross) if self.nb else ext.d_1
         self.field_p = reach_field(raster, 0.5 * d1_max, d1, self.goal[:2], 0.5 * ext.d_1 + p.goal_xy, feet[:, :2])
         self.guide = None
         if p.guide > 0.0:
-            self.guide = guide_field(raster.grid, self.holes, self.half[1] + owner.margins.obstacle,
-                                     self._closing_sources(owner.closing_steps()), p.guide_model)
+            self.guide = guide_field(
+                raster.grid,
+                self.holes,
+                self.half[1] + owner.margins.obstacle,
+                self._closing_sources(owner.closing_steps()),
+                p.guide_model,
+            )
         self.e_tol = self.e + p.goal_xy
         self.prog = owner.progress(self.nb > 0)
         self.heading = np.arange(self.K) * self.dth
@@ -448,14 +476,22 @@ class SearchProblem:
             q = steps[sj]
             th = g[2] - 0.5 * q[:, 2]
             c, s = np.cos(th), np.sin(th)
-            out.append((1 - sj, np.column_stack([g[0] - 0.5 * (c * q[:, 0] - s * q[:, 1]),
-                                                 g[1] - 0.5 * (s * q[:, 0] + c * q[:, 1]), th]), 1))
+            out.append(
+                (
+                    1 - sj,
+                    np.column_stack(
+                        [g[0] - 0.5 * (c * q[:, 0] - s * q[:, 1]), g[1] - 0.5 * (s * q[:, 0] + c * q[:, 1]), th]
+                    ),
+                    1,
+                )
+            )
             nx_ = g[0] - math.sin(g[2]) * SIGN[sj] * self.w2
             ny_ = g[1] + math.cos(g[2]) * SIGN[sj] * self.w2
             th = g[2] - q[:, 2]
             c, s = np.cos(th), np.sin(th)
-            out.append((1 - sj, np.column_stack([nx_ - (c * q[:, 0] - s * q[:, 1]),
-                                                 ny_ - (s * q[:, 0] + c * q[:, 1]), th]), 2))
+            out.append(
+                (1 - sj, np.column_stack([nx_ - (c * q[:, 0] - s * q[:, 1]), ny_ - (s * q[:, 0] + c * q[:, 1]), th]), 2)
+            )
         return out
 
     def _closing_sources(self, steps: tuple[FloatArray, FloatArray]) -> FloatArray:
@@ -463,13 +499,22 @@ class SearchProblem:
         out = []
         for si, P, cost in self.closing_footprints(steps):
             c, s = np.cos(P[:, 2]), np.sin(P[:, 2])
-            out.append(np.column_stack([P[:, 0] + SIGN[si] * self.w2 * s, P[:, 1] - SIGN[si] * self.w2 * c, P[:, 2],
-                                        np.full(len(P), float(cost))]))
+            out.append(
+                np.column_stack(
+                    [
+                        P[:, 0] + SIGN[si] * self.w2 * s,
+                        P[:, 1] - SIGN[si] * self.w2 * c,
+                        P[:, 2],
+                        np.full(len(P), float(cost)),
+                    ]
+                )
+            )
         return np.vstack(out)
 
     # ------------------------------------------------------------ encoding
-    def encode(self, ix: IntArray, iy: IntArray, k: IntArray, si: IntArray | int, flag: IntArray | int,
-               st: IntArray | int) -> IntArray:
+    def encode(
+        self, ix: IntArray, iy: IntArray, k: IntArray, si: IntArray | int, flag: IntArray | int, st: IntArray | int
+    ) -> IntArray:
         return ((((ix * self.NY + iy) * self.K + k) * 2 + si) * self.NF + flag) * self.NS + st
 
     def decode(self, key: int) -> tuple[int, int, int, int, int, int]:
@@ -525,8 +570,11 @@ class SearchProblem:
         for polys, margin in ((self.holes, self.m_hole), (self.bars, self.m_bar)):
             if not polys.count:
                 continue
-            gap = (np.hypot(pts[:, None, 0] - polys.centres[None, :, 0], pts[:, None, 1] - polys.centres[None, :, 1])
-                   - polys.reach[None] - margin)
+            gap = (
+                np.hypot(pts[:, None, 0] - polys.centres[None, :, 0], pts[:, None, 1] - polys.centres[None, :, 1])
+                - polys.reach[None]
+                - margin
+            )
             ii, jj = np.nonzero(gap < r)
             if ii.size:
                 d = point_polygon_distances(pts[ii], polys.subset(jj)) - margin
@@ -570,9 +618,16 @@ class SearchProblem:
             out[b] = (d1 * d2 <= 0.0) & (d3 * d4 <= 0.0)
         return out
 
-    def _transition(self, st: IntArray | int, flag: IntArray | int, sc: NDArray[np.int8], crosses: NDArray[np.bool_],
-                    normal: NDArray[np.bool_], crossing: NDArray[np.bool_], short: NDArray[np.bool_]
-                    ) -> tuple[NDArray[np.bool_], IntArray, IntArray]:
+    def _transition(
+        self,
+        st: IntArray | int,
+        flag: IntArray | int,
+        sc: NDArray[np.int8],
+        crosses: NDArray[np.bool_],
+        normal: NDArray[np.bool_],
+        crossing: NDArray[np.bool_],
+        short: NDArray[np.bool_],
+    ) -> tuple[NDArray[np.bool_], IntArray, IntArray]:
         """Which steps are allowed, with their new flag and bar status (module docstring).
 
         ``st`` and ``flag`` are the support's (one per step, or one for all).
@@ -584,7 +639,7 @@ class SearchProblem:
         st2 = np.zeros(n, dtype=np.int64)
         stride = np.zeros(n, dtype=bool)
         for b in range(self.nb):
-            code = (st // 5 ** b) % 5
+            code = (st // 5**b) % 5
             cr = crosses[b]
             side = (code == SIDE_NEG) | (code == SIDE_POS)
             s = np.where((code == SIDE_NEG) | (code == CROSSED_NEG), -1, 1)
@@ -594,19 +649,21 @@ class SearchProblem:
             stride |= cross
             flipped = np.where(s < 0, CROSSED_POS, CROSSED_NEG)
             new = np.where(side, np.where(stay, code, np.where(cross, flipped, BLOCKED)), code)
-            st2 += new * 5 ** b
+            st2 += new * 5**b
         ok &= np.where(flag == AFTER, normal & short & ~stride, np.where(stride, crossing & (flag == SHORT), normal))
         flag2 = np.where(stride, AFTER, np.where(short, SHORT, NORMAL)) if self.nb else np.zeros(n, dtype=np.int64)
         return ok, flag2.astype(np.int64), st2
 
-    def _check(self, support: FloatArray, flag: int, st: int, sj: int, poses: FloatArray
-               ) -> tuple[NDArray[np.bool_], IntArray, IntArray]:
+    def _check(
+        self, support: FloatArray, flag: int, st: int, sj: int, poses: FloatArray
+    ) -> tuple[NDArray[np.bool_], IntArray, IntArray]:
         """Exact checks of off-grid steps of foot ``sj`` from ``support`` (first steps, closing steps)."""
         P = np.asarray(poses, dtype=float).reshape(-1, 3)
         c, s = math.cos(support[2]), math.sin(support[2])
         dx, dy = P[:, 0] - support[0], P[:, 1] - support[1]
-        Q = np.column_stack([c * dx + s * dy, -s * dx + c * dy,
-                             np.arctan2(np.sin(P[:, 2] - support[2]), np.cos(P[:, 2] - support[2]))])
+        Q = np.column_stack(
+            [c * dx + s * dy, -s * dx + c * dy, np.arctan2(np.sin(P[:, 2] - support[2]), np.cos(P[:, 2] - support[2]))]
+        )
         side = SIDE_NAMES[sj]
         normal = self.rules.valid(side, Q)
         crossing = self.rules.valid(side, Q, crossing=True) if self.nb else np.zeros(len(P), dtype=bool)
@@ -624,8 +681,9 @@ class SearchProblem:
         return ok & normal, np.zeros(len(P), dtype=np.int64), np.zeros(len(P), dtype=np.int64)
 
     # ------------------------------------------------------------ heuristic
-    def heuristic(self, x: FloatArray, y: FloatArray, th: FloatArray, si: IntArray | int,
-                  flag: IntArray | int) -> tuple[FloatArray, FloatArray]:
+    def heuristic(
+        self, x: FloatArray, y: FloatArray, th: FloatArray, si: IntArray | int, flag: IntArray | int
+    ) -> tuple[FloatArray, FloatArray]:
         """Lower bounds on the steps left from footprints ``(x, y, θ)`` of foot ``si`` (reach module).
 
         Returns the integer bound (``inf`` where the relaxed reachability shows no way to the goal)
@@ -636,12 +694,21 @@ class SearchProblem:
         cx, cy = x + sgn * self.w2 * np.sin(th), y - sgn * self.w2 * np.cos(th)
         dth = np.arctan2(np.sin(self.goal[2] - th), np.cos(self.goal[2] - th))
         m_turn = turn_steps(self.T, 1 - np.asarray(si), dth, self.p.goal_theta)
-        h, cont, self._order = self._combine(cx, cy, th, si, self.field_p.lookup(x, y), m_turn,
-                                             np.asarray(flag) == SHORT)
+        h, cont, self._order = self._combine(
+            cx, cy, th, si, self.field_p.lookup(x, y), m_turn, np.asarray(flag) == SHORT
+        )
         return h, cont
 
-    def _combine(self, cx: FloatArray, cy: FloatArray, th: FloatArray, si: IntArray | int, Gp: FloatArray,
-                 m_turn: NDArray[np.int64], short: NDArray[np.bool_]) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def _combine(
+        self,
+        cx: FloatArray,
+        cy: FloatArray,
+        th: FloatArray,
+        si: IntArray | int,
+        Gp: FloatArray,
+        m_turn: NDArray[np.int64],
+        short: NDArray[np.bool_],
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``max`` of the distance (plain and direction-aware), reachability and turn bounds (reach module);
         the continuous distance bound (ties); and the search order ``max(h, guide)``."""
         ux, uy = self.goal[0] - cx, self.goal[1] - cy
@@ -660,8 +727,9 @@ class SearchProblem:
             return h, cont, np.maximum(h, np.where(np.isfinite(est), self.p.guide * est, 0.0))
         return h, cont, h
 
-    def _heuristic_grid(self, ix: IntArray, iy: IntArray, k: IntArray, sj: IntArray | int, flag: IntArray
-                        ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def _heuristic_grid(
+        self, ix: IntArray, iy: IntArray, k: IntArray, sj: IntArray | int, flag: IntArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """:meth:`_combine` of grid states (foot ``sj``), from tables per heading bin and cell."""
         cx = (ix + self.i0) * self.h + self.off_x[sj, k]
         cy = (iy + self.j0) * self.h + self.off_y[sj, k]
@@ -714,8 +782,9 @@ class SearchProblem:
             sc = self.barside[:, ix2, iy2, k2]
             x0, y0 = (ix[b] + self.i0) * self.h, (iy[b] + self.j0) * self.h
             crosses = self._crosses(x0, y0, (ix2 + self.i0) * self.h, (iy2 + self.j0) * self.h)
-            ok, flag2, st2 = self._transition(st[b], fl[b], sc, crosses, T.normal[kb, sb, fb, m],
-                                              T.crossing[kb, sb, fb, m], T.short[kb, sb, fb, m])
+            ok, flag2, st2 = self._transition(
+                st[b], fl[b], sc, crosses, T.normal[kb, sb, fb, m], T.crossing[kb, sb, fb, m], T.short[kb, sb, fb, m]
+            )
             b, ix2, iy2, k2, sb, flag2, st2 = b[ok], ix2[ok], iy2[ok], k2[ok], sb[ok], flag2[ok], st2[ok]
         else:
             flag2 = st2 = np.zeros(b.size, dtype=np.int64)
@@ -744,8 +813,7 @@ class SearchProblem:
         ok, flag2, st2 = self._check(pose, flag, st, sj, P)
         ix, iy, kk, flag2, st2 = ix[ok], iy[ok], kk[ok], flag2[ok], st2[ok]
         sjv = np.full(ix.size, sj, dtype=np.int64)
-        return (np.zeros(ix.size, dtype=np.int64), self.encode(ix, iy, kk, sj, flag2, st2), ix, iy, kk, sjv,
-                flag2, st2)
+        return (np.zeros(ix.size, dtype=np.int64), self.encode(ix, iy, kk, sj, flag2, st2), ix, iy, kk, sjv, flag2, st2)
 
     # ------------------------------------------------------------ goal
     def _stance_error(self, a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -755,8 +823,14 @@ class SearchProblem:
         e_th = np.abs(np.arctan2(np.sin(th - self.goal[2]), np.cos(th - self.goal[2])))
         return np.hypot(mx - self.goal[0], my - self.goal[1]), e_th
 
-    def closings(self, key: int, poses: FloatArray | None = None, flags: IntArray | None = None,
-                 max_cost: int = 2, region: bool = True) -> list[tuple[int, list[tuple[int, FloatArray]]]]:
+    def closings(
+        self,
+        key: int,
+        poses: FloatArray | None = None,
+        flags: IntArray | None = None,
+        max_cost: int = 2,
+        region: bool = True,
+    ) -> list[tuple[int, list[tuple[int, FloatArray]]]]:
         """Ways to end the plan right after state ``key``, cheapest first: ``(steps, [(foot, pose), …])``.
 
         A lattice successor whose stance with ``key`` is within the goal region (``region``; the
@@ -788,8 +862,9 @@ class SearchProblem:
         if max_cost < 2 or out:
             return out
         c, s = math.cos(g[2]), math.sin(g[2])
-        nominal = [np.array([g[0] - s * SIGN[side] * self.w2, g[1] + c * SIGN[side] * self.w2, th_g])
-                   for side in (sj, si)]
+        nominal = [
+            np.array([g[0] - s * SIGN[side] * self.w2, g[1] + c * SIGN[side] * self.w2, th_g]) for side in (sj, si)
+        ]
         if not self._box_ok(pose, sj, nominal[0]):
             return out
         ok, fl, st1 = self._check(pose, flag, st, sj, nominal[0][None])
@@ -856,10 +931,17 @@ class SearchProblem:
             starts.append((key, float(hh[0]), float(tt[0])))
         if all(not math.isfinite(hk) for _, hk, _ in starts):
             proof = "enclosed" if self.field_p.enclosed else "relaxed"
-            where = ("no footstep sequence reaches it: the goal lies in a region the soles cannot enter or leave "
-                     "(relaxed reachability)") if proof == "enclosed" else (
-                f"no footstep sequence reaches it within {p.padding} m of the start and goal (and {p.detour} m of the "
-                f"obstacles there; relaxed reachability)")
+            where = (
+                (
+                    "no footstep sequence reaches it: the goal lies in a region the soles cannot enter or leave "
+                    "(relaxed reachability)"
+                )
+                if proof == "enclosed"
+                else (
+                    f"no footstep sequence reaches it within {p.padding} m of the start and goal "
+                    f"(and {p.detour} m of the obstacles there; relaxed reachability)"
+                )
+            )
             return self._result("unreachable", [], f"goal unreachable: {where}", proof=proof)
         l_, r_ = self.scene.left, self.scene.right
         exy, eth = self._stance_error(r_[None], l_[None])
@@ -912,13 +994,21 @@ class SearchProblem:
         if budget_hit:
             near = min(self.hv, key=lambda k: (self.hv[k], self.ht[k])) if self.hv else None
             steps = self._path(near, []) if near is not None and near >= 0 else []
-            why = ("node budget" if self.expanded >= p.max_expansions else "time budget")
-            return self._result("budget", steps, f"{why} exhausted after {self.expanded} expansions without reaching "
-                                f"the goal (increase SearchParams.max_expansions / time_budget)")
-        return self._result("unreachable", [], f"goal unreachable: every lattice state within {p.padding} m of "
-                            f"the start and goal (and {p.detour} m of the obstacles there) was explored "
-                            f"({self.expanded} states) without reaching it",
-                            proof="lattice")
+            why = "node budget" if self.expanded >= p.max_expansions else "time budget"
+            return self._result(
+                "budget",
+                steps,
+                f"{why} exhausted after {self.expanded} expansions without reaching "
+                f"the goal (increase SearchParams.max_expansions / time_budget)",
+            )
+        return self._result(
+            "unreachable",
+            [],
+            f"goal unreachable: every lattice state within {p.padding} m of "
+            f"the start and goal (and {p.detour} m of the obstacles there) was explored "
+            f"({self.expanded} states) without reaching it",
+            proof="lattice",
+        )
 
     def _gval(self, key: int) -> float:
         """Cost so far [steps] of a reached state."""
@@ -995,7 +1085,7 @@ class SearchProblem:
         gpar = [self._gval(k1) for k1 in parents]
         self.expanded_g.update(zip(parents, gpar))
         hv = self.hv
-        g0, g1, r2 = self.goal[0], self.goal[1], self.close_r ** 2
+        g0, g1, r2 = self.goal[0], self.goal[1], self.close_r**2
         for n, k1 in enumerate(parents):
             gk = gpar[n]
             if hv[k1] > 2 or gk + 1 >= self.best.g:
@@ -1069,7 +1159,7 @@ class SearchProblem:
         for b in range(self.nb):
             a, c = int(codes[b, 0]), int(codes[b, 1])
             code = SIDE_POS if a == c == 1 else SIDE_NEG if a == c == -1 else BLOCKED
-            st += code * 5 ** b
+            st += code * 5**b
         return st
 
     def _path(self, last: int, tail: list[tuple[int, FloatArray]]) -> list[Footstep]:
@@ -1093,19 +1183,30 @@ class SearchProblem:
             th_prev = th
             if st >= 0:
                 for b in range(self.nb):
-                    was, now = (st_prev // 5 ** b) % 5, (st // 5 ** b) % 5
+                    was, now = (st_prev // 5**b) % 5, (st // 5**b) % 5
                     if was in (SIDE_NEG, SIDE_POS) and now in (CROSSED_NEG, CROSSED_POS):
                         crossings.append((self.cross_idx[b], i))
                 st_prev = st
         self._crossings = tuple(crossings)
         return out
 
-    def _result(self, status: Status, steps: list[Footstep], reason: str, epsilon: float = float("inf"),
-                proof: str = "") -> SearchResult:
+    def _result(
+        self, status: Status, steps: list[Footstep], reason: str, epsilon: float = float("inf"), proof: str = ""
+    ) -> SearchResult:
         err = (float("nan"), float("nan"))
         if steps or status == "found":
             feet = [self.scene.left, self.scene.right] + [f.pose for f in steps]
             e = self._stance_error(feet[-2][None], feet[-1][None])
             err = (float(e[0][0]), float(e[1][0]))
-        return SearchResult(status, tuple(steps), getattr(self, "_crossings", ()), self.expanded, self.generated,
-                            1e3 * (time.perf_counter() - self.t0), reason, epsilon, err, proof)
+        return SearchResult(
+            status,
+            tuple(steps),
+            getattr(self, "_crossings", ()),
+            self.expanded,
+            self.generated,
+            1e3 * (time.perf_counter() - self.t0),
+            reason,
+            epsilon,
+            err,
+            proof,
+        )

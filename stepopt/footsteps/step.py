@@ -71,8 +71,12 @@ class Footstep:
     def same_pose(self, other: Footstep, tol: float = 1e-9) -> bool:
         """Same side, and position and heading equal within ``tol`` [m, rad] (heading modulo 2π)."""
         dtheta = math.remainder(self.theta - other.theta, 2.0 * math.pi)
-        return (self.side == other.side and abs(self.x - other.x) <= tol and abs(self.y - other.y) <= tol
-                and abs(dtheta) <= tol)
+        return (
+            self.side == other.side
+            and abs(self.x - other.x) <= tol
+            and abs(self.y - other.y) <= tol
+            and abs(dtheta) <= tol
+        )
 
     def to_json(self) -> dict:
         return {"side": self.side, "x": self.x, "y": self.y, "theta": self.theta}

@@ -39,8 +39,9 @@ def _rect_corners(pose: Sym, a: Sym | float, b: Sym | float) -> list[tuple[Sym, 
     return [(pose[0] + c * u - s * v, pose[1] + s * u + c * v) for u, v in ((a, b), (-a, b), (-a, -b), (a, -b))]
 
 
-def _polygons_distance(P: list[tuple[Sym, Sym]], p_edges: list[Sym], Q: list[tuple[Sym, Sym]],
-                       q_edges: list[Sym]) -> Sym:
+def _polygons_distance(
+    P: list[tuple[Sym, Sym]], p_edges: list[Sym], Q: list[tuple[Sym, Sym]], q_edges: list[Sym]
+) -> Sym:
     """Exact distance between convex polygons ``P`` and ``Q`` (vertices ccw; ``*_edges[i]`` 1 for a real
     edge ``v_i → v_{i+1}``, 0 for a padded one): ``min(s, 0)`` when they overlap (``s ≤ 0`` their largest
     separating-axis gap), else the smallest vertex–segment distance."""

@@ -105,8 +105,9 @@ class RoundedPolygons:
             V[k, m:] = v[-1]
             E[k, :m] = np.roll(v, -1, axis=0) - v  # the last real edge closes the polygon; padding edges are 0
         centres = np.array([0.5 * (v.min(axis=0) + v.max(axis=0)) for v in verts]).reshape(-1, 2)
-        reach = np.array([float(np.max(np.linalg.norm(v - c, axis=1))) + r
-                          for v, c, r in zip(verts, centres, radii, strict=True)])
+        reach = np.array(
+            [float(np.max(np.linalg.norm(v - c, axis=1))) + r for v, c, r in zip(verts, centres, radii, strict=True)]
+        )
         return cls(V, E, np.array(radii), centres, reach)
 
     @classmethod
@@ -117,8 +118,7 @@ class RoundedPolygons:
     def subset(self, keep: Sequence[int] | NDArray[np.integer]) -> RoundedPolygons:
         """The polygons ``keep`` (indices into this set), renumbered ``0 … len(keep)-1`` in that order."""
         idx = np.asarray(keep, dtype=np.intp)
-        return RoundedPolygons(self.vertices[idx], self.edges[idx], self.radii[idx], self.centres[idx],
-                               self.reach[idx])
+        return RoundedPolygons(self.vertices[idx], self.edges[idx], self.radii[idx], self.centres[idx], self.reach[idx])
 
 
 def rect_corners(poses: ArrayLike, half_extents: tuple[float, float]) -> FloatArray:
@@ -134,8 +134,7 @@ def rect_corners(poses: ArrayLike, half_extents: tuple[float, float]) -> FloatAr
     return np.stack([P[:, 0:1] + c * u - s * v, P[:, 1:2] + s * u + c * v], axis=-1)
 
 
-def _box_polygon(a: float, b: float, qx: FloatArray, qy: FloatArray, ex: FloatArray, ey: FloatArray
-                 ) -> FloatArray:
+def _box_polygon(a: float, b: float, qx: FloatArray, qy: FloatArray, ex: FloatArray, ey: FloatArray) -> FloatArray:
     """Squared distance (0 on overlap) of the box ``[-a, a] × [-b, b]`` and convex polygons in its frame.
 
     ``qx, qy`` ``(..., m)``: the polygons' vertices in the box frame, counter-clockwise; ``ex, ey``:
@@ -145,8 +144,13 @@ def _box_polygon(a: float, b: float, qx: FloatArray, qy: FloatArray, ex: FloatAr
     Distance when apart: the least of the vertices' point-to-box distances
     ``|max(|q| - (a, b), 0)|`` and the box corners' distances to the edges.
     """
-    sep = ((qx.min(axis=-1) > a) | (qx.max(axis=-1) < -a) | (qy.min(axis=-1) > b) | (qy.max(axis=-1) < -b)
-           | ((ex * qy - ey * qx - a * np.abs(ey) - b * np.abs(ex)) > 0.0).any(axis=-1))
+    sep = (
+        (qx.min(axis=-1) > a)
+        | (qx.max(axis=-1) < -a)
+        | (qy.min(axis=-1) > b)
+        | (qy.max(axis=-1) < -b)
+        | ((ex * qy - ey * qx - a * np.abs(ey) - b * np.abs(ex)) > 0.0).any(axis=-1)
+    )
     dx = np.maximum(np.abs(qx) - a, 0.0)
     dy = np.maximum(np.abs(qy) - b, 0.0)
     d2 = (dx * dx + dy * dy).min(axis=-1)
@@ -162,8 +166,7 @@ def _box_polygon(a: float, b: float, qx: FloatArray, qy: FloatArray, ex: FloatAr
     return np.where(sep, d2, 0.0)
 
 
-def _in_frames(P: FloatArray, V: FloatArray, E: FloatArray
-               ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+def _in_frames(P: FloatArray, V: FloatArray, E: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Vertices ``V`` and edges ``E`` ``(..., m, 2)`` in the frames of poses ``P`` ``(..., 3)``.
 
     ``R(-θ) (v - c)`` and ``R(-θ) e``.
@@ -173,8 +176,9 @@ def _in_frames(P: FloatArray, V: FloatArray, E: FloatArray
     return c * wx + s * wy, -s * wx + c * wy, c * E[..., 0] + s * E[..., 1], -s * E[..., 0] + c * E[..., 1]
 
 
-def rect_polygon_distances(poses: ArrayLike, half_extents: tuple[float, float],
-                           polygons: RoundedPolygons) -> FloatArray:
+def rect_polygon_distances(
+    poses: ArrayLike, half_extents: tuple[float, float], polygons: RoundedPolygons
+) -> FloatArray:
     """Exact distances ``(N, K)`` [m] of ``N`` rectangles at ``poses`` to ``K`` rounded polygons.
 
     ``D[i, k] = d(rect_i, conv V_k) - r_k`` (module docstring): the value shapely gives for
@@ -208,8 +212,10 @@ def points_clear(points: ArrayLike, polygons: RoundedPolygons, distance: float) 
     out = np.ones(p.shape[0], dtype=bool)
     if p.shape[0] == 0 or polygons.count == 0:
         return out
-    gap = (np.hypot(p[:, None, 0] - polygons.centres[None, :, 0], p[:, None, 1] - polygons.centres[None, :, 1])
-           - polygons.reach[None])
+    gap = (
+        np.hypot(p[:, None, 0] - polygons.centres[None, :, 0], p[:, None, 1] - polygons.centres[None, :, 1])
+        - polygons.reach[None]
+    )
     ii, jj = np.nonzero(gap < distance)
     if ii.size:
         d = point_polygon_distances(p[ii], polygons.subset(jj))
@@ -217,8 +223,9 @@ def points_clear(points: ArrayLike, polygons: RoundedPolygons, distance: float) 
     return out
 
 
-def rect_polygon_overlaps(poses: ArrayLike, half_extents: tuple[float, float],
-                          polygons: RoundedPolygons, margin: float = 0.0) -> NDArray[np.bool_]:
+def rect_polygon_overlaps(
+    poses: ArrayLike, half_extents: tuple[float, float], polygons: RoundedPolygons, margin: float = 0.0
+) -> NDArray[np.bool_]:
     """``(N, K)``: whether rectangle ``i`` comes closer than ``margin`` [m] to rounded polygon ``k``.
 
     ``D[i, k] < margin`` with ``D`` from :func:`rect_polygon_distances` (``D <= 0``, touching, for
@@ -230,8 +237,11 @@ def rect_polygon_overlaps(poses: ArrayLike, half_extents: tuple[float, float],
     out = np.zeros((P.shape[0], polygons.count), dtype=bool)
     if P.shape[0] == 0 or polygons.count == 0:
         return out
-    gap = (np.hypot(P[:, None, 0] - polygons.centres[None, :, 0], P[:, None, 1] - polygons.centres[None, :, 1])
-           - polygons.reach[None] - math.hypot(a, b))
+    gap = (
+        np.hypot(P[:, None, 0] - polygons.centres[None, :, 0], P[:, None, 1] - polygons.centres[None, :, 1])
+        - polygons.reach[None]
+        - math.hypot(a, b)
+    )
     ii, jj = np.nonzero(gap <= margin)
     if ii.size == 0:
         return out
@@ -262,8 +272,9 @@ def rect_rect_distances(poses_a: ArrayLike, poses_b: ArrayLike, half_extents: tu
     return np.sqrt(_box_polygon(a, b, qx, qy, ex, ey))
 
 
-def rect_halfplane_clearance(poses: ArrayLike, half_extents: tuple[float, float],
-                             point: ArrayLike, normal: ArrayLike) -> FloatArray:
+def rect_halfplane_clearance(
+    poses: ArrayLike, half_extents: tuple[float, float], point: ArrayLike, normal: ArrayLike
+) -> FloatArray:
     """Clearance ``(N,)`` [m] of rectangles on the side of the line through ``point`` that ``normal`` points to.
 
     ``n·(c - p) - (a |n·u| + b |n·v|)`` with ``u, v`` the rectangle axes and ``n`` normalised:

@@ -91,10 +91,7 @@ def rect_polygon_separation(
             ex, ey = vertices[j][0] - vertices[i][0], vertices[j][1] - vertices[i][1]
             norm = ca.sqrt(ex * ex + ey * ey)
             nx, ny = ey / norm, -ex / norm  # outward normal of a CCW edge
-            gaps.append(
-                nx * (x - vertices[i][0]) + ny * (y - vertices[i][1])
-                - rect_support(nx, ny, c, s, a, b, eps)
-            )
+            gaps.append(nx * (x - vertices[i][0]) + ny * (y - vertices[i][1]) - rect_support(nx, ny, c, s, a, b, eps))
     for wx, wy, h in ((c, s, a), (-c, -s, a), (-s, c, b), (s, -c, b)):
         proj = [wx * (vx - x) + wy * (vy - y) for vx, vy in vertices]
         gaps.append(smooth_min_lower(proj, k) - h)
@@ -106,8 +103,7 @@ def rect_corners(pose: Sym, half_extents: tuple[float, float]) -> list[tuple[Sym
     x, y, th = pose[0], pose[1], pose[2]
     c, s = ca.cos(th), ca.sin(th)
     a, b = half_extents
-    return [(x + c * px - s * py, y + s * px + c * py)
-            for px, py in ((a, b), (-a, b), (-a, -b), (a, -b))]
+    return [(x + c * px - s * py, y + s * px + c * py) for px, py in ((a, b), (-a, b), (-a, -b), (a, -b))]
 
 
 def rect_rect_separation(
@@ -122,7 +118,10 @@ def rect_rect_separation(
 
 
 def half_plane_clearance(
-    pose: Sym, half_extents: tuple[float, float], point: tuple[Sym, Sym], normal: tuple[Sym, Sym],
+    pose: Sym,
+    half_extents: tuple[float, float],
+    point: tuple[Sym, Sym],
+    normal: tuple[Sym, Sym],
     eps: float = 1e-4,
 ) -> Sym:
     """Conservative clearance [m] of a rectangle on the positive side of a line.
@@ -138,7 +137,11 @@ def half_plane_clearance(
 
 
 def consecutive_feet_separation(
-    pose_prev: Sym, pose_next: Sym, half_extents: tuple[float, float], side: float, k: float,
+    pose_prev: Sym,
+    pose_next: Sym,
+    half_extents: tuple[float, float],
+    side: float,
+    k: float,
     eps: float = 1e-4,
 ) -> Sym:
     """Conservative separation [m] of two consecutive footprints, lateral SAT axes only.
@@ -158,8 +161,9 @@ def consecutive_feet_separation(
     dx, dy = pose_next[0] - pose_prev[0], pose_next[1] - pose_prev[1]
     gaps = []
     for nx, ny in ((-side * s1, side * c1), (-side * s2, side * c2)):
-        gaps.append(nx * dx + ny * dy - rect_support(nx, ny, c1, s1, a, b, eps)
-                    - rect_support(nx, ny, c2, s2, a, b, eps))
+        gaps.append(
+            nx * dx + ny * dy - rect_support(nx, ny, c1, s1, a, b, eps) - rect_support(nx, ny, c2, s2, a, b, eps)
+        )
     return smooth_max_lower(gaps, k)
 
 
@@ -192,8 +196,9 @@ def slot_size(M: int) -> int:
     return 8 * M + 1
 
 
-def rect_slot_separation(pose: Sym, half_extents: tuple[Sym | float, Sym | float], slot: Sym, M: int,
-                         k: float, eps: float = 1e-4) -> Sym:
+def rect_slot_separation(
+    pose: Sym, half_extents: tuple[Sym | float, Sym | float], slot: Sym, M: int, k: float, eps: float = 1e-4
+) -> Sym:
     """Conservative separation [m] of the sole rectangle at ``pose`` from an *obstacle slot*: a
     rounded convex polygon of at most ``M`` vertices, all of it parameters
     (:func:`stepopt.nlp.slots.slot_values`).
@@ -215,16 +220,18 @@ def rect_slot_separation(pose: Sym, half_extents: tuple[Sym | float, Sym | float
     c, s = ca.cos(th), ca.sin(th)
     a, b = half_extents
     V = [(slot[2 * j], slot[2 * j + 1]) for j in range(M)]
-    beta = slot[2 * M: 3 * M]
+    beta = slot[2 * M : 3 * M]
     o = 3 * M
     N = [(slot[o + 2 * e], slot[o + 2 * e + 1]) for e in range(M)]
     o += 2 * M
     A = [(slot[o + 2 * e], slot[o + 2 * e + 1]) for e in range(M)]
     o += 2 * M
-    alpha = slot[o: o + M]
+    alpha = slot[o : o + M]
     r = slot[o + M]
-    gaps: list[Sym] = [nx * (x - ax) + ny * (y - ay) - rect_support(nx, ny, c, s, a, b, eps)
-                       for (nx, ny), (ax, ay) in zip(N, A, strict=True)]
+    gaps: list[Sym] = [
+        nx * (x - ax) + ny * (y - ay) - rect_support(nx, ny, c, s, a, b, eps)
+        for (nx, ny), (ax, ay) in zip(N, A, strict=True)
+    ]
     for wx, wy, h in ((c, s, a), (-c, -s, a), (-s, c, b), (s, -c, b)):
         proj = ca.vertcat(*[wx * (vx - x) + wy * (vy - y) for vx, vy in V])
         gaps.append(weighted_smooth_min_lower(proj, beta, k) - h)

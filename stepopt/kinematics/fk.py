@@ -161,9 +161,7 @@ class CasadiKinematics:
         j, jMf = self._frame(frame)
         oMroot = compose(self._placements[1], base_pose)
         M = compose(compose(oMroot, self._chain(1, j, self._q_full(qj))), jMf)
-        return ca.Function(
-            f"placement_base_{_ident(frame)}", [*base, qj], [M.p, M.R], [*names, "q_joints"], ["p", "R"]
-        )
+        return ca.Function(f"placement_base_{_ident(frame)}", [*base, qj], [M.p, M.R], [*names, "q_joints"], ["p", "R"])
 
     def relative_placement(self, frame: str, reference_frame: str) -> ca.Function:
         """Placement of ``frame`` in ``reference_frame``, ``q_joints -> (p [m], R)``.
@@ -225,4 +223,3 @@ class CasadiKinematics:
         inv = inverse(rootMref)
         c = inv.p + ca.mtimes(inv.R, c_root)
         return ca.Function(f"com_in_{_ident(reference_frame)}", [qj], [c], ["q_joints"], ["c"])
-

@@ -20,5 +20,16 @@ from stepopt.loop.observation import JointCommand, ObjectObservation, Observatio
 from stepopt.loop.plans import InProcessPlanner, PlanSource, PlanUpdate
 from stepopt.loop.summary import Summary
 
-__all__ = ["InProcessPlanner", "JointCommand", "LoopConfig", "LoopError", "ObjectObservation", "Observation",
-           "PlanSource", "PlanUpdate", "SoleState", "Summary", "WalkingLoop"]
+__all__ = [
+    "InProcessPlanner",
+    "JointCommand",
+    "LoopConfig",
+    "LoopError",
+    "ObjectObservation",
+    "Observation",
+    "PlanSource",
+    "PlanUpdate",
+    "SoleState",
+    "Summary",
+    "WalkingLoop",
+]

@@ -37,8 +37,9 @@ class ArcParams:
     bar_margin: float = 0.05
 
 
-def assign_arcs(start: Stance, steps: Sequence[Footstep], scene: Scene,
-                params: ArcParams = ArcParams()) -> list[SwingArc | None]:
+def assign_arcs(
+    start: Stance, steps: Sequence[Footstep], scene: Scene, params: ArcParams = ArcParams()
+) -> list[SwingArc | None]:
     """The swing arc of each of ``steps``: a high :class:`SwingArc` over or near a bar, else ``None``."""
     bars = [o for o in scene.obstacles if isinstance(o, Bar)]
     if not bars:

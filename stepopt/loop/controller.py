@@ -120,8 +120,9 @@ class WalkingLoop:
         self.pg: PatternGenerator | None = None
         self.current_plan: Plan | None = None
         self.controller = WalkingController(robot, self.config.controller, q=robot.standing_at(scene.left, scene.right))
-        self.stabilizer = Stabilizer(self.config.stabilizer, self.config.gait.com_height, self.config.gait.dt,
-                                     self.config.gait.gravity)
+        self.stabilizer = Stabilizer(
+            self.config.stabilizer, self.config.gait.com_height, self.config.gait.dt, self.config.gait.gravity
+        )
         self.foothold = FootholdCorrection(self.config.foothold, self.config.gait.dt)
         self.q_cmd = self.controller.q.copy()
         self.sample: WalkingSample | None = None
@@ -224,7 +225,7 @@ class WalkingLoop:
             return []
         if isinstance(self.scene.goal, HandGoal):
             sched = self.pg.schedule
-            return list(sched.steps[:sched.n_started(self.t + self.config.commit_ahead)])
+            return list(sched.steps[: sched.n_started(self.t + self.config.commit_ahead)])
         return self.pg.committed_steps()
 
     def request_plan(self) -> None:
@@ -320,8 +321,11 @@ class WalkingLoop:
         if self.pg is None or observation.t <= self._t_start + 1e-12:
             return
         self.recorder.record(observation, self.pg.schedule)
-        if (self.grasp is not None and isinstance(self.scene.goal, HandGoal)
-                and self.config.hand_correction == "encoders"):
+        if (
+            self.grasp is not None
+            and isinstance(self.scene.goal, HandGoal)
+            and self.config.hand_correction == "encoders"
+        ):
             side = self.scene.goal.side
             measured = self.controller.gripper_pose(side, observation.q).translation
             self.grasp.observe(measured, self.controller, self.config.gait.dt)
@@ -460,7 +464,13 @@ class WalkingLoop:
         """The summary now, for a loop that ran ``wall_time_s`` [s]."""
         if self.pg is None:
             raise LoopError("summary: the walk never started (no first plan)")
-        return self.recorder.summary(schedule=self.pg.schedule, sim_time_s=self.t, wall_time_s=wall_time_s,
-                                     grasp_error_m=self.grasp_error(), goal_error_m=self.goal_error(),
-                                     setup_time_s=setup_time_s, plan_errors=len(self.plan_errors),
-                                     grasp_restarts=self.grasp.restarts if self.grasp is not None else 0)
+        return self.recorder.summary(
+            schedule=self.pg.schedule,
+            sim_time_s=self.t,
+            wall_time_s=wall_time_s,
+            grasp_error_m=self.grasp_error(),
+            goal_error_m=self.goal_error(),
+            setup_time_s=setup_time_s,
+            plan_errors=len(self.plan_errors),
+            grasp_restarts=self.grasp.restarts if self.grasp is not None else 0,
+        )

@@ -122,8 +122,12 @@ def parse_events(obj: Any, scene: Scene | None = None) -> tuple[Event, ...]:
         unknown = sorted(set(m) - {"obstacle", "dx", "dy", "dtheta"})
         if unknown:
             raise EventsError(f"{f}.move", f"unknown key(s) {unknown}; a move has obstacle, dx, dy, dtheta")
-        mv = Move(k, _number(m, "dx", f"{f}.move", 0.0), _number(m, "dy", f"{f}.move", 0.0),
-                  _number(m, "dtheta", f"{f}.move", 0.0))
+        mv = Move(
+            k,
+            _number(m, "dx", f"{f}.move", 0.0),
+            _number(m, "dy", f"{f}.move", 0.0),
+            _number(m, "dtheta", f"{f}.move", 0.0),
+        )
         out.append(Event(t, move=mv))
     return tuple(sorted(out, key=lambda ev: ev.t))
 

@@ -101,8 +101,9 @@ class NeckLimits:
     min_horizontal: float = 0.3
 
 
-def reachable(target: NDArray[np.float64], camera: NDArray[np.float64], R_neck: NDArray[np.float64],
-              limits: NeckLimits) -> NDArray[np.float64] | None:
+def reachable(
+    target: NDArray[np.float64], camera: NDArray[np.float64], R_neck: NDArray[np.float64], limits: NeckLimits
+) -> NDArray[np.float64] | None:
     """``target`` [m] turned, if needed, to where the camera at ``camera`` [m] can look with the neck in ``limits``.
 
     ``R_neck`` is the orientation of the neck's base (the frame the neck yaw turns in: the chest's, so a

@@ -89,8 +89,9 @@ class GraspPhase:
         self.motion = None
         self.restarts += 1
 
-    def apply(self, sample: WalkingSample, schedule: Schedule, plan: Plan,
-              controller: WalkingController) -> WalkingSample:
+    def apply(
+        self, sample: WalkingSample, schedule: Schedule, plan: Plan, controller: WalkingController
+    ) -> WalkingSample:
         """Update the controller's grasp tasks for ``sample`` (at ``sample.t``); return the sample to track."""
         t = sample.t
         steps = tuple((f.side, f.x, f.y, f.theta) for f in schedule.steps)
@@ -107,8 +108,14 @@ class GraspPhase:
         t_lo = float(schedule.lift_off[-1]) if schedule.n else 0.0
         t_td = schedule.last_touch_down + self.params.start_delay
         if self.motion is None and t >= t_lo - 1e-9:
-            self.motion = GraspMotion(self._planned_of(plan), self.target, t_td, min(t_lo, t_td),
-                                      controller.posture_task.reference, self.params)
+            self.motion = GraspMotion(
+                self._planned_of(plan),
+                self.target,
+                t_td,
+                min(t_lo, t_td),
+                controller.posture_task.reference,
+                self.params,
+            )
             self._steps = steps
         m = self.motion
         if m is None:

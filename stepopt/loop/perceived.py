@@ -82,10 +82,15 @@ class PerceivedParams:
     hand_near: float = 0.25
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.rest_k_sigma) and self.rest_k_sigma > 0.0
-                and math.isfinite(self.rest_min) and self.rest_min > 0.0):
-            raise PerceptionError(f"perceived.rest_k_sigma {self.rest_k_sigma} and rest_min {self.rest_min} "
-                                  "must be finite numbers > 0")
+        if not (
+            math.isfinite(self.rest_k_sigma)
+            and self.rest_k_sigma > 0.0
+            and math.isfinite(self.rest_min)
+            and self.rest_min > 0.0
+        ):
+            raise PerceptionError(
+                f"perceived.rest_k_sigma {self.rest_k_sigma} and rest_min {self.rest_min} must be finite numbers > 0"
+            )
 
 
 @dataclass(frozen=True)
@@ -150,8 +155,9 @@ class PerceivedScene:
         """
         assert est.centre is not None
         p, f = self.params, self._fused
-        if f is not None and float(np.linalg.norm(est.centre - f[0] / f[1])) > max(p.rest_k_sigma * est.sigma,
-                                                                                   p.rest_min):
+        if f is not None and float(np.linalg.norm(est.centre - f[0] / f[1])) > max(
+            p.rest_k_sigma * est.sigma, p.rest_min
+        ):
             f = None
         w = 1.0 / max(est.sigma, 1e-6) ** 2
         f = (est.centre * w, w, est.sigma) if f is None else (f[0] + est.centre * w, f[1] + w, min(f[2], est.sigma))
@@ -241,8 +247,14 @@ class PerceptionRecorder:
         self.objects: dict[str, _ObjectStats] = {"ball": _ObjectStats(), "bar": _ObjectStats()}
         self.trace: list[dict[str, Any]] | None = [] if keep_trace else None
 
-    def record(self, result: PerceptionResult, truth: ObjectTruth | None, sent: Sent,
-               latency_s: float | None = None, known_bar: Bar | None = None) -> None:
+    def record(
+        self,
+        result: PerceptionResult,
+        truth: ObjectTruth | None,
+        sent: Sent,
+        latency_s: float | None = None,
+        known_bar: Bar | None = None,
+    ) -> None:
         """One processed frame: its estimates, the truth when it was taken, what was sent, and the bar the
         loop knew when it arrived (its offset from the truth goes into the trace)."""
         self.processed += 1
@@ -257,10 +269,16 @@ class PerceptionRecorder:
             st.sent += int(sent.bar is not None)
             row["bar"] = {"status": result.bar.status.value, "sent": sent.bar is not None}
             if result.bar.status is Status.SEEN and result.bar.point is not None:
-                row["bar"].update(point=[float(v) for v in result.bar.point], yaw=float(result.bar.yaw or 0.0),
-                                  range=result.bar.range, sigma_offset=result.bar.sigma_offset,
-                                  sigma_yaw=result.bar.sigma_yaw, height=result.bar.height,
-                                  extent=list(result.bar.extent or ()), reason=sent.bar_reason)
+                row["bar"].update(
+                    point=[float(v) for v in result.bar.point],
+                    yaw=float(result.bar.yaw or 0.0),
+                    range=result.bar.range,
+                    sigma_offset=result.bar.sigma_offset,
+                    sigma_yaw=result.bar.sigma_yaw,
+                    height=result.bar.height,
+                    extent=list(result.bar.extent or ()),
+                    reason=sent.bar_reason,
+                )
                 if truth is not None and truth.bar is not None:
                     e, ey = bar_errors(result.bar, truth.bar)
                     st.errors.append((float(result.bar.range or 0.0), e, ey))
@@ -275,8 +293,12 @@ class PerceptionRecorder:
             st.sent += int(sent.ball is not None)
             row["ball"] = {"status": result.ball.status.value, "sent": sent.ball is not None}
             if result.ball.status is Status.SEEN and result.ball.centre is not None:
-                row["ball"].update(centre=[float(v) for v in result.ball.centre], range=result.ball.range,
-                                   sigma=result.ball.sigma, reason=sent.ball_reason)
+                row["ball"].update(
+                    centre=[float(v) for v in result.ball.centre],
+                    range=result.ball.range,
+                    sigma=result.ball.sigma,
+                    reason=sent.ball_reason,
+                )
                 if truth is not None and truth.ball is not None:
                     e = float(np.linalg.norm(result.ball.centre - truth.ball))
                     st.errors.append((float(result.ball.range or 0.0), e, 0.0))
@@ -289,8 +311,10 @@ class PerceptionRecorder:
     def summary(self, sim_time_s: float, wall_time_s: float) -> dict[str, Any]:
         """The summary's ``perception`` field (plain JSON)."""
         out: dict[str, Any] = {
-            "camera": f"{self.size[0]}x{self.size[1]}", "rate_hz": self.rate,
-            "frames_requested": self.requested, "frames_processed": self.processed,
+            "camera": f"{self.size[0]}x{self.size[1]}",
+            "rate_hz": self.rate,
+            "frames_requested": self.requested,
+            "frames_processed": self.processed,
             "frames_lost": self.requested - self.processed,
             "frames_per_sim_s": self.processed / sim_time_s if sim_time_s > 0 else None,
             "frames_per_wall_s": self.processed / wall_time_s if wall_time_s > 0 else None,
@@ -307,8 +331,12 @@ class PerceptionRecorder:
                 if not rows:
                     continue
                 err = np.array([e for e, _ in rows])
-                b: dict[str, Any] = {"range_m": [lo, hi if math.isfinite(hi) else None], "frames": len(rows),
-                                     "median_mm": 1e3 * float(np.median(err)), "max_mm": 1e3 * float(err.max())}
+                b: dict[str, Any] = {
+                    "range_m": [lo, hi if math.isfinite(hi) else None],
+                    "frames": len(rows),
+                    "median_mm": 1e3 * float(np.median(err)),
+                    "max_mm": 1e3 * float(err.max()),
+                }
                 if name == "bar":
                     b["yaw_max_deg"] = math.degrees(max(ey for _, ey in rows))
                 bins.append(b)
@@ -320,5 +348,9 @@ def _stats(values: list[float], scale: float) -> dict[str, float] | None:
     if not values:
         return None
     a = scale * np.asarray(values, dtype=float)
-    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max()),
-            "count": int(a.size)}
+    return {
+        "median": float(np.median(a)),
+        "p99": float(np.percentile(a, 99)),
+        "max": float(a.max()),
+        "count": int(a.size),
+    }

@@ -226,8 +226,9 @@ class SummaryRecorder:
         x, y, yaw = sole.xy_yaw
         err = math.hypot(x - f.x, y - f.y)
         dyaw = abs(math.remainder(yaw - f.theta, 2.0 * math.pi))
-        self._landings[i] = StepLanding(i, f.side, (f.x, f.y, f.theta), (float(x), float(y), float(yaw)),
-                                        float(err), float(dyaw), m.t)
+        self._landings[i] = StepLanding(
+            i, f.side, (f.x, f.y, f.theta), (float(x), float(y), float(yaw)), float(err), float(dyaw), m.t
+        )
 
     def finish(self, schedule: Schedule) -> None:
         """Land the steps that touched down but whose settle time was not reached (the run ended)."""
@@ -239,9 +240,18 @@ class SummaryRecorder:
             if i not in self._landings and m.t >= td[i] - 1e-9 and m.sole(schedule.steps[i].side).in_contact:
                 self._land(i, schedule.steps[i], m)
 
-    def summary(self, *, schedule: Schedule, sim_time_s: float, wall_time_s: float,
-                grasp_error_m: float | None = None, goal_error_m: float | None = None,
-                setup_time_s: float | None = None, plan_errors: int = 0, grasp_restarts: int = 0) -> Summary:
+    def summary(
+        self,
+        *,
+        schedule: Schedule,
+        sim_time_s: float,
+        wall_time_s: float,
+        grasp_error_m: float | None = None,
+        goal_error_m: float | None = None,
+        setup_time_s: float | None = None,
+        plan_errors: int = 0,
+        grasp_restarts: int = 0,
+    ) -> Summary:
         """The summary of the run so far."""
         self.finish(schedule)
         landed = [self._landings[i] for i in sorted(self._landings)]

@@ -59,8 +59,11 @@ def step_derivatives(layout: ProblemLayout) -> tuple[ca.Function, ca.Function]:
     J = ca.densify(ca.jacobian(rows, z))
     Jr = ca.densify(ca.jacobian(res, z))
     H, _ = ca.hessian(ca.sumsqr(res) + ca.dot(lam, rows), z)
-    all_ = ca.Function("stepopt_step_all", [prev, pose, q, loc, sh, lam],
-                       [rows, J, res, 2 * ca.mtimes(Jr.T, res), 2 * ca.mtimes(Jr.T, Jr), ca.densify(H)])
+    all_ = ca.Function(
+        "stepopt_step_all",
+        [prev, pose, q, loc, sh, lam],
+        [rows, J, res, 2 * ca.mtimes(Jr.T, res), 2 * ca.mtimes(Jr.T, Jr), ca.densify(H)],
+    )
     return step, all_
 
 
@@ -77,13 +80,16 @@ def block_functions(layout: ProblemLayout, sizes: Sequence[int]) -> list[ca.Func
         P = ca.MX.sym("P", S + m * L)
         lam = ca.MX.sym("lam", nr * m)
         q = ca.reshape(x[: 3 * m], 3, m)
-        p = ca.reshape(x[3 * m:], 3, m)
+        p = ca.reshape(x[3 * m :], 3, m)
         prev = ca.horzcat(P[p0], p[:, : m - 1])
         loc = ca.reshape(P[S:], L, m)
         sh = ca.repmat(P[:S], 1, m)
         blocks = all_.map(m, "serial")(prev, p, q, loc, sh, ca.reshape(lam, nr, m))
-        out.append(ca.Function(f"stepopt_all_{m}", [x, P, lam], list(blocks), ["x", "p", "lam"],
-                               ["rows", "J", "r", "grad", "Hgn", "H"]))
+        out.append(
+            ca.Function(
+                f"stepopt_all_{m}", [x, P, lam], list(blocks), ["x", "p", "lam"], ["rows", "J", "r", "grad", "Hgn", "H"]
+            )
+        )
         rows, res = step.map(m, "serial")(prev, p, q, loc, sh)
         out.append(ca.Function(f"stepopt_fg_{m}", [x, P], [rows, res], ["x", "p"], ["rows", "r"]))
     return out
@@ -136,8 +142,12 @@ class _Scatter:
     def __init__(self, m: int, nr: int) -> None:
         i = np.arange(m)
         # columns of z_i = (p_{i-1}, p_i, q_i) in x_m = (q (3m), p (3m)); p_{-1} is the parameter p0
-        cols = np.stack([3 * m + 3 * (i - 1) + c for c in range(3)] + [3 * m + 3 * i + c for c in range(3)]
-                        + [3 * i + c for c in range(3)], axis=1)  # m×9
+        cols = np.stack(
+            [3 * m + 3 * (i - 1) + c for c in range(3)]
+            + [3 * m + 3 * i + c for c in range(3)]
+            + [3 * i + c for c in range(3)],
+            axis=1,
+        )  # m×9
         valid = np.ones((m, 9), dtype=bool)
         valid[0, :3] = False
         nx = 6 * m
@@ -198,8 +208,7 @@ class BlockEvaluator:
             b = cache[name] = _Buffered(self._fns[name])
         return b
 
-    def evaluate(self, m: int, x: NDArray[np.float64], P: NDArray[np.float64],
-                 lam: NDArray[np.float64]) -> Evaluation:
+    def evaluate(self, m: int, x: NDArray[np.float64], P: NDArray[np.float64], lam: NDArray[np.float64]) -> Evaluation:
         """Everything at ``x`` (6m) with parameters ``P`` (``S + m L``) and row multipliers ``lam`` (nr·m)."""
         rows, Jb, res, gz, hgn, hb = self._buffered(f"stepopt_all_{m}")(x, P, lam)
         sc = self._scatter_of(m)

@@ -80,10 +80,14 @@ class CapacityClasses:
             InfeasibleError: more steps or bars than the largest class holds.
         """
         if n_bars > self.bars:
-            raise InfeasibleError(f"the plan crosses {n_bars} bars; the planner holds at most {self.bars} "
-                                  "(PlannerConfig.capacity.bars): plan to an intermediate goal")
+            raise InfeasibleError(
+                f"the plan crosses {n_bars} bars; the planner holds at most {self.bars} "
+                "(PlannerConfig.capacity.bars): plan to an intermediate goal"
+            )
         for s in self.steps:
             if n <= s:
                 return self.of(s)
-        raise InfeasibleError(f"{n} steps needed; the planner holds at most {self.steps[-1]} "
-                              "(PlannerConfig.capacity.steps): give an intermediate goal")
+        raise InfeasibleError(
+            f"{n} steps needed; the planner holds at most {self.steps[-1]} "
+            "(PlannerConfig.capacity.steps): give an intermediate goal"
+        )

@@ -79,8 +79,9 @@ def compile_source(code: str, out: Path) -> Path:
         RuntimeError: no C compiler, or compilation failed.
     """
     if compiler() is None:
-        raise RuntimeError("no C compiler (install gcc or set CC) for compiled NLPs; the planner runs the "
-                           "uncompiled solver meanwhile")
+        raise RuntimeError(
+            "no C compiler (install gcc or set CC) for compiled NLPs; the planner runs the uncompiled solver meanwhile"
+        )
     out.parent.mkdir(parents=True, exist_ok=True)
     build = out.parent / f"build_{out.stem}_{os.getpid()}_{threading.get_ident()}"
     build.mkdir(parents=True, exist_ok=True)
@@ -88,9 +89,17 @@ def compile_source(code: str, out: Path) -> Path:
         src = build / f"{out.stem}.c"
         src.write_text(code)
         try:
-            imp = ca.Importer(str(src), "shell", {"compiler": os.environ.get("CC", "gcc"), "flags": list(CFLAGS),
-                                                  "directory": str(build) + "/", "cleanup": False,
-                                                  "name": out.stem})
+            imp = ca.Importer(
+                str(src),
+                "shell",
+                {
+                    "compiler": os.environ.get("CC", "gcc"),
+                    "flags": list(CFLAGS),
+                    "directory": str(build) + "/",
+                    "cleanup": False,
+                    "name": out.stem,
+                },
+            )
         except RuntimeError as exc:
             raise RuntimeError(f"compiling the NLP {out.stem} failed: {str(exc)[-1500:]}") from None
         staged = out.with_suffix(f".{os.getpid()}.{threading.get_ident()}.tmp")

@@ -174,13 +174,20 @@ class SqpSolver:
             m = N
             if N not in self._ev.sizes:
                 raise ValueError(f"the library has no map of {N} steps or less for {packed.n} active steps")
-        sel = np.r_[0: 3 * m, 3 * N: 3 * N + 3 * m]
+        sel = np.r_[0 : 3 * m, 3 * N : 3 * N + 3 * m]
         nP = self.layout.shared.size + m * self.layout.local.size
-        return _Reduced(m, sel, packed.P[:nP], packed.lbx[sel], packed.ubx[sel], packed.lbg[: nr * m],
-                        packed.ubg[: nr * m])
+        return _Reduced(
+            m, sel, packed.P[:nP], packed.lbx[sel], packed.ubx[sel], packed.lbg[: nr * m], packed.ubg[: nr * m]
+        )
 
-    def solve(self, packed: Packed, x0: NDArray[np.float64], lam_x0: NDArray[np.float64] | None = None,
-              lam_g0: NDArray[np.float64] | None = None, deadline: float | None = None) -> SolveResult:
+    def solve(
+        self,
+        packed: Packed,
+        x0: NDArray[np.float64],
+        lam_x0: NDArray[np.float64] | None = None,
+        lam_g0: NDArray[np.float64] | None = None,
+        deadline: float | None = None,
+    ) -> SolveResult:
         """Solve from ``x0`` (warm when multipliers are given); stop by ``deadline`` (``perf_counter``)."""
         t0 = time.perf_counter()
         red = self._reduce(packed)
@@ -200,16 +207,24 @@ class SqpSolver:
         # a feasible point is a candidate even when the solve stopped before converging (iteration limit,
         # deadline): the planner verifies it exactly and checks the goal; the status says which it was
         ok = viol <= (self.options.tol_viol if status == "converged" else self.options.accept_viol) and bool(
-            np.all(np.isfinite(x)))
+            np.all(np.isfinite(x))
+        )
         return SolveResult(X, LX, LG, float(f), ok, status, it, 1e3 * (time.perf_counter() - t0), self.name, warm)
 
-    def _run(self, red: _Reduced, x: NDArray[np.float64], lam_x: NDArray[np.float64], lam_g: NDArray[np.float64],
-             warm: bool, deadline: float | None) -> tuple:
+    def _run(
+        self,
+        red: _Reduced,
+        x: NDArray[np.float64],
+        lam_x: NDArray[np.float64],
+        lam_g: NDArray[np.float64],
+        warm: bool,
+        deadline: float | None,
+    ) -> tuple:
         o, ev, m, nr = self.options, self._ev, red.m, self.layout.nr
         P, lbx, ubx, lbg, ubg = red.P, red.lbx, red.ubx, red.lbg, red.ubg
         free = lbx < ubx
         V = np.nonzero(free[: 3 * m])[0]  # free links
-        Fp = 3 * m + np.nonzero(free[3 * m:])[0]  # free poses
+        Fp = 3 * m + np.nonzero(free[3 * m :])[0]  # free poses
         k = Fp - 3 * m
         E = (k // 3) * nr + self._chain_row + k % 3  # the chain row of each free pose component
         live = np.isfinite(lbg) | np.isfinite(ubg)
@@ -303,8 +318,12 @@ class SqpSolver:
                     continue
             vt = _violation(gt[rows_all], lo_all, hi_all)
             alpha = 1.0
-            if o.second_order and o.line_search and not final \
-                    and ft + mu * float(vt.sum()) > phi0 + 1e-4 * min(dphi, 0.0) + 1e-12:
+            if (
+                o.second_order
+                and o.line_search
+                and not final
+                and ft + mu * float(vt.sum()) > phi0 + 1e-4 * min(dphi, 0.0) + 1e-12
+            ):
                 # second-order correction (against the Maratos effect): the same QP with the rows'
                 # values at x + d less their linear part, so that their curvature along d is accounted for
                 gE_s = gt[E] - JE @ dx
@@ -371,9 +390,14 @@ class SqpSolver:
         return x, lam_x, lam_g, f, status, it, viol
 
     @staticmethod
-    def _convexified(H: NDArray[np.float64], c: NDArray[np.float64], A: NDArray[np.float64], bl: NDArray[np.float64],
-                     bu: NDArray[np.float64],
-                     sense: NDArray[np.int32]) -> tuple[NDArray[np.float64], NDArray[np.float64], str]:
+    def _convexified(
+        H: NDArray[np.float64],
+        c: NDArray[np.float64],
+        A: NDArray[np.float64],
+        bl: NDArray[np.float64],
+        bu: NDArray[np.float64],
+        sense: NDArray[np.int32],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], str]:
         """A positive definite QP model for an indefinite condensed Hessian ``H``.
 
         First ``H + ρ A_Wᵀ A_W``, ``c - ρ A_Wᵀ t_W``, with ``W`` the rows and bounds predicted active (the
@@ -397,9 +421,17 @@ class SqpSolver:
         return H + (1e-6 - lmin) * np.eye(n), c, "shifted"
 
     @staticmethod
-    def _condensed(Hx: NDArray[np.float64], grad: NDArray[np.float64], ixVV: tuple, ixVF: tuple, ixFF: tuple,
-                   sV: slice | NDArray[np.int64], sF: slice | NDArray[np.int64], M: NDArray[np.float64],
-                   mv: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def _condensed(
+        Hx: NDArray[np.float64],
+        grad: NDArray[np.float64],
+        ixVV: tuple,
+        ixVF: tuple,
+        ixFF: tuple,
+        sV: slice | NDArray[np.int64],
+        sF: slice | NDArray[np.int64],
+        M: NDArray[np.float64],
+        mv: NDArray[np.float64],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The QP's Hessian and linear term in ``d_q`` with ``d_p = M d_q + mv`` substituted."""
         Hvv, Hvp, Hpp = Hx[ixVV], Hx[ixVF], Hx[ixFF]
         HvpM = Hvp @ M
@@ -408,9 +440,15 @@ class SqpSolver:
         c = grad[sV] + M.T @ grad[sF] + (Hvp + MtHpp) @ mv
         return 0.5 * (H + H.T), c
 
-    def _qp(self, H: NDArray[np.float64], c: NDArray[np.float64], A: NDArray[np.float64], bu: NDArray[np.float64],
-            bl: NDArray[np.float64],
-            sense: NDArray[np.int32]) -> tuple[NDArray[np.float64] | None, NDArray[np.float64]]:
+    def _qp(
+        self,
+        H: NDArray[np.float64],
+        c: NDArray[np.float64],
+        A: NDArray[np.float64],
+        bu: NDArray[np.float64],
+        bl: NDArray[np.float64],
+        sense: NDArray[np.int32],
+    ) -> tuple[NDArray[np.float64] | None, NDArray[np.float64]]:
         """DAQP on ``min ½dᵀHd + cᵀd, bl ≤ (d; A d) ≤ bu``: ``(d, multipliers)``, ``d = None`` if it failed."""
         d, _fval, flag, info = self._daqp(H, c, A, bu, bl, sense, iter_limit=self.options.qp_iter_limit)
         return (np.asarray(d) if flag >= 1 else None), np.asarray(info["lam"])

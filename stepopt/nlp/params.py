@@ -53,5 +53,5 @@ class ParamLayout:
             v = np.asarray(values[name], dtype=float).reshape(-1)
             if v.size != size:
                 raise ValueError(f"parameter block {name!r}: {v.size} values, expected {size}")
-            P[off: off + size] = v
+            P[off : off + size] = v
         return P

@@ -75,8 +75,9 @@ class ProblemLayout:
             for table, blocks in ((shared, t.shared_parameters(cap)), (local, t.step_parameters(cap))):
                 for name, size in blocks.items():
                     if name in shared or name in local:
-                        raise ValueError(f"term {t!r}: parameter block {name!r} already declared; prefix it "
-                                         "with the term's name")
+                        raise ValueError(
+                            f"term {t!r}: parameter block {name!r} already declared; prefix it with the term's name"
+                        )
                     table[name] = size
         self.shared = ParamLayout.of(shared)
         self.local = ParamLayout.of(local)
@@ -120,17 +121,19 @@ class ProblemLayout:
         cap, N = self.cap, self.cap.steps
         if f.cap != cap:
             raise ValueError(f"formulation for {f.cap.name}, problem built for {cap.name}")
-        shared: dict[str, NDArray[np.float64]] = {"p0": np.asarray(f.support, dtype=float),
-                                                  "foot": np.array(f.foot.half_extents)}
+        shared: dict[str, NDArray[np.float64]] = {
+            "p0": np.asarray(f.support, dtype=float),
+            "foot": np.array(f.foot.half_extents),
+        }
         local: dict[str, NDArray[np.float64]] = {"side": f.side_signs.reshape(N, 1)}
         lbx, ubx = np.full(self.nx, -np.inf), np.full(self.nx, np.inf)
         lbg, ubg = np.empty((N, self.nr)), np.empty((N, self.nr))
         # fixed poses: committed steps, and the parked ones repeating the final stance
         fixed = np.ones(N, dtype=bool)
-        fixed[f.k: f.n] = False
+        fixed[f.k : f.n] = False
         parked = f.parked_poses()
-        pl = lbx[3 * N:].reshape(N, 3)
-        pu = ubx[3 * N:].reshape(N, 3)
+        pl = lbx[3 * N :].reshape(N, 3)
+        pu = ubx[3 * N :].reshape(N, 3)
         pl[fixed] = pu[fixed] = parked[fixed]
         for t, sl in zip(self.terms, self.row_slices, strict=True):
             for name, v in t.values(f).items():
@@ -147,8 +150,8 @@ class ProblemLayout:
             v = np.asarray(local[name], dtype=float).reshape(N, -1)
             if v.shape[1] != size:
                 raise ValueError(f"per-step parameter block {name!r}: {v.shape[1]} values per step, expected {size}")
-            L[:, off: off + size] = v
-        P[self.shared.size:] = L.reshape(-1)
+            L[:, off : off + size] = v
+        P[self.shared.size :] = L.reshape(-1)
         return Packed(P, lbx, ubx, lbg.reshape(-1), ubg.reshape(-1), f.n)
 
     @property
@@ -161,8 +164,8 @@ def step_function(layout: ProblemLayout) -> ca.Function:
     cap = layout.cap
     prev, pose, q = ca.SX.sym("prev", 3), ca.SX.sym("pose", 3), ca.SX.sym("q", 3)
     loc, sh = ca.SX.sym("local", layout.local.size), ca.SX.sym("shared", layout.shared.size)
-    params = {name: loc[off: off + size] for name, off, size in layout.local.blocks}
-    params.update({name: sh[off: off + size] for name, off, size in layout.shared.blocks})
+    params = {name: loc[off : off + size] for name, off, size in layout.local.blocks}
+    params.update({name: sh[off : off + size] for name, off, size in layout.shared.blocks})
     s = StepSymbols(cap, prev, pose, q, params["side"], params["foot"], params)
     rows: list[ca.SX] = []
     res: list[ca.SX] = []
@@ -178,8 +181,13 @@ def step_function(layout: ProblemLayout) -> ca.Function:
             res.append(r)
     g_all = ca.vertcat(*rows) if rows else ca.SX(0, 1)
     r_all = ca.vertcat(*res) if res else ca.SX(0, 1)
-    return ca.Function("stepopt_step", [prev, pose, q, loc, sh], [g_all, r_all],
-                       ["prev", "pose", "q", "local", "shared"], ["rows", "residuals"])
+    return ca.Function(
+        "stepopt_step",
+        [prev, pose, q, loc, sh],
+        [g_all, r_all],
+        ["prev", "pose", "q", "local", "shared"],
+        ["rows", "residuals"],
+    )
 
 
 @dataclass
@@ -211,9 +219,10 @@ def build_problem(terms: Sequence[Term], cap: Capacity) -> SymbolicProblem:
     p0 = P[layout.shared.slice("p0")]
     rows, res = [], []
     for i in range(N):
-        prev = p0 if i == 0 else x[3 * N + 3 * (i - 1): 3 * N + 3 * i]
-        g_i, r_i = step(prev, x[3 * N + 3 * i: 3 * N + 3 * i + 3], x[3 * i: 3 * i + 3],
-                        P[S + i * L: S + (i + 1) * L], sh)
+        prev = p0 if i == 0 else x[3 * N + 3 * (i - 1) : 3 * N + 3 * i]
+        g_i, r_i = step(
+            prev, x[3 * N + 3 * i : 3 * N + 3 * i + 3], x[3 * i : 3 * i + 3], P[S + i * L : S + (i + 1) * L], sh
+        )
         rows.append(g_i)
         res.append(r_i)
     g, r = ca.vertcat(*rows), ca.vertcat(*res)

@@ -45,8 +45,9 @@ class Piece:
     margin: float
 
 
-def slot_values(vertices: NDArray[np.float64], radius: float, M: int,
-                small_axis_weight: float = 1e-3) -> NDArray[np.float64]:
+def slot_values(
+    vertices: NDArray[np.float64], radius: float, M: int, small_axis_weight: float = 1e-3
+) -> NDArray[np.float64]:
     """The slot (``8M + 1`` values) of the rounded convex polygon ``(vertices (m×2, ccw), radius)``, ``m ≤ M``.
 
     Layout ``[v (2M), β (M), n (2M), a (2M), α (M), r]``
@@ -69,8 +70,16 @@ def slot_values(vertices: NDArray[np.float64], radius: float, M: int,
     if m == 1:
         ang = (np.arange(M) + 0.5) * 2.0 * math.pi / M
         normals = np.column_stack([np.cos(ang), np.sin(ang)])
-        return np.concatenate([np.repeat(V, M, axis=0).reshape(-1), np.full(M, 1.0 / M), normals.reshape(-1),
-                               np.repeat(V, M, axis=0).reshape(-1), np.full(M, small_axis_weight), [radius]])
+        return np.concatenate(
+            [
+                np.repeat(V, M, axis=0).reshape(-1),
+                np.full(M, 1.0 / M),
+                normals.reshape(-1),
+                np.repeat(V, M, axis=0).reshape(-1),
+                np.full(M, small_axis_weight),
+                [radius],
+            ]
+        )
     if m == 2:
         d = (V[1] - V[0]) / np.linalg.norm(V[1] - V[0])
         n = np.array([-d[1], d[0]])
@@ -85,10 +94,10 @@ def slot_values(vertices: NDArray[np.float64], radius: float, M: int,
         axes = axes[:M]
     pad_v = np.vstack([V, np.repeat(V[-1:], M - m, axis=0)])
     beta = np.ones(M)
-    beta[m - 1:] = 1.0 / (M - m + 1)
+    beta[m - 1 :] = 1.0 / (M - m + 1)
     na = len(axes)
     alpha = np.ones(M)
-    alpha[na - 1:] = 1.0 / (M - na + 1)
+    alpha[na - 1 :] = 1.0 / (M - na + 1)
     axes = axes + [axes[-1]] * (M - na)
     normals = np.array([ax[0] for ax in axes])
     anchors = np.array([ax[1] for ax in axes])
@@ -103,13 +112,14 @@ def split_convex(vertices: NDArray[np.float64], M: int) -> list[NDArray[np.float
     pieces, i = [], 1
     while i < len(V) - 1:
         j = min(i + M - 2, len(V) - 1)
-        pieces.append(np.vstack([V[0], V[i: j + 1]]))
+        pieces.append(np.vstack([V[0], V[i : j + 1]]))
         i = j
     return pieces
 
 
-def pieces_of(obstacles: Sequence[Obstacle], indices: Sequence[int], M: int, margin: float,
-              bar_margin: float) -> list[Piece]:
+def pieces_of(
+    obstacles: Sequence[Obstacle], indices: Sequence[int], M: int, margin: float, bar_margin: float
+) -> list[Piece]:
     """The slot pieces of the obstacles ``indices`` of a scene (bars kept away, not crossed)."""
     out: list[Piece] = []
     for k in indices:
@@ -151,8 +161,15 @@ def empty_slot(M: int) -> NDArray[np.float64]:
     return _empty_slot(M).copy()
 
 
-def assign(cap: Capacity, poses: NDArray[np.float64], n: int, pieces: Sequence[Piece], radius: float,
-           previous: SlotAssignment | None = None, same_pieces: bool = False) -> SlotAssignment:
+def assign(
+    cap: Capacity,
+    poses: NDArray[np.float64],
+    n: int,
+    pieces: Sequence[Piece],
+    radius: float,
+    previous: SlotAssignment | None = None,
+    same_pieces: bool = False,
+) -> SlotAssignment:
     """Put in the slots of each active step the pieces nearest to its pose ``poses[i]`` (N×3).
 
     A piece is a candidate for step ``i`` when its bounding circle comes within ``radius`` [m]
@@ -173,9 +190,13 @@ def assign(cap: Capacity, poses: NDArray[np.float64], n: int, pieces: Sequence[P
         order = np.argsort(gap, axis=1, kind="stable")[:, :K]
         near = np.take_along_axis(gap, order, axis=1) < radius
         chosen[:, : order.shape[1]] = np.where(near, order, -1)
-    if same_pieces and previous is not None and previous.piece.shape == (N, K) \
-            and np.array_equal(np.sort(previous.piece[:n], axis=1), np.sort(chosen, axis=1)) \
-            and not np.any(previous.piece[n:] >= 0):
+    if (
+        same_pieces
+        and previous is not None
+        and previous.piece.shape == (N, K)
+        and np.array_equal(np.sort(previous.piece[:n], axis=1), np.sort(chosen, axis=1))
+        and not np.any(previous.piece[n:] >= 0)
+    ):
         return previous  # the same pieces in the same slots: nothing to rewrite
     values = np.tile(_empty_slot(cap.vertices), (N, K, 1))
     active = np.zeros((N, K), dtype=bool)

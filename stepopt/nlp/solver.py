@@ -60,15 +60,25 @@ class Solver(Protocol):
     layout: ProblemLayout
     name: str
 
-    def solve(self, packed: Packed, x0: NDArray[np.float64], lam_x0: NDArray[np.float64] | None = None,
-              lam_g0: NDArray[np.float64] | None = None, deadline: float | None = None) -> SolveResult:
+    def solve(
+        self,
+        packed: Packed,
+        x0: NDArray[np.float64],
+        lam_x0: NDArray[np.float64] | None = None,
+        lam_g0: NDArray[np.float64] | None = None,
+        deadline: float | None = None,
+    ) -> SolveResult:
         """Solve from ``x0`` (with multipliers: warm); stop by ``deadline`` (``time.perf_counter()``)."""
 
 
 def violation(packed: Packed, x: NDArray[np.float64], g: NDArray[np.float64]) -> float:
     """Largest violation of the bounds and rows at ``x`` with row values ``g``."""
-    return max(float(np.max(packed.lbg - g, initial=0.0)), float(np.max(g - packed.ubg, initial=0.0)),
-               float(np.max(packed.lbx - x, initial=0.0)), float(np.max(x - packed.ubx, initial=0.0)))
+    return max(
+        float(np.max(packed.lbg - g, initial=0.0)),
+        float(np.max(g - packed.ubg, initial=0.0)),
+        float(np.max(packed.lbx - x, initial=0.0)),
+        float(np.max(x - packed.ubx, initial=0.0)),
+    )
 
 
 class IpoptSolver:
@@ -84,8 +94,13 @@ class IpoptSolver:
 
     name = "ipopt"
 
-    def __init__(self, problem: SymbolicProblem, tol: float = 1e-8, max_iter: int = 200,
-                 options: Mapping[str, object] | None = None) -> None:
+    def __init__(
+        self,
+        problem: SymbolicProblem,
+        tol: float = 1e-8,
+        max_iter: int = 200,
+        options: Mapping[str, object] | None = None,
+    ) -> None:
         self.problem = problem
         self.layout = problem.layout
         self.tol = tol
@@ -106,16 +121,40 @@ class IpoptSolver:
 
     def _solver(self) -> ca.Function:
         if self._S is None:
-            self._S = ca.nlpsol("footsteps_ipopt", "ipopt", self.problem.as_dict(),
-                                {"print_time": False, "error_on_fail": False,
-                                 "ipopt": {"print_level": 0, "sb": "yes", "tol": self.tol,
-                                           "max_iter": self.max_iter, **self.options}})
+            self._S = ca.nlpsol(
+                "footsteps_ipopt",
+                "ipopt",
+                self.problem.as_dict(),
+                {
+                    "print_time": False,
+                    "error_on_fail": False,
+                    "ipopt": {
+                        "print_level": 0,
+                        "sb": "yes",
+                        "tol": self.tol,
+                        "max_iter": self.max_iter,
+                        **self.options,
+                    },
+                },
+            )
         return self._S
 
-    def solve(self, packed: Packed, x0: NDArray[np.float64], lam_x0: NDArray[np.float64] | None = None,
-              lam_g0: NDArray[np.float64] | None = None, deadline: float | None = None) -> SolveResult:
-        args = dict(x0=np.clip(x0, packed.lbx, packed.ubx), p=packed.P, lbx=packed.lbx, ubx=packed.ubx,
-                    lbg=packed.lbg, ubg=packed.ubg)
+    def solve(
+        self,
+        packed: Packed,
+        x0: NDArray[np.float64],
+        lam_x0: NDArray[np.float64] | None = None,
+        lam_g0: NDArray[np.float64] | None = None,
+        deadline: float | None = None,
+    ) -> SolveResult:
+        args = dict(
+            x0=np.clip(x0, packed.lbx, packed.ubx),
+            p=packed.P,
+            lbx=packed.lbx,
+            ubx=packed.ubx,
+            lbg=packed.lbg,
+            ubg=packed.ubg,
+        )
         warm = lam_x0 is not None and lam_g0 is not None and self.options.get("warm_start_init_point") == "yes"
         if warm and lam_x0 is not None and lam_g0 is not None:  # (warm implies both; restated for mypy)
             args.update(lam_x0=lam_x0, lam_g0=lam_g0)
@@ -128,7 +167,20 @@ class IpoptSolver:
         x = np.array(r["x"]).reshape(-1)
         g = np.array(r["g"]).reshape(-1)
         status = str(st.get("return_status", "unknown"))
-        ok = (bool(st.get("success", False)) or status == "Solved_To_Acceptable_Level") and \
-            violation(packed, x, g) <= FEASIBILITY and bool(np.all(np.isfinite(x)))
-        return SolveResult(x, np.array(r["lam_x"]).reshape(-1), np.array(r["lam_g"]).reshape(-1), float(r["f"]),
-                           ok, status, int(st.get("iter_count", -1)), ms, self.name, warm)
+        ok = (
+            (bool(st.get("success", False)) or status == "Solved_To_Acceptable_Level")
+            and violation(packed, x, g) <= FEASIBILITY
+            and bool(np.all(np.isfinite(x)))
+        )
+        return SolveResult(
+            x,
+            np.array(r["lam_x"]).reshape(-1),
+            np.array(r["lam_g"]).reshape(-1),
+            float(r["f"]),
+            ok,
+            status,
+            int(st.get("iter_count", -1)),
+            ms,
+            self.name,
+            warm,
+        )

@@ -47,8 +47,9 @@ class StepSymbols:
         foot: Sole half length and half width ``(a, b)`` [m].
     """
 
-    def __init__(self, cap: Capacity, prev: ca.SX, pose: ca.SX, q: ca.SX, side: ca.SX, foot: ca.SX,
-                 params: Mapping[str, ca.SX]) -> None:
+    def __init__(
+        self, cap: Capacity, prev: ca.SX, pose: ca.SX, q: ca.SX, side: ca.SX, foot: ca.SX, params: Mapping[str, ca.SX]
+    ) -> None:
         self.cap = cap
         self.prev = prev
         self.pose = pose

@@ -69,15 +69,18 @@ class PinholeCamera:
     def rays(self, uv: NDArray[np.float64]) -> NDArray[np.float64]:
         """Directions ``(N, 3)`` with ``Z = 1`` of pixels ``uv`` ``(N, 2)``: ``((u - cx)/fx, (v - cy)/fy, 1)``."""
         uv = np.atleast_2d(np.asarray(uv, dtype=float))
-        return np.column_stack([(uv[:, 0] - self.cx) / self.fx, (uv[:, 1] - self.cy) / self.fy,
-                                np.ones(len(uv))])
+        return np.column_stack([(uv[:, 0] - self.cx) / self.fx, (uv[:, 1] - self.cy) / self.fy, np.ones(len(uv))])
 
     def in_view(self, P: NDArray[np.float64], margin: float = 0.0) -> NDArray[np.bool_]:
         """Which camera-frame points ``(N, 3)`` project inside the image, ``margin`` [px] away from its border."""
         uv = self.project(P)
         with np.errstate(invalid="ignore"):
-            return ((uv[:, 0] >= -0.5 + margin) & (uv[:, 0] <= self.width - 0.5 - margin)
-                    & (uv[:, 1] >= -0.5 + margin) & (uv[:, 1] <= self.height - 0.5 - margin))
+            return (
+                (uv[:, 0] >= -0.5 + margin)
+                & (uv[:, 0] <= self.width - 0.5 - margin)
+                & (uv[:, 1] >= -0.5 + margin)
+                & (uv[:, 1] <= self.height - 0.5 - margin)
+            )
 
 
 @dataclass(frozen=True)
@@ -104,10 +107,14 @@ class StereoRig:
         ``Z = fx B / d``, ``X = (u - cx) Z / fx``, ``Y = (v - cy) Z / fy``.
         """
         c = self.camera
-        return np.array([[1.0, 0.0, 0.0, -c.cx],
-                         [0.0, c.fx / c.fy, 0.0, -c.cy * c.fx / c.fy],
-                         [0.0, 0.0, 0.0, c.fx],
-                         [0.0, 0.0, 1.0 / self.baseline, 0.0]])
+        return np.array(
+            [
+                [1.0, 0.0, 0.0, -c.cx],
+                [0.0, c.fx / c.fy, 0.0, -c.cy * c.fx / c.fy],
+                [0.0, 0.0, 0.0, c.fx],
+                [0.0, 0.0, 1.0 / self.baseline, 0.0],
+            ]
+        )
 
     def depth(self, disparity: NDArray[np.float64] | float) -> NDArray[np.float64]:
         """Depth ``Z = fx B / d`` [m] of disparities ``d`` [px]."""

@@ -33,8 +33,9 @@ class CameraPoseModel:
 
     def __init__(self, robot: Robot, extrinsic: Extrinsic) -> None:
         if not robot.model.existFrame(extrinsic.head_frame):
-            raise PerceptionError(f"camera pose: head frame {extrinsic.head_frame!r} is not in "
-                                  f"{robot.config.urdf_path.name}")
+            raise PerceptionError(
+                f"camera pose: head frame {extrinsic.head_frame!r} is not in {robot.config.urdf_path.name}"
+            )
         self.robot = robot
         self.extrinsic = extrinsic
         self._data = robot.model.createData()
@@ -59,9 +60,14 @@ class CameraPoseModel:
         """``T_world_cam(q) = T_world_head(q) · T_head_cam``."""
         return self.head_pose(q) * self.extrinsic.T_head_cam
 
-    def look_at(self, q: NDArray[np.float64], point: NDArray[np.float64],
-                joints: tuple[str, ...] = ("neck_yaw", "neck_pitch"), iterations: int = 30,
-                tolerance: float = 1e-7) -> NDArray[np.float64]:
+    def look_at(
+        self,
+        q: NDArray[np.float64],
+        point: NDArray[np.float64],
+        joints: tuple[str, ...] = ("neck_yaw", "neck_pitch"),
+        iterations: int = 30,
+        tolerance: float = 1e-7,
+    ) -> NDArray[np.float64]:
         """``q`` with ``joints`` moved (within their limits) so that the optical axis passes through ``point``.
 
         Gauss-Newton on the angles ``e = (atan2(x, z), atan2(y, z))`` of the point in the camera frame, with a

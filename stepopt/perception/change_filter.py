@@ -129,8 +129,9 @@ class BarChangeFilter:
             change = abs(est.offset_of(q)) / max(p.k_sigma * sigma, p.min_change)
         else:
             offset = abs(est.offset_of(self.sent.point)) / max(p.k_sigma * est.sigma_offset, p.min_change)
-            dyaw = abs(math.remainder(est.yaw - self.sent.yaw, math.pi)) / max(p.k_sigma * est.sigma_yaw,
-                                                                                p.min_yaw_change)
+            dyaw = abs(math.remainder(est.yaw - self.sent.yaw, math.pi)) / max(
+                p.k_sigma * est.sigma_yaw, p.min_yaw_change
+            )
             change = max(offset, dyaw)
         if change <= 1.0:
             return Decision(False, "within_noise", change)

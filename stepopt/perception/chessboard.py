@@ -48,8 +48,10 @@ class ChessboardSpec:
         if self.squares_x < 3 or self.squares_y < 3:
             raise PerceptionError(f"chessboard {self.squares_x}x{self.squares_y}: need at least 3x3 squares")
         if (self.squares_x + self.squares_y) % 2 == 0:
-            raise PerceptionError(f"chessboard {self.squares_x}x{self.squares_y}: use odd x even squares, or the "
-                                  "corner order is ambiguous under a half turn")
+            raise PerceptionError(
+                f"chessboard {self.squares_x}x{self.squares_y}: use odd x even squares, or the "
+                "corner order is ambiguous under a half turn"
+            )
         if not (self.square > 0.0 and self.margin >= 0.0):
             raise PerceptionError(f"chessboard square {self.square} must be > 0 and margin {self.margin} >= 0 [m]")
 
@@ -109,20 +111,24 @@ class DetectionParams:
 
 def _grey(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
     if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim not in (2, 3):
-        raise PerceptionError(f"chessboard image must be a uint8 grey (H, W) or RGB (H, W, 3) array, "
-                              f"got {getattr(image, 'shape', None)} {getattr(image, 'dtype', type(image).__name__)}")
+        raise PerceptionError(
+            f"chessboard image must be a uint8 grey (H, W) or RGB (H, W, 3) array, "
+            f"got {getattr(image, 'shape', None)} {getattr(image, 'dtype', type(image).__name__)}"
+        )
     if image.size == 0:
         raise PerceptionError("chessboard image is empty")
     # cvtColor keeps uint8; OpenCV's stubs type its result as MatLike.
     return image if image.ndim == 2 else cast(NDArray[np.uint8], cv2.cvtColor(image, cv2.COLOR_RGB2GRAY))
 
 
-def find_corners(image: NDArray[np.uint8], board: ChessboardSpec,
-                 params: DetectionParams = DetectionParams()) -> NDArray[np.float64] | None:
+def find_corners(
+    image: NDArray[np.uint8], board: ChessboardSpec, params: DetectionParams = DetectionParams()
+) -> NDArray[np.float64] | None:
     """Inner corners ``(N, 2)`` [px] of ``board`` in an RGB or grey image, or ``None`` if it is not (fully) seen."""
     grey = _grey(image)
-    found, corners = cv2.findChessboardCorners(grey, board.pattern_size,
-                                               flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+    found, corners = cv2.findChessboardCorners(
+        grey, board.pattern_size, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+    )
     if not found or corners is None:
         return None
     corners = np.ascontiguousarray(corners.reshape(-1, 1, 2), dtype=np.float32)
@@ -134,8 +140,7 @@ def find_corners(image: NDArray[np.uint8], board: ChessboardSpec,
     return out if len(out) == nx * ny else None
 
 
-def board_pose(corners: NDArray[np.float64], board: ChessboardSpec,
-               camera: PinholeCamera) -> tuple[pin.SE3, float]:
+def board_pose(corners: NDArray[np.float64], board: ChessboardSpec, camera: PinholeCamera) -> tuple[pin.SE3, float]:
     """``(T_cam_board, rms [px])`` from detected corners: IPPE PnP refined by Levenberg–Marquardt.
 
     Raises:
@@ -156,8 +161,9 @@ def board_pose(corners: NDArray[np.float64], board: ChessboardSpec,
     return pin.SE3(R, np.asarray(tvec, dtype=float).reshape(3)), rms
 
 
-def detect_board(image: NDArray[np.uint8], board: ChessboardSpec, camera: PinholeCamera,
-                 params: DetectionParams = DetectionParams()) -> BoardDetection | None:
+def detect_board(
+    image: NDArray[np.uint8], board: ChessboardSpec, camera: PinholeCamera, params: DetectionParams = DetectionParams()
+) -> BoardDetection | None:
     """The board's corners and pose in ``image``, or ``None`` when it is not detected or fits badly.
 
     Raises:
@@ -165,8 +171,9 @@ def detect_board(image: NDArray[np.uint8], board: ChessboardSpec, camera: Pinhol
     """
     grey = _grey(image)
     if grey.shape != camera.shape:
-        raise PerceptionError(f"chessboard image is {grey.shape[1]}x{grey.shape[0]} px, the camera "
-                              f"{camera.width}x{camera.height}")
+        raise PerceptionError(
+            f"chessboard image is {grey.shape[1]}x{grey.shape[0]} px, the camera {camera.width}x{camera.height}"
+        )
     corners = find_corners(grey, board, params)
     if corners is None:
         return None

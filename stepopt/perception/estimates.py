@@ -146,10 +146,14 @@ class BallEstimate:
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON: ``{"status", "stamp", "centre", "covariance", "points", "range"}`` (``null`` unless seen)."""
-        return {"status": self.status.value, "stamp": float(self.stamp),
-                "centre": None if self.centre is None else [float(v) for v in self.centre],
-                "covariance": None if self.covariance is None else np.asarray(self.covariance, float).tolist(),
-                "points": int(self.points), "range": None if self.range is None else float(self.range)}
+        return {
+            "status": self.status.value,
+            "stamp": float(self.stamp),
+            "centre": None if self.centre is None else [float(v) for v in self.centre],
+            "covariance": None if self.covariance is None else np.asarray(self.covariance, float).tolist(),
+            "points": int(self.points),
+            "range": None if self.range is None else float(self.range),
+        }
 
     @classmethod
     def from_json(cls, obj: Any, where: str = "ball") -> BallEstimate:
@@ -235,14 +239,18 @@ class BarEstimate:
         """Plain JSON: ``{"status", "stamp", "point", "yaw", "height", "extent", "sigma_offset", "sigma_yaw",
         "points", "range"}`` (``null`` unless seen)."""
         seen = self.status is Status.SEEN and self.point is not None
-        return {"status": self.status.value, "stamp": float(self.stamp),
-                "point": [float(v) for v in self.point] if seen else None,  # type: ignore[union-attr]
-                "yaw": float(self.yaw) if seen and self.yaw is not None else None,
-                "height": float(self.height) if seen and self.height is not None else None,
-                "extent": [float(v) for v in self.extent] if seen and self.extent is not None else None,
-                "sigma_offset": float(self.sigma_offset) if seen else None,
-                "sigma_yaw": float(self.sigma_yaw) if seen else None,
-                "points": int(self.points), "range": float(self.range) if seen and self.range is not None else None}
+        return {
+            "status": self.status.value,
+            "stamp": float(self.stamp),
+            "point": [float(v) for v in self.point] if seen else None,  # type: ignore[union-attr]
+            "yaw": float(self.yaw) if seen and self.yaw is not None else None,
+            "height": float(self.height) if seen and self.height is not None else None,
+            "extent": [float(v) for v in self.extent] if seen and self.extent is not None else None,
+            "sigma_offset": float(self.sigma_offset) if seen else None,
+            "sigma_yaw": float(self.sigma_yaw) if seen else None,
+            "points": int(self.points),
+            "range": float(self.range) if seen and self.range is not None else None,
+        }
 
     @classmethod
     def from_json(cls, obj: Any, where: str = "bar") -> BarEstimate:
@@ -257,10 +265,18 @@ class BarEstimate:
             return cls(status, stamp)
         point = _vector(d.get("point"), 2, f"{where}.point")
         extent = _vector(d.get("extent"), 2, f"{where}.extent")
-        return cls(status, stamp, point, _finite(d, "yaw", where),
-                   _finite(d, "height", where), (float(extent[0]), float(extent[1])),
-                   _finite(d, "sigma_offset", where), _finite(d, "sigma_yaw", where), int(d.get("points", 0)),
-                   _finite(d, "range", where))
+        return cls(
+            status,
+            stamp,
+            point,
+            _finite(d, "yaw", where),
+            _finite(d, "height", where),
+            (float(extent[0]), float(extent[1])),
+            _finite(d, "sigma_offset", where),
+            _finite(d, "sigma_yaw", where),
+            int(d.get("points", 0)),
+            _finite(d, "range", where),
+        )
 
 
 def _obj(obj: Any, where: str) -> dict[str, Any]:
@@ -273,8 +289,9 @@ def _status(d: dict[str, Any], where: str) -> Status:
     try:
         return Status(d.get("status"))
     except ValueError:
-        raise PerceptionError(f"{where}.status: {d.get('status')!r} is not one of "
-                              f"{[s.value for s in Status]}") from None
+        raise PerceptionError(
+            f"{where}.status: {d.get('status')!r} is not one of {[s.value for s in Status]}"
+        ) from None
 
 
 def _finite(d: dict[str, Any], key: str, where: str) -> float:
@@ -289,8 +306,11 @@ def _vector(v: Any, n: int, where: str, flat: bool = False) -> NDArray[np.float6
     items = v
     if flat and isinstance(v, list):
         items = [e for row in v for e in (row if isinstance(row, list) else [row])]
-    if (not isinstance(items, list) or len(items) != n
-            or not all(isinstance(e, (int, float)) and not isinstance(e, bool) and math.isfinite(e) for e in items)):
+    if (
+        not isinstance(items, list)
+        or len(items) != n
+        or not all(isinstance(e, (int, float)) and not isinstance(e, bool) and math.isfinite(e) for e in items)
+    ):
         raise PerceptionError(f"{where}: expected {n} finite numbers, got {v!r}")
     return np.array(items, dtype=float)
 
@@ -312,8 +332,9 @@ def _ray_sphere(D: NDArray[np.float64], c: NDArray[np.float64], r: float) -> NDA
     return Dn * t[:, None]
 
 
-def _ray_cylinder(D: NDArray[np.float64], o: NDArray[np.float64], x0: NDArray[np.float64], a: NDArray[np.float64],
-                  r: float) -> NDArray[np.float64]:
+def _ray_cylinder(
+    D: NDArray[np.float64], o: NDArray[np.float64], x0: NDArray[np.float64], a: NDArray[np.float64], r: float
+) -> NDArray[np.float64]:
     """First intersections of the rays ``o + t D_i`` with the infinite cylinder (axis ``x0 + s a``, radius ``r``);
     the ray's point nearest the axis where a ray misses."""
     w = o - x0
@@ -339,8 +360,9 @@ def ball_centre_centroid(P: NDArray[np.float64], radius: float, refine: int = 5)
     return c
 
 
-def ball_centre_sphere_fit(P: NDArray[np.float64], radius: float, f_scale: float = 0.005,
-                           max_points: int = 400) -> NDArray[np.float64]:
+def ball_centre_sphere_fit(
+    P: NDArray[np.float64], radius: float, f_scale: float = 0.005, max_points: int = 400
+) -> NDArray[np.float64]:
     """Ball centre [m] by robust known-radius least squares ``min Σ ρ(|p_i - c| - r)`` (soft L1, scale [m]).
 
     Started from the centroid estimate; at most ``max_points`` points (evenly subsampled) enter the fit.
@@ -349,7 +371,8 @@ def ball_centre_sphere_fit(P: NDArray[np.float64], radius: float, f_scale: float
     """
     P = _check_points(P, "ball sphere fit")
     c0 = ball_centre_centroid(P, radius)
-    Q = P[::max(int(np.ceil(len(P) / max_points)), 1)]
+    Q = P[:: max(int(np.ceil(len(P) / max_points)), 1)]
+
     def res(c: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.linalg.norm(Q - c, axis=1) - radius
 
@@ -362,8 +385,13 @@ def ball_centre_sphere_fit(P: NDArray[np.float64], radius: float, f_scale: float
     return c if sol.success and float(np.linalg.norm(c - c0)) <= radius else c0
 
 
-def ball_covariance_camera(centre: NDArray[np.float64], n: int, rig: StereoRig, unc: UncertaintyParams,
-                           sigma: ExtrinsicSigma = ExtrinsicSigma()) -> NDArray[np.float64]:
+def ball_covariance_camera(
+    centre: NDArray[np.float64],
+    n: int,
+    rig: StereoRig,
+    unc: UncertaintyParams,
+    sigma: ExtrinsicSigma = ExtrinsicSigma(),
+) -> NDArray[np.float64]:
     """3x3 covariance [m²] of a ball centre estimated from ``n`` points (camera frame; module docstring)."""
     Z, f, B = float(centre[2]), rig.camera.fx, rig.baseline
     rng = float(np.linalg.norm(centre))
@@ -372,12 +400,19 @@ def ball_covariance_camera(centre: NDArray[np.float64], n: int, rig: StereoRig, 
     s_lat2 = (Z * unc.pixel_noise / f) ** 2 / m
     e = centre / rng
     C = s_lat2 * (np.eye(3) - np.outer(e, e)) + s_ray2 * np.outer(e, e)
-    return C + (sigma.translation ** 2 + (rng * sigma.rotation) ** 2 + unc.position_floor ** 2) * np.eye(3)
+    return C + (sigma.translation**2 + (rng * sigma.rotation) ** 2 + unc.position_floor**2) * np.eye(3)
 
 
-def estimate_ball(P_cam: NDArray[np.float64], T_world_cam: pin.SE3, radius: float, rig: StereoRig,
-                  unc: UncertaintyParams, stamp: float, method: str = "centroid",
-                  sigma: ExtrinsicSigma = ExtrinsicSigma()) -> BallEstimate:
+def estimate_ball(
+    P_cam: NDArray[np.float64],
+    T_world_cam: pin.SE3,
+    radius: float,
+    rig: StereoRig,
+    unc: UncertaintyParams,
+    stamp: float,
+    method: str = "centroid",
+    sigma: ExtrinsicSigma = ExtrinsicSigma(),
+) -> BallEstimate:
     """A seen :class:`BallEstimate` from the inlier points ``P_cam`` (camera frame) [m].
 
     Raises:
@@ -400,8 +435,9 @@ def _canonical_yaw(yaw: float) -> float:
     return math.pi / 2 if y <= -math.pi / 2 else y
 
 
-def _axis_point(P: NDArray[np.float64], c: NDArray[np.float64], a: NDArray[np.float64], radius: float,
-                refine: int) -> NDArray[np.float64]:
+def _axis_point(
+    P: NDArray[np.float64], c: NDArray[np.float64], a: NDArray[np.float64], radius: float, refine: int
+) -> NDArray[np.float64]:
     """Point of a cylinder's axis (direction ``a``) from its visible surface points ``P`` seen from ``c``.
 
     ``p̄ - (π r / 4) u`` (``u`` the unit component of ``c - p̄`` normal to ``a``), then ``refine`` times
@@ -439,10 +475,20 @@ BAR_FITS = ("fused", "stereo", "floor")
 """How :func:`estimate_bar` places the axis along the viewing rays."""
 
 
-def estimate_bar(P_world: NDArray[np.float64], T_world_cam: pin.SE3, radius: float,
-                 rig: StereoRig, unc: UncertaintyParams, stamp: float,
-                 sigma: ExtrinsicSigma = ExtrinsicSigma(), fit: str = "fused", axis_height: float | None = None,
-                 refine: int = 3, segment_length: float = 0.15, min_segment_points: int = 10) -> BarEstimate:
+def estimate_bar(
+    P_world: NDArray[np.float64],
+    T_world_cam: pin.SE3,
+    radius: float,
+    rig: StereoRig,
+    unc: UncertaintyParams,
+    stamp: float,
+    sigma: ExtrinsicSigma = ExtrinsicSigma(),
+    fit: str = "fused",
+    axis_height: float | None = None,
+    refine: int = 3,
+    segment_length: float = 0.15,
+    min_segment_points: int = 10,
+) -> BarEstimate:
     """A seen :class:`BarEstimate` from the inlier points ``P_world`` [m] (module docstring).
 
     The points are cut into segments of about ``segment_length`` along the PCA direction; each gives a point
@@ -499,9 +545,9 @@ def estimate_bar(P_world: NDArray[np.float64], T_world_cam: pin.SE3, radius: flo
         Z = max(float(dp @ z_cam), 1e-6)
         m_j = unc.independent(n_j)
         # Stereo: a disparity error δd moves the point along its ray by δZ range/Z, δZ = Z² δd / (fx B).
-        s_f2 = (rng_j / Z * Z * Z / fB) ** 2 * (unc.disparity_bias ** 2 + unc.disparity_noise ** 2 / m_j)
+        s_f2 = (rng_j / Z * Z * Z / fB) ** 2 * (unc.disparity_bias**2 + unc.disparity_noise**2 / m_j)
         uz = abs(float(u[2]))
-        s_c2 = (sigma.translation ** 2 + (rng_j * sigma.rotation) ** 2) / max(uz * uz, 1e-6)
+        s_c2 = (sigma.translation**2 + (rng_j * sigma.rotation) ** 2) / max(uz * uz, 1e-6)
         if fit == "stereo" or uz < 1e-3:
             w = 0.0
         elif fit == "floor" or s_f2 + s_c2 == 0.0:
@@ -530,13 +576,23 @@ def estimate_bar(P_world: NDArray[np.float64], T_world_cam: pin.SE3, radius: flo
     normal = abs(float(dp[:2] @ n2)) / rng  # how much of the along-ray error is normal to the axis on the ground
     s_along2 = 1.0 / float(np.sum(1.0 / (np.array(var) + 1e-12))) * len(var)  # a segment's, on average
     lateral2 = (rng * unc.pixel_noise / f) ** 2 / unc.independent(len(P))
-    sig_off = math.sqrt(s_along2 * normal ** 2 + lateral2 + sigma.translation ** 2 + (rng * sigma.rotation) ** 2
-                        + unc.position_floor ** 2)
+    sig_off = math.sqrt(
+        s_along2 * normal**2 + lateral2 + sigma.translation**2 + (rng * sigma.rotation) ** 2 + unc.position_floor**2
+    )
     order = np.argsort([float((x - centre) @ a) for x in Xa])
     yaw_bias = (bias_shift[order[-1]] - bias_shift[order[0]]) / L if len(Xa) >= 2 else 0.0
-    sig_yaw = math.sqrt(yaw_bias ** 2 + 12.0 * (s_along2 * normal ** 2 + lateral2) / (len(Xa) * L * L)
-                        + sigma.rotation ** 2)
+    sig_yaw = math.sqrt(yaw_bias**2 + 12.0 * (s_along2 * normal**2 + lateral2) / (len(Xa) * L * L) + sigma.rotation**2)
     half = 0.5 * (s1 - s0)
     height = float(np.average(heights, weights=counts))
-    return BarEstimate(Status.SEEN, stamp, mid[:2].copy(), math.atan2(d2[1], d2[0]), height, (-half, half),
-                       sig_off, sig_yaw, len(P), rng)
+    return BarEstimate(
+        Status.SEEN,
+        stamp,
+        mid[:2].copy(),
+        math.atan2(d2[1], d2[0]),
+        height,
+        (-half, half),
+        sig_off,
+        sig_yaw,
+        len(P),
+        rng,
+    )

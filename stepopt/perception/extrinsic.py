@@ -52,8 +52,13 @@ class Extrinsic:
     calibration: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
 
     @classmethod
-    def nominal(cls, robot: Robot, head_frame: str = "head", camera_frame: str | None = None,
-                sigma: ExtrinsicSigma = NOMINAL_SIGMA) -> Extrinsic:
+    def nominal(
+        cls,
+        robot: Robot,
+        head_frame: str = "head",
+        camera_frame: str | None = None,
+        sigma: ExtrinsicSigma = NOMINAL_SIGMA,
+    ) -> Extrinsic:
         """The URDF's mount of ``camera_frame`` (default: the robot's left camera) on ``head_frame``.
 
         Raises:
@@ -72,10 +77,16 @@ class Extrinsic:
     def to_json(self) -> dict[str, Any]:
         """The JSON document (``extrinsic.schema.json``)."""
         xyzquat = pin.SE3ToXYZQUAT(self.T_head_cam)
-        return {"version": 1, "head_frame": self.head_frame, "camera_frame": self.camera_frame,
-                "translation": [float(v) for v in xyzquat[:3]], "quaternion_xyzw": [float(v) for v in xyzquat[3:]],
-                "sigma": {"translation_m": float(self.sigma.translation), "rotation_rad": float(self.sigma.rotation)},
-                "source": self.source, "calibration": json.loads(json.dumps(dict(self.calibration)))}
+        return {
+            "version": 1,
+            "head_frame": self.head_frame,
+            "camera_frame": self.camera_frame,
+            "translation": [float(v) for v in xyzquat[:3]],
+            "quaternion_xyzw": [float(v) for v in xyzquat[3:]],
+            "sigma": {"translation_m": float(self.sigma.translation), "rotation_rad": float(self.sigma.rotation)},
+            "source": self.source,
+            "calibration": json.loads(json.dumps(dict(self.calibration))),
+        }
 
     @classmethod
     def from_json(cls, doc: Any, where: str = "extrinsic") -> Extrinsic:
@@ -86,8 +97,9 @@ class Extrinsic:
                 is not a unit quaternion.
         """
         schema = load_schema("extrinsic.schema.json")
-        errors = sorted(jsonschema.Draft202012Validator(schema).iter_errors(doc),
-                        key=lambda e: [str(p) for p in e.path])
+        errors = sorted(
+            jsonschema.Draft202012Validator(schema).iter_errors(doc), key=lambda e: [str(p) for p in e.path]
+        )
         if errors:
             e = errors[0]
             path = ".".join(str(p) for p in e.path) or "(top level)"
@@ -100,9 +112,14 @@ class Extrinsic:
             raise PerceptionError(f"{where}: translation {t.tolist()} must be finite")
         T = pin.XYZQUATToSE3(np.concatenate([t, q]))
         s = doc["sigma"]
-        return cls(T, doc["head_frame"], doc["camera_frame"],
-                   ExtrinsicSigma(float(s["translation_m"]), float(s["rotation_rad"])), doc["source"],
-                   MappingProxyType(dict(doc.get("calibration", {}))))
+        return cls(
+            T,
+            doc["head_frame"],
+            doc["camera_frame"],
+            ExtrinsicSigma(float(s["translation_m"]), float(s["rotation_rad"])),
+            doc["source"],
+            MappingProxyType(dict(doc.get("calibration", {}))),
+        )
 
     def save(self, path: Path | str) -> None:
         """Write the JSON file."""

@@ -75,12 +75,16 @@ class HandEyeParams:
 
     def __post_init__(self) -> None:
         if self.min_poses < 3 or self.min_pairs < 2:
-            raise CalibrationError(f"hand-eye: min_poses {self.min_poses} must be >= 3, min_pairs "
-                                   f"{self.min_pairs} >= 2 (Tsai needs two non-parallel motions)")
+            raise CalibrationError(
+                f"hand-eye: min_poses {self.min_poses} must be >= 3, min_pairs "
+                f"{self.min_pairs} >= 2 (Tsai needs two non-parallel motions)"
+            )
         if not TSAI_MIN_ANGLE <= self.min_pair_angle < self.max_pair_angle <= TSAI_MAX_ANGLE:
-            raise CalibrationError(f"hand-eye: the pair-angle band [{math.degrees(self.min_pair_angle):.1f}, "
-                                   f"{math.degrees(self.max_pair_angle):.1f}] deg must lie inside OpenCV Tsai's "
-                                   f"[{math.degrees(TSAI_MIN_ANGLE):.2f}, {math.degrees(TSAI_MAX_ANGLE):.2f}]")
+            raise CalibrationError(
+                f"hand-eye: the pair-angle band [{math.degrees(self.min_pair_angle):.1f}, "
+                f"{math.degrees(self.max_pair_angle):.1f}] deg must lie inside OpenCV Tsai's "
+                f"[{math.degrees(TSAI_MIN_ANGLE):.2f}, {math.degrees(TSAI_MAX_ANGLE):.2f}]"
+            )
 
 
 @dataclass(frozen=True)
@@ -138,13 +142,17 @@ class HandEyeResult:
     def summary(self) -> dict[str, float | int | str]:
         """JSON-able figures (mm and degrees)."""
         r = self.residuals
-        return {"method": self.method, "poses": self.poses, "informative_pairs": self.pairs,
-                "pair_angle_min_deg": math.degrees(self.pair_angles[0]),
-                "pair_angle_max_deg": math.degrees(self.pair_angles[1]),
-                "ax_xb_translation_rms_mm": 1e3 * r.ax_xb_translation,
-                "ax_xb_rotation_rms_deg": math.degrees(r.ax_xb_rotation),
-                "board_translation_rms_mm": 1e3 * r.board_translation,
-                "board_rotation_rms_deg": math.degrees(r.board_rotation)}
+        return {
+            "method": self.method,
+            "poses": self.poses,
+            "informative_pairs": self.pairs,
+            "pair_angle_min_deg": math.degrees(self.pair_angles[0]),
+            "pair_angle_max_deg": math.degrees(self.pair_angles[1]),
+            "ax_xb_translation_rms_mm": 1e3 * r.ax_xb_translation,
+            "ax_xb_rotation_rms_deg": math.degrees(r.ax_xb_rotation),
+            "board_translation_rms_mm": 1e3 * r.board_translation,
+            "board_rotation_rms_deg": math.degrees(r.board_rotation),
+        }
 
 
 def _angle(R: NDArray[np.float64]) -> float:
@@ -153,9 +161,15 @@ def _angle(R: NDArray[np.float64]) -> float:
 
 def pair_motions(samples: Sequence[HandEyeSample]) -> list[tuple[int, int, pin.SE3, pin.SE3]]:
     """Every pair ``(i, j, M_ij = A_j A_i⁻¹, N_ij = B_j B_i⁻¹)``, ``i < j``."""
-    return [(i, j, samples[j].T_head_hand * samples[i].T_head_hand.inverse(),
-             samples[j].T_cam_board * samples[i].T_cam_board.inverse())
-            for i, j in itertools.combinations(range(len(samples)), 2)]
+    return [
+        (
+            i,
+            j,
+            samples[j].T_head_hand * samples[i].T_head_hand.inverse(),
+            samples[j].T_cam_board * samples[i].T_cam_board.inverse(),
+        )
+        for i, j in itertools.combinations(range(len(samples)), 2)
+    ]
 
 
 def pair_angles(samples: Sequence[HandEyeSample]) -> NDArray[np.float64]:
@@ -187,13 +201,16 @@ def check_pose_set(samples: Sequence[HandEyeSample], params: HandEyeParams = Han
             f"{math.degrees(lo):.1f}-{math.degrees(hi):.1f} deg (the pairs span "
             f"{math.degrees(angles.min()):.1f}-{math.degrees(angles.max()):.1f} deg); need {params.min_pairs}. "
             "Spread the hand's orientations more (about ±30 deg about each axis); OpenCV's Tsai would return "
-            "the identity")
+            "the identity"
+        )
     U = np.array(axes)
     U = U * np.sign(U @ U[0])[:, None]
     s = np.linalg.svd(U, compute_uv=False)
     if s[1] / s[0] < params.min_axis_spread:
-        raise CalibrationError(f"hand-eye: the poses rotate the hand about (nearly) one axis only (axis spread "
-                               f"{s[1] / s[0]:.3f} < {params.min_axis_spread}); rotate about two or three axes")
+        raise CalibrationError(
+            f"hand-eye: the poses rotate the hand about (nearly) one axis only (axis spread "
+            f"{s[1] / s[0]:.3f} < {params.min_axis_spread}); rotate about two or three axes"
+        )
     return len(axes)
 
 
@@ -201,8 +218,9 @@ def _rms(v: list[float]) -> float:
     return float(np.sqrt(np.mean(np.square(v)))) if v else math.inf
 
 
-def residuals(samples: Sequence[HandEyeSample], X: pin.SE3,
-              params: HandEyeParams = HandEyeParams()) -> tuple[Residuals, pin.SE3]:
+def residuals(
+    samples: Sequence[HandEyeSample], X: pin.SE3, params: HandEyeParams = HandEyeParams()
+) -> tuple[Residuals, pin.SE3]:
     """Residuals of ``X`` on ``samples`` (module docstring) and the mean board-on-hand ``Y``."""
     et, er = [], []
     for _, _, M, N in pair_motions(samples):
@@ -238,8 +256,10 @@ def calibrate_hand_eye(samples: Sequence[HandEyeSample], params: HandEyeParams =
     if not (np.all(np.isfinite(R)) and np.all(np.isfinite(t))):
         raise CalibrationError("hand-eye: OpenCV's Tsai returned a non-finite solution; spread the poses more")
     if np.allclose(R, np.eye(3), atol=1e-12) and np.allclose(t, 0.0, atol=1e-12):
-        raise CalibrationError("hand-eye: OpenCV's Tsai returned the identity (it found too few informative "
-                               "motions); include larger rotations between the poses")
+        raise CalibrationError(
+            "hand-eye: OpenCV's Tsai returned the identity (it found too few informative "
+            "motions); include larger rotations between the poses"
+        )
     X = pin.SE3(R, t)
     res, Y = residuals(samples, X, params)
     if res.ax_xb_translation > params.max_residual_translation or res.ax_xb_rotation > params.max_residual_rotation:
@@ -247,13 +267,15 @@ def calibrate_hand_eye(samples: Sequence[HandEyeSample], params: HandEyeParams =
             f"hand-eye: the solution does not fit the poses (AX = XB residual {1e3 * res.ax_xb_translation:.1f} mm, "
             f"{math.degrees(res.ax_xb_rotation):.2f} deg RMS; limits {1e3 * params.max_residual_translation:.1f} mm, "
             f"{math.degrees(params.max_residual_rotation):.2f} deg): check the frames, the board detections and "
-            "that the joint angles were read when the images were taken")
+            "that the joint angles were read when the images were taken"
+        )
     angles = pair_angles(samples)
     return HandEyeResult(X, Y, len(samples), pairs, (float(angles.min()), float(angles.max())), res)
 
 
-def extrinsic_of(result: HandEyeResult, head_frame: str, camera_frame: str,
-                 extra: Mapping[str, object] | None = None) -> Extrinsic:
+def extrinsic_of(
+    result: HandEyeResult, head_frame: str, camera_frame: str, extra: Mapping[str, object] | None = None
+) -> Extrinsic:
     """The calibrated :class:`~stepopt.perception.extrinsic.Extrinsic` of a result.
 
     Its uncertainty is the larger of the ``AX = XB`` residual and the board's spread on the hand, for the

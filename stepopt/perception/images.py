@@ -28,13 +28,13 @@ class StereoImages:
             if not isinstance(im, np.ndarray) or im.ndim != 3 or im.shape[2] != 3 or im.dtype != np.uint8:
                 shape = getattr(im, "shape", None)
                 dtype = getattr(im, "dtype", type(im).__name__)
-                raise PerceptionError(f"stereo {name} image must be an (H, W, 3) uint8 RGB array, "
-                                      f"got {shape} {dtype}")
+                raise PerceptionError(f"stereo {name} image must be an (H, W, 3) uint8 RGB array, got {shape} {dtype}")
             if im.shape[0] < 1 or im.shape[1] < 1:
                 raise PerceptionError(f"stereo {name} image is empty ({im.shape[1]}x{im.shape[0]} px)")
         if self.left.shape != self.right.shape:
-            raise PerceptionError(f"stereo images differ in size: left {self.left.shape[:2]}, "
-                                  f"right {self.right.shape[:2]}")
+            raise PerceptionError(
+                f"stereo images differ in size: left {self.left.shape[:2]}, right {self.right.shape[:2]}"
+            )
 
     @property
     def size(self) -> tuple[int, int]:

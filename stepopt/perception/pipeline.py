@@ -137,10 +137,13 @@ class PerceptionResult:
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON: ``{"stamp", "ball", "bar", "timings_ms", "windows"}`` (estimates by their ``to_json``)."""
-        return {"stamp": float(self.stamp), "ball": None if self.ball is None else self.ball.to_json(),
-                "bar": None if self.bar is None else self.bar.to_json(),
-                "timings_ms": {k: float(v) for k, v in self.timings_ms.items()},
-                "windows": {k: [int(x) for x in w] for k, w in self.windows.items()}}
+        return {
+            "stamp": float(self.stamp),
+            "ball": None if self.ball is None else self.ball.to_json(),
+            "bar": None if self.bar is None else self.bar.to_json(),
+            "timings_ms": {k: float(v) for k, v in self.timings_ms.items()},
+            "windows": {k: [int(x) for x in w] for k, w in self.windows.items()},
+        }
 
     @classmethod
     def from_json(cls, obj: Any, where: str = "perception") -> PerceptionResult:
@@ -160,8 +163,13 @@ class PerceptionResult:
         windows = obj.get("windows", {})
         if not isinstance(timings, dict) or not isinstance(windows, dict):
             raise PerceptionError(f"{where}: timings_ms and windows must be objects")
-        return cls(float(stamp), ball, bar, {str(k): float(v) for k, v in timings.items()},
-                   {str(k): tuple(int(x) for x in w) for k, w in windows.items()})  # type: ignore[misc]
+        return cls(
+            float(stamp),
+            ball,
+            bar,
+            {str(k): float(v) for k, v in timings.items()},
+            {str(k): tuple(int(x) for x in w) for k, w in windows.items()},  # type: ignore[misc]
+        )
 
 
 def _erode(mask: NDArray[np.bool_], px: int) -> NDArray[np.bool_]:
@@ -186,8 +194,14 @@ class Perception:
         extrinsic_sigma: Uncertainty of the camera pose (of the extrinsic in use), added to the estimates'.
     """
 
-    def __init__(self, rig: StereoRig, params: PerceptionParams = PerceptionParams(), ball: BallTarget | None = None,
-                 bar: BarTarget | None = None, extrinsic_sigma: ExtrinsicSigma = ExtrinsicSigma()) -> None:
+    def __init__(
+        self,
+        rig: StereoRig,
+        params: PerceptionParams = PerceptionParams(),
+        ball: BallTarget | None = None,
+        bar: BarTarget | None = None,
+        extrinsic_sigma: ExtrinsicSigma = ExtrinsicSigma(),
+    ) -> None:
         if ball is None and bar is None:
             raise PerceptionError("perception needs a ball or a bar to look for")
         self.rig = rig
@@ -195,8 +209,11 @@ class Perception:
         self.ball, self.bar = ball, bar
         self.extrinsic_sigma = extrinsic_sigma
         self.matcher = StereoMatcher(rig, params.sgbm)
-        self._trackers = {name: CamShiftTracker(t.colour, params.tracker)
-                          for name, t in (("ball", ball), ("bar", bar)) if t is not None}
+        self._trackers = {
+            name: CamShiftTracker(t.colour, params.tracker)
+            for name, t in (("ball", ball), ("bar", bar))
+            if t is not None
+        }
         self._prior_ball: NDArray[np.float64] | None = None
         self._prior_bar: Bar | None = None
 
@@ -220,12 +237,14 @@ class Perception:
         if name == "bar" and self._prior_bar is not None:
             b = self._prior_bar
             s = np.linspace(0.0, 1.0, 41)[:, None]
-            return np.column_stack([(1 - s) * np.array([[b.x0, b.y0]]) + s * np.array([[b.x1, b.y1]]),
-                                    np.full(len(s), b.radius)])
+            return np.column_stack(
+                [(1 - s) * np.array([[b.x0, b.y0]]) + s * np.array([[b.x1, b.y1]]), np.full(len(s), b.radius)]
+            )
         return None
 
-    def _predicted_pixels(self, name: str,
-                          T_world_cam: pin.SE3) -> tuple[NDArray[np.float64], NDArray[np.bool_]] | None:
+    def _predicted_pixels(
+        self, name: str, T_world_cam: pin.SE3
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]] | None:
         P = self._prior_points(name)
         if P is None:
             return None
@@ -252,8 +271,9 @@ class Perception:
         t0 = time.perf_counter()
         cam = self.rig.camera
         if images.size != (cam.width, cam.height):
-            raise PerceptionError(f"stereo images are {images.size[0]}x{images.size[1]} px, the rig's camera "
-                                  f"{cam.width}x{cam.height}")
+            raise PerceptionError(
+                f"stereo images are {images.size[0]}x{images.size[1]} px, the rig's camera {cam.width}x{cam.height}"
+            )
         hsv = to_hsv(images.left)
         tracks: dict[str, Track] = {}
         for name, tracker in self._trackers.items():
@@ -297,8 +317,15 @@ class Perception:
     def _unseen(self, name: str, stamp: float, status: Status) -> BallEstimate | BarEstimate:
         return BallEstimate(status, stamp) if name == "ball" else BarEstimate(status, stamp)
 
-    def _measure(self, name: str, track: Track, disparity: NDArray[np.float32], T_world_cam: pin.SE3, stamp: float,
-                 timings: dict[str, float]) -> BallEstimate | BarEstimate:
+    def _measure(
+        self,
+        name: str,
+        track: Track,
+        disparity: NDArray[np.float32],
+        T_world_cam: pin.SE3,
+        stamp: float,
+        timings: dict[str, float],
+    ) -> BallEstimate | BarEstimate:
         p = self.params
         ta = time.perf_counter()
         mask = _erode(track.mask, p.erode_ball if name == "ball" else p.erode_bar)
@@ -349,5 +376,9 @@ def _bar_of(est: BarEstimate) -> Bar:
 def _finite(est: BallEstimate | BarEstimate) -> bool:
     if isinstance(est, BallEstimate):
         return est.centre is not None and bool(np.all(np.isfinite(est.centre)))
-    return est.point is not None and est.yaw is not None and bool(np.all(np.isfinite(est.point))) \
+    return (
+        est.point is not None
+        and est.yaw is not None
+        and bool(np.all(np.isfinite(est.point)))
         and math.isfinite(est.yaw)
+    )

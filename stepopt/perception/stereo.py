@@ -29,8 +29,12 @@ from stepopt.perception.camera_model import StereoRig
 from stepopt.perception.errors import PerceptionError
 from stepopt.perception.images import StereoImages
 
-_MODES = {"sgbm": cv2.STEREO_SGBM_MODE_SGBM, "3way": cv2.STEREO_SGBM_MODE_SGBM_3WAY,
-          "hh": cv2.STEREO_SGBM_MODE_HH, "hh4": cv2.STEREO_SGBM_MODE_HH4}
+_MODES = {
+    "sgbm": cv2.STEREO_SGBM_MODE_SGBM,
+    "3way": cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+    "hh": cv2.STEREO_SGBM_MODE_HH,
+    "hh4": cv2.STEREO_SGBM_MODE_HH4,
+}
 
 
 @dataclass(frozen=True)
@@ -90,21 +94,28 @@ class StereoMatcher:
         self.params = params
         self.num_disparities = params.num_disparities(rig)
         bs = params.block_size
-        self._sgbm = cv2.StereoSGBM.create(minDisparity=0, numDisparities=self.num_disparities, blockSize=bs,
-                                           P1=params.p1 * bs * bs, P2=params.p2 * bs * bs,
-                                           disp12MaxDiff=params.disp12_max_diff, preFilterCap=params.pre_filter_cap,
-                                           uniquenessRatio=params.uniqueness_ratio,
-                                           speckleWindowSize=params.speckle_window,
-                                           speckleRange=params.speckle_range, mode=_MODES[params.mode])
+        self._sgbm = cv2.StereoSGBM.create(
+            minDisparity=0,
+            numDisparities=self.num_disparities,
+            blockSize=bs,
+            P1=params.p1 * bs * bs,
+            P2=params.p2 * bs * bs,
+            disp12MaxDiff=params.disp12_max_diff,
+            preFilterCap=params.pre_filter_cap,
+            uniquenessRatio=params.uniqueness_ratio,
+            speckleWindowSize=params.speckle_window,
+            speckleRange=params.speckle_range,
+            mode=_MODES[params.mode],
+        )
 
     def _check(self, images: StereoImages) -> None:
         cam = self.rig.camera
         if images.size != (cam.width, cam.height):
-            raise PerceptionError(f"stereo images are {images.size[0]}x{images.size[1]} px, the rig's camera "
-                                  f"{cam.width}x{cam.height}")
+            raise PerceptionError(
+                f"stereo images are {images.size[0]}x{images.size[1]} px, the rig's camera {cam.width}x{cam.height}"
+            )
 
-    def disparity(self, images: StereoImages,
-                  region: tuple[int, int, int, int] | None = None) -> NDArray[np.float32]:
+    def disparity(self, images: StereoImages, region: tuple[int, int, int, int] | None = None) -> NDArray[np.float32]:
         """Disparity of the left image [px], ``(H, W)`` float32, NaN where SGBM gives none.
 
         Args:
@@ -139,12 +150,13 @@ class StereoMatcher:
         d[raw <= 0] = np.nan
         # A column closer than numDisparities to the crop's left edge cannot see its whole range.
         if cx0 > 0:
-            d[:, :min(self.num_disparities, d.shape[1])] = np.nan
-        out[y0:y1, x0:x1] = d[y0 - cy0:y1 - cy0, x0 - cx0:x1 - cx0]
+            d[:, : min(self.num_disparities, d.shape[1])] = np.nan
+        out[y0:y1, x0:x1] = d[y0 - cy0 : y1 - cy0, x0 - cx0 : x1 - cx0]
         return out
 
-    def points(self, disparity: NDArray[np.float32],
-               mask: NDArray[np.bool_]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def points(
+        self, disparity: NDArray[np.float32], mask: NDArray[np.bool_]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Camera-frame points ``(N, 3)`` [m] and their pixels ``(N, 2)`` of the ``mask`` pixels with a disparity.
 
         ``(X, Y, Z, W) = Q (u, v, d, 1)`` by ``cv2.perspectiveTransform``.

@@ -71,21 +71,29 @@ class ColourModel:
         if not 0.0 < self.hue_tolerance < HUE_RANGE / 2:
             raise PerceptionError(f"colour model hue_tolerance {self.hue_tolerance} must lie in (0, 90)")
         if not 0 <= self.saturation_min <= self.saturation_max <= 255:
-            raise PerceptionError(f"colour model saturation [{self.saturation_min}, {self.saturation_max}] "
-                                  "must be an interval inside [0, 255]")
+            raise PerceptionError(
+                f"colour model saturation [{self.saturation_min}, {self.saturation_max}] "
+                "must be an interval inside [0, 255]"
+            )
         if not 0 <= self.value_min <= 255:
             raise PerceptionError(f"colour model value_min {self.value_min} must lie in [0, 255]")
         if self.hue_bins < 1 or self.saturation_bins < 1:
             raise PerceptionError("colour model needs at least one hue and one saturation bin")
 
     @classmethod
-    def from_rgb(cls, rgb: tuple[float, ...], hue_tolerance: float = 6.0, saturation_tolerance: int = 40,
-                 value_min: int = 30) -> ColourModel:
+    def from_rgb(
+        cls, rgb: tuple[float, ...], hue_tolerance: float = 6.0, saturation_tolerance: int = 40, value_min: int = 30
+    ) -> ColourModel:
         """The model of a nominal colour ``rgb`` (floats in [0, 1]): its hue ± tolerance, saturation ± tolerance."""
         px = np.array([[[round(255 * c) for c in rgb[:3]]]], dtype=np.uint8)
         h, s, _ = (int(x) for x in cv2.cvtColor(px, cv2.COLOR_RGB2HSV)[0, 0])
-        return cls(hue=float(h), hue_tolerance=hue_tolerance, saturation_min=max(s - saturation_tolerance, 0),
-                   saturation_max=min(s + saturation_tolerance, 255), value_min=value_min)
+        return cls(
+            hue=float(h),
+            hue_tolerance=hue_tolerance,
+            saturation_min=max(s - saturation_tolerance, 0),
+            saturation_max=min(s + saturation_tolerance, 255),
+            value_min=value_min,
+        )
 
     def histogram(self) -> NDArray[np.float32]:
         """The ``(hue_bins, saturation_bins)`` histogram: 255 on bins whose centre is in the box, 0 elsewhere."""
@@ -105,8 +113,9 @@ def to_hsv(rgb: NDArray[np.uint8]) -> NDArray[np.uint8]:
     return cast(NDArray[np.uint8], cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV))
 
 
-def back_project(hsv: NDArray[np.uint8], colour: ColourModel,
-                 histogram: NDArray[np.float32] | None = None) -> NDArray[np.uint8]:
+def back_project(
+    hsv: NDArray[np.uint8], colour: ColourModel, histogram: NDArray[np.float32] | None = None
+) -> NDArray[np.uint8]:
     """Back-projection of ``colour`` on an HSV image: ``(H, W)`` uint8, 255 on the target's colour, else 0."""
     hist = colour.histogram() if histogram is None else histogram
     # MatLike in OpenCV's stubs; the back-projection of a uint8 image is uint8.
@@ -143,8 +152,13 @@ class TrackerParams:
     link_min: float = 3.0
 
     def __post_init__(self) -> None:
-        if self.min_pixels < 1 or self.max_iterations < 1 or self.epsilon <= 0.0 or self.link_factor < 0.0 \
-                or self.link_min < 0.0:
+        if (
+            self.min_pixels < 1
+            or self.max_iterations < 1
+            or self.epsilon <= 0.0
+            or self.link_factor < 0.0
+            or self.link_min < 0.0
+        ):
             raise PerceptionError(f"tracker parameters {self} must be positive")
 
 
@@ -197,8 +211,9 @@ class CamShiftTracker:
         gx = np.maximum(0.0, np.maximum(x[:, None], x[None, :]) - np.minimum((x + w)[:, None], (x + w)[None, :]))
         gy = np.maximum(0.0, np.maximum(y[:, None], y[None, :]) - np.minimum((y + h)[:, None], (y + h)[None, :]))
         side = np.maximum(w, h)
-        link = np.hypot(gx, gy) <= np.maximum(self.params.link_factor * np.maximum(side[:, None], side[None, :]),
-                                              self.params.link_min)
+        link = np.hypot(gx, gy) <= np.maximum(
+            self.params.link_factor * np.maximum(side[:, None], side[None, :]), self.params.link_min
+        )
         link[0, :] = link[:, 0] = False  # label 0 is the background
         members = set(seed)
         frontier = list(seed)
@@ -228,16 +243,18 @@ class CamShiftTracker:
             x, y, w, h = self.window
             x, y = min(max(x, 0), W - 1), min(max(y, 0), H - 1)
             w, h = max(min(w, W - x), 1), max(min(h, H - y), 1)
-            criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, self.params.max_iterations,
-                        self.params.epsilon)
+            criteria = (
+                cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT,
+                self.params.max_iterations,
+                self.params.epsilon,
+            )
             rbox, window = cv2.CamShift(bp, (x, y, w, h), criteria)
             x, y, w, h = (int(v) for v in window)
-            inside = labels[y:y + h, x:x + w]
+            inside = labels[y : y + h, x : x + w]
             if w * h > 0 and np.count_nonzero(inside) >= self.params.min_pixels:
                 seed = [int(k) for k in np.unique(inside) if k != 0]
                 status = TrackStatus.TRACKED
-                box = ((float(rbox[0][0]), float(rbox[0][1])), (float(rbox[1][0]), float(rbox[1][1])),
-                       float(rbox[2]))
+                box = ((float(rbox[0][0]), float(rbox[0][1])), (float(rbox[1][0]), float(rbox[1][1])), float(rbox[2]))
         if not seed:
             ok = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= self.params.min_pixels]
             if not ok:

@@ -6,5 +6,14 @@ from stepopt.planner.planner import FootstepPlanner, WarmStart
 from stepopt.planner.solvers import SolverCache
 from stepopt.planner.terms import default_terms
 
-__all__ = ["FootstepPlanner", "Margins", "Plan", "PlanStats", "PlannerConfig", "SolverCache", "WarmStart", "Weights",
-           "default_terms"]
+__all__ = [
+    "FootstepPlanner",
+    "Margins",
+    "Plan",
+    "PlanStats",
+    "PlannerConfig",
+    "SolverCache",
+    "WarmStart",
+    "Weights",
+    "default_terms",
+]

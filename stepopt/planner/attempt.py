@@ -31,8 +31,12 @@ def initial_point(f: Formulation) -> NDArray[np.float64]:
     return np.concatenate([relative_parameters(f.support, P), P.reshape(-1)])
 
 
-def goal_error(steps: Sequence[Footstep], support_left: NDArray[np.float64], support_right: NDArray[np.float64],
-               goal: NDArray[np.float64]) -> tuple[float, float]:
+def goal_error(
+    steps: Sequence[Footstep],
+    support_left: NDArray[np.float64],
+    support_right: NDArray[np.float64],
+    goal: NDArray[np.float64],
+) -> tuple[float, float]:
     """Distance [m] and heading error [rad] of the final stance (midpose of the last two soles) to ``goal``."""
     feet = [support_left, support_right] + [s.pose for s in steps]
     m = midpose(feet[-1], feet[-2])
@@ -65,8 +69,7 @@ class Attempt:
 
     def reached(self, tol_xy: float, tol_theta: float, slack: float = 1.0) -> bool:
         """Verified and within ``slack`` × the goal tolerances [m, rad]."""
-        return (self.verified and self.goal_error_xy <= slack * tol_xy
-                and self.goal_error_theta <= slack * tol_theta)
+        return self.verified and self.goal_error_xy <= slack * tol_xy and self.goal_error_theta <= slack * tol_theta
 
     @property
     def why(self) -> str:
@@ -76,9 +79,16 @@ class Attempt:
         return self.violations[0] if self.violations else "verified"
 
 
-def solve_and_verify(solver: Solver, terms: Sequence[Term], f: Formulation, packed: Packed,
-                     x0: NDArray[np.float64], lam_x: NDArray[np.float64] | None = None,
-                     lam_g: NDArray[np.float64] | None = None, deadline: float | None = None) -> Attempt:
+def solve_and_verify(
+    solver: Solver,
+    terms: Sequence[Term],
+    f: Formulation,
+    packed: Packed,
+    x0: NDArray[np.float64],
+    lam_x: NDArray[np.float64] | None = None,
+    lam_g: NDArray[np.float64] | None = None,
+    deadline: float | None = None,
+) -> Attempt:
     """Solve ``f`` from ``x0`` (warm with the multipliers when given) and check the result exactly."""
     res = solver.solve(packed, x0, lam_x, lam_g, deadline)
     steps = f.footsteps(res.x)

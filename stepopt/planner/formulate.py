@@ -77,8 +77,13 @@ def depth_inside(obstacle: Obstacle, point: NDArray[np.float64]) -> float:
     return obstacle.ground_radius - float(core.distance(pt))
 
 
-def request_of(scene: Scene, committed: Sequence[Footstep], config: PlannerConfig,
-               previous_first: Side | None = None, previous: Request | None = None) -> Request:
+def request_of(
+    scene: Scene,
+    committed: Sequence[Footstep],
+    config: PlannerConfig,
+    previous_first: Side | None = None,
+    previous: Request | None = None,
+) -> Request:
     """Check and read a request.
 
     Args:
@@ -102,14 +107,16 @@ def request_of(scene: Scene, committed: Sequence[Footstep], config: PlannerConfi
     if dist > config.max_goal_distance:
         raise InfeasibleError(
             f"goal is {dist:.1f} m from the start stance; the planner plans at most "
-            f"{config.max_goal_distance} m (PlannerConfig.max_goal_distance): give an intermediate goal")
+            f"{config.max_goal_distance} m (PlannerConfig.max_goal_distance): give an intermediate goal"
+        )
     b = config.bounds
     for k, o in enumerate(scene.obstacles):
         depth = depth_inside(o, goal[:2])
         if not isinstance(o, Bar) and depth > 0.5 * b.width_max:
             raise InfeasibleError(
                 f"goal stance centre lies {depth:.2f} m inside obstacles[{k}] ({o.kind}); "
-                f"no stance can straddle it: move the goal out of the obstacle")
+                f"no stance can straddle it: move the goal out of the obstacle"
+            )
     committed = tuple(committed)
     if len(committed) >= config.max_steps:
         raise SceneError("committed", f"{len(committed)} committed steps; at most {config.max_steps - 1}")
@@ -134,10 +141,18 @@ def request_of(scene: Scene, committed: Sequence[Footstep], config: PlannerConfi
     if previous is not None and previous.kept == tuple(kept) and previous.scene.obstacles == scene.obstacles:
         pieces = list(previous.pieces)
     else:
-        pieces = pieces_of(scene.obstacles, kept, config.capacity.vertices, config.margins.obstacle,
-                           config.margins.bar)
-    return Request(scene, committed, first, scene.start_pose(other_side(first)), stance, goal,
-                   tuple(crossed), tuple(kept), tuple(pieces))
+        pieces = pieces_of(scene.obstacles, kept, config.capacity.vertices, config.margins.obstacle, config.margins.bar)
+    return Request(
+        scene,
+        committed,
+        first,
+        scene.start_pose(other_side(first)),
+        stance,
+        goal,
+        tuple(crossed),
+        tuple(kept),
+        tuple(pieces),
+    )
 
 
 def with_crossings(req: Request, bars: Sequence[int], config: PlannerConfig) -> Request:
@@ -187,10 +202,19 @@ def extended(P: NDArray[np.float64], n: int, support: NDArray[np.float64]) -> ND
     return np.vstack([P, np.array(extra)])
 
 
-def formulation(req: Request, config: PlannerConfig, cap: Capacity, n: int, seed: NDArray[np.float64],
-                goal: NDArray[np.float64], bar_sides: Sequence[NDArray[np.float64]] = (),
-                strides: Sequence[int] = (), pins: Mapping[int, NDArray[np.float64]] | None = None,
-                slot_poses: NDArray[np.float64] | None = None, previous: Formulation | None = None) -> Formulation:
+def formulation(
+    req: Request,
+    config: PlannerConfig,
+    cap: Capacity,
+    n: int,
+    seed: NDArray[np.float64],
+    goal: NDArray[np.float64],
+    bar_sides: Sequence[NDArray[np.float64]] = (),
+    strides: Sequence[int] = (),
+    pins: Mapping[int, NDArray[np.float64]] | None = None,
+    slot_poses: NDArray[np.float64] | None = None,
+    previous: Formulation | None = None,
+) -> Formulation:
     """The numbers of one solve of ``n`` active steps in capacity ``cap``.
 
     Args:
@@ -211,8 +235,9 @@ def formulation(req: Request, config: PlannerConfig, cap: Capacity, n: int, seed
     b = config.bounds
     prev = None
     if previous is not None and previous.cap == cap:
-        prev = SlotAssignment(previous.slots, previous.slot_active, previous.slot_margin, previous.slot_obstacle,
-                              previous.slot_piece)
+        prev = SlotAssignment(
+            previous.slots, previous.slot_active, previous.slot_margin, previous.slot_obstacle, previous.slot_piece
+        )
     same = previous is not None and previous.scene.obstacles == req.scene.obstacles
     slots = assign(cap, seed if slot_poses is None else slot_poses, n, req.pieces, config.slot_radius, prev, same)
     long_steps = frozenset(strides)
@@ -226,16 +251,31 @@ def formulation(req: Request, config: PlannerConfig, cap: Capacity, n: int, seed
         full = np.full(N, c.goal_side)
         full[: len(sig)] = sig
         bars.append(BarCrossing(c.obstacle, c.point, c.normal, c.radius, c.goal_side, full, j))
-    return Formulation(cap=cap, scene=req.scene, foot=req.scene.foot, n=n, sides=sides, support=req.support,
-                       committed=req.committed_poses, goal=goal, slots=slots.values, slot_active=slots.active,
-                       slot_margin=slots.margin, slot_obstacle=slots.obstacle, slot_piece=slots.piece,
-                       bars=tuple(bars),
-                       long_steps=long_steps, step_dx_max=dx_max, pins=_unwrapped_pins(pins or {}, seed),
-                       seed=np.asarray(seed, dtype=float).reshape(-1, 3)[:n].copy())
+    return Formulation(
+        cap=cap,
+        scene=req.scene,
+        foot=req.scene.foot,
+        n=n,
+        sides=sides,
+        support=req.support,
+        committed=req.committed_poses,
+        goal=goal,
+        slots=slots.values,
+        slot_active=slots.active,
+        slot_margin=slots.margin,
+        slot_obstacle=slots.obstacle,
+        slot_piece=slots.piece,
+        bars=tuple(bars),
+        long_steps=long_steps,
+        step_dx_max=dx_max,
+        pins=_unwrapped_pins(pins or {}, seed),
+        seed=np.asarray(seed, dtype=float).reshape(-1, 3)[:n].copy(),
+    )
 
 
-def _unwrapped_pins(pins: Mapping[int, NDArray[np.float64]], seed: NDArray[np.float64]
-                    ) -> dict[int, NDArray[np.float64]]:
+def _unwrapped_pins(
+    pins: Mapping[int, NDArray[np.float64]], seed: NDArray[np.float64]
+) -> dict[int, NDArray[np.float64]]:
     """Pin targets with their headings taken the short way from the seed's (the chain does not wrap)."""
     S = np.asarray(seed, dtype=float).reshape(-1, 3)
     out = {}

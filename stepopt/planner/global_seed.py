@@ -87,5 +87,9 @@ def _from_committed_stance(req: Request) -> Scene:
     feet = {"left": req.scene.left, "right": req.scene.right}
     for c in req.committed:
         feet[c.side] = c.pose
-    return replace(req.scene, left=np.asarray(feet["left"], dtype=float), right=np.asarray(feet["right"], dtype=float),
-                   first=req.next_side())
+    return replace(
+        req.scene,
+        left=np.asarray(feet["left"], dtype=float),
+        right=np.asarray(feet["right"], dtype=float),
+        first=req.next_side(),
+    )

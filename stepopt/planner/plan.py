@@ -55,11 +55,18 @@ class PlanStats:
     @classmethod
     def from_json(cls, obj: Mapping[str, Any]) -> PlanStats:
         """Read the ``stats`` object of a plan (missing optional fields take their defaults)."""
-        return cls(solve_ms=float(obj.get("solve_ms", 0.0)), total_ms=float(obj.get("total_ms", 0.0)),
-                   iterations=int(obj.get("iterations", 0)), solver=str(obj.get("solver", "")),
-                   status=str(obj.get("status", "")), warm=bool(obj.get("warm", False)),
-                   verified=bool(obj.get("verified", False)), cost=float(obj.get("cost", math.nan)),
-                   solves=int(obj.get("solves", 1)), built=int(obj.get("built", 0)))
+        return cls(
+            solve_ms=float(obj.get("solve_ms", 0.0)),
+            total_ms=float(obj.get("total_ms", 0.0)),
+            iterations=int(obj.get("iterations", 0)),
+            solver=str(obj.get("solver", "")),
+            status=str(obj.get("status", "")),
+            warm=bool(obj.get("warm", False)),
+            verified=bool(obj.get("verified", False)),
+            cost=float(obj.get("cost", math.nan)),
+            solves=int(obj.get("solves", 1)),
+            built=int(obj.get("built", 0)),
+        )
 
 
 @dataclass(frozen=True)
@@ -90,8 +97,12 @@ class LevelStats:
     eval_ms: float
 
     def to_json(self) -> dict[str, Any]:
-        return {"status": self.status, "iterations": self.iterations, "solve_ms": self.solve_ms,
-                "eval_ms": self.eval_ms}
+        return {
+            "status": self.status,
+            "iterations": self.iterations,
+            "solve_ms": self.solve_ms,
+            "eval_ms": self.eval_ms,
+        }
 
 
 @dataclass(frozen=True)
@@ -130,10 +141,18 @@ class WholeBodyResult:
         return float(np.linalg.norm(np.subtract(self.hand, self.target)))
 
     def to_json(self) -> dict[str, Any]:
-        return {"posture": dict(self.posture), "hand": list(self.hand), "hand_side": self.hand_side,
-                "target": list(self.target), "com": list(self.com), "residuals": dict(self.residuals),
-                "mode": self.mode, "levels": [lv.to_json() for lv in self.levels],
-                "posture_check": dict(self.posture_check), "base": list(self.base)}
+        return {
+            "posture": dict(self.posture),
+            "hand": list(self.hand),
+            "hand_side": self.hand_side,
+            "target": list(self.target),
+            "com": list(self.com),
+            "residuals": dict(self.residuals),
+            "mode": self.mode,
+            "levels": [lv.to_json() for lv in self.levels],
+            "posture_check": dict(self.posture_check),
+            "base": list(self.base),
+        }
 
     @classmethod
     def from_json(cls, obj: Mapping[str, Any]) -> WholeBodyResult:
@@ -157,11 +176,27 @@ class WholeBodyResult:
         side = obj.get("hand_side", "right")
         if side not in ("left", "right"):
             raise SceneError("plan.hand_side", f"must be 'left' or 'right', got {side!r}")
-        levels = tuple(LevelStats(str(lv.get("status", "")), int(lv.get("iterations", 0)),
-                                  float(lv.get("solve_ms", 0.0)), float(lv.get("eval_ms", 0.0)))
-                       for lv in obj.get("levels", ()))
-        return cls(posture, base, hand, side, target, com, dict(obj.get("residuals", {})),
-                   str(obj.get("mode", "weighted")), levels, dict(obj.get("posture_check", {})))
+        levels = tuple(
+            LevelStats(
+                str(lv.get("status", "")),
+                int(lv.get("iterations", 0)),
+                float(lv.get("solve_ms", 0.0)),
+                float(lv.get("eval_ms", 0.0)),
+            )
+            for lv in obj.get("levels", ())
+        )
+        return cls(
+            posture,
+            base,
+            hand,
+            side,
+            target,
+            com,
+            dict(obj.get("residuals", {})),
+            str(obj.get("mode", "weighted")),
+            levels,
+            dict(obj.get("posture_check", {})),
+        )
 
 
 def _vec3(v: Any, name: str) -> tuple[float, float, float]:
@@ -214,8 +249,7 @@ class Plan:
             "goal_error": {"xy": self.goal_error_xy, "theta": self.goal_error_theta},
             "committed": self.committed,
             "crossings": [c.to_json() for c in self.crossings],
-            "clearance": {"feet": _finite(self.min_feet_distance),
-                          "obstacles": _finite(self.min_obstacle_distance)},
+            "clearance": {"feet": _finite(self.min_feet_distance), "obstacles": _finite(self.min_obstacle_distance)},
         }
         if self.wholebody is not None:
             out.update(self.wholebody.to_json())
@@ -240,13 +274,22 @@ class Plan:
         foot = FootSize(float(foot_obj.get("length", 0.24)), float(foot_obj.get("width", 0.14)))
         goal_error = obj.get("goal_error", {})
         clearance = obj.get("clearance", {})
-        crossings = tuple(PlanCrossing(int(c["obstacle"]), (int(c["steps"][0]), int(c["steps"][1])))
-                          for c in obj.get("crossings", ()))
+        crossings = tuple(
+            PlanCrossing(int(c["obstacle"]), (int(c["steps"][0]), int(c["steps"][1]))) for c in obj.get("crossings", ())
+        )
         wholebody = WholeBodyResult.from_json(obj) if "posture" in obj else None
-        return cls(steps, foot, PlanStats.from_json(obj.get("stats", {})),
-                   float(goal_error.get("xy", math.nan)), float(goal_error.get("theta", math.nan)),
-                   int(obj.get("committed", 0)), crossings, _distance(clearance.get("feet")),
-                   _distance(clearance.get("obstacles")), wholebody)
+        return cls(
+            steps,
+            foot,
+            PlanStats.from_json(obj.get("stats", {})),
+            float(goal_error.get("xy", math.nan)),
+            float(goal_error.get("theta", math.nan)),
+            int(obj.get("committed", 0)),
+            crossings,
+            _distance(clearance.get("feet")),
+            _distance(clearance.get("obstacles")),
+            wholebody,
+        )
 
 
 def _finite(v: float) -> float | None:

@@ -93,8 +93,13 @@ class WarmStart:
 
 def structure_of(scene: Scene, first: Side, req: Request) -> tuple:
     """What fixes a warm start's meaning: start feet, sole, first foot, crossed bars."""
-    return (tuple(np.round(scene.left, 9)), tuple(np.round(scene.right, 9)), scene.foot, first,
-            tuple(c.obstacle for c in req.crossed))
+    return (
+        tuple(np.round(scene.left, 9)),
+        tuple(np.round(scene.right, 9)),
+        scene.foot,
+        first,
+        tuple(c.obstacle for c in req.crossed),
+    )
 
 
 class FootstepPlanner:
@@ -111,8 +116,12 @@ class FootstepPlanner:
         ValueError: ``solvers`` was made for another configuration.
     """
 
-    def __init__(self, config: PlannerConfig | None = None, solvers: SolverCache | None = None,
-                 terms: Sequence[Term] | None = None) -> None:
+    def __init__(
+        self,
+        config: PlannerConfig | None = None,
+        solvers: SolverCache | None = None,
+        terms: Sequence[Term] | None = None,
+    ) -> None:
         if solvers is not None and config is not None and solvers.config != config:
             raise ValueError("solvers: this SolverCache was built for another PlannerConfig")
         self.config = config or (solvers.config if solvers is not None else PlannerConfig())
@@ -133,8 +142,13 @@ class FootstepPlanner:
         self.warm_start = None
 
     # ------------------------------------------------------------------ public
-    def plan(self, scene: Scene, committed: Sequence[Footstep] | None = None, min_steps: int | None = None,
-             timeout_ms: float | None = None) -> Plan:
+    def plan(
+        self,
+        scene: Scene,
+        committed: Sequence[Footstep] | None = None,
+        min_steps: int | None = None,
+        timeout_ms: float | None = None,
+    ) -> Plan:
         """Plan (or replan) footsteps from ``scene``'s start to its stance goal.
 
         Args:
@@ -151,8 +165,9 @@ class FootstepPlanner:
         """
         t0 = time.perf_counter()
         w = self.warm_start
-        req = request_of(scene, list(committed or []), self.config, w.formulation.sides[0] if w else None,
-                         self._request)
+        req = request_of(
+            scene, list(committed or []), self.config, w.formulation.sides[0] if w else None, self._request
+        )
         self._request = req
         if w is not None and w.searched:  # keep the bars the global search chose to step over
             try:
@@ -161,8 +176,9 @@ class FootstepPlanner:
                 pass  # a bar it crossed is gone: the straight line's crossings
         structure = structure_of(scene, req.first, req)
         warm = w is not None and w.structure == structure and req.k < w.n
-        budget = timeout_ms if timeout_ms is not None else (
-            self.config.timeout_ms if warm else self.config.cold_timeout_ms)
+        budget = (
+            timeout_ms if timeout_ms is not None else (self.config.timeout_ms if warm else self.config.cold_timeout_ms)
+        )
         call = Call(t0, t0 + 1e-3 * budget)
         if warm:
             assert w is not None
@@ -205,8 +221,16 @@ class FootstepPlanner:
             call.pause(t)
         return solvers.ipopt
 
-    def _solve(self, req: Request, f: Formulation, call: Call, lam_x: NDArray[np.float64] | None = None,
-               lam_g: NDArray[np.float64] | None = None, share: float = 1.0, ipopt: bool = False) -> Attempt:
+    def _solve(
+        self,
+        req: Request,
+        f: Formulation,
+        call: Call,
+        lam_x: NDArray[np.float64] | None = None,
+        lam_g: NDArray[np.float64] | None = None,
+        share: float = 1.0,
+        ipopt: bool = False,
+    ) -> Attempt:
         """Solve and verify ``f`` from its poses, within ``share`` of the call's time left; if a step strays
         near an obstacle it was not given, refill its slots from the solution and solve once more."""
         solvers = self._solvers(f.cap, call)
@@ -218,8 +242,9 @@ class FootstepPlanner:
         call.solves += 1
         if att.result.success and att.violations and _slot_miss(f, att, self.terms):
             f2 = _with_slots_from(f, f.poses_of(att.result.x)[: f.n], self.config, req)
-            att = solve_and_verify(solver, self.terms, f2, solvers.layout.pack(f2), att.result.x,
-                                   att.result.lam_x, None, call.deadline)
+            att = solve_and_verify(
+                solver, self.terms, f2, solvers.layout.pack(f2), att.result.x, att.result.lam_x, None, call.deadline
+            )
             call.solves += 1
         return att
 
@@ -233,20 +258,31 @@ class FootstepPlanner:
         n0 = max(w.n, min_steps or 0)
         for n in range(n0, min(n0 + 3, f0.cap.steps + 1)):
             poses = extended(P, n, req.support)
-            bar_sides = tuple(np.concatenate([b.sides[: w.n], np.full(max(n - w.n, 0), b.sides[w.n - 1])])[:n]
-                              for b in f0.bars)
+            bar_sides = tuple(
+                np.concatenate([b.sides[: w.n], np.full(max(n - w.n, 0), b.sides[w.n - 1])])[:n] for b in f0.bars
+            )
             strides = tuple(b.step for b in f0.bars)
-            seed, _x = warm_seed(req, cfg, poses, w.final_pose, bar_sides, strides, w.anchors,
-                                 push=req.scene.obstacles != f0.scene.obstacles)
-            f = formulation(req, cfg, f0.cap, n, seed.poses, seed.goal, seed.bar_sides, seed.strides, seed.pins,
-                            previous=f0)
+            seed, _x = warm_seed(
+                req,
+                cfg,
+                poses,
+                w.final_pose,
+                bar_sides,
+                strides,
+                w.anchors,
+                push=req.scene.obstacles != f0.scene.obstacles,
+            )
+            f = formulation(
+                req, cfg, f0.cap, n, seed.poses, seed.goal, seed.bar_sides, seed.strides, seed.pins, previous=f0
+            )
             short = False
             for duals in (True, False):
                 if call.left_ms() <= 0:
                     return None
                 call.tries.append(("warm" if duals else "warm-primal") + (f" {n} steps" if n != w.n else ""))
-                att = self._solve(req, f, call, w.lam_x if duals else None, w.lam_g if duals else None,
-                                  share=0.4 if duals else 0.5)
+                att = self._solve(
+                    req, f, call, w.lam_x if duals else None, w.lam_g if duals else None, share=0.4 if duals else 0.5
+                )
                 if att.reached(tol_xy, tol_th):
                     return att
                 if att.verified:
@@ -290,11 +326,19 @@ class FootstepPlanner:
             max_free = min(cfg.max_steps, cfg.capacity.steps[-1]) - req.k
             n0 = max(prior.estimate, 2) if keep is None else max(keep, 1)
             return search_step_count(
-                attempt, n0, max_free, lambda a: a.reached(tol_xy, tol_th, cfg.fresh_plan_slack),
-                lambda a: a.goal_error_xy if a.verified else math.inf, call.left_ms, fewer=not exact and keep is None,
-                describe=lambda m, a: f"{m} steps: {a.why}", verified=lambda a: a.verified,
-                acceptable=lambda a: a.reached(tol_xy, tol_th), budget_ms=1e3 * (call.deadline - call.t0),
-                tried_before=list(call.tries))
+                attempt,
+                n0,
+                max_free,
+                lambda a: a.reached(tol_xy, tol_th, cfg.fresh_plan_slack),
+                lambda a: a.goal_error_xy if a.verified else math.inf,
+                call.left_ms,
+                fewer=not exact and keep is None,
+                describe=lambda m, a: f"{m} steps: {a.why}",
+                verified=lambda a: a.verified,
+                acceptable=lambda a: a.reached(tol_xy, tol_th),
+                budget_ms=1e3 * (call.deadline - call.t0),
+                tried_before=list(call.tries),
+            )
 
         try:
             return search(ipopt=cfg.solver == "ipopt"), req
@@ -328,24 +372,41 @@ class FootstepPlanner:
         return (att, req2) if att.reached(tol_xy, tol_th) else None
 
     # ------------------------------------------------------------------ results
-    def _finish(self, req: Request, structure: tuple, att: Attempt, call: Call, warm: bool,
-                searched: bool = False) -> Plan:
+    def _finish(
+        self, req: Request, structure: tuple, att: Attempt, call: Call, warm: bool, searched: bool = False
+    ) -> Plan:
         f, res = att.formulation, att.result
         anchors = []
         for b in f.bars:
             bar = req.scene.obstacles[b.obstacle]
             if isinstance(bar, Bar):
                 anchors.append(anchor(bar, b.obstacle, b.step, att.steps))
-        stats = PlanStats(solve_ms=res.solve_ms, total_ms=1e3 * (time.perf_counter() - call.t0),
-                          iterations=res.iterations, solver=res.solver, status=res.status, warm=warm,
-                          verified=True, cost=res.f, solves=call.solves, built=call.built)
+        stats = PlanStats(
+            solve_ms=res.solve_ms,
+            total_ms=1e3 * (time.perf_counter() - call.t0),
+            iterations=res.iterations,
+            solver=res.solver,
+            status=res.status,
+            warm=warm,
+            verified=True,
+            cost=res.f,
+            solves=call.solves,
+            built=call.built,
+        )
         feet = next((t for t in self.terms if isinstance(t, FeetSeparation)), None)
         obstacles = next((t for t in self.terms if isinstance(t, ObstacleSeparation)), None)
         d_obs = obstacles.distances(f, att.steps) if obstacles is not None else np.zeros((0, 0))
-        plan = Plan(tuple(att.steps), req.scene.foot, stats, att.goal_error_xy, att.goal_error_theta, req.k,
-                    tuple(PlanCrossing(b.obstacle, (b.step - 1, b.step)) for b in f.bars),
-                    feet.min_distance(f, att.steps) if feet is not None else math.inf,
-                    float(d_obs.min()) if d_obs.size else math.inf)
+        plan = Plan(
+            tuple(att.steps),
+            req.scene.foot,
+            stats,
+            att.goal_error_xy,
+            att.goal_error_theta,
+            req.k,
+            tuple(PlanCrossing(b.obstacle, (b.step - 1, b.step)) for b in f.bars),
+            feet.min_distance(f, att.steps) if feet is not None else math.inf,
+            float(d_obs.min()) if d_obs.size else math.inf,
+        )
         self.warm_start = WarmStart(structure, f, res.x, res.lam_x, res.lam_g, tuple(anchors), plan, searched)
         return plan
 
@@ -360,8 +421,7 @@ def _slot_miss(f: Formulation, att: Attempt, terms: Sequence[Term]) -> bool:
     return any(k not in f.slot_obstacle[i] for i, k in zip(*np.nonzero(bad), strict=True))
 
 
-def _with_slots_from(f: Formulation, poses: NDArray[np.float64], config: PlannerConfig, req: Request
-                     ) -> Formulation:
+def _with_slots_from(f: Formulation, poses: NDArray[np.float64], config: PlannerConfig, req: Request) -> Formulation:
     """``f`` with its obstacle slots filled from ``poses`` (a solution)."""
     from dataclasses import replace
 
@@ -369,7 +429,6 @@ def _with_slots_from(f: Formulation, poses: NDArray[np.float64], config: Planner
 
     prev = SlotAssignment(f.slots, f.slot_active, f.slot_margin, f.slot_obstacle, f.slot_piece)
     s = assign(f.cap, poses, f.n, req.pieces, config.slot_radius, prev)
-    return replace(f, slots=s.values, slot_active=s.active, slot_margin=s.margin, slot_obstacle=s.obstacle,
-                   slot_piece=s.piece)
-
-
+    return replace(
+        f, slots=s.values, slot_active=s.active, slot_margin=s.margin, slot_obstacle=s.obstacle, slot_piece=s.piece
+    )

@@ -73,14 +73,22 @@ def cold_seed(req: Request, config: PlannerConfig, prior: StancePrior, n: int) -
     """``n`` steps (committed ones included) laid along the prior, pushed off the crossed bars."""
     laid = lay_footsteps(prior.trajectory, n - req.k, req.next_side(), config.bounds.width_nominal)
     poses = np.vstack([req.committed_poses, laid.reshape(-1, 3)])
-    sides, strides, poses = assign_sides(req.crossed, poses, req.k, 0.5 * req.scene.foot.length,
-                                         config.margins.bar + BAR_CLEARANCE)
+    sides, strides, poses = assign_sides(
+        req.crossed, poses, req.k, 0.5 * req.scene.foot.length, config.margins.bar + BAR_CLEARANCE
+    )
     return Seed(poses, prior.goal, tuple(sides), tuple(strides))
 
 
-def warm_seed(req: Request, config: PlannerConfig, poses: NDArray[np.float64], final_pose: NDArray[np.float64],
-              bar_sides: Sequence[NDArray[np.float64]], strides: Sequence[int],
-              anchors: Sequence[Anchor], push: bool = False) -> tuple[Seed, NDArray[np.float64]]:
+def warm_seed(
+    req: Request,
+    config: PlannerConfig,
+    poses: NDArray[np.float64],
+    final_pose: NDArray[np.float64],
+    bar_sides: Sequence[NDArray[np.float64]],
+    strides: Sequence[int],
+    anchors: Sequence[Anchor],
+    push: bool = False,
+) -> tuple[Seed, NDArray[np.float64]]:
     """The previous solution as the seed of a replan.
 
     Args:
@@ -114,7 +122,7 @@ def warm_seed(req: Request, config: PlannerConfig, poses: NDArray[np.float64], f
     else:
         x = np.concatenate([relative_parameters(req.support, P), P.reshape(-1)])
     n = len(P)
-    poses_now = x[3 * n:].reshape(n, 3)
+    poses_now = x[3 * n :].reshape(n, 3)
     for i, target in pins.items():
         poses_now[i] = target
     x = np.concatenate([relative_parameters(req.support, poses_now), poses_now.reshape(-1)])
@@ -125,8 +133,9 @@ PUSH_CLEARANCE = 0.01
 """[m] Beyond the margin, how far a warm seed's footprint is pushed off an obstacle that moved onto it."""
 
 
-def push_off_obstacles(poses: NDArray[np.float64], k: int, req: Request, margin: float, bar_margin: float,
-                       rounds: int = 2) -> NDArray[np.float64]:
+def push_off_obstacles(
+    poses: NDArray[np.float64], k: int, req: Request, margin: float, bar_margin: float, rounds: int = 2
+) -> NDArray[np.float64]:
     """The footprints ``poses`` (n×3) with every uncommitted one (``i ≥ k``) that is closer than its margin to
     a kept obstacle moved straight away from it: along the direction from the obstacle's nearest core point
     to the sole centre (from the core's centroid when the centre is inside it), by the missing distance.

@@ -84,8 +84,9 @@ def step_key(layout: ProblemLayout, sizes: Sequence[int]) -> str:
     """Digest of what fixes a term set's block library: the per-step structure (obstacle, vertex, bar
     and pin slots, every term's key) and the map sizes, not the step count."""
     c = layout.cap
-    text = repr((PROBLEM_VERSION, c.obstacles, c.vertices, c.bars, c.pins, tuple(t.key() for t in layout.terms),
-                 tuple(sizes)))
+    text = repr(
+        (PROBLEM_VERSION, c.obstacles, c.vertices, c.bars, c.pins, tuple(t.key() for t in layout.terms), tuple(sizes))
+    )
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
@@ -98,8 +99,7 @@ class StepLibrary:
         compiled: The loaded library, if it is in the disk cache.
     """
 
-    def __init__(self, layout: ProblemLayout, sizes: Sequence[int], compiled: CompiledFunctions | None = None
-                 ) -> None:
+    def __init__(self, layout: ProblemLayout, sizes: Sequence[int], compiled: CompiledFunctions | None = None) -> None:
         self.layout = layout
         self.sizes = tuple(sizes)
         self.key = step_key(layout, self.sizes)
@@ -233,8 +233,7 @@ class SolverCache:
         lib, built = self._libraries.get_built(key, build)
         return lib, built and not loaded
 
-    def prepare(self, terms: Sequence[Term], progress: Callable[[str], None] | None = None,
-                ipopt: bool = False) -> int:
+    def prepare(self, terms: Sequence[Term], progress: Callable[[str], None] | None = None, ipopt: bool = False) -> int:
         """Build everything ``terms`` needs before a robot walks; returns how many things were built.
 
         The block library is compiled now, by the cache's compiler if it has one (unless
@@ -247,14 +246,18 @@ class SolverCache:
         key = step_key(layout, self.sizes)
         cached = library_path(library_key(key, SIGNATURE)).exists()
         if self.config.compile != "off" and not cached:
-            say(f"compiling the footstep NLP's step blocks (maps of {', '.join(map(str, self.sizes))} steps), "
-                "once per term set: a few seconds")
+            say(
+                f"compiling the footstep NLP's step blocks (maps of {', '.join(map(str, self.sizes))} steps), "
+                "once per term set: a few seconds"
+            )
         lib, built = self.library(terms)
         n = int(built)
         if self.config.compile != "off" and not lib.compiled:
             lib.use_compiled((self.compiler or Compiler()).compile(key, lib))
-        say(f"step blocks {'compiled' if lib.compiled else 'on CasADi virtual machine'}"
-            f"{' (from the cache)' if cached else ''}")
+        say(
+            f"step blocks {'compiled' if lib.compiled else 'on CasADi virtual machine'}"
+            f"{' (from the cache)' if cached else ''}"
+        )
         for cap in self.config.capacity.all():
             solvers, b = self.get(terms, cap)
             n += int(b)

@@ -23,12 +23,20 @@ NOTHING_VERIFIED = "no verified plan found: "
 """How the reason of an :class:`InfeasibleError` starts when no attempt passed the exact check."""
 
 
-def search_step_count(attempt: Callable[[int], A], n0: int, n_max: int, reached: Callable[[A], bool],
-                      error: Callable[[A], float], time_left_ms: Callable[[], float], fewer: bool = True,
-                      describe: Callable[[int, A], str] = lambda m, a: str(m),
-                      verified: Callable[[A], bool] = lambda a: True,
-                      acceptable: Callable[[A], bool] | None = None, budget_ms: float = math.nan,
-                      tried_before: list[str] | None = None) -> A:
+def search_step_count(
+    attempt: Callable[[int], A],
+    n0: int,
+    n_max: int,
+    reached: Callable[[A], bool],
+    error: Callable[[A], float],
+    time_left_ms: Callable[[], float],
+    fewer: bool = True,
+    describe: Callable[[int, A], str] = lambda m, a: str(m),
+    verified: Callable[[A], bool] = lambda a: True,
+    acceptable: Callable[[A], bool] | None = None,
+    budget_ms: float = math.nan,
+    tried_before: list[str] | None = None,
+) -> A:
     """The attempt with the fewest steps for which ``reached`` holds.
 
     Args:
@@ -95,7 +103,9 @@ def search_step_count(attempt: Callable[[int], A], n0: int, n_max: int, reached:
     done = [a for a in tried.values() if verified(a)]
     if done:
         a = min(done, key=error)
-        raise InfeasibleError(f"goal not reachable with up to {max(tried)} steps: the best verified plan ends "
-                              f"{error(a):.3f} m from the goal (obstacles or step bounds block it)")
+        raise InfeasibleError(
+            f"goal not reachable with up to {max(tried)} steps: the best verified plan ends "
+            f"{error(a):.3f} m from the goal (obstacles or step bounds block it)"
+        )
     last = [describe(m, a) for m, a in list(tried.items())[-3:]]
     raise InfeasibleError(NOTHING_VERIFIED + ("; ".join(last) or "no solve ran"))

@@ -14,6 +14,7 @@ Whether the goal is reached is reported separately (:func:`goal_error`).
 
 from __future__ import annotations
 
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -55,8 +56,9 @@ def goal_error(footsteps: list[Footstep], scene: Scene) -> tuple[float, float]:
     return float(np.linalg.norm(mid - g[:2])), abs(wrap_angle(th - g[2]))
 
 
-def verify_plan(footsteps: list[Footstep], scene: Scene, config: PlannerConfig,
-                crossing_steps: set[int] = frozenset()) -> Verification:  # type: ignore[assignment]
+def verify_plan(
+    footsteps: list[Footstep], scene: Scene, config: PlannerConfig, crossing_steps: AbstractSet[int] = frozenset()
+) -> Verification:
     """Check a plan against the exact geometry; see the module docstring for the rules.
 
     Args:
@@ -78,24 +80,35 @@ def verify_plan(footsteps: list[Footstep], scene: Scene, config: PlannerConfig,
     G = np.array(poses)
     c, s = np.cos(G[:-1, 2]), np.sin(G[:-1, 2])
     d = G[1:, :2] - G[:-1, :2]
-    Q = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1],
-                         np.arctan2(np.sin(G[1:, 2] - G[:-1, 2]), np.cos(G[1:, 2] - G[:-1, 2]))])
+    Q = np.column_stack(
+        [
+            c * d[:, 0] + s * d[:, 1],
+            -s * d[:, 0] + c * d[:, 1],
+            np.arctan2(np.sin(G[1:, 2] - G[:-1, 2]), np.cos(G[1:, 2] - G[:-1, 2])),
+        ]
+    )
     boxes = {(sd, cr): bounds.box(sd, crossing=cr) for sd in ("left", "right") for cr in (False, True)}
     LO = np.array([boxes[(f.side, i in crossing_steps)][0] for i, f in enumerate(footsteps)])
     HI = np.array([boxes[(f.side, i in crossing_steps)][1] for i, f in enumerate(footsteps)])
     for n in np.nonzero(np.any((Q < LO - TOL) | (Q > HI + TOL), axis=1))[0]:
-        v.append(f"step {n}: relative step {np.round(Q[n], 4).tolist()} outside bounds "
-                 f"[{np.round(LO[n], 3).tolist()}, {np.round(HI[n], 3).tolist()}]")
+        v.append(
+            f"step {n}: relative step {np.round(Q[n], 4).tolist()} outside bounds "
+            f"[{np.round(LO[n], 3).tolist()}, {np.round(HI[n], 3).tolist()}]"
+        )
     if bounds.coupled:
         for i, f in enumerate(footsteps):
             c = bounds.coupling(f.side, Q[i], crossing=i in crossing_steps)
             if c > 1.0 + TOL:
-                v.append(f"step {i}: relative step {np.round(Q[i], 4).tolist()} is too long and too wide "
-                         f"at once (coupled reach {c:.3f} > 1)")
+                v.append(
+                    f"step {i}: relative step {np.round(Q[i], 4).tolist()} is too long and too wide "
+                    f"at once (coupled reach {c:.3f} > 1)"
+                )
             t = bounds.turn_coupling_value(Q[i], crossing=i in crossing_steps)
             if t > bounds.turn_coupling + TOL:
-                v.append(f"step {i}: relative step {np.round(Q[i], 4).tolist()} turns too much for its "
-                         f"length ({t:.3f} > {bounds.turn_coupling})")
+                v.append(
+                    f"step {i}: relative step {np.round(Q[i], 4).tolist()} turns too much for its "
+                    f"length ({t:.3f} > {bounds.turn_coupling})"
+                )
     ground = G
     polys = footprint_polygons(ground, foot)
     if config.self_collision == "all":
@@ -112,8 +125,9 @@ def verify_plan(footsteps: list[Footstep], scene: Scene, config: PlannerConfig,
     if scene.obstacles:
         cores = np.array([o.ground_shape() for o in scene.obstacles], dtype=object)
         radii = np.array([o.ground_radius for o in scene.obstacles])
-        margins = np.array([config.margins.bar if isinstance(o, Bar) else config.margins.obstacle
-                            for o in scene.obstacles])
+        margins = np.array(
+            [config.margins.bar if isinstance(o, Bar) else config.margins.obstacle for o in scene.obstacles]
+        )
         dobs = shapely.distance(polys[1:, None], cores[None, :]) - radii[None, :]
         omin = float(dobs.min())
         for i, k in zip(*np.nonzero(dobs < margins[None, :] - TOL)):

@@ -114,15 +114,26 @@ class CheckReport:
         return [e for e in self.errors if e.kind == kind]
 
     def to_json(self) -> dict[str, Any]:
-        return {"path": str(self.path), "ok": self.ok, "complete": self.complete, "chunks": self.chunks,
-                "messages": self.messages, "counts": self.counts, "requests": self.requests, "replies": self.replies,
-                "errors": [e.__dict__ for e in self.errors], "warnings": [w.__dict__ for w in self.warnings],
-                "suppressed": self.suppressed}
+        return {
+            "path": str(self.path),
+            "ok": self.ok,
+            "complete": self.complete,
+            "chunks": self.chunks,
+            "messages": self.messages,
+            "counts": self.counts,
+            "requests": self.requests,
+            "replies": self.replies,
+            "errors": [e.__dict__ for e in self.errors],
+            "warnings": [w.__dict__ for w in self.warnings],
+            "suppressed": self.suppressed,
+        }
 
     def __str__(self) -> str:
-        head = (f"{self.path}: {'OK' if self.ok else 'INVALID'}, {self.messages} messages on {len(self.counts)} "
-                f"topics, {self.chunks} chunks, {self.requests} requests / {self.replies} replies"
-                f"{'' if self.complete else ', not finished'}")
+        head = (
+            f"{self.path}: {'OK' if self.ok else 'INVALID'}, {self.messages} messages on {len(self.counts)} "
+            f"topics, {self.chunks} chunks, {self.requests} requests / {self.replies} replies"
+            f"{'' if self.complete else ', not finished'}"
+        )
         lines = [head] + [f"  error {e}" for e in self.errors] + [f"  warning {w}" for w in self.warnings]
         lines += [f"  ... {n} more {k} errors" for k, n in self.suppressed.items()]
         return "\n".join(lines)
@@ -191,8 +202,11 @@ class _Checker:
             self.warn("schema", where, f"title {doc.get('title')!r} differs from the schema name")
         missing = unresolved_refs(doc)
         for ref in missing:
-            self.error("schema", where, f"$ref {ref!r} does not resolve inside the schema (the file must carry "
-                                        "every schema it references)")
+            self.error(
+                "schema",
+                where,
+                f"$ref {ref!r} does not resolve inside the schema (the file must carry every schema it references)",
+            )
         if missing:
             return
         try:
@@ -284,8 +298,12 @@ class _Checker:
                     first = False
                     self.record(r)
             except (EndOfFile, struct.error):
-                self.error("structure", "file", "ends before its footer: the recorder was not closed (process "
-                                                "killed?); the records up to the last complete chunk were checked")
+                self.error(
+                    "structure",
+                    "file",
+                    "ends before its footer: the recorder was not closed (process "
+                    "killed?); the records up to the last complete chunk were checked",
+                )
             except CRCValidationError as e:
                 self.error("crc", type(e.record).__name__, str(e))
             except McapError as e:
@@ -319,8 +337,11 @@ class _Checker:
             self.error("summary", "Statistics", f"message_count {st.message_count}, but {counted} messages read")
         for cid, n in self.counts.items():
             if st.channel_message_counts.get(cid, 0) != n:
-                self.error("summary", "Statistics", f"channel {self.channels[cid].topic}: "
-                                                    f"{st.channel_message_counts.get(cid, 0)} counted, {n} read")
+                self.error(
+                    "summary",
+                    "Statistics",
+                    f"channel {self.channels[cid].topic}: {st.channel_message_counts.get(cid, 0)} counted, {n} read",
+                )
         if st.chunk_count != self.chunks:
             self.error("summary", "Statistics", f"chunk_count {st.chunk_count}, but {self.chunks} chunks read")
         try:
@@ -334,11 +355,17 @@ class _Checker:
         if len(summary.chunk_indexes) != self.chunks:
             self.error("summary", "ChunkIndex", f"{len(summary.chunk_indexes)} chunk indexes for {self.chunks} chunks")
         if len(summary.metadata_indexes) != len(self.metadata_records):
-            self.error("summary", "MetadataIndex", f"{len(summary.metadata_indexes)} metadata indexes for "
-                                                   f"{len(self.metadata_records)} metadata records")
+            self.error(
+                "summary",
+                "MetadataIndex",
+                f"{len(summary.metadata_indexes)} metadata indexes for {len(self.metadata_records)} metadata records",
+            )
         if len(summary.attachment_indexes) != self.attachment_records:
-            self.error("summary", "AttachmentIndex", f"{len(summary.attachment_indexes)} attachment indexes for "
-                                                     f"{self.attachment_records} attachments")
+            self.error(
+                "summary",
+                "AttachmentIndex",
+                f"{len(summary.attachment_indexes)} attachment indexes for {self.attachment_records} attachments",
+            )
 
     def conclude(self, readable: bool = True) -> CheckReport:
         if not readable:
@@ -366,9 +393,17 @@ class _Checker:
         for topic, n in dropped.items():
             self.warn("drops", topic, f"{n} messages dropped by the recorder (queue full)")
         complete = self.footer is not None and self.footer.summary_start != 0
-        return CheckReport(self.path, tuple(self.errors), tuple(self.warnings), complete,
-                           {self.channels[c].topic: n for c, n in self.counts.items()}, self.chunks,
-                           len(self.request_ids), sum(self.reply_ids.values()), dict(self.suppressed))
+        return CheckReport(
+            self.path,
+            tuple(self.errors),
+            tuple(self.warnings),
+            complete,
+            {self.channels[c].topic: n for c, n in self.counts.items()},
+            self.chunks,
+            len(self.request_ids),
+            sum(self.reply_ids.values()),
+            dict(self.suppressed),
+        )
 
 
 def check_session(path: str | Path, max_per_topic: int = 20) -> CheckReport:

@@ -80,16 +80,34 @@ def sphere(p: dict[str, Any], diameter: float, c: Color) -> dict[str, Any]:
 
 def cylinder(p: dict[str, Any], diameter: float, height: float, c: Color) -> dict[str, Any]:
     """A cylinder along the pose's z axis."""
-    return {"pose": p, "size": vec3(diameter, diameter, height), "bottom_scale": 1.0, "top_scale": 1.0,
-            "color": color(c)}
+    return {
+        "pose": p,
+        "size": vec3(diameter, diameter, height),
+        "bottom_scale": 1.0,
+        "top_scale": 1.0,
+        "color": color(c),
+    }
 
 
-def line(points: Iterable[Sequence[float]], c: Color, thickness: float = 0.01, kind: int = LINE_STRIP,
-         scale_invariant: bool = False) -> dict[str, Any]:
+def line(
+    points: Iterable[Sequence[float]],
+    c: Color,
+    thickness: float = 0.01,
+    kind: int = LINE_STRIP,
+    scale_invariant: bool = False,
+) -> dict[str, Any]:
     """A line through ``points`` ((x, y) or (x, y, z) [m]) in the entity frame; ``kind`` is a LineType."""
     pts = [vec3(p[0], p[1], p[2] if len(p) > 2 else 0.0) for p in points]
-    return {"type": kind, "pose": pose(), "thickness": float(thickness), "scale_invariant": scale_invariant,
-            "points": pts, "color": color(c), "colors": [], "indices": []}
+    return {
+        "type": kind,
+        "pose": pose(),
+        "thickness": float(thickness),
+        "scale_invariant": scale_invariant,
+        "points": pts,
+        "color": color(c),
+        "colors": [],
+        "indices": [],
+    }
 
 
 def triangle_list(points: Sequence[Sequence[float]], c: Color) -> dict[str, Any]:
@@ -108,21 +126,46 @@ def fan(polygon: Sequence[Sequence[float]], z: float = 0.0) -> list[tuple[float,
 
 
 def text(p: dict[str, Any], s: str, size: float = 0.05, c: Color = (0.0, 0.0, 0.0, 1.0)) -> dict[str, Any]:
-    return {"pose": p, "billboard": True, "font_size": float(size), "scale_invariant": False, "color": color(c),
-            "text": s}
+    return {
+        "pose": p,
+        "billboard": True,
+        "font_size": float(size),
+        "scale_invariant": False,
+        "color": color(c),
+        "text": s,
+    }
 
 
-def entity(t_ns: int, entity_id: str, frame_id: str = "world", *, cubes: list | None = None,
-           spheres: list | None = None, cylinders: list | None = None, lines: list | None = None,
-           triangles: list | None = None, texts: list | None = None, metadata: dict[str, str] | None = None,
-           frame_locked: bool = False) -> dict[str, Any]:
+def entity(
+    t_ns: int,
+    entity_id: str,
+    frame_id: str = "world",
+    *,
+    cubes: list | None = None,
+    spheres: list | None = None,
+    cylinders: list | None = None,
+    lines: list | None = None,
+    triangles: list | None = None,
+    texts: list | None = None,
+    metadata: dict[str, str] | None = None,
+    frame_locked: bool = False,
+) -> dict[str, Any]:
     """A ``foxglove.SceneEntity`` that stays until replaced (lifetime 0)."""
     return {
-        "timestamp": stamp(t_ns), "frame_id": frame_id, "id": entity_id, "lifetime": {"sec": 0, "nsec": 0},
+        "timestamp": stamp(t_ns),
+        "frame_id": frame_id,
+        "id": entity_id,
+        "lifetime": {"sec": 0, "nsec": 0},
         "frame_locked": frame_locked,
         "metadata": [{"key": k, "value": v} for k, v in (metadata or {}).items()],
-        "arrows": [], "cubes": cubes or [], "spheres": spheres or [], "cylinders": cylinders or [],
-        "lines": lines or [], "triangles": triangles or [], "texts": texts or [], "models": [],
+        "arrows": [],
+        "cubes": cubes or [],
+        "spheres": spheres or [],
+        "cylinders": cylinders or [],
+        "lines": lines or [],
+        "triangles": triangles or [],
+        "texts": texts or [],
+        "models": [],
     }
 
 

@@ -61,20 +61,36 @@ def perceived_objects(result: PerceptionResult, obstacles: tuple[Obstacle, ...])
         moved = result.bar.apply_to(known)
         x, y, yaw = (float(v) for v in moved.pose)
         sigma = max(result.bar.sigma_offset, 1e-6)
-        out.append(PerceivedObject("bar", "bar", (x, y, known.radius), yaw, bar_index,
-                                   float(np.clip(0.01 / (0.01 + sigma), 0.0, 1.0))))
+        out.append(
+            PerceivedObject(
+                "bar", "bar", (x, y, known.radius), yaw, bar_index, float(np.clip(0.01 / (0.01 + sigma), 0.0, 1.0))
+            )
+        )
     if result.ball is not None and result.ball.status == Status.SEEN and result.ball.centre is not None:
         c = np.asarray(result.ball.centre, dtype=float)
         sigma = result.ball.sigma if np.isfinite(result.ball.sigma) else 1.0
-        out.append(PerceivedObject("ball", "ball", (float(c[0]), float(c[1]), float(c[2])), 0.0, -1,
-                                   float(np.clip(0.01 / (0.01 + sigma), 0.0, 1.0))))
+        out.append(
+            PerceivedObject(
+                "ball",
+                "ball",
+                (float(c[0]), float(c[1]), float(c[2])),
+                0.0,
+                -1,
+                float(np.clip(0.01 / (0.01 + sigma), 0.0, 1.0)),
+            )
+        )
     return out
 
 
-def perception_messages(recorder: Recorder, t_ns: int, result: PerceptionResult, obstacles: tuple[Obstacle, ...],
-                        images: StereoImages | None = None, frames: tuple[str, str] = ("head_cam_left",
-                                                                                      "head_cam_right"),
-                        estimates: bool = True) -> None:
+def perception_messages(
+    recorder: Recorder,
+    t_ns: int,
+    result: PerceptionResult,
+    obstacles: tuple[Obstacle, ...],
+    images: StereoImages | None = None,
+    frames: tuple[str, str] = ("head_cam_left", "head_cam_right"),
+    estimates: bool = True,
+) -> None:
     """Record one perception result (and its images) on the perception topics at ``t_ns``.
 
     Args:
@@ -143,8 +159,10 @@ class CameraRecording:
         if bar is None and not hand:
             raise RecordingError("camera recording: the scene has no bar and no ball for perception to look for")
         self._perception = Perception(
-            self._camera.rig, ball=BallTarget(ColourModel.from_rgb(BALL_RGBA), world.params.ball_radius) if hand
-            else None, bar=BarTarget(ColourModel.from_rgb(BAR_RGBA), bar.radius) if bar is not None else None)
+            self._camera.rig,
+            ball=BallTarget(ColourModel.from_rgb(BALL_RGBA), world.params.ball_radius) if hand else None,
+            bar=BarTarget(ColourModel.from_rgb(BAR_RGBA), bar.radius) if bar is not None else None,
+        )
         ball = np.asarray(scene.goal.point, dtype=float) if isinstance(scene.goal, HandGoal) else None
         self._perception.set_prior(ball=ball, bar=bar)
         self._frames = (robot.config.left_camera, robot.config.right_camera)
@@ -160,7 +178,14 @@ class CameraRecording:
             self._build(sim)
         images = self._camera.render(obs.t).images
         result = self._perception.process(images, self._pose.camera_pose(obs.q))
-        perception_messages(self.recorder, self.time_ns(obs.t), result, tuple(sim.loop.scene.obstacles), images,
-                            self._frames, estimates=sim.perception is None)  # else the loop's own are recorded
+        perception_messages(
+            self.recorder,
+            self.time_ns(obs.t),
+            result,
+            tuple(sim.loop.scene.obstacles),
+            images,
+            self._frames,
+            estimates=sim.perception is None,
+        )  # else the loop's own are recorded
         self.frames += 1
         self.seconds += time.perf_counter() - c0

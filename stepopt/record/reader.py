@@ -67,11 +67,11 @@ def decode(topic: str, message: Message, encoding: str) -> dict[str, Any]:
     try:
         obj = json.loads(message.data)
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise RecordingError(f"topic {topic}: message {message.sequence} at {message.log_time} ns is not JSON "
-                             f"({e})") from None
+        raise RecordingError(
+            f"topic {topic}: message {message.sequence} at {message.log_time} ns is not JSON ({e})"
+        ) from None
     if not isinstance(obj, dict):
-        raise RecordingError(f"topic {topic}: message {message.sequence} is a JSON {type(obj).__name__}, "
-                             "not an object")
+        raise RecordingError(f"topic {topic}: message {message.sequence} is a JSON {type(obj).__name__}, not an object")
     return obj
 
 
@@ -212,13 +212,15 @@ class SessionFile:
             if self.complete:
                 try:
                     for schema, channel, message in make_reader(fh).iter_messages(
-                            topics=sorted(wanted) if wanted is not None else None, log_time_order=True):
+                        topics=sorted(wanted) if wanted is not None else None, log_time_order=True
+                    ):
                         yield self._decoded(schema, channel, message)
                 except RecordingError:
                     raise
                 except Exception as e:
-                    raise RecordingError(f"{self.path}: corrupt record ({type(e).__name__}: {e}); run the session "
-                                         "check") from None
+                    raise RecordingError(
+                        f"{self.path}: corrupt record ({type(e).__name__}: {e}); run the session check"
+                    ) from None
                 return
             schemas: dict[int, Schema] = {}
             channels: dict[int, Channel] = {}
@@ -239,8 +241,14 @@ class SessionFile:
                 return
 
     def _decoded(self, schema: Schema | None, channel: Channel, message: Message) -> RecordedMessage:
-        return RecordedMessage(channel.topic, schema.name if schema else "", message.log_time, message.publish_time,
-                               message.sequence, decode(channel.topic, message, channel.message_encoding))
+        return RecordedMessage(
+            channel.topic,
+            schema.name if schema else "",
+            message.log_time,
+            message.publish_time,
+            message.sequence,
+            decode(channel.topic, message, channel.message_encoding),
+        )
 
     def by_topic(self, topics: Iterable[str] | None = None) -> dict[str, list[RecordedMessage]]:
         """All messages (of ``topics``) grouped by topic, each list in read order."""

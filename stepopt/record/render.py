@@ -41,8 +41,9 @@ class RenderView:
     target_height: float = 0.7
 
 
-def configuration(robot: Robot, base: Mapping[str, Any], joint_names: Sequence[str],
-                  joint_positions: Sequence[float]) -> np.ndarray:
+def configuration(
+    robot: Robot, base: Mapping[str, Any], joint_names: Sequence[str], joint_positions: Sequence[float]
+) -> np.ndarray:
     """The Pinocchio configuration of ``robot`` from a recorded state (base pose, named joint angles [rad]).
 
     Raises:
@@ -53,11 +54,15 @@ def configuration(robot: Robot, base: Mapping[str, Any], joint_names: Sequence[s
     by_name = dict(zip(joint_names, joint_positions, strict=True))
     missing = [n for n in robot.joint_names if n not in by_name]
     if missing:
-        raise RecordingError(f"the recorded state lacks joints {missing[:5]} of robot "
-                             f"{robot.config.urdf_path.name}: was it recorded with another robot?")
+        raise RecordingError(
+            f"the recorded state lacks joints {missing[:5]} of robot "
+            f"{robot.config.urdf_path.name}: was it recorded with another robot?"
+        )
     p, o = base["position"], base["orientation"]
-    q = np.array([p["x"], p["y"], p["z"], o["x"], o["y"], o["z"], o["w"]]
-                 + [float(by_name[n]) for n in robot.joint_names], dtype=float)
+    q = np.array(
+        [p["x"], p["y"], p["z"], o["x"], o["y"], o["z"], o["w"]] + [float(by_name[n]) for n in robot.joint_names],
+        dtype=float,
+    )
     q[3:7] /= np.linalg.norm(q[3:7])
     return q
 
@@ -73,11 +78,20 @@ def render_posture(robot: Robot, q: np.ndarray, scene: Scene, view: RenderView =
         base = world.base_frame()
         heading = math.degrees(math.atan2(base.rotation[1, 0], base.rotation[0, 0]))
         target = [float(base.translation[0]), float(base.translation[1]), view.target_height]
-        view_matrix = pb.computeViewMatrixFromYawPitchRoll(target, view.distance, heading + view.yaw - 90.0,
-                                                           view.pitch, 0.0, 2, physicsClientId=world.client)
-        projection = pb.computeProjectionMatrixFOV(view.fov, view.width / view.height, 0.05, 30.0,
-                                                   physicsClientId=world.client)
-        _, _, rgba, _, _ = pb.getCameraImage(view.width, view.height, view_matrix, projection,
-                                             renderer=pb.ER_TINY_RENDERER, shadow=1,
-                                             lightDirection=[1.0, 1.0, 2.0], physicsClientId=world.client)
+        view_matrix = pb.computeViewMatrixFromYawPitchRoll(
+            target, view.distance, heading + view.yaw - 90.0, view.pitch, 0.0, 2, physicsClientId=world.client
+        )
+        projection = pb.computeProjectionMatrixFOV(
+            view.fov, view.width / view.height, 0.05, 30.0, physicsClientId=world.client
+        )
+        _, _, rgba, _, _ = pb.getCameraImage(
+            view.width,
+            view.height,
+            view_matrix,
+            projection,
+            renderer=pb.ER_TINY_RENDERER,
+            shadow=1,
+            lightDirection=[1.0, 1.0, 2.0],
+            physicsClientId=world.client,
+        )
     return np.asarray(rgba, dtype=np.uint8).reshape(view.height, view.width, 4)[:, :, :3].copy()

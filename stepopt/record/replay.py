@@ -74,18 +74,23 @@ class Tolerances:
         """
         where = str(path) if path is not None else "stepopt/record/replay_tolerances.toml"
         try:
-            text = (Path(path).read_text(encoding="utf-8") if path is not None else
-                    resources.files("stepopt.record").joinpath("replay_tolerances.toml").read_text(encoding="utf-8"))
+            text = (
+                Path(path).read_text(encoding="utf-8")
+                if path is not None
+                else resources.files("stepopt.record").joinpath("replay_tolerances.toml").read_text(encoding="utf-8")
+            )
             raw = tomllib.loads(text)
         except OSError as e:
             raise RecordingError(f"cannot read tolerances {where}: {e.strerror}") from None
         except tomllib.TOMLDecodeError as e:
             raise RecordingError(f"tolerances {where} are not valid TOML: {e}") from None
         if raw.get("version") != TOLERANCES_VERSION:
-            raise RecordingError(f"tolerances {where}: version {raw.get('version')!r}; this build reads "
-                                 f"version {TOLERANCES_VERSION}")
+            raise RecordingError(
+                f"tolerances {where}: version {raw.get('version')!r}; this build reads version {TOLERANCES_VERSION}"
+            )
         unknown = sorted(set(raw) - {"version", "footsteps"}) + sorted(
-            f"footsteps.{k}" for k in set(raw.get("footsteps", {})) - {"xy", "theta"})
+            f"footsteps.{k}" for k in set(raw.get("footsteps", {})) - {"xy", "theta"}
+        )
         if unknown:
             raise RecordingError(f"tolerances {where}: unknown key {unknown[0]}; known: footsteps.xy, footsteps.theta")
         fs = raw.get("footsteps", {})
@@ -168,8 +173,11 @@ class ReplayResult:
     @property
     def solve_ms_median_ratio(self) -> float | None:
         """median(replayed solve_ms) / median(recorded solve_ms) over requests both solved; reported only."""
-        pairs = [(r.recorded_solve_ms, r.replayed_solve_ms) for r in self.requests
-                 if r.recorded_solve_ms is not None and r.replayed_solve_ms is not None]
+        pairs = [
+            (r.recorded_solve_ms, r.replayed_solve_ms)
+            for r in self.requests
+            if r.recorded_solve_ms is not None and r.replayed_solve_ms is not None
+        ]
         if not pairs:
             return None
         rec = statistics.median(p[0] for p in pairs)
@@ -178,22 +186,35 @@ class ReplayResult:
     def to_json(self) -> dict[str, Any]:
         first = self.first_difference
         return {
-            "session": self.session, "exit_code": self.exit_code,
-            "tolerances": {"version": self.tolerances.version, "xy": self.tolerances.xy,
-                           "theta": self.tolerances.theta},
-            "requests": len(self.requests), "different": self.different,
-            "skipped": sum(1 for r in self.requests if r.skipped), "unanswered": list(self.unanswered),
+            "session": self.session,
+            "exit_code": self.exit_code,
+            "tolerances": {
+                "version": self.tolerances.version,
+                "xy": self.tolerances.xy,
+                "theta": self.tolerances.theta,
+            },
+            "requests": len(self.requests),
+            "different": self.different,
+            "skipped": sum(1 for r in self.requests if r.skipped),
+            "unanswered": list(self.unanswered),
             "first_difference": None if first is None else first.__dict__,
             "solve_ms_median_ratio": self.solve_ms_median_ratio,
-            "per_request": [{**{k: v for k, v in r.__dict__.items() if k != "differences"},
-                             "differences": [d.__dict__ for d in r.differences]} for r in self.requests],
+            "per_request": [
+                {
+                    **{k: v for k, v in r.__dict__.items() if k != "differences"},
+                    "differences": [d.__dict__ for d in r.differences],
+                }
+                for r in self.requests
+            ],
         }
 
     def summary(self) -> str:
         """A few lines for a terminal."""
         ratio = self.solve_ms_median_ratio
-        lines = [f"{self.session}: {len(self.requests)} requests replayed, {self.different} different"
-                 + (f", solve time median ratio {ratio:.2f} (not gating)" if ratio is not None else "")]
+        lines = [
+            f"{self.session}: {len(self.requests)} requests replayed, {self.different} different"
+            + (f", solve time median ratio {ratio:.2f} (not gating)" if ratio is not None else "")
+        ]
         first = self.first_difference
         if first is not None:
             lines.append(f"first difference: request {first.request_id!r}: {first.message}")
@@ -204,15 +225,17 @@ def _wrap(a: float) -> float:
     return math.remainder(a, 2.0 * math.pi)
 
 
-def diff_replies(request_id: str, recorded: Mapping[str, Any], replayed: Mapping[str, Any],
-                 tol: Tolerances) -> RequestResult:
+def diff_replies(
+    request_id: str, recorded: Mapping[str, Any], replayed: Mapping[str, Any], tol: Tolerances
+) -> RequestResult:
     """Compare two replies to ``request_id`` (status, step count, sides, then each step's pose)."""
     s0, s1 = reply_status(recorded), reply_status(replayed)
     if s0 in SKIPPED_STATUSES:
         return RequestResult(request_id, s0, s1, skipped=True)
     if s0 != s1:
-        return RequestResult(request_id, s0, s1, (Difference(request_id, "status", None, s0, s1,
-                                                             f"status {s1}, recorded {s0}"),))
+        return RequestResult(
+            request_id, s0, s1, (Difference(request_id, "status", None, s0, s1, f"status {s1}, recorded {s0}"),)
+        )
     if s0 != "ok":
         return RequestResult(request_id, s0, s1)
     a, b = recorded.get("footsteps", []), replayed.get("footsteps", [])
@@ -220,13 +243,26 @@ def diff_replies(request_id: str, recorded: Mapping[str, Any], replayed: Mapping
     t1 = replayed.get("stats", {}).get("solve_ms")
     times = {"recorded_solve_ms": t0, "replayed_solve_ms": t1}
     if len(a) != len(b):
-        return RequestResult(request_id, s0, s1, (Difference(request_id, "step_count", None, len(a), len(b),
-                                                             f"{len(b)} steps, recorded {len(a)}"),), **times)
+        return RequestResult(
+            request_id,
+            s0,
+            s1,
+            (Difference(request_id, "step_count", None, len(a), len(b), f"{len(b)} steps, recorded {len(a)}"),),
+            **times,
+        )
     diffs: list[Difference] = []
     for i, (p, q) in enumerate(zip(a, b, strict=True)):
         if p["side"] != q["side"]:
-            diffs.append(Difference(request_id, "sides", i, p["side"], q["side"],
-                                    f"step {i} is {q['side']}, recorded {p['side']} (side sequence differs)"))
+            diffs.append(
+                Difference(
+                    request_id,
+                    "sides",
+                    i,
+                    p["side"],
+                    q["side"],
+                    f"step {i} is {q['side']}, recorded {p['side']} (side sequence differs)",
+                )
+            )
             return RequestResult(request_id, s0, s1, tuple(diffs), **times)
     max_dxy = max_dth = 0.0
     for i, (p, q) in enumerate(zip(a, b, strict=True)):
@@ -234,18 +270,39 @@ def diff_replies(request_id: str, recorded: Mapping[str, Any], replayed: Mapping
         dth = abs(_wrap(q["theta"] - p["theta"]))
         max_dxy, max_dth = max(max_dxy, dxy), max(max_dth, dth)
         if dxy > tol.xy and not any(d.kind == "xy" for d in diffs):
-            diffs.append(Difference(request_id, "xy", i, [p["x"], p["y"]], [q["x"], q["y"]],
-                                    f"step {i} ({p['side']}) moved {dxy * 1e3:.2f} mm > {tol.xy * 1e3:g} mm"))
+            diffs.append(
+                Difference(
+                    request_id,
+                    "xy",
+                    i,
+                    [p["x"], p["y"]],
+                    [q["x"], q["y"]],
+                    f"step {i} ({p['side']}) moved {dxy * 1e3:.2f} mm > {tol.xy * 1e3:g} mm",
+                )
+            )
         if dth > tol.theta and not any(d.kind == "theta" for d in diffs):
-            diffs.append(Difference(request_id, "theta", i, p["theta"], q["theta"],
-                                    f"step {i} ({p['side']}) turned {dth:.4f} rad > {tol.theta:g} rad"))
+            diffs.append(
+                Difference(
+                    request_id,
+                    "theta",
+                    i,
+                    p["theta"],
+                    q["theta"],
+                    f"step {i} ({p['side']}) turned {dth:.4f} rad > {tol.theta:g} rad",
+                )
+            )
     diffs.sort(key=lambda d: d.step if d.step is not None else -1)
     return RequestResult(request_id, s0, s1, tuple(diffs), False, max_dxy, max_dth, **times)
 
 
-def replay_messages(requests: Iterable[RecordedMessage], replies: Mapping[str, RecordedMessage], replan: Replanner,
-                    tol: Tolerances, session: str = "",
-                    on_reply: Callable[[RecordedMessage, dict[str, Any], float], None] | None = None) -> ReplayResult:
+def replay_messages(
+    requests: Iterable[RecordedMessage],
+    replies: Mapping[str, RecordedMessage],
+    replan: Replanner,
+    tol: Tolerances,
+    session: str = "",
+    on_reply: Callable[[RecordedMessage, dict[str, Any], float], None] | None = None,
+) -> ReplayResult:
     """Replay ``requests`` (in order) with ``replan`` and diff against ``replies`` (by request id).
 
     ``on_reply(request, new reply, wall ms)`` is called after each replan (to record it).
@@ -272,8 +329,13 @@ def replay_messages(requests: Iterable[RecordedMessage], replies: Mapping[str, R
     return ReplayResult(session, tol, tuple(results), tuple(unanswered))
 
 
-def replay_session(path: str | Path, replanner_factory: ReplannerFactory, tolerances: Tolerances | None = None,
-                   output: str | Path | None = None, references: Registry | None = None) -> ReplayResult:
+def replay_session(
+    path: str | Path,
+    replanner_factory: ReplannerFactory,
+    tolerances: Tolerances | None = None,
+    output: str | Path | None = None,
+    references: Registry | None = None,
+) -> ReplayResult:
     """Replay every plan request of the session ``path``; write the new replies to ``output`` (an MCAP) if given.
 
     Args:
@@ -291,18 +353,23 @@ def replay_session(path: str | Path, replanner_factory: ReplannerFactory, tolera
     msgs = session.by_topic([PLAN_REQUEST.name, PLAN_REPLY.name])
     requests = sorted(msgs.get(PLAN_REQUEST.name, []), key=lambda m: m.log_time)  # a recovered file: written order
     if not requests:
-        raise RecordingError(f"{path}: no messages on {PLAN_REQUEST.name}; nothing to replay "
-                             "(record the planner with --record)")
+        raise RecordingError(
+            f"{path}: no messages on {PLAN_REQUEST.name}; nothing to replay (record the planner with --record)"
+        )
     replies = {m.data["request_id"]: m for m in msgs.get(PLAN_REPLY.name, []) if "request_id" in m.data}
     replan = replanner_factory(session.config)
     if output is None:
         return replay_messages(requests, replies, replan, tol, str(path))
     from stepopt.record.writer import Recorder
 
-    info = SessionInfo.create(session.session.get("robot", ""), session.config or {}, role="replay",
-                              extra={"replay_of": str(path),
-                                     "replay_of_commit": session.session.get("git_commit", "")})
+    info = SessionInfo.create(
+        session.session.get("robot", ""),
+        session.config or {},
+        role="replay",
+        extra={"replay_of": str(path), "replay_of_commit": session.session.get("git_commit", "")},
+    )
     with Recorder(output, info, references=references) as rec:
+
         def record(req: RecordedMessage, reply: dict[str, Any], wall_ms: float) -> None:
             t = req.log_time
             rid = str(req.data.get("request_id"))
@@ -318,9 +385,14 @@ def replay_session(path: str | Path, replanner_factory: ReplannerFactory, tolera
         return replay_messages(requests, replies, replan, tol, str(path), on_reply=record)
 
 
-def run_replay(session: str | Path, replanner_factory: ReplannerFactory, report: str | Path | None = None,
-               output: str | Path | None = None, tolerances: str | Path | None = None,
-               references: Registry | None = None) -> tuple[int, ReplayResult]:
+def run_replay(
+    session: str | Path,
+    replanner_factory: ReplannerFactory,
+    report: str | Path | None = None,
+    output: str | Path | None = None,
+    tolerances: str | Path | None = None,
+    references: Registry | None = None,
+) -> tuple[int, ReplayResult]:
     """What ``stepopt replay SESSION [--report diff.json] [-o result.mcap] [--tolerances FILE]`` does.
 
     Returns ``(exit code, result)``: 0 same, 1 different; writes the JSON report if asked.

@@ -115,10 +115,15 @@ def plot_walk(series: SessionSeries, path: Path) -> Figure:
     n = len(series.plans)
     for k, p in enumerate(series.plans):
         c = cmap(0.15 + 0.7 * k / max(1, n - 1))
-        for f in p.footsteps[p.committed:]:
+        for f in p.footsteps[p.committed :]:
             ax.add_patch(Polygon(foot.corners(f.pose), closed=True, fill=False, ec=c, lw=0.8, alpha=0.8))
-        ax.plot([], [], color=c, lw=1.5, label=f"plan {k + 1} (t = {p.t:.1f} s, {len(p.footsteps)} steps, "
-                                                  f"{p.committed} committed)")
+        ax.plot(
+            [],
+            [],
+            color=c,
+            lw=1.5,
+            label=f"plan {k + 1} (t = {p.t:.1f} s, {len(p.footsteps)} steps, {p.committed} committed)",
+        )
     for _, _, _, measured, side in series.executed:
         ax.add_patch(Polygon(foot.corners(measured), closed=True, fc=SIDE_COLORS[side], ec="k", lw=0.5, alpha=0.45))
     if series.executed:
@@ -142,16 +147,21 @@ def plot_walk(series: SessionSeries, path: Path) -> Figure:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.legend(loc="upper left", fontsize=7, framealpha=0.8)
-    ax.set_title("Walk seen from above: plans as they changed, executed footprints, obstacles "
-                 "(dashed: earlier positions)", fontsize=9)
+    ax.set_title(
+        "Walk seen from above: plans as they changed, executed footprints, obstacles (dashed: earlier positions)",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(path, bbox_inches="tight")
     plt.close(fig)
-    return Figure(path.name, "Walk (top view)",
-                  f"{n} plans (outlines of their steps not yet committed, light to dark in time), "
-                  f"{len(series.executed)} executed footprints (filled), obstacles as simulated "
-                  "(dashed: where they were before they moved), start stance dotted, goals as stars. "
-                  "The paper's Fig. 8.")
+    return Figure(
+        path.name,
+        "Walk (top view)",
+        f"{n} plans (outlines of their steps not yet committed, light to dark in time), "
+        f"{len(series.executed)} executed footprints (filled), obstacles as simulated "
+        "(dashed: where they were before they moved), start stance dotted, goals as stars. "
+        "The paper's Fig. 8.",
+    )
 
 
 def plot_balance(series: SessionSeries, path: Path) -> Figure:
@@ -162,8 +172,9 @@ def plot_balance(series: SessionSeries, path: Path) -> Figure:
     plt = _pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(10, 7), dpi=DPI, sharex=True)
     for k, (ax, name) in enumerate(zip(axes[:2], ("x", "y"), strict=True)):
-        ax.fill_between(s.t, s.support_min[:, k], s.support_max[:, k], color="0.85", step="mid",
-                        label="support polygon (extent)")
+        ax.fill_between(
+            s.t, s.support_min[:, k], s.support_max[:, k], color="0.85", step="mid", label="support polygon (extent)"
+        )
         ax.plot(s.t, s.zmp_planned[:, k], "--", color="#9467bd", lw=1.0, label="planned ZMP")
         ax.plot(s.t, s.zmp[:, k], color="#9467bd", lw=0.8, alpha=0.8, label="measured ZMP")
         ax.plot(s.t, s.com[:, k], color="#2ca02c", lw=1.2, label="measured CoM")
@@ -181,8 +192,12 @@ def plot_balance(series: SessionSeries, path: Path) -> Figure:
     plt.close(fig)
     err = s.zmp_error[np.isfinite(s.zmp_error)]
     stat = f"median {1e3 * np.median(err):.1f} mm, max {1e3 * np.max(err):.1f} mm" if len(err) else "no measured ZMP"
-    return Figure(path.name, "CoM and ZMP", f"x and y of the measured and planned CoM and ZMP over {len(s.t)} "
-                  f"control cycles, inside the extent of the support polygon (grey); ZMP error {stat}.")
+    return Figure(
+        path.name,
+        "CoM and ZMP",
+        f"x and y of the measured and planned CoM and ZMP over {len(s.t)} "
+        f"control cycles, inside the extent of the support polygon (grey); ZMP error {stat}.",
+    )
 
 
 def plot_solve_times(series: SessionSeries, path: Path) -> Figure:
@@ -198,8 +213,9 @@ def plot_solve_times(series: SessionSeries, path: Path) -> Figure:
         if mask.any():
             a.plot(st["t"][mask], st["solve_ms"][mask], marker, ms=5, ls="none", label=f"solver, {label}")
     if built.any():
-        a.plot(st["t"][built], st["solve_ms"][built], "o", mfc="none", mec="r", ms=9, ls="none",
-               label="an NLP was built")
+        a.plot(
+            st["t"][built], st["solve_ms"][built], "o", mfc="none", mec="r", ms=9, ls="none", label="an NLP was built"
+        )
     a.set_xlabel("session time [s]")
     a.set_ylabel("time [ms]")
     a.set_yscale("log")
@@ -217,10 +233,17 @@ def plot_solve_times(series: SessionSeries, path: Path) -> Figure:
     fig.savefig(path)
     plt.close(fig)
     solved = st["solve_ms"][ok]
-    stat = (f"median {np.median(solved):.2f} ms, p99 {np.percentile(solved, 99):.2f} ms, max {solved.max():.2f} ms"
-            if len(solved) else "no plan solved")
-    return Figure(path.name, "Solve times", f"{len(st['t'])} planning calls ({int(ok.sum())} plans); solver time "
-                  f"{stat}. Left: per call in session time (log scale); right: histogram.")
+    stat = (
+        f"median {np.median(solved):.2f} ms, p99 {np.percentile(solved, 99):.2f} ms, max {solved.max():.2f} ms"
+        if len(solved)
+        else "no plan solved"
+    )
+    return Figure(
+        path.name,
+        "Solve times",
+        f"{len(st['t'])} planning calls ({int(ok.sum())} plans); solver time "
+        f"{stat}. Left: per call in session time (log scale); right: histogram.",
+    )
 
 
 def plot_perceived_bar(series: SessionSeries, path: Path) -> Figure:
@@ -244,8 +267,15 @@ def plot_perceived_bar(series: SessionSeries, path: Path) -> Figure:
     for k, (ax, name) in enumerate(zip(axes, ("x", "y"), strict=True)):
         ax.plot(t, xy[:, k], ".", ms=4, color="#17becf", label="perceived")
         if len(unseen):  # ticks along the bottom of the axes (y in axes coordinates)
-            ax.plot(unseen, np.full(len(unseen), 0.03), "|", ms=8, color="0.55", transform=ax.get_xaxis_transform(),
-                    label="frame without the bar (not in view or lost)")
+            ax.plot(
+                unseen,
+                np.full(len(unseen), 0.03),
+                "|",
+                ms=8,
+                color="0.55",
+                transform=ax.get_xaxis_transform(),
+                label="frame without the bar (not in view or lost)",
+            )
         if truth_t:
             times = np.array([*truth_t, t_end])
             vv = np.array([p[k] for p in truth_xy] + [truth_xy[-1][k]])
@@ -258,8 +288,12 @@ def plot_perceived_bar(series: SessionSeries, path: Path) -> Figure:
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
-    return Figure(path.name, "Perceived bar", f"{len(t)} estimates of the bar's centre against where the "
-                  f"simulation had it; {len(unseen)} frames without the bar (grey ticks). The paper's Fig. 11.")
+    return Figure(
+        path.name,
+        "Perceived bar",
+        f"{len(t)} estimates of the bar's centre against where the "
+        f"simulation had it; {len(unseen)} frames without the bar (grey ticks). The paper's Fig. 11.",
+    )
 
 
 def plot_final_posture(series: SessionSeries, path: Path, robot: Robot | None) -> Figure:
@@ -284,31 +318,43 @@ def plot_final_posture(series: SessionSeries, path: Path, robot: Robot | None) -
     ax.imshow(image)
     ax.set_axis_off()
     grasp = isinstance(scene.goal, HandGoal)
-    ax.set_title(f"{'Grasp' if grasp else 'Final'} posture at t = {series.state.t[-1]:.1f} s "
-                 "(recorded joint angles, PyBullet TinyRenderer)", fontsize=9)
+    ax.set_title(
+        f"{'Grasp' if grasp else 'Final'} posture at t = {series.state.t[-1]:.1f} s "
+        "(recorded joint angles, PyBullet TinyRenderer)",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
-    return Figure(path.name, "Final posture", f"The robot at its last recorded state"
-                  f"{', reaching for the ball' if grasp else ''}, rendered from the recorded base pose and "
-                  f"{len(last['joint_names'])} joint angles. The paper's Fig. 12–13.")
+    return Figure(
+        path.name,
+        "Final posture",
+        f"The robot at its last recorded state"
+        f"{', reaching for the ball' if grasp else ''}, rendered from the recorded base pose and "
+        f"{len(last['joint_names'])} joint angles. The paper's Fig. 12–13.",
+    )
 
 
 def _index_html(series: SessionSeries, figures: list[Figure], skipped: dict[str, str]) -> str:
     esc = html.escape
     rows = "".join(f"<tr><th>{esc(k)}</th><td>{esc(v)}</td></tr>" for k, v in sorted(series.session.items()))
-    body = "".join(f"<figure><img src=\"{esc(f.file)}\" alt=\"{esc(f.title)}\"><figcaption><b>{esc(f.title)}."
-                   f"</b> {esc(f.caption)}</figcaption></figure>" for f in figures)
+    body = "".join(
+        f'<figure><img src="{esc(f.file)}" alt="{esc(f.title)}"><figcaption><b>{esc(f.title)}.'
+        f"</b> {esc(f.caption)}</figcaption></figure>"
+        for f in figures
+    )
     missing = "".join(f"<li>{esc(k)}: {esc(v)}</li>" for k, v in skipped.items())
-    return (f"<!doctype html><html><head><meta charset=\"utf-8\"><title>stepopt session {esc(series.path.name)}"
-            "</title><style>body{font-family:sans-serif;max-width:1100px;margin:auto}img{max-width:100%}"
-            "figure{margin:2em 0}th{text-align:left;padding-right:1em}</style></head><body>"
-            f"<h1>Session {esc(series.path.name)}</h1><table>{rows}</table>{body}"
-            + (f"<h2>Not drawn</h2><ul>{missing}</ul>" if missing else "") + "</body></html>\n")
+    return (
+        f'<!doctype html><html><head><meta charset="utf-8"><title>stepopt session {esc(series.path.name)}'
+        "</title><style>body{font-family:sans-serif;max-width:1100px;margin:auto}img{max-width:100%}"
+        "figure{margin:2em 0}th{text-align:left;padding-right:1em}</style></head><body>"
+        f"<h1>Session {esc(series.path.name)}</h1><table>{rows}</table>{body}"
+        + (f"<h2>Not drawn</h2><ul>{missing}</ul>" if missing else "")
+        + "</body></html>\n"
+    )
 
 
-def write_report(session: str | Path, out_dir: str | Path, robot: Robot | None = None,
-                 render: bool = True) -> Report:
+def write_report(session: str | Path, out_dir: str | Path, robot: Robot | None = None, render: bool = True) -> Report:
     """Draw every figure the session has data for into ``out_dir`` (created), with an ``index.html``.
 
     Args:
@@ -327,8 +373,11 @@ def write_report(session: str | Path, out_dir: str | Path, robot: Robot | None =
         raise RecordingError(f"cannot create {out}: {e.strerror}") from None
     series = load_series(session)
     makers: list[tuple[str, Callable[[SessionSeries, Path], Figure]]] = [
-        ("walk.png", plot_walk), ("balance.png", plot_balance), ("solve_times.png", plot_solve_times),
-        ("perceived_bar.png", plot_perceived_bar)]
+        ("walk.png", plot_walk),
+        ("balance.png", plot_balance),
+        ("solve_times.png", plot_solve_times),
+        ("perceived_bar.png", plot_perceived_bar),
+    ]
     if render:
         makers.append(("final_posture.png", lambda s, p: plot_final_posture(s, p, robot)))
     figures: list[Figure] = []

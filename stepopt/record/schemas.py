@@ -146,10 +146,11 @@ def bundled(schema: dict[str, Any], source: Registry | None = None) -> dict[str,
             try:
                 contents = source.contents(uri)
             except (LookupError, Unresolvable):  # referencing's NoSuchResource is a KeyError
-                raise RecordingError(f"schema {schema.get('title')!r}: $ref {ref!r} names {uri}, which the given "
-                                     "schema registry does not hold (plan requests and replies reference the wire "
-                                     "protocol's schemas: record them with services.recording.protocol_schemas())"
-                                     ) from None
+                raise RecordingError(
+                    f"schema {schema.get('title')!r}: $ref {ref!r} names {uri}, which the given "
+                    "schema registry does not hold (plan requests and replies reference the wire "
+                    "protocol's schemas: record them with services.recording.protocol_schemas())"
+                ) from None
             copy = json.loads(json.dumps(contents))
             copy["$id"] = uri
             copy.pop("$schema", None)

@@ -126,11 +126,17 @@ def _state_series(msgs: list[RecordedMessage], t0: int) -> StateSeries | None:
         if len(poly):
             smin[i], smax[i] = poly.min(axis=0), poly.max(axis=0)
     return StateSeries(
-        t=t, walk_t=np.array([float(m.data["t"]) for m in msgs]),
+        t=t,
+        walk_t=np.array([float(m.data["t"]) for m in msgs]),
         com=np.array([_xyz(m.data["com"]) for m in msgs]),
         com_planned=np.array([_xyz(m.data["com_planned"]) for m in msgs]),
-        zmp=zmp, zmp_planned=np.array([_xy(m.data["zmp_planned"]) for m in msgs]), zmp_error=err,
-        support_min=smin, support_max=smax, last=msgs[-1].data)
+        zmp=zmp,
+        zmp_planned=np.array([_xy(m.data["zmp_planned"]) for m in msgs]),
+        zmp_error=err,
+        support_min=smin,
+        support_max=smax,
+        last=msgs[-1].data,
+    )
 
 
 def load_series(session: SessionFile | str | Path) -> SessionSeries:
@@ -140,8 +146,15 @@ def load_series(session: SessionFile | str | Path) -> SessionSeries:
         RecordingError: a recorded scene, plan or obstacle cannot be parsed.
     """
     s = session if isinstance(session, SessionFile) else open_session(session)
-    topics = [PLAN_REQUEST.name, PLAN_REPLY.name, SOLVE_STATS.name, OBSTACLES.name, EXECUTED_STEPS.name,
-              ROBOT_STATE.name, PERCEIVED.name]
+    topics = [
+        PLAN_REQUEST.name,
+        PLAN_REPLY.name,
+        SOLVE_STATS.name,
+        OBSTACLES.name,
+        EXECUTED_STEPS.name,
+        ROBOT_STATE.name,
+        PERCEIVED.name,
+    ]
     by = s.by_topic(topics)
     all_times = [m.log_time for ms in by.values() for m in ms]
     t0 = min(all_times) if all_times else 0
@@ -150,39 +163,68 @@ def load_series(session: SessionFile | str | Path) -> SessionSeries:
         return (m.log_time - t0) * 1e-9
 
     try:
-        scenes = [(rel(m), str(m.data.get("request_id", "")), parse_scene(m.data["scene"]))
-                  for m in by.get(PLAN_REQUEST.name, [])]
-        plans = [PlanEvent(rel(m), str(m.data.get("request_id", "")),
-                           tuple(Footstep.from_json(f) for f in m.data["footsteps"]), int(m.data.get("committed", 0)))
-                 for m in by.get(PLAN_REPLY.name, []) if "footsteps" in m.data]
+        scenes = [
+            (rel(m), str(m.data.get("request_id", "")), parse_scene(m.data["scene"]))
+            for m in by.get(PLAN_REQUEST.name, [])
+        ]
+        plans = [
+            PlanEvent(
+                rel(m),
+                str(m.data.get("request_id", "")),
+                tuple(Footstep.from_json(f) for f in m.data["footsteps"]),
+                int(m.data.get("committed", 0)),
+            )
+            for m in by.get(PLAN_REPLY.name, [])
+            if "footsteps" in m.data
+        ]
         obstacles = []
         for m in by.get(OBSTACLES.name, []):
             found: list[tuple[int, Obstacle]] = []
             for e in m.data["entities"]:
                 meta = {kv["key"]: kv["value"] for kv in e["metadata"]}
                 if "obstacle" in meta:
-                    found.append((int(meta.get("index", len(found))), parse_obstacle(json.loads(meta["obstacle"]),
-                                                                                      e["id"])))
+                    found.append(
+                        (int(meta.get("index", len(found))), parse_obstacle(json.loads(meta["obstacle"]), e["id"]))
+                    )
             obstacles.append((rel(m), tuple(o for _, o in sorted(found, key=lambda p: p[0]))))
     except (SceneError, KeyError, json.JSONDecodeError) as e:
         raise RecordingError(f"{s.path}: a recorded scene, plan or obstacle cannot be read back: {e}") from None
-    executed = [(rel(m), int(m.data["index"]), _pose(m.data["planned"]), _pose(m.data["measured"]),
-                 str(m.data["side"])) for m in by.get(EXECUTED_STEPS.name, [])]
+    executed = [
+        (rel(m), int(m.data["index"]), _pose(m.data["planned"]), _pose(m.data["measured"]), str(m.data["side"]))
+        for m in by.get(EXECUTED_STEPS.name, [])
+    ]
     st = by.get(SOLVE_STATS.name, [])
     stats = {
-        "t": np.array([rel(m) for m in st]), "solve_ms": np.array([float(m.data["solve_ms"]) for m in st]),
+        "t": np.array([rel(m) for m in st]),
+        "solve_ms": np.array([float(m.data["solve_ms"]) for m in st]),
         "total_ms": np.array([float(m.data["total_ms"]) for m in st]),
         "iterations": np.array([int(m.data["iterations"]) for m in st]),
         "built": np.array([int(m.data["built"]) for m in st]),
         "warm": np.array([bool(m.data["warm"]) for m in st]),
         "ok": np.array([m.data["status"] == "ok" for m in st]),
     }
-    bars = [(rel(m), _xy(o["position"]), int(o["obstacle"])) for m in by.get(PERCEIVED.name, [])
-            for o in m.data["objects"] if o["kind"] == "bar"]
+    bars = [
+        (rel(m), _xy(o["position"]), int(o["obstacle"]))
+        for m in by.get(PERCEIVED.name, [])
+        for o in m.data["objects"]
+        if o["kind"] == "bar"
+    ]
     perceived = None
     if bars:
         perceived = (np.array([b[0] for b in bars]), np.array([b[1] for b in bars]), np.array([b[2] for b in bars]))
     frames = np.array([rel(m) for m in by.get(PERCEIVED.name, [])])
     t_end = (max(all_times) - t0) * 1e-9 if all_times else 0.0
-    return SessionSeries(s.path, s.session, t0, scenes, plans, obstacles, executed, stats,
-                         _state_series(by.get(ROBOT_STATE.name, []), t0), perceived, frames, t_end)
+    return SessionSeries(
+        s.path,
+        s.session,
+        t0,
+        scenes,
+        plans,
+        obstacles,
+        executed,
+        stats,
+        _state_series(by.get(ROBOT_STATE.name, []), t0),
+        perceived,
+        frames,
+        t_end,
+    )

@@ -62,7 +62,7 @@ def git_commit(start: Path | None = None) -> str | None:
         elif dot.is_file():
             text = dot.read_text(encoding="utf-8", errors="replace").strip()
             if text.startswith("gitdir:"):
-                gitdir = (d / text[len("gitdir:"):].strip()).resolve()
+                gitdir = (d / text[len("gitdir:") :].strip()).resolve()
         if gitdir is not None:
             break
     if gitdir is None:
@@ -71,7 +71,7 @@ def git_commit(start: Path | None = None) -> str | None:
         head = (gitdir / "HEAD").read_text(encoding="utf-8").strip()
         if not head.startswith("ref:"):
             return head if _SHA.match(head) else None
-        ref = head[len("ref:"):].strip()
+        ref = head[len("ref:") :].strip()
         common = gitdir
         if (gitdir / "commondir").is_file():
             common = (gitdir / (gitdir / "commondir").read_text(encoding="utf-8").strip()).resolve()
@@ -113,13 +113,26 @@ class SessionInfo:
     extra: Mapping[str, str] = field(default_factory=dict)
 
     @classmethod
-    def create(cls, robot: str, config: Mapping[str, Any] | None = None, role: str = "",
-               extra: Mapping[str, str] | None = None, commit: str | None = None) -> SessionInfo:
+    def create(
+        cls,
+        robot: str,
+        config: Mapping[str, Any] | None = None,
+        role: str = "",
+        extra: Mapping[str, str] | None = None,
+        commit: str | None = None,
+    ) -> SessionInfo:
         """A session starting now; ``commit`` defaults to :func:`git_commit`."""
         config = dict(config or {})
         canonical_json(config)  # fail here, in the caller's thread, if it cannot be written
-        return cls(robot, config, role, stepopt.__version__, commit if commit is not None else git_commit(),
-                   time.time_ns(), dict(extra or {}))
+        return cls(
+            robot,
+            config,
+            role,
+            stepopt.__version__,
+            commit if commit is not None else git_commit(),
+            time.time_ns(),
+            dict(extra or {}),
+        )
 
     @property
     def config_json(self) -> bytes:
@@ -128,9 +141,15 @@ class SessionInfo:
 
     def metadata(self) -> dict[str, str]:
         """The ``stepopt.session`` metadata record (MCAP metadata values are strings)."""
-        out = {"stepopt_version": self.stepopt_version, "git_commit": self.git_commit or "", "robot": self.robot,
-               "config_hash": config_hash(self.config), "role": self.role, "started_ns": str(self.started_ns),
-               "python": platform.python_version()}
+        out = {
+            "stepopt_version": self.stepopt_version,
+            "git_commit": self.git_commit or "",
+            "robot": self.robot,
+            "config_hash": config_hash(self.config),
+            "role": self.role,
+            "started_ns": str(self.started_ns),
+            "python": platform.python_version(),
+        }
         for k, v in self.extra.items():
             if k in out:
                 raise RecordingError(f"session extra key {k!r} is reserved; choose another name")

@@ -106,8 +106,9 @@ class WalkRecording:
             CPU time on that thread [s] (``time.thread_time``).
     """
 
-    def __init__(self, recorder: Recorder, time_ns: Callable[[float], int],
-                 params: WalkRecordingParams = WalkRecordingParams()) -> None:
+    def __init__(
+        self, recorder: Recorder, time_ns: Callable[[float], int], params: WalkRecordingParams = WalkRecordingParams()
+    ) -> None:
         self.recorder = recorder
         self.time_ns = time_ns
         self.params = params
@@ -162,8 +163,11 @@ class WalkRecording:
             self._scene = scene
             obstacles = tuple(scene.obstacles)
             if self._obstacles is not None and obstacles != self._obstacles:
-                moved = [f"{k} ({o.kind}): {old.to_json()} -> {o.to_json()}" for k, (o, old) in
-                         enumerate(zip(obstacles, self._obstacles)) if o != old]
+                moved = [
+                    f"{k} ({o.kind}): {old.to_json()} -> {o.to_json()}"
+                    for k, (o, old) in enumerate(zip(obstacles, self._obstacles))
+                    if o != old
+                ]
                 self._say(t_ns, f"t = {obs.t:.2f} s: obstacles changed: {', '.join(moved) or 'added or removed'}")
             if obstacles != self._obstacles:
                 self._obstacles = obstacles
@@ -185,7 +189,7 @@ class WalkRecording:
             self._say(t_ns, f"t = {obs.t:.2f} s: {what} {len(plan.footsteps)} steps, {plan.committed} committed")
         self._plan = plan
         if len(loop.plan_errors) > self._errors:
-            for e in loop.plan_errors[self._errors:]:
+            for e in loop.plan_errors[self._errors :]:
                 self._say(t_ns, f"t = {obs.t:.2f} s: plan refused: {e}", logging.WARNING)
             self._errors = len(loop.plan_errors)
         if obs.fall_reason is not None and not self._fell:
@@ -214,8 +218,11 @@ class WalkRecording:
         s = np.linspace(0.0, 1.0, ZMP_SUBDIVISIONS + 1)[:-1]
         t = np.append((knots[:-1, None] + s[None, :] * np.diff(knots)[:, None]).ravel(), knots[-1])
         zmp = ref(np.unique(t))
-        com = np.array(self._planned_com) if len(self._planned_com) >= 2 else np.repeat(
-            np.asarray(pg.sample().com, dtype=float)[None, :], 2, axis=0)
+        com = (
+            np.array(self._planned_com)
+            if len(self._planned_com) >= 2
+            else np.repeat(np.asarray(pg.sample().com, dtype=float)[None, :], 2, axis=0)
+        )
         self.recorder.log(T.COM_ZMP, com_zmp_scene(planned_balance_entity(t_ns, com, zmp)), t_ns)
 
     def _land(self, schedule: Schedule, obs: Observation) -> None:

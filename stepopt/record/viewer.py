@@ -31,10 +31,10 @@ def viewer_problems(schema: Any, path: str = "") -> list[str]:
     where = path or "(root)"
     if not isinstance(schema, dict) or schema.get("type") != "object":
         got = schema.get("type") if isinstance(schema, dict) else type(schema).__name__
-        return [f"{where}: expected \"type\": \"object\", got {got!r}"]
+        return [f'{where}: expected "type": "object", got {got!r}']
     properties = schema.get("properties")
     if not isinstance(properties, dict):
-        return [f"{where}: an object schema needs a \"properties\" map"]
+        return [f'{where}: an object schema needs a "properties" map']
     problems: list[str] = []
     for name, field in properties.items():
         problems.extend(_field_problems(field, f"{path}.{name}" if path else name))
@@ -62,7 +62,7 @@ def _field_problems(field: Any, path: str) -> list[str]:
     if kind == "array":
         items = field.get("items")
         if not isinstance(items, dict):
-            return [f"{path}: an array needs an \"items\" schema"]
+            return [f'{path}: an array needs an "items" schema']
         item_kind = items.get("type")
         if isinstance(item_kind, str) and item_kind in _SCALARS:
             return []

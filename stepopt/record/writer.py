@@ -90,8 +90,9 @@ class RecorderParams:
             if getattr(self, name) <= 0:
                 raise RecordingError(f"{name} = {getattr(self, name)}: must be > 0")
         if self.flush_interval <= 0 or self.block_timeout < 0 or not 0 < self.wake_interval <= self.flush_interval:
-            raise RecordingError("flush_interval must be > 0 [s], block_timeout >= 0 [s] and wake_interval in "
-                                 "(0, flush_interval] [s]")
+            raise RecordingError(
+                "flush_interval must be > 0 [s], block_timeout >= 0 [s] and wake_interval in (0, flush_interval] [s]"
+            )
 
 
 @dataclass(frozen=True)
@@ -119,11 +120,16 @@ class RecorderStats:
 
     def metadata(self) -> dict[str, str]:
         """The ``stepopt.recorder`` metadata record."""
-        return {"written": orjson.dumps(dict(self.written)).decode(),
-                "dropped": orjson.dumps(dict(self.dropped)).decode(),
-                "dropped_total": str(sum(self.dropped.values())), "payload_bytes": str(self.payload_bytes),
-                "chunks": str(self.chunks), "flushed": str(self.flushed),
-                "queue_high_water": str(self.queue_high_water), "writer_cpu_s": f"{self.writer_cpu_s:.3f}"}
+        return {
+            "written": orjson.dumps(dict(self.written)).decode(),
+            "dropped": orjson.dumps(dict(self.dropped)).decode(),
+            "dropped_total": str(sum(self.dropped.values())),
+            "payload_bytes": str(self.payload_bytes),
+            "chunks": str(self.chunks),
+            "flushed": str(self.flushed),
+            "queue_high_water": str(self.queue_high_water),
+            "writer_cpu_s": f"{self.writer_cpu_s:.3f}",
+        }
 
 
 class _Message:
@@ -161,8 +167,14 @@ class Recorder:
         RecordingError: the file cannot be created.
     """
 
-    def __init__(self, path: str | Path, session: SessionInfo, params: RecorderParams = RecorderParams(),
-                 clock: Callable[[], int] = time.time_ns, references: Registry | None = None) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        session: SessionInfo,
+        params: RecorderParams = RecorderParams(),
+        clock: Callable[[], int] = time.time_ns,
+        references: Registry | None = None,
+    ) -> None:
         self.path = Path(path)
         self.session = session
         self.params = params
@@ -192,15 +204,25 @@ class Recorder:
         self._writer_cpu = 0.0  # writer thread's CPU time [s], updated once per batch
         self._chunk_opened: float | None = None  # writer thread only: monotonic time of the open chunk's first message
         try:  # header, session metadata and config: on disk before the first message, even if killed
-            self._writer = Writer(self._file, chunk_size=params.chunk_size,
-                                  compression=_COMPRESSION[params.compression],
-                                  enable_crcs=True, enable_data_crcs=True)
-            self._writer.start(profile="", library=f"stepopt {session.stepopt_version}, "
-                                                   f"mcap-python {importlib.metadata.version('mcap')}")
+            self._writer = Writer(
+                self._file,
+                chunk_size=params.chunk_size,
+                compression=_COMPRESSION[params.compression],
+                enable_crcs=True,
+                enable_data_crcs=True,
+            )
+            self._writer.start(
+                profile="",
+                library=f"stepopt {session.stepopt_version}, mcap-python {importlib.metadata.version('mcap')}",
+            )
             self._writer.add_metadata(SESSION_METADATA, session.metadata())
-            self._writer.add_attachment(create_time=session.started_ns, log_time=session.started_ns,
-                                        name=CONFIG_ATTACHMENT, media_type="application/json",
-                                        data=session.config_json)
+            self._writer.add_attachment(
+                create_time=session.started_ns,
+                log_time=session.started_ns,
+                name=CONFIG_ATTACHMENT,
+                media_type="application/json",
+                data=session.config_json,
+            )
             self._file.flush()
         except OSError as e:
             self._file.close()
@@ -229,8 +251,13 @@ class Recorder:
         self._last[topic.name] = t
         return True
 
-    def log(self, topic: Topic, message: Mapping[str, Any], log_time_ns: int | None = None,
-            publish_time_ns: int | None = None) -> bool:
+    def log(
+        self,
+        topic: Topic,
+        message: Mapping[str, Any],
+        log_time_ns: int | None = None,
+        publish_time_ns: int | None = None,
+    ) -> bool:
         """Queue ``message`` on ``topic``; False if it was dropped (queue full, or the recorder failed).
 
         The message is encoded here (orjson; numpy arrays and scalars become numbers);
@@ -252,8 +279,11 @@ class Recorder:
         except TypeError as e:
             raise RecordingError(f"topic {topic.name}: message is not JSON-serialisable ({e})") from None
         t = self._clock() if log_time_ns is None else int(log_time_ns)
-        return self._put(_Message(topic, t, t if publish_time_ns is None else int(publish_time_ns), data),
-                         topic.name, 0.0 if topic.droppable else self.params.block_timeout)
+        return self._put(
+            _Message(topic, t, t if publish_time_ns is None else int(publish_time_ns), data),
+            topic.name,
+            0.0 if topic.droppable else self.params.block_timeout,
+        )
 
     def prepare(self, topics: Iterable[Topic]) -> None:
         """Bundle the schemas of ``topics`` now (else on each topic's first message: a few ms each).
@@ -284,12 +314,16 @@ class Recorder:
             if self._closing:
                 raise RecordingError(f"{self.path}: the recorder is closed; nothing more can be logged")
             queue = self._queue
-            if self._error is not None or len(queue) >= p.max_queue_messages or \
-                    self._queued_bytes + size > p.max_queue_bytes:  # no room: wait for some, or drop
+            if (
+                self._error is not None
+                or len(queue) >= p.max_queue_messages
+                or self._queued_bytes + size > p.max_queue_bytes
+            ):  # no room: wait for some, or drop
 
                 def room() -> bool:
                     return self._error is not None or (
-                        len(queue) < p.max_queue_messages and self._queued_bytes + size <= p.max_queue_bytes)
+                        len(queue) < p.max_queue_messages and self._queued_bytes + size <= p.max_queue_bytes
+                    )
 
                 if timeout > 0:
                     self._cond.wait_for(room, timeout)
@@ -312,8 +346,15 @@ class Recorder:
     def stats(self) -> RecorderStats:
         """Counts so far (a snapshot)."""
         with self._cond:
-            return RecorderStats(dict(self._written), dict(self._dropped), self._payload, self._chunks,
-                                 self._flushed, self._high_water, self._writer_cpu)
+            return RecorderStats(
+                dict(self._written),
+                dict(self._dropped),
+                self._payload,
+                self._chunks,
+                self._flushed,
+                self._high_water,
+                self._writer_cpu,
+            )
 
     @property
     def error(self) -> BaseException | None:
@@ -382,8 +423,13 @@ class Recorder:
                 payload = 0
                 for item in batch:
                     if isinstance(item, _Attachment):
-                        writer.add_attachment(create_time=item.log_time, log_time=item.log_time, name=item.name,
-                                              media_type=item.media_type, data=item.data)
+                        writer.add_attachment(
+                            create_time=item.log_time,
+                            log_time=item.log_time,
+                            name=item.name,
+                            media_type=item.media_type,
+                            data=item.data,
+                        )
                         fh.flush()
                     else:
                         before = fh.tell()
@@ -391,13 +437,19 @@ class Recorder:
                         if name not in channels:
                             schema = item.topic.schema
                             if schema not in schema_ids:
-                                schema_ids[schema] = writer.register_schema(schema, SCHEMA_ENCODING,
-                                                                            self._schema_of(schema))
+                                schema_ids[schema] = writer.register_schema(
+                                    schema, SCHEMA_ENCODING, self._schema_of(schema)
+                                )
                             channels[name] = writer.register_channel(name, MESSAGE_ENCODING, schema_ids[schema])
                         seq = sequence.get(name, 0)
                         sequence[name] = seq + 1
-                        writer.add_message(channels[name], log_time=item.log_time, data=item.data,
-                                           publish_time=item.publish_time, sequence=seq)
+                        writer.add_message(
+                            channels[name],
+                            log_time=item.log_time,
+                            data=item.data,
+                            publish_time=item.publish_time,
+                            sequence=seq,
+                        )
                         self._in_chunk += 1
                         if fh.tell() != before:  # the chunk (this message the last in it) went out: to the OS now
                             self._chunk_done(fh)
@@ -410,8 +462,10 @@ class Recorder:
                         self._written[name] = self._written.get(name, 0) + n
                     self._payload += payload
                     self._writer_cpu = time.thread_time() - cpu0
-                if (self._chunk_opened is not None
-                        and time.monotonic() - self._chunk_opened >= self.params.flush_interval):
+                if (
+                    self._chunk_opened is not None
+                    and time.monotonic() - self._chunk_opened >= self.params.flush_interval
+                ):
                     writer.flush()  # finishes the open chunk early and flushes the file
                     self._chunk_done(fh)
                 with self._cond:

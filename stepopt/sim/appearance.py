@@ -76,6 +76,7 @@ def _write_png(image_rgb: NDArray[np.uint8]) -> Callable[[Path], None]:
     def write(p: Path) -> None:
         if not cv2.imwrite(str(p), cv2.cvtColor(image_rgb, cv2.COLOR_RGB2BGR)):
             raise AppearanceError(f"cannot write texture {p}")
+
     return write
 
 
@@ -109,8 +110,7 @@ class BandedTexture:
     resolution: int = 1024
 
     @classmethod
-    def for_length(cls, colour: tuple[float, float, float, float], length: float,
-                   band: float = 0.125) -> BandedTexture:
+    def for_length(cls, colour: tuple[float, float, float, float], length: float, band: float = 0.125) -> BandedTexture:
         """Bands of about ``band`` [m] on a bar of ``length`` [m] (an even number, at least 2)."""
         n = max(2, 2 * int(round(0.5 * length / band)))
         return cls(colour, bands=n)
@@ -178,9 +178,9 @@ def chessboard_image(board: ChessboardSpec, px_per_square: int = 64) -> NDArray[
     m = int(round(board.margin / board.square * px_per_square))
     W, H = board.squares_x * px_per_square + 2 * m, board.squares_y * px_per_square + 2 * m
     img = np.full((H, W), 255, dtype=np.uint8)
-    jj, ii = np.mgrid[0:board.squares_y, 0:board.squares_x]
+    jj, ii = np.mgrid[0 : board.squares_y, 0 : board.squares_x]
     squares = np.where((ii + jj) % 2 == 0, 0, 255).astype(np.uint8)  # black where i + j is even
-    img[m:H - m, m:W - m] = np.kron(squares, np.ones((px_per_square, px_per_square), dtype=np.uint8))
+    img[m : H - m, m : W - m] = np.kron(squares, np.ones((px_per_square, px_per_square), dtype=np.uint8))
     return np.repeat(img[:, :, None], 3, axis=2)
 
 
@@ -199,17 +199,20 @@ def chessboard_files(board: ChessboardSpec, px_per_square: int = 64) -> tuple[Pa
     x0, x1 = -m, board.squares_x * board.square + m
     y0, y1 = -m, board.squares_y * board.square + m
     # OBJ texture v runs upwards in the image: v = 1 at the image's top row (board y = y0).
-    obj_text = (f"# chessboard {board!r}\n"
-                f"v {x0} {y0} 0\nv {x1} {y0} 0\nv {x1} {y1} 0\nv {x0} {y1} 0\n"
-                "vt 0 1\nvt 1 1\nvt 1 0\nvt 0 0\nvn 0 0 -1\n"
-                "f 1/1/1 3/3/1 2/2/1\nf 1/1/1 4/4/1 3/3/1\n")
+    obj_text = (
+        f"# chessboard {board!r}\n"
+        f"v {x0} {y0} 0\nv {x1} {y0} 0\nv {x1} {y1} 0\nv {x0} {y1} 0\n"
+        "vt 0 1\nvt 1 1\nvt 1 0\nvt 0 0\nvn 0 0 -1\n"
+        "f 1/1/1 3/3/1 2/2/1\nf 1/1/1 4/4/1 3/3/1\n"
+    )
 
     obj = _cached("chessboard", obj_text, ".obj", _write_text(obj_text))
     return obj, png
 
 
-def _obj_text(V: NDArray[np.float64], UV: NDArray[np.float64], N: NDArray[np.float64],
-              F: NDArray[np.int64], comment: str) -> str:
+def _obj_text(
+    V: NDArray[np.float64], UV: NDArray[np.float64], N: NDArray[np.float64], F: NDArray[np.int64], comment: str
+) -> str:
     """OBJ text of a mesh whose vertex ``i`` has position, texture coordinate and normal ``i`` (faces 0-based)."""
     lines = [f"# {comment}"]
     lines += [f"v {x:.7g} {y:.7g} {z:.7g}" for x, y, z in V]
@@ -222,6 +225,7 @@ def _obj_text(V: NDArray[np.float64], UV: NDArray[np.float64], N: NDArray[np.flo
 def _write_text(text: str) -> Callable[[Path], None]:
     def write(p: Path) -> None:
         p.write_text(text)
+
     return write
 
 
@@ -248,8 +252,10 @@ def cylinder_obj(radius: float, length: float, segments: int = 48) -> Path:
         V += [np.vstack([[0.0, 0.0, z], np.column_stack([radius * ca, radius * sa, np.full_like(a, z)])])]
         UV += [np.column_stack([np.full(n + 1, u), np.full(n + 1, 0.5)])]
         N += [np.tile([0.0, 0.0, sgn], (n + 1, 1))]
-        F += [[base, base + 1 + i, base + 2 + i] if sgn > 0 else [base, base + 2 + i, base + 1 + i]
-              for i in range(segments)]
+        F += [
+            [base, base + 1 + i, base + 2 + i] if sgn > 0 else [base, base + 2 + i, base + 1 + i]
+            for i in range(segments)
+        ]
     text = _obj_text(np.vstack(V), np.vstack(UV), np.vstack(N), np.asarray(F), f"cylinder r={radius} l={length}")
     return _cached("cylinder", text, ".obj", _write_text(text))
 
@@ -261,8 +267,9 @@ def sphere_obj(radius: float, segments: int = 48) -> Path:
     lon = 2.0 * np.pi * np.arange(segments + 1) / segments
     lat = np.pi * np.arange(rings + 1) / rings - 0.5 * np.pi
     LON, LAT = np.meshgrid(lon, lat)
-    Nrm = np.column_stack([(np.cos(LAT) * np.cos(LON)).ravel(), (np.cos(LAT) * np.sin(LON)).ravel(),
-                           np.sin(LAT).ravel()])
+    Nrm = np.column_stack(
+        [(np.cos(LAT) * np.cos(LON)).ravel(), (np.cos(LAT) * np.sin(LON)).ravel(), np.sin(LAT).ravel()]
+    )
     UV = np.column_stack([(LON / (2.0 * np.pi)).ravel(), ((LAT + 0.5 * np.pi) / np.pi).ravel()])
     w = segments + 1
     F = []
@@ -275,8 +282,13 @@ def sphere_obj(radius: float, segments: int = 48) -> Path:
 
 
 def _textured_mesh(client: int, obj: Path) -> int:
-    vis = pb.createVisualShape(pb.GEOM_MESH, fileName=str(obj), meshScale=[1.0, 1.0, 1.0],
-                               rgbaColor=(1.0, 1.0, 1.0, 1.0), physicsClientId=client)
+    vis = pb.createVisualShape(
+        pb.GEOM_MESH,
+        fileName=str(obj),
+        meshScale=[1.0, 1.0, 1.0],
+        rgbaColor=(1.0, 1.0, 1.0, 1.0),
+        physicsClientId=client,
+    )
     if vis < 0:
         raise AppearanceError(f"PyBullet cannot load the mesh {obj}")
     return vis
@@ -352,4 +364,3 @@ class HandChessboard:
     def remove(self) -> None:
         """Remove the board's body from the world."""
         pb.removeBody(self.body, physicsClientId=self.client)
-

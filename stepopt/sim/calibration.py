@@ -99,8 +99,10 @@ class CalibrationRunParams:
         if self.side not in ("left", "right"):
             raise CalibrationError(f"calibration.side = {self.side!r} must be 'left' or 'right'")
         if not (0.0 <= self.rotation_range <= math.pi / 2 and self.position_jitter >= 0.0):
-            raise CalibrationError(f"calibration.rotation_range {self.rotation_range} must lie in [0, π/2] [rad] "
-                                   f"and position_jitter {self.position_jitter} be >= 0 [m]")
+            raise CalibrationError(
+                f"calibration.rotation_range {self.rotation_range} must lie in [0, π/2] [rad] "
+                f"and position_jitter {self.position_jitter} be >= 0 [m]"
+            )
         if self.attempts_per_pose < 1 or self.ik_iterations < 1:
             raise CalibrationError("calibration.attempts_per_pose and ik_iterations must be >= 1")
 
@@ -170,8 +172,9 @@ def pose_error(T_est: pin.SE3, T_true: pin.SE3) -> tuple[float, float]:
     return float(np.linalg.norm(E.translation)), float(np.linalg.norm(pin.log3(E.rotation)))
 
 
-def board_mount(board: ChessboardSpec, hand_half_width: float = 0.03, offset: float = 0.005,
-                hand_centre_z: float = -0.07) -> pin.SE3:
+def board_mount(
+    board: ChessboardSpec, hand_half_width: float = 0.03, offset: float = 0.005, hand_centre_z: float = -0.07
+) -> pin.SE3:
     """``T_hand_board`` of a board on the hand's +x face: printed side facing +x, squares centred on the hand.
 
     Board axes in the hand frame: ``x_b = y_h``, ``y_b = -z_h``, ``z_b = -x_h`` (into the board).
@@ -202,8 +205,10 @@ class _ArmIK:
         self.idx_q = np.array([m.joints[j].idx_q for j in arm])
         self.idx_v = np.array([m.joints[j].idx_v for j in arm])
         if len(params.arm_seed) != len(arm):
-            raise CalibrationError(f"calibration.arm_seed has {len(params.arm_seed)} angles; the arm from "
-                                   f"{head} to {hand} has {len(arm)} joints ({[m.names[j] for j in arm]})")
+            raise CalibrationError(
+                f"calibration.arm_seed has {len(params.arm_seed)} angles; the arm from "
+                f"{head} to {hand} has {len(arm)} joints ({[m.names[j] for j in arm]})"
+            )
         # Mirror the right arm's seed for the left: joints about x or z change sign, joints about y do not.
         mirror = [-1.0 if params.side == "left" and m.joints[j].shortname()[-1] in "XZ" else 1.0 for j in arm]
         self.seed = np.array(params.arm_seed) * np.array(mirror)
@@ -239,9 +244,14 @@ def _random_rotation(rng: np.random.Generator, half_range: float) -> NDArray[np.
     return pin.rpy.rpyToMatrix(float(a[0]), float(a[1]), float(a[2]))
 
 
-def collect_samples(world: World, camera: HeadStereoCamera, board: HandChessboard, hand: str,
-                    params: CalibrationRunParams,
-                    progress: Callable[[CalibrationProgress], None] | None = None) -> CollectedSamples:
+def collect_samples(
+    world: World,
+    camera: HeadStereoCamera,
+    board: HandChessboard,
+    hand: str,
+    params: CalibrationRunParams,
+    progress: Callable[[CalibrationProgress], None] | None = None,
+) -> CollectedSamples:
     """Move the hand through poses in view and record ``(A_i, B_i)`` (module docstring, step 2).
 
     The robot's joints are teleported (:meth:`World.set_configuration`); the board follows the hand.
@@ -311,14 +321,22 @@ def collect_samples(world: World, camera: HeadStereoCamera, board: HandChessboar
 
 
 def _calibration_scene() -> Scene:
-    return parse_scene({"version": 1, "start": {"left": {"x": 0.0, "y": 0.095, "theta": 0.0},
-                                                "right": {"x": 0.0, "y": -0.095, "theta": 0.0}},
-                        "goal": {"x": 0.5, "y": 0.0, "theta": 0.0}, "obstacles": []})
+    return parse_scene(
+        {
+            "version": 1,
+            "start": {"left": {"x": 0.0, "y": 0.095, "theta": 0.0}, "right": {"x": 0.0, "y": -0.095, "theta": 0.0}},
+            "goal": {"x": 0.5, "y": 0.0, "theta": 0.0},
+            "obstacles": [],
+        }
+    )
 
 
-def collect_in_simulation(mount_error: MountError, params: CalibrationRunParams, robot: Robot,
-                          progress: Callable[[CalibrationProgress], None] | None = None
-                          ) -> tuple[CollectedSamples, pin.SE3, pin.SE3]:
+def collect_in_simulation(
+    mount_error: MountError,
+    params: CalibrationRunParams,
+    robot: Robot,
+    progress: Callable[[CalibrationProgress], None] | None = None,
+) -> tuple[CollectedSamples, pin.SE3, pin.SE3]:
     """Build an empty world with the board on the hand and collect the poses (module docstring, steps 1-2).
 
     Returns:
@@ -327,15 +345,23 @@ def collect_in_simulation(mount_error: MountError, params: CalibrationRunParams,
     with build_world(_calibration_scene(), robot, WorldParams(ball_settle_time=0.0)) as world:
         camera = HeadStereoCamera(world, params.camera, mount_error)
         hand = hand_link(world, params.side)
-        board = HandChessboard(world.client, world.body, world.link_index[hand], params.board,
-                               board_mount(params.board, offset=params.board_offset))
+        board = HandChessboard(
+            world.client,
+            world.body,
+            world.link_index[hand],
+            params.board,
+            board_mount(params.board, offset=params.board_offset),
+        )
         collected = collect_samples(world, camera, board, hand, params, progress)
         return collected, camera.T_head_left_true, camera.T_head_left_nominal
 
 
-def calibrate_in_simulation(mount_error: MountError = MountError.of_size(0.02, math.radians(2.0)),
-                            params: CalibrationRunParams = CalibrationRunParams(), robot: Robot | None = None,
-                            progress: Callable[[CalibrationProgress], None] | None = None) -> SimCalibration:
+def calibrate_in_simulation(
+    mount_error: MountError = MountError.of_size(0.02, math.radians(2.0)),
+    params: CalibrationRunParams = CalibrationRunParams(),
+    robot: Robot | None = None,
+    progress: Callable[[CalibrationProgress], None] | None = None,
+) -> SimCalibration:
     """Run the whole simulated calibration (module docstring) and compare with the true mount.
 
     Args:
@@ -354,16 +380,23 @@ def calibrate_in_simulation(mount_error: MountError = MountError.of_size(0.02, m
         raise CalibrationError(
             f"calibration: the board was detected in {len(collected.samples)} poses only "
             f"({collected.outcomes}); need {params.hand_eye.min_poses}: widen the pose ranges or allow "
-            "more attempts")
+            "more attempts"
+        )
     result = calibrate_hand_eye(collected.samples, params.hand_eye)
     et, er = pose_error(result.T_head_cam, X_true)
     nt, nr = pose_error(X_nom, X_true)
-    extra = {"simulation": {"error_translation_mm": 1e3 * et, "error_rotation_deg": math.degrees(er),
-                            "nominal_error_translation_mm": 1e3 * nt, "nominal_error_rotation_deg": math.degrees(nr),
-                            "mount_error": {"translation_m": list(mount_error.translation),
-                                            "rotation_rad": list(mount_error.rotation)},
-                            "attempts": dict(collected.outcomes),
-                            "camera": f"{params.camera.width}x{params.camera.height}",
-                            "encoder_noise_rad": params.encoder_noise, "seed": params.seed}}
+    extra = {
+        "simulation": {
+            "error_translation_mm": 1e3 * et,
+            "error_rotation_deg": math.degrees(er),
+            "nominal_error_translation_mm": 1e3 * nt,
+            "nominal_error_rotation_deg": math.degrees(nr),
+            "mount_error": {"translation_m": list(mount_error.translation), "rotation_rad": list(mount_error.rotation)},
+            "attempts": dict(collected.outcomes),
+            "camera": f"{params.camera.width}x{params.camera.height}",
+            "encoder_noise_rad": params.encoder_noise,
+            "seed": params.seed,
+        }
+    }
     extrinsic = extrinsic_of(result, params.camera.head_frame, robot.config.left_camera, extra)
     return SimCalibration(result, extrinsic, X_true, X_nom, et, er, nt, nr, collected)

@@ -105,8 +105,13 @@ class MountError:
                 raise SimulationError(f"camera mount error {name} = {v} must be 3 finite numbers")
 
     @classmethod
-    def of_size(cls, distance: float, angle: float, direction: tuple[float, float, float] = (1.0, -1.0, 1.0),
-                axis: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> MountError:
+    def of_size(
+        cls,
+        distance: float,
+        angle: float,
+        direction: tuple[float, float, float] = (1.0, -1.0, 1.0),
+        axis: tuple[float, float, float] = (1.0, 1.0, 1.0),
+    ) -> MountError:
         """A mount error of ``distance`` [m] along ``direction`` and ``angle`` [rad] about ``axis`` (normalised)."""
         d, a = np.asarray(direction, dtype=float), np.asarray(axis, dtype=float)
         if np.linalg.norm(d) == 0.0 or np.linalg.norm(a) == 0.0:
@@ -144,8 +149,14 @@ def intrinsics_from_projection(P16: tuple[float, ...] | list[float], width: int,
     TinyRenderer's row convention (module docstring).
     """
     P = np.asarray(P16, dtype=float).reshape(4, 4).T
-    return PinholeCamera(width=width, height=height, fx=float(P[0, 0] * width / 2.0), fy=float(P[1, 1] * height / 2.0),
-                         cx=float(width * (1.0 - P[0, 2]) / 2.0), cy=float(height * (1.0 + P[1, 2]) / 2.0 - 1.0))
+    return PinholeCamera(
+        width=width,
+        height=height,
+        fx=float(P[0, 0] * width / 2.0),
+        fy=float(P[1, 1] * height / 2.0),
+        cx=float(width * (1.0 - P[0, 2]) / 2.0),
+        cy=float(height * (1.0 + P[1, 2]) / 2.0 - 1.0),
+    )
 
 
 _OPTICAL_TO_GL = np.diag([1.0, -1.0, -1.0])
@@ -198,8 +209,9 @@ class HeadStereoCamera:
         SimulationError: the camera or head frames are missing, or the URDF's pair is not rectified.
     """
 
-    def __init__(self, world: World, params: CameraParams = CameraParams(),
-                 mount_error: MountError = MountError()) -> None:
+    def __init__(
+        self, world: World, params: CameraParams = CameraParams(), mount_error: MountError = MountError()
+    ) -> None:
         self.world = world
         self.params = params
         self.mount_error = mount_error
@@ -213,10 +225,15 @@ class HeadStereoCamera:
         left, right = data.oMf[model.getFrameId(cfg.left_camera)], data.oMf[model.getFrameId(cfg.right_camera)]
         self.T_head_left_nominal: pin.SE3 = head.inverse() * left
         T_lr = left.inverse() * right
-        if (np.linalg.norm(pin.log3(T_lr.rotation)) > RIG_TOLERANCE
-                or np.linalg.norm(T_lr.translation[1:]) > RIG_TOLERANCE or T_lr.translation[0] <= 0.0):
-            raise SimulationError(f"camera: {cfg.right_camera} must sit on the +x axis of {cfg.left_camera} with the "
-                                  f"same orientation (a rectified pair); the URDF has {T_lr}")
+        if (
+            np.linalg.norm(pin.log3(T_lr.rotation)) > RIG_TOLERANCE
+            or np.linalg.norm(T_lr.translation[1:]) > RIG_TOLERANCE
+            or T_lr.translation[0] <= 0.0
+        ):
+            raise SimulationError(
+                f"camera: {cfg.right_camera} must sit on the +x axis of {cfg.left_camera} with the "
+                f"same orientation (a rectified pair); the URDF has {T_lr}"
+            )
         self.baseline = float(T_lr.translation[0])
         self._head_link = world.link_index[params.head_frame]
         self._projection = projection_matrix(params)
@@ -230,8 +247,9 @@ class HeadStereoCamera:
 
     def head_pose(self) -> pin.SE3:
         """World pose of the head link, from PyBullet's link state (the true state of the simulated robot)."""
-        state = pb.getLinkState(self.world.body, self._head_link, computeForwardKinematics=True,
-                                physicsClientId=self.world.client)
+        state = pb.getLinkState(
+            self.world.body, self._head_link, computeForwardKinematics=True, physicsClientId=self.world.client
+        )
         return pin.XYZQUATToSE3(np.array([*state[4], *state[5]]))
 
     def true_left_pose(self) -> pin.SE3:
@@ -241,9 +259,16 @@ class HeadStereoCamera:
     def _render(self, T: pin.SE3, segmentation: bool) -> tuple[NDArray[np.uint8], NDArray, NDArray]:
         W, H = self.params.width, self.params.height
         flags = 0 if segmentation else pb.ER_NO_SEGMENTATION_MASK
-        _, _, rgba, depth, seg = pb.getCameraImage(W, H, viewMatrix=view_matrix(T), projectionMatrix=self._projection,
-                                                    renderer=pb.ER_TINY_RENDERER, shadow=int(self.params.shadows),
-                                                    flags=flags, physicsClientId=self.world.client)
+        _, _, rgba, depth, seg = pb.getCameraImage(
+            W,
+            H,
+            viewMatrix=view_matrix(T),
+            projectionMatrix=self._projection,
+            renderer=pb.ER_TINY_RENDERER,
+            shadow=int(self.params.shadows),
+            flags=flags,
+            physicsClientId=self.world.client,
+        )
         rgb = np.ascontiguousarray(np.reshape(np.asarray(rgba, dtype=np.uint8), (H, W, 4))[:, :, :3])
         return rgb, np.reshape(np.asarray(depth), (H, W)), np.reshape(np.asarray(seg), (H, W))
 
@@ -265,5 +290,6 @@ class HeadStereoCamera:
         images = StereoImages(left, right, stamp)
         if not truth:
             return StereoRender(images, T_left)
-        return StereoRender(images, T_left, linear_depth(depth, self.params.near, self.params.far),
-                            seg.astype(np.int32))
+        return StereoRender(
+            images, T_left, linear_depth(depth, self.params.near, self.params.far), seg.astype(np.int32)
+        )

@@ -77,10 +77,15 @@ class StereoConfig:
     def calibration_summary(self, robot: Robot) -> dict[str, Any]:
         """The summary's ``calibration`` field: the extrinsic in use and, in simulation, its error."""
         ext = self.extrinsic_for(robot)
-        out: dict[str, Any] = {"source": ext.source, "sigma_translation_m": ext.sigma.translation,
-                               "sigma_rotation_rad": ext.sigma.rotation,
-                               "mount_error": {"translation_m": list(self.mount_error.translation),
-                                               "rotation_rad": list(self.mount_error.rotation)}}
+        out: dict[str, Any] = {
+            "source": ext.source,
+            "sigma_translation_m": ext.sigma.translation,
+            "sigma_rotation_rad": ext.sigma.rotation,
+            "mount_error": {
+                "translation_m": list(self.mount_error.translation),
+                "rotation_rad": list(self.mount_error.rotation),
+            },
+        }
         if ext.calibration:
             out["calibration"] = dict(ext.calibration)
         return out
@@ -105,14 +110,16 @@ class WorldTruth:
     def objects(self, bar_index: int | None) -> ObjectTruth:
         """The truth of the tracked objects (the summary's errors)."""
         bar = self.obstacles[bar_index] if bar_index is not None else None
-        return ObjectTruth(None if self.ball is None else self.ball[:3].copy(),
-                           bar if isinstance(bar, Bar) else None)
+        return ObjectTruth(None if self.ball is None else self.ball[:3].copy(), bar if isinstance(bar, Bar) else None)
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON: ``{"t", "q", "ball", "obstacles"}`` (obstacles in the scene format)."""
-        return {"t": float(self.t), "q": [float(v) for v in self.q],
-                "ball": None if self.ball is None else [float(v) for v in self.ball],
-                "obstacles": [o.to_json() for o in self.obstacles]}
+        return {
+            "t": float(self.t),
+            "q": [float(v) for v in self.q],
+            "ball": None if self.ball is None else [float(v) for v in self.ball],
+            "obstacles": [o.to_json() for o in self.obstacles],
+        }
 
     @classmethod
     def from_json(cls, obj: Any, nq: int) -> WorldTruth:
@@ -176,8 +183,9 @@ class PerceptionLink(Protocol):
         """Release resources."""
 
 
-def build_perception(scene: Scene, rig: StereoRig, params: PerceptionParams, extrinsic: Extrinsic,
-                     world: WorldParams = WorldParams()) -> Perception:
+def build_perception(
+    scene: Scene, rig: StereoRig, params: PerceptionParams, extrinsic: Extrinsic, world: WorldParams = WorldParams()
+) -> Perception:
     """The pipeline for ``scene``: a ball target for a hand goal, a bar target for its first bar.
 
     Colour models from the world's appearance (``BALL_RGBA``, ``BAR_RGBA``); priors from the scene.
@@ -189,12 +197,14 @@ def build_perception(scene: Scene, rig: StereoRig, params: PerceptionParams, ext
     hand = isinstance(scene.goal, HandGoal)
     if bar is None and not hand:
         raise PerceptionError("perception: the scene has no bar and no ball to perceive; use the ground truth")
-    per = Perception(rig, params,
-                     ball=BallTarget(ColourModel.from_rgb(BALL_RGBA), world.ball_radius) if hand else None,
-                     bar=BarTarget(ColourModel.from_rgb(BAR_RGBA), bar.radius) if bar is not None else None,
-                     extrinsic_sigma=extrinsic.sigma)
-    per.set_prior(ball=np.asarray(scene.goal.point, dtype=float) if isinstance(scene.goal, HandGoal) else None,
-                  bar=bar)
+    per = Perception(
+        rig,
+        params,
+        ball=BallTarget(ColourModel.from_rgb(BALL_RGBA), world.ball_radius) if hand else None,
+        bar=BarTarget(ColourModel.from_rgb(BAR_RGBA), bar.radius) if bar is not None else None,
+        extrinsic_sigma=extrinsic.sigma,
+    )
+    per.set_prior(ball=np.asarray(scene.goal.point, dtype=float) if isinstance(scene.goal, HandGoal) else None, bar=bar)
     return per
 
 
@@ -276,8 +286,9 @@ class MirrorWorld:
         w = self.world
         w.set_configuration(truth.q)
         if truth.ball is not None and w.ball_body is not None:
-            pb.resetBasePositionAndOrientation(w.ball_body, truth.ball[:3].tolist(), truth.ball[3:].tolist(),
-                                               physicsClientId=w.client)
+            pb.resetBasePositionAndOrientation(
+                w.ball_body, truth.ball[:3].tolist(), truth.ball[3:].tolist(), physicsClientId=w.client
+            )
         obs: Sequence[Obstacle] = w.scene.obstacles
         if len(truth.obstacles) != len(obs):
             raise SimulationError(f"mirror: {len(truth.obstacles)} obstacles in the truth, {len(obs)} in the scene")

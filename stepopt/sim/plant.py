@@ -94,8 +94,9 @@ class Plant:
         """
         n = dt / self.config.world.time_step
         if abs(n - round(n)) > 1e-9 or round(n) < 1:
-            raise SimulationError(f"control period {dt} s must be a multiple of world.time_step "
-                                  f"{self.config.world.time_step} s")
+            raise SimulationError(
+                f"control period {dt} s must be a multiple of world.time_step {self.config.world.time_step} s"
+            )
         return int(round(n))
 
     def reset(self, q: NDArray[np.float64]) -> None:
@@ -108,9 +109,16 @@ class Plant:
         w, m = self.world, self.config.motors
         n = len(command.q)
         pb.setJointMotorControlArray(
-            w.body, w.joint_indices, pb.POSITION_CONTROL, targetPositions=command.q.tolist(),
-            targetVelocities=command.qd.tolist(), forces=(m.effort_scale * w.effort_limits).tolist(),
-            positionGains=[m.position_gain] * n, velocityGains=[m.velocity_gain] * n, physicsClientId=w.client)
+            w.body,
+            w.joint_indices,
+            pb.POSITION_CONTROL,
+            targetPositions=command.q.tolist(),
+            targetVelocities=command.qd.tolist(),
+            forces=(m.effort_scale * w.effort_limits).tolist(),
+            positionGains=[m.position_gain] * n,
+            velocityGains=[m.velocity_gain] * n,
+            physicsClientId=w.client,
+        )
 
     def step(self, n: int) -> None:
         """``n`` physics steps, the contacts of each accumulated for the next observation."""

@@ -106,10 +106,19 @@ class Simulation:
         PerceptionError: perception is asked for, but the scene has no bar and no ball.
     """
 
-    def __init__(self, scene: Scene, plans: PlanSource, events: Sequence[Event] = (),
-                 config: SimConfig | None = None, robot: Robot | None = None, gui: bool = False,
-                 on_cycle: CycleCallback | None = None, plan_timeout: float = 30.0, real_time: bool = False,
-                 perception: PerceptionLink | None = None) -> None:
+    def __init__(
+        self,
+        scene: Scene,
+        plans: PlanSource,
+        events: Sequence[Event] = (),
+        config: SimConfig | None = None,
+        robot: Robot | None = None,
+        gui: bool = False,
+        on_cycle: CycleCallback | None = None,
+        plan_timeout: float = 30.0,
+        real_time: bool = False,
+        perception: PerceptionLink | None = None,
+    ) -> None:
         t0 = time.perf_counter()
         self.config = config or SimConfig()
         self.robot = robot or load_robot()
@@ -133,8 +142,7 @@ class Simulation:
                 self.perception = perception or InProcessStereo(self.plant.world, scene, self.stereo)
                 self.perceived = PerceivedScene(scene, self.stereo.perceived)
                 cam = self.stereo.camera
-                self.perception_recorder = PerceptionRecorder(cam.rate, (cam.width, cam.height),
-                                                              self.stereo.keep_trace)
+                self.perception_recorder = PerceptionRecorder(cam.rate, (cam.width, cam.height), self.stereo.keep_trace)
         except BaseException:
             self.plant.close()
             raise
@@ -210,8 +218,9 @@ class Simulation:
             k = self.perceived.bar_index
             known = self.loop.scene.obstacles[k] if k is not None else None  # the planner's when the frame came
             sent = self.perceived.offer(result, self.loop)
-            self.perception_recorder.record(result, truth, sent, None if asked is None else now - asked,
-                                            known if isinstance(known, Bar) else None)
+            self.perception_recorder.record(
+                result, truth, sent, None if asked is None else now - asked, known if isinstance(known, Bar) else None
+            )
 
     def _request_frame(self, obs: Observation) -> None:
         """Ask for a frame when one is due (every ``1 / rate`` s of simulation time)."""
@@ -299,8 +308,12 @@ class Simulation:
         perception = self.perception_recorder.summary(s.sim_time_s, wall_time_s)
         if self.perception_recorder.trace is not None:
             perception["trace"] = self.perception_recorder.trace
-        return replace(s, grasp_error_m=self._true_grasp_error(), perception=perception,
-                       calibration=self.stereo.calibration_summary(self.robot))
+        return replace(
+            s,
+            grasp_error_m=self._true_grasp_error(),
+            perception=perception,
+            calibration=self.stereo.calibration_summary(self.robot),
+        )
 
     def _true_grasp_error(self) -> float | None:
         """PyBullet's gripper against PyBullet's ball at the end [m] (``None`` without a hand goal)."""

@@ -125,7 +125,7 @@ class Sensors:
 
     def _reset_accumulator(self) -> None:
         self._n = 0
-        self._fz = 0.0          # Σ f_z [N]
+        self._fz = 0.0  # Σ f_z [N]
         self._moment = np.zeros(2)  # Σ f_z p_xy [N m]
         self._sole_force = np.zeros((2, 3))
         self._bad_contact = ""
@@ -192,8 +192,11 @@ class Sensors:
             fz = float(force[2])
             soles.append(SoleState(pose, force, fz, fz >= P.contact_force))
         zmp = self._moment / self._fz if self._fz > 1e-6 else None
-        corners = [(sole.pose.rotation @ self._sole_corners.T).T[:, :2] + sole.pose.translation[:2]
-                   for sole in soles if sole.in_contact]
+        corners = [
+            (sole.pose.rotation @ self._sole_corners.T).T[:, :2] + sole.pose.translation[:2]
+            for sole in soles
+            if sole.in_contact
+        ]
         support = support_polygon(np.vstack(corners)) if corners else np.zeros((0, 2))
         inside = zmp is not None and signed_distance_inside(support, zmp) >= P.zmp_margin
         reason = None
@@ -201,13 +204,26 @@ class Sensors:
             reason = f"base frame at z = {q[2]:.3f} m, below {P.fall_height} m"
         elif self._bad_contact:
             reason = f"link {self._bad_contact} touches the floor"
-        grippers = {side: np.asarray(states[w.link_index[frame]][4], dtype=float)
-                    for side, frame in self._grippers.items()}
+        grippers = {
+            side: np.asarray(states[w.link_index[frame]][4], dtype=float) for side, frame in self._grippers.items()
+        }
         ball = None
         if w.ball_body is not None:
             ball = ObjectObservation(np.asarray(w.ball_position(), dtype=float), w.ball_speed())
-        m = Observation(t=t, q=q, v=v, com=com, left=soles[0], right=soles[1], zmp=zmp, support=support,
-                        zmp_in_support=bool(inside), fall_reason=reason, obstacle_contact=self._obstacle_contact,
-                        grippers=grippers, ball=ball)
+        m = Observation(
+            t=t,
+            q=q,
+            v=v,
+            com=com,
+            left=soles[0],
+            right=soles[1],
+            zmp=zmp,
+            support=support,
+            zmp_in_support=bool(inside),
+            fall_reason=reason,
+            obstacle_contact=self._obstacle_contact,
+            grippers=grippers,
+            ball=ball,
+        )
         self._reset_accumulator()
         return m

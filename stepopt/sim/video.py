@@ -123,10 +123,18 @@ class FrameWriter:
             pick = np.linspace(0, len(self._gif) - 1, min(16, len(self._gif))).round().astype(int)
             sample = Image.fromarray(np.concatenate([self._gif[i] for i in pick], axis=0), "RGB")
             palette = sample.quantize(colors=self.gif_colors, method=Image.Quantize.MEDIANCUT)
-            first, *rest = [Image.fromarray(f, "RGB").quantize(palette=palette, dither=Image.Dither.NONE)
-                            for f in self._gif]
-            first.save(self.path, save_all=True, append_images=rest, duration=round(1000.0 / self.fps), loop=0,
-                       optimize=True, disposal=1)
+            first, *rest = [
+                Image.fromarray(f, "RGB").quantize(palette=palette, dither=Image.Dither.NONE) for f in self._gif
+            ]
+            first.save(
+                self.path,
+                save_all=True,
+                append_images=rest,
+                duration=round(1000.0 / self.fps),
+                loop=0,
+                optimize=True,
+                disposal=1,
+            )
             self._gif = []
 
     def __enter__(self) -> FrameWriter:
@@ -180,8 +188,16 @@ class WalkVideo:
         target, yaw = follow_view(base_xy, self.heading, p)
         view = pb.computeViewMatrixFromYawPitchRoll(target, p.distance, yaw, p.pitch, 0.0, 2, physicsClientId=client)
         proj = pb.computeProjectionMatrixFOV(p.fov, p.width / p.height, 0.05, 30.0, physicsClientId=client)
-        _, _, rgba, _, _ = pb.getCameraImage(p.width, p.height, view, proj, renderer=pb.ER_TINY_RENDERER,
-                                             shadow=0, lightDirection=[1.0, 1.0, 2.0], physicsClientId=client)
+        _, _, rgba, _, _ = pb.getCameraImage(
+            p.width,
+            p.height,
+            view,
+            proj,
+            renderer=pb.ER_TINY_RENDERER,
+            shadow=0,
+            lightDirection=[1.0, 1.0, 2.0],
+            physicsClientId=client,
+        )
         self.render_s += time.perf_counter() - t0
         return np.asarray(rgba, dtype=np.uint8).reshape(p.height, p.width, 4)[:, :, :3].copy()
 

@@ -103,8 +103,16 @@ class WorldParams:
     textured: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("time_step", "gravity", "floor_margin", "floor_cell", "pit_depth", "friction",
-                     "ball_radius", "ball_mass"):
+        for name in (
+            "time_step",
+            "gravity",
+            "floor_margin",
+            "floor_cell",
+            "pit_depth",
+            "friction",
+            "ball_radius",
+            "ball_mass",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise SimulationError(f"world.{name}: {v} must be a finite number > 0")
@@ -151,8 +159,9 @@ def _scene_bounds(scene: Scene, margin: float) -> tuple[float, float, float, flo
     return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
 
 
-def hole_mask(obstacles: Sequence[Obstacle], x_edges: NDArray[np.floating],
-              y_edges: NDArray[np.floating]) -> NDArray[np.bool_]:
+def hole_mask(
+    obstacles: Sequence[Obstacle], x_edges: NDArray[np.floating], y_edges: NDArray[np.floating]
+) -> NDArray[np.bool_]:
     """Cells of the grid (``x_edges`` × ``y_edges`` [m]) that touch a hole, shape (ny, nx).
 
     A cell ``[x_i, x_i+1] × [y_j, y_j+1]`` touches a circular hole if the
@@ -172,15 +181,19 @@ def hole_mask(obstacles: Sequence[Obstacle], x_edges: NDArray[np.floating],
         j1 = min(int(np.searchsorted(y_edges, by1 + r, side="left")), ny)
         if i0 >= i1 or j0 >= j1:
             continue
-        xl, xh = x_edges[i0:i1][None, :], x_edges[i0 + 1:i1 + 1][None, :]
-        yl, yh = y_edges[j0:j1][:, None], y_edges[j0 + 1:j1 + 1][:, None]
+        xl, xh = x_edges[i0:i1][None, :], x_edges[i0 + 1 : i1 + 1][None, :]
+        yl, yh = y_edges[j0:j1][:, None], y_edges[j0 + 1 : j1 + 1][:, None]
         if isinstance(o, CircleHole):
             dx = np.maximum(np.maximum(xl - o.x, o.x - xh), 0.0)
             dy = np.maximum(np.maximum(yl - o.y, o.y - yh), 0.0)
             touch = dx * dx + dy * dy < o.radius * o.radius
         else:
-            cells = shapely.box(np.broadcast_to(xl, (j1 - j0, i1 - i0)), np.broadcast_to(yl, (j1 - j0, i1 - i0)),
-                                np.broadcast_to(xh, (j1 - j0, i1 - i0)), np.broadcast_to(yh, (j1 - j0, i1 - i0)))
+            cells = shapely.box(
+                np.broadcast_to(xl, (j1 - j0, i1 - i0)),
+                np.broadcast_to(yl, (j1 - j0, i1 - i0)),
+                np.broadcast_to(xh, (j1 - j0, i1 - i0)),
+                np.broadcast_to(yh, (j1 - j0, i1 - i0)),
+            )
             touch = shapely.area(shapely.intersection(cells, o.ground_shape())) > 1e-12
         mask[j0:j1, i0:i1] |= touch
     return mask
@@ -219,8 +232,10 @@ def floor_tiles(scene: Scene, params: WorldParams) -> list[FloorTile]:
             k = j + 1
             while k < ny and np.array_equal(sub[k], sub[j]):
                 k += 1
-            tiles += [FloorTile(float(x_edges[a + u]), float(x_edges[a + w]), float(y_edges[j]), float(y_edges[k]))
-                      for u, w in runs(sub[j])]
+            tiles += [
+                FloorTile(float(x_edges[a + u]), float(x_edges[a + w]), float(y_edges[j]), float(y_edges[k]))
+                for u, w in runs(sub[j])
+            ]
             j = k
     return tiles
 
@@ -233,8 +248,9 @@ def bar_placement(bar: Bar) -> tuple[tuple[float, float, float], tuple[float, fl
     """Position [m] and quaternion (xyzw) of a cylinder (axis z) lying along ``bar`` on the floor."""
     x, y, yaw = bar.pose
     # Rotate the cylinder axis z onto x (pitch +90°), then yaw about world z.
-    q = pb.multiplyTransforms((0, 0, 0), _yaw_quaternion(float(yaw)),
-                              (0, 0, 0), pb.getQuaternionFromEuler((0.0, 0.5 * math.pi, 0.0)))[1]
+    q = pb.multiplyTransforms(
+        (0, 0, 0), _yaw_quaternion(float(yaw)), (0, 0, 0), pb.getQuaternionFromEuler((0.0, 0.5 * math.pi, 0.0))
+    )[1]
     return (float(x), float(y), bar.radius), tuple(q)
 
 
@@ -303,8 +319,9 @@ class World:
         pb.resetBasePositionAndOrientation(self.body, xyzquat[:3], xyzquat[3:], physicsClientId=self.client)
         pb.resetBaseVelocity(self.body, lin, ang, physicsClientId=self.client)
         for k, j in enumerate(self.joint_indices):
-            pb.resetJointState(self.body, j, float(q[7 + k]), 0.0 if v is None else float(v[6 + k]),
-                               physicsClientId=self.client)
+            pb.resetJointState(
+                self.body, j, float(q[7 + k]), 0.0 if v is None else float(v[6 + k]), physicsClientId=self.client
+            )
 
     # ------------------------------------------------------------- obstacles
     def move_obstacle(self, index: int, obstacle: Obstacle) -> None:
@@ -354,8 +371,9 @@ class World:
         """
         if self.ball_body is None:
             raise SimulationError("place_ball: the scene has no hand goal, so the world has no ball")
-        pb.resetBasePositionAndOrientation(self.ball_body, [float(v) for v in point], (0, 0, 0, 1),
-                                           physicsClientId=self.client)
+        pb.resetBasePositionAndOrientation(
+            self.ball_body, [float(v) for v in point], (0, 0, 0, 1), physicsClientId=self.client
+        )
         pb.resetBaseVelocity(self.ball_body, (0, 0, 0), (0, 0, 0), physicsClientId=self.client)
 
     def set_grasping_hand(self, side: str) -> None:
@@ -365,8 +383,9 @@ class World:
         cfg = self.robot.config
         for s, frame in (("left", cfg.left_gripper), ("right", cfg.right_gripper)):
             for link in _hand_links(self.body, self.link_index, frame, self.client):
-                pb.setCollisionFilterPair(self.body, self.ball_body, link, -1, int(s != side),
-                                          physicsClientId=self.client)
+                pb.setCollisionFilterPair(
+                    self.body, self.ball_body, link, -1, int(s != side), physicsClientId=self.client
+                )
 
     def ball_position(self) -> NDArray[np.float64] | None:
         """Measured centre of the ball [m] (``None`` without a ball)."""
@@ -409,15 +428,26 @@ def _create_floor(client: int, scene: Scene, params: WorldParams) -> tuple[tuple
     """Static bodies of the floor: tiles (top at z = 0), 16 per compound, and the pit bottom (top at -pit_depth)."""
     tiles = floor_tiles(scene, params)
     d = params.pit_depth
-    boxes = [([0.5 * (t.x1 - t.x0), 0.5 * (t.y1 - t.y0), 0.5 * d], [0.5 * (t.x0 + t.x1), 0.5 * (t.y0 + t.y1), -0.5 * d])
-             for t in tiles]
+    boxes = [
+        ([0.5 * (t.x1 - t.x0), 0.5 * (t.y1 - t.y0), 0.5 * d], [0.5 * (t.x0 + t.x1), 0.5 * (t.y0 + t.y1), -0.5 * d])
+        for t in tiles
+    ]
     bodies = []
-    vis = pb.createVisualShape(pb.GEOM_MESH, vertices=_top_faces(tiles), indices=list(range(6 * len(tiles))),
-                               rgbaColor=FLOOR_RGBA, physicsClientId=client)
+    vis = pb.createVisualShape(
+        pb.GEOM_MESH,
+        vertices=_top_faces(tiles),
+        indices=list(range(6 * len(tiles))),
+        rgbaColor=FLOOR_RGBA,
+        physicsClientId=client,
+    )
     for k in range(0, len(boxes), MAX_COMPOUND_CHILDREN):
-        chunk = boxes[k:k + MAX_COMPOUND_CHILDREN]
-        col = pb.createCollisionShapeArray([pb.GEOM_BOX] * len(chunk), halfExtents=[h for h, _ in chunk],
-                                           collisionFramePositions=[p for _, p in chunk], physicsClientId=client)
+        chunk = boxes[k : k + MAX_COMPOUND_CHILDREN]
+        col = pb.createCollisionShapeArray(
+            [pb.GEOM_BOX] * len(chunk),
+            halfExtents=[h for h, _ in chunk],
+            collisionFramePositions=[p for _, p in chunk],
+            physicsClientId=client,
+        )
         # The visual mesh of all tiles rides on the first body.
         bodies.append(pb.createMultiBody(0.0, col, vis if k == 0 else -1, physicsClientId=client))
     if any(isinstance(o, (CircleHole, PolygonHole)) for o in scene.obstacles):
@@ -425,8 +455,11 @@ def _create_floor(client: int, scene: Scene, params: WorldParams) -> tuple[tuple
         half = [0.5 * (x1 - x0), 0.5 * (y1 - y0), 0.05]
         col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client)
         pit = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=PIT_RGBA, physicsClientId=client)
-        bodies.append(pb.createMultiBody(0.0, col, pit, basePosition=[0.5 * (x0 + x1), 0.5 * (y0 + y1), -d - 0.05],
-                                         physicsClientId=client))
+        bodies.append(
+            pb.createMultiBody(
+                0.0, col, pit, basePosition=[0.5 * (x0 + x1), 0.5 * (y0 + y1), -d - 0.05], physicsClientId=client
+            )
+        )
     for b in bodies:
         pb.changeDynamics(b, -1, lateralFriction=params.friction, physicsClientId=client)
     return tuple(bodies), tiles
@@ -434,8 +467,13 @@ def _create_floor(client: int, scene: Scene, params: WorldParams) -> tuple[tuple
 
 def _create_bar(client: int, o: Bar, params: WorldParams) -> int:
     col = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=o.radius, height=o.length, physicsClientId=client)
-    vis = bar_visual(client, o.radius, o.length) if params.textured else pb.createVisualShape(
-        pb.GEOM_CYLINDER, radius=o.radius, length=o.length, rgbaColor=BAR_RGBA, physicsClientId=client)
+    vis = (
+        bar_visual(client, o.radius, o.length)
+        if params.textured
+        else pb.createVisualShape(
+            pb.GEOM_CYLINDER, radius=o.radius, length=o.length, rgbaColor=BAR_RGBA, physicsClientId=client
+        )
+    )
     pos, orn = bar_placement(o)
     body = pb.createMultiBody(0.0, col, vis, basePosition=pos, baseOrientation=orn, physicsClientId=client)
     if params.textured:
@@ -452,8 +490,9 @@ def _create_box(client: int, o: Box, params: WorldParams) -> int:
     half = [0.5 * o.sx, 0.5 * o.sy, 0.5 * o.sz]
     col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client)
     vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=BOX_RGBA, physicsClientId=client)
-    return pb.createMultiBody(0.0, col, vis, basePosition=(o.x, o.y, o.z), baseOrientation=_yaw_quaternion(o.yaw),
-                              physicsClientId=client)
+    return pb.createMultiBody(
+        0.0, col, vis, basePosition=(o.x, o.y, o.z), baseOrientation=_yaw_quaternion(o.yaw), physicsClientId=client
+    )
 
 
 def _place_box(client: int, body: int, o: Box) -> None:
@@ -470,8 +509,10 @@ class BodyBuilder:
     place: Callable[[int, int, Any], None]
 
 
-OBSTACLE_BODIES: dict[str, BodyBuilder] = {"bar": BodyBuilder(_create_bar, _place_bar),
-                                           "box": BodyBuilder(_create_box, _place_box)}
+OBSTACLE_BODIES: dict[str, BodyBuilder] = {
+    "bar": BodyBuilder(_create_bar, _place_bar),
+    "box": BodyBuilder(_create_box, _place_box),
+}
 """Obstacle scene type -> its body builder (add one for a new kind that stands on the floor)."""
 
 
@@ -493,13 +534,22 @@ def _create_ball(client: int, scene: Scene, params: WorldParams) -> int:
     assert isinstance(scene.goal, HandGoal)
     r = params.ball_radius
     col = pb.createCollisionShape(pb.GEOM_SPHERE, radius=r, physicsClientId=client)
-    vis = ball_visual(client, r) if params.textured else pb.createVisualShape(
-        pb.GEOM_SPHERE, radius=r, rgbaColor=BALL_RGBA, physicsClientId=client)
+    vis = (
+        ball_visual(client, r)
+        if params.textured
+        else pb.createVisualShape(pb.GEOM_SPHERE, radius=r, rgbaColor=BALL_RGBA, physicsClientId=client)
+    )
     ball = pb.createMultiBody(params.ball_mass, col, vis, basePosition=scene.goal.point, physicsClientId=client)
     if params.textured:
         apply_texture(client, ball, BlotchTexture(BALL_RGBA).path())
-    pb.changeDynamics(ball, -1, lateralFriction=params.friction, rollingFriction=params.ball_rolling_friction,
-                      spinningFriction=params.ball_rolling_friction, physicsClientId=client)
+    pb.changeDynamics(
+        ball,
+        -1,
+        lateralFriction=params.friction,
+        rollingFriction=params.ball_rolling_friction,
+        spinningFriction=params.ball_rolling_friction,
+        physicsClientId=client,
+    )
     for k in range(int(round(params.ball_settle_time / params.time_step))):
         pb.stepSimulation(physicsClientId=client)
         v = np.linalg.norm(pb.getBaseVelocity(ball, physicsClientId=client)[0])
@@ -531,8 +581,12 @@ def build_world(scene: Scene, robot: Robot, params: WorldParams = WorldParams(),
     if client < 0:
         raise SimulationError("cannot connect to PyBullet" + (" GUI: is there a display? drop --gui" if gui else ""))
     try:
-        pb.setPhysicsEngineParameter(fixedTimeStep=params.time_step, numSolverIterations=params.solver_iterations,
-                                     numSubSteps=0, physicsClientId=client)
+        pb.setPhysicsEngineParameter(
+            fixedTimeStep=params.time_step,
+            numSolverIterations=params.solver_iterations,
+            numSubSteps=0,
+            physicsClientId=client,
+        )
         pb.setGravity(0.0, 0.0, -params.gravity, physicsClientId=client)
         floor, tiles = _create_floor(client, scene, params)
         bodies = [_create_obstacle(client, o, params) for o in scene.obstacles]
@@ -541,35 +595,62 @@ def build_world(scene: Scene, robot: Robot, params: WorldParams = WorldParams(),
         body = pb.loadURDF(str(robot.config.urdf_path), flags=flags, physicsClientId=client)
         if body < 0:
             raise SimulationError(f"PyBullet cannot load {robot.config.urdf_path}")
-        names = {pb.getJointInfo(body, j, physicsClientId=client)[1].decode(): j
-                 for j in range(pb.getNumJoints(body, physicsClientId=client))}
-        links = {pb.getJointInfo(body, j, physicsClientId=client)[12].decode(): j
-                 for j in range(pb.getNumJoints(body, physicsClientId=client))}
+        names = {
+            pb.getJointInfo(body, j, physicsClientId=client)[1].decode(): j
+            for j in range(pb.getNumJoints(body, physicsClientId=client))
+        }
+        links = {
+            pb.getJointInfo(body, j, physicsClientId=client)[12].decode(): j
+            for j in range(pb.getNumJoints(body, physicsClientId=client))
+        }
         links[robot.config.root_link] = -1
         missing = [n for n in robot.joint_names if n not in names]
         if missing:
-            raise SimulationError(f"joints {missing} of the Pinocchio model are not in PyBullet's "
-                                  f"{robot.config.urdf_path.name}")
+            raise SimulationError(
+                f"joints {missing} of the Pinocchio model are not in PyBullet's {robot.config.urdf_path.name}"
+            )
         joints = [names[n] for n in robot.joint_names]
         sole_frames = (links[robot.config.left_sole], links[robot.config.right_sole])
         # The sole frames are massless fixed children of the links that carry the sole boxes.
         sole_links = tuple(int(pb.getJointInfo(body, f, physicsClientId=client)[16]) for f in sole_frames)
         efforts = np.array([pb.getJointInfo(body, j, physicsClientId=client)[10] for j in joints])
         for link in sole_links:
-            pb.changeDynamics(body, link, spinningFriction=params.sole_spinning_friction,
-                              frictionAnchor=int(params.sole_friction_anchor), physicsClientId=client)
-        world = World(client=client, robot=robot, scene=scene, params=params, body=body, floor_bodies=floor,
-                      obstacle_bodies=bodies, joint_indices=joints, link_index=links,
-                      sole_links=sole_links, sole_frames=sole_frames, effort_limits=efforts,  # type: ignore[arg-type]
-                      floor_tiles=tiles,
-                      _base_inertial=tuple(pb.getDynamicsInfo(body, -1, physicsClientId=client)[3:5]),
-                      ball_body=ball)
+            pb.changeDynamics(
+                body,
+                link,
+                spinningFriction=params.sole_spinning_friction,
+                frictionAnchor=int(params.sole_friction_anchor),
+                physicsClientId=client,
+            )
+        world = World(
+            client=client,
+            robot=robot,
+            scene=scene,
+            params=params,
+            body=body,
+            floor_bodies=floor,
+            obstacle_bodies=bodies,
+            joint_indices=joints,
+            link_index=links,
+            sole_links=sole_links,  # type: ignore[arg-type]
+            sole_frames=sole_frames,
+            effort_limits=efforts,
+            floor_tiles=tiles,
+            _base_inertial=tuple(pb.getDynamicsInfo(body, -1, physicsClientId=client)[3:5]),
+            ball_body=ball,
+        )
         if ball is not None and isinstance(scene.goal, HandGoal):
             world.set_grasping_hand(scene.goal.side)
         q = robot.standing_at(scene.left, scene.right)
         world.set_configuration(q)
-        pb.setJointMotorControlArray(body, joints, pb.POSITION_CONTROL, targetPositions=q[7:].tolist(),
-                                     forces=efforts.tolist(), physicsClientId=client)
+        pb.setJointMotorControlArray(
+            body,
+            joints,
+            pb.POSITION_CONTROL,
+            targetPositions=q[7:].tolist(),
+            forces=efforts.tolist(),
+            physicsClientId=client,
+        )
         return world
     except BaseException:
         pb.disconnect(client)

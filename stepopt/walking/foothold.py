@@ -73,8 +73,9 @@ def _rotate(theta: float, v: np.ndarray) -> np.ndarray:
 
 def _apply_foot(E: np.ndarray, f: FootState) -> FootState:
     xy = compose(E, np.array([f.position[0], f.position[1], f.yaw]))
-    return FootState(np.array([xy[0], xy[1], f.position[2]]), float(xy[2]), _rotate(float(E[2]), f.velocity),
-                     f.yaw_rate)
+    return FootState(
+        np.array([xy[0], xy[1], f.position[2]]), float(xy[2]), _rotate(float(E[2]), f.velocity), f.yaw_rate
+    )
 
 
 class FootholdCorrection:

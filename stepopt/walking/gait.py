@@ -121,30 +121,43 @@ class GaitParams:
             v = getattr(self, f.name)
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise WalkingError(f"gait.{f.name}: {v!r} is not a finite number")
-        positive = ("step_period", "initial_double_support", "final_double_support", "step_height",
-                    "com_height", "gravity", "preview_horizon", "dt", "q_zmp", "r_jerk",
-                    "crossing_single_support", "crossing_double_support")
+        positive = (
+            "step_period",
+            "initial_double_support",
+            "final_double_support",
+            "step_height",
+            "com_height",
+            "gravity",
+            "preview_horizon",
+            "dt",
+            "q_zmp",
+            "r_jerk",
+            "crossing_single_support",
+            "crossing_double_support",
+        )
         for name in positive:
             if getattr(self, name) <= 0.0:
                 raise WalkingError(f"gait.{name}: {getattr(self, name)} must be > 0")
         if not (0.0 <= self.crossing_com_lowering < self.com_height):
-            raise WalkingError(f"gait.crossing_com_lowering: {self.crossing_com_lowering} must be in "
-                               f"[0, com_height={self.com_height}) [m]")
+            raise WalkingError(
+                f"gait.crossing_com_lowering: {self.crossing_com_lowering} must be in "
+                f"[0, com_height={self.com_height}) [m]"
+            )
         for name in ("crossing_zmp_front", "replan_height_hold"):
             if getattr(self, name) < 0.0:
                 raise WalkingError(f"gait.{name}: {getattr(self, name)} must be >= 0 [m]")
         if not (0.0 < self.double_support_fraction < 1.0):
-            raise WalkingError(
-                f"gait.double_support_fraction: {self.double_support_fraction} must be in (0, 1)"
-            )
+            raise WalkingError(f"gait.double_support_fraction: {self.double_support_fraction} must be in (0, 1)")
         if self.preview_horizon < 2 * self.dt:
             raise WalkingError(f"gait.preview_horizon: {self.preview_horizon} s is shorter than two dt")
         if self.single_support < 2 * self.dt or self.double_support < self.dt:
-            raise WalkingError("gait: single and double support must each last at least a few dt; "
-                               "lengthen step_period or shorten dt")
+            raise WalkingError(
+                "gait: single and double support must each last at least a few dt; lengthen step_period or shorten dt"
+            )
         if self.crossing_single_support < 2 * self.dt or self.crossing_double_support < self.dt:
-            raise WalkingError("gait: crossing_single_support must last at least two dt and "
-                               "crossing_double_support at least one dt")
+            raise WalkingError(
+                "gait: crossing_single_support must last at least two dt and crossing_double_support at least one dt"
+            )
 
     @property
     def double_support(self) -> float:

@@ -190,13 +190,20 @@ class PatternGenerator:
         sched = self._schedule
         i = sched.swinging(t)
         if i >= 0 and sched.steps[i].side == side:
-            return swing_state(sched.foot_before(i, side), sched.steps[i], sched.arc(i),
-                               t - float(sched.lift_off[i]), float(sched.single_support[i]))
+            return swing_state(
+                sched.foot_before(i, side),
+                sched.steps[i],
+                sched.arc(i),
+                t - float(sched.lift_off[i]),
+                float(sched.single_support[i]),
+            )
         return FootState.standing(sched.foot_before(sched.n_started(t), side))
 
     # --- replanning -----------------------------------------------------------
     def update_footprints(
-        self, footsteps: Iterable[Footstep | Mapping] | Mapping, start_index: int | None = None,
+        self,
+        footsteps: Iterable[Footstep | Mapping] | Mapping,
+        start_index: int | None = None,
         arcs: Sequence[SwingArc | None] | None = None,
     ) -> None:
         """Replace the steps that have not started.
@@ -304,8 +311,14 @@ class PatternGenerator:
             anchor = (t, self._ref(t))
             min_end = t + P.double_support
         assert old.arcs is not None
-        self._schedule = Schedule(P, old.start, tuple(committed) + tuple(future), np.array(lo, dtype=float),
-                                  np.array(cross, dtype=bool), tuple(old.arcs[:nc]) + tuple(future_arcs))
+        self._schedule = Schedule(
+            P,
+            old.start,
+            tuple(committed) + tuple(future),
+            np.array(lo, dtype=float),
+            np.array(cross, dtype=bool),
+            tuple(old.arcs[:nc]) + tuple(future_arcs),
+        )
         self._ref = build_zmp_reference(self._schedule, anchor=anchor, min_end=min_end)
         lam_now = self._height.lam_at(t)
         height = build_com_height(self._schedule, self._ref.end_time)

@@ -40,17 +40,16 @@ def plot_walk(traj: WalkTrajectory, ax: Axes | None = None, sole: FootSize = Foo
         ax = fig.add_subplot(1, 1, 1)
     fig = ax.figure
     for f in (traj.start.left, traj.start.right):
-        ax.add_patch(Polygon(sole.corners(f.pose), closed=True, fill=False,
-                             ls="--", ec=SIDE_COLOURS[f.side]))
+        ax.add_patch(Polygon(sole.corners(f.pose), closed=True, fill=False, ls="--", ec=SIDE_COLOURS[f.side]))
     for i, f in enumerate(traj.footsteps):
-        ax.add_patch(Polygon(sole.corners(f.pose), closed=True, alpha=0.25,
-                             fc=SIDE_COLOURS[f.side], ec=SIDE_COLOURS[f.side]))
+        ax.add_patch(
+            Polygon(sole.corners(f.pose), closed=True, alpha=0.25, fc=SIDE_COLOURS[f.side], ec=SIDE_COLOURS[f.side])
+        )
         ax.annotate(str(i), (f.x, f.y), ha="center", va="center", fontsize=8)
     ax.plot(traj.zmp_ref[:, 0], traj.zmp_ref[:, 1], "k--", lw=1, label="ZMP reference")
     ax.plot(traj.zmp[:, 0], traj.zmp[:, 1], "g-", lw=1, label="ZMP")
     ax.plot(traj.com[:, 0], traj.com[:, 1], "m-", lw=2, label="CoM")
-    pts = np.vstack([traj.zmp_ref, traj.com[:, :2],
-                     *[sole.corners(f.pose) for f in traj.footsteps]])
+    pts = np.vstack([traj.zmp_ref, traj.com[:, :2], *[sole.corners(f.pose) for f in traj.footsteps]])
     lo, hi = pts.min(axis=0) - 0.1, pts.max(axis=0) + 0.1
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])

@@ -70,8 +70,9 @@ class Schedule:
         given = self.crossing
         cr = np.asarray([self.params.is_crossing(a) for a in arcs] if given is None else given, dtype=bool)
         if lo.shape != (len(self.steps),) or cr.shape != lo.shape:
-            raise WalkingError(f"schedule: {len(self.steps)} steps but {lo.size} lift-off times and "
-                               f"{cr.size} crossing flags")
+            raise WalkingError(
+                f"schedule: {len(self.steps)} steps but {lo.size} lift-off times and {cr.size} crossing flags"
+            )
         object.__setattr__(self, "lift_off", lo)
         object.__setattr__(self, "crossing", cr)
         P = self.params
@@ -85,14 +86,20 @@ class Schedule:
             raise WalkingError("schedule: a step lifts off before the previous one has landed")
 
     @classmethod
-    def nominal(cls, params: GaitParams, start: Stance, steps: tuple[Footstep, ...],
-                arcs: tuple[SwingArc | None, ...] | None = None) -> Schedule:
+    def nominal(
+        cls,
+        params: GaitParams,
+        start: Stance,
+        steps: tuple[Footstep, ...],
+        arcs: tuple[SwingArc | None, ...] | None = None,
+    ) -> Schedule:
         """``lift_off[0] = initial_double_support``, ``lift_off[i] = touch_down[i-1] + T_ds(i-1, i)``."""
         steps = tuple(steps)
         arcs = tuple(arcs) if arcs is not None else (None,) * len(steps)
         crossing = np.array([params.is_crossing(a) for a in arcs], dtype=bool)
-        return cls(params, start, steps, chain_lift_offs(params, crossing, params.initial_double_support), crossing,
-                   arcs)
+        return cls(
+            params, start, steps, chain_lift_offs(params, crossing, params.initial_double_support), crossing, arcs
+        )
 
     def arc(self, i: int) -> SwingArc:
         """Swing arc of step ``i``: its override or the gait's default arc."""

@@ -70,8 +70,9 @@ class Stance:
         """Build from ``{"left": {x, y, theta}, "right": {x, y, theta}}`` (the scene's start stance)."""
         if not isinstance(d, Mapping) or "left" not in d or "right" not in d:
             raise WalkingError(f"{field}: expected {{'left': {{x, y, theta}}, 'right': {{x, y, theta}}}}")
-        feet = {s: _footstep({"side": s, **{k: v for k, v in d[s].items() if k != "side"}}, f"{field}.{s}")
-                for s in SIDES}
+        feet = {
+            s: _footstep({"side": s, **{k: v for k, v in d[s].items() if k != "side"}}, f"{field}.{s}") for s in SIDES
+        }
         return cls(feet["left"], feet["right"])
 
 

@@ -97,9 +97,7 @@ def build_zmp_reference(
     knots.append((t_end, schedule.final_stance.midpoint))
     if anchor is not None:
         ta, pa = anchor
-        knots = [k for k in knots if k[0] < ta] + [(ta, np.asarray(pa, dtype=float))] + [
-            k for k in knots if k[0] > ta
-        ]
+        knots = [k for k in knots if k[0] < ta] + [(ta, np.asarray(pa, dtype=float))] + [k for k in knots if k[0] > ta]
     t = np.array([k[0] for k in knots])
     p = np.array([k[1] for k in knots])
     return ZmpReference(t, p)

@@ -71,17 +71,24 @@ class BenchConfig:
 
 
 def _scene(point: np.ndarray) -> Scene:
-    return parse_scene({"start": {"left": {"x": 0, "y": 0.095, "theta": 0},
-                                  "right": {"x": 0, "y": -0.095, "theta": 0}},
-                        "goal": {"hand": [float(v) for v in point], "side": "right"}})
+    return parse_scene(
+        {
+            "start": {"left": {"x": 0, "y": 0.095, "theta": 0}, "right": {"x": 0, "y": -0.095, "theta": 0}},
+            "goal": {"hand": [float(v) for v in point], "side": "right"},
+        }
+    )
 
 
 def _summary(v: list[float]) -> dict[str, float]:
     a = np.asarray(v, float)
     if a.size == 0:
         return {"mean": math.nan, "p50": math.nan, "p99": math.nan, "max": math.nan}
-    return {"mean": float(a.mean()), "p50": float(np.median(a)), "p99": float(np.percentile(a, 99)),
-            "max": float(a.max())}
+    return {
+        "mean": float(a.mean()),
+        "p50": float(np.median(a)),
+        "p99": float(np.percentile(a, 99)),
+        "max": float(a.max()),
+    }
 
 
 def _mean(v: list[float]) -> float:
@@ -101,12 +108,21 @@ def _walk_and_grasp(config: WholeBodyConfig, repeats: int) -> dict[str, Any]:
         t0 = time.perf_counter()
         planner.plan(scene)
         times.append(1e3 * (time.perf_counter() - t0))
-    return {"scene": WALK_SCENE.name, "steps": len(plan.footsteps), "first_ms": first, "first_built": plan.stats.built,
-            **_summary(times), "repeats": repeats}
+    return {
+        "scene": WALK_SCENE.name,
+        "steps": len(plan.footsteps),
+        "first_ms": first,
+        "first_built": plan.stats.built,
+        **_summary(times),
+        "repeats": repeats,
+    }
 
 
-def run_wholebody_bench(bench: BenchConfig | None = None, config: WholeBodyConfig | None = None,
-                        progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+def run_wholebody_bench(
+    bench: BenchConfig | None = None,
+    config: WholeBodyConfig | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
     """Run the benchmark (see the module docstring); returns rows and machine notes."""
     b = bench or BenchConfig()
     if b.tests < 1:
@@ -120,8 +136,9 @@ def run_wholebody_bench(bench: BenchConfig | None = None, config: WholeBodyConfi
     prepare_s = time.perf_counter() - t_start
     load0 = list(os.getloadavg())
     keys = ("ms", "cpu", "solve", "eval", "qp", "it", "err", "cold", "cold_it", "built", "fallbacks")
-    acc: dict[float, dict[str, Any]] = {d: {k: [] for k in keys} | {"ok": 0, "verified": 0, "cold_ok": 0}
-                                        for d in b.distances}
+    acc: dict[float, dict[str, Any]] = {
+        d: {k: [] for k in keys} | {"ok": 0, "verified": 0, "cold_ok": 0} for d in b.distances
+    }
     base_ms: list[float] = []
     infeasible_bases = 0
     for t in range(b.tests):
@@ -179,26 +196,46 @@ def run_wholebody_bench(bench: BenchConfig | None = None, config: WholeBodyConfi
     for d in b.distances:
         a = acc[d]
         solve, ev, qp = _mean(a["solve"]), _mean(a["eval"]), _mean(a["qp"])
-        row = {"d": d, "replans": len(a["ms"]), **{f"{k}_ms": v for k, v in _summary(a["ms"]).items()},
-               "cpu_mean_ms": _mean(a["cpu"]), "cpu_p50_ms": float(np.median(a["cpu"])) if a["cpu"] else math.nan,
-               "iterations_mean": _mean(a["it"]),
-               "success_rate": a["ok"] / max(n_ok, 1), "verified_rate": a["verified"] / max(n_ok, 1),
-               "built": int(sum(a["built"])),
-               "solve_mean_ms": solve, "eval_mean_ms": ev, "qp_mean_ms": qp,
-               "split": {"evaluations": ev / solve if solve else math.nan, "qp": qp / solve if solve else math.nan},
-               "max_hand_error_m": float(max(a["err"], default=math.nan)),
-               "fallbacks": a["fallbacks"],
-               "baseline": {**_summary(a["cold"]), "iterations_mean": _mean(a["cold_it"]),
-                            "samples": len(a["cold"]), "success_rate": a["cold_ok"] / max(len(a["cold"]), 1)},
-               "paper_mean_ms": PAPER_MEAN_MS.get(d)}
+        row = {
+            "d": d,
+            "replans": len(a["ms"]),
+            **{f"{k}_ms": v for k, v in _summary(a["ms"]).items()},
+            "cpu_mean_ms": _mean(a["cpu"]),
+            "cpu_p50_ms": float(np.median(a["cpu"])) if a["cpu"] else math.nan,
+            "iterations_mean": _mean(a["it"]),
+            "success_rate": a["ok"] / max(n_ok, 1),
+            "verified_rate": a["verified"] / max(n_ok, 1),
+            "built": int(sum(a["built"])),
+            "solve_mean_ms": solve,
+            "eval_mean_ms": ev,
+            "qp_mean_ms": qp,
+            "split": {"evaluations": ev / solve if solve else math.nan, "qp": qp / solve if solve else math.nan},
+            "max_hand_error_m": float(max(a["err"], default=math.nan)),
+            "fallbacks": a["fallbacks"],
+            "baseline": {
+                **_summary(a["cold"]),
+                "iterations_mean": _mean(a["cold_it"]),
+                "samples": len(a["cold"]),
+                "success_rate": a["cold_ok"] / max(len(a["cold"]), 1),
+            },
+            "paper_mean_ms": PAPER_MEAN_MS.get(d),
+        }
         row["baseline"]["speedup"] = (row["baseline"]["mean"] / solve) if a["solve"] else math.nan
         rows.append(row)
     walk = _walk_and_grasp(cfg, b.walk_repeats)
-    return {"machine": {**machine_note(), "load_average": list(os.getloadavg()), "load_average_start": load0},
-            "tests": b.tests, "seed": b.seed, "compile": b.compile, "infeasible_bases": infeasible_bases,
-            "prepared": prepared, "prepare_s": prepare_s,
-            "base_plan_ms": _summary(base_ms), "rows": rows, "walk_and_grasp": walk,
-            "wall_s": time.perf_counter() - t_start}
+    return {
+        "machine": {**machine_note(), "load_average": list(os.getloadavg()), "load_average_start": load0},
+        "tests": b.tests,
+        "seed": b.seed,
+        "compile": b.compile,
+        "infeasible_bases": infeasible_bases,
+        "prepared": prepared,
+        "prepare_s": prepare_s,
+        "base_plan_ms": _summary(base_ms),
+        "rows": rows,
+        "walk_and_grasp": walk,
+        "wall_s": time.perf_counter() - t_start,
+    }
 
 
 def format_table(result: dict[str, Any]) -> str:
@@ -206,13 +243,15 @@ def format_table(result: dict[str, Any]) -> str:
     m = result["machine"]
     la = ", ".join(f"{v:.2f}" for v in m["load_average"])
     la0 = ", ".join(f"{v:.2f}" for v in m.get("load_average_start", []))
-    lines = [f"Whole-body replanning (posture free): {result['tests']} base grasps, seed {result['seed']}, "
-             f"compile={result['compile']}, {result['infeasible_bases']} bases infeasible",
-             f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, CasADi {m['casadi']}, "
-             f"load average at the start {la0}, at the end {la}",
-             f"{'d [m]':>6} {'mean':>6} {'p50':>6} {'p99':>6} {'max':>6} {'cpu':>5} {'iter':>5} {'succ':>5} "
-             f"{'verif':>5} {'built':>5} | {'solve':>6} {'eval':>5} {'qp':>5} | {'cold mean':>9} {'p50':>6} "
-             f"{'iter':>5} {'succ':>5} {'x':>6} | {'paper':>5}"]
+    lines = [
+        f"Whole-body replanning (posture free): {result['tests']} base grasps, seed {result['seed']}, "
+        f"compile={result['compile']}, {result['infeasible_bases']} bases infeasible",
+        f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, CasADi {m['casadi']}, "
+        f"load average at the start {la0}, at the end {la}",
+        f"{'d [m]':>6} {'mean':>6} {'p50':>6} {'p99':>6} {'max':>6} {'cpu':>5} {'iter':>5} {'succ':>5} "
+        f"{'verif':>5} {'built':>5} | {'solve':>6} {'eval':>5} {'qp':>5} | {'cold mean':>9} {'p50':>6} "
+        f"{'iter':>5} {'succ':>5} {'x':>6} | {'paper':>5}",
+    ]
     for r in result["rows"]:
         c = r["baseline"]
         lines.append(
@@ -220,26 +259,41 @@ def format_table(result: dict[str, Any]) -> str:
             f"{r['cpu_mean_ms']:5.1f} {r['iterations_mean']:5.1f} {r['success_rate']:5.0%} {r['verified_rate']:5.0%} "
             f"{r['built']:5d} | {r['solve_mean_ms']:6.1f} {r['eval_mean_ms']:5.1f} {r['qp_mean_ms']:5.1f} "
             f"| {c['mean']:9.1f} {c['p50']:6.1f} {c['iterations_mean']:5.1f} {c['success_rate']:5.0%} "
-            f"{c['speedup']:5.1f}x | {r['paper_mean_ms'] or math.nan:5.1f}")
-    lines.append("mean/p50/p99/max [ms]: wall time of whole WholeBodyPlanner.plan replans (request, formulation, "
-                 "real-time SQP, exact verification incl. coal); cpu: their mean CPU time; built: NLPs built "
-                 "during them; solve: the SQP alone; eval: its block evaluations (compiled C and scattering); "
-                 "qp: its QPs (DAQP); cold: cold-start IPOPT on the same problem (CasADi virtual machine, a sample "
-                 "of the row); x: cold/warm solve time")
+            f"{c['speedup']:5.1f}x | {r['paper_mean_ms'] or math.nan:5.1f}"
+        )
+    lines.append(
+        "mean/p50/p99/max [ms]: wall time of whole WholeBodyPlanner.plan replans (request, formulation, "
+        "real-time SQP, exact verification incl. coal); cpu: their mean CPU time; built: NLPs built "
+        "during them; solve: the SQP alone; eval: its block evaluations (compiled C and scattering); "
+        "qp: its QPs (DAQP); cold: cold-start IPOPT on the same problem (CasADi virtual machine, a sample "
+        "of the row); x: cold/warm solve time"
+    )
     for r in result["rows"]:
         for why in r["fallbacks"]:
             lines.append(f"d = {r['d']} m: warm replan fell back to a cold plan: {why}")
     bp, w = result["base_plan_ms"], result["walk_and_grasp"]
-    lines.append(f"cold base plans (step-count search, verified): p50 {bp['p50']:.0f} ms, mean {bp['mean']:.0f} ms, "
-                 f"max {bp['max']:.0f} ms")
-    lines.append(f"cold 2 m walk-and-grasp ({w['scene']}, {w['steps']} steps): p50 {w['p50']:.0f} ms over "
-                 f"{w['repeats']} plans, first plan of a fresh planner {w['first_ms']:.0f} ms "
-                 f"(built {w['first_built']})")
-    lines.append(f"wall time {result['wall_s']:.0f} s, of which {result['prepare_s']:.0f} s preparing "
-                 f"({result['prepared']} built: the step and body blocks' C compilation, once per machine)")
+    lines.append(
+        f"cold base plans (step-count search, verified): p50 {bp['p50']:.0f} ms, mean {bp['mean']:.0f} ms, "
+        f"max {bp['max']:.0f} ms"
+    )
+    lines.append(
+        f"cold 2 m walk-and-grasp ({w['scene']}, {w['steps']} steps): p50 {w['p50']:.0f} ms over "
+        f"{w['repeats']} plans, first plan of a fresh planner {w['first_ms']:.0f} ms "
+        f"(built {w['first_built']})"
+    )
+    lines.append(
+        f"wall time {result['wall_s']:.0f} s, of which {result['prepare_s']:.0f} s preparing "
+        f"({result['prepared']} built: the step and body blocks' C compilation, once per machine)"
+    )
     return "\n".join(lines)
 
 
 if __name__ == "__main__":
-    print(format_table(run_wholebody_bench(BenchConfig(tests=int(sys.argv[1]) if len(sys.argv) > 1 else 180),
-                                           progress=lambda s: print(s, file=sys.stderr))))
+    print(
+        format_table(
+            run_wholebody_bench(
+                BenchConfig(tests=int(sys.argv[1]) if len(sys.argv) > 1 else 180),
+                progress=lambda s: print(s, file=sys.stderr),
+            )
+        )
+    )

@@ -53,11 +53,24 @@ def body_block_functions(layout: BodyLayout, kinematics: Mapping[Side, SoleFrame
         J = ca.densify(ca.jacobian(rows, w))
         Jr = ca.densify(ca.jacobian(res, w))
         H, _ = ca.hessian(ca.sumsqr(res) + ca.dot(lam, rows), w)
-        out.append(ca.Function(f"stepopt_body_all_{side}", [stance, link, z, P, lam],
-                               [rows, J, res, 2 * ca.mtimes(Jr.T, res), 2 * ca.mtimes(Jr.T, Jr), ca.densify(H)],
-                               ["stance", "link", "z", "p", "lam"], ["rows", "J", "r", "grad", "Hgn", "H"]))
-        out.append(ca.Function(f"stepopt_body_fg_{side}", [stance, link, z, P], [rows, res],
-                               ["stance", "link", "z", "p"], ["rows", "r"]))
+        out.append(
+            ca.Function(
+                f"stepopt_body_all_{side}",
+                [stance, link, z, P, lam],
+                [rows, J, res, 2 * ca.mtimes(Jr.T, res), 2 * ca.mtimes(Jr.T, Jr), ca.densify(H)],
+                ["stance", "link", "z", "p", "lam"],
+                ["rows", "J", "r", "grad", "Hgn", "H"],
+            )
+        )
+        out.append(
+            ca.Function(
+                f"stepopt_body_fg_{side}",
+                [stance, link, z, P],
+                [rows, res],
+                ["stance", "link", "z", "p"],
+                ["rows", "r"],
+            )
+        )
     return out
 
 
@@ -159,25 +172,25 @@ class BoundEvaluator:
             got = self._cols[m] = (cols, valid)
         return got
 
-    def _split(self, m: int, x: NDArray[np.float64], P: NDArray[np.float64]
-               ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
-                          NDArray[np.float64]]:
+    def _split(
+        self, m: int, x: NDArray[np.float64], P: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         nP = self.S + m * self.L
         Ps, Pb = P[:nP], P[nP:]
         n = self.n
-        stance = x[3 * m + 3 * (n - 2): 3 * m + 3 * (n - 1)] if n >= 2 else Ps[:3]
-        return Ps, Pb, stance, x[3 * (n - 1): 3 * n], x[6 * m:]
+        stance = x[3 * m + 3 * (n - 2) : 3 * m + 3 * (n - 1)] if n >= 2 else Ps[:3]
+        return Ps, Pb, stance, x[3 * (n - 1) : 3 * n], x[6 * m :]
 
-    def evaluate(self, m: int, x: NDArray[np.float64], P: NDArray[np.float64],
-                 lam: NDArray[np.float64]) -> WholeBodyEvaluation:
+    def evaluate(
+        self, m: int, x: NDArray[np.float64], P: NDArray[np.float64], lam: NDArray[np.float64]
+    ) -> WholeBodyEvaluation:
         """Everything at ``x`` (see the class docstring) with row multipliers ``lam``."""
         t0 = time.perf_counter()
         o = self.o
         nr_m, nx_s = o.nr * m, 6 * m
         Ps, Pb, stance, link, z = self._split(m, x, P)
         es = o.steps.evaluate(m, x[:nx_s], Ps, lam[:nr_m])
-        rows, Jb, res, gz, hgn, hb = o.buffered(f"stepopt_body_all_{self.reference}")(stance, link, z, Pb,
-                                                                                     lam[nr_m:])
+        rows, Jb, res, gz, hgn, hb = o.buffered(f"stepopt_body_all_{self.reference}")(stance, link, z, Pb, lam[nr_m:])
         cols, valid = self._columns(m)
         nw = cols.size
         nx = nx_s + o.nz
@@ -192,8 +205,9 @@ class BoundEvaluator:
         H[:nx_s, :nx_s] = es.H
         cv = cols[valid]
         H[np.ix_(cv, cv)] += hb.reshape(nw, nw)[np.ix_(valid, valid)]
-        out = WholeBodyEvaluation(es.f + float(res @ res), grad, np.concatenate([es.g, rows]), J, H, es.blocks_gn,
-                                  hgn.reshape(nw, nw).copy())
+        out = WholeBodyEvaluation(
+            es.f + float(res @ res), grad, np.concatenate([es.g, rows]), J, H, es.blocks_gn, hgn.reshape(nw, nw).copy()
+        )
         self.eval_s += time.perf_counter() - t0
         self.calls += 1
         return out

@@ -58,12 +58,14 @@ class SoleFrameKinematics:
     def at(self, q_joints: ca.SX) -> SoleFrame:
         """The quantities at the joint angles ``q_joints`` (symbols or expressions)."""
         p_o, R_o, p_l, p_r, c, S = self.fn(q_joints)
-        return SoleFrame(p_o, R_o, {"left": p_l, "right": p_r}, c,
-                         {name: S[:, i] for i, name in enumerate(self.sphere_names)})
+        return SoleFrame(
+            p_o, R_o, {"left": p_l, "right": p_r}, c, {name: S[:, i] for i, name in enumerate(self.sphere_names)}
+        )
 
 
-def sole_frame_kinematics(robot: Robot, kin: CasadiKinematics, config: WholeBodyConfig,
-                          reference: Side) -> SoleFrameKinematics:
+def sole_frame_kinematics(
+    robot: Robot, kin: CasadiKinematics, config: WholeBodyConfig, reference: Side
+) -> SoleFrameKinematics:
     """Build :class:`SoleFrameKinematics` for the sole of foot ``reference``."""
     rc = robot.config
     ref = rc.left_sole if reference == "left" else rc.right_sole
@@ -80,9 +82,13 @@ def sole_frame_kinematics(robot: Robot, kin: CasadiKinematics, config: WholeBody
         centres.append(p + ca.mtimes(R, ca.DM(np.asarray(s.offset, float))))
     S = ca.horzcat(*centres)
     p_o, R_o = placements[other]
-    fn = ca.Function(f"body_in_{reference}_sole", [qj],
-                     [p_o, R_o, placements[rc.left_gripper][0], placements[rc.right_gripper][0], c, S],
-                     ["q_joints"], ["p_other", "R_other", "p_lgrip", "p_rgrip", "com", "spheres"])
+    fn = ca.Function(
+        f"body_in_{reference}_sole",
+        [qj],
+        [p_o, R_o, placements[rc.left_gripper][0], placements[rc.right_gripper][0], c, S],
+        ["q_joints"],
+        ["p_other", "R_other", "p_lgrip", "p_rgrip", "com", "spheres"],
+    )
     return SoleFrameKinematics(reference, fn, tuple(s.name for s in config.spheres))
 
 

@@ -157,8 +157,9 @@ def level_problem(problem: WholeBodySymbolic, levels: Sequence[Level], k: int) -
     own = ix.rows[k]
     above = np.concatenate([ix.rows[j] for j in range(1, k)] or [np.zeros(0, dtype=np.int64)]).astype(np.int64)
     above_res = np.concatenate([ix.res[j] for j in range(1, k)] or [np.zeros(0, dtype=np.int64)]).astype(np.int64)
-    below_res = np.concatenate([ix.res[j] for j in range(k + 1, len(levels))]
-                               or [np.zeros(0, dtype=np.int64)]).astype(np.int64)
+    below_res = np.concatenate([ix.res[j] for j in range(k + 1, len(levels))] or [np.zeros(0, dtype=np.int64)]).astype(
+        np.int64
+    )
     soft = set(own.tolist()) | set(above.tolist())
     hard = np.array([i for i in range(int(g.numel())) if i not in soft], dtype=np.int64)
     w = ca.SX.sym("w", own.size)
@@ -172,17 +173,24 @@ def level_problem(problem: WholeBodySymbolic, levels: Sequence[Level], k: int) -
     return LevelProblem(k, x, P, f, ca.vertcat(*rows), own.size, hard, own, above, above_res, problem.layout)
 
 
-def level_packed(lp: LevelProblem, packed: WholeBodyPacked, s: NDArray[np.float64], r_star: NDArray[np.float64],
-                 tolerance: float) -> WholeBodyPacked:
+def level_packed(
+    lp: LevelProblem, packed: WholeBodyPacked, s: NDArray[np.float64], r_star: NDArray[np.float64], tolerance: float
+) -> WholeBodyPacked:
     """The numbers of level ``lp`` from the whole-body solve's and the kept slacks ``s = w* + δ`` and residuals."""
     lb, ub = packed.lbg, packed.ubg
     inf_o, inf_a = np.full(lp.own.size, np.inf), np.full(lp.above.size, np.inf)
     band = np.full(lp.above_res.size, tolerance)
     lbg = np.concatenate([lb[lp.hard], lb[lp.own], -inf_o, lb[lp.above], -inf_a, -band])
     ubg = np.concatenate([ub[lp.hard], inf_o, ub[lp.own], inf_a, ub[lp.above], band])
-    return WholeBodyPacked(np.concatenate([packed.P, s, r_star]), np.concatenate([packed.lbx, np.zeros(lp.n_slack)]),
-                           np.concatenate([packed.ubx, np.full(lp.n_slack, np.inf)]), lbg, ubg, packed.n,
-                           packed.reference)
+    return WholeBodyPacked(
+        np.concatenate([packed.P, s, r_star]),
+        np.concatenate([packed.lbx, np.zeros(lp.n_slack)]),
+        np.concatenate([packed.ubx, np.full(lp.n_slack, np.inf)]),
+        lbg,
+        ubg,
+        packed.n,
+        packed.reference,
+    )
 
 
 def row_violation(g: NDArray[np.float64], lb: NDArray[np.float64], ub: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -201,8 +209,14 @@ class CascadeResult:
     residuals: dict[int, NDArray[np.float64]]
 
 
-def solve_cascade(problem: WholeBodySymbolic, levels: Sequence[Level], solvers: Sequence[IpoptSolver],
-                  packed: WholeBodyPacked, x0: NDArray[np.float64], tolerance: float) -> CascadeResult:
+def solve_cascade(
+    problem: WholeBodySymbolic,
+    levels: Sequence[Level],
+    solvers: Sequence[IpoptSolver],
+    packed: WholeBodyPacked,
+    x0: NDArray[np.float64],
+    tolerance: float,
+) -> CascadeResult:
     """Solve levels ``2 … L`` in turn from ``x0`` (see the module docstring).
 
     Args:
@@ -226,14 +240,20 @@ def solve_cascade(problem: WholeBodySymbolic, levels: Sequence[Level], solvers: 
         assert isinstance(lp, LevelProblem) and lp.k == k
         g, r = (np.array(v).reshape(-1) for v in gr(x, packed.P))
         own = ix.rows[k]
-        start_ok = float(np.max(row_violation(g, packed.lbg, packed.ubg), initial=0.0)) <= FEASIBILITY and \
-            float(np.max(np.maximum(packed.lbx - x, x - packed.ubx), initial=0.0)) <= FEASIBILITY
+        start_ok = (
+            float(np.max(row_violation(g, packed.lbg, packed.ubg), initial=0.0)) <= FEASIBILITY
+            and float(np.max(np.maximum(packed.lbx - x, x - packed.ubx), initial=0.0)) <= FEASIBILITY
+        )
         if own.size and not ix.res[k].size and start_ok:
-            runs.append(SolveResult(x.copy(), np.zeros(x.size), np.zeros(0), 0.0, True, "Feasible_Start", 0, 0.0,
-                                    solver.name, False))
+            runs.append(
+                SolveResult(
+                    x.copy(), np.zeros(x.size), np.zeros(0), 0.0, True, "Feasible_Start", 0, 0.0, solver.name, False
+                )
+            )
         else:
-            lpk = level_packed(lp, packed, np.concatenate(s_kept or [np.zeros(0)]),
-                               np.concatenate(r_kept or [np.zeros(0)]), tolerance)
+            lpk = level_packed(
+                lp, packed, np.concatenate(s_kept or [np.zeros(0)]), np.concatenate(r_kept or [np.zeros(0)]), tolerance
+            )
             w0 = row_violation(g[own], packed.lbg[own], packed.ubg[own])
             out = solver.solve(lpk, np.concatenate([x, w0]))
             out.x = out.x[: x.size]

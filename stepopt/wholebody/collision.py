@@ -96,10 +96,10 @@ class BodyCollisionModel:
             raise ValueError(f"{robot.config.urdf_path} has no <collision> geometry to check")
         model = robot.model
         self.shape_names: tuple[str, ...] = tuple(o.name for o in self.geom.geometryObjects)
-        self.shape_links: tuple[str, ...] = tuple(model.frames[o.parentFrame].name
-                                                  for o in self.geom.geometryObjects)
-        candidates = [(i, j) for i in range(self.geom.ngeoms) for j in range(i + 1, self.geom.ngeoms)
-                      if not self._adjacent(i, j)]
+        self.shape_links: tuple[str, ...] = tuple(model.frames[o.parentFrame].name for o in self.geom.geometryObjects)
+        candidates = [
+            (i, j) for i in range(self.geom.ngeoms) for j in range(i + 1, self.geom.ngeoms) if not self._adjacent(i, j)
+        ]
         self.geom.removeAllCollisionPairs()
         for i, j in candidates:
             self.geom.addCollisionPair(pin.CollisionPair(i, j))
@@ -109,8 +109,7 @@ class BodyCollisionModel:
         self.geom.removeAllCollisionPairs()
         for i, j in keep:
             self.geom.addCollisionPair(pin.CollisionPair(i, j))
-        self.pairs: tuple[tuple[str, str], ...] = tuple((self.shape_names[i], self.shape_names[j])
-                                                        for i, j in keep)
+        self.pairs: tuple[tuple[str, str], ...] = tuple((self.shape_names[i], self.shape_names[j]) for i, j in keep)
         self._gdata = self._deterministic(self.geom.createData())
         self._data = model.createData()
         self._request = coal.DistanceRequest()
@@ -145,20 +144,23 @@ class BodyCollisionModel:
         data, gdata = model.createData(), self._deterministic(self.geom.createData())
         return self._distances(model, data, gdata, q)
 
-    def _distances(self, model: pin.Model, data: pin.Data, gdata: pin.GeometryData,
-                   q: np.ndarray) -> list[PairDistance]:
+    def _distances(
+        self, model: pin.Model, data: pin.Data, gdata: pin.GeometryData, q: np.ndarray
+    ) -> list[PairDistance]:
         pin.computeDistances(model, data, self.geom, gdata, q)
         out = []
         for cp, res in zip(self.geom.collisionPairs, gdata.distanceResults):
-            out.append(PairDistance(self.shape_names[cp.first], self.shape_names[cp.second],
-                                    float(res.min_distance)))
+            out.append(PairDistance(self.shape_names[cp.first], self.shape_names[cp.second], float(res.min_distance)))
         return out
 
     def pairs_between(self, links_a: set[str], links_b: set[str]) -> list[tuple[str, str]]:
         """Checked pairs with one shape on a link of ``links_a`` and the other on ``links_b``."""
         link = dict(zip(self.shape_names, self.shape_links))
-        return [(a, b) for a, b in self.pairs
-                if (link[a] in links_a and link[b] in links_b) or (link[a] in links_b and link[b] in links_a)]
+        return [
+            (a, b)
+            for a, b in self.pairs
+            if (link[a] in links_a and link[b] in links_b) or (link[a] in links_b and link[b] in links_a)
+        ]
 
     def report(self, q: np.ndarray, boxes: list[Box]) -> CollisionReport:
         """Exact distances [m] of configuration ``q`` (Pinocchio ``nq``, free-flyer first)."""
@@ -200,12 +202,20 @@ class BodyCollisionModel:
         got = masks.get(selected)
         if got is None:
             names = self.shape_names
-            got = masks[selected] = np.array([(names[a], names[b]) in selected or (names[b], names[a]) in selected
-                                              for a, b in self._pair_index], dtype=bool)
+            got = masks[selected] = np.array(
+                [(names[a], names[b]) in selected or (names[b], names[a]) in selected for a, b in self._pair_index],
+                dtype=bool,
+            )
         return got
 
-    def summary(self, q: np.ndarray, boxes: Sequence[Box], self_clearance: float = 0.0, box_clearance: float = 0.0,
-                selected: Collection[tuple[str, str]] = ()) -> CollisionSummary:
+    def summary(
+        self,
+        q: np.ndarray,
+        boxes: Sequence[Box],
+        self_clearance: float = 0.0,
+        box_clearance: float = 0.0,
+        selected: Collection[tuple[str, str]] = (),
+    ) -> CollisionSummary:
         """The exact distances the plan verification needs [m], computing few pairs (the same numbers as
         :meth:`report`).
 
@@ -234,9 +244,16 @@ class BodyCollisionModel:
             if k not in exact:
                 a, b = int(ix[k, 0]), int(ix[k, 1])
                 res = coal.DistanceResult()
-                exact[k] = float(coal.distance(self.geom.geometryObjects[a].geometry, _transform(gdata.oMg[a]),
-                                               self.geom.geometryObjects[b].geometry, _transform(gdata.oMg[b]),
-                                               gdata.distanceRequests[k], res))
+                exact[k] = float(
+                    coal.distance(
+                        self.geom.geometryObjects[a].geometry,
+                        _transform(gdata.oMg[a]),
+                        self.geom.geometryObjects[b].geometry,
+                        _transform(gdata.oMg[b]),
+                        gdata.distanceRequests[k],
+                        res,
+                    )
+                )
             return exact[k]
 
         def smallest(candidates: NDArray[np.int64], clearance: float) -> tuple[float, int]:
@@ -251,8 +268,9 @@ class BodyCollisionModel:
 
         min_self, k_self = smallest(np.arange(len(ix)), self_clearance)
         min_sel, _ = smallest(np.nonzero(sel)[0], -np.inf)
-        contacts = [PairDistance(names[ix[k, 0]], names[ix[k, 1]], d) for k, d in sorted(exact.items())
-                    if d < self_clearance]
+        contacts = [
+            PairDistance(names[ix[k, 0]], names[ix[k, 1]], d) for k, d in sorted(exact.items()) if d < self_clearance
+        ]
         box_min, box_contacts = float("inf"), []
         for j, b in enumerate(boxes):
             shape = coal.Box(float(b.sx), float(b.sy), float(b.sz))
@@ -260,22 +278,25 @@ class BodyCollisionModel:
             Tb = _transform(Mb)
             c, s = np.cos(b.yaw), np.sin(b.yaw)
             local = C - np.array([b.x, b.y, b.z])
-            local = np.column_stack([c * local[:, 0] + s * local[:, 1], -s * local[:, 0] + c * local[:, 1],
-                                     local[:, 2]])
+            local = np.column_stack(
+                [c * local[:, 0] + s * local[:, 1], -s * local[:, 0] + c * local[:, 1], local[:, 2]]
+            )
             out = np.abs(local) - 0.5 * np.array([b.sx, b.sy, b.sz])
             glb = np.linalg.norm(np.maximum(out, 0.0), axis=1) - radius  # lower bound of each shape's distance
             for g in (int(i) for i in np.argsort(glb, kind="stable")):
                 if glb[g] > box_min and glb[g] >= box_clearance:
                     break
                 res = coal.DistanceResult()
-                d = float(coal.distance(self.geom.geometryObjects[g].geometry, _transform(gdata.oMg[g]), shape, Tb,
-                                        self._request, res))
+                d = float(
+                    coal.distance(
+                        self.geom.geometryObjects[g].geometry, _transform(gdata.oMg[g]), shape, Tb, self._request, res
+                    )
+                )
                 box_min = min(box_min, d)
                 if d < box_clearance:
                     box_contacts.append(PairDistance(names[g], f"box {j}", d))
         closest = None if k_self < 0 else (names[ix[k_self, 0]], names[ix[k_self, 1]])
-        return CollisionSummary(min_self, closest, min_sel, tuple(contacts), box_min, tuple(box_contacts),
-                                len(exact))
+        return CollisionSummary(min_self, closest, min_sel, tuple(contacts), box_min, tuple(box_contacts), len(exact))
 
 
 @dataclass(frozen=True)

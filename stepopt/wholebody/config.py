@@ -48,8 +48,22 @@ DEFAULT_SPHERES: tuple[BodySphere, ...] = (
 """Simple body shapes of the HRP-2-class model (frame names of models/robot/hrp2like.urdf)."""
 
 DEFAULT_BOX_SPHERES: tuple[str, ...] = (
-    "chest", "head", "waist", "l_thigh", "r_thigh", "l_knee", "r_knee", "l_shin", "r_shin",
-    "l_elbow", "r_elbow", "l_forearm", "r_forearm", "l_palm", "r_palm")
+    "chest",
+    "head",
+    "waist",
+    "l_thigh",
+    "r_thigh",
+    "l_knee",
+    "r_knee",
+    "l_shin",
+    "r_shin",
+    "l_elbow",
+    "r_elbow",
+    "l_forearm",
+    "r_forearm",
+    "l_palm",
+    "r_palm",
+)
 """Spheres kept away from boxes (tables, shelves). The palms too: their sphere covers the upper
 two thirds of the hand 5 to 13 cm above the grasp point, so an object lying on a box stays
 reachable while the hand and forearm shapes stay out of the box (the exact check on the URDF
@@ -205,14 +219,18 @@ class WholeBodyConfig:
     def warm_ipopt_options(self) -> dict[str, str | float]:
         """IPOPT options of warm replans (start from the previous primal and dual solution)."""
         opts: dict[str, str | float] = {
-            "warm_start_init_point": "yes", "warm_start_bound_push": self.warm_bound_push,
-            "warm_start_mult_bound_push": self.warm_bound_push, "mu_init": self.warm_mu_init,
-            "mu_strategy": self.warm_mu_strategy}
+            "warm_start_init_point": "yes",
+            "warm_start_bound_push": self.warm_bound_push,
+            "warm_start_mult_bound_push": self.warm_bound_push,
+            "mu_init": self.warm_mu_init,
+            "mu_strategy": self.warm_mu_strategy,
+        }
         if self.warm_fast_steps:
             opts.update({"fast_step_computation": "yes", "max_soc": 0})
         if self.warm_acceptable_tol > 0.0:
-            opts.update({"acceptable_tol": self.warm_acceptable_tol, "acceptable_iter": 1,
-                         "acceptable_constr_viol_tol": 1e-7})
+            opts.update(
+                {"acceptable_tol": self.warm_acceptable_tol, "acceptable_iter": 1, "acceptable_constr_viol_tol": 1e-7}
+            )
         return opts
 
     @classmethod

@@ -67,18 +67,26 @@ def hand_goal_of(scene: Scene, config: WholeBodyConfig) -> HandGoal:
     """
     goal = scene.goal
     if not isinstance(goal, HandGoal):
-        raise SceneError("goal", "the whole-body planner needs a hand goal {\"hand\": [x, y, z], \"side\"}")
+        raise SceneError("goal", 'the whole-body planner needs a hand goal {"hand": [x, y, z], "side"}')
     if any(isinstance(o, Bar) for o in scene.obstacles):
-        raise SceneError("obstacles", "bars are not supported by the whole-body planner yet; "
-                                      "plan the crossing with the footstep planner first")
+        raise SceneError(
+            "obstacles",
+            "bars are not supported by the whole-body planner yet; plan the crossing with the footstep planner first",
+        )
     if goal.point[2] < config.reach_min_height:
-        raise InfeasibleError(f"hand target at z = {goal.point[2]:.2f} m is below the reachable height "
-                              f"{config.reach_min_height} m")
+        raise InfeasibleError(
+            f"hand target at z = {goal.point[2]:.2f} m is below the reachable height {config.reach_min_height} m"
+        )
     return goal
 
 
-def hand_request(scene: Scene, config: WholeBodyConfig, first: Side, frozen: NDArray[np.float64] | None,
-                 previous: HandRequest | None = None) -> HandRequest:
+def hand_request(
+    scene: Scene,
+    config: WholeBodyConfig,
+    first: Side,
+    frozen: NDArray[np.float64] | None,
+    previous: HandRequest | None = None,
+) -> HandRequest:
     """Read a checked hand-goal scene (:func:`hand_goal_of`); the obstacle pieces of ``previous`` are reused
     when the obstacles are the same."""
     goal = hand_goal_of(scene, config)
@@ -87,12 +95,24 @@ def hand_request(scene: Scene, config: WholeBodyConfig, first: Side, frozen: NDA
     if previous is not None and previous.scene.obstacles == scene.obstacles:
         pieces = previous.pieces
     else:
-        pieces = tuple(pieces_of(scene.obstacles, range(len(scene.obstacles)), fs.capacity.vertices,
-                                 fs.margins.obstacle, fs.margins.bar))
+        pieces = tuple(
+            pieces_of(
+                scene.obstacles, range(len(scene.obstacles)), fs.capacity.vertices, fs.margins.obstacle, fs.margins.bar
+            )
+        )
     boxes = tuple(o for o in scene.obstacles if isinstance(o, Box))
     near = sorted(boxes, key=lambda b: float(np.hypot(b.x - target[0], b.y - target[1])))
-    return HandRequest(scene, target, goal.side, first, scene.start_pose(other_side(first)), frozen, pieces, boxes,
-                       tuple(near[: config.capacity.boxes]))
+    return HandRequest(
+        scene,
+        target,
+        goal.side,
+        first,
+        scene.start_pose(other_side(first)),
+        frozen,
+        pieces,
+        boxes,
+        tuple(near[: config.capacity.boxes]),
+    )
 
 
 def reference_foot(first: Side, n: int) -> Side:
@@ -102,8 +122,15 @@ def reference_foot(first: Side, n: int) -> Side:
     return other_side(last)
 
 
-def formulation(req: HandRequest, config: WholeBodyConfig, cap: Capacity, n: int, seed: NDArray[np.float64],
-                goal: NDArray[np.float64], previous: Formulation | None = None) -> tuple[Formulation, BodyFormulation]:
+def formulation(
+    req: HandRequest,
+    config: WholeBodyConfig,
+    cap: Capacity,
+    n: int,
+    seed: NDArray[np.float64],
+    goal: NDArray[np.float64],
+    previous: Formulation | None = None,
+) -> tuple[Formulation, BodyFormulation]:
     """The numbers of one whole-body solve of ``n`` active steps in capacity ``cap``.
 
     Args:
@@ -118,29 +145,44 @@ def formulation(req: HandRequest, config: WholeBodyConfig, cap: Capacity, n: int
     fs = config.footsteps
     prev = None
     if previous is not None and previous.cap == cap:
-        prev = SlotAssignment(previous.slots, previous.slot_active, previous.slot_margin, previous.slot_obstacle,
-                              previous.slot_piece)
+        prev = SlotAssignment(
+            previous.slots, previous.slot_active, previous.slot_margin, previous.slot_obstacle, previous.slot_piece
+        )
     same = previous is not None and previous.scene.obstacles == req.scene.obstacles
     slots = assign(cap, seed, n, req.pieces, fs.slot_radius, prev, same)
-    f = Formulation(cap=cap, scene=req.scene, foot=req.scene.foot, n=n, sides=sides_of(req.first, cap.steps),
-                    support=req.support, committed=np.zeros((0, 3)), goal=np.asarray(goal, dtype=float),
-                    slots=slots.values, slot_active=slots.active, slot_margin=slots.margin,
-                    slot_obstacle=slots.obstacle, slot_piece=slots.piece,
-                    seed=np.asarray(seed, dtype=float).reshape(-1, 3)[:n].copy())
-    b = BodyFormulation(config.capacity, reference_foot(req.first, n), req.hand, req.target, req.slot_boxes,
-                        req.scene.foot, req.frozen)
+    f = Formulation(
+        cap=cap,
+        scene=req.scene,
+        foot=req.scene.foot,
+        n=n,
+        sides=sides_of(req.first, cap.steps),
+        support=req.support,
+        committed=np.zeros((0, 3)),
+        goal=np.asarray(goal, dtype=float),
+        slots=slots.values,
+        slot_active=slots.active,
+        slot_margin=slots.margin,
+        slot_obstacle=slots.obstacle,
+        slot_piece=slots.piece,
+        seed=np.asarray(seed, dtype=float).reshape(-1, 3)[:n].copy(),
+    )
+    b = BodyFormulation(
+        config.capacity, reference_foot(req.first, n), req.hand, req.target, req.slot_boxes, req.scene.foot, req.frozen
+    )
     return f, b
 
 
-def with_slots_from(f: Formulation, poses: NDArray[np.float64], req: HandRequest, config: WholeBodyConfig
-                    ) -> Formulation:
+def with_slots_from(
+    f: Formulation, poses: NDArray[np.float64], req: HandRequest, config: WholeBodyConfig
+) -> Formulation:
     """``f`` with its obstacle slots filled from ``poses`` (a solution)."""
     from dataclasses import replace
 
     prev = SlotAssignment(f.slots, f.slot_active, f.slot_margin, f.slot_obstacle, f.slot_piece)
     s = assign(f.cap, poses, f.n, req.pieces, config.footsteps.slot_radius, prev)
-    return replace(f, slots=s.values, slot_active=s.active, slot_margin=s.margin, slot_obstacle=s.obstacle,
-                   slot_piece=s.piece)
+    return replace(
+        f, slots=s.values, slot_active=s.active, slot_margin=s.margin, slot_obstacle=s.obstacle, slot_piece=s.piece
+    )
 
 
 def stance_goal(scene: Scene, target: NDArray[np.float64], side: Side, reach: float) -> NDArray[np.float64]:

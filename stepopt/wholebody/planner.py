@@ -172,8 +172,13 @@ class WholeBodyPlanner:
         ValueError: ``solvers`` was made for another configuration.
     """
 
-    def __init__(self, config: WholeBodyConfig | None = None, robot: Robot | None = None,
-                 solvers: WholeBodySolverCache | None = None, body_terms: Sequence[BodyTerm] | None = None) -> None:
+    def __init__(
+        self,
+        config: WholeBodyConfig | None = None,
+        robot: Robot | None = None,
+        solvers: WholeBodySolverCache | None = None,
+        body_terms: Sequence[BodyTerm] | None = None,
+    ) -> None:
         if solvers is not None and config is not None and solvers.config != config:
             raise ValueError("solvers: this WholeBodySolverCache was built for another WholeBodyConfig")
         config = config or (solvers.config if solvers is not None else None)
@@ -182,8 +187,9 @@ class WholeBodyPlanner:
         self.q_ref = self.robot.q0_joints
         self.solvers = solvers if solvers is not None else WholeBodySolverCache(self.config)
         self.step_terms: tuple[Term, ...] = tuple(step_terms(self.config))
-        self.body_terms: tuple[BodyTerm, ...] = tuple(body_terms) if body_terms is not None else tuple(
-            default_body_terms(self.config, self.robot))
+        self.body_terms: tuple[BodyTerm, ...] = (
+            tuple(body_terms) if body_terms is not None else tuple(default_body_terms(self.config, self.robot))
+        )
         self.levels: tuple[Level, ...] = default_levels(self.step_terms, self.body_terms)
         self._kin: dict[Side, SoleFrameKinematics] = {}
         key = kinematics_key(model_digest(self.robot), self.config)
@@ -198,9 +204,15 @@ class WholeBodyPlanner:
         self.collision = BodyCollisionModel(self.robot) if self.config.exact_collision.enabled else None
         self._data = self.robot.model.createData()  # scratch data of the verification
         # Link-shape pairs of the NLP's self-collision sphere pairs (reported apart in the plan).
-        self._selected_pairs: frozenset[tuple[str, str]] = frozenset() if self.collision is None else frozenset(
-            pair for a, b in self.config.self_pairs
-            for pair in self.collision.pairs_between({self.config.sphere(a).frame}, {self.config.sphere(b).frame}))
+        self._selected_pairs: frozenset[tuple[str, str]] = (
+            frozenset()
+            if self.collision is None
+            else frozenset(
+                pair
+                for a, b in self.config.self_pairs
+                for pair in self.collision.pairs_between({self.config.sphere(a).frame}, {self.config.sphere(b).frame})
+            )
+        )
 
     # ------------------------------------------------------------------ public
     def kinematics(self) -> Mapping[Side, SoleFrameKinematics]:
@@ -270,8 +282,15 @@ class WholeBodyPlanner:
         return choose_first(scene.left, scene.right, stance_goal(scene, target, side, self.config.stance_reach))
 
     def _signature(self, scene: Scene, side: Side, first: Side, qf: np.ndarray | None) -> tuple:
-        return (tuple(np.round(scene.left, 9)), tuple(np.round(scene.right, 9)), scene.foot, side, first,
-                self.config.mode, None if qf is None else tuple(np.round(qf, 9)))
+        return (
+            tuple(np.round(scene.left, 9)),
+            tuple(np.round(scene.right, 9)),
+            scene.foot,
+            side,
+            first,
+            self.config.mode,
+            None if qf is None else tuple(np.round(qf, 9)),
+        )
 
     def _solvers(self, f: Formulation, call: Call) -> WholeBodySolvers:
         """The solvers of ``f``'s capacity; building them (an unprepared process) does not eat the call's budget."""
@@ -286,9 +305,18 @@ class WholeBodyPlanner:
             call.pause(t)
         return solvers
 
-    def _solve(self, req: HandRequest, f: Formulation, b: BodyFormulation, x0: NDArray[np.float64], call: Call,
-               lam_x: NDArray[np.float64] | None = None, lam_g: NDArray[np.float64] | None = None,
-               solver: str = "sqp", share: float = 1.0) -> WholeBodyAttempt:
+    def _solve(
+        self,
+        req: HandRequest,
+        f: Formulation,
+        b: BodyFormulation,
+        x0: NDArray[np.float64],
+        call: Call,
+        lam_x: NDArray[np.float64] | None = None,
+        lam_g: NDArray[np.float64] | None = None,
+        solver: str = "sqp",
+        share: float = 1.0,
+    ) -> WholeBodyAttempt:
         """Solve (``solver``: ``"sqp"``, ``"ipopt"`` or ``"ipopt-warm"``) and verify; if a footprint strays near an
         obstacle it was not given, refill its slots from the solution and solve once more."""
         att = self._solve_once(req, f, b, x0, call, lam_x, lam_g, solver, share)
@@ -297,9 +325,18 @@ class WholeBodyPlanner:
             att = self._solve_once(req, f2, b, att.result.x, call, att.result.lam_x, None, solver, 1.0)
         return att
 
-    def _solve_once(self, req: HandRequest, f: Formulation, b: BodyFormulation, x0: NDArray[np.float64],
-                    call: Call, lam_x: NDArray[np.float64] | None, lam_g: NDArray[np.float64] | None,
-                    kind: str, share: float) -> WholeBodyAttempt:
+    def _solve_once(
+        self,
+        req: HandRequest,
+        f: Formulation,
+        b: BodyFormulation,
+        x0: NDArray[np.float64],
+        call: Call,
+        lam_x: NDArray[np.float64] | None,
+        lam_g: NDArray[np.float64] | None,
+        kind: str,
+        share: float,
+    ) -> WholeBodyAttempt:
         cfg = self.config
         solvers = self._solvers(f, call)
         packed = solvers.layout.pack(f, b)
@@ -322,32 +359,58 @@ class WholeBodyPlanner:
             seed = res.x if res.success else np.clip(x0, packed.lbx, packed.ubx)
             problem = solvers.problem(b.reference)
             pe, xe = problem.extend(packed, seed)
-            out = solve_cascade(problem, self.levels, self._level_solvers(solvers, b.reference, call), pe, xe,
-                                cfg.cascade_tolerance)
+            out = solve_cascade(
+                problem, self.levels, self._level_solvers(solvers, b.reference, call), pe, xe, cfg.cascade_tolerance
+            )
             runs += out.levels
             call.solves += len(out.levels)
             x = problem.strip(out.x)
-            hand_level = next((k for k, lv in enumerate(self.levels) if any(isinstance(t, HandTarget)
-                                                                             for t in lv.costs)), None)
+            hand_level = next(
+                (k for k, lv in enumerate(self.levels) if any(isinstance(t, HandTarget) for t in lv.costs)), None
+            )
             if hand_level is not None and hand_level in out.residuals:
                 hand = next(t for t in self.levels[hand_level].costs if isinstance(t, HandTarget))
                 cascade["hand_level3"] = float(np.linalg.norm(out.residuals[hand_level])) / math.sqrt(hand.weight)
             if 1 in out.slack:
                 cascade["level2_level2"] = out.slack[1]
-            res = SolveResult(x, problem.strip(runs[-1].lam_x), res.lam_g, runs[-1].f, out.success, runs[-1].status,
-                              runs[-1].iterations, runs[-1].solve_ms, runs[-1].solver, runs[-1].warm)
+            res = SolveResult(
+                x,
+                problem.strip(runs[-1].lam_x),
+                res.lam_g,
+                runs[-1].f,
+                out.success,
+                runs[-1].status,
+                runs[-1].iterations,
+                runs[-1].solve_ms,
+                runs[-1].solver,
+                runs[-1].warm,
+            )
         steps = f.footsteps(x)
-        att = WholeBodyAttempt(f, b, packed, np.asarray(x0, dtype=float), res, runs, steps, solvers, cfg.mode,
-                               cascade=cascade)
+        att = WholeBodyAttempt(
+            f, b, packed, np.asarray(x0, dtype=float), res, runs, steps, solvers, cfg.mode, cascade=cascade
+        )
         if not att.success:
             return att
         for term in self.step_terms:
             att.violations += term.verify(f, steps)
         ground = np.vstack([f.support, f.poses_of(x)[: f.n]])
         z = x[solvers.layout.z_slice()]
-        att.posture = verify_posture(self.robot, cfg, f.foot, z[self.body_layout.slices["qj"]], b.reference,
-                                     ground[f.n - 1], ground[f.n], b.hand, b.target, list(req.boxes),
-                                     self.collision, self._data, self.body_terms, self._selected_pairs)
+        att.posture = verify_posture(
+            self.robot,
+            cfg,
+            f.foot,
+            z[self.body_layout.slices["qj"]],
+            b.reference,
+            ground[f.n - 1],
+            ground[f.n],
+            b.hand,
+            b.target,
+            list(req.boxes),
+            self.collision,
+            self._data,
+            self.body_terms,
+            self._selected_pairs,
+        )
         return att
 
     def _level_solvers(self, solvers: WholeBodySolvers, reference: Side, call: Call) -> list[IpoptSolver]:
@@ -374,24 +437,37 @@ class WholeBodyPlanner:
         P = f0.poses_of(w.x)[: w.n]
         if cfg.warm_shift:
             P = shifted(P, req.target - w.target)
-        z0 = w.x[6 * N:]
+        z0 = w.x[6 * N :]
         last: WholeBodyAttempt | None = None
         for n in range(w.n, min(w.n + 3, N + 1)):
             poses = extended(P, n, req.support)
             f, b = formulation(req, cfg, f0.cap, n, poses, f0.goal, previous=f0)
             x0 = self._initial(f, b, z0)
-            for duals in ((True, False) if n == w.n else (False,)):
+            for duals in (True, False) if n == w.n else (False,):
                 if call.left_ms() <= 0:
                     return last
                 call.tries.append(("warm" if duals else "warm-primal") + (f" {n} steps" if n != w.n else ""))
-                att = self._solve(req, f, b, x0, call, w.lam_x if duals else None, w.lam_g if duals else None,
-                                  "sqp" if cfg.warm_solver == "sqp" else "ipopt-warm", 0.7 if duals else 1.0)
+                att = self._solve(
+                    req,
+                    f,
+                    b,
+                    x0,
+                    call,
+                    w.lam_x if duals else None,
+                    w.lam_g if duals else None,
+                    "sqp" if cfg.warm_solver == "sqp" else "ipopt-warm",
+                    0.7 if duals else 1.0,
+                )
                 att.result.warm = True
                 last = att
                 if att.verified:
                     return att
-                if att.success and not att.violations and att.posture is not None \
-                        and all(v.startswith("gripper") for v in att.posture.violations):
+                if (
+                    att.success
+                    and not att.violations
+                    and att.posture is not None
+                    and all(v.startswith("gripper") for v in att.posture.violations)
+                ):
                     break  # a solution short of the target: more steps, not other multipliers
         return last
 
@@ -418,22 +494,33 @@ class WholeBodyPlanner:
                 return self._solve(req, f, bf, self._initial(f, bf, None), call, solver="ipopt" if ipopt else "sqp")
 
             return search_step_count(
-                attempt, n0, max(n_max, n0), lambda a: a.verified, lambda a: a.hand_error if a.success else math.inf,
-                call.left_ms, fewer=False, describe=lambda n, a: f"{n} steps: {a.why}", verified=lambda a: a.verified,
-                budget_ms=cfg.cold_timeout_ms, tried_before=list(call.tries))
+                attempt,
+                n0,
+                max(n_max, n0),
+                lambda a: a.verified,
+                lambda a: a.hand_error if a.success else math.inf,
+                call.left_ms,
+                fewer=False,
+                describe=lambda n, a: f"{n} steps: {a.why}",
+                verified=lambda a: a.verified,
+                budget_ms=cfg.cold_timeout_ms,
+                tried_before=list(call.tries),
+            )
 
         try:
             return search(ipopt=cfg.solver == "ipopt")
         except InfeasibleError as exc:
             if cfg.solver != "auto" or not exc.reason.startswith(NOTHING_VERIFIED) or call.left_ms() <= 0:
-                raise InfeasibleError("no verified whole-body plan reaches the target: "
-                                      + exc.reason.removeprefix(NOTHING_VERIFIED)) from None
+                raise InfeasibleError(
+                    "no verified whole-body plan reaches the target: " + exc.reason.removeprefix(NOTHING_VERIFIED)
+                ) from None
             call.tries.append("IPOPT")
             try:
                 return search(ipopt=True)  # the interior point copes with poor seeds
             except InfeasibleError as exc2:
-                raise InfeasibleError("no verified whole-body plan reaches the target: "
-                                      + exc2.reason.removeprefix(NOTHING_VERIFIED)) from None
+                raise InfeasibleError(
+                    "no verified whole-body plan reaches the target: " + exc2.reason.removeprefix(NOTHING_VERIFIED)
+                ) from None
 
     # ------------------------------------------------------------------ results
     def _residuals(self, att: WholeBodyAttempt) -> dict[str, float]:
@@ -448,12 +535,18 @@ class WholeBodyPlanner:
         post = next((t for t in self.body_terms if isinstance(t, ReferencePosture)), None)
         N = f.cap.steps
         q = x[: 3 * N].reshape(N, 3)[: f.n]
-        nominal = np.array([[0.0, self.config.footsteps.bounds.width_nominal * (1 if s == "left" else -1), 0.0]
-                            for s in f.sides[: f.n]])
-        out = {"level2": float(max((viol[sl].max(initial=0.0) for sl in level2), default=0.0)),
-               "hand": att.hand_error,
-               "posture": float(np.linalg.norm(qj - (post.q_ref if post is not None else self.q_ref))),
-               "steps": float(np.linalg.norm(q - nominal))}
+        nominal = np.array(
+            [
+                [0.0, self.config.footsteps.bounds.width_nominal * (1 if s == "left" else -1), 0.0]
+                for s in f.sides[: f.n]
+            ]
+        )
+        out = {
+            "level2": float(max((viol[sl].max(initial=0.0) for sl in level2), default=0.0)),
+            "hand": att.hand_error,
+            "posture": float(np.linalg.norm(qj - (post.q_ref if post is not None else self.q_ref))),
+            "steps": float(np.linalg.norm(q - nominal)),
+        }
         if "com.lam" in lay.body.slices:
             out["lambda"] = float(z[lay.body.slices["com.lam"]][0])
         out.update(att.cascade)
@@ -465,10 +558,18 @@ class WholeBodyPlanner:
         f, b = att.formulation, att.body
         self.warm_start = WholeBodyWarm(sig, f, b, res.x, _clean(res.lam_x), _clean(res.lam_g), req.target.copy())
         runs = att.runs
-        stats = PlanStats(solve_ms=float(sum(r.solve_ms for r in runs)), total_ms=1e3 * (time.perf_counter() - call.t0),
-                          iterations=int(sum(r.iterations for r in runs)), solver=res.solver,
-                          status="/".join(r.status for r in runs), warm=warm, verified=True, cost=res.f,
-                          solves=call.solves, built=call.built)
+        stats = PlanStats(
+            solve_ms=float(sum(r.solve_ms for r in runs)),
+            total_ms=1e3 * (time.perf_counter() - call.t0),
+            iterations=int(sum(r.iterations for r in runs)),
+            solver=res.solver,
+            status="/".join(r.status for r in runs),
+            warm=warm,
+            verified=True,
+            cost=res.f,
+            solves=call.solves,
+            built=call.built,
+        )
         pv = att.posture
         assert pv is not None
         qj = res.x[att.solvers.layout.z_slice()][self.body_layout.slices["qj"]]
@@ -481,19 +582,33 @@ class WholeBodyPlanner:
             com=tuple(float(v) for v in pv.com),  # type: ignore[arg-type]
             residuals=self._residuals(att),
             mode=att.mode,
-            levels=tuple(LevelStats(r.status, r.iterations, r.solve_ms, r.eval_ms if isinstance(r, TimedResult)
-                                    else 0.0) for r in runs),
-            posture_check={"hand_error": pv.hand_error, "com_margin": pv.com_margin,
-                           "min_box_distance": _fin(pv.min_box_distance),
-                           "min_self_distance": _fin(pv.min_self_distance),
-                           **_exact_json(pv)},
+            levels=tuple(
+                LevelStats(r.status, r.iterations, r.solve_ms, r.eval_ms if isinstance(r, TimedResult) else 0.0)
+                for r in runs
+            ),
+            posture_check={
+                "hand_error": pv.hand_error,
+                "com_margin": pv.com_margin,
+                "min_box_distance": _fin(pv.min_box_distance),
+                "min_self_distance": _fin(pv.min_self_distance),
+                **_exact_json(pv),
+            },
         )
         feet = next((t for t in self.step_terms if isinstance(t, FeetSeparation)), None)
         obstacles = next((t for t in self.step_terms if isinstance(t, ObstacleSeparation)), None)
         d_obs = obstacles.distances(f, att.steps) if obstacles is not None else np.zeros((0, 0))
-        return Plan(tuple(att.steps), req.scene.foot, stats, pv.hand_error, 0.0, 0, (),
-                    feet.min_distance(f, att.steps) if feet is not None else math.inf,
-                    float(d_obs.min()) if d_obs.size else math.inf, result)
+        return Plan(
+            tuple(att.steps),
+            req.scene.foot,
+            stats,
+            pv.hand_error,
+            0.0,
+            0,
+            (),
+            feet.min_distance(f, att.steps) if feet is not None else math.inf,
+            float(d_obs.min()) if d_obs.size else math.inf,
+            result,
+        )
 
 
 def _clean(lam: NDArray[np.float64], floor: float = MULTIPLIER_FLOOR) -> NDArray[np.float64]:
@@ -522,9 +637,12 @@ def _exact_json(pv: PostureVerification) -> dict:
     s = pv.exact
     if s is None:
         return {}
-    return {"exact_min_self_distance": _fin(s.min_self), "exact_min_selected_self_distance": _fin(s.min_selected),
-            "exact_closest_self_pair": None if s.closest_self is None else list(s.closest_self),
-            "exact_min_box_distance": _fin(s.min_box)}
+    return {
+        "exact_min_self_distance": _fin(s.min_self),
+        "exact_min_selected_self_distance": _fin(s.min_selected),
+        "exact_closest_self_pair": None if s.closest_self is None else list(s.closest_self),
+        "exact_min_box_distance": _fin(s.min_box),
+    }
 
 
 def _fin(v: float) -> float | None:

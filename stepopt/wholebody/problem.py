@@ -67,12 +67,15 @@ class BodyLayout:
         variables: dict[str, int] = {"qj": self.n_joints}
         params: dict[str, int] = {}
         for t in self.terms:
-            for table, blocks, what in ((variables, t.variables(cap), "variable"),
-                                        (params, t.parameters(cap), "parameter")):
+            for table, blocks, what in (
+                (variables, t.variables(cap), "variable"),
+                (params, t.parameters(cap), "parameter"),
+            ):
                 for name, size in blocks.items():
                     if name in table:
-                        raise ValueError(f"body term {t!r}: {what} block {name!r} already declared; prefix it "
-                                         "with the term's name")
+                        raise ValueError(
+                            f"body term {t!r}: {what} block {name!r} already declared; prefix it with the term's name"
+                        )
                     table[name] = int(size)
         self.variables = ParamLayout.of(variables)
         self.params = ParamLayout.of(params)
@@ -105,8 +108,9 @@ class BodyLayout:
 
         return replace(f, slices=self.slices)
 
-    def pack(self, f: BodyFormulation) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
-                                                 NDArray[np.float64], NDArray[np.float64]]:
+    def pack(
+        self, f: BodyFormulation
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """``(P_body, lbz, ubz, lb_rows, ub_rows)`` of the solve ``f``.
 
         Raises:
@@ -140,8 +144,8 @@ def body_function(layout: BodyLayout, kinematics: SoleFrameKinematics) -> ca.Fun
     of ``kinematics.reference``."""
     stance, link = ca.SX.sym("stance", 3), ca.SX.sym("link", 3)
     z, P = ca.SX.sym("z", layout.nz), ca.SX.sym("params", layout.params.size)
-    variables = {name: z[off: off + size] for name, off, size in layout.variables.blocks}
-    params = {name: P[off: off + size] for name, off, size in layout.params.blocks}
+    variables = {name: z[off : off + size] for name, off, size in layout.variables.blocks}
+    params = {name: P[off : off + size] for name, off, size in layout.params.blocks}
     qj = variables["qj"]
     b = BodySymbols(layout.cap, stance, link, qj, kinematics.at(qj), variables, params)
     rows: list[ca.SX] = []
@@ -156,8 +160,13 @@ def body_function(layout: BodyLayout, kinematics: SoleFrameKinematics) -> ca.Fun
                 (rows if kind == "rows" else res).append(expr)
     g = ca.vertcat(*rows) if rows else ca.SX(0, 1)
     r = ca.vertcat(*res) if res else ca.SX(0, 1)
-    return ca.Function(f"stepopt_body_{kinematics.reference}", [stance, link, z, P], [g, r],
-                       ["stance", "link", "z", "params"], ["rows", "residuals"])
+    return ca.Function(
+        f"stepopt_body_{kinematics.reference}",
+        [stance, link, z, P],
+        [g, r],
+        ["stance", "link", "z", "params"],
+        ["rows", "residuals"],
+    )
 
 
 @dataclass(frozen=True)
@@ -213,9 +222,15 @@ class WholeBodyLayout:
         Pb, lbz, ubz, lb, ub = self.body.pack(b)
         e = np.zeros(self.cap.steps)
         e[f.n - 1] = 1.0
-        return WholeBodyPacked(np.concatenate([ps.P, Pb, e]), np.concatenate([ps.lbx, lbz]),
-                               np.concatenate([ps.ubx, ubz]), np.concatenate([ps.lbg, lb]),
-                               np.concatenate([ps.ubg, ub]), ps.n, b.reference)
+        return WholeBodyPacked(
+            np.concatenate([ps.P, Pb, e]),
+            np.concatenate([ps.lbx, lbz]),
+            np.concatenate([ps.ubx, ubz]),
+            np.concatenate([ps.lbg, lb]),
+            np.concatenate([ps.ubg, ub]),
+            ps.n,
+            b.reference,
+        )
 
 
 @dataclass
@@ -246,25 +261,34 @@ class WholeBodySymbolic:
     def auxiliary(self, packed: Packed, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """``w = (s_A, q_{n-1})`` of a point ``x = (q, p, z)``."""
         N, n = self.layout.cap.steps, packed.n
-        stance = x[3 * N + 3 * (n - 2): 3 * N + 3 * (n - 1)] if n >= 2 else packed.P[:3]
-        return np.concatenate([stance, x[3 * (n - 1): 3 * n]])
+        stance = x[3 * N + 3 * (n - 2) : 3 * N + 3 * (n - 1)] if n >= 2 else packed.P[:3]
+        return np.concatenate([stance, x[3 * (n - 1) : 3 * n]])
 
     def extend(self, packed: WholeBodyPacked, x0: NDArray[np.float64]) -> tuple[WholeBodyPacked, NDArray[np.float64]]:
         """The numbers and start of this problem from those of ``(q, p, z)``."""
         a = self.N_AUX
         inf = np.full(a, np.inf)
-        return (WholeBodyPacked(packed.P, np.concatenate([packed.lbx, -inf]), np.concatenate([packed.ubx, inf]),
-                                np.concatenate([packed.lbg, np.zeros(a)]), np.concatenate([packed.ubg, np.zeros(a)]),
-                                packed.n, packed.reference),
-                np.concatenate([x0, self.auxiliary(packed, x0)]))
+        return (
+            WholeBodyPacked(
+                packed.P,
+                np.concatenate([packed.lbx, -inf]),
+                np.concatenate([packed.ubx, inf]),
+                np.concatenate([packed.lbg, np.zeros(a)]),
+                np.concatenate([packed.ubg, np.zeros(a)]),
+                packed.n,
+                packed.reference,
+            ),
+            np.concatenate([x0, self.auxiliary(packed, x0)]),
+        )
 
     def strip(self, v: NDArray[np.float64], rows: bool = False) -> NDArray[np.float64]:
         """``v`` (over ``x``, or over ``g`` with ``rows``) without the auxiliary part."""
         return np.asarray(v)[: (self.layout.n_rows if rows else self.layout.nx)]
 
 
-def build_wholebody_problem(layout: WholeBodyLayout, step_terms: Sequence[Term],
-                            kinematics: SoleFrameKinematics) -> WholeBodySymbolic:
+def build_wholebody_problem(
+    layout: WholeBodyLayout, step_terms: Sequence[Term], kinematics: SoleFrameKinematics
+) -> WholeBodySymbolic:
     """Compose the whole-body NLP of ``layout`` with the body placed by ``kinematics.reference`` (pure)."""
     sp = build_problem(step_terms, layout.cap)
     N, nz = layout.cap.steps, layout.body.nz
@@ -273,7 +297,7 @@ def build_wholebody_problem(layout: WholeBodyLayout, step_terms: Sequence[Term],
     Pb = ca.SX.sym("P_body", layout.body.params.size)
     e = ca.SX.sym("final", N)
     q = ca.reshape(sp.x[: 3 * N], 3, N)
-    p = ca.reshape(sp.x[3 * N:], 3, N)
+    p = ca.reshape(sp.x[3 * N :], 3, N)
     p0 = sp.P[layout.steps.shared.slice("p0")]
     ground = ca.horzcat(p0, p[:, : N - 1])  # p_{i-1} of every step i
     g_b, r_b = body_function(layout.body, kinematics)(w[:3], w[3:], z, Pb)

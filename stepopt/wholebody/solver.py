@@ -53,8 +53,10 @@ from stepopt.wholebody.problem import (
 )
 from stepopt.wholebody.sqp import WholeBodySqp
 
-BODY_SIGNATURE = ("body-1:stepopt_body_all_<foot>(stance,link,z,P,lam)->(rows,J,r,grad,Hgn,H); "
-                  "stepopt_body_fg_<foot>(stance,link,z,P)->(rows,r)")
+BODY_SIGNATURE = (
+    "body-1:stepopt_body_all_<foot>(stance,link,z,P,lam)->(rows,J,r,grad,Hgn,H); "
+    "stepopt_body_fg_<foot>(stance,link,z,P)->(rows,r)"
+)
 """What a body library's functions are (joins its cache key)."""
 
 Kinematics = Callable[[], Mapping[Side, SoleFrameKinematics]]
@@ -84,7 +86,8 @@ class BodyLibrary:
         self._lock = threading.Lock()
         self.compiled = compiled is not None
         self.current: Mapping[str, ca.Function] = (
-            compiled.functions if compiled is not None else {f.name(): f for f in self.functions()})
+            compiled.functions if compiled is not None else {f.name(): f for f in self.functions()}
+        )
 
     def functions(self) -> list[ca.Function]:
         """The symbolic body block functions (built on first use: the compiled path never needs them)."""
@@ -121,8 +124,14 @@ class AuxiliaryIpopt:
         self.problem = problem
         self.ipopt = ipopt
 
-    def solve(self, packed: WholeBodyPacked, x0: NDArray[np.float64], lam_x0: NDArray[np.float64] | None = None,
-              lam_g0: NDArray[np.float64] | None = None, deadline: float | None = None) -> SolveResult:
+    def solve(
+        self,
+        packed: WholeBodyPacked,
+        x0: NDArray[np.float64],
+        lam_x0: NDArray[np.float64] | None = None,
+        lam_g0: NDArray[np.float64] | None = None,
+        deadline: float | None = None,
+    ) -> SolveResult:
         pr = self.problem
         pe, xe = pr.extend(packed, x0)
         a = pr.N_AUX
@@ -146,8 +155,15 @@ class WholeBodySolvers:
         kinematics: Makes the robot's kinematics (for the inlined problem).
     """
 
-    def __init__(self, layout: WholeBodyLayout, config: WholeBodyConfig, steps: StepLibrary, body: BodyLibrary,
-                 step_terms: Sequence[Term], kinematics: Kinematics) -> None:
+    def __init__(
+        self,
+        layout: WholeBodyLayout,
+        config: WholeBodyConfig,
+        steps: StepLibrary,
+        body: BodyLibrary,
+        step_terms: Sequence[Term],
+        kinematics: Kinematics,
+    ) -> None:
         self.layout = layout
         self.config = config
         self.step_terms = tuple(step_terms)
@@ -170,8 +186,9 @@ class WholeBodySolvers:
 
     def problem(self, reference: Side) -> WholeBodySymbolic:
         """The inlined symbolic NLP with the body placed by the ``reference`` sole (built on first use)."""
-        return self._problems.get(reference, lambda: build_wholebody_problem(
-            self.layout, self.step_terms, self._kinematics()[reference]))
+        return self._problems.get(
+            reference, lambda: build_wholebody_problem(self.layout, self.step_terms, self._kinematics()[reference])
+        )
 
     def ipopt(self, reference: Side, warm: bool = False) -> tuple[AuxiliaryIpopt, bool]:
         """IPOPT with the body placed by ``reference`` (``warm``: the warm-start options), and whether this
@@ -198,6 +215,7 @@ class WholeBodySolvers:
         built = 0
         out = []
         for k in range(1, len(levels)):
+
             def build(k: int = k) -> IpoptSolver:
                 lp = level_problem(self.problem(reference), levels, k)
                 s = IpoptSolver(lp, c.footsteps.ipopt_tol, c.ipopt_max_iter, {"acceptable_iter": 0})  # type: ignore[arg-type]
@@ -209,19 +227,22 @@ class WholeBodySolvers:
             built += int(b)
         return out, built
 
-    def body_values(self, packed: WholeBodyPacked, x: NDArray[np.float64]) -> tuple[NDArray[np.float64],
-                                                                                      NDArray[np.float64]]:
+    def body_values(
+        self, packed: WholeBodyPacked, x: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The body rows and residuals at the solution ``x`` (full, ``(q, p, z)``)."""
         N, n = self.layout.cap.steps, packed.n
-        stance = x[3 * N + 3 * (n - 2): 3 * N + 3 * (n - 1)] if n >= 2 else packed.P[:3]
+        stance = x[3 * N + 3 * (n - 2) : 3 * N + 3 * (n - 1)] if n >= 2 else packed.P[:3]
         o = self.layout.n_step_params
         rows, res = self.rt.blocks.buffered(f"stepopt_body_fg_{packed.reference}")(
-            stance, x[3 * (n - 1): 3 * n], x[self.layout.z_slice()], packed.P[o: o + self.layout.body.params.size])
+            stance, x[3 * (n - 1) : 3 * n], x[self.layout.z_slice()], packed.P[o : o + self.layout.body.params.size]
+        )
         return rows.copy(), res.copy()
 
 
-def _library_of(mode: str, key: str, signature: str, names: Sequence[str],
-                make: Callable[[CompiledFunctions | None], object]) -> tuple[object, bool]:
+def _library_of(
+    mode: str, key: str, signature: str, names: Sequence[str], make: Callable[[CompiledFunctions | None], object]
+) -> tuple[object, bool]:
     """Load a library from the disk cache (unless ``mode == "off"``), else make it uncompiled; ``(it, loaded)``."""
     path = library_path(library_key(key, signature))
     if mode != "off" and path.exists():
@@ -246,8 +267,9 @@ class WholeBodySolverCache:
         ValueError: ``steps`` was made for another footstep configuration.
     """
 
-    def __init__(self, config: WholeBodyConfig, steps: SolverCache | None = None,
-                 compiler: BackgroundCompiler | None = None) -> None:
+    def __init__(
+        self, config: WholeBodyConfig, steps: SolverCache | None = None, compiler: BackgroundCompiler | None = None
+    ) -> None:
         if steps is not None and steps.config != config.footsteps:
             raise ValueError("steps: this SolverCache was built for another PlannerConfig than config.footsteps")
         self.config = config
@@ -273,8 +295,9 @@ class WholeBodySolverCache:
 
         def build() -> BodyLibrary:
             mode = self.config.footsteps.compile
-            lib, was_loaded = _library_of(mode, layout.key, BODY_SIGNATURE, body_function_names(),
-                                          lambda c: BodyLibrary(layout, kinematics, c))
+            lib, was_loaded = _library_of(
+                mode, layout.key, BODY_SIGNATURE, body_function_names(), lambda c: BodyLibrary(layout, kinematics, c)
+            )
             assert isinstance(lib, BodyLibrary)
             loaded.append(was_loaded)
             if not was_loaded:
@@ -287,32 +310,44 @@ class WholeBodySolverCache:
         lib, built = self._bodies.get_built(layout.key, build)
         return lib, built and not (loaded and loaded[0])
 
-    def get(self, step_terms: Sequence[Term], body: BodyLayout, cap: Capacity, kinematics: Kinematics
-            ) -> tuple[WholeBodySolvers, int]:
+    def get(
+        self, step_terms: Sequence[Term], body: BodyLayout, cap: Capacity, kinematics: Kinematics
+    ) -> tuple[WholeBodySolvers, int]:
         """The solvers of ``(step terms, body, cap)`` and how many libraries this call built."""
         steps, built_steps = self.steps.library(step_terms)
         lib, built_body = self.body_library(body, kinematics)
         layout = WholeBodyLayout(ProblemLayout(step_terms, cap), body)
-        solvers = self._solvers.get(layout.key, lambda: WholeBodySolvers(layout, self.config, steps, lib, step_terms,
-                                                                         kinematics))
+        solvers = self._solvers.get(
+            layout.key, lambda: WholeBodySolvers(layout, self.config, steps, lib, step_terms, kinematics)
+        )
         return solvers, int(built_steps) + int(built_body)
 
-    def prepare(self, step_terms: Sequence[Term], body: BodyLayout, kinematics: Kinematics,
-                progress: Callable[[str], None] | None = None, ipopt: bool = False) -> int:
+    def prepare(
+        self,
+        step_terms: Sequence[Term],
+        body: BodyLayout,
+        kinematics: Kinematics,
+        progress: Callable[[str], None] | None = None,
+        ipopt: bool = False,
+    ) -> int:
         """Build (and compile, unless ``footsteps.compile == "off"``) what whole-body planning needs before a
         robot walks; returns how many things were built (0 once everything is in the disk cache)."""
         say = progress or (lambda _m: None)
         n = self.steps.prepare(step_terms, progress)
         cached = library_path(library_key(body.key, BODY_SIGNATURE)).exists()
         if self.config.footsteps.compile != "off" and not cached:
-            say("compiling the whole-body NLP's body blocks (kinematics, derivatives, Hessians of both soles' "
-                "frames), once per robot and body term set: a minute or so")
+            say(
+                "compiling the whole-body NLP's body blocks (kinematics, derivatives, Hessians of both soles' "
+                "frames), once per robot and body term set: a minute or so"
+            )
         lib, built = self.body_library(body, kinematics)
         n += int(built)
         if self.config.footsteps.compile != "off" and not lib.compiled:
             lib.use_compiled((self.compiler or Compiler()).compile(body.key, lib))
-        say(f"body blocks {'compiled' if lib.compiled else 'on CasADi virtual machine'}"
-            f"{' (from the cache)' if cached else ''}")
+        say(
+            f"body blocks {'compiled' if lib.compiled else 'on CasADi virtual machine'}"
+            f"{' (from the cache)' if cached else ''}"
+        )
         for cap in self.config.footsteps.capacity.all():
             solvers, b = self.get(step_terms, body, cap, kinematics)
             n += b
@@ -321,4 +356,3 @@ class WholeBodySolverCache:
                     _s, built_ipopt = solvers.ipopt(side)
                     n += int(built_ipopt)
         return n
-

@@ -64,8 +64,14 @@ class WholeBodyResult(SolveResult):
     qp_ms: float = 0.0
 
 
-def _condensed(Hp: NDArray[np.float64], grad: NDArray[np.float64], V: NDArray[np.int64], Fp: NDArray[np.int64],
-               M: NDArray[np.float64], mv: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _condensed(
+    Hp: NDArray[np.float64],
+    grad: NDArray[np.float64],
+    V: NDArray[np.int64],
+    Fp: NDArray[np.int64],
+    M: NDArray[np.float64],
+    mv: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The QP's Hessian and linear term in ``d_V`` with ``d_p = M d_V + mv`` substituted
     (:meth:`SqpSolver._condensed`), from ``Hp``, the Hessian with rows and columns ordered ``(V, Fp)``."""
     nV = V.size
@@ -135,16 +141,21 @@ class WholeBodySqp(SqpSolver):
             m = N
             if N not in ev.sizes:
                 raise ValueError(f"the library has no map of {N} steps or less for {packed.n} active steps")
-        sel = np.r_[0: 3 * m, 3 * N: 3 * N + 3 * m, 6 * N: 6 * N + nz]
+        sel = np.r_[0 : 3 * m, 3 * N : 3 * N + 3 * m, 6 * N : 6 * N + nz]
         nPs = wb.steps.shared.size + m * wb.steps.local.size
         o = wb.n_step_params
-        P = np.concatenate([packed.P[:nPs], packed.P[o: o + wb.body.params.size]])
-        rows = np.r_[0: nr * m, nr * N: nr * N + nbr]
+        P = np.concatenate([packed.P[:nPs], packed.P[o : o + wb.body.params.size]])
+        rows = np.r_[0 : nr * m, nr * N : nr * N + nbr]
         return _Reduced(m, sel, P, packed.lbx[sel], packed.ubx[sel], packed.lbg[rows], packed.ubg[rows]), rows
 
-    def solve(self, packed: WholeBodyPacked, x0: NDArray[np.float64],  # type: ignore[override]
-              lam_x0: NDArray[np.float64] | None = None, lam_g0: NDArray[np.float64] | None = None,
-              deadline: float | None = None) -> WholeBodyResult:
+    def solve(
+        self,
+        packed: WholeBodyPacked,  # type: ignore[override]
+        x0: NDArray[np.float64],
+        lam_x0: NDArray[np.float64] | None = None,
+        lam_g0: NDArray[np.float64] | None = None,
+        deadline: float | None = None,
+    ) -> WholeBodyResult:
         """Solve from ``x0`` (warm when multipliers are given); stop by ``deadline`` (``perf_counter``)."""
         t0 = time.perf_counter()
         blocks = self._blocks
@@ -165,11 +176,20 @@ class WholeBodySqp(SqpSolver):
         LG = np.zeros(packed.lbg.size)
         LG[rows] = lam_g
         ok = viol <= (self.options.tol_viol if status == "converged" else FEASIBILITY) and bool(np.all(np.isfinite(x)))
-        return WholeBodyResult(X, LX, LG, float(f), ok, status, it, 1e3 * (time.perf_counter() - t0), self.name, warm,
-                               eval_ms, qp_ms)
+        return WholeBodyResult(
+            X, LX, LG, float(f), ok, status, it, 1e3 * (time.perf_counter() - t0), self.name, warm, eval_ms, qp_ms
+        )
 
-    def _iterate(self, red: _Reduced, n: int, x: NDArray[np.float64], lam_x: NDArray[np.float64],
-                 lam_g: NDArray[np.float64], warm: bool, deadline: float | None) -> tuple:
+    def _iterate(
+        self,
+        red: _Reduced,
+        n: int,
+        x: NDArray[np.float64],
+        lam_x: NDArray[np.float64],
+        lam_g: NDArray[np.float64],
+        warm: bool,
+        deadline: float | None,
+    ) -> tuple:
         """The SQP iterations (see the module docstring); ``(x, λ_x, λ_g, f, status, iterations, violation)``."""
         o, m, nr = self.options, red.m, self.layout.nr
         ev = self._bound
@@ -177,8 +197,8 @@ class WholeBodySqp(SqpSolver):
         P, lbx, ubx, lbg, ubg = red.P, red.lbx, red.ubx, red.lbg, red.ubg
         tol_decrease = float(getattr(o, "tol_decrease", 0.0))
         free = lbx < ubx
-        V = np.concatenate([np.nonzero(free[: 3 * m])[0], 6 * m + np.nonzero(free[6 * m:])[0]])  # QP variables
-        Fp = 3 * m + np.nonzero(free[3 * m: 6 * m])[0]  # free poses, eliminated by the chain
+        V = np.concatenate([np.nonzero(free[: 3 * m])[0], 6 * m + np.nonzero(free[6 * m :])[0]])  # QP variables
+        Fp = 3 * m + np.nonzero(free[3 * m : 6 * m])[0]  # free poses, eliminated by the chain
         k = Fp - 3 * m
         E = (k // 3) * nr + self._chain_row + k % 3  # the chain row of each free pose component
         chained = np.zeros(m, dtype=bool)
@@ -194,7 +214,7 @@ class WholeBodySqp(SqpSolver):
         def project(xt: NDArray[np.float64]) -> NDArray[np.float64]:
             """The free poses back on the chain of the links: ``p_i = p_{i-1} ⊕ q_i``."""
             poses = chain_poses(p0, xt[: 3 * m])
-            pv = xt[3 * m: 6 * m].reshape(m, 3)
+            pv = xt[3 * m : 6 * m].reshape(m, 3)
             pv[chained] = poses[chained]
             return xt
 
@@ -329,8 +349,12 @@ class WholeBodySqp(SqpSolver):
             viol_R = vt
             # stalled: the step changed nothing and the model expected little (a flat valley the model sees as
             # steep is no stall: stopping there left base plans that later replans crawled down)
-            stalled = feasible and float(vt.max(initial=0.0)) <= o.tol_viol and abs(ft - e.f) <= small \
+            stalled = (
+                feasible
+                and float(vt.max(initial=0.0)) <= o.tol_viol
+                and abs(ft - e.f) <= small
                 and predicted <= 10.0 * small
+            )
             if (final and alpha == 1.0) or stalled:
                 status = "converged"
                 break
@@ -342,9 +366,15 @@ class WholeBodySqp(SqpSolver):
         lam_x[V] = lam_xV
         return x, lam_x, lam_g, fx, status, it, float(viol_R.max(initial=0.0))
 
-    def _convexified(self, H: NDArray[np.float64], c: NDArray[np.float64], A: NDArray[np.float64],  # type: ignore[override]
-                     bl: NDArray[np.float64], bu: NDArray[np.float64], sense: NDArray[np.int32]
-                     ) -> tuple[NDArray[np.float64], NDArray[np.float64], str]:
+    def _convexified(  # type: ignore[override]
+        self,
+        H: NDArray[np.float64],
+        c: NDArray[np.float64],
+        A: NDArray[np.float64],
+        bl: NDArray[np.float64],
+        bu: NDArray[np.float64],
+        sense: NDArray[np.int32],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], str]:
         """A positive definite QP model for an indefinite condensed Hessian ``H = V Λ Vᵀ``.
 
         First the footstep solver's augmented model ``H + ρ A_Wᵀ A_W``, ``ρ = 4 |λ_min|`` (exact on the

@@ -56,8 +56,16 @@ class BodySymbols:
         frame: The robot's quantities in the frame of sole ``A`` (functions of ``qj``).
     """
 
-    def __init__(self, cap: BodyCapacity, stance: ca.SX, link: ca.SX, qj: ca.SX, frame: SoleFrame,
-                 variables: Mapping[str, ca.SX], params: Mapping[str, ca.SX]) -> None:
+    def __init__(
+        self,
+        cap: BodyCapacity,
+        stance: ca.SX,
+        link: ca.SX,
+        qj: ca.SX,
+        frame: SoleFrame,
+        variables: Mapping[str, ca.SX],
+        params: Mapping[str, ca.SX],
+    ) -> None:
         self.cap = cap
         self.stance = stance
         self.link = link

@@ -69,8 +69,9 @@ def _base(robot: Robot, data: pin.Data, side_a: Side, pose_a: np.ndarray) -> pin
     return F_a * data.oMf[fid].inverse()
 
 
-def full_configuration(robot: Robot, q_joints: np.ndarray, side_a: Side, pose_a: np.ndarray,
-                       data: pin.Data | None = None) -> np.ndarray:
+def full_configuration(
+    robot: Robot, q_joints: np.ndarray, side_a: Side, pose_a: np.ndarray, data: pin.Data | None = None
+) -> np.ndarray:
     """Pinocchio ``q`` with sole ``side_a`` lying flat on the footprint ``pose_a = (x, y, θ)``.
 
     ``data``: scratch Pinocchio data (default: a new one).
@@ -84,9 +85,19 @@ def full_configuration(robot: Robot, q_joints: np.ndarray, side_a: Side, pose_a:
     return q
 
 
-def posture_check(robot: Robot, config: WholeBodyConfig, foot: FootSize, q_joints: np.ndarray, side_a: Side,
-                  pose_a: np.ndarray, pose_b: np.ndarray, hand_side: Side, target: np.ndarray,
-                  boxes: Sequence[Box], data: pin.Data | None = None) -> PostureCheck:
+def posture_check(
+    robot: Robot,
+    config: WholeBodyConfig,
+    foot: FootSize,
+    q_joints: np.ndarray,
+    side_a: Side,
+    pose_a: np.ndarray,
+    pose_b: np.ndarray,
+    hand_side: Side,
+    target: np.ndarray,
+    boxes: Sequence[Box],
+    data: pin.Data | None = None,
+) -> PostureCheck:
     """The posture standing on footprints ``pose_a`` (foot ``side_a``) and ``pose_b``, placed by Pinocchio."""
     model = robot.model
     data = model.createData() if data is None else data
@@ -103,23 +114,45 @@ def posture_check(robot: Robot, config: WholeBodyConfig, foot: FootSize, q_joint
 
     fid_b = robot.frames.right_sole if side_a == "left" else robot.frames.left_sole
     Mb = world(fid_b)
-    grippers = {"left": world(robot.frames.left_gripper).translation.copy(),
-                "right": world(robot.frames.right_gripper).translation.copy()}
+    grippers = {
+        "left": world(robot.frames.left_gripper).translation.copy(),
+        "right": world(robot.frames.right_gripper).translation.copy(),
+    }
     centres = {}
     for s in config.spheres:
         M = data.oMf[model.getFrameId(s.frame)]
         centres[s.name] = R @ M.act(np.asarray(s.offset, float)) + p
-    return PostureCheck(q, np.asarray(q_joints, dtype=float), (np.asarray(pose_a, float), np.asarray(pose_b, float)),
-                        (Mb.translation.copy(), Mb.rotation.copy()), grippers, R @ com_local + p, centres,
-                        np.asarray(target, dtype=float), hand_side, tuple(boxes), foot)
+    return PostureCheck(
+        q,
+        np.asarray(q_joints, dtype=float),
+        (np.asarray(pose_a, float), np.asarray(pose_b, float)),
+        (Mb.translation.copy(), Mb.rotation.copy()),
+        grippers,
+        R @ com_local + p,
+        centres,
+        np.asarray(target, dtype=float),
+        hand_side,
+        tuple(boxes),
+        foot,
+    )
 
 
-def verify_posture(robot: Robot, config: WholeBodyConfig, foot: FootSize, q_joints: np.ndarray,
-                   side_a: Side, pose_a: np.ndarray, pose_b: np.ndarray, hand_side: Side,
-                   target: np.ndarray, boxes: list[Box],
-                   collision: BodyCollisionModel | None = None,
-                   data: pin.Data | None = None, terms: Sequence[BodyTerm] | None = None,
-                   selected: Collection[tuple[str, str]] = ()) -> PostureVerification:
+def verify_posture(
+    robot: Robot,
+    config: WholeBodyConfig,
+    foot: FootSize,
+    q_joints: np.ndarray,
+    side_a: Side,
+    pose_a: np.ndarray,
+    pose_b: np.ndarray,
+    hand_side: Side,
+    target: np.ndarray,
+    boxes: list[Box],
+    collision: BodyCollisionModel | None = None,
+    data: pin.Data | None = None,
+    terms: Sequence[BodyTerm] | None = None,
+    selected: Collection[tuple[str, str]] = (),
+) -> PostureVerification:
     """Check the final posture standing on footprints ``pose_a`` (foot ``side_a``) and ``pose_b``.
 
     Args:
@@ -142,9 +175,12 @@ def verify_posture(robot: Robot, config: WholeBodyConfig, foot: FootSize, q_join
         cc = config.exact_collision
         exact = collision.summary(check.q, boxes, cc.self_clearance, cc.box_clearance, selected)
         for p in exact.self_contacts:
-            v.append(f"self-collision of the link shapes {p.a} and {p.b}: distance {p.distance * 1e3:.1f} mm "
-                     f"(< {cc.self_clearance * 1e3:.0f} mm)")
+            v.append(
+                f"self-collision of the link shapes {p.a} and {p.b}: distance {p.distance * 1e3:.1f} mm "
+                f"(< {cc.self_clearance * 1e3:.0f} mm)"
+            )
         for p in exact.box_contacts:
             v.append(f"link shape {p.a} is {p.distance * 1e3:.1f} mm from {p.b} (< {cc.box_clearance * 1e3:.0f} mm)")
-    return PostureVerification(not v, v, check.hand_position.copy(), check.com, herr, margin, dbox, dself, check.q,
-                               exact)
+    return PostureVerification(
+        not v, v, check.hand_position.copy(), check.com, herr, margin, dbox, dself, check.q, exact
+    )

@@ -38,8 +38,12 @@ TF_HZ = 50
 
 def _summary(samples_us: list[float]) -> dict[str, float]:
     a = np.asarray(samples_us)
-    return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)), "max_us": float(a.max()),
-            "count": len(a)}
+    return {
+        "median_us": float(np.median(a)),
+        "p99_us": float(np.percentile(a, 99)),
+        "max_us": float(a.max()),
+        "count": len(a),
+    }
 
 
 def _plan() -> tuple[Plan, Scene]:
@@ -87,10 +91,22 @@ def _states(seconds: float) -> list[dict]:
         q[7:] += rng.normal(0.0, 0.002, len(robot.joint_names))
         q[:2] += walk.com[k, :2]
         sole = Sole(float(walk.left[k, 0]), float(walk.left[k, 1]), 0.0, float(walk.left[k, 3]), True, 280.0)
-        out.append(robot_state_message(i * 5_000_000, i / STATE_HZ, q, robot.joint_names,
-                                       walk.com[k] + rng.normal(0, 0.002, 3), walk.com[k],
-                                       walk.zmp_ref[k] + rng.normal(0, 0.005, 2), walk.zmp_ref[k], sole, sole,
-                                       [(0.1, 0.1), (-0.1, 0.1), (-0.1, -0.1), (0.1, -0.1)], True))
+        out.append(
+            robot_state_message(
+                i * 5_000_000,
+                i / STATE_HZ,
+                q,
+                robot.joint_names,
+                walk.com[k] + rng.normal(0, 0.002, 3),
+                walk.com[k],
+                walk.zmp_ref[k] + rng.normal(0, 0.005, 2),
+                walk.zmp_ref[k],
+                sole,
+                sole,
+                [(0.1, 0.1), (-0.1, 0.1), (-0.1, -0.1), (0.1, -0.1)],
+                True,
+            )
+        )
     return out
 
 
@@ -115,8 +131,11 @@ def state_file(directory: Path, seconds: float = 60.0, pace: float = 0.0) -> dic
                 t = msg["timestamp"]["sec"] * 1_000_000_000 + msg["timestamp"]["nsec"]
                 rec.log(T.ROBOT_STATE, msg, t)
                 if with_tf and rec.due(T.TF, t):
-                    q = np.array([msg["base"]["position"][k] for k in "xyz"]
-                                 + [msg["base"]["orientation"][k] for k in "xyzw"] + msg["joint_positions"])
+                    q = np.array(
+                        [msg["base"]["position"][k] for k in "xyz"]
+                        + [msg["base"]["orientation"][k] for k in "xyzw"]
+                        + msg["joint_positions"]
+                    )
                     pin.framesForwardKinematics(robot.model, data, q)
                     rec.log(T.TF, frame_transforms(t, robot.model, data, frames), t)
                 samples.append((time.perf_counter() - t0) * 1e6)
@@ -146,8 +165,13 @@ def writer_throughput(directory: Path, n: int = 20_000) -> dict[str, float]:
     wall = time.perf_counter() - t0
     stats = rec.stats
     assert stats.written[T.ROBOT_STATE.name] == n
-    return {"msgs_per_s": n / wall, "MB_per_s": stats.payload_bytes / 1e6 / wall, "producer_s": queued,
-            "wall_s": wall, "queue_high_water_MB": stats.queue_high_water / 1e6}
+    return {
+        "msgs_per_s": n / wall,
+        "MB_per_s": stats.payload_bytes / 1e6 / wall,
+        "producer_s": queued,
+        "wall_s": wall,
+        "queue_high_water_MB": stats.queue_high_water / 1e6,
+    }
 
 
 def test_cost_per_recorded_plan(tmp_path: Path, benchmark) -> None:
@@ -157,8 +181,9 @@ def test_cost_per_recorded_plan(tmp_path: Path, benchmark) -> None:
 
 @pytest.mark.slow
 def test_state_file_size_and_writer_throughput(tmp_path: Path, benchmark) -> None:
-    result = benchmark.pedantic(lambda: {**state_file(tmp_path, 20.0), **writer_throughput(tmp_path, 8000)},
-                                rounds=1, iterations=1)
+    result = benchmark.pedantic(
+        lambda: {**state_file(tmp_path, 20.0), **writer_throughput(tmp_path, 8000)}, rounds=1, iterations=1
+    )
     benchmark.extra_info.update(result)
 
 

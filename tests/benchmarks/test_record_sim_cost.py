@@ -49,8 +49,12 @@ def walk_once(record: Path | None, max_time: float, full_rate: bool = False) -> 
         cpu = time.process_time()
         summary = Simulation(scene, InProcessPlanner(planner=planner), events, config).run()
         cpu = time.process_time() - cpu
-        return {"rtf": summary.real_time_factor, "wall_s": summary.wall_time_s, "sim_s": summary.sim_time_s,
-                "cpu_s": cpu}
+        return {
+            "rtf": summary.real_time_factor,
+            "wall_s": summary.wall_time_s,
+            "sim_s": summary.sim_time_s,
+            "cpu_s": cpu,
+        }
     from stepopt.record.simulation import WalkRecordingParams
 
     params = WalkRecordingParams(state_period=0.0, tf_period=0.02) if full_rate else WalkRecordingParams()
@@ -61,13 +65,21 @@ def walk_once(record: Path | None, max_time: float, full_rate: bool = False) -> 
         cpu = time.process_time() - cpu
     assert rec.walk is not None and rec._planner is not None
     stats = rec.recorder.stats  # type: ignore[union-attr]
-    return {"rtf": summary.real_time_factor, "wall_s": summary.wall_time_s, "sim_s": summary.sim_time_s,
-            "cpu_s": cpu, "loop_s": rec.walk.seconds, "loop_cpu_s": rec.walk.cpu_seconds, "cycles": rec.walk.cycles,
-            "plans": rec._planner.calls,
-            "plan_ms": 1e3 * rec._planner.seconds / max(rec._planner.calls, 1),
-            "messages": sum(stats.written.values()), "dropped": sum(stats.dropped.values()),
-            "writer_cpu_s": stats.writer_cpu_s,
-            "MB": record.stat().st_size / 1e6}
+    return {
+        "rtf": summary.real_time_factor,
+        "wall_s": summary.wall_time_s,
+        "sim_s": summary.sim_time_s,
+        "cpu_s": cpu,
+        "loop_s": rec.walk.seconds,
+        "loop_cpu_s": rec.walk.cpu_seconds,
+        "cycles": rec.walk.cycles,
+        "plans": rec._planner.calls,
+        "plan_ms": 1e3 * rec._planner.seconds / max(rec._planner.calls, 1),
+        "messages": sum(stats.written.values()),
+        "dropped": sum(stats.dropped.values()),
+        "writer_cpu_s": stats.writer_cpu_s,
+        "MB": record.stat().st_size / 1e6,
+    }
 
 
 def compare(runs: int, max_time: float, full_rate: bool = False) -> dict[str, Any]:
@@ -80,23 +92,32 @@ def compare(runs: int, max_time: float, full_rate: bool = False) -> dict[str, An
             recorded.append(walk_once(Path(d) / f"walk{i}.mcap", max_time, full_rate))
     rtf_plain = statistics.median(r["rtf"] for r in plain)
     rtf_rec = statistics.median(r["rtf"] for r in recorded)
-    return {"runs": runs, "full_rate": full_rate, "sim_s": plain[0]["sim_s"],
-            "rtf_plain": [round(r["rtf"], 3) for r in plain],
-            "rtf_recorded": [round(r["rtf"], 3) for r in recorded], "rtf_plain_median": rtf_plain,
-            "rtf_recorded_median": rtf_rec, "rtf_loss": 1.0 - rtf_rec / rtf_plain,
-            "cpu_s_plain": [round(r["cpu_s"], 2) for r in plain],
-            "cpu_s_recorded": [round(r["cpu_s"], 2) for r in recorded],
-            "cpu_loss": 1.0 - statistics.median(r["cpu_s"] for r in plain) / statistics.median(
-                r["cpu_s"] for r in recorded),
-            "loop_share_median": statistics.median(r["loop_s"] / r["wall_s"] for r in recorded),
-            "loop_us_per_cycle_median": statistics.median(1e6 * r["loop_s"] / r["cycles"] for r in recorded),
-            "writer_cpu_share_median": statistics.median(r["writer_cpu_s"] / r["wall_s"] for r in recorded),
-            "recording_cpu_share_median": statistics.median(
-                (r["loop_cpu_s"] + r["writer_cpu_s"]) / p["cpu_s"] for r, p in zip(recorded, plain, strict=True)),
-            "loop_cpu_us_per_cycle_median": statistics.median(1e6 * r["loop_cpu_s"] / r["cycles"] for r in recorded),
-            "plan_ms": [round(r["plan_ms"], 3) for r in recorded], "plans": recorded[0]["plans"],
-            "messages": recorded[0]["messages"], "dropped": sum(r["dropped"] for r in recorded),
-            "MB": recorded[0]["MB"]}
+    return {
+        "runs": runs,
+        "full_rate": full_rate,
+        "sim_s": plain[0]["sim_s"],
+        "rtf_plain": [round(r["rtf"], 3) for r in plain],
+        "rtf_recorded": [round(r["rtf"], 3) for r in recorded],
+        "rtf_plain_median": rtf_plain,
+        "rtf_recorded_median": rtf_rec,
+        "rtf_loss": 1.0 - rtf_rec / rtf_plain,
+        "cpu_s_plain": [round(r["cpu_s"], 2) for r in plain],
+        "cpu_s_recorded": [round(r["cpu_s"], 2) for r in recorded],
+        "cpu_loss": 1.0
+        - statistics.median(r["cpu_s"] for r in plain) / statistics.median(r["cpu_s"] for r in recorded),
+        "loop_share_median": statistics.median(r["loop_s"] / r["wall_s"] for r in recorded),
+        "loop_us_per_cycle_median": statistics.median(1e6 * r["loop_s"] / r["cycles"] for r in recorded),
+        "writer_cpu_share_median": statistics.median(r["writer_cpu_s"] / r["wall_s"] for r in recorded),
+        "recording_cpu_share_median": statistics.median(
+            (r["loop_cpu_s"] + r["writer_cpu_s"]) / p["cpu_s"] for r, p in zip(recorded, plain, strict=True)
+        ),
+        "loop_cpu_us_per_cycle_median": statistics.median(1e6 * r["loop_cpu_s"] / r["cycles"] for r in recorded),
+        "plan_ms": [round(r["plan_ms"], 3) for r in recorded],
+        "plans": recorded[0]["plans"],
+        "messages": recorded[0]["messages"],
+        "dropped": sum(r["dropped"] for r in recorded),
+        "MB": recorded[0]["MB"],
+    }
 
 
 @pytest.mark.slow

@@ -40,13 +40,17 @@ def test_one_warm_replan_by_query_per_round(benchmark) -> None:  # type: ignore[
             replies.append(client.plan(s, timeout=10.0))
             round_trip_ms.append(1e3 * (time.perf_counter() - t0))
 
-        benchmark.pedantic(round_trip, setup=lambda: ((moved_goal(scene, rng),), {}), rounds=ROUND_TRIPS,
-                           iterations=1)
+        benchmark.pedantic(round_trip, setup=lambda: ((moved_goal(scene, rng),), {}), rounds=ROUND_TRIPS, iterations=1)
     rt = np.array(round_trip_ms)
     plan_ms = np.array([p["service"]["plan_ms"] for p in replies])
     solve_ms = np.array([p["stats"]["solve_ms"] for p in replies])
-    figures = {"round_trips": len(replies), "round_trip_ms": percentiles(rt), "solve_ms": percentiles(solve_ms),
-               "plan_call_ms": percentiles(plan_ms), "overhead_vs_plan_call_ms": percentiles(rt - plan_ms)}
+    figures = {
+        "round_trips": len(replies),
+        "round_trip_ms": percentiles(rt),
+        "solve_ms": percentiles(solve_ms),
+        "plan_call_ms": percentiles(plan_ms),
+        "overhead_vs_plan_call_ms": percentiles(rt - plan_ms),
+    }
     benchmark.extra_info.update(figures)
     print(json.dumps({k: figures[k] for k in ("round_trip_ms", "solve_ms", "overhead_vs_plan_call_ms")}, indent=1))
     assert len(replies) == ROUND_TRIPS

@@ -28,7 +28,6 @@ def scene() -> Scene:
     return load_scene(ROOT / "models/scenes/example.json")
 
 
-
 def test_cold_plan(benchmark, scene: Scene) -> None:
     """Cold plan (stance path, step-count search, solves, verification); NLPs already built."""
     planner = FootstepPlanner()
@@ -55,16 +54,19 @@ def test_warm_replan(benchmark, scene: Scene) -> None:
         cold.append(planner.plan(scene).stats.total_ms)
     rng = np.random.default_rng(1)
     g0 = scene.goal.pose  # type: ignore[union-attr]
-    goals = [scene.with_goal(StanceGoal(g0[0] + 0.05 * math.cos(a), g0[1] + 0.05 * math.sin(a), g0[2]))
-             for a in rng.uniform(-math.pi, math.pi, ROUNDS + 1)]
+    goals = [
+        scene.with_goal(StanceGoal(g0[0] + 0.05 * math.cos(a), g0[1] + 0.05 * math.sin(a), g0[2]))
+        for a in rng.uniform(-math.pi, math.pi, ROUNDS + 1)
+    ]
     planner.plan(goals[-1])  # compile/warm-up the warm path once
     it = iter(goals[:-1])
     plans: list[Plan] = []
     benchmark.pedantic(lambda: plans.append(planner.plan(next(it))), rounds=ROUNDS, iterations=1)
     assert all(p.stats.verified and p.stats.warm for p in plans)
     warm = [p.stats.total_ms for p in plans]
-    benchmark.extra_info.update({"total_ms_median": float(np.median(warm)),
-                                 "iterations_max": max(p.stats.iterations for p in plans)})
+    benchmark.extra_info.update(
+        {"total_ms_median": float(np.median(warm)), "iterations_max": max(p.stats.iterations for p in plans)}
+    )
     benchmark.extra_info["cold_total_ms_median"] = float(np.median(cold))
     # a ratio in the same run, not an absolute limit: a warm replan is about a tenth of a cold plan here
     assert np.median(warm) < 0.5 * np.median(cold)

@@ -29,8 +29,10 @@ def test_wholebody_warm_replan(benchmark) -> None:
     warm0 = planner.warm_start
     x, y, z = scene.goal.point  # type: ignore[union-attr]
     rng = np.random.default_rng(2)
-    goals = [scene.with_goal(HandGoal((x + 0.02 * math.cos(a), y + 0.02 * math.sin(a), z), "right"))
-             for a in rng.uniform(-math.pi, math.pi, ROUNDS)]
+    goals = [
+        scene.with_goal(HandGoal((x + 0.02 * math.cos(a), y + 0.02 * math.sin(a), z), "right"))
+        for a in rng.uniform(-math.pi, math.pi, ROUNDS)
+    ]
     planner.plan(goals[0])  # build the warm solver once
     it = iter(goals)
     plans: list[Plan] = []
@@ -54,8 +56,12 @@ def test_wholebody_warm_replan(benchmark) -> None:
         cold_ms.append(c.solve_ms)
         cold_it.append(c.iterations)
     solve = [p.stats.solve_ms for p in plans]
-    benchmark.extra_info.update({"solve_ms_median": float(np.median(solve)),
-                                 "cold_solve_ms_median": float(np.median(cold_ms)),
-                                 "iterations_max": max(p.stats.iterations for p in plans)})
+    benchmark.extra_info.update(
+        {
+            "solve_ms_median": float(np.median(solve)),
+            "cold_solve_ms_median": float(np.median(cold_ms)),
+            "iterations_max": max(p.stats.iterations for p in plans),
+        }
+    )
     assert max(p.stats.iterations for p in plans) < min(cold_it)
     assert np.median(solve) < np.median(cold_ms)  # a ratio in the same run, not an absolute limit

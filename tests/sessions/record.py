@@ -47,17 +47,26 @@ def record(name: str, directory: Path = HERE) -> Path:
     events = load_events(SCENES / events_file, scene)
     robot = load_robot()
     path = directory / f"{name}.mcap"
-    config = session_config(resolved=PlannerConfig(), scene=scene.to_json(),
-                            events=json.loads((SCENES / events_file).read_text()),
-                            simulate={"scene_file": f"models/scenes/{scene_file}", "inprocess": True,
-                                      "script": f"models/scenes/{events_file}"})
+    config = session_config(
+        resolved=PlannerConfig(),
+        scene=scene.to_json(),
+        events=json.loads((SCENES / events_file).read_text()),
+        simulate={
+            "scene_file": f"models/scenes/{scene_file}",
+            "inprocess": True,
+            "script": f"models/scenes/{events_file}",
+        },
+    )
     params = WalkRecordingParams(state_period=0.1, tf_period=0.0, com_zmp_period=0.5, planned_period=5.0)
     with SimulateRecording(path, config, robot_name(robot), params) as rec:
-        sim = Simulation(scene, InProcessPlanner(planner=rec.planner(GoalPlanner())), events, robot=robot,
-                         on_cycle=rec.on_cycle)
+        sim = Simulation(
+            scene, InProcessPlanner(planner=rec.planner(GoalPlanner())), events, robot=robot, on_cycle=rec.on_cycle
+        )
         summary = sim.run()
-    print(f"{path.relative_to(ROOT)}: {path.stat().st_size / 1e3:.0f} kB, {summary.sim_time_s:.1f} s walked, "
-          f"fell={summary.fell}, {summary.plans_received} plans")
+    print(
+        f"{path.relative_to(ROOT)}: {path.stat().st_size / 1e3:.0f} kB, {summary.sim_time_s:.1f} s walked, "
+        f"fell={summary.fell}, {summary.plans_received} plans"
+    )
     return path
 
 

@@ -39,8 +39,9 @@ class GazeTask(Task):
         joints: Only these joints move for the task (all of them if ``None``).
     """
 
-    def __init__(self, model: pin.Model, camera: str, gain: float, name: str = "gaze",
-                 joints: Sequence[str] | None = None) -> None:
+    def __init__(
+        self, model: pin.Model, camera: str, gain: float, name: str = "gaze", joints: Sequence[str] | None = None
+    ) -> None:
         if not model.existFrame(camera):
             raise ControlError(f"gaze task: camera frame {camera!r} is not in the model")
         super().__init__(name, gain)
@@ -53,7 +54,7 @@ class GazeTask(Task):
                 if not model.existJointName(j):
                     raise ControlError(f"gaze task: joint {j!r} is not in the model")
                 jt = model.joints[model.getJointId(j)]
-                self.mask[jt.idx_v:jt.idx_v + jt.nv] = 1.0
+                self.mask[jt.idx_v : jt.idx_v + jt.nv] = 1.0
 
     @property
     def dim(self) -> int:

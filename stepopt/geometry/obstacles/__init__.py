@@ -45,5 +45,16 @@ def exact_distance(obstacle: Obstacle, shape: BaseGeometry) -> float:
     return float(shapely.distance(obstacle.ground_shape(), shape)) - obstacle.ground_radius
 
 
-__all__ = ["Bar", "Box", "CircleHole", "Obstacle", "ObstacleKind", "PolygonHole", "exact_distance",
-           "obstacle_from_json", "obstacle_kinds", "register_obstacle", "unregister_obstacle"]
+__all__ = [
+    "Bar",
+    "Box",
+    "CircleHole",
+    "Obstacle",
+    "ObstacleKind",
+    "PolygonHole",
+    "exact_distance",
+    "obstacle_from_json",
+    "obstacle_kinds",
+    "register_obstacle",
+    "unregister_obstacle",
+]

@@ -58,8 +58,7 @@ class Bar:
     def pose(self) -> NDArray[np.float64]:
         """Bar frame ``(x, y, θ)``: midpoint, x axis along the bar [m, rad]."""
         return np.array(
-            [0.5 * (self.x0 + self.x1), 0.5 * (self.y0 + self.y1),
-             math.atan2(self.y1 - self.y0, self.x1 - self.x0)]
+            [0.5 * (self.x0 + self.x1), 0.5 * (self.y0 + self.y1), math.atan2(self.y1 - self.y0, self.x1 - self.x0)]
         )
 
     @property
@@ -68,14 +67,18 @@ class Bar:
         return math.hypot(self.x1 - self.x0, self.y1 - self.y0)
 
     def to_json(self) -> dict[str, Any]:
-        return {"type": self.kind, "x0": self.x0, "y0": self.y0, "x1": self.x1, "y1": self.y1,
-                "radius": self.radius}
+        return {"type": self.kind, "x0": self.x0, "y0": self.y0, "x1": self.x1, "y1": self.y1, "radius": self.radius}
 
     @classmethod
     def from_json(cls, obj: Mapping[str, Any], field: str) -> Bar:
         check_fields(obj, cls.fields, field, "a bar")
-        bar = cls(number(obj, "x0", field), number(obj, "y0", field), number(obj, "x1", field),
-                  number(obj, "y1", field), number(obj, "radius", field, positive=True))
+        bar = cls(
+            number(obj, "x0", field),
+            number(obj, "y0", field),
+            number(obj, "x1", field),
+            number(obj, "y1", field),
+            number(obj, "radius", field, positive=True),
+        )
         if bar.length < 1e-6:
             raise SceneError(field, "bar ends coincide: give x0,y0 and x1,y1 apart")
         return bar

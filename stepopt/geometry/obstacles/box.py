@@ -62,15 +62,29 @@ class Box:
         return self.corners(), 0.0
 
     def to_json(self) -> dict[str, Any]:
-        return {"type": self.kind, "x": self.x, "y": self.y, "z": self.z, "sx": self.sx,
-                "sy": self.sy, "sz": self.sz, "yaw": self.yaw}
+        return {
+            "type": self.kind,
+            "x": self.x,
+            "y": self.y,
+            "z": self.z,
+            "sx": self.sx,
+            "sy": self.sy,
+            "sz": self.sz,
+            "yaw": self.yaw,
+        }
 
     @classmethod
     def from_json(cls, obj: Mapping[str, Any], field: str) -> Box:
         check_fields(obj, cls.fields, field, "a box")
-        return cls(number(obj, "x", field), number(obj, "y", field), number(obj, "z", field),
-                   number(obj, "sx", field, True), number(obj, "sy", field, True), number(obj, "sz", field, True),
-                   number(obj, "yaw", field) if "yaw" in obj else 0.0)
+        return cls(
+            number(obj, "x", field),
+            number(obj, "y", field),
+            number(obj, "z", field),
+            number(obj, "sx", field, True),
+            number(obj, "sy", field, True),
+            number(obj, "sz", field, True),
+            number(obj, "yaw", field) if "yaw" in obj else 0.0,
+        )
 
     def moved(self, dx: float, dy: float, dtheta: float) -> Box:
         """Turned by ``dtheta`` about its centre, then translated by ``(dx, dy)``."""

@@ -85,8 +85,11 @@ class PolygonHole:
         pts = []
         for j, p in enumerate(verts):
             f = f"{field}.vertices[{j}]"
-            if (not isinstance(p, list) or len(p) != 2
-                    or any(isinstance(c, bool) or not isinstance(c, (int, float)) for c in p)):
+            if (
+                not isinstance(p, list)
+                or len(p) != 2
+                or any(isinstance(c, bool) or not isinstance(c, (int, float)) for c in p)
+            ):
                 raise SceneError(f, "expected [x, y] numbers")
             if not all(math.isfinite(c) for c in p):
                 raise SceneError(f, "must be finite")

@@ -21,5 +21,13 @@ from stepopt.nlp.terms.pinned import PinnedStep
 from stepopt.nlp.terms.reach import Reach
 from stepopt.nlp.terms.regularization import StepRegularization
 
-__all__ = ["BarSide", "Chain", "FeetSeparation", "GoalStance", "ObstacleSeparation", "PinnedStep", "Reach",
-           "StepRegularization"]
+__all__ = [
+    "BarSide",
+    "Chain",
+    "FeetSeparation",
+    "GoalStance",
+    "ObstacleSeparation",
+    "PinnedStep",
+    "Reach",
+    "StepRegularization",
+]

@@ -73,7 +73,7 @@ class BarSide(Term):
         lines = np.tile([1e3, 1e3, 1.0, 0.0, 0.0], cap.bars)  # unused slots: far away (rows parked)
         sides = np.ones((cap.steps, cap.bars))
         for b, c in enumerate(f.bars):
-            lines[LINE * b: LINE * b + LINE] = [*c.point, *c.normal, c.radius]
+            lines[LINE * b : LINE * b + LINE] = [*c.point, *c.normal, c.radius]
             sides[:, b] = c.sides
         return {"bars.lines": lines, "bars.sides": sides}
 
@@ -91,6 +91,8 @@ class BarSide(Term):
                 clear = float(np.min(c.sides[i] * ((corners - c.point) @ c.normal))) - c.radius
                 if clear < self.margin - TOL:
                     where = "before" if c.sides[i] != c.goal_side else "after"
-                    v.append(f"step {i} is not wholly on its side of obstacles[{c.obstacle}] (it lands {where} "
-                             f"the bar; corner clearance {clear:.4f} m < {self.margin} m)")
+                    v.append(
+                        f"step {i} is not wholly on its side of obstacles[{c.obstacle}] (it lands {where} "
+                        f"the bar; corner clearance {clear:.4f} m < {self.margin} m)"
+                    )
         return v

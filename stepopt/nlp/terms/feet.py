@@ -40,8 +40,9 @@ class FeetSeparation(Term):
 
     name = "feet"
 
-    def __init__(self, margin: float, mode: Literal["consecutive", "all"] = "consecutive", k: float = 500.0,
-                 eps: float = 3e-3) -> None:
+    def __init__(
+        self, margin: float, mode: Literal["consecutive", "all"] = "consecutive", k: float = 500.0, eps: float = 3e-3
+    ) -> None:
         self.margin = margin
         self.mode = mode
         self.k = k
@@ -89,8 +90,11 @@ class FeetSeparation(Term):
         if not steps:
             return []
         ii, jj, d = self.distances(f, steps)
-        return [f"footprints {i - 1} and {j - 1} are {dist:.4f} m apart (< {self.margin} m)"
-                for i, j, dist in zip(ii, jj, d) if dist < self.margin - TOL]
+        return [
+            f"footprints {i - 1} and {j - 1} are {dist:.4f} m apart (< {self.margin} m)"
+            for i, j, dist in zip(ii, jj, d)
+            if dist < self.margin - TOL
+        ]
 
     def min_distance(self, f: Formulation, steps: Sequence[Footstep]) -> float:
         """Smallest exact distance [m] between the footprints this term keeps apart."""

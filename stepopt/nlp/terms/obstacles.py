@@ -70,8 +70,12 @@ class ObstacleSeparation(Term):
         if cap.obstacles == 0:
             return None
         slots, z = s.param("obstacles.slots"), cap.slot_size
-        return ca.vertcat(*[rect_slot_separation(s.pose, s.half_extents, slots[j * z: (j + 1) * z], cap.vertices,
-                                                 self.k, self.eps) for j in range(cap.obstacles)])
+        return ca.vertcat(
+            *[
+                rect_slot_separation(s.pose, s.half_extents, slots[j * z : (j + 1) * z], cap.vertices, self.k, self.eps)
+                for j in range(cap.obstacles)
+            ]
+        )
 
     def values(self, f: Formulation) -> Mapping[str, NDArray[np.float64]]:
         return {"obstacles.slots": np.asarray(f.slots, dtype=float).reshape(f.cap.steps, -1)}
@@ -106,8 +110,10 @@ class ObstacleSeparation(Term):
         if d.size == 0:
             return []
         m = self.margins(f)
-        return [f"step {i} is {d[i, k]:.4f} m from obstacles[{k}] ({f.scene.obstacles[k].kind}; margin {m[k]} m)"
-                for i, k in zip(*np.nonzero(d < m[None, :] - TOL))]
+        return [
+            f"step {i} is {d[i, k]:.4f} m from obstacles[{k}] ({f.scene.obstacles[k].kind}; margin {m[k]} m)"
+            for i, k in zip(*np.nonzero(d < m[None, :] - TOL))
+        ]
 
 
 @functools.lru_cache(maxsize=4096)

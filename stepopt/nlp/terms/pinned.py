@@ -30,7 +30,7 @@ class PinnedStep(Term):
         off = 3 * f.cap.steps
         for i, target in f.pins.items():
             if f.k <= i < f.n:
-                lbx[off + 3 * i: off + 3 * i + 3] = ubx[off + 3 * i: off + 3 * i + 3] = target
+                lbx[off + 3 * i : off + 3 * i + 3] = ubx[off + 3 * i : off + 3 * i + 3] = target
 
     def verify(self, f: Formulation, steps: Sequence[Footstep]) -> list[str]:
         v = []

@@ -55,8 +55,11 @@ class Reach(Term):
         b = self.bounds
         dx, dy, dth = s.q[0], s.q[1], s.q[2]
         along = dx * s.param("reach.inv")
-        return ca.vertcat(along + (s.side * dy - b.width_nominal) / (b.width_max - b.width_nominal),
-                          along + dth / b.dtheta_out, along - dth / b.dtheta_out)
+        return ca.vertcat(
+            along + (s.side * dy - b.width_nominal) / (b.width_max - b.width_nominal),
+            along + dth / b.dtheta_out,
+            along - dth / b.dtheta_out,
+        )
 
     def _reach(self, f: Formulation, i: int) -> float:
         return self.bounds.dx_max_crossing if i in f.long_steps else self.bounds.dx_max
@@ -127,12 +130,14 @@ class Reach(Term):
         for i in map(int, np.nonzero(out | ((cw > 1.0 + TOL) | (tc > b.turn_coupling + TOL) if b.coupled else out))[0]):
             q = np.round(Q[i], 4).tolist()
             if out[i]:
-                v.append(f"step {i}: relative step {q} outside bounds "
-                         f"[{np.round(lo[i], 3).tolist()}, {np.round(hi[i], 3).tolist()}]")
+                v.append(
+                    f"step {i}: relative step {q} outside bounds "
+                    f"[{np.round(lo[i], 3).tolist()}, {np.round(hi[i], 3).tolist()}]"
+                )
             if b.coupled and cw[i] > 1.0 + TOL:
-                v.append(f"step {i}: relative step {q} is too long and too wide at once (coupled reach "
-                         f"{cw[i]:.3f} > 1)")
+                v.append(
+                    f"step {i}: relative step {q} is too long and too wide at once (coupled reach {cw[i]:.3f} > 1)"
+                )
             if b.coupled and tc[i] > b.turn_coupling + TOL:
-                v.append(f"step {i}: relative step {q} turns too much for its length ({tc[i]:.3f} > "
-                         f"{b.turn_coupling})")
+                v.append(f"step {i}: relative step {q} turns too much for its length ({tc[i]:.3f} > {b.turn_coupling})")
         return v

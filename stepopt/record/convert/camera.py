@@ -14,8 +14,14 @@ from stepopt.record import foxglove as fx
 WINDOW_COLOR: fx.Color = (1.0, 0.85, 0.0, 1.0)
 
 
-def compressed_image(t_ns: int, image: np.ndarray, frame_id: str, fmt: Literal["jpeg", "png"] = "jpeg",
-                     quality: int = 90, order: Literal["rgb", "bgr"] = "rgb") -> dict[str, Any]:
+def compressed_image(
+    t_ns: int,
+    image: np.ndarray,
+    frame_id: str,
+    fmt: Literal["jpeg", "png"] = "jpeg",
+    quality: int = 90,
+    order: Literal["rgb", "bgr"] = "rgb",
+) -> dict[str, Any]:
     """``image`` (H, W) grey, (H, W, 3) or (H, W, 4) uint8 as a ``foxglove.CompressedImage``.
 
     ``order`` is the channel order of ``image`` (PyBullet gives RGB(A), OpenCV BGR);
@@ -36,8 +42,12 @@ def compressed_image(t_ns: int, image: np.ndarray, frame_id: str, fmt: Literal["
         raise ValueError(f"fmt {fmt!r}: expected 'jpeg' or 'png'")
     if not ok:
         raise ValueError(f"OpenCV could not encode a {a.shape} image as {fmt}")
-    return {"timestamp": fx.stamp(t_ns), "frame_id": frame_id, "data": base64.b64encode(buf.tobytes()).decode("ascii"),
-            "format": fmt}
+    return {
+        "timestamp": fx.stamp(t_ns),
+        "frame_id": frame_id,
+        "data": base64.b64encode(buf.tobytes()).decode("ascii"),
+        "format": fmt,
+    }
 
 
 def tracked_windows(t_ns: int, windows: Sequence[Sequence[float]], labels: Sequence[str] = ()) -> dict[str, Any]:
@@ -51,12 +61,26 @@ def tracked_windows(t_ns: int, windows: Sequence[Sequence[float]], labels: Seque
     points, texts = [], []
     for i, (x, y, w, h) in enumerate(windows):
         corners = [(x, y), (x + w, y), (x + w, y + h), (x, y + h)]
-        points.append({"timestamp": stamp, "type": fx.POINTS_LINE_LOOP,
-                       "points": [{"x": float(px), "y": float(py)} for px, py in corners],
-                       "outline_color": fx.color(WINDOW_COLOR), "outline_colors": [],
-                       "fill_color": fx.color((0.0, 0.0, 0.0, 0.0)), "thickness": 2.0})
+        points.append(
+            {
+                "timestamp": stamp,
+                "type": fx.POINTS_LINE_LOOP,
+                "points": [{"x": float(px), "y": float(py)} for px, py in corners],
+                "outline_color": fx.color(WINDOW_COLOR),
+                "outline_colors": [],
+                "fill_color": fx.color((0.0, 0.0, 0.0, 0.0)),
+                "thickness": 2.0,
+            }
+        )
         if labels:
-            texts.append({"timestamp": stamp, "position": {"x": float(x), "y": float(y) - 4.0}, "text": labels[i],
-                          "font_size": 14.0, "text_color": fx.color(WINDOW_COLOR),
-                          "background_color": fx.color((0.0, 0.0, 0.0, 0.5))})
+            texts.append(
+                {
+                    "timestamp": stamp,
+                    "position": {"x": float(x), "y": float(y) - 4.0},
+                    "text": labels[i],
+                    "font_size": 14.0,
+                    "text_color": fx.color(WINDOW_COLOR),
+                    "background_color": fx.color((0.0, 0.0, 0.0, 0.5)),
+                }
+            )
     return {"circles": [], "points": points, "texts": texts}

@@ -21,8 +21,14 @@ def sole_cube(x: float, y: float, theta: float, foot: FootSize, c: fx.Color, z: 
     return fx.cube(fx.pose(x, y, z + 0.5 * SOLE_THICKNESS, theta), (foot.length, foot.width, SOLE_THICKNESS), c)
 
 
-def footsteps_scene(t_ns: int, footsteps: Sequence[Footstep], foot: FootSize, committed: int = 0,
-                    request_id: str = "", numbers: bool = True) -> dict[str, Any]:
+def footsteps_scene(
+    t_ns: int,
+    footsteps: Sequence[Footstep],
+    foot: FootSize,
+    committed: int = 0,
+    request_id: str = "",
+    numbers: bool = True,
+) -> dict[str, Any]:
     """The plan ``footsteps`` as a ``foxglove.SceneUpdate`` (topic ``/stepopt/viz/footsteps``).
 
     Two entities, replaced by each new plan: ``plan/committed`` (the first ``committed``
@@ -39,8 +45,9 @@ def footsteps_scene(t_ns: int, footsteps: Sequence[Footstep], foot: FootSize, co
         cubes.append(sole_cube(s.x, s.y, s.theta, foot, fx.side_color(s.side, alpha)))
         if numbers:
             texts.append(fx.text(fx.pose(s.x, s.y, 0.04), str(i + 1), size=0.06))
-    return fx.scene_update([fx.entity(t_ns, eid, cubes=cubes, texts=texts, metadata=meta)
-                            for eid, (cubes, texts) in groups.items()])
+    return fx.scene_update(
+        [fx.entity(t_ns, eid, cubes=cubes, texts=texts, metadata=meta) for eid, (cubes, texts) in groups.items()]
+    )
 
 
 def executed_step_scene(t_ns: int, index: int, side: Side, pose: Sequence[float], foot: FootSize) -> dict[str, Any]:
@@ -51,5 +58,13 @@ def executed_step_scene(t_ns: int, index: int, side: Side, pose: Sequence[float]
     x, y, theta = (float(v) for v in pose)
     c = fx.side_color(side, EXECUTED_ALPHA)
     c = (0.5 * c[0], 0.5 * c[1], 0.5 * c[2], c[3])  # darker than the plan
-    return fx.scene_update([fx.entity(t_ns, f"executed/{index}", cubes=[sole_cube(x, y, theta, foot, c, z=0.001)],
-                                      metadata={"index": str(index), "side": side})])
+    return fx.scene_update(
+        [
+            fx.entity(
+                t_ns,
+                f"executed/{index}",
+                cubes=[sole_cube(x, y, theta, foot, c, z=0.001)],
+                metadata={"index": str(index), "side": side},
+            )
+        ]
+    )

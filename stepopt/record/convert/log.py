@@ -24,11 +24,23 @@ def log_message(t_ns: int, record: logging.LogRecord) -> dict[str, Any]:
     message = record.getMessage()
     if record.exc_info:
         message = f"{message}\n{logging.Formatter().formatException(record.exc_info)}"
-    return {"timestamp": stamp(t_ns), "level": foxglove_level(record.levelno), "message": message,
-            "name": record.name, "file": record.pathname or "", "line": max(0, int(record.lineno or 0))}
+    return {
+        "timestamp": stamp(t_ns),
+        "level": foxglove_level(record.levelno),
+        "message": message,
+        "name": record.name,
+        "file": record.pathname or "",
+        "line": max(0, int(record.lineno or 0)),
+    }
 
 
 def log_line(t_ns: int, message: str, level: int = logging.INFO, name: str = "stepopt.record") -> dict[str, Any]:
     """A ``foxglove.Log`` of ``message`` at Python ``level``, stamped ``t_ns`` (what a recorder narrates itself)."""
-    return {"timestamp": stamp(t_ns), "level": foxglove_level(level), "message": message, "name": name, "file": "",
-            "line": 0}
+    return {
+        "timestamp": stamp(t_ns),
+        "level": foxglove_level(level),
+        "message": message,
+        "name": name,
+        "file": "",
+        "line": 0,
+    }

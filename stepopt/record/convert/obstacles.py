@@ -41,11 +41,14 @@ def bar_axis_quat(theta: float) -> dict[str, float]:
 def obstacle_primitives(o: Obstacle) -> Primitives:
     """The primitives drawing ``o`` (keyword arguments of :func:`stepopt.record.foxglove.entity`)."""
     if isinstance(o, CircleHole):
-        return {"cylinders": [fx.cylinder(fx.pose(o.x, o.y, -0.5 * HOLE_DEPTH), 2.0 * o.radius, HOLE_DEPTH,
-                                          fx.OBSTACLE)]}
+        return {
+            "cylinders": [fx.cylinder(fx.pose(o.x, o.y, -0.5 * HOLE_DEPTH), 2.0 * o.radius, HOLE_DEPTH, fx.OBSTACLE)]
+        }
     if isinstance(o, PolygonHole):
-        return {"triangles": [fx.triangle_list(fx.fan(o.vertices, z=0.001), fx.OBSTACLE)],
-                "lines": [fx.line(o.vertices, (0.0, 0.0, 0.0, 1.0), 0.01, fx.LINE_LOOP)]}
+        return {
+            "triangles": [fx.triangle_list(fx.fan(o.vertices, z=0.001), fx.OBSTACLE)],
+            "lines": [fx.line(o.vertices, (0.0, 0.0, 0.0, 1.0), 0.01, fx.LINE_LOOP)],
+        }
     if isinstance(o, Bar):
         x, y, theta = (float(v) for v in o.pose)
         p = {"position": fx.vec3(x, y, o.radius), "orientation": bar_axis_quat(theta)}
@@ -61,7 +64,13 @@ def obstacles_scene(t_ns: int, obstacles: Sequence[Obstacle]) -> dict[str, Any]:
     Every earlier entity is deleted first, so the update is the whole current set
     (entity ``obstacle/<i>`` for obstacle ``i`` of the scene).
     """
-    entities = [fx.entity(t_ns, f"obstacle/{i}", metadata={"obstacle": json.dumps(o.to_json()), "index": str(i)},
-                          **obstacle_primitives(o))
-                for i, o in enumerate(obstacles)]
+    entities = [
+        fx.entity(
+            t_ns,
+            f"obstacle/{i}",
+            metadata={"obstacle": json.dumps(o.to_json()), "index": str(i)},
+            **obstacle_primitives(o),
+        )
+        for i, o in enumerate(obstacles)
+    ]
     return fx.scene_update(entities, deletions=[fx.delete_all(t_ns)])

@@ -30,8 +30,14 @@ class PerceivedObject:
             raise ValueError(f"object {self.id!r}: confidence {self.confidence} is outside 0..1")
         if not np.all(np.isfinite(self.position)) or not np.isfinite(self.yaw):
             raise ValueError(f"object {self.id!r}: position and yaw must be finite")
-        return {"id": self.id, "kind": self.kind, "obstacle": int(self.obstacle),
-                "position": fx.vec3(*self.position), "yaw": float(self.yaw), "confidence": float(self.confidence)}
+        return {
+            "id": self.id,
+            "kind": self.kind,
+            "obstacle": int(self.obstacle),
+            "position": fx.vec3(*self.position),
+            "yaw": float(self.yaw),
+            "confidence": float(self.confidence),
+        }
 
 
 def perceived_objects_message(t_ns: int, t: float, objects: Sequence[PerceivedObject]) -> dict[str, Any]:
@@ -42,6 +48,7 @@ def perceived_objects_message(t_ns: int, t: float, objects: Sequence[PerceivedOb
 def perceived_scene(t_ns: int, objects: Sequence[PerceivedObject]) -> dict[str, Any]:
     """The estimates drawn in 3D (topic ``/stepopt/viz/perceived``): a sphere and a label at each centre."""
     spheres = [fx.sphere(fx.pose(*o.position), 0.06, PERCEIVED_COLOR) for o in objects]
-    texts = [fx.text(fx.pose(o.position[0], o.position[1], o.position[2] + 0.08), f"{o.kind} {o.id}", 0.05)
-             for o in objects]
+    texts = [
+        fx.text(fx.pose(o.position[0], o.position[1], o.position[2] + 0.08), f"{o.kind} {o.id}", 0.05) for o in objects
+    ]
     return fx.scene_update([fx.entity(t_ns, "perceived", spheres=spheres, texts=texts)])

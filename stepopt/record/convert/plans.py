@@ -35,8 +35,9 @@ def reply_footsteps(reply: Mapping[str, Any]) -> tuple[tuple[Footstep, ...], Foo
     """
     if reply_status(reply) != "ok":
         raise SceneError("reply", f"an error reply ({reply_status(reply)}) carries no footsteps")
-    steps = tuple(Footstep.from_json(s, field=f"reply.footsteps[{i}]")
-                  for i, s in enumerate(reply.get("footsteps", ())))
+    steps = tuple(
+        Footstep.from_json(s, field=f"reply.footsteps[{i}]") for i, s in enumerate(reply.get("footsteps", ()))
+    )
     foot = reply.get("foot") or {}
     try:
         size = FootSize(float(foot["length"]), float(foot["width"]))
@@ -58,8 +59,9 @@ def reply_footsteps_scene(t_ns: int, reply: Mapping[str, Any]) -> dict[str, Any]
     return footsteps_scene(t_ns, steps, foot, committed, str(reply.get("request_id", "")))
 
 
-def solve_stats_message(t_ns: int, request_id: str, reply: Mapping[str, Any], wall_ms: float,
-                        built: int | None = None) -> dict[str, Any]:
+def solve_stats_message(
+    t_ns: int, request_id: str, reply: Mapping[str, Any], wall_ms: float, built: int | None = None
+) -> dict[str, Any]:
     """The solve stats of one planning call (topic ``/stepopt/plan/stats``), from its reply.
 
     Args:
@@ -78,13 +80,31 @@ def solve_stats_message(t_ns: int, request_id: str, reply: Mapping[str, Any], wa
     status = reply_status(reply)
     if status == "ok":
         s = reply.get("stats") or {}
-        return {"timestamp": stamp(t_ns), "request_id": request_id, "status": "ok",
-                "solve_ms": float(s.get("solve_ms", 0.0)), "total_ms": float(s.get("total_ms", wall_ms)),
-                "iterations": int(s.get("iterations", 0)),
-                "built": int(built if built is not None else s.get("built", 0)),
-                "warm": bool(s.get("warm", False)), "steps": len(reply.get("footsteps", ())),
-                "committed": int(reply.get("committed", 0)), "solver": str(s.get("solver", "")),
-                "solver_status": str(s.get("status", ""))}
-    return {"timestamp": stamp(t_ns), "request_id": request_id, "status": status,
-            "solve_ms": float(wall_ms), "total_ms": float(wall_ms), "iterations": 0, "built": int(built or 0),
-            "warm": False, "steps": 0, "committed": 0, "solver": "", "solver_status": ""}
+        return {
+            "timestamp": stamp(t_ns),
+            "request_id": request_id,
+            "status": "ok",
+            "solve_ms": float(s.get("solve_ms", 0.0)),
+            "total_ms": float(s.get("total_ms", wall_ms)),
+            "iterations": int(s.get("iterations", 0)),
+            "built": int(built if built is not None else s.get("built", 0)),
+            "warm": bool(s.get("warm", False)),
+            "steps": len(reply.get("footsteps", ())),
+            "committed": int(reply.get("committed", 0)),
+            "solver": str(s.get("solver", "")),
+            "solver_status": str(s.get("status", "")),
+        }
+    return {
+        "timestamp": stamp(t_ns),
+        "request_id": request_id,
+        "status": status,
+        "solve_ms": float(wall_ms),
+        "total_ms": float(wall_ms),
+        "iterations": 0,
+        "built": int(built or 0),
+        "warm": False,
+        "steps": 0,
+        "committed": 0,
+        "solver": "",
+        "solver_status": "",
+    }

@@ -31,8 +31,9 @@ def frame_names(model: pin.Model, frames: Sequence[int]) -> list[str]:
     return [model.frames[f].name for f in frames]
 
 
-def frame_transforms(t_ns: int, model: pin.Model, data: pin.Data, frames: Sequence[int],
-                     names: Sequence[str] | None = None) -> dict[str, Any]:
+def frame_transforms(
+    t_ns: int, model: pin.Model, data: pin.Data, frames: Sequence[int], names: Sequence[str] | None = None
+) -> dict[str, Any]:
     """``world -> link`` for each frame id in ``frames`` as a ``foxglove.FrameTransforms`` (topic ``/tf``).
 
     Reads ``data.oMf``: call ``pin.framesForwardKinematics(model, data, q)`` first.
@@ -46,8 +47,15 @@ def frame_transforms(t_ns: int, model: pin.Model, data: pin.Data, frames: Sequen
     out = []
     for f, name in zip(frames, names, strict=True):
         x, y, z, qx, qy, qz, qw = pin.SE3ToXYZQUAT(placements[f]).tolist()
-        out.append({"timestamp": stamp, "parent_frame_id": WORLD, "child_frame_id": name,
-                    "translation": {"x": x, "y": y, "z": z}, "rotation": {"x": qx, "y": qy, "z": qz, "w": qw}})
+        out.append(
+            {
+                "timestamp": stamp,
+                "parent_frame_id": WORLD,
+                "child_frame_id": name,
+                "translation": {"x": x, "y": y, "z": z},
+                "rotation": {"x": qx, "y": qy, "z": qz, "w": qw},
+            }
+        )
     return {"transforms": out}
 
 
@@ -83,7 +91,15 @@ def robot_links_scene(t_ns: int, model: pin.Model, visual: pin.GeometryModel) ->
             skipped.append(g.name)
             continue
         per_link.setdefault(frame.name, {}).setdefault(prim[0], []).append(prim[1])
-    entities = [fx.entity(t_ns, f"link/{name}", name, frame_locked=True,
-                          metadata={"skipped": ",".join(skipped)} if skipped else None, **prims)
-                for name, prims in per_link.items()]
+    entities = [
+        fx.entity(
+            t_ns,
+            f"link/{name}",
+            name,
+            frame_locked=True,
+            metadata={"skipped": ",".join(skipped)} if skipped else None,
+            **prims,
+        )
+        for name, prims in per_link.items()
+    ]
     return fx.scene_update(entities)

@@ -38,8 +38,14 @@ class Sole:
         return cls(x, y, z, math.atan2(R[1, 0], R[0, 0]), bool(s.in_contact), float(s.normal_force))
 
     def to_json(self) -> dict[str, Any]:
-        return {"x": self.x, "y": self.y, "z": self.z, "theta": self.theta, "in_contact": self.in_contact,
-                "normal_force": self.normal_force}
+        return {
+            "x": self.x,
+            "y": self.y,
+            "z": self.z,
+            "theta": self.theta,
+            "in_contact": self.in_contact,
+            "normal_force": self.normal_force,
+        }
 
 
 def _finite(v: np.ndarray) -> bool:
@@ -54,9 +60,20 @@ def _vec(a: ArrayLike, n: int, name: str) -> np.ndarray:
     return v
 
 
-def robot_state_message(t_ns: int, t: float, q: ArrayLike, joint_names: Sequence[str], com: ArrayLike,
-                        com_planned: ArrayLike, zmp: ArrayLike | None, zmp_planned: ArrayLike,
-                        left: Sole, right: Sole, support: ArrayLike, zmp_in_support: bool) -> dict[str, Any]:
+def robot_state_message(
+    t_ns: int,
+    t: float,
+    q: ArrayLike,
+    joint_names: Sequence[str],
+    com: ArrayLike,
+    com_planned: ArrayLike,
+    zmp: ArrayLike | None,
+    zmp_planned: ArrayLike,
+    left: Sole,
+    right: Sole,
+    support: ArrayLike,
+    zmp_in_support: bool,
+) -> dict[str, Any]:
     """One ``stepopt.RobotState`` (topic ``/stepopt/robot/state``).
 
     Args:
@@ -82,10 +99,13 @@ def robot_state_message(t_ns: int, t: float, q: ArrayLike, joint_names: Sequence
     x, y, zb, qx, qy, qz, qw = qv[:7].tolist()
     poly = np.asarray(support, dtype=float).reshape(-1, 2).tolist()
     return {
-        "timestamp": fx.stamp(t_ns), "t": float(t),
+        "timestamp": fx.stamp(t_ns),
+        "t": float(t),
         "base": {"position": {"x": x, "y": y, "z": zb}, "orientation": {"x": qx, "y": qy, "z": qz, "w": qw}},
-        "joint_names": list(joint_names), "joint_positions": qv[7:].tolist(),
-        "com": {"x": cx, "y": cy, "z": cz}, "com_planned": {"x": px, "y": py, "z": pz},
+        "joint_names": list(joint_names),
+        "joint_positions": qv[7:].tolist(),
+        "com": {"x": cx, "y": cy, "z": cz},
+        "com_planned": {"x": px, "y": py, "z": pz},
         "zmp": {"x": z[0], "y": z[1]} if z is not None else {"x": 0.0, "y": 0.0},
         "zmp_planned": {"x": rx, "y": ry},
         "zmp_valid": z is not None,
@@ -96,15 +116,29 @@ def robot_state_message(t_ns: int, t: float, q: ArrayLike, joint_names: Sequence
     }
 
 
-def robot_state_from_measurement(t_ns: int, m: Observation, joint_names: Sequence[str],
-                                 sample: WalkingSample) -> dict[str, Any]:
+def robot_state_from_measurement(
+    t_ns: int, m: Observation, joint_names: Sequence[str], sample: WalkingSample
+) -> dict[str, Any]:
     """:func:`robot_state_message` from the plant's measurement and the pattern generator's sample."""
-    return robot_state_message(t_ns, m.t, m.q, joint_names, m.com, sample.com, m.zmp, sample.zmp_ref,
-                               Sole.from_state(m.left), Sole.from_state(m.right), m.support, m.zmp_in_support)
+    return robot_state_message(
+        t_ns,
+        m.t,
+        m.q,
+        joint_names,
+        m.com,
+        sample.com,
+        m.zmp,
+        sample.zmp_ref,
+        Sole.from_state(m.left),
+        Sole.from_state(m.right),
+        m.support,
+        m.zmp_in_support,
+    )
 
 
-def executed_step_message(t_ns: int, t: float, index: int, planned: Footstep,
-                          measured: Sequence[float]) -> dict[str, Any]:
+def executed_step_message(
+    t_ns: int, t: float, index: int, planned: Footstep, measured: Sequence[float]
+) -> dict[str, Any]:
     """One ``stepopt.ExecutedStep`` (topic ``/stepopt/robot/steps``): step ``index`` landed at ``t`` [s].
 
     ``planned`` is the committed footprint; ``measured`` the settled sole ``(x, y, θ)`` [m, rad].
@@ -113,6 +147,11 @@ def executed_step_message(t_ns: int, t: float, index: int, planned: Footstep,
         raise ValueError(f"index = {index}: step indices start at 0")
     x, y, th = (float(v) for v in measured)
     side: Side = planned.side
-    return {"timestamp": fx.stamp(t_ns), "t": float(t), "index": int(index), "side": side,
-            "planned": {"x": float(planned.x), "y": float(planned.y), "theta": float(planned.theta)},
-            "measured": {"x": x, "y": y, "theta": th}}
+    return {
+        "timestamp": fx.stamp(t_ns),
+        "t": float(t),
+        "index": int(index),
+        "side": side,
+        "planned": {"x": float(planned.x), "y": float(planned.y), "theta": float(planned.theta)},
+        "measured": {"x": x, "y": y, "theta": th},
+    }

@@ -28,8 +28,19 @@ from stepopt.wholebody.terms.posture import ReferencePosture
 from stepopt.wholebody.terms.self_collision import SelfCollision
 from stepopt.wholebody.terms.sole import SoleOnFootprint
 
-__all__ = ["BodyBoxSeparation", "ComInSupport", "HandTarget", "JointLimits", "ReferencePosture", "SelfCollision",
-           "SoleOnFootprint", "box_distance", "com_margin", "default_body_terms", "step_terms"]
+__all__ = [
+    "BodyBoxSeparation",
+    "ComInSupport",
+    "HandTarget",
+    "JointLimits",
+    "ReferencePosture",
+    "SelfCollision",
+    "SoleOnFootprint",
+    "box_distance",
+    "com_margin",
+    "default_body_terms",
+    "step_terms",
+]
 
 
 def step_terms(config: WholeBodyConfig) -> list[Term]:

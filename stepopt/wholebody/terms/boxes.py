@@ -89,7 +89,7 @@ class BodyBoxSeparation(BodyTerm):
     def values(self, f: BodyFormulation) -> Mapping[str, NDArray[np.float64]]:
         v = np.tile(np.array(EMPTY), f.cap.boxes)
         for j, o in enumerate(f.boxes):
-            v[SLOT * j: SLOT * (j + 1)] = [o.x, o.y, o.z, 0.5 * o.sx, 0.5 * o.sy, 0.5 * o.sz, o.yaw]
+            v[SLOT * j : SLOT * (j + 1)] = [o.x, o.y, o.z, 0.5 * o.sx, 0.5 * o.sy, 0.5 * o.sz, o.yaw]
         return {"boxes.slots": v}
 
     def row_bounds(self, f: BodyFormulation) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -115,5 +115,7 @@ class BodyBoxSeparation(BodyTerm):
     def verify(self, check: PostureCheck) -> list[str]:
         d = self.distances(check)
         check.metrics["min_box_distance"] = float(d.min(initial=np.inf))
-        return [f"body sphere {self.spheres[j][0]} is {d[k, j] * 1e3:.1f} mm from box {k} "
-                f"(< {self.margin * 1e3:.0f} mm)" for k, j in zip(*np.nonzero(d < self.margin - TOL), strict=True)]
+        return [
+            f"body sphere {self.spheres[j][0]} is {d[k, j] * 1e3:.1f} mm from box {k} (< {self.margin * 1e3:.0f} mm)"
+            for k, j in zip(*np.nonzero(d < self.margin - TOL), strict=True)
+        ]

@@ -71,7 +71,7 @@ class ComInSupport(BodyTerm):
 
     def rows(self, b: BodySymbols) -> ca.SX:
         c, q, lam = b.frame.com, b.link, b.var("com.lam")
-        return b.param("com.radius") - ca.sqrt((c[0] - lam * q[0]) ** 2 + (c[1] - lam * q[1]) ** 2 + COM_EPS ** 2)
+        return b.param("com.radius") - ca.sqrt((c[0] - lam * q[0]) ** 2 + (c[1] - lam * q[1]) ** 2 + COM_EPS**2)
 
     def n_residuals(self, cap: BodyCapacity) -> int:
         return 1

@@ -49,5 +49,7 @@ class JointLimits(BodyTerm):
     def verify(self, check: PostureCheck) -> list[str]:
         q = check.q_joints
         lo, hi = self.lower, self.upper
-        return [f"joint {self.names[i]} = {q[i]:.4f} rad outside [{lo[i]:.4f}, {hi[i]:.4f}]"
-                for i in np.nonzero((q < lo - LIMIT_TOL) | (q > hi + LIMIT_TOL))[0]]
+        return [
+            f"joint {self.names[i]} = {q[i]:.4f} rad outside [{lo[i]:.4f}, {hi[i]:.4f}]"
+            for i in np.nonzero((q < lo - LIMIT_TOL) | (q > hi + LIMIT_TOL))[0]
+        ]

@@ -59,11 +59,14 @@ class SelfCollision(BodyTerm):
 
     def distances(self, check: PostureCheck) -> NDArray[np.float64]:
         """Distance [m] between the spheres of every pair."""
-        return np.array([float(np.linalg.norm(check.centres[a] - check.centres[c])) - ra - rc
-                         for (a, ra), (c, rc) in self.pairs])
+        return np.array(
+            [float(np.linalg.norm(check.centres[a] - check.centres[c])) - ra - rc for (a, ra), (c, rc) in self.pairs]
+        )
 
     def verify(self, check: PostureCheck) -> list[str]:
         d = self.distances(check)
         check.metrics["min_self_distance"] = float(d.min(initial=np.inf))
-        return [f"self-collision: spheres {self.pairs[i][0][0]} and {self.pairs[i][1][0]} are {d[i] * 1e3:.1f} mm apart"
-                for i in np.nonzero(d < self.margin - TOL)[0]]
+        return [
+            f"self-collision: spheres {self.pairs[i][0][0]} and {self.pairs[i][1][0]} are {d[i] * 1e3:.1f} mm apart"
+            for i in np.nonzero(d < self.margin - TOL)[0]
+        ]

@@ -34,8 +34,9 @@ class SoleOnFootprint(BodyTerm):
 
     def rows(self, b: BodySymbols) -> ca.SX:
         p, R, q = b.frame.other_position, b.frame.other_rotation, b.link
-        return ca.vertcat(p[0] - q[0], p[1] - q[1], p[2], R[2, 0], R[2, 1],
-                          R[1, 0] * ca.cos(q[2]) - R[0, 0] * ca.sin(q[2]))
+        return ca.vertcat(
+            p[0] - q[0], p[1] - q[1], p[2], R[2, 0], R[2, 1], R[1, 0] * ca.cos(q[2]) - R[0, 0] * ca.sin(q[2])
+        )
 
     def row_bounds(self, f: BodyFormulation) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         return np.zeros(6), np.zeros(6)
@@ -48,6 +49,8 @@ class SoleOnFootprint(BodyTerm):
         yaw = float(np.arctan2(R[1, 0], R[0, 0]))
         yaw_err = abs(float(np.arctan2(np.sin(yaw - pose_b[2]), np.cos(yaw - pose_b[2]))))
         if eb.max() > POSE_TOL or tilt > POSE_TOL or yaw_err > POSE_TOL:
-            return [f"other sole off its footprint: position error {eb.round(5).tolist()} m, "
-                    f"tilt {tilt:.2e}, yaw error {yaw_err:.2e} rad"]
+            return [
+                f"other sole off its footprint: position error {eb.round(5).tolist()} m, "
+                f"tilt {tilt:.2e}, yaw error {yaw_err:.2e} rad"
+            ]
         return []
