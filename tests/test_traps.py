@@ -1,0 +1,63 @@
+"""Trap scenes end to end through the footstep planner: the global lattice search rescues a U-shaped trap the
+local NLP alone cannot leave, and an enclosed goal is answered ``infeasible`` with the search's proof, by the
+library and by ``stepopt plan`` (exit 1)."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from services import cli
+from stepopt.bench.traps import make_trap
+from stepopt.errors import InfeasibleError
+from stepopt.planner import FootstepPlanner, PlannerConfig
+from stepopt.planner.plan import Plan
+from stepopt.scene import Scene, StanceGoal, load_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = PlannerConfig(cold_timeout_ms=10000.0)  # a generous budget: what is tested is the homotopy, not the time
+
+
+def goal_reached(plan: Plan, scene: Scene, config: PlannerConfig = CONFIG) -> bool:
+    """Within the planner's promise: 1 cm and 0.02 rad of the stance goal."""
+    assert isinstance(scene.goal, StanceGoal)
+    return plan.goal_error_xy <= config.goal_tolerance_xy and plan.goal_error_theta <= config.goal_tolerance_theta
+
+
+@pytest.fixture(scope="module")
+def u_trap() -> Scene:
+    """A U-shaped wall of holes opening away from the start, in which the stance-path seed's NLP stays stuck
+    (the benchmark's trap_u_wall_015: the NLP-only planner ends 0.21 m short after 40 steps)."""
+    return make_trap("u_wall", 15).parsed()
+
+
+def test_the_global_search_gets_a_u_trap_the_local_nlp_cannot(u_trap: Scene) -> None:
+    plan = FootstepPlanner(CONFIG).plan(u_trap)
+    assert plan.stats.verified and goal_reached(plan, u_trap)
+    with pytest.raises(InfeasibleError, match="not reachable"):
+        FootstepPlanner(replace(CONFIG, global_search=False)).plan(u_trap)
+
+
+def test_an_enclosed_goal_is_infeasible_with_the_search_s_proof() -> None:
+    scene = load_scene(ROOT / "models/scenes/trap_enclosed_000.json")
+    with pytest.raises(InfeasibleError, match="no footstep sequence reaches it"):
+        FootstepPlanner(CONFIG).plan(scene)
+
+
+def test_stepopt_plan_answers_an_enclosed_goal_with_exit_1(capsys: pytest.CaptureFixture[str]) -> None:
+    code = cli.main(["plan", str(ROOT / "models/scenes/trap_enclosed_000.json")])
+    err = json.loads(capsys.readouterr().err.strip().splitlines()[-1])["error"]
+    assert code == 1 and err["code"] == "infeasible"
+    assert "no footstep sequence reaches it" in err["message"], err["message"]
+
+
+@pytest.mark.parametrize("name", ["trap_gap_wall_000", "trap_zigzag_000", "trap_bar_holes_000", "trap_u_wall_000"])
+def test_each_repository_trap_is_planned_and_verified(name: str) -> None:
+    scene = load_scene(ROOT / f"models/scenes/{name}.json")
+    plan = FootstepPlanner(CONFIG).plan(scene)
+    assert plan.stats.verified and goal_reached(plan, scene)
+    assert all(math.isfinite(f.x) for f in plan.footsteps)
