@@ -40,7 +40,7 @@ from collections import deque
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO, Literal, Self
+from typing import Any, BinaryIO, Literal, Protocol, Self
 
 import orjson
 from mcap.writer import CompressionType, Writer
@@ -132,6 +132,13 @@ class RecorderStats:
         }
 
 
+class LiveTee(Protocol):
+    """Where a recorder also sends each message it logs (:class:`stepopt.record.live.LiveSink`)."""
+
+    def log(self, topic: Topic, schema: bytes, data: bytes, log_time_ns: int) -> None:
+        """One message: its topic, the topic's bundled schema, its JSON bytes, its log time [ns]; never raises."""
+
+
 class _Message:
     """A queued message (a slotted class: a frozen dataclass costs ~2 µs to build, on the producer's thread)."""
 
@@ -162,6 +169,9 @@ class Recorder:
             (default: the library's formats, :func:`~stepopt.record.schemas.formats_registry`).
             Plan requests and replies reference the wire protocol's: their recorder is given
             ``services.recording.protocol_schemas()``.
+        live: Also hand every logged message to this (the live view, :class:`stepopt.record.live.LiveSink`),
+            on the producer's thread, before it is queued (so also one the full queue then drops).
+            The attribute :attr:`live` may be set to ``None`` later to stop it.
 
     Raises:
         RecordingError: the file cannot be created.
@@ -174,8 +184,10 @@ class Recorder:
         params: RecorderParams = RecorderParams(),
         clock: Callable[[], int] = time.time_ns,
         references: Registry | None = None,
+        live: LiveTee | None = None,
     ) -> None:
         self.path = Path(path)
+        self.live = live
         self.session = session
         self.params = params
         self._clock = clock
@@ -279,6 +291,10 @@ class Recorder:
         except TypeError as e:
             raise RecordingError(f"topic {topic.name}: message is not JSON-serialisable ({e})") from None
         t = self._clock() if log_time_ns is None else int(log_time_ns)
+        live = self.live
+        if live is not None:
+            schema = self._schema_bytes.get(topic.schema) or self._schema_of(topic.schema)
+            live.log(topic, schema, data, t)
         return self._put(
             _Message(topic, t, t if publish_time_ns is None else int(publish_time_ns), data),
             topic.name,
