@@ -53,7 +53,7 @@ from stepopt.record.errors import RecordingError
 from stepopt.record.loghandler import RecorderLogHandler
 from stepopt.record.reader import open_session
 from stepopt.record.session import SessionInfo
-from stepopt.record.writer import Recorder, RecorderParams
+from stepopt.record.writer import LiveTee, Recorder, RecorderParams
 from stepopt.scene import Scene
 
 log = logging.getLogger("stepopt.service.recording")
@@ -306,6 +306,7 @@ def open_recording(
     extra: Mapping[str, str] | None = None,
     forward_logs: bool = True,
     topics: Iterable[T.Topic] = PLANNER_TOPICS,
+    live: LiveTee | None = None,
 ) -> Iterator[Recorder]:
     """A session being written to ``path``, closed (summary, CRCs) when the block ends, also on an error.
 
@@ -319,12 +320,13 @@ def open_recording(
         extra: More metadata strings.
         forward_logs: Forward the ``stepopt`` loggers' records (INFO and above) to ``/stepopt/log``.
         topics: Topics whose schemas are bundled at once (the first message of another costs a few ms).
+        live: Also stream every message to this live view (:func:`open_live`; the caller closes it).
 
     Raises:
         RecordingError: the file cannot be created or finished.
     """
     info = SessionInfo.create(robot, config, role=role, extra=extra)
-    recorder = Recorder(path, info, params, clock=clock, references=protocol_schemas())
+    recorder = Recorder(path, info, params, clock=clock, references=protocol_schemas(), live=live)
     try:
         recorder.prepare(topics)
     except BaseException:
@@ -383,6 +385,57 @@ def add_record_option(p: argparse.ArgumentParser | argparse._ArgumentGroup, what
         help=f"record the session to FILE.mcap ({what}); open it in Foxglove or Lichtblick with the "
         "layout docs/foxglove_layout.json (docs/recording.md)",
     )
+
+
+def add_live_options(p: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """``--live`` and ``--live-port PORT``: the recorded messages also streamed to a viewer (needs ``--record``)."""
+    from stepopt.record.live import DEFAULT_PORT, INSTALL_HINT
+
+    p.add_argument(
+        "--live",
+        action="store_true",
+        help="with --record: also stream every recorded message live to Foxglove (Open connection -> Foxglove "
+        f"WebSocket, ws://127.0.0.1:PORT), bound to 127.0.0.1 only; needs foxglove-sdk: {INSTALL_HINT} "
+        "(docs/recording.md, Live view)",
+    )
+    p.add_argument(
+        "--live-port",
+        type=int,
+        default=None,
+        metavar="PORT",
+        help=f"with --live: the WebSocket port (default {DEFAULT_PORT}; 0: a free one, named on stderr)",
+    )
+
+
+def open_live(args: argparse.Namespace) -> Any:
+    """The :class:`~stepopt.record.live.LiveSink` of ``--live`` (``None`` without it), on 127.0.0.1.
+
+    Raises:
+        CommandError: ``--live`` or ``--live-port`` without ``--record`` / ``--live``, a bad port,
+            foxglove-sdk not installed (exit 2, field ``--live``), or the port taken (exit 4).
+    """
+    from services.commands.output import CommandError, Exit
+    from stepopt.record.live import DEFAULT_PORT, LiveSink, LiveUnavailableError
+
+    live = bool(getattr(args, "live", False))
+    port = getattr(args, "live_port", None)
+    if not live:
+        if port is not None:
+            raise CommandError(Exit.INVALID, "usage", "--live-port needs --live", "--live-port")
+        return None
+    if not getattr(args, "record", None):
+        raise CommandError(
+            Exit.INVALID, "usage", "--live streams what is recorded: it needs --record FILE.mcap", "--live"
+        )
+    port = DEFAULT_PORT if port is None else port
+    if not 0 <= port <= 65535:
+        raise CommandError(Exit.INVALID, "usage", f"--live-port {port}: give a port in 0..65535", "--live-port")
+    try:
+        return LiveSink("127.0.0.1", port)
+    except LiveUnavailableError as exc:
+        raise CommandError(Exit.INVALID, "missing_dependency", str(exc), "--live") from None
+    except RecordingError as exc:
+        raise CommandError(Exit.OUTPUT, "output", str(exc), "--live-port") from None
 
 
 def record_path(path: str | None, option: str = "--record") -> Path | None:
@@ -473,10 +526,12 @@ __all__ = [
     "PlannerRecording",
     "RecordingPlanner",
     "TimeMap",
+    "add_live_options",
     "add_record_option",
     "error_code",
     "error_reply_message",
     "merge_session",
+    "open_live",
     "open_recording",
     "plan_reply_message",
     "plan_request_message",

@@ -61,6 +61,10 @@ class SimulateRecording:
         cameras: Also record the head cameras and what perception sees, at this rate [Hz]
             (:class:`stepopt.record.perception.CameraRecording`: images and windows; the estimates are the
             closed loop's own when it perceives, the recording's pipeline's when it is told the truth).
+        live: Also stream every message to this live view (:class:`stepopt.record.live.LiveSink`), closed
+            with the recording. The planner child's messages, merged at the end, are not streamed (their
+            times are in the past by then): with the planner service the live view shows the controller's
+            topics; ``--inprocess`` shows the plans too.
 
     Attributes:
         recorder: The open recorder (inside the ``with`` block).
@@ -77,8 +81,10 @@ class SimulateRecording:
         params: WalkRecordingParams = WalkRecordingParams(),
         urdf: Path | None = None,
         cameras: float | None = None,
+        live: Any = None,
     ) -> None:
         self.path = path
+        self.live = live
         self.config = config
         self.robot = robot
         self.params = params
@@ -100,6 +106,14 @@ class SimulateRecording:
         return self.t0_ns + round(self._walk_t * 1e9)
 
     def __enter__(self) -> SimulateRecording:
+        try:
+            return self._enter()
+        except BaseException:
+            if self.live is not None:
+                self.live.close()
+            raise
+
+    def _enter(self) -> SimulateRecording:
         self._context = open_recording(
             self.path,
             "simulate",
@@ -107,6 +121,7 @@ class SimulateRecording:
             robot=self.robot,
             clock=self.clock,
             topics=PLANNER_TOPICS + CONTROLLER_TOPICS,
+            live=self.live,
         )
         self.recorder = self._context.__enter__()
         if self.urdf is not None:
@@ -145,6 +160,8 @@ class SimulateRecording:
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
     ) -> None:
         try:
+            if self.recorder is not None:
+                self.recorder.live = None  # the merged planner messages are the past: not streamed
             if self.planner_side.exists() and self.recorder is not None:
                 try:
                     self.merged = merge_session(self.planner_side, self.recorder, self.times)
@@ -154,7 +171,11 @@ class SimulateRecording:
                 else:
                     self.planner_side.unlink()
         finally:
-            self._context.__exit__(exc_type, exc, tb)
+            try:
+                self._context.__exit__(exc_type, exc, tb)
+            finally:
+                if self.live is not None:
+                    self.live.close()
 
     @property
     def cost_s(self) -> float:

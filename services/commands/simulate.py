@@ -122,6 +122,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_record_option(
         view, "robot state, tf, CoM/ZMP, obstacles, landed steps, plan requests and replies, log; on the walk's clock"
     )
+    from services.recording import add_live_options
+
+    add_live_options(view)
     view.add_argument(
         "--record-rate",
         type=float,
@@ -241,12 +244,18 @@ def make_video(args: argparse.Namespace, scene: Any) -> Any:
 
 
 def make_recording(args: argparse.Namespace, scene: Any, robot: Any) -> Any:
-    """The :class:`~services.walk_recording.SimulateRecording` of ``--record`` (or ``None``); exit 4 on a bad path."""
+    """The :class:`~services.walk_recording.SimulateRecording` of ``--record`` (or ``None``); exit 4 on a bad path.
+
+    With ``--live`` its live view is started here, last (exit 2 without foxglove-sdk, 4 when the port is taken).
+    """
+    from services.recording import open_live
+
     if not args.record:
         for option in ("record_cameras", "record_rate"):
             if getattr(args, option) is not None:
                 name = "--" + option.replace("_", "-")
                 raise CommandError(Exit.INVALID, "usage", f"{name} needs --record FILE.mcap", name)
+        open_live(args)  # --live without --record: its usage error
         return None
     from services.recording import record_path, robot_name, session_config
     from services.walk_recording import SimulateRecording
@@ -289,7 +298,10 @@ def make_recording(args: argparse.Namespace, scene: Any, robot: Any) -> Any:
     params = WalkRecordingParams()
     if args.record_rate is not None:
         params = WalkRecordingParams(state_period=1.0 / args.record_rate, tf_period=4.0 / args.record_rate)
-    return SimulateRecording(path, config, robot_name(robot), params, urdf=Path(urdf), cameras=args.record_cameras)
+    live = open_live(args)  # last: nothing after it can fail before the recording owns it
+    return SimulateRecording(
+        path, config, robot_name(robot), params, urdf=Path(urdf), cameras=args.record_cameras, live=live
+    )
 
 
 def _run_inprocess(
@@ -386,6 +398,11 @@ def simulate(args: argparse.Namespace) -> int:
     config = SimConfig() if args.max_time is None else SimConfig(max_time=args.max_time)
     video = make_video(args, scene)
     recording = make_recording(args, scene, robot)
+    if recording is not None and recording.live is not None:
+        progress.line(
+            f"live view on {recording.live.url} (foxglove.sdk.v1): Foxglove -> Open connection -> "
+            "Foxglove WebSocket; layout docs/foxglove_layout.json"
+        )
     try:
         with recording if recording is not None else contextlib.nullcontext():
             on_cycle = chain(

@@ -1,0 +1,236 @@
+"""The live view (``--live``): the recorded messages streamed by foxglove-sdk's WebSocket server.
+
+A real WebSocket client (``websockets``) speaks the server's subprotocol: it reads ``serverInfo``
+and ``advertise`` (JSON text frames), subscribes to a channel and decodes the binary message
+frames (opcode 1, subscription id u32, log time u64, payload), whose payload must be the bytes
+the MCAP file holds for that message.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+import pytest
+from mcap.reader import make_reader
+
+from stepopt.record import topics as T
+from stepopt.record.foxglove import stamp
+from stepopt.record.session import SessionInfo
+from stepopt.record.writer import Recorder
+from tests.clikit import ROOT, STEPOPT, error_of, marked_env, run
+
+pytestmark = pytest.mark.service
+
+foxglove = pytest.importorskip("foxglove", reason="the live view needs foxglove-sdk (pip install 'stepopt[live]')")
+ws_client = pytest.importorskip("websockets.sync.client", reason="the test client needs websockets")
+
+SUBPROTOCOL = "foxglove.sdk.v1"
+MESSAGE_DATA = 1  # binary opcode of a message frame
+
+
+def log_message(t_ns: int, i: int) -> dict[str, Any]:
+    return {"timestamp": stamp(t_ns), "level": 2, "message": f"live {i}", "name": "test", "file": "", "line": i}
+
+
+class Viewer:
+    """A minimal Foxglove WebSocket client: what a viewer does on connecting and subscribing."""
+
+    def __init__(self, ws: Any) -> None:
+        self.ws = ws
+        assert ws.subprotocol == SUBPROTOCOL
+        self.server_info: dict[str, Any] | None = None
+        self.channels: dict[str, dict[str, Any]] = {}
+        self.frames: list[tuple[int, int, bytes]] = []
+
+    def _read(self, timeout: float) -> None:
+        frame = self.ws.recv(timeout=timeout)
+        if isinstance(frame, str):
+            op = json.loads(frame)
+            if op["op"] == "serverInfo":
+                self.server_info = op
+            elif op["op"] == "advertise":
+                self.channels.update({c["topic"]: c for c in op["channels"]})
+        else:
+            opcode, sub, log_time = struct.unpack_from("<BIQ", frame)
+            assert opcode == MESSAGE_DATA, frame[:16]
+            self.frames.append((sub, log_time, bytes(frame[13:])))
+
+    def read_until(self, done: Any, timeout: float = 20.0, between: Any = None) -> None:
+        """Read frames until ``done()``, at most ``timeout`` s; ``between()`` runs when none came for 50 ms."""
+        deadline = time.monotonic() + timeout
+        while not done():
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out; channels {sorted(self.channels)}, {len(self.frames)} frames")
+            try:
+                self._read(0.05)
+            except TimeoutError:
+                if between is not None:
+                    between()
+
+    def subscribe(self, topic: str, sub_id: int) -> None:
+        channel = self.channels[topic]
+        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": sub_id, "channelId": channel["id"]}]}))
+
+
+@contextmanager
+def viewer_of(url: str) -> Iterator[Viewer]:
+    """A :class:`Viewer` connected to ``url`` with the server's subprotocol (closed at the end)."""
+    with ws_client.connect(url, subprotocols=[SUBPROTOCOL], open_timeout=10) as ws:
+        yield Viewer(ws)
+
+
+@pytest.fixture
+def live() -> Iterator[Any]:
+    from stepopt.record.live import LiveSink
+
+    sink = LiveSink("127.0.0.1", 0)
+    yield sink
+    sink.close()
+
+
+def recorded(path: Path, topic: str) -> tuple[bytes, dict[int, bytes]]:
+    """The schema and the messages (log time -> bytes) of ``topic`` in the file."""
+    with open(path, "rb") as fh:
+        messages: dict[int, bytes] = {}
+        schema = b""
+        for sch, channel, message in make_reader(fh).iter_messages(topics=[topic]):
+            assert channel.topic == topic
+            schema = sch.data
+            messages[message.log_time] = message.data
+    return schema, messages
+
+
+def test_a_viewer_gets_the_recorded_messages_live(tmp_path: Path, live: Any) -> None:
+    path = tmp_path / "live.mcap"
+    rec = Recorder(path, SessionInfo.create("hrp2like", {}, role="test"), live=live)
+    t = 1_700_000_000_000_000_000
+    sent: dict[int, dict[str, Any]] = {}
+
+    def send() -> None:
+        i = len(sent)
+        sent[t + i] = log_message(t + i, i)
+        rec.log(T.LOG, sent[t + i], t + i)
+
+    send()  # the channel exists from the first message on
+    with viewer_of(live.url) as viewer:
+        viewer.read_until(lambda: viewer.server_info is not None and T.LOG.name in viewer.channels)
+        assert viewer.server_info is not None and viewer.server_info["name"] == "stepopt"
+        channel = viewer.channels[T.LOG.name]
+        assert (channel["encoding"], channel["schemaName"], channel["schemaEncoding"]) == (
+            "json",
+            "foxglove.Log",
+            "jsonschema",
+        )
+        viewer.subscribe(T.LOG.name, 7)
+        # the subscription takes effect in the server's thread: log until a frame comes back
+        viewer.read_until(lambda: len(viewer.frames) >= 3, between=send)
+    rec.close()
+    schema, messages = recorded(path, T.LOG.name)
+    assert json.loads(channel["schema"]) == json.loads(schema)  # the schema the file has
+    assert len(messages) == len(sent)
+    for sub, log_time, payload in viewer.frames:
+        assert sub == 7
+        assert payload == messages[log_time]  # the bytes the file holds, at the same log time
+        assert json.loads(payload) == sent[log_time]
+    assert live.failed == 0 and live.logged == len(sent)
+
+
+def test_a_failing_live_view_does_not_break_the_recording(tmp_path: Path, live: Any) -> None:
+    class Broken:
+        def log(self, *args: Any, **kwargs: Any) -> None:
+            raise RuntimeError("viewer gone")
+
+    live._channels[T.LOG.name] = Broken()
+    path = tmp_path / "broken.mcap"
+    with Recorder(path, SessionInfo.create("hrp2like", {}, role="test"), live=live) as rec:
+        for i in range(3):
+            assert rec.log(T.LOG, log_message(i, i), i)
+    assert live.failed == 3 and live.logged == 0
+    assert len(recorded(path, T.LOG.name)[1]) == 3
+
+
+@pytest.mark.sim
+def test_simulate_live_streams_the_robot_state(tmp_path: Path) -> None:
+    """``stepopt simulate --record --live``: a viewer subscribes to the robot state during the walk."""
+    path = tmp_path / "walk.mcap"
+    proc = subprocess.Popen(
+        [
+            *STEPOPT,
+            "simulate",
+            "models/scenes/sim_holes.json",
+            "--inprocess",
+            "--max-time",
+            "4",
+            "--record",
+            str(path),
+            "--live",
+            "--live-port",
+            "0",
+            "--format",
+            "json",
+        ],
+        cwd=ROOT,
+        env=marked_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stderr is not None
+        url = None
+        for line in proc.stderr:  # the URL comes before the walk starts
+            if "live view on " in line:
+                url = line.split("live view on ", 1)[1].split()[0]
+                break
+        assert url is not None and url.startswith("ws://127.0.0.1:"), "no live view line on stderr"
+        with viewer_of(url) as viewer:
+            topic = T.ROBOT_STATE.name
+            viewer.read_until(lambda: topic in viewer.channels, timeout=60)
+            viewer.subscribe(topic, 1)
+            viewer.read_until(lambda: len(viewer.frames) >= 5, timeout=60)
+            schema = json.loads(viewer.channels[topic]["schema"])
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    assert json.loads(out)["recording"]["messages"] > 0
+    file_schema, messages = recorded(path, T.ROBOT_STATE.name)
+    assert json.loads(file_schema) == schema
+    validator = jsonschema.Draft202012Validator(schema)
+    for _, log_time, payload in viewer.frames:
+        assert payload == messages[log_time]
+        validator.validate(json.loads(payload))
+
+
+def test_live_without_foxglove_sdk_is_a_clean_usage_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from services.commands.simulate import simulate_main
+
+    monkeypatch.setitem(sys.modules, "foxglove", None)  # import foxglove raises ImportError
+    code = simulate_main(
+        ["models/scenes/sim_holes.json", "--inprocess", "-q", "--record", str(tmp_path / "x.mcap"), "--live"]
+    )
+    err = capsys.readouterr().err
+    assert code == 2, err
+    error = json.loads(err.strip().splitlines()[-1])["error"]
+    assert error["field"] == "--live"
+    assert "pip install 'stepopt[live]'" in error["message"]
+    assert not (tmp_path / "x.mcap").exists() or (tmp_path / "x.mcap").stat().st_size == 0
+
+
+def test_live_needs_record() -> None:
+    proc = run("simulate", "models/scenes/sim_holes.json", "--live", "-q")
+    assert proc.returncode == 2
+    assert error_of(proc)["field"] == "--live"
