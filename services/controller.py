@@ -274,6 +274,9 @@ def build_parser() -> argparse.ArgumentParser:
         "robot state, tf, CoM/ZMP, obstacles, landed steps, log; on the wall clock (the planner "
         "records its queries with `serve planner --record`)",
     )
+    from services.recording import add_live_options
+
+    add_live_options(p)
     return p
 
 
@@ -434,11 +437,15 @@ def _main(args: argparse.Namespace) -> int:
 
         config = replace(config, perception=StereoConfig(camera=CameraParams(rate=args.camera_rate)))
     zc = ZenohConfig(mode=args.mode, connect=tuple(args.connect or (DEFAULT_ENDPOINT,)))
+    from services.recording import open_live
     from services.walk_recording import controller_recording
 
+    live = open_live(args)
+    if live is not None:
+        print(f"live view on {live.url} (foxglove.sdk.v1)", file=sys.stderr, flush=True)
     with (
         stdout_to_stderr() if args.gui else contextlib.nullcontext(),
-        controller_recording(args.record, scene, robot) as recording,
+        controller_recording(args.record, scene, robot, live=live) as recording,
     ):
         summary = run(
             args.scene,

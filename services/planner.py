@@ -500,6 +500,9 @@ def build_parser() -> argparse.ArgumentParser:
     from services.recording import add_record_option
 
     add_record_option(p, "every query answered: request, reply, solve stats, footsteps; closed on Ctrl-C/SIGTERM")
+    from services.recording import add_live_options
+
+    add_live_options(p)
     return p
 
 
@@ -553,12 +556,19 @@ def main(argv: list[str] | None = None) -> int:
         setup_logging("INFO")
         log.error("bad configuration", extra={"fields": {"message": str(e)}})
         return 2
-    from services.recording import service_recording
+    from services.commands.output import CommandError, report_exception
+    from services.recording import open_live, service_recording
     from stepopt.record.errors import RecordingError
 
+    try:
+        live = open_live(args)  # exit 2 (no foxglove-sdk, a bad option) or 4 (the port taken): one JSON line
+    except CommandError as e:
+        return report_exception(e)
+    if live is not None:
+        log.info("live view", extra={"fields": {"url": live.url, "subprotocol": "foxglove.sdk.v1"}})
     with stop_on_signals() as stop:
         try:
-            with service_recording(args.record, cfg) as recording:
+            with service_recording(args.record, cfg, live) as recording:
                 service.recording = recording
                 try:
                     service.start()

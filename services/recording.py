@@ -345,14 +345,25 @@ def open_recording(
 
 
 @contextmanager
-def service_recording(path: str | Path | None, config: Any) -> Iterator[PlannerRecording | None]:
+def service_recording(path: str | Path | None, config: Any, live: Any = None) -> Iterator[PlannerRecording | None]:
     """The recording of ``stepopt serve planner --record`` (``None`` without a path).
 
     ``config`` is the :class:`~services.config.ServiceConfig`; its planner options go to ``config.json``.
+    ``live`` (:func:`open_live`) also gets every message, and is closed with the recording.
 
     Raises:
         RecordingError: the file cannot be created.
     """
+    try:
+        with _service_recording(path, config, live) as recording:
+            yield recording
+    finally:
+        if live is not None:
+            live.close()
+
+
+@contextmanager
+def _service_recording(path: str | Path | None, config: Any, live: Any) -> Iterator[PlannerRecording | None]:
     if path is None:
         yield None
         return
@@ -373,7 +384,7 @@ def service_recording(path: str | Path | None, config: Any) -> Iterator[PlannerR
         },
     )
     robot = "hrp2like" if config.robot_config is None else Path(config.robot_config).stem.split(".")[0]
-    with open_recording(target, "planner", cfg, robot=robot) as recorder:
+    with open_recording(target, "planner", cfg, robot=robot, live=live) as recorder:
         yield PlannerRecording(recorder, id_prefix="planner")
 
 

@@ -186,24 +186,43 @@ class SimulateRecording:
 
 @contextmanager
 def controller_recording(
-    path: str | Path | None, scene: Any, robot: Any = None, params: WalkRecordingParams = WalkRecordingParams()
+    path: str | Path | None,
+    scene: Any,
+    robot: Any = None,
+    params: WalkRecordingParams = WalkRecordingParams(),
+    live: Any = None,
 ) -> Iterator[WalkRecording | None]:
     """The recording of ``stepopt serve controller --record FILE``: the controller's topics on the wall clock.
 
     Yields the ``on_cycle`` callback to give :func:`services.controller.run` (``None`` without a path). The
     planner service records its queries in its own file (``serve planner --record``); both use the wall clock,
-    so the two files open side by side in Foxglove (several files at once) on one time line.
+    so the two files open side by side in Foxglove (several files at once) on one time line. ``live``
+    (:func:`services.recording.open_live`) also gets every message, and is closed with the recording.
 
     Raises:
         RecordingError: the file cannot be created.
     """
+    try:
+        with _controller_recording(path, scene, robot, params, live) as recording:
+            yield recording
+    finally:
+        if live is not None:
+            live.close()
+
+
+@contextmanager
+def _controller_recording(
+    path: str | Path | None, scene: Any, robot: Any, params: WalkRecordingParams, live: Any
+) -> Iterator[WalkRecording | None]:
     if path is None:
         yield None
         return
     target = record_path(str(path))
     assert target is not None
     config = session_config(scene=scene.to_json(), controller={"scene": scene.to_json()})
-    with open_recording(target, "controller", config, robot=robot_name(robot), topics=CONTROLLER_TOPICS) as rec:
+    with open_recording(
+        target, "controller", config, robot=robot_name(robot), topics=CONTROLLER_TOPICS, live=live
+    ) as rec:
         yield WalkRecording(rec, lambda t: rec.now(), params)
 
 

@@ -25,3 +25,16 @@ def test_no_record_module_imports_the_app_layer() -> None:
     assert len(modules) > 15
     bad = {str(p.relative_to(RECORD)): sorted(_imports(p) & set(FORBIDDEN)) for p in modules}
     assert {k: v for k, v in bad.items() if v} == {}
+
+
+def test_the_live_view_dependency_is_imported_only_when_a_sink_is_made() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, stepopt.record.live, stepopt.record.writer, services.recording, services.commands.simulate; "
+        "assert 'foxglove' not in sys.modules, 'foxglove imported at module import'"
+    )
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr

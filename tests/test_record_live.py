@@ -9,6 +9,7 @@ the MCAP file holds for that message.
 from __future__ import annotations
 
 import json
+import socket
 import struct
 import subprocess
 import sys
@@ -234,3 +235,66 @@ def test_live_needs_record() -> None:
     proc = run("simulate", "models/scenes/sim_holes.json", "--live", "-q")
     assert proc.returncode == 2
     assert error_of(proc)["field"] == "--live"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_serve_planner_live_streams_its_replies(tmp_path: Path) -> None:
+    """``stepopt serve planner --record --live``: a viewer subscribed to the replies gets the next one as recorded."""
+    from services.client import PlannerClient
+    from services.launch import ChildService
+    from services.zenoh_session import ZenohConfig
+
+    scene = json.loads((ROOT / "models" / "scenes" / "sim_bar_moved.json").read_text())
+    path = tmp_path / "planner.mcap"
+    port = _free_port()
+    args = ["--record", str(path), "--live", "--live-port", str(port), "--log-level", "INFO"]
+    with ChildService("planner", "planner", args) as child, viewer_of(f"ws://127.0.0.1:{port}") as viewer:
+        topic = T.PLAN_REPLY.name
+        with PlannerClient(ZenohConfig(connect=(child.endpoint,)), client_id="live") as client:
+            assert client.wait_ready(20.0)
+            client.plan(scene, timeout=60.0, request_id="first")  # the reply channel is made on its first message
+            viewer.read_until(lambda: topic in viewer.channels)
+            viewer.subscribe(topic, 3)
+            goal = {"x": 5.42, "y": 0.0, "theta": 0.0}
+            viewer.read_until(
+                lambda: len(viewer.frames) >= 1,
+                timeout=60,
+                between=lambda: client.plan({**scene, "goal": goal}, timeout=60.0, request_id="again"),
+            )
+    _, messages = recorded(path, topic)
+    sub, log_time, payload = viewer.frames[0]
+    assert sub == 3 and json.loads(payload)["request_id"] == "again"
+    assert payload == messages[log_time]
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["serve", "planner"],
+        ["serve", "controller", "models/scenes/sim_holes.json"],
+        ["simulate", "models/scenes/sim_holes.json", "--inprocess", "-q"],
+    ],
+    ids=["serve-planner", "serve-controller", "simulate"],
+)
+def test_each_live_command_without_foxglove_sdk_exits_2(tmp_path: Path, command: list[str]) -> None:
+    """The same error from every command with ``--live``, foxglove-sdk hidden from a child process."""
+    argv = [*command, "--record", str(tmp_path / "x.mcap"), "--live"]
+    code = f"import sys; sys.modules['foxglove'] = None; from services.cli import main; sys.exit(main({argv!r}))"
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=ROOT,
+        env=marked_env(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 2, proc.stderr
+    error = error_of(proc)
+    assert error["field"] == "--live" and error["code"] == "missing_dependency"
+    assert "pip install 'stepopt[live]'" in error["message"]
