@@ -145,6 +145,25 @@ def test_a_viewer_gets_the_recorded_messages_live(tmp_path: Path, live: Any) -> 
     assert live.failed == 0 and live.logged == len(sent)
 
 
+def test_a_viewer_connecting_late_still_gets_the_robot_drawn(tmp_path: Path, live: Any) -> None:
+    """The robot's drawing is sent once, at the start: a viewer subscribing later gets it again."""
+    from stepopt.record.foxglove import cube, entity, pose, scene_update
+
+    path = tmp_path / "late.mcap"
+    t = 1_700_000_000_000_000_000
+    drawing = scene_update(
+        [entity(t, "robot/base_link", "base_link", cubes=[cube(pose(), (0.2, 0.3, 0.4), (1, 1, 1, 1))])]
+    )
+    with Recorder(path, SessionInfo.create("hrp2like", {}, role="test"), live=live) as rec:
+        rec.log(T.ROBOT_LINKS, drawing, t)
+        with viewer_of(live.url) as viewer:
+            viewer.read_until(lambda: T.ROBOT_LINKS.name in viewer.channels)
+            viewer.subscribe(T.ROBOT_LINKS.name, 2)
+            viewer.read_until(lambda: len(viewer.frames) >= 1)  # nothing logged after the subscription
+    _, messages = recorded(path, T.ROBOT_LINKS.name)
+    assert viewer.frames == [(2, t, messages[t])]
+
+
 def test_a_failing_live_view_does_not_break_the_recording(tmp_path: Path, live: Any) -> None:
     class Broken:
         def log(self, *args: Any, **kwargs: Any) -> None:

@@ -7,6 +7,11 @@ hands it each message as it encodes it: the same topic, the same bundled JSON sc
 same JSON bytes as the MCAP file gets, with the same ``log_time``. Channels are made lazily,
 one per topic, on its first message.
 
+Topics sent once or on a change only (the robot's drawing, the obstacles, the latest plan's
+footsteps: :data:`LATCHED`) would be missed by a viewer that connects later, the SDK keeping no
+message: the sink keeps the last message of each and sends it again when a viewer subscribes
+(to every subscriber of that channel: the entities are replaced by themselves).
+
 A live view must never break the recording: a failing ``log`` is counted and logged once,
 never raised. ``channel.log`` does not block (the SDK queues the frame for each subscribed
 client and drops the oldest data message of a client that cannot keep up); with no viewer
@@ -22,6 +27,7 @@ import logging
 import threading
 from typing import Any
 
+from stepopt.record import topics as T
 from stepopt.record.errors import RecordingError
 from stepopt.record.schemas import MESSAGE_ENCODING, SCHEMA_ENCODING
 from stepopt.record.topics import Topic
@@ -32,6 +38,8 @@ DEFAULT_PORT = 8765
 """The port of Foxglove's WebSocket connection dialog."""
 INSTALL_HINT = "pip install 'stepopt[live]'"
 """How to get the optional dependency."""
+LATCHED = frozenset({T.ROBOT_LINKS.name, T.OBSTACLES.name, T.FOOTSTEPS.name})
+"""Topics whose last message is the current state: sent again to a viewer that subscribes."""
 
 
 class LiveUnavailableError(RecordingError):
@@ -73,14 +81,25 @@ class LiveSink:
         fg = import_foxglove()
         self._fg = fg
         self._context = fg.Context()
-        try:
-            self._server = fg.start_server(name=name, host=host, port=port, context=self._context)
-        except Exception as e:  # the SDK raises RuntimeError for a port in use
-            raise RecordingError(f"cannot start the live view on {host}:{port}: {e}; choose another port") from None
-        self.host = host
+        self._last: dict[str, tuple[bytes, int]] = {}  # latched topic -> its last message and log time
         self._channels: dict[str, Any] = {}
         self._lock = threading.Lock()
         self._closed = False
+        sink = self
+
+        listener_base: Any = fg.websocket.ServerListener
+
+        class Listener(listener_base):
+            def on_subscribe(self, client: Any, channel: Any) -> None:
+                sink._resend(channel.topic)
+
+        try:
+            self._server = fg.start_server(
+                name=name, host=host, port=port, context=self._context, server_listener=Listener()
+            )
+        except Exception as e:  # the SDK raises RuntimeError for a port in use
+            raise RecordingError(f"cannot start the live view on {host}:{port}: {e}; choose another port") from None
+        self.host = host
         self.logged = 0
         self.failed = 0
 
@@ -115,10 +134,22 @@ class LiveSink:
             channel = self._channels.get(topic.name) or self._channel(topic, schema)
             channel.log(data, log_time=log_time_ns)
             self.logged += 1
+            if topic.name in LATCHED:
+                self._last[topic.name] = (data, log_time_ns)
         except Exception:
             self.failed += 1
             if self.failed == 1:
                 log.exception("live view: cannot stream a message on %s (further failures are not logged)", topic.name)
+
+    def _resend(self, topic: str) -> None:
+        """A viewer subscribed to ``topic`` (the server's thread): its last message again if it is latched."""
+        try:
+            last = self._last.get(topic)
+            channel = self._channels.get(topic)
+            if last is not None and channel is not None and not self._closed:
+                channel.log(last[0], log_time=last[1])
+        except Exception:
+            log.exception("live view: cannot send %s again to a new viewer", topic)
 
     def close(self) -> None:
         """Stop the server (viewers are disconnected). Idempotent."""
@@ -140,4 +171,4 @@ class LiveSink:
         self.close()
 
 
-__all__ = ["DEFAULT_PORT", "INSTALL_HINT", "LiveSink", "LiveUnavailableError", "import_foxglove"]
+__all__ = ["DEFAULT_PORT", "INSTALL_HINT", "LATCHED", "LiveSink", "LiveUnavailableError", "import_foxglove"]
