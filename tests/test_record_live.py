@@ -317,3 +317,15 @@ def test_each_live_command_without_foxglove_sdk_exits_2(tmp_path: Path, command:
     error = error_of(proc)
     assert error["field"] == "--live" and error["code"] == "missing_dependency"
     assert "pip install 'stepopt[live]'" in error["message"]
+
+
+def test_a_taken_port_is_exit_4_naming_live_port(live: Any) -> None:
+    import argparse
+
+    from services.commands.output import CommandError
+    from services.recording import open_live
+
+    with pytest.raises(CommandError) as taken:
+        open_live(argparse.Namespace(live=True, live_port=live.port, record="x.mcap"))
+    assert (taken.value.exit_code, taken.value.field) == (4, "--live-port")
+    assert str(live.port) in taken.value.message
