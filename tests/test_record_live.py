@@ -21,6 +21,7 @@ from typing import Any
 
 import jsonschema
 import pytest
+import websockets.sync.client as ws_client  # in the [test] extra, with foxglove-sdk: a missing one fails, not skips
 from mcap.reader import make_reader
 
 from stepopt.record import topics as T
@@ -31,8 +32,6 @@ from tests.clikit import ROOT, STEPOPT, error_of, marked_env, run
 
 pytestmark = pytest.mark.service
 
-foxglove = pytest.importorskip("foxglove", reason="the live view needs foxglove-sdk (pip install 'stepopt[live]')")
-ws_client = pytest.importorskip("websockets.sync.client", reason="the test client needs websockets")
 
 SUBPROTOCOL = "foxglove.sdk.v1"
 MESSAGE_DATA = 1  # binary opcode of a message frame
