@@ -69,8 +69,7 @@ def configuration(
 
 def render_posture(robot: Robot, q: np.ndarray, scene: Scene, view: RenderView = RenderView()) -> np.ndarray:
     """An RGB image (H, W, 3) uint8 of ``robot`` at configuration ``q`` in the world of ``scene``."""
-    import pybullet as pb
-
+    from stepopt.sim.video import orbit_image
     from stepopt.sim.world import build_world
 
     with build_world(scene, robot) as world:
@@ -78,20 +77,14 @@ def render_posture(robot: Robot, q: np.ndarray, scene: Scene, view: RenderView =
         base = world.base_frame()
         heading = math.degrees(math.atan2(base.rotation[1, 0], base.rotation[0, 0]))
         target = [float(base.translation[0]), float(base.translation[1]), view.target_height]
-        view_matrix = pb.computeViewMatrixFromYawPitchRoll(
-            target, view.distance, heading + view.yaw - 90.0, view.pitch, 0.0, 2, physicsClientId=world.client
-        )
-        projection = pb.computeProjectionMatrixFOV(
-            view.fov, view.width / view.height, 0.05, 30.0, physicsClientId=world.client
-        )
-        _, _, rgba, _, _ = pb.getCameraImage(
+        return orbit_image(
+            world.client,
+            target,
+            view.distance,
+            heading + view.yaw - 90.0,
+            view.pitch,
+            view.fov,
             view.width,
             view.height,
-            view_matrix,
-            projection,
-            renderer=pb.ER_TINY_RENDERER,
-            shadow=1,
-            lightDirection=[1.0, 1.0, 2.0],
-            physicsClientId=world.client,
+            shadow=True,
         )
-    return np.asarray(rgba, dtype=np.uint8).reshape(view.height, view.width, 4)[:, :, :3].copy()

@@ -144,6 +144,40 @@ class FrameWriter:
         self.close()
 
 
+def orbit_image(
+    client: int,
+    target: list[float],
+    distance: float,
+    yaw: float,
+    pitch: float,
+    fov: float,
+    width: int,
+    height: int,
+    shadow: bool = False,
+) -> NDArray[np.uint8]:
+    """An RGB image (height, width, 3) of PyBullet's ``client`` from a camera orbiting ``target`` [m].
+
+    ``distance`` [m] from the target, ``yaw`` and ``pitch`` [deg] (PyBullet's convention, z up), a
+    vertical field of view ``fov`` [deg], clipping planes 0.05–30 m, TinyRenderer (DIRECT mode)
+    lit from (1, 1, 2), with ``shadow`` (about twice the time).
+    """
+    import pybullet as pb
+
+    view = pb.computeViewMatrixFromYawPitchRoll(target, distance, yaw, pitch, 0.0, 2, physicsClientId=client)
+    proj = pb.computeProjectionMatrixFOV(fov, width / height, 0.05, 30.0, physicsClientId=client)
+    _, _, rgba, _, _ = pb.getCameraImage(
+        width,
+        height,
+        view,
+        proj,
+        renderer=pb.ER_TINY_RENDERER,
+        shadow=int(shadow),
+        lightDirection=[1.0, 1.0, 2.0],
+        physicsClientId=client,
+    )
+    return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
+
+
 def follow_view(base_xy: NDArray[np.float64], heading: float, params: VideoParams) -> tuple[list[float], float]:
     """Camera target ``[x, y, target_height]`` [m] and PyBullet yaw [deg] looking at ``base_xy``.
 
@@ -181,25 +215,12 @@ class WalkVideo:
         """One RGB frame (H, W, 3) of PyBullet client ``client``, aimed at ``base_xy`` [m]."""
         import time
 
-        import pybullet as pb
-
         t0 = time.perf_counter()
         p = self.params
         target, yaw = follow_view(base_xy, self.heading, p)
-        view = pb.computeViewMatrixFromYawPitchRoll(target, p.distance, yaw, p.pitch, 0.0, 2, physicsClientId=client)
-        proj = pb.computeProjectionMatrixFOV(p.fov, p.width / p.height, 0.05, 30.0, physicsClientId=client)
-        _, _, rgba, _, _ = pb.getCameraImage(
-            p.width,
-            p.height,
-            view,
-            proj,
-            renderer=pb.ER_TINY_RENDERER,
-            shadow=0,
-            lightDirection=[1.0, 1.0, 2.0],
-            physicsClientId=client,
-        )
+        rgb = orbit_image(client, target, p.distance, yaw, p.pitch, p.fov, p.width, p.height)
         self.render_s += time.perf_counter() - t0
-        return np.asarray(rgba, dtype=np.uint8).reshape(p.height, p.width, 4)[:, :, :3].copy()
+        return rgb
 
     def close(self) -> None:
         self.writer.close()
