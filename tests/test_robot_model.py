@@ -300,34 +300,10 @@ def test_a_second_humanoid_with_other_names_and_soles_works_through_its_config(t
     """Nothing depends on the bundled model's names or sizes: a humanoid whose every link and joint
     is renamed ("kid_…") and whose soles are 0.18 × 0.10 m loads from its own robot config, stands on
     its soles, matches PyBullet's joint order, and its CasADi kinematics match Pinocchio's."""
-    import re
-
     from stepopt.kinematics import CasadiKinematics
+    from tests.kid_robot import make_kid
 
-    params = tmp_path / "kid.toml"
-    text = (ROBOT_DIR / "hrp2like.toml").read_text()
-    text = text.replace('name = "hrp2like"', 'name = "kid"').replace("length = 0.24 ", "length = 0.18 ")
-    params.write_text(text.replace("width = 0.14 ", "width = 0.10 "))
-    subprocess.run(
-        [sys.executable, str(ROBOT_DIR / "generate.py"), "--params", str(params), "--out-dir", str(tmp_path)],
-        check=True,
-        capture_output=True,
-    )
-    urdf = re.sub(r'(name|link)="([^"]+)"', lambda m: f'{m[1]}="kid_{m[2]}"', (tmp_path / "kid.urdf").read_text())
-    urdf = urdf.replace('<robot name="kid_kid"', '<robot name="kid"')
-    (tmp_path / "kid.urdf").write_text(urdf)
-    config = (tmp_path / "kid.robot.toml").read_text()
-    config = re.sub(
-        r'^(\w+) = "([^"]+)"', lambda m: m[0] if m[1] == "urdf" else f'{m[1]} = "kid_{m[2]}"', config, flags=re.M
-    )
-    config = re.sub(
-        r"^(\w+) = (-?[0-9.e-]+)",
-        lambda m: m[0] if m[1] in ("length", "width") else f"kid_{m[1]} = {m[2]}",
-        config,
-        flags=re.M,
-    )
-    (tmp_path / "kid.robot.toml").write_text(config)
-
+    make_kid(tmp_path)
     kid = load_robot(tmp_path / "kid.robot.toml")
     assert kid.config.sole_length == pytest.approx(0.18) and kid.config.sole_width == pytest.approx(0.10)
     assert all(name.startswith("kid_") for name in kid.joint_names) and len(kid.joint_names) == 30
