@@ -135,6 +135,19 @@ def estimate_steps(traj: StanceTrajectory, bounds: StepBounds) -> int:
     return max(2, int(math.ceil(n)) + 1)
 
 
+def fewest_steps(start: NDArray[np.float64], goal: NDArray[np.float64], bounds: StepBounds) -> int:
+    """A lower bound of the steps from stance ``start`` to stance ``goal`` (``(x, y, θ)``, goal heading
+    unwrapped): a step moves the stance by at most ``dx_max`` (walking straight at it) and turns it by
+    at most ``(dθ_out + dθ_in)/2``, so ``n ≥ max(‖Δp‖/dx_max, |Δθ|/((dθ_out + dθ_in)/2))``.
+
+    Unlike :func:`estimate_steps` (which adds turning and walking along the prior path), no plan
+    does with fewer; the step-count search bisects down to it."""
+    d = np.asarray(goal, dtype=float) - np.asarray(start, dtype=float)
+    walk = float(np.hypot(d[0], d[1])) / bounds.dx_max
+    turn = abs(float(d[2])) / (0.5 * (bounds.dtheta_out + bounds.dtheta_in))
+    return max(1, int(math.ceil(max(walk, turn) - 1e-9)))
+
+
 def trajectory(
     path: NDArray[np.float64], theta_start: float, theta_goal: float, bounds: StepBounds
 ) -> tuple[StanceTrajectory, int]:
@@ -155,10 +168,36 @@ def lay_footsteps(traj: StanceTrajectory, n: int, first: Side, width: float) -> 
     ``i`` at the stance of progress ``t_i = min(i/(n-1), 1)`` shifted by ``±w/2`` across its heading."""
     if n <= 0:
         return np.zeros((0, 3))
+    return _soles(traj.poses(_progress(n)), first, width)
+
+
+def relay_footsteps(stances: NDArray[np.float64], n: int, first: Side, width: float) -> NDArray[np.float64]:
+    """``n`` footprints laid along a sequence of stances (K×3, [m, m, rad], the first the stance they
+    start from): footprint ``i`` at the stance of progress ``t_i = min(i/(n-1), 1)`` interpolated
+    linearly in the stance index (heading unwrapped), shifted by ``±w/2`` across its heading.
+
+    Used to re-lay a plan's own path with fewer steps (its stances are collision-free and
+    about evenly spaced by the step regularisation), a better seed than the prior path.
+    """
+    if n <= 0:
+        return np.zeros((0, 3))
+    S = np.asarray(stances, dtype=float).copy()
+    S[:, 2] = np.unwrap(S[:, 2])
+    s = _progress(n) * (len(S) - 1)
+    k = np.arange(len(S))
+    st = np.column_stack([np.interp(s, k, S[:, j]) for j in range(3)])
+    return _soles(st, first, width)
+
+
+def _progress(n: int) -> NDArray[np.float64]:
+    """Progress ``t_i = min(i/(n-1), 1)`` of footprints ``i = 1 … n`` (the last two close the stance)."""
     i = np.arange(1, n + 1)
-    t = np.ones(n) if n == 1 else np.minimum(i / (n - 1), 1.0)
-    st = traj.poses(t)
-    sgn = np.where((i - 1) % 2 == 0, 1.0, -1.0) * (1.0 if first == "left" else -1.0)
+    return np.ones(n) if n == 1 else np.minimum(i / (n - 1), 1.0)
+
+
+def _soles(st: NDArray[np.float64], first: Side, width: float) -> NDArray[np.float64]:
+    """Footprints at stances ``st`` (n×3), sides alternating from ``first``, ``±w/2`` across the heading."""
+    sgn = np.where(np.arange(len(st)) % 2 == 0, 1.0, -1.0) * (1.0 if first == "left" else -1.0)
     out = st.copy()
     out[:, 0] -= sgn * 0.5 * width * np.sin(st[:, 2])
     out[:, 1] += sgn * 0.5 * width * np.cos(st[:, 2])

@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from stepopt.errors import InfeasibleError, SceneError
 from stepopt.footsteps.crossing import Anchor, anchor
+from stepopt.footsteps.initial import fewest_steps
 from stepopt.footsteps.step import Footstep, Side
 from stepopt.geometry.obstacles import Bar
 from stepopt.geometry.se2 import midpose
@@ -42,7 +43,7 @@ from stepopt.planner.config import PlannerConfig
 from stepopt.planner.formulate import Request, extended, formulation, request_of, with_crossings
 from stepopt.planner.global_seed import GlobalSeeder
 from stepopt.planner.plan import Plan, PlanCrossing, PlanStats
-from stepopt.planner.seed import cold_seed, stance_prior, warm_seed
+from stepopt.planner.seed import cold_seed, relaid_seed, stance_prior, warm_seed
 from stepopt.planner.solvers import ProblemSolvers, SolverCache
 from stepopt.planner.stepcount import NOTHING_VERIFIED, search_step_count
 from stepopt.planner.terms import default_terms
@@ -306,7 +307,17 @@ class FootstepPlanner:
             def attempt(m: int) -> Attempt:
                 n = m + req.k
                 cap = cfg.capacity.for_steps(n, len(req.crossed))
-                near = done.get(m - 1) or done.get(m + 1)
+                above = min((k for k in done if k > m), default=None)
+                if above is not None and not ipopt:
+                    # fewer steps than a verified plan: its own path re-laid (it went round the obstacles)
+                    P = done[above].formulation.poses_of(done[above].result.x)[: done[above].formulation.n]
+                    seed = relaid_seed(req, cfg, prior, P, n)
+                    f = formulation(req, cfg, cap, n, seed.poses, seed.goal, seed.bar_sides, seed.strides)
+                    att = self._solve(req, f, call)
+                    if att.verified:
+                        done[m] = att
+                        return att
+                near = done.get(m - 1)
                 if near is not None and not req.crossed and not ipopt:
                     # a verified plan of one step more or less: its poses, cut or extended, are a better
                     # seed than a fresh laid one (a few iterations instead of a cold solve)
@@ -324,6 +335,7 @@ class FootstepPlanner:
                 return att
 
             max_free = min(cfg.max_steps, cfg.capacity.steps[-1]) - req.k
+            lower = fewest_steps(req.stance, prior.goal, cfg.bounds)  # no plan does with fewer
             n0 = max(prior.estimate, 2) if keep is None else max(keep, 1)
             return search_step_count(
                 attempt,
@@ -338,6 +350,7 @@ class FootstepPlanner:
                 acceptable=lambda a: a.reached(tol_xy, tol_th),
                 budget_ms=1e3 * (call.deadline - call.t0),
                 tried_before=list(call.tries),
+                lower=lower,
             )
 
         try:

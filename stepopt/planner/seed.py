@@ -18,9 +18,10 @@ from numpy.typing import NDArray
 
 from stepopt.footsteps.chain import relative_parameters
 from stepopt.footsteps.crossing import Anchor, assign_sides, pin_targets
-from stepopt.footsteps.initial import StanceTrajectory, elastic_band, lay_footsteps, trajectory
+from stepopt.footsteps.initial import StanceTrajectory, elastic_band, lay_footsteps, relay_footsteps, trajectory
 from stepopt.footsteps.path import stance_path
 from stepopt.geometry.obstacles import Bar
+from stepopt.geometry.se2 import midpose
 from stepopt.planner.config import PlannerConfig
 from stepopt.planner.formulate import Request, unwrap_goal
 
@@ -72,6 +73,23 @@ def stance_prior(req: Request, config: PlannerConfig) -> StancePrior:
 def cold_seed(req: Request, config: PlannerConfig, prior: StancePrior, n: int) -> Seed:
     """``n`` steps (committed ones included) laid along the prior, pushed off the crossed bars."""
     laid = lay_footsteps(prior.trajectory, n - req.k, req.next_side(), config.bounds.width_nominal)
+    poses = np.vstack([req.committed_poses, laid.reshape(-1, 3)])
+    sides, strides, poses = assign_sides(
+        req.crossed, poses, req.k, 0.5 * req.scene.foot.length, config.margins.bar + BAR_CLEARANCE
+    )
+    return Seed(poses, prior.goal, tuple(sides), tuple(strides))
+
+
+def relaid_seed(req: Request, config: PlannerConfig, prior: StancePrior, plan: NDArray[np.float64], n: int) -> Seed:
+    """``n`` steps (committed ones included) laid along the stances of a verified plan ``plan`` (its
+    poses, m×3, committed first): the stance after step ``j`` is ``midpose(p_j, p_{j-1})``, from the
+    stance the committed steps leave. A plan of more steps re-laid with fewer is a better seed than the
+    prior path (it went round the obstacles the NLP's way); pushed off the crossed bars like
+    :func:`cold_seed`."""
+    P = np.asarray(plan, dtype=float)
+    prev = np.vstack([req.support[None, :], P[:-1]])
+    stances = [req.stance] + [midpose(P[j], prev[j]) for j in range(req.k, len(P))]
+    laid = relay_footsteps(np.array(stances), n - req.k, req.next_side(), config.bounds.width_nominal)
     poses = np.vstack([req.committed_poses, laid.reshape(-1, 3)])
     sides, strides, poses = assign_sides(
         req.crossed, poses, req.k, 0.5 * req.scene.foot.length, config.margins.bar + BAR_CLEARANCE

@@ -4,9 +4,10 @@ Success is not monotonic in the step count (every count starts from its own laid
 sequence), so the search tries counts upward from an estimate ``n0`` (``n0 … n0+5``, then
 geometrically by 1.4), stops when more steps no longer bring the stance closer to the goal
 (the goal is blocked), then tries fewer steps while they still reach it (the estimate is not
-a strict lower bound). A fresh plan must reach the goal with room to spare (``reached``);
-when none does but one reaches it within the tolerance (``acceptable``), that one is returned
-rather than refusing a plan the planner promises.
+a strict lower bound): one at a time, or by bisection down to a lower bound when one is given
+(an over-estimate of 10 steps costs 3–4 solves instead of 10). A fresh plan must reach the goal
+with room to spare (``reached``); when none does but one reaches it within the tolerance
+(``acceptable``), that one is returned rather than refusing a plan the planner promises.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ def search_step_count(
     acceptable: Callable[[A], bool] | None = None,
     budget_ms: float = math.nan,
     tried_before: list[str] | None = None,
+    lower: int | None = None,
 ) -> A:
     """The attempt with the fewest steps for which ``reached`` holds.
 
@@ -52,6 +54,9 @@ def search_step_count(
         acceptable: Within the tolerance the planner promises (a fallback when none is ``reached``).
         budget_ms: The budget, for the timeout's message.
         tried_before: What the call tried before the search (for the timeout's message).
+        lower: A count no plan can do with less (e.g. the straight line's body motion): when given,
+            fewer steps are searched by bisection between it and the first count that reaches
+            (``log₂`` solves instead of one per step); else one step fewer at a time.
 
     Raises:
         InfeasibleError: no count reaches the goal (the message gives the closest verified plan).
@@ -87,11 +92,8 @@ def search_step_count(
         if i >= 6 and not err < 0.8 * best_err:
             break  # more steps no longer bring the stance closer: the goal is blocked
         best_err = min(best_err, err)
-    while best_m is not None and best_m > 1 and fewer:
-        a = run(best_m - 1)
-        if a is None or not reached(a):
-            break
-        best_m -= 1
+    if best_m is not None and fewer:
+        best_m = _fewest(run, reached, best_m, lower, tried)
     if best_m is not None:
         return tried[best_m]
     if acceptable is not None:
@@ -109,3 +111,30 @@ def search_step_count(
         )
     last = [describe(m, a) for m, a in list(tried.items())[-3:]]
     raise InfeasibleError(NOTHING_VERIFIED + ("; ".join(last) or "no solve ran"))
+
+
+def _fewest(
+    run: Callable[[int], A | None], reached: Callable[[A], bool], best: int, lower: int | None, tried: dict[int, A]
+) -> int:
+    """The fewest steps that reach below ``best`` (which does): success is taken as monotonic here, so
+    the counts already tried and not reached bound the search from below."""
+    below = [m for m, a in tried.items() if m < best and not reached(a)]
+    if lower is None:
+        lo = max(below, default=0)
+        while best - 1 > lo:
+            a = run(best - 1)
+            if a is None or not reached(a):
+                break
+            best -= 1
+        return best
+    lo = max([lower - 1, *below])
+    while best - lo > 1:
+        mid = best - 1 if best - lo <= 3 else (lo + best) // 2
+        a = run(mid)
+        if a is None:
+            break
+        if reached(a):
+            best = mid
+        else:
+            lo = mid
+    return best

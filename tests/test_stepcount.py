@@ -1,0 +1,78 @@
+"""The step-count search: bisection down to a lower bound, the bound itself, and the re-laid seed."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from stepopt.bench.cold import random_scenes
+from stepopt.errors import StepoptError
+from stepopt.footsteps.initial import fewest_steps, relay_footsteps
+from stepopt.planner import FootstepPlanner, PlannerConfig
+from stepopt.planner.formulate import request_of, unwrap_goal
+from stepopt.planner.stepcount import search_step_count
+
+
+def _search(first_reaching: int, n0: int, lower: int | None) -> tuple[int, list[int]]:
+    """The count found and the counts tried when exactly the counts ≥ ``first_reaching`` reach."""
+    tried: list[int] = []
+
+    def attempt(m: int) -> int:
+        tried.append(m)
+        return m
+
+    got = search_step_count(
+        attempt, n0, 40, lambda m: m >= first_reaching, lambda m: 0.0, lambda: math.inf, lower=lower
+    )
+    return got, tried
+
+
+@pytest.mark.parametrize("fewest", [6, 9, 17, 23, 29])
+def test_bisection_finds_the_fewest_steps_with_log_solves(fewest: int) -> None:
+    got, tried = _search(fewest, n0=30, lower=5)
+    assert got == fewest
+    assert len(tried) <= 1 + math.ceil(math.log2(30 - 4)) + 1, tried
+    linear, tried_linear = _search(fewest, n0=30, lower=None)
+    assert linear == fewest
+    assert len(tried_linear) == 30 - fewest + 1 + (fewest > 1)
+
+
+def test_bisection_does_not_go_below_the_counts_that_failed() -> None:
+    """Counts tried upwards and not reached bound the descent: no solve below them."""
+    got, tried = _search(first_reaching=14, n0=12, lower=3)
+    assert got == 14
+    assert tried == [12, 13, 14]
+
+
+def test_fewest_steps_is_a_lower_bound_of_the_planned_counts() -> None:
+    """No verified plan on random scenes (turns, goals behind, obstacles) has fewer steps than the bound."""
+    config = PlannerConfig()
+    planner = FootstepPlanner(config)
+    planner.prepare()
+    checked = 0
+    for scene in random_scenes(24, seed=11):
+        planner.reset()
+        try:
+            plan = planner.plan(scene)
+        except StepoptError:
+            continue
+        req = request_of(scene, [], config, None, None)
+        bound = fewest_steps(req.stance, unwrap_goal(req.goal, float(req.stance[2])), config.bounds)
+        assert len(plan.footsteps) >= bound, (len(plan.footsteps), bound)
+        checked += 1
+    assert checked >= 20
+
+
+def test_relay_lays_soles_on_the_stances_it_is_given() -> None:
+    """Stances on a straight line re-laid with fewer steps: the soles ±w/2 across, the last two the final stance."""
+    stances = np.column_stack([np.linspace(0.0, 2.0, 21), np.zeros(21), np.zeros(21)])
+    P = relay_footsteps(stances, 9, "left", 0.2)
+    assert P.shape == (9, 3)
+    np.testing.assert_allclose(P[:, 1], [0.1, -0.1] * 4 + [0.1])
+    np.testing.assert_allclose(P[:, 0], np.minimum(np.arange(1, 10) / 8, 1.0) * 2.0)
+    turned = stances.copy()
+    turned[:, 2] = np.angle(np.exp(1j * np.linspace(0.0, 5.0, 21)))  # wrapped: it jumps at π
+    Q = relay_footsteps(turned, 5, "right", 0.2)
+    np.testing.assert_allclose(Q[:, 2], [1.25, 2.5, 3.75, 5.0, 5.0])  # interpolated unwrapped
