@@ -138,6 +138,25 @@ def test_committed_steps_must_alternate(planner: FootstepPlanner, cold: Plan, ex
     assert err.value.field == "committed[1].side"
 
 
+@pytest.mark.parametrize("warm", [True, False])
+def test_a_hole_under_a_committed_step_is_refused_at_once(
+    planner: FootstepPlanner, cold: Plan, example: Scene, warm: bool
+) -> None:
+    """Perception reports a hole where a committed step lands: no plan can keep that step, and the answer
+    says so (naming the step and the obstacle) instead of searching the budget away."""
+    committed = list(cold.footsteps[:2])
+    s = committed[1]
+    scene = example.with_obstacles((*example.obstacles, CircleHole(s.x + 0.05, s.y, 0.06)))
+    if not warm:
+        planner.reset()
+    with pytest.raises(InfeasibleError) as err:
+        planner.plan(scene, committed=committed)
+    k = len(example.obstacles)
+    assert "committed step 1 is -" in err.value.reason and f"obstacles[{k}]" in err.value.reason
+    assert "cannot be moved" in err.value.reason
+    planner.plan(example)  # the planner goes on (and the warm start of the other tests is back)
+
+
 # ------------------------------------------------------------------------------ Algorithm 1
 @pytest.fixture(scope="module")
 def bar_planner() -> FootstepPlanner:

@@ -47,6 +47,7 @@ from stepopt.planner.seed import cold_seed, relaid_seed, stance_prior, warm_seed
 from stepopt.planner.solvers import ProblemSolvers, SolverCache
 from stepopt.planner.stepcount import NOTHING_VERIFIED, search_step_count
 from stepopt.planner.terms import default_terms
+from stepopt.planner.verify import committed_clearance
 from stepopt.scene import Scene
 
 GLOBAL_MIN_MS = 100.0
@@ -181,11 +182,17 @@ class FootstepPlanner:
             timeout_ms if timeout_ms is not None else (self.config.timeout_ms if warm else self.config.cold_timeout_ms)
         )
         call = Call(t0, t0 + 1e-3 * budget)
+        # committed steps of a plan verified among these obstacles are checked only when the warm solve fails
+        unchanged = warm and w is not None and w.formulation.scene.obstacles == scene.obstacles
+        if not unchanged:
+            self._check_committed(req)
         if warm:
             assert w is not None
             att = self._replan_warm(req, w, call, min_steps)
             if att is not None:
                 return self._finish(req, structure, att, call, warm=True, searched=w.searched)
+            if unchanged:
+                self._check_committed(req)
         keep = None
         if warm and w is not None:
             keep = w.n - req.k
@@ -197,6 +204,15 @@ class FootstepPlanner:
         return self._finish(used, structure, att, call, warm=False, searched=used is not req)
 
     # ------------------------------------------------------------------ stages
+    def _check_committed(self, req: Request) -> None:
+        """Refuse at once when a committed step violates an obstacle margin (an obstacle appeared or moved
+        onto it): the step cannot be moved, so every solve would fail the exact check."""
+        bad = committed_clearance(list(req.committed), req.scene, self.config) if req.committed else []
+        if bad:
+            raise InfeasibleError(
+                "; ".join(bad) + ": a committed step cannot be moved: stop, or plan from the stance before it"
+            )
+
     def _solvers(self, cap: Capacity, call: Call) -> ProblemSolvers:
         """The solvers of ``cap``; building them (an unprepared process) does not eat the call's budget."""
         solvers = self._by_cap.get(cap)

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
+from numpy.typing import NDArray
 
 from stepopt.footsteps.bounds import StepBounds
 from stepopt.footsteps.step import Footstep, other_side
@@ -121,16 +122,33 @@ def verify_plan(
     for m, n, d in zip(ii, jj, dfeet):
         if d < config.margins.feet - TOL:
             v.append(f"footprints {m - 1} and {n - 1} are {d:.4f} m apart (< {config.margins.feet} m)")
-    omin = float("inf")
-    if scene.obstacles:
-        cores = np.array([o.ground_shape() for o in scene.obstacles], dtype=object)
-        radii = np.array([o.ground_radius for o in scene.obstacles])
-        margins = np.array(
-            [config.margins.bar if isinstance(o, Bar) else config.margins.obstacle for o in scene.obstacles]
-        )
-        dobs = shapely.distance(polys[1:, None], cores[None, :]) - radii[None, :]
-        omin = float(dobs.min())
-        for i, k in zip(*np.nonzero(dobs < margins[None, :] - TOL)):
-            o = scene.obstacles[k]
-            v.append(f"step {i} is {dobs[i, k]:.4f} m from obstacles[{k}] ({o.kind}; margin {margins[k]} m)")
-    return Verification(not v, v, dmin, omin)
+    dobs, bad = obstacle_clearance(polys[1:], scene, config)
+    v.extend(bad)
+    return Verification(not v, v, dmin, float(dobs.min()) if dobs.size else float("inf"))
+
+
+def obstacle_clearance(
+    polys: NDArray[np.object_], scene: Scene, config: PlannerConfig
+) -> tuple[NDArray[np.float64], list[str]]:
+    """Exact distances (steps × obstacles) [m] of footprints (shapely polygons, step ``i`` at ``polys[i]``) to
+    the scene's obstacles, and the violations of their margins (rule 4)."""
+    if not scene.obstacles or not len(polys):
+        return np.zeros((len(polys), len(scene.obstacles))), []
+    cores = np.array([o.ground_shape() for o in scene.obstacles], dtype=object)
+    radii = np.array([o.ground_radius for o in scene.obstacles])
+    margins = np.array([config.margins.bar if isinstance(o, Bar) else config.margins.obstacle for o in scene.obstacles])
+    dobs = shapely.distance(polys[:, None], cores[None, :]) - radii[None, :]
+    bad = [
+        f"step {i} is {dobs[i, k]:.4f} m from obstacles[{k}] ({scene.obstacles[k].kind}; margin {margins[k]} m)"
+        for i, k in zip(*np.nonzero(dobs < margins[None, :] - TOL))
+    ]
+    return dobs, bad
+
+
+def committed_clearance(committed: list[Footstep], scene: Scene, config: PlannerConfig) -> list[str]:
+    """Violations of the obstacle margins by committed steps (rule 4): a step being executed cannot be
+    moved, so no plan that keeps it passes the exact check; the planner says so at once."""
+    if not committed or not scene.obstacles:
+        return []
+    polys = footprint_polygons(np.array([c.pose for c in committed]), scene.foot)
+    return [f"committed {b}" for b in obstacle_clearance(polys, scene, config)[1]]
