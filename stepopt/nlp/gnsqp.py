@@ -376,7 +376,7 @@ class SqpSolver:
             lam_xV = lam_qp[:nV]
             viol_all = vt
             stalled = alpha == 1.0 and abs(e.f - ft) <= o.tol_f and float(vt.max(initial=0.0)) <= o.tol_viol
-            if (final and alpha == 1.0) or stalled:
+            if (final and alpha == 1.0 and float(vt.max(initial=0.0)) <= o.tol_viol) or stalled:  # rows met
                 status = "converged"
                 break
             if deadline is not None and time.perf_counter() > deadline:

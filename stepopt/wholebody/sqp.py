@@ -355,7 +355,9 @@ class WholeBodySqp(SqpSolver):
                 and abs(ft - e.f) <= small
                 and predicted <= 10.0 * small
             )
-            if (final and alpha == 1.0) or stalled:
+            # a final step must also leave the rows met (the success test's): from a point barely feasible, a
+            # step the model called final once ended 1.1e-6 outside, "converged" yet refused (60 more iterations)
+            if (final and alpha == 1.0 and float(vt.max(initial=0.0)) <= o.tol_viol) or stalled:
                 status = "converged"
                 break
             if deadline is not None and time.perf_counter() > deadline:

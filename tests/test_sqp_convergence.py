@@ -1,0 +1,74 @@
+"""A solve the real-time SQPs call ``converged`` is one they count as a success: its rows are met.
+
+The stop rules (a final step, the whole body's predicted-decrease rule) are tested at the point
+before the step; the step itself may leave a row just outside ``tol_viol``. Such a solve was
+reported ``converged`` yet refused, and the planner then retried (once 60 more iterations, a
+95 ms whole-body replan). The tolerance is made tight here so that final steps that end outside
+it are common: the property must hold for any tolerance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from stepopt.nlp.gnsqp import SqpSolver
+from stepopt.planner import FootstepPlanner, PlannerConfig
+from stepopt.planner.attempt import initial_point
+from stepopt.scene import StanceGoal, load_scene
+from stepopt.wholebody.bench import _scene
+from stepopt.wholebody.config import WholeBodyConfig
+from stepopt.wholebody.planner import WholeBodyPlanner
+from stepopt.wholebody.sqp import WholeBodySqp
+
+SCENES = Path(__file__).resolve().parents[1] / "models" / "scenes"
+TIGHT = 1e-12
+"""[m, rad] A row tolerance far tighter than the defaults (1e-7 footsteps, 1e-6 whole body): without the
+rule, 1e-12 fails both tests, 1e-10 the whole body's."""
+
+
+def test_footstep_sqp_converged_means_rows_met() -> None:
+    planner = FootstepPlanner(PlannerConfig())
+    planner.prepare()
+    scene = load_scene(SCENES / "example.json")
+    rng = np.random.default_rng(4)
+    statuses = []
+    for _ in range(12):
+        g = np.array(scene.goal.pose) + rng.uniform([-0.3, -0.3, -0.4], [0.3, 0.3, 0.4])
+        planner.reset()
+        planner.plan(scene.with_goal(StanceGoal(*map(float, g))))
+        w = planner.warm_start
+        assert w is not None
+        f = w.formulation
+        solvers, _built = planner.solvers.get(planner.terms, f.cap)
+        strict = SqpSolver(solvers.layout, replace(planner.config.sqp, tol_viol=TIGHT), solvers.rt.evaluator)
+        res = strict.solve(solvers.layout.pack(f), initial_point(f))
+        statuses.append(res.status)
+        if res.status == "converged":
+            assert res.success, "converged with a row outside tol_viol"
+    assert statuses.count("converged") >= 6, statuses
+
+
+def test_wholebody_sqp_converged_means_rows_met() -> None:
+    cfg = WholeBodyConfig()
+    cfg = replace(cfg, footsteps=replace(cfg.footsteps, compile="sync"))
+    planner = WholeBodyPlanner(cfg)
+    planner.prepare()
+    rng = np.random.default_rng(1)
+    statuses = []
+    for _ in range(8):
+        r, phi = rng.uniform(1.0, 3.0), rng.uniform(-math.pi, math.pi)
+        planner.reset()
+        planner.plan(_scene(np.array([r * math.cos(phi), r * math.sin(phi), rng.uniform(0.3, 1.1)])))
+        att = planner.last_attempt
+        assert att is not None
+        rt = att.solvers.rt
+        strict = WholeBodySqp(att.solvers.layout, replace(rt.options, tol_viol=TIGHT), rt.blocks)
+        res = strict.solve(att.packed, att.x0)
+        statuses.append(res.status)
+        if res.status == "converged":
+            assert res.success, "converged with a row outside tol_viol"
+    assert statuses.count("converged") >= 4, statuses
