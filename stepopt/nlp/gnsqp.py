@@ -18,7 +18,12 @@ start). When the condensed Hessian is not positive definite (a Cholesky fails), 
 uses the Gauss–Newton Hessian ``Σ 2 J_rᵀ J_r``; rows with more than ``screen`` slack are left
 out of the QP; an infeasible linearisation is solved again with soft rows (elastic mode).
 
-Globalisation: the ℓ1 merit ``φ = f + μ Σ viol`` with Armijo backtracking. It stops when a full
+Globalisation: the ℓ1 merit ``φ = f + μ Σ viol`` with Armijo backtracking, ``μ`` by Powell's rule
+``μ_k = max(μ̂_k, (μ_{k-1} + μ̂_k)/2)``, ``μ̂_k = 1.1 ‖λ_k‖∞``: never below the multipliers (the step
+is then a descent direction of ``φ``), but free to come down after them. A ``μ`` kept at its largest
+value (the first iteration's, after a goal jump) punished the second-order violation of every later
+step along a curved row, and the line search cut those steps to ~3 %: a crawl to the deadline
+(Table I at d = 0.2 m: p99 23 → 14 ms). It stops when a full
 step has ``‖d‖∞ ≤ tol_step`` with the rows met (``converged``), at the iteration limit, or at the
 deadline (``deadline``), checked between iterations (an iteration is about a millisecond).
 The multipliers of the eliminated chain rows come back from stationarity in the free poses,
@@ -300,7 +305,8 @@ class SqpSolver:
             r_p = e.grad[Fp] + (e.H @ dx)[Fp] + JRp.T @ lam_qp[nV:]
             lam_try[E] = -_solve_unit_lower(L, r_p, trans=1)
             step = float(np.max(np.abs(dx), initial=0.0))
-            mu = max(mu, 1.1 * float(np.max(np.abs(lam_try), initial=0.0)) + 1e-3)
+            lam_max = 1.1 * float(np.max(np.abs(lam_try), initial=0.0)) + 1e-3
+            mu = max(lam_max, 0.5 * (mu + lam_max))  # Powell: mu may come down once the multipliers do
             phi0 = e.f + mu * float(viol_all.sum())
             dphi = float(e.grad @ dx) - mu * float(viol_all.sum())
             final = step <= o.tol_step
