@@ -13,6 +13,7 @@ import pytest
 
 from services import cli
 from stepopt.bench.traps import make_trap
+from stepopt.config import ConfigError
 from stepopt.errors import InfeasibleError
 from stepopt.planner import FootstepPlanner, PlannerConfig
 from stepopt.planner.plan import Plan
@@ -40,6 +41,16 @@ def test_the_global_search_gets_a_u_trap_the_local_nlp_cannot(u_trap: Scene) -> 
     assert plan.stats.verified and goal_reached(plan, u_trap)
     with pytest.raises(InfeasibleError, match="not reachable"):
         FootstepPlanner(replace(CONFIG, global_search=False)).plan(u_trap)
+
+
+def test_the_global_search_runs_with_the_configured_inflation(u_trap: Scene) -> None:
+    """``global_epsilon`` reaches the search the planner runs; a value below 1 is refused naming it."""
+    planner = FootstepPlanner(replace(CONFIG, global_epsilon=3.0))
+    planner.plan(u_trap)
+    assert planner._global.last is not None  # the search ran (the stance-path seeds fail here)
+    assert planner._global.search.params.epsilon == 3.0
+    with pytest.raises(ConfigError, match="global_epsilon"):
+        PlannerConfig.from_dict({"global_epsilon": 0.5})
 
 
 def test_an_enclosed_goal_is_infeasible_with_the_search_s_proof() -> None:

@@ -82,6 +82,9 @@ class PlannerConfig:
         sqp: Options of the real-time SQP.
         global_search: When no stance-path seed gives a verified plan, seed the NLP with the global
             lattice search (and answer ``infeasible`` when the search proves there is no path).
+        global_epsilon: That search's ARA* inflation ``ε`` (``SearchParams.epsilon``; the ``stepopt search``
+            default is 1.25). Greedier here: the NLP improves the path it gets, and on the cold bench's
+            200 random scenes ε = 2 halved the search (max cold plan 1.31 → 0.52 s) for 10 more steps in 8.
     """
 
     bounds: StepBounds = field(default_factory=StepBounds)
@@ -109,6 +112,11 @@ class PlannerConfig:
     fresh_plan_slack: float = 0.25
     sqp: SqpOptions = field(default_factory=SqpOptions)
     global_search: bool = True
+    global_epsilon: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not self.global_epsilon >= 1.0:
+            raise ValueError(f"global_epsilon must be >= 1 (an ARA* inflation), got {self.global_epsilon}")
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], where: str = "config") -> PlannerConfig:

@@ -32,7 +32,8 @@ class GlobalSeeder:
 
     Args:
         config: Planner parameters (step bounds, margins).
-        params: Search parameters (its time budget is capped by the call's).
+        params: Search parameters (its time budget is capped by the call's; default: ``SearchParams`` with
+            ``config.global_epsilon``).
     """
 
     def __init__(self, config: PlannerConfig, params: SearchParams | None = None) -> None:
@@ -48,7 +49,8 @@ class GlobalSeeder:
         if self._search is None:
             from stepopt.footsteps.search import FootstepSearch, SearchParams
 
-            self._search = FootstepSearch(self.config.bounds, self.config.margins, self._params or SearchParams())
+            params = self._params or SearchParams(epsilon=self.config.global_epsilon)
+            self._search = FootstepSearch(self.config.bounds, self.config.margins, params)
         return self._search
 
     def seed(self, req: Request, budget_s: float) -> tuple[Request, Seed] | None:
