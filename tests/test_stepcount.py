@@ -3,16 +3,17 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
 
 from stepopt.bench.cold import random_scenes
-from stepopt.errors import StepoptError
+from stepopt.errors import InfeasibleError, StepoptError
 from stepopt.footsteps.initial import fewest_steps, relay_footsteps
 from stepopt.planner import FootstepPlanner, PlannerConfig
 from stepopt.planner.formulate import request_of, unwrap_goal
-from stepopt.planner.stepcount import search_step_count
+from stepopt.planner.stepcount import NOTHING_VERIFIED, search_step_count
 
 
 def _search(first_reaching: int, n0: int, lower: int | None) -> tuple[int, list[int]]:
@@ -76,3 +77,42 @@ def test_relay_lays_soles_on_the_stances_it_is_given() -> None:
     turned[:, 2] = np.angle(np.exp(1j * np.linspace(0.0, 5.0, 21)))  # wrapped: it jumps at π
     Q = relay_footsteps(turned, 5, "right", 0.2)
     np.testing.assert_allclose(Q[:, 2], [1.25, 2.5, 3.75, 5.0, 5.0])  # interpolated unwrapped
+
+
+def _counting() -> tuple[Callable[[int], int], list[int]]:
+    """An attempt that returns its count, and the list of the counts it was called with."""
+    tried: list[int] = []
+
+    def attempt(m: int) -> int:
+        tried.append(m)
+        return m
+
+    return attempt, tried
+
+
+@pytest.mark.parametrize(("give_up", "solves"), [(3, 3), (None, 7)])
+def test_an_ascent_without_a_verified_plan_gives_up_for_the_fallback(give_up: int | None, solves: int) -> None:
+    """When the first counts give no verified plan, the search stops after ``give_up`` of them and says
+    nothing verified (the planner's global search then runs sooner); without it the whole ascent runs."""
+    attempt, tried = _counting()
+    with pytest.raises(InfeasibleError, match=NOTHING_VERIFIED):
+        search_step_count(
+            attempt,
+            10,
+            40,
+            lambda m: False,
+            lambda m: math.inf,
+            lambda: math.inf,
+            verified=lambda m: False,
+            give_up=give_up,
+        )
+    assert len(tried) == solves, tried
+
+
+def test_a_verified_attempt_keeps_the_ascent_going() -> None:
+    attempt, tried = _counting()
+    got = search_step_count(
+        attempt, 10, 40, lambda m: m >= 14, lambda m: 1.0 / m, lambda: math.inf, verified=lambda m: m >= 11, give_up=3
+    )
+    assert got == 14
+    assert tried[:5] == [10, 11, 12, 13, 14]

@@ -54,6 +54,9 @@ GLOBAL_MIN_MS = 100.0
 """[ms] The global search runs after the local seeds failed only when this much of the budget is left."""
 GLOBAL_SHARE = 0.6
 """Share of the budget left that the global search may take (the NLP from its seed takes the rest)."""
+GIVE_UP_UNVERIFIED = 3
+"""A cold search whose first this many counts give no verified plan goes to the global search (the stance-path
+seed fails whatever the count)."""
 IPOPT_FALLBACK_MS = 300.0
 """[ms] A cold search where the SQP verified nothing runs again with IPOPT when this much budget is left."""
 
@@ -367,6 +370,7 @@ class FootstepPlanner:
                 budget_ms=1e3 * (call.deadline - call.t0),
                 tried_before=list(call.tries),
                 lower=lower,
+                give_up=None if ipopt or not cfg.global_search else GIVE_UP_UNVERIFIED,
             )
 
         try:

@@ -38,6 +38,7 @@ def search_step_count(
     budget_ms: float = math.nan,
     tried_before: list[str] | None = None,
     lower: int | None = None,
+    give_up: int | None = None,
 ) -> A:
     """The attempt with the fewest steps for which ``reached`` holds.
 
@@ -57,6 +58,9 @@ def search_step_count(
         lower: A count no plan can do with less (e.g. the straight line's body motion): when given,
             fewer steps are searched by bisection between it and the first count that reaches
             (``log₂`` solves instead of one per step); else one step fewer at a time.
+        give_up: Stop after this many first counts without a verified plan (the seeds fail whatever the
+            count; :class:`InfeasibleError` then starts with :data:`NOTHING_VERIFIED`, and the caller's
+            fallback runs sooner); ``None``: the whole ascent.
 
     Raises:
         InfeasibleError: no count reaches the goal (the message gives the closest verified plan).
@@ -80,6 +84,7 @@ def search_step_count(
     best_m: int | None = None
     best_err = math.inf
     timed_out = False
+    unverified = 0  # consecutive attempts without a verified plan, none verified before
     for i, m in enumerate(candidates):
         a = run(m)
         if a is None:
@@ -88,6 +93,9 @@ def search_step_count(
         if reached(a):
             best_m = m
             break
+        unverified = unverified + 1 if not verified(a) and unverified == i else unverified
+        if give_up is not None and unverified >= give_up:
+            break  # the seeds of this search fail at every count: the caller's fallback is the better bet
         err = error(a)
         if i >= 6 and not err < 0.8 * best_err:
             break  # more steps no longer bring the stance closer: the goal is blocked
