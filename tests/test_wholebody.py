@@ -242,3 +242,21 @@ def test_planners_sharing_a_solver_cache_build_each_nlp_once() -> None:
     )
     with pytest.raises(ValueError, match="another WholeBodyConfig"):
         WholeBodyPlanner(replace(WholeBodyConfig(), ipopt_max_iter=7), solvers=cache)
+
+
+def test_an_unconverged_cold_plan_is_polished() -> None:
+    """With a tight iteration limit the cold SQP stops unconverged; the plan is then solved once more from itself
+    and kept only if it verifies at a lower cost (``polish``); off, the unconverged plan is the answer."""
+    scene = load_scene(next(p for p in SCENES if p.stem == "grasp_shelf_behind"))
+    out = {}
+    for polish in (False, True):
+        cfg = WholeBodyConfig(polish=polish)
+        cfg = replace(cfg, sqp=replace(cfg.sqp, max_iter=20))  # fewer: the SQP verifies nothing, IPOPT answers
+        planner = WholeBodyPlanner(cfg)
+        plan = planner.plan(scene)
+        assert planner.last_attempt is not None
+        out[polish] = (plan.stats.cost, plan.stats.solves, plan.stats.status)
+    (c0, s0, st0), (c1, s1, _) = out[False], out[True]
+    assert st0 == "max_iter"
+    assert s1 == s0 + 1
+    assert c1 < c0

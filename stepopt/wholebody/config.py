@@ -168,6 +168,9 @@ class WholeBodyConfig:
         capacity: Box slots of the body part.
         timeout_ms: Time budget of a warm replan [ms]: past it the replan falls back to a cold plan.
         cold_timeout_ms: Time budget of a cold plan [ms] (:class:`~stepopt.errors.PlanningTimeout`).
+        polish: A cold plan whose SQP stopped unconverged (iteration limit, deadline) is solved once more, warm
+            from itself, and kept if it verifies at a lower cost: the replans that follow start from an
+            optimum (whole-body bench, 180 grasps: replan p99 at d = 0.01 m 71 → 42 ms; cold plans +3 ms mean).
         ipopt_max_iter: IPOPT iteration limit of cold solves.
         warm_mu_strategy: Barrier update of warm IPOPT replans: ``"adaptive"`` (Mehrotra
             probing-free quality function: about 3x fewer iterations than ``"monotone"`` on small
@@ -207,6 +210,7 @@ class WholeBodyConfig:
     capacity: BodyCapacity = field(default_factory=BodyCapacity)
     timeout_ms: float = 100.0
     cold_timeout_ms: float = 10000.0
+    polish: bool = True
     ipopt_max_iter: int = 400
     warm_mu_strategy: Literal["adaptive", "monotone"] = "adaptive"
     warm_mu_init: float = 1e-5

@@ -274,8 +274,22 @@ class WholeBodyPlanner:
                 return self._finish(req, sig, att, call, warm=True)
             self.last_warm_failure = att.why if att is not None else "the warm budget ran out"
             call.deadline = time.perf_counter() + 1e-3 * self.config.cold_timeout_ms
-        att = self._plan_cold(req, call)
+        att = self._polished(req, self._plan_cold(req, call), call)
         return self._finish(req, sig, att, call, warm=False)
+
+    def _polished(self, req: HandRequest, att: WholeBodyAttempt, call: Call) -> WholeBodyAttempt:
+        """A cold plan whose SQP stopped unconverged (iteration limit, deadline) but verified, solved once more
+        warm from itself (its primal and duals): the replans that follow then start from an optimum, not from
+        the middle of a crawl (measured: such bases made the whole-body bench's slowest replans)."""
+        res = att.result
+        cfg = self.config
+        if not cfg.polish or res.status == "converged" or res.solver != "sqp" or cfg.mode != "weighted":
+            return att
+        if call.left_ms() <= 0:
+            return att
+        call.tries.append("polish")
+        again = self._solve(req, att.formulation, att.body, res.x, call, res.lam_x, res.lam_g)
+        return again if again.verified and again.result.f <= res.f else att
 
     # ------------------------------------------------------------------ stages
     def _first(self, scene: Scene, target: np.ndarray, side: Side) -> Side:
