@@ -1,4 +1,4 @@
-"""A solve the real-time SQPs call ``converged`` is one they count as a success: its rows are met.
+"""The real-time SQPs report what they return: a ``converged`` solve has its rows met, ``f`` is the cost at ``x``.
 
 The stop rules (a final step, the whole body's predicted-decrease rule) are tested at the point
 before the step; the step itself may leave a row just outside ``tol_viol``. Such a solve was
@@ -14,6 +14,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from stepopt.nlp.gnsqp import SqpSolver
 from stepopt.planner import FootstepPlanner, PlannerConfig
@@ -72,3 +73,22 @@ def test_wholebody_sqp_converged_means_rows_met() -> None:
         if res.status == "converged":
             assert res.success, "converged with a row outside tol_viol"
     assert statuses.count("converged") >= 4, statuses
+
+
+def test_footstep_sqp_reports_the_cost_of_the_point_it_returns() -> None:
+    """``f`` is the objective at the returned ``x``, also when the deadline stopped the solve mid-way."""
+    planner = FootstepPlanner(PlannerConfig())
+    planner.prepare()
+    scene = load_scene(SCENES / "example.json")
+    planner.plan(scene)
+    w = planner.warm_start
+    assert w is not None
+    f = w.formulation
+    solvers, _built = planner.solvers.get(planner.terms, f.cap)
+    packed, x0 = solvers.layout.pack(f), initial_point(f)
+    ev, red = solvers.rt.evaluator, solvers.rt._reduce(packed)
+    for deadline in (None, 0.0):  # 0: past at once, the solve stops after its first iteration
+        res = solvers.rt.solve(packed, x0, deadline=deadline)
+        assert res.status == ("deadline" if deadline == 0.0 else "converged")
+        f_at_x, _g = ev.values(red.m, res.x[red.sel], red.P)
+        assert res.f == pytest.approx(f_at_x, rel=1e-12, abs=1e-15)

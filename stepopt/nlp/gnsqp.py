@@ -246,6 +246,7 @@ class SqpSolver:
             return ev.evaluate(m, xe, P, lam)
 
         e = evaluate(x, lam_g)
+        fx = e.f  # the objective at x (the trial's value once a step is taken: no evaluation at the end)
         if nV == 0:  # nothing to move: report the point
             viol = float(_violation(e.g[rows_all], lo_all, hi_all).max(initial=0.0))
             return x, lam_x, lam_g, e.f, "converged", 0, viol
@@ -377,7 +378,7 @@ class SqpSolver:
                 radius = min(2.0 * radius, o.trust_radius)
             if self.trace is not None:
                 self.trace.append(Iteration(it, step, alpha, ft, float(vt.max(initial=0.0)), int(R.size), model))
-            x = xt
+            x, fx = xt, ft
             lam_g = lam_try if alpha == 1.0 else (1 - alpha) * lam_g + alpha * lam_try
             lam_xV = lam_qp[:nV]
             viol_all = vt
@@ -392,8 +393,7 @@ class SqpSolver:
         lam_x = np.zeros(x.size)
         lam_x[V] = lam_xV
         viol = float(viol_all.max(initial=0.0))
-        f = e.f if status != "converged" else float(ev.values(m, x, P)[0])
-        return x, lam_x, lam_g, f, status, it, viol
+        return x, lam_x, lam_g, fx, status, it, viol
 
     @staticmethod
     def _convexified(
