@@ -279,15 +279,18 @@ def test_serve_planner_live_streams_its_replies(tmp_path: Path) -> None:
             viewer.read_until(lambda: topic in viewer.channels)
             viewer.subscribe(topic, 3)
             goal = {"x": 5.42, "y": 0.0, "theta": 0.0}
+            # the first reply's channel is announced as it is made, just before that reply is logged: a viewer
+            # that subscribes at once may still get the first reply (seen once in CI); the next one it must get
             viewer.read_until(
-                lambda: len(viewer.frames) >= 1,
+                lambda: any(json.loads(p)["request_id"] == "again" for _s, _t, p in viewer.frames),
                 timeout=60,
                 between=lambda: client.plan({**scene, "goal": goal}, timeout=60.0, request_id="again"),
             )
     _, messages = recorded(path, topic)
-    sub, log_time, payload = viewer.frames[0]
-    assert sub == 3 and json.loads(payload)["request_id"] == "again"
-    assert payload == messages[log_time]
+    assert viewer.frames
+    for sub, log_time, payload in viewer.frames:  # every frame streamed is the message recorded at its log time
+        assert sub == 3 and json.loads(payload)["request_id"] in ("first", "again")
+        assert payload == messages[log_time]
 
 
 @pytest.mark.parametrize(
