@@ -92,3 +92,38 @@ def test_footstep_sqp_reports_the_cost_of_the_point_it_returns() -> None:
         assert res.status == ("deadline" if deadline == 0.0 else "converged")
         f_at_x, _g = ev.values(red.m, res.x[red.sel], red.P)
         assert res.f == pytest.approx(f_at_x, rel=1e-12, abs=1e-15)
+
+
+def _table1_models(mirror_warm: bool, d: float = 0.2, replans: int = 180) -> tuple[list[int], set[str]]:
+    """Iterations and QP models of warm replans of the Table I protocol at ``d`` (a budget none reaches)."""
+    import stepopt.bench.table1 as T
+    from stepopt.scene import parse_scene
+
+    config = PlannerConfig(compile="sync", timeout_ms=2000.0)
+    config = replace(config, sqp=replace(config.sqp, mirror_warm=mirror_warm))
+    scene, region = parse_scene(T.SCENE), T.Region()
+    planner = FootstepPlanner(config)
+    planner.prepare()
+    far = planner.plan(scene.with_goal(StanceGoal(region.x_max, region.y_abs, 0.0)))
+    planner.reset()
+    planner.plan(scene, min_steps=len(far.footsteps) + T.EXTRA_STEPS)
+    w = planner.warm_start
+    assert w is not None
+    rt = planner.solvers.get(planner.terms, w.formulation.cap)[0].rt
+    rt.trace = []
+    goals = T.goal_sequence(scene, d, replans, np.random.default_rng(1), scene.goal.pose, region, 0.19)
+    its = [planner.plan(scene.with_goal(StanceGoal(*map(float, g)))).stats.iterations for g in goals]
+    models = {it.model.removesuffix("+soc") for it in rt.trace}
+    rt.trace = None
+    return its, models
+
+
+def test_warm_solves_take_the_mirrored_hessian_where_the_augmented_model_fails() -> None:
+    """``mirror_warm``: a warm replan whose condensed Hessian the augmented model cannot make positive definite
+    takes ``V |Λ| Vᵀ`` instead of the shift; on this row the longest replan is then shorter (17 → 11 iterations;
+    on the 0.5 m row it is the other way, 19 → 26: the option is kept for Table I's tails, docs/benchmarks.md)."""
+    shifted_its, shifted = _table1_models(False)
+    mirrored_its, mirrored = _table1_models(True)
+    assert "shifted" in shifted and "mirrored" not in shifted
+    assert "mirrored" in mirrored and "shifted" not in mirrored  # Table I's replans are all warm
+    assert max(mirrored_its) < max(shifted_its)

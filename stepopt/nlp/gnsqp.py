@@ -287,7 +287,7 @@ class SqpSolver:
                 H, c = self._condensed(ev.gauss_newton(m, e), e.grad, ixVV, ixVF, ixFF, sV, sF, M, mv)
                 model = "gauss-newton"
             elif not _positive_definite(H):
-                H, c, model = self._convexified(H, c, A, bl, bu, sense)
+                H, c, model = self._convexified(H, c, A, bl, bu, sense, mirror=warm and o.mirror_warm)
             d, lam_qp = self._qp(H, c, A, bu, bl, sense)
             if d is None and o.elastic:
                 soft = sense.copy()
@@ -403,6 +403,7 @@ class SqpSolver:
         bl: NDArray[np.float64],
         bu: NDArray[np.float64],
         sense: NDArray[np.int32],
+        mirror: bool = False,
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], str]:
         """A positive definite QP model for an indefinite condensed Hessian ``H``.
 
@@ -410,9 +411,13 @@ class SqpSolver:
         working set seeded from the multipliers) and ``t_W`` their active bounds: on ``A_W d = t_W`` the
         added term ``½ρ‖A_W d - t_W‖²`` vanishes with its gradient, so the QP's solution and multipliers
         are those of the exact model when the prediction holds (near a solution: quadratic convergence);
-        ``ρ = 4, 40, 400 × |λ_min(H)|``. Else the shift ``H + (10⁻⁶ - λ_min) I``.
+        ``ρ = 4, 40, 400 × |λ_min(H)|``. Else the shift ``H + (10⁻⁶ - λ_min) I`` or, with ``mirror``, the
+        mirrored ``V max(|Λ|, 10⁻⁶) Vᵀ`` (the curvature kept in every direction but the negative ones,
+        which are flipped): after a shift by ``|λ_min|`` every other direction is damped as much, and a
+        warm replan took 16 full but tiny steps, each ×1.2–1.5 longer, before an exact step converged.
         """
-        lmin = float(np.linalg.eigvalsh(H)[0])
+        lam, vec = np.linalg.eigh(H)
+        lmin = float(lam[0])
         n = H.shape[0]
         act = sense != 0
         if np.any(act):
@@ -424,6 +429,8 @@ class SqpSolver:
                 H2 = H + rho * AtA
                 if _positive_definite(H2):
                     return H2, c - rho * Atb, "augmented"
+        if mirror:
+            return (vec * np.maximum(np.abs(lam), 1e-6)) @ vec.T, c, "mirrored"
         return H + (1e-6 - lmin) * np.eye(n), c, "shifted"
 
     @staticmethod

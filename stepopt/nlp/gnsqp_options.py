@@ -39,6 +39,10 @@ class SqpOptions:
             region in the QP's bounds; cold starts far from a solution take shorter, better-modelled
             steps). Halved to the accepted step after a backtracking, doubled back after full steps.
         min_radius: Smallest trust radius [m, rad].
+        mirror_warm: A warm solve whose augmented model fails takes the mirrored Hessian ``V |Λ| Vᵀ`` instead
+            of the shift ``H + (10⁻⁶ − λ_min) I`` (:meth:`SqpSolver._convexified`). Table I: p99 / max of the
+            0.2 m row 15.6 / 22.1 → 12.3 / 14.6 ms. Cold solves keep the shift: mirrored there, one cold
+            plan of ``bench cold`` took 1.6 s instead of 0.19 s.
     """
 
     max_iter: int = 30
@@ -57,3 +61,4 @@ class SqpOptions:
     qp_iter_limit: int = 1000
     trust_radius: float = 0.2
     min_radius: float = 1e-3
+    mirror_warm: bool = True
