@@ -73,6 +73,11 @@ def stance_prior(req: Request, config: PlannerConfig) -> StancePrior:
 def cold_seed(req: Request, config: PlannerConfig, prior: StancePrior, n: int) -> Seed:
     """``n`` steps (committed ones included) laid along the prior, pushed off the crossed bars."""
     laid = lay_footsteps(prior.trajectory, n - req.k, req.next_side(), config.bounds.width_nominal)
+    return _after_committed(req, config, prior, laid)
+
+
+def _after_committed(req: Request, config: PlannerConfig, prior: StancePrior, laid: NDArray[np.float64]) -> Seed:
+    """The committed steps then the laid ones, pushed off the crossed bars (each step's side of them)."""
     poses = np.vstack([req.committed_poses, laid.reshape(-1, 3)])
     sides, strides, poses = assign_sides(
         req.crossed, poses, req.k, 0.5 * req.scene.foot.length, config.margins.bar + BAR_CLEARANCE
@@ -90,11 +95,7 @@ def relaid_seed(req: Request, config: PlannerConfig, prior: StancePrior, plan: N
     prev = np.vstack([req.support[None, :], P[:-1]])
     stances = [req.stance] + [midpose(P[j], prev[j]) for j in range(req.k, len(P))]
     laid = relay_footsteps(np.array(stances), n - req.k, req.next_side(), config.bounds.width_nominal)
-    poses = np.vstack([req.committed_poses, laid.reshape(-1, 3)])
-    sides, strides, poses = assign_sides(
-        req.crossed, poses, req.k, 0.5 * req.scene.foot.length, config.margins.bar + BAR_CLEARANCE
-    )
-    return Seed(poses, prior.goal, tuple(sides), tuple(strides))
+    return _after_committed(req, config, prior, laid)
 
 
 def warm_seed(
