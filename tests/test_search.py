@@ -24,8 +24,11 @@ from stepopt.footsteps.chain import relative_parameters
 from stepopt.footsteps.lattice import LatticeParams, StepRules, body_samples, build_lattice
 from stepopt.footsteps.reach import (
     Grid,
+    GuideBars,
+    GuideParams,
     StepExtents,
     free_raster,
+    guide_field,
     progress_support,
     progress_table,
     reach_field,
@@ -36,6 +39,7 @@ from stepopt.footsteps.search import AFTER, FootstepSearch, SearchParams, Search
 from stepopt.footsteps.step import Footstep
 from stepopt.geometry.footprint import FootSize
 from stepopt.geometry.obstacles import CircleHole
+from stepopt.geometry.sat import RoundedPolygons
 from stepopt.geometry.se2 import compose, wrap_angle
 from stepopt.planner.config import PlannerConfig
 from stepopt.planner.verify import goal_error, verify_plan
@@ -629,3 +633,58 @@ def test_seed_is_the_search_plan_in_the_nlp_variables(default: FootstepSearch) -
     assert abs(wrap_angle(seed.goal_heading - scene.goal.theta)) < 1e-9
     with pytest.raises(InfeasibleError, match="no footstep sequence"):
         seed_from_search(default.search(load_scene(ROOT / "models/scenes/trap_enclosed_000.json")), scene)
+
+
+# ------------------------------------------------------------------ guide and bars
+def _guide_across_a_bar(crossable: bool | None):
+    """The guide on 3 m × 3 m to a goal at x = 1 m facing +x, past a bar along y at x = 0.5 m from wall to
+    wall (``None``: no bar)."""
+    region = Grid((-1.5, -1.5), 0.04, (75, 75))
+    holes = RoundedPolygons.from_arrays([])
+    sources = np.array([[1.0, 0.0, 0.0, 0.0]])
+    if crossable is None:
+        return guide_field(region, holes, 0.09, sources)
+    bars = GuideBars(
+        np.array([[0.5, -3.0]]), np.array([[0.5, 3.0]]), np.array([0.03]), np.array([crossable]), 0.02, 0.09
+    )
+    return guide_field(region, holes, 0.09, sources, GuideParams(), bars)
+
+
+def test_the_guide_crosses_a_bar_only_facing_it() -> None:
+    """Over a bar only forward and facing it, one step dearer; a bar that may not be crossed is a wall."""
+    plain, bar, wall = (_guide_across_a_bar(c) for c in (None, True, False))
+    x, y = np.array([-0.5]), np.array([0.0])
+    facing, along = np.array([0.0]), np.array([math.pi / 2])
+    for th in (facing, along):
+        assert bar.lookup(x, y, th)[0] >= plain.lookup(x, y, th)[0] + GuideParams().cross_cost - 1e-9
+    assert math.isinf(wall.lookup(x, y, facing)[0])
+    assert np.isfinite(wall.lookup(np.array([0.8]), y, facing)[0])  # the goal's side of the wall
+
+
+def test_only_forward_moves_facing_a_bar_pass_over_it() -> None:
+    """The moves over a bar's axis (segment crossing, ends padded), and which of them are refused."""
+    from stepopt.footsteps.reach import _bar_moves
+
+    bars = GuideBars(np.array([[0.0, -1.0]]), np.array([[0.0, 1.0]]), np.array([0.03]), np.array([True]), 0.02, 0.1)
+    X, Y = np.array([-0.12, 0.12, -0.12, 0.12]), np.array([0.0, 0.0, 1.2, 1.2])
+    u = np.array([[0], [0], [2], [2]], dtype=np.int32)  # the move into each cell comes from cell u (one heading)
+    for phi, forward, refused in ((0.0, True, False), (0.4, True, False), (0.8, True, True), (0.0, False, True)):
+        over, bad = _bar_moves(X, Y, u, np.full((4, 1), phi), forward, bars, 0.55)
+        assert over[:, 0].tolist() == [False, True, False, False]  # 1.2 m up, the move passes beyond the end
+        assert bad[:, 0].tolist() == [False, refused, False, False]
+    wall = GuideBars(bars.a, bars.b, bars.radius, np.array([False]), 0.02, 0.1)
+    assert _bar_moves(X, Y, u, np.zeros((4, 1)), True, wall, 0.55)[1][:, 0].tolist() == [False, True, False, False]
+
+
+@pytest.mark.parametrize("index", [76, 85, 34])
+def test_a_goal_behind_a_bar_needs_few_expansions(default: FootstepSearch, index: int) -> None:
+    """Goals behind the robot past bars (random cold scenes whose lattice search took 2000–16000 expansions
+    when the guide ignored bars, and 0.25–1.7 s): a bar-aware guide finds a plan in a few hundred."""
+    from stepopt.bench.cold import random_scenes
+
+    scene = random_scenes(index + 1)[index]
+    problem = default.problem(scene)
+    result = problem.run()
+    assert result.status == "found"
+    assert problem.expanded <= 600, problem.expanded
+    assert verify_plan(list(result.footsteps), scene, CFG, result.crossing_steps).ok

@@ -459,6 +459,10 @@ class GuideParams:
             (about half the nominal stance width).
         fill_rings: Cells the model cannot reach get the value of the nearest reached one within this many
             rings of cells, plus one step per ring (a real stance may stand where the model's does not).
+        cross_cone: A move of the stance centre over a crossable bar's axis must be a forward one whose
+            heading is within this of the bar's normal (either way) [rad]: a sole crosses a bar by a
+            stride, its toes towards it (:mod:`stepopt.footsteps.search`).
+        cross_cost: Steps added to a move over a bar (the short step beside it before the stride).
     """
 
     cell: float = 0.08
@@ -469,6 +473,8 @@ class GuideParams:
     turn_rate: float = 0.275
     clearance: float = 0.095
     fill_rings: int = 2
+    cross_cone: float = 0.55
+    cross_cost: float = 1.0
 
     @property
     def turn_cost(self) -> float:
@@ -495,8 +501,81 @@ class GuideField:
         return self.steps[i, j, a]
 
 
+@dataclass(frozen=True)
+class GuideBars:
+    """Bars for the guide.
+
+    Attributes:
+        a, b: Axis ends (k×2 each) [m].
+        radius: Radii (k,) [m].
+        crossable: Which may be crossed (k,).
+        keep_out: How far beyond a bar's rounding a cell centre must be to be free [m] (small: a
+            stance stands right beside a bar before its stride, and a forward move must get over).
+        end_clearance: A move passing within this of an axis end, beyond the end, still passes over
+            the bar [m] (closer round an end, a sole would meet it).
+    """
+
+    a: FloatArray
+    b: FloatArray
+    radius: FloatArray
+    crossable: NDArray[np.bool_]
+    keep_out: float
+    end_clearance: float
+
+    @classmethod
+    def none(cls) -> GuideBars:
+        z = np.zeros((0, 2))
+        return cls(z, z, np.zeros(0), np.zeros(0, dtype=bool), 0.0, 0.0)
+
+    @property
+    def count(self) -> int:
+        return int(self.radius.size)
+
+
+def _bar_moves(
+    X: FloatArray,
+    Y: FloatArray,
+    ucell: NDArray[np.int32],
+    phi_u: FloatArray,
+    forward: bool,
+    bars: GuideBars,
+    cone: float,
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Which moves ``u → v`` (v every padded cell, u = ``ucell`` (cells, A)) pass over a bar's axis, and which
+    of those are forbidden (not forward, not within ``cone`` of the bar's normal, or the bar not crossable).
+
+    The segment between the cell centres crosses the axis line where the signed distances ``s = n·(x - a)``
+    change sign, at ``t* = t_u + (t_v - t_u) s_u / (s_u - s_v)`` along it (``t = d·(x - a)``); it passes over
+    the bar when ``t*`` lies on the axis, extended by ``end_clearance + r`` at both ends."""
+    over = np.zeros(ucell.shape, dtype=bool)
+    bad = np.zeros(ucell.shape, dtype=bool)
+    cu = np.clip(ucell, 0, X.size - 1)
+    for k in range(bars.count):
+        d = bars.b[k] - bars.a[k]
+        L = float(np.hypot(*d))
+        d = d / max(L, 1e-12)
+        n = np.array([-d[1], d[0]])
+        s = n[0] * (X - bars.a[k, 0]) + n[1] * (Y - bars.a[k, 1])
+        t = d[0] * (X - bars.a[k, 0]) + d[1] * (Y - bars.a[k, 1])
+        sv, tv = s[:, None], t[:, None]
+        su, tu = s[cu], t[cu]
+        flip = su * sv < 0.0
+        tc = tu + (tv - tu) * su / np.where(flip, su - sv, 1.0)
+        pad = bars.end_clearance + float(bars.radius[k])
+        hit = flip & (tc >= -pad) & (tc <= L + pad)
+        aligned = np.abs(np.cos(phi_u) * n[0] + np.sin(phi_u) * n[1]) >= math.cos(cone)
+        over |= hit
+        bad |= hit & ~(forward & aligned & bool(bars.crossable[k]))
+    return over, bad
+
+
 def guide_field(
-    region: Grid, holes: RoundedPolygons, keep_out: float, sources: FloatArray, params: GuideParams = GuideParams()
+    region: Grid,
+    holes: RoundedPolygons,
+    keep_out: float,
+    sources: FloatArray,
+    params: GuideParams = GuideParams(),
+    bars: GuideBars | None = None,
 ) -> GuideField:
     """The :class:`GuideField`: Dijkstra on the reversed move graph from the goal's sources (SciPy).
 
@@ -504,7 +583,12 @@ def guide_field(
     bin in place (``turn_cost``), and 0.7 of a step forward while turning by one bin (cost 1 +
     ``turn_cost``/2). A cell is free when its centre is at least ``keep_out + clearance`` from every
     hole (``keep_out``: where sole centres may be, ``F``; exact distances, :func:`stepopt.geometry.sat.
-    points_clear`), or holds a source. The cells cover ``region``.
+    points_clear`) and ``bars.keep_out`` from every bar, or holds a source. The cells cover ``region``.
+
+    ``bars``: a move whose segment passes over a bar's axis is the crossing: only a forward move
+    facing the bar (within ``cross_cone`` of its normal) over a crossable bar, costing ``cross_cost``
+    more (:func:`_bar_moves`). Without this the guide leads the search straight at a bar in any
+    heading, and the search then fills a plateau of states beside it (thousands of expansions).
 
     ``sources`` (k×4): virtual stance centres ``(x, y)`` [m], headings [rad] and the steps left
     from there: where a plan may close on the goal stance (the search's exact closings, one or two
@@ -520,7 +604,14 @@ def guide_field(
     shape = (max(2, int(span[0] / h)), max(2, int(span[1] / h)))
     grid = Grid((lo[0] + 0.5 * h, lo[1] + 0.5 * h), h, shape)
     X, Y = grid.centres()
-    free = points_clear(np.column_stack([X.ravel(), Y.ravel()]), holes, keep_out + params.clearance).reshape(shape)
+    pts = np.column_stack([X.ravel(), Y.ravel()])
+    free = points_clear(pts, holes, keep_out + params.clearance).reshape(shape)
+    bars = bars if bars is not None else GuideBars.none()
+    if bars.count:
+        bar_polys = RoundedPolygons.from_arrays(
+            [(np.array([bars.a[k], bars.b[k]]), float(bars.radius[k])) for k in range(bars.count)]
+        )
+        free &= points_clear(pts, bar_polys, bars.keep_out).reshape(shape)
     src = np.asarray(sources, dtype=float).reshape(-1, 4)
     si, sj = grid.cell(src[:, 0], src[:, 1])
     sa = np.rint(np.mod(src[:, 2], 2.0 * math.pi) * (A / (2.0 * math.pi))).astype(np.int64) % A
@@ -560,13 +651,22 @@ def guide_field(
     w = data[: deg * n].reshape(nx * ny, A, deg)
     cell = np.arange(nx * ny, dtype=np.int32)[:, None]  # (cells, 1)
     av = np.arange(A)[None, :]
-    for m, (_, _, da, cost) in enumerate(kinds):
+    if bars.count:  # padded cell centres
+        Xp = (grid.origin[0] + h * (np.arange(nx) - R))[:, None] + np.zeros((1, ny))
+        Yp = (grid.origin[1] + h * (np.arange(ny) - R))[None, :] + np.zeros((nx, 1))
+        Xp, Yp = Xp.ravel(), Yp.ravel()
+    for m, (fx, fy, da, cost) in enumerate(kinds):
         au = (av - da) % A  # the move from (u, a_u) ends at (v, a_v): the reversed edge goes v -> u
         di, dj = offs[m]
         ucell = cell - (di[au] * ny + dj[au]).astype(np.int32)  # (cells, A)
         ok = fc[:, None] & fc[np.clip(ucell, 0, nx * ny - 1)]
+        wm = np.full(ok.shape, cost)
+        if bars.count:
+            over, bad = _bar_moves(Xp, Yp, ucell, phi[au], fx > 0.0 and fy == 0.0, bars, params.cross_cone)
+            ok &= ~bad
+            wm = np.where(over, cost + params.cross_cost, wm)
         cols[..., m] = np.where(ok, ucell * A + au.astype(np.int32), n)
-        w[..., m] = np.where(ok, cost, 1e30)
+        w[..., m] = np.where(ok, wm, 1e30)
     indices[deg * n :] = src_cols
     data[deg * n :] = src[:, 3] + 1e-6
     indptr = np.empty(n + 2, dtype=np.int32)

@@ -62,6 +62,7 @@ from stepopt.footsteps.lattice import Lattice, LatticeParams, MoveTable, StepRul
 from stepopt.footsteps.reach import (
     KAPPA,
     Grid,
+    GuideBars,
     GuideParams,
     ProgressTable,
     StepExtents,
@@ -415,6 +416,7 @@ class SearchProblem:
                 self.half[1] + owner.margins.obstacle,
                 self._closing_sources(owner.closing_steps()),
                 p.guide_model,
+                self._guide_bars(bar_idx),
             )
         self.e_tol = self.e + p.goal_xy
         self.prog = owner.progress(self.nb > 0)
@@ -493,6 +495,19 @@ class SearchProblem:
                 (1 - sj, np.column_stack([nx_ - (c * q[:, 0] - s * q[:, 1]), ny_ - (s * q[:, 0] + c * q[:, 1]), th]), 2)
             )
         return out
+
+    def _guide_bars(self, bar_idx: list[int]) -> GuideBars:
+        """Every bar for the guide; those the search may cross are crossable (the rest are kept off)."""
+        obstacles = self.scene.obstacles
+        bars = [obstacles[i] for i in bar_idx]
+        return GuideBars(
+            np.array([[o.x0, o.y0] for o in bars], dtype=float).reshape(-1, 2),  # type: ignore[union-attr]
+            np.array([[o.x1, o.y1] for o in bars], dtype=float).reshape(-1, 2),  # type: ignore[union-attr]
+            np.array([o.radius for o in bars], dtype=float),  # type: ignore[union-attr]
+            np.array([i in self.cross_idx for i in bar_idx], dtype=bool),
+            self.margins.bar,
+            self.half[1] + self.margins.bar,
+        )
 
     def _closing_sources(self, steps: tuple[FloatArray, FloatArray]) -> FloatArray:
         """The guide's sources (k×4): virtual stance centre, heading and steps left of each closing footprint."""
