@@ -76,6 +76,10 @@ def _child_main(conn: Connection, setup: WorkerSetup) -> None:
 
     pools: dict[str, PlannerPool] = {}
     conn.send("ready")
+    if cache.config.global_search:  # the global fallback's lattice and tables, while the worker waits
+        from stepopt.planner.global_seed import GlobalSeeder
+
+        threading.Thread(target=GlobalSeeder(cache.config).prepare, name="search-tables", daemon=True).start()
     while True:
         try:
             msg = conn.recv()

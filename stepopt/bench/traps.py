@@ -413,6 +413,7 @@ def bench_planner(
         planner.footsteps.reset()
         t0, c0 = time.perf_counter(), time.process_time()
         searched = False
+        runs = planner.footsteps.global_seeder.runs
         try:
             plan = planner.plan(scene)
             ok = (
@@ -421,8 +422,7 @@ def bench_planner(
                 and plan.goal_error_theta <= cfg.goal_tolerance_theta
             )
             status, steps, reason = ("found" if ok else "off_goal"), len(plan.footsteps), ""
-            w = planner.footsteps.warm_start
-            searched = bool(w is not None and w.searched)
+            searched = planner.footsteps.global_seeder.runs > runs  # the global search ran during this plan
         except (InfeasibleError, PlanningTimeout) as exc:
             status = "infeasible" if isinstance(exc, InfeasibleError) else "timeout"
             steps, reason, ok = 0, str(exc), False

@@ -12,6 +12,8 @@ path inside the search region), the planner answers ``infeasible`` at once, with
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Hashable
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
@@ -27,8 +29,27 @@ if TYPE_CHECKING:  # the search pulls SciPy's image and graph modules (0.6 s): i
     from stepopt.footsteps.search import FootstepSearch, SearchParams, SearchResult
 
 
+_SEARCHES: dict[Hashable, FootstepSearch] = {}
+_LOCK = threading.Lock()
+
+
+def shared_search(config: PlannerConfig, params: SearchParams | None = None) -> FootstepSearch:
+    """The footstep search of this process for ``config``'s step bounds and margins and ``params`` (default:
+    ``SearchParams`` with ``config.global_epsilon``): one per process, so that every planner (one per
+    client in the service) shares its lattice and tables (0.3 s to build)."""
+    from stepopt.footsteps.search import FootstepSearch, SearchParams
+
+    params = params or SearchParams(epsilon=config.global_epsilon)
+    key = (config.bounds, config.margins, params)
+    with _LOCK:
+        if key not in _SEARCHES:
+            _SEARCHES[key] = FootstepSearch(config.bounds, config.margins, params)
+        return _SEARCHES[key]
+
+
 class GlobalSeeder:
-    """The footstep search of one planner (its lattice and tables built on first use).
+    """The footstep search of one planner (the process's :func:`shared_search`; its tables are built by
+    :meth:`prepare` or on first use).
 
     Args:
         config: Planner parameters (step bounds, margins).
@@ -42,16 +63,21 @@ class GlobalSeeder:
         self._search: FootstepSearch | None = None
         self.last: SearchResult | None = None
         """The last search's result (for diagnostics)."""
+        self.runs = 0
+        """How many searches ran (a plan was seeded by the search when this grew during its call)."""
 
     @property
     def search(self) -> FootstepSearch:
         """The search (its lattice and tables are built on its first run, then kept)."""
         if self._search is None:
-            from stepopt.footsteps.search import FootstepSearch, SearchParams
-
-            params = self._params or SearchParams(epsilon=self.config.global_epsilon)
-            self._search = FootstepSearch(self.config.bounds, self.config.margins, params)
+            self._search = shared_search(self.config, self._params)
         return self._search
+
+    def prepare(self) -> None:
+        """Build the search's lattice and tables now (about 0.3 s once per process), not in a call."""
+        search = self.search
+        with _LOCK:
+            search.prepare()
 
     def seed(self, req: Request, budget_s: float) -> tuple[Request, Seed] | None:
         """The search's plan as ``(request crossing its bars, seed)``; ``None`` when its budget ran out.
@@ -66,6 +92,7 @@ class GlobalSeeder:
         problem.p = replace(problem.p, time_budget=max(min(problem.p.time_budget, budget_s), 1e-3))
         result = problem.run()
         self.last = result
+        self.runs += 1
         if result.status == "unreachable":
             raise InfeasibleError(f"no footstep plan exists ({result.proof or 'search'}): {result.reason}")
         if result.status != "found" or not result.footsteps:

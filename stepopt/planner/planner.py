@@ -139,8 +139,18 @@ class FootstepPlanner:
 
     def prepare(self, progress: Callable[[str], None] | None = None) -> int:
         """Build and compile what planning needs (:meth:`SolverCache.prepare`) so that no call builds
-        anything; returns how many things were built."""
-        return self.solvers.prepare(self.terms, progress)
+        anything, and the global fallback's lattice and tables; returns how many NLPs were built."""
+        built = self.solvers.prepare(self.terms, progress)
+        if self.config.global_search:
+            if progress is not None:
+                progress("footstep search: lattice and tables")
+            self._global.prepare()
+        return built
+
+    @property
+    def global_seeder(self) -> GlobalSeeder:
+        """The global fallback (:mod:`stepopt.planner.global_seed`; its ``runs`` count the searches)."""
+        return self._global
 
     def reset(self) -> None:
         """Forget the warm start (the next plan is cold)."""
