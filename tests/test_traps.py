@@ -72,3 +72,28 @@ def test_each_repository_trap_is_planned_and_verified(name: str) -> None:
     plan = FootstepPlanner(CONFIG).plan(scene)
     assert plan.stats.verified and goal_reached(plan, scene)
     assert all(math.isfinite(f.x) for f in plan.footsteps)
+
+
+def test_a_search_plan_longer_than_the_nlp_holds_is_re_laid() -> None:
+    """trap_u_wall_008: the stance-path seeds fail and the greedy lattice plan has 42 steps, more than the
+    largest capacity (40): its path is re-laid with 40 steps and solved, instead of refusing the scene."""
+    scene = make_trap("u_wall", 8).parsed()
+    planner = FootstepPlanner(CONFIG)
+    runs = planner.global_seeder.runs
+    plan = planner.plan(scene)
+    assert planner.global_seeder.runs == runs + 1
+    assert planner.global_seeder.last is not None and len(planner.global_seeder.last.footsteps) > 40
+    assert plan.stats.verified and goal_reached(plan, scene)
+    assert len(plan.footsteps) <= 40
+
+
+def test_prepare_builds_the_search_tables_once_per_process() -> None:
+    """``prepare()`` builds the global search's lattice and tables (not the first plan that needs them),
+    and every planner of the process shares them."""
+    config = replace(CONFIG, global_epsilon=2.75)  # a search no other test made
+    planner = FootstepPlanner(config)
+    search = planner.global_seeder.search
+    assert not search._tables
+    planner.prepare()
+    assert len(search._tables) == 2  # without and with bars
+    assert FootstepPlanner(config).global_seeder.search is search

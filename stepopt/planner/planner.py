@@ -340,7 +340,7 @@ class FootstepPlanner:
                 if above is not None and not ipopt:
                     # fewer steps than a verified plan: its own path re-laid (it went round the obstacles)
                     P = done[above].formulation.poses_of(done[above].result.x)[: done[above].formulation.n]
-                    seed = relaid_seed(req, cfg, prior, P, n)
+                    seed = relaid_seed(req, cfg, prior.goal, P, n)
                     f = formulation(req, cfg, cap, n, seed.poses, seed.goal, seed.bar_sides, seed.strides)
                     att = self._solve(req, f, call)
                     if att.verified:
@@ -405,6 +405,11 @@ class FootstepPlanner:
         if seeded is None:
             return None
         req2, seed = seeded
+        n_max = min(cfg.max_steps, cfg.capacity.steps[-1])
+        if seed.n > n_max:
+            # the lattice's greedy plan is longer than the NLP holds: its path re-laid with the most steps
+            call.tries.append(f"search plan of {seed.n - req.k} steps re-laid to {n_max - req.k}")
+            seed = relaid_seed(req2, cfg, seed.goal, seed.poses, n_max)
         cap = cfg.capacity.for_steps(seed.n, len(req2.crossed))
         f = formulation(req2, cfg, cap, seed.n, seed.poses, seed.goal, seed.bar_sides, seed.strides)
         tol_xy, tol_th = cfg.goal_tolerance_xy, cfg.goal_tolerance_theta

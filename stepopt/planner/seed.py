@@ -73,29 +73,31 @@ def stance_prior(req: Request, config: PlannerConfig) -> StancePrior:
 def cold_seed(req: Request, config: PlannerConfig, prior: StancePrior, n: int) -> Seed:
     """``n`` steps (committed ones included) laid along the prior, pushed off the crossed bars."""
     laid = lay_footsteps(prior.trajectory, n - req.k, req.next_side(), config.bounds.width_nominal)
-    return _after_committed(req, config, prior, laid)
+    return _after_committed(req, config, prior.goal, laid)
 
 
-def _after_committed(req: Request, config: PlannerConfig, prior: StancePrior, laid: NDArray[np.float64]) -> Seed:
+def _after_committed(req: Request, config: PlannerConfig, goal: NDArray[np.float64], laid: NDArray[np.float64]) -> Seed:
     """The committed steps then the laid ones, pushed off the crossed bars (each step's side of them)."""
     poses = np.vstack([req.committed_poses, laid.reshape(-1, 3)])
     sides, strides, poses = assign_sides(
         req.crossed, poses, req.k, 0.5 * req.scene.foot.length, config.margins.bar + BAR_CLEARANCE
     )
-    return Seed(poses, prior.goal, tuple(sides), tuple(strides))
+    return Seed(poses, goal, tuple(sides), tuple(strides))
 
 
-def relaid_seed(req: Request, config: PlannerConfig, prior: StancePrior, plan: NDArray[np.float64], n: int) -> Seed:
+def relaid_seed(
+    req: Request, config: PlannerConfig, goal: NDArray[np.float64], plan: NDArray[np.float64], n: int
+) -> Seed:
     """``n`` steps (committed ones included) laid along the stances of a verified plan ``plan`` (its
     poses, m×3, committed first): the stance after step ``j`` is ``midpose(p_j, p_{j-1})``, from the
     stance the committed steps leave. A plan of more steps re-laid with fewer is a better seed than the
     prior path (it went round the obstacles the NLP's way); pushed off the crossed bars like
-    :func:`cold_seed`."""
+    :func:`cold_seed`, towards ``goal`` (heading unwrapped)."""
     P = np.asarray(plan, dtype=float)
     prev = np.vstack([req.support[None, :], P[:-1]])
     stances = [req.stance] + [midpose(P[j], prev[j]) for j in range(req.k, len(P))]
     laid = relay_footsteps(np.array(stances), n - req.k, req.next_side(), config.bounds.width_nominal)
-    return _after_committed(req, config, prior, laid)
+    return _after_committed(req, config, goal, laid)
 
 
 def warm_seed(
