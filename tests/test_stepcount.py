@@ -116,3 +116,28 @@ def test_a_verified_attempt_keeps_the_ascent_going() -> None:
     )
     assert got == 14
     assert tried[:5] == [10, 11, 12, 13, 14]
+
+
+def _ascent(errors: dict[int, float], stall: int | None) -> list[int]:
+    """The counts tried by an ascent from 10 where count ``m`` ends ``errors[m]`` from the goal (never reaching)."""
+    tried: list[int] = []
+
+    def attempt(m: int) -> float:
+        tried.append(m)
+        return errors.get(m, 1.0)
+
+    with pytest.raises(InfeasibleError, match="not reachable"):
+        search_step_count(attempt, 10, 40, lambda e: False, lambda e: e, lambda: math.inf, stall=stall)
+    return tried
+
+
+def test_the_ascent_hands_over_when_more_steps_stop_helping() -> None:
+    """A trap: every count ends 1.27 m short. With ``stall = 3`` the ascent stops after three counts (the
+    caller's global search runs); while each count comes closer, it goes on."""
+    stuck = {m: 1.27 + 0.01 * (m % 2) for m in range(10, 41)}
+    assert _ascent(stuck, stall=3) == [10, 11, 12]
+    assert len(_ascent(stuck, stall=None)) == 7  # the old rule: six counts, then no 20 % gain
+    closing = {m: 1.0 * 0.7 ** (m - 10) for m in range(10, 41)}
+    assert len(_ascent(closing, stall=3)) > 6
+    # an unverified count (inf) does not make progress either
+    assert _ascent({10: 0.3, 11: math.inf, 12: math.inf}, stall=3) == [10, 11, 12]

@@ -54,9 +54,18 @@ GLOBAL_MIN_MS = 100.0
 """[ms] The global search runs after the local seeds failed only when this much of the budget is left."""
 GLOBAL_SHARE = 0.6
 """Share of the budget left that the global search may take (the NLP from its seed takes the rest)."""
-GIVE_UP_UNVERIFIED = 3
+GIVE_UP_UNVERIFIED = 2
 """A cold search whose first this many counts give no verified plan goes to the global search (the stance-path
 seed fails whatever the count)."""
+GIVE_UP_UNVERIFIED_USER_TERMS = 3
+"""... when the planner has terms of its user's: the search sees only the scene's geometry (its plan may break
+those terms), so the local seeds are given one count more."""
+STALL_COUNTS = 3
+"""A cold plan's step-count ascent hands over to the global search when this many counts in a row did not
+reach the goal nor come 20 % closer to it (local minima short of it, or turned too little; see
+:func:`search_step_count`); if the search finds nothing, the whole ascent runs after all."""
+STALL_TURN_WEIGHT = 0.25
+"""[m/rad] The heading error's weight in the distance to the goal that the stall rule watches."""
 IPOPT_FALLBACK_MS = 300.0
 """[ms] A cold search where the SQP verified nothing runs again with IPOPT when this much budget is left."""
 
@@ -136,6 +145,10 @@ class FootstepPlanner:
         self._request: Request | None = None  # the last call's (its obstacle pieces are reused)
         self._by_cap: dict[Capacity, ProblemSolvers] = {}
         self._global = GlobalSeeder(self.config)
+        stock = tuple(t.key() for t in default_terms(self.config))
+        self._give_up = (
+            GIVE_UP_UNVERIFIED if tuple(t.key() for t in self.terms) == stock else GIVE_UP_UNVERIFIED_USER_TERMS
+        )
 
     def prepare(self, progress: Callable[[str], None] | None = None) -> int:
         """Build and compile what planning needs (:meth:`SolverCache.prepare`) so that no call builds
@@ -330,7 +343,7 @@ class FootstepPlanner:
         prior = stance_prior(req, cfg)
         tol_xy, tol_th = cfg.goal_tolerance_xy, cfg.goal_tolerance_theta
 
-        def search(ipopt: bool) -> Attempt:
+        def search(ipopt: bool, stall: int | None = None) -> Attempt:
             done: dict[int, Attempt] = {}
 
             def attempt(m: int) -> Attempt:
@@ -380,18 +393,30 @@ class FootstepPlanner:
                 budget_ms=1e3 * (call.deadline - call.t0),
                 tried_before=list(call.tries),
                 lower=lower,
-                give_up=None if ipopt or not cfg.global_search else GIVE_UP_UNVERIFIED,
+                give_up=None if ipopt or not cfg.global_search else self._give_up,
+                stall=stall,
+                progress=lambda a: a.goal_error_xy + STALL_TURN_WEIGHT * a.goal_error_theta if a.verified else math.inf,
             )
 
+        global_next = cfg.global_search and cfg.solver == "auto"
+        stall = STALL_COUNTS if global_next and not exact and keep is None else None
         try:
-            return search(ipopt=cfg.solver == "ipopt"), req
+            return search(ipopt=cfg.solver == "ipopt", stall=stall), req
         except InfeasibleError as exc:
             if cfg.solver != "auto" or call.left_ms() < GLOBAL_MIN_MS:
-                raise
+                if stall is None or exc.reason.startswith(NOTHING_VERIFIED):
+                    raise
+                return search(ipopt=False), req  # no time for the search: the whole ascent after all
             local = exc
         got = self._plan_global(req, call) if cfg.global_search else None  # raises InfeasibleError on a proof
         if got is not None:
             return got
+        if stall is not None and not local.reason.startswith(NOTHING_VERIFIED):
+            call.tries.append("ascent")
+            try:
+                return search(ipopt=False), req  # the whole ascent after all: more steps may still reach
+            except InfeasibleError as exc:
+                local = exc
         if local.reason.startswith(NOTHING_VERIFIED) and call.left_ms() >= IPOPT_FALLBACK_MS:
             call.tries.append("IPOPT")
             return search(ipopt=True), req  # the interior point copes with poor seeds

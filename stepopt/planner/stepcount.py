@@ -39,6 +39,8 @@ def search_step_count(
     tried_before: list[str] | None = None,
     lower: int | None = None,
     give_up: int | None = None,
+    stall: int | None = None,
+    progress: Callable[[A], float] | None = None,
 ) -> A:
     """The attempt with the fewest steps for which ``reached`` holds.
 
@@ -61,6 +63,11 @@ def search_step_count(
         give_up: Stop after this many first counts without a verified plan (the seeds fail whatever the
             count; :class:`InfeasibleError` then starts with :data:`NOTHING_VERIFIED`, and the caller's
             fallback runs sooner); ``None``: the whole ascent.
+        stall: Stop when, over this many counts in a row, none reached the goal and none after the first came
+            20 % closer to it than the first (``progress``): the plans stop short of the goal or turn too
+            little, a local minimum the caller's fallback may avoid; ``None``: the whole ascent.
+        progress: How far an attempt ends from the goal for ``stall`` (``inf`` when unverified; default
+            ``error``), e.g. with the heading error weighted in.
 
     Raises:
         InfeasibleError: no count reaches the goal (the message gives the closest verified plan).
@@ -85,6 +92,7 @@ def search_step_count(
     best_err = math.inf
     timed_out = False
     unverified = 0  # consecutive attempts without a verified plan, none verified before
+    far: list[float] = []  # progress of each count tried
     for i, m in enumerate(candidates):
         a = run(m)
         if a is None:
@@ -96,6 +104,9 @@ def search_step_count(
         unverified = unverified + 1 if not verified(a) and unverified == i else unverified
         if give_up is not None and unverified >= give_up:
             break  # the seeds of this search fail at every count: the caller's fallback is the better bet
+        far.append((progress or error)(a))
+        if stall is not None and len(far) >= stall and min(far[-stall + 1 :]) > 0.8 * far[-stall]:
+            break  # more steps stopped bringing the plans closer: the caller's fallback is the better bet
         err = error(a)
         if i >= 6 and not err < 0.8 * best_err:
             break  # more steps no longer bring the stance closer: the goal is blocked
