@@ -393,12 +393,13 @@ class FootstepPlanner:
                 budget_ms=1e3 * (call.deadline - call.t0),
                 tried_before=list(call.tries),
                 lower=lower,
-                give_up=None if ipopt or not cfg.global_search else self._give_up,
+                give_up=self._give_up if global_next and not ipopt else None,
                 stall=stall,
                 progress=lambda a: a.goal_error_xy + STALL_TURN_WEIGHT * a.goal_error_theta if a.verified else math.inf,
             )
 
-        global_next = cfg.global_search and cfg.solver == "auto"
+        # the global search follows a failed ascent only with time for it: else the whole ascent is the chance
+        global_next = cfg.global_search and cfg.solver == "auto" and call.left_ms() >= 2 * GLOBAL_MIN_MS
         stall = STALL_COUNTS if global_next and not exact and keep is None else None
         try:
             return search(ipopt=cfg.solver == "ipopt", stall=stall), req
