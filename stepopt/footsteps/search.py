@@ -498,12 +498,11 @@ class SearchProblem:
 
     def _guide_bars(self, bar_idx: list[int]) -> GuideBars:
         """Every bar for the guide; those the search may cross are crossable (the rest are kept off)."""
-        obstacles = self.scene.obstacles
-        bars = [obstacles[i] for i in bar_idx]
+        bars = [o for o in (self.scene.obstacles[i] for i in bar_idx) if isinstance(o, Bar)]
         return GuideBars(
-            np.array([[o.x0, o.y0] for o in bars], dtype=float).reshape(-1, 2),  # type: ignore[union-attr]
-            np.array([[o.x1, o.y1] for o in bars], dtype=float).reshape(-1, 2),  # type: ignore[union-attr]
-            np.array([o.radius for o in bars], dtype=float),  # type: ignore[union-attr]
+            np.array([[o.x0, o.y0] for o in bars], dtype=np.float64).reshape(-1, 2),
+            np.array([[o.x1, o.y1] for o in bars], dtype=np.float64).reshape(-1, 2),
+            np.array([o.radius for o in bars], dtype=np.float64),
             np.array([i in self.cross_idx for i in bar_idx], dtype=bool),
             self.margins.bar,
             self.half[1] + self.margins.bar,
