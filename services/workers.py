@@ -76,10 +76,7 @@ def _child_main(conn: Connection, setup: WorkerSetup) -> None:
 
     pools: dict[str, PlannerPool] = {}
     conn.send("ready")
-    if cache.config.global_search:  # the global fallback's lattice and tables, while the worker waits
-        from stepopt.planner.global_seed import GlobalSeeder
-
-        threading.Thread(target=GlobalSeeder(cache.config).prepare, name="search-tables", daemon=True).start()
+    warm_up = cache.config.global_search  # the global fallback's lattice and tables: built after the first reply
     while True:
         try:
             msg = conn.recv()
@@ -92,6 +89,11 @@ def _child_main(conn: Connection, setup: WorkerSetup) -> None:
         if pool is None:
             pool = pools[prefix] = PlannerPool(make, setup.max_clients)
         conn.send(handle_plan_request(pool, payload, source_client, setup.limits, setup.default_timeout_ms))
+        if warm_up:  # while the worker waits for its next request (the first one never waits for it)
+            from stepopt.planner.global_seed import GlobalSeeder
+
+            threading.Thread(target=GlobalSeeder(cache.config).prepare, name="search-tables", daemon=True).start()
+            warm_up = False
 
 
 class WorkerDied(RuntimeError):
