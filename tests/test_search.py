@@ -663,17 +663,22 @@ def test_the_guide_crosses_a_bar_only_facing_it() -> None:
 
 def test_only_forward_moves_facing_a_bar_pass_over_it() -> None:
     """The moves over a bar's axis (segment crossing, ends padded), and which of them are refused."""
-    from stepopt.footsteps.reach import _bar_moves
+    from stepopt.footsteps.reach import BarFrames, _bar_moves
 
     bars = GuideBars(np.array([[0.0, -1.0]]), np.array([[0.0, 1.0]]), np.array([0.03]), np.array([True]), 0.02, 0.1)
     X, Y = np.array([-0.12, 0.12, -0.12, 0.12]), np.array([0.0, 0.0, 1.2, 1.2])
     u = np.array([[0], [0], [2], [2]], dtype=np.int32)  # the move into each cell comes from cell u (one heading)
     for phi, forward, refused in ((0.0, True, False), (0.4, True, False), (0.8, True, True), (0.0, False, True)):
-        over, bad = _bar_moves(X, Y, u, np.full((4, 1), phi), forward, bars, 0.55)
+        over, bad = _bar_moves(BarFrames.of(X, Y, bars), u, np.full((4, 1), phi), forward, 0.55)
         assert over[:, 0].tolist() == [False, True, False, False]  # 1.2 m up, the move passes beyond the end
         assert bad[:, 0].tolist() == [False, refused, False, False]
     wall = GuideBars(bars.a, bars.b, bars.radius, np.array([False]), 0.02, 0.1)
-    assert _bar_moves(X, Y, u, np.zeros((4, 1)), True, wall, 0.55)[1][:, 0].tolist() == [False, True, False, False]
+    assert _bar_moves(BarFrames.of(X, Y, wall), u, np.zeros((4, 1)), True, 0.55)[1][:, 0].tolist() == [
+        False,
+        True,
+        False,
+        False,
+    ]
 
 
 @pytest.mark.parametrize("index", [76, 85, 34])

@@ -532,37 +532,51 @@ class GuideBars:
         return int(self.radius.size)
 
 
+@dataclass(frozen=True)
+class BarFrames:
+    """Every cell centre in every bar's frame, computed once per guide: signed distances ``s = n·(x - a)``
+    and positions ``t = d·(x - a)`` along the axis (k × cells) [m], ``d`` the unit axis and ``n`` its
+    normal (k×2), and the axis lengths (k,) [m]."""
+
+    s: FloatArray
+    t: FloatArray
+    normal: FloatArray
+    length: FloatArray
+    bars: GuideBars
+
+    @classmethod
+    def of(cls, X: FloatArray, Y: FloatArray, bars: GuideBars) -> BarFrames:
+        """The frames of cell centres ``X, Y`` (flat, one per cell) [m]."""
+        d = bars.b - bars.a
+        L = np.hypot(d[:, 0], d[:, 1])
+        d = d / np.maximum(L, 1e-12)[:, None]
+        n = np.column_stack([-d[:, 1], d[:, 0]])
+        wx, wy = X[None, :] - bars.a[:, 0:1], Y[None, :] - bars.a[:, 1:2]
+        return cls(n[:, 0:1] * wx + n[:, 1:2] * wy, d[:, 0:1] * wx + d[:, 1:2] * wy, n, L, bars)
+
+
 def _bar_moves(
-    X: FloatArray,
-    Y: FloatArray,
-    ucell: NDArray[np.int32],
-    phi_u: FloatArray,
-    forward: bool,
-    bars: GuideBars,
-    cone: float,
+    frames: BarFrames, ucell: NDArray[np.int32], phi_u: FloatArray, forward: bool, cone: float
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     """Which moves ``u → v`` (v every padded cell, u = ``ucell`` (cells, A)) pass over a bar's axis, and which
     of those are forbidden (not forward, not within ``cone`` of the bar's normal, or the bar not crossable).
 
-    The segment between the cell centres crosses the axis line where the signed distances ``s = n·(x - a)``
-    change sign, at ``t* = t_u + (t_v - t_u) s_u / (s_u - s_v)`` along it (``t = d·(x - a)``); it passes over
+    The segment between the cell centres crosses the axis line where the signed distances ``s`` change
+    sign, at ``t* = t_u + (t_v - t_u) s_u / (s_u - s_v)`` along it (:class:`BarFrames`); it passes over
     the bar when ``t*`` lies on the axis, extended by ``end_clearance + r`` at both ends."""
+    bars = frames.bars
     over = np.zeros(ucell.shape, dtype=bool)
     bad = np.zeros(ucell.shape, dtype=bool)
-    cu = np.clip(ucell, 0, X.size - 1)
+    cu = np.clip(ucell, 0, frames.s.shape[1] - 1)
     for k in range(bars.count):
-        d = bars.b[k] - bars.a[k]
-        L = float(np.hypot(*d))
-        d = d / max(L, 1e-12)
-        n = np.array([-d[1], d[0]])
-        s = n[0] * (X - bars.a[k, 0]) + n[1] * (Y - bars.a[k, 1])
-        t = d[0] * (X - bars.a[k, 0]) + d[1] * (Y - bars.a[k, 1])
+        s, t = frames.s[k], frames.t[k]
         sv, tv = s[:, None], t[:, None]
         su, tu = s[cu], t[cu]
         flip = su * sv < 0.0
         tc = tu + (tv - tu) * su / np.where(flip, su - sv, 1.0)
         pad = bars.end_clearance + float(bars.radius[k])
-        hit = flip & (tc >= -pad) & (tc <= L + pad)
+        hit = flip & (tc >= -pad) & (tc <= frames.length[k] + pad)
+        n = frames.normal[k]
         aligned = np.abs(np.cos(phi_u) * n[0] + np.sin(phi_u) * n[1]) >= math.cos(cone)
         over |= hit
         bad |= hit & ~(forward & aligned & bool(bars.crossable[k]))
@@ -651,10 +665,11 @@ def guide_field(
     w = data[: deg * n].reshape(nx * ny, A, deg)
     cell = np.arange(nx * ny, dtype=np.int32)[:, None]  # (cells, 1)
     av = np.arange(A)[None, :]
-    if bars.count:  # padded cell centres
-        Xp = (grid.origin[0] + h * (np.arange(nx) - R))[:, None] + np.zeros((1, ny))
-        Yp = (grid.origin[1] + h * (np.arange(ny) - R))[None, :] + np.zeros((nx, 1))
-        Xp, Yp = Xp.ravel(), Yp.ravel()
+    if bars.count:  # the padded cell centres in every bar's frame
+        Xp, Yp = np.meshgrid(
+            grid.origin[0] + h * (np.arange(nx) - R), grid.origin[1] + h * (np.arange(ny) - R), indexing="ij"
+        )
+        frames = BarFrames.of(Xp.ravel(), Yp.ravel(), bars)
     for m, (fx, fy, da, cost) in enumerate(kinds):
         au = (av - da) % A  # the move from (u, a_u) ends at (v, a_v): the reversed edge goes v -> u
         di, dj = offs[m]
@@ -662,7 +677,7 @@ def guide_field(
         ok = fc[:, None] & fc[np.clip(ucell, 0, nx * ny - 1)]
         wm = np.full(ok.shape, cost)
         if bars.count:
-            over, bad = _bar_moves(Xp, Yp, ucell, phi[au], fx > 0.0 and fy == 0.0, bars, params.cross_cone)
+            over, bad = _bar_moves(frames, ucell, phi[au], fx > 0.0 and fy == 0.0, params.cross_cone)
             ok &= ~bad
             wm = np.where(over, cost + params.cross_cost, wm)
         cols[..., m] = np.where(ok, ucell * A + au.astype(np.int32), n)
