@@ -342,11 +342,21 @@ class FootstepPlanner:
         cfg = self.config
         prior = stance_prior(req, cfg)
         tol_xy, tol_th = cfg.goal_tolerance_xy, cfg.goal_tolerance_theta
+        # the global search follows a failed ascent only with time for it: else the whole ascent is the chance
+        global_next = cfg.global_search and cfg.solver == "auto" and call.left_ms() >= 2 * GLOBAL_MIN_MS
+        # every count's attempt, per solver: an ascent run again after a stall reuses the counts it tried
+        tried: dict[tuple[bool, int], Attempt] = {}
+        verified_by: dict[bool, dict[int, Attempt]] = {False: {}, True: {}}
 
         def search(ipopt: bool, stall: int | None = None) -> Attempt:
-            done: dict[int, Attempt] = {}
+            done = verified_by[ipopt]
 
             def attempt(m: int) -> Attempt:
+                if (ipopt, m) not in tried:
+                    tried[ipopt, m] = solve(m)
+                return tried[ipopt, m]
+
+            def solve(m: int) -> Attempt:
                 n = m + req.k
                 cap = cfg.capacity.for_steps(n, len(req.crossed))
                 above = min((k for k in done if k > m), default=None)
@@ -398,8 +408,6 @@ class FootstepPlanner:
                 progress=lambda a: a.goal_error_xy + STALL_TURN_WEIGHT * a.goal_error_theta if a.verified else math.inf,
             )
 
-        # the global search follows a failed ascent only with time for it: else the whole ascent is the chance
-        global_next = cfg.global_search and cfg.solver == "auto" and call.left_ms() >= 2 * GLOBAL_MIN_MS
         stall = STALL_COUNTS if global_next and not exact and keep is None else None
         try:
             return search(ipopt=cfg.solver == "ipopt", stall=stall), req
