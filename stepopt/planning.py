@@ -132,12 +132,13 @@ class GoalPlanner:
     def plan(self, scene: Scene, committed: list[Footstep] | None = None, timeout_ms: float | None = None) -> Plan:
         """Plan ``scene`` keeping the ``committed`` steps (the first ``k`` of the plan).
 
-        ``timeout_ms`` is the footstep planner's budget (default: its config's, warm or cold).
+        ``timeout_ms`` is the planner's budget (default: its config's, warm or cold); a hand goal's plan with
+        the walk clearance and its retry without it have one each.
 
         Raises:
             SceneError: the request is invalid for its planner.
             InfeasibleError: no verified plan reaches the goal.
-            PlanningTimeout: the budget ran out before a verified footstep plan reached the goal.
+            PlanningTimeout: the budget ran out before a verified plan reached the goal.
         """
         committed = list(committed or [])
         if not isinstance(scene.goal, HandGoal):
@@ -149,13 +150,13 @@ class GoalPlanner:
         use = self.clearance.enabled and key != self._dropped_for
         wide = with_walk_clearance(start, self.clearance) if use else start
         try:
-            plan = self.wholebody.plan(wide)
+            plan = self.wholebody.plan(wide, timeout_ms=timeout_ms)
         except InfeasibleError:
             if wide is start:
                 raise
             self.clearance_dropped += 1
             self._dropped_for = key
-            plan = self.wholebody.plan(start)
+            plan = self.wholebody.plan(start, timeout_ms=timeout_ms)
         if not committed:
             return plan
         return plan.with_committed(tuple(committed))

@@ -43,6 +43,17 @@ def scene_of(obstacles: list[dict], goal: dict | None = None) -> Scene:
     )
 
 
+def test_the_in_process_planner_reports_a_timeout_as_an_error_update() -> None:
+    """A plan past its budget is an error update the loop records (it keeps the plan it walks), not an
+    exception out of ``request`` that would stop the simulation."""
+    from stepopt.planner import PlannerConfig
+
+    planner = InProcessPlanner(PlannerConfig(cold_timeout_ms=0.01))
+    planner.request(scene_of([]), [])
+    (update,) = planner.poll()
+    assert update.plan is None and update.error is not None and "budget" in update.error
+
+
 @pytest.fixture(scope="module")
 def robot() -> Robot:
     return load_robot()

@@ -10,7 +10,7 @@ import pinocchio as pin
 import pytest
 import shapely
 
-from stepopt.errors import InfeasibleError
+from stepopt.errors import InfeasibleError, PlanningTimeout
 from stepopt.footsteps.step import Footstep
 from stepopt.geometry.exact import footprint_polygon
 from stepopt.geometry.obstacles import Box
@@ -110,6 +110,21 @@ def test_warm_replan_when_target_moves(planner: WholeBodyPlanner) -> None:
     assert plan.stats.warm and plan.stats.verified
     assert len(plan.footsteps) == len(first.footsteps)
     assert plan.goal_error_xy <= 0.005
+
+
+def test_a_replan_answers_within_its_budget_cold_fallback_included(planner: WholeBodyPlanner) -> None:
+    """A replan whose warm attempts run out of budget times out: its cold fallback does not get the cold
+    budget (before, it did, and such replans took 100-350 ms on a 100 ms budget); the warm start stays."""
+    scene = load_scene(SCENES[0].parent / "grasp_table_front.json")
+    planner.reset()
+    planner.plan(scene)
+    warm = planner.warm_start
+    moved = scene.with_goal(HandGoal((2.1, -0.05, 0.8), "right"))
+    with pytest.raises(PlanningTimeout, match="budget"):
+        planner.plan(moved, timeout_ms=0.01)
+    assert planner.warm_start is warm
+    plan = planner.plan(moved)  # the default budget: the warm replan
+    assert plan.stats.warm and plan.stats.verified
 
 
 def test_frozen_posture_moves_only_footsteps(planner: WholeBodyPlanner) -> None:

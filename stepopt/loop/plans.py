@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
-from stepopt.errors import InfeasibleError, SceneError
+from stepopt.errors import InfeasibleError, PlanningTimeout, SceneError
 from stepopt.footsteps.step import Footstep
 from stepopt.planner import PlannerConfig
 from stepopt.planner.plan import Plan
@@ -65,7 +65,7 @@ class InProcessPlanner:
         t0 = time.perf_counter()
         try:
             plan = self.planner.plan(scene, list(committed))
-        except (InfeasibleError, SceneError) as exc:
+        except (InfeasibleError, PlanningTimeout, SceneError) as exc:  # the loop keeps the plan it walks
             self._queue.append(PlanUpdate(error=str(exc)))
         else:
             self._queue.append(PlanUpdate(plan=plan))

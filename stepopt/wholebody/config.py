@@ -166,7 +166,9 @@ class WholeBodyConfig:
             when the SQP verified nothing), ``"sqp"`` or ``"ipopt"``.
         sqp: Options of the real-time SQP (tolerances, iterations, trust region).
         capacity: Box slots of the body part.
-        timeout_ms: Time budget of a warm replan [ms]: past it the replan falls back to a cold plan.
+        timeout_ms: Time budget of a warm replan [ms], its cold fallback included (a warm attempt that fails
+            early leaves the rest to a cold plan): past it, :class:`~stepopt.errors.PlanningTimeout`. Before,
+            the fallback ran on the cold budget, and such replans took 100-350 ms in ``bench wholebody``.
         cold_timeout_ms: Time budget of a cold plan [ms] (:class:`~stepopt.errors.PlanningTimeout`).
         polish: A cold plan whose SQP stopped unconverged (iteration limit, deadline) is solved once more, warm
             from itself, and kept if it verifies at a lower cost: the replans that follow start from an

@@ -7,8 +7,10 @@
   posture): the previous solution, shifted with the target (:func:`~stepopt.wholebody.formulate.shifted`),
   is re-solved with the previous multipliers by the real-time SQP; when it stops short of the
   target, once more without them, then with one and two more active steps (steps in place: the
-  same NLP, the active count is a parameter), within ``config.timeout_ms``;
-- **cold** (or when the warm replan fails): footsteps are laid towards a stance from which the
+  same NLP, the active count is a parameter), within the replan's budget (``timeout_ms``, default
+  ``config.timeout_ms``);
+- **cold** (or when the warm replan fails, then within what is left of the replan's budget: a replan never
+  blocks past it, :class:`~stepopt.errors.PlanningTimeout`): footsteps are laid towards a stance from which the
   target is in reach and the step count is searched upwards from the estimate minus one
   (:func:`stepopt.planner.stepcount.search_step_count`, shared with the footstep planner) until
   the gripper reaches the target; with ``solver = "auto"`` the search runs again with IPOPT
@@ -243,17 +245,21 @@ class WholeBodyPlanner:
             q[names.index(k)] = float(val)
         return q
 
-    def plan(self, scene: Scene, frozen_posture: dict[str, float] | None = None) -> Plan:
+    def plan(
+        self, scene: Scene, frozen_posture: dict[str, float] | None = None, timeout_ms: float | None = None
+    ) -> Plan:
         """Plan (or replan warm) footsteps and the final posture for ``scene``'s hand goal.
 
         Args:
             scene: A scene with a :class:`~stepopt.scene.HandGoal`.
             frozen_posture: Fix the posture to these joint angles [rad]; only footsteps move.
+            timeout_ms: Time budget of this call [ms] (default: the config's, warm or cold). A warm replan's
+                cold fallback runs within it too.
 
         Raises:
             SceneError: the goal is not a hand goal, or a bar is in the scene.
             InfeasibleError: no verified plan reaches the target.
-            PlanningTimeout: the cold budget ran out before a verified plan reached the target.
+            PlanningTimeout: the budget ran out before a verified plan reached the target.
         """
         t0 = time.perf_counter()
         goal = hand_goal_of(scene, self.config)
@@ -266,14 +272,16 @@ class WholeBodyPlanner:
         sig = self._signature(scene, goal.side, first, qf)
         self.last_warm_failure = None
         warm = w is not None and w.signature == sig
-        call = Call(t0, t0 + 1e-3 * (self.config.timeout_ms if warm else self.config.cold_timeout_ms))
+        budget = (
+            timeout_ms if timeout_ms is not None else (self.config.timeout_ms if warm else self.config.cold_timeout_ms)
+        )
+        call = Call(t0, t0 + 1e-3 * budget)
         if warm:
             assert w is not None
             att = self._replan_warm(req, w, call)
             if att is not None and att.verified:
                 return self._finish(req, sig, att, call, warm=True)
             self.last_warm_failure = att.why if att is not None else "the warm budget ran out"
-            call.deadline = time.perf_counter() + 1e-3 * self.config.cold_timeout_ms
         att = self._polished(req, self._plan_cold(req, call), call)
         return self._finish(req, sig, att, call, warm=False)
 
@@ -517,7 +525,7 @@ class WholeBodyPlanner:
                 fewer=False,
                 describe=lambda n, a: f"{n} steps: {a.why}",
                 verified=lambda a: a.verified,
-                budget_ms=cfg.cold_timeout_ms,
+                budget_ms=1e3 * (call.deadline - call.t0),
                 tried_before=list(call.tries),
             )
 
