@@ -211,6 +211,29 @@ def test_moved_bar_carries_the_crossing_steps(bar_planner: FootstepPlanner, bar_
     assert_reaches(plan2, scene2)
 
 
+def test_a_hole_on_a_pinned_crossing_step_goes_to_the_cold_ascent(
+    bar_planner: FootstepPlanner, bar_plan: Plan, bar_scene: Scene, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A hole appears under a step Algorithm 1 pins beside the bar: no solve of the call keeps that pin (a
+    pinned pose cannot move off the hole, so such a solve can only fail the exact check), and the replan
+    lays the crossing afresh and is verified."""
+    j = bar_plan.crossings[0].steps[1]
+    s = bar_plan.footsteps[j]
+    scene2 = bar_scene.with_obstacles((*bar_scene.obstacles, CircleHole(s.x, s.y, 0.05)))
+    pinned: list[set[int]] = []
+    solve = bar_planner._solve
+
+    def recorded(req, f, call, *args, **kw):  # type: ignore[no-untyped-def]
+        pinned.append(set(f.pins))
+        return solve(req, f, call, *args, **kw)
+
+    monkeypatch.setattr(bar_planner, "_solve", recorded)
+    plan2 = bar_planner.plan(scene2)
+    assert plan2.stats.verified and not plan2.stats.warm
+    assert pinned and all(j not in p for p in pinned)
+    assert_reaches(plan2, scene2)
+
+
 # --------------------------------------------------------------------------- refused requests
 @pytest.mark.parametrize(
     "obstacle",

@@ -43,7 +43,7 @@ from stepopt.planner.config import PlannerConfig
 from stepopt.planner.formulate import Request, extended, formulation, request_of, with_crossings
 from stepopt.planner.global_seed import GlobalSeeder
 from stepopt.planner.plan import Plan, PlanCrossing, PlanStats
-from stepopt.planner.seed import cold_seed, relaid_seed, stance_prior, warm_seed
+from stepopt.planner.seed import blocked_pins, cold_seed, pins_of, relaid_seed, stance_prior, warm_seed
 from stepopt.planner.solvers import ProblemSolvers, SolverCache
 from stepopt.planner.stepcount import NOTHING_VERIFIED, search_step_count
 from stepopt.planner.terms import default_terms
@@ -294,8 +294,13 @@ class FootstepPlanner:
     def _replan_warm(self, req: Request, w: WarmStart, call: Call, min_steps: int | None) -> Attempt | None:
         """The same NLP from the previous solution (primal and dual), then without the multipliers; when
         a verified solve stops short of the goal, one and then two more active steps, warm (the parked
-        steps are there: the same NLP)."""
+        steps are there: the same NLP). None when an obstacle now covers a step Algorithm 1 pins beside a
+        bar: no warm solve can move it, and the cold ascent lays the crossing afresh (``bench changes``:
+        those replans took 10-37 ms with the two doomed warm solves first, 6-33 ms without)."""
         cfg, f0 = self.config, w.formulation
+        if req.scene.obstacles != f0.scene.obstacles and blocked_pins(pins_of(req, w.anchors), req, cfg):
+            call.tries.append("warm: an obstacle covers a pinned step")
+            return None
         P = f0.poses_of(w.x)[: w.n]
         tol_xy, tol_th = cfg.goal_tolerance_xy, cfg.goal_tolerance_theta
         n0 = max(w.n, min_steps or 0)

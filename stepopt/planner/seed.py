@@ -5,7 +5,8 @@
   obstacles the plan goes), committed steps first, pushed off the bars they cross;
 - :func:`warm_seed`: the previous solution, the committed steps put in, optionally
   stretched by the goal's displacement (elastic band), and the steps beside a crossed bar
-  pinned where the bar now is (Algorithm 1).
+  pinned where the bar now is (Algorithm 1) (:func:`pins_of`; :func:`blocked_pins`: those an obstacle
+  now covers).
 """
 
 from __future__ import annotations
@@ -20,10 +21,12 @@ from stepopt.footsteps.chain import relative_parameters
 from stepopt.footsteps.crossing import Anchor, assign_sides, pin_targets
 from stepopt.footsteps.initial import StanceTrajectory, elastic_band, lay_footsteps, relay_footsteps, trajectory
 from stepopt.footsteps.path import stance_path
+from stepopt.geometry.exact import footprint_polygons
 from stepopt.geometry.obstacles import Bar
 from stepopt.geometry.se2 import midpose
 from stepopt.planner.config import PlannerConfig
 from stepopt.planner.formulate import Request, unwrap_goal
+from stepopt.planner.verify import obstacle_clearance
 
 BAR_CLEARANCE = 0.02
 """[m] Extra room between a laid sole and a bar it must not touch (on top of the bar margin)."""
@@ -133,11 +136,7 @@ def warm_seed(
     if k:
         P[:k] = req.committed_poses
     goal = unwrap_goal(req.goal, float(final_pose[2]))
-    pins: dict[int, NDArray[np.float64]] = {}
-    for a in anchors:
-        bar = req.scene.obstacles[a.obstacle]
-        if isinstance(bar, Bar):
-            pins.update(pin_targets(a, bar, k))
+    pins = pins_of(req, anchors)
     if config.deform_warm_start:
         x = elastic_band(P, k, req.support, goal[:2] - final_pose[:2], float(goal[2] - final_pose[2]))
     else:
@@ -148,6 +147,35 @@ def warm_seed(
         poses_now[i] = target
     x = np.concatenate([relative_parameters(req.support, poses_now), poses_now.reshape(-1)])
     return Seed(poses_now, goal, tuple(bar_sides), tuple(strides), pins), x
+
+
+def pins_of(req: Request, anchors: Sequence[Anchor]) -> dict[int, NDArray[np.float64]]:
+    """World targets of the steps Algorithm 1 pins beside the crossed bars, where the bars now are (the
+    steps not started)."""
+    pins: dict[int, NDArray[np.float64]] = {}
+    for a in anchors:
+        bar = req.scene.obstacles[a.obstacle]
+        if isinstance(bar, Bar):
+            pins.update(pin_targets(a, bar, req.k))
+    return pins
+
+
+def blocked_pins(pins: Mapping[int, NDArray[np.float64]], req: Request, config: PlannerConfig) -> list[int]:
+    """The pinned steps whose target footprint breaks an obstacle margin (exact geometry): an obstacle
+    appeared on, or moved onto, the spot beside the bar.
+
+    A pinned pose is fixed in the NLP and its obstacle rows are constants, so a warm solve converges with
+    the footprint in the obstacle and fails the exact check, with and without multipliers.
+    """
+    if not pins or not req.scene.obstacles:
+        return []
+    index = sorted(pins)
+    polys = footprint_polygons(np.array([pins[i] for i in index]), req.scene.foot)
+    dobs, _ = obstacle_clearance(polys, req.scene, config)
+    margins = np.array(
+        [config.margins.bar if isinstance(o, Bar) else config.margins.obstacle for o in req.scene.obstacles]
+    )
+    return [i for i, row in zip(index, dobs, strict=True) if np.any(row < margins - 1e-6)]
 
 
 PUSH_CLEARANCE = 0.01
