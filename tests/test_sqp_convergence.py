@@ -127,3 +127,36 @@ def test_warm_solves_take_the_mirrored_hessian_where_the_augmented_model_fails()
     assert "shifted" in shifted and "mirrored" not in shifted
     assert "mirrored" in mirrored and "shifted" not in mirrored  # Table I's replans are all warm
     assert max(mirrored_its) < max(shifted_its)
+
+
+def test_a_solve_stuck_at_an_infeasible_point_stops_early() -> None:
+    """A cold seed laid with too many steps through a cluttered scene (random scene 141, 29 steps): the
+    Gauss–Newton iterates stop at a violation of 1.7 cm that no later iteration reduces. The solve now stops
+    there (``infeasible``) instead of running on to the line search's failure: fewer iterations, and the
+    same answer, no verified plan."""
+    from stepopt.bench.cold import random_scenes
+    from stepopt.planner.formulate import formulation, request_of
+    from stepopt.planner.seed import cold_seed, stance_prior
+
+    planner = FootstepPlanner(PlannerConfig())
+    planner.prepare()
+    cfg = planner.config
+    req = request_of(random_scenes(142)[141], [], cfg)
+    prior = stance_prior(req, cfg)
+    n = prior.estimate
+    seed = cold_seed(req, cfg, prior, n)
+    cap = cfg.capacity.for_steps(n, len(req.crossed))
+    f = formulation(req, cfg, cap, n, seed.poses, seed.goal, seed.bar_sides, seed.strides)
+    solvers, _built = planner.solvers.get(planner.terms, cap)
+    packed, x0 = solvers.layout.pack(f), initial_point(f)
+    runs = {}
+    for stuck in (cfg.sqp.stuck_iter, 0):
+        sqp = SqpSolver(solvers.layout, replace(cfg.sqp, stuck_iter=stuck), solvers.rt.evaluator)
+        sqp.trace = []
+        runs[stuck] = (sqp.solve(packed, x0), sqp.trace)
+    early, trace = runs[cfg.sqp.stuck_iter]
+    late, _ = runs[0]
+    assert early.status == "infeasible" and not early.success
+    assert not late.success and late.iterations > early.iterations
+    flat = [it.viol for it in trace[-cfg.sqp.stuck_iter - 1 :]]
+    assert min(flat) > cfg.sqp.exact_viol and max(flat) <= (1 + cfg.sqp.stuck_ratio) * min(flat)

@@ -255,6 +255,7 @@ class SqpSolver:
         keep = np.zeros(lbg.size, dtype=bool)  # rows put back into the QP by the screening
         mu, it, status = 1.0, 0, "max_iter"
         radius = o.trust_radius  # box trust region on the links' steps [m, rad]
+        worst: list[float] = []  # the largest row violation after each accepted iteration
         while it < o.max_iter:
             gR = e.g[R_all]
             slack = np.minimum(gR - lo_R, hi_R - gR)
@@ -382,6 +383,16 @@ class SqpSolver:
             lam_g = lam_try if alpha == 1.0 else (1 - alpha) * lam_g + alpha * lam_try
             lam_xV = lam_qp[:nV]
             viol_all = vt
+            worst.append(float(vt.max(initial=0.0)))
+            flat = worst[-1 - o.stuck_iter :]
+            if (
+                o.stuck_iter
+                and len(flat) > o.stuck_iter
+                and min(flat) > o.exact_viol
+                and max(flat) <= (1.0 + o.stuck_ratio) * min(flat)
+            ):
+                status = "infeasible"  # an infeasible stationary point of the merit: see SqpOptions.stuck_iter
+                break
             stalled = alpha == 1.0 and abs(e.f - ft) <= o.tol_f and float(vt.max(initial=0.0)) <= o.tol_viol
             if (final and alpha == 1.0 and float(vt.max(initial=0.0)) <= o.tol_viol) or stalled:  # rows met
                 status = "converged"

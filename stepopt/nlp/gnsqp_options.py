@@ -43,6 +43,12 @@ class SqpOptions:
             of the shift ``H + (10⁻⁶ − λ_min) I`` (:meth:`SqpSolver._convexified`). Table I: p99 / max of the
             0.2 m row 15.6 / 22.1 → 12.3 / 14.6 ms. Cold solves keep the shift: mirrored there, one cold
             plan of ``bench cold`` took 1.6 s instead of 0.19 s.
+        stuck_iter: Stop (``infeasible``) when the largest row violation stayed flat (within a factor
+            ``1 + stuck_ratio``) and above ``exact_viol`` over this many accepted iterations: the iterates sit at an
+            infeasible stationary point of the merit (a sole pressed against an obstacle it cannot pass),
+            and the remaining iterations cannot verify (``bench cold``: failed cold solves ran 10 more
+            iterations, 30 ms, at a constant 1.7 cm violation). 0: never.
+        stuck_ratio: See ``stuck_iter``.
     """
 
     max_iter: int = 30
@@ -62,3 +68,5 @@ class SqpOptions:
     trust_radius: float = 0.2
     min_radius: float = 1e-3
     mirror_warm: bool = True
+    stuck_iter: int = 4
+    stuck_ratio: float = 0.1
