@@ -25,7 +25,7 @@ from stepopt.geometry.obstacles import Bar, CircleHole, PolygonHole
 from stepopt.planner import FootstepPlanner, PlannerConfig, SolverCache
 from stepopt.planner.attempt import initial_point
 from stepopt.planner.plan import Plan
-from stepopt.scene import HandGoal, Scene, StanceGoal, load_scene
+from stepopt.scene import HandGoal, Scene, StanceGoal, load_scene, parse_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "models/scenes/example.json"
@@ -129,6 +129,20 @@ def test_replan_with_committed_steps_reaches_the_moved_goal(
     assert plan.stats.verified
     assert_reaches(plan, scene)
     assert plan.footsteps[3].side != plan.footsteps[2].side
+
+
+def test_a_replan_needing_a_step_past_the_capacity_stays_warm() -> None:
+    """A 12-step plan fills the smallest capacity class; the goal moves 0.2 m farther and needs 13 steps: the
+    replan goes on warm in the next class from the same poses (before, it went to the cold ascent)."""
+    planner = FootstepPlanner()
+    start = {"left": {"x": 0, "y": 0.095, "theta": 0}, "right": {"x": 0, "y": -0.095, "theta": 0}}
+    scene = parse_scene({"version": 1, "start": start, "goal": {"x": 2.8, "y": 0.0, "theta": 0.0}, "obstacles": []})
+    first = planner.plan(scene)
+    assert len(first.footsteps) == planner.config.capacity.steps[0] == 12
+    farther = scene.with_goal(StanceGoal(3.0, 0.0, 0.0))
+    plan = planner.plan(farther)
+    assert plan.stats.warm and plan.stats.verified and len(plan.footsteps) == 13
+    assert_reaches(plan, farther)
 
 
 def test_committed_steps_must_alternate(planner: FootstepPlanner, cold: Plan, example: Scene) -> None:

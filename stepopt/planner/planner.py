@@ -294,9 +294,12 @@ class FootstepPlanner:
     def _replan_warm(self, req: Request, w: WarmStart, call: Call, min_steps: int | None) -> Attempt | None:
         """The same NLP from the previous solution (primal and dual), then without the multipliers; when
         a verified solve stops short of the goal, one and then two more active steps, warm (the parked
-        steps are there: the same NLP). None when an obstacle now covers a step Algorithm 1 pins beside a
-        bar: no warm solve can move it, and the cold ascent lays the crossing afresh (``bench changes``:
-        those replans took 10-37 ms with the two doomed warm solves first, 6-33 ms without)."""
+        steps are there: the same NLP; past its capacity, the next class from the same poses: before, a
+        plan at the capacity's last step went to the cold ascent, 25 ms instead of 9).
+
+        None when an obstacle now covers a step Algorithm 1 pins beside a bar: no warm solve can move it,
+        and the cold ascent lays the crossing afresh (``bench changes``: those replans took 10-37 ms with
+        the two doomed warm solves first, 6-33 ms without)."""
         cfg, f0 = self.config, w.formulation
         if req.scene.obstacles != f0.scene.obstacles and blocked_pins(pins_of(req, w.anchors), req, cfg):
             call.tries.append("warm: an obstacle covers a pinned step")
@@ -304,7 +307,10 @@ class FootstepPlanner:
         P = f0.poses_of(w.x)[: w.n]
         tol_xy, tol_th = cfg.goal_tolerance_xy, cfg.goal_tolerance_theta
         n0 = max(w.n, min_steps or 0)
-        for n in range(n0, min(n0 + 3, f0.cap.steps + 1)):
+        n_max = min(cfg.max_steps, cfg.capacity.steps[-1])
+        for n in range(n0, min(n0 + 3, n_max + 1)):
+            # past the capacity: the next class, from the same poses (its multipliers belong to another layout)
+            cap = f0.cap if n <= f0.cap.steps else cfg.capacity.for_steps(n, len(f0.bars))
             poses = extended(P, n, req.support)
             bar_sides = tuple(
                 np.concatenate([b.sides[: w.n], np.full(max(n - w.n, 0), b.sides[w.n - 1])])[:n] for b in f0.bars
@@ -321,10 +327,10 @@ class FootstepPlanner:
                 push=req.scene.obstacles != f0.scene.obstacles,
             )
             f = formulation(
-                req, cfg, f0.cap, n, seed.poses, seed.goal, seed.bar_sides, seed.strides, seed.pins, previous=f0
+                req, cfg, cap, n, seed.poses, seed.goal, seed.bar_sides, seed.strides, seed.pins, previous=f0
             )
             short = False
-            for duals in (True, False):
+            for duals in (True, False) if cap == f0.cap else (False,):
                 if call.left_ms() <= 0:
                     return None
                 call.tries.append(("warm" if duals else "warm-primal") + (f" {n} steps" if n != w.n else ""))
