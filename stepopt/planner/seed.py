@@ -26,7 +26,7 @@ from stepopt.geometry.obstacles import Bar
 from stepopt.geometry.se2 import midpose
 from stepopt.planner.config import PlannerConfig
 from stepopt.planner.formulate import Request, unwrap_goal
-from stepopt.planner.verify import obstacle_clearance
+from stepopt.planner.verify import TOL, obstacle_clearance, obstacle_margins
 
 BAR_CLEARANCE = 0.02
 """[m] Extra room between a laid sole and a bar it must not touch (on top of the bar margin)."""
@@ -172,10 +172,8 @@ def blocked_pins(pins: Mapping[int, NDArray[np.float64]], req: Request, config: 
     index = sorted(pins)
     polys = footprint_polygons(np.array([pins[i] for i in index]), req.scene.foot)
     dobs, _ = obstacle_clearance(polys, req.scene, config)
-    margins = np.array(
-        [config.margins.bar if isinstance(o, Bar) else config.margins.obstacle for o in req.scene.obstacles]
-    )
-    return [i for i, row in zip(index, dobs, strict=True) if np.any(row < margins - 1e-6)]
+    short = dobs < obstacle_margins(req.scene, config)[None, :] - TOL
+    return [i for i, row in zip(index, short, strict=True) if row.any()]
 
 
 PUSH_CLEARANCE = 0.01

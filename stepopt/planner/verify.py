@@ -127,6 +127,11 @@ def verify_plan(
     return Verification(not v, v, dmin, float(dobs.min()) if dobs.size else float("inf"))
 
 
+def obstacle_margins(scene: Scene, config: PlannerConfig) -> NDArray[np.float64]:
+    """The clearance [m] every footprint keeps from each of the scene's obstacles (bars: ``margins.bar``)."""
+    return np.array([config.margins.bar if isinstance(o, Bar) else config.margins.obstacle for o in scene.obstacles])
+
+
 def obstacle_clearance(
     polys: NDArray[np.object_], scene: Scene, config: PlannerConfig
 ) -> tuple[NDArray[np.float64], list[str]]:
@@ -136,7 +141,7 @@ def obstacle_clearance(
         return np.zeros((len(polys), len(scene.obstacles))), []
     cores = np.array([o.ground_shape() for o in scene.obstacles], dtype=object)
     radii = np.array([o.ground_radius for o in scene.obstacles])
-    margins = np.array([config.margins.bar if isinstance(o, Bar) else config.margins.obstacle for o in scene.obstacles])
+    margins = obstacle_margins(scene, config)
     dobs = shapely.distance(polys[:, None], cores[None, :]) - radii[None, :]
     bad = [
         f"step {i} is {dobs[i, k]:.4f} m from obstacles[{k}] ({scene.obstacles[k].kind}; margin {margins[k]} m)"
