@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -143,6 +144,21 @@ def test_a_replan_needing_a_step_past_the_capacity_stays_warm() -> None:
     plan = planner.plan(farther)
     assert plan.stats.warm and plan.stats.verified and len(plan.footsteps) == 13
     assert_reaches(plan, farther)
+
+
+def test_ipopt_stops_at_its_deadline(planner: FootstepPlanner, cold: Plan) -> None:
+    """IPOPT (the cold fallback) keeps the call's budget: given a deadline, it stops there
+    (``User_Requested_Stop``, not a success); without one, the same solve converges. Before, it ignored
+    the deadline, and fresh plans of a blocked goal took 2.2 s on a 2 s budget."""
+    w = planner.warm_start
+    assert w is not None
+    f = w.formulation
+    solvers, _ = planner.solvers.get(planner.terms, f.cap)
+    packed = solvers.layout.pack(f)
+    late = solvers.ipopt.solve(packed, initial_point(f), deadline=time.perf_counter())
+    assert late.status == "User_Requested_Stop" and not late.success and late.iterations <= 1
+    full = solvers.ipopt.solve(packed, initial_point(f))
+    assert full.success and full.iterations > 1
 
 
 def test_committed_steps_must_alternate(planner: FootstepPlanner, cold: Plan, example: Scene) -> None:

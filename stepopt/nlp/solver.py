@@ -9,6 +9,7 @@ the solver of last resort; the real-time solver is :mod:`stepopt.nlp.gnsqp`.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Mapping
@@ -81,6 +82,43 @@ def violation(packed: Packed, x: NDArray[np.float64], g: NDArray[np.float64]) ->
     )
 
 
+class DeadlineCallback(ca.Callback):
+    """IPOPT's iteration callback: it asks IPOPT to stop (``User_Requested_Stop``) once ``deadline``
+    [s, ``time.perf_counter()``] has passed, so an IPOPT fallback keeps its call's budget (IPOPT's own
+    ``max_wall_time`` is fixed when the solver is made; a call's budget is not). One Python call per
+    IPOPT iteration.
+
+    Args:
+        nx, ng, np_: Sizes of the NLP's variables, rows and parameters (the callback's inputs are
+            ``nlpsol``'s outputs).
+    """
+
+    def __init__(self, nx: int, ng: int, np_: int) -> None:
+        ca.Callback.__init__(self)
+        self.sizes = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "lam_p": np_, "f": 1}
+        self.deadline = math.inf
+        self.construct("stepopt_ipopt_deadline", {})
+
+    def get_n_in(self) -> int:
+        return int(ca.nlpsol_n_out())
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return str(ca.nlpsol_out(i))
+
+    def get_name_out(self, i: int) -> str:
+        return "stop"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        n = self.sizes.get(str(ca.nlpsol_out(i)), 0)
+        return ca.Sparsity.dense(n) if n else ca.Sparsity(0, 0)
+
+    def eval(self, arg: object) -> list[int]:
+        return [1 if time.perf_counter() > self.deadline else 0]
+
+
 class IpoptSolver:
     """IPOPT on the symbolic problem (built lazily; CasADi's virtual machine or compiled functions).
 
@@ -107,6 +145,7 @@ class IpoptSolver:
         self.max_iter = max_iter
         self.options = dict(options or {})
         self._S: ca.Function | None = None
+        self._deadline: DeadlineCallback | None = None
         self._lock = threading.Lock()
 
     @property
@@ -121,13 +160,16 @@ class IpoptSolver:
 
     def _solver(self) -> ca.Function:
         if self._S is None:
+            nlp = self.problem.as_dict()
+            self._deadline = DeadlineCallback(nlp["x"].numel(), nlp["g"].numel(), nlp["p"].numel())
             self._S = ca.nlpsol(
                 "footsteps_ipopt",
                 "ipopt",
-                self.problem.as_dict(),
+                nlp,
                 {
                     "print_time": False,
                     "error_on_fail": False,
+                    "iteration_callback": self._deadline,
                     "ipopt": {
                         "print_level": 0,
                         "sb": "yes",
@@ -160,6 +202,8 @@ class IpoptSolver:
             args.update(lam_x0=lam_x0, lam_g0=lam_g0)
         with self._lock:
             S = self._solver()
+            assert self._deadline is not None
+            self._deadline.deadline = math.inf if deadline is None else deadline
             t0 = time.perf_counter()
             r = S(**args)
             ms = 1e3 * (time.perf_counter() - t0)
