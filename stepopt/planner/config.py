@@ -132,5 +132,10 @@ class PlannerConfig:
         """Load from a TOML file."""
         return from_toml(cls, path)
 
+    @property
+    def plan_steps_max(self) -> int:
+        """The most steps a plan has, committed ones included: ``max_steps`` or the largest capacity class."""
+        return min(self.max_steps, self.capacity.steps[-1])
+
     def with_solver(self, solver: Literal["auto", "sqp", "ipopt"]) -> PlannerConfig:
         return replace(self, solver=solver)

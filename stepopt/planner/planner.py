@@ -307,8 +307,7 @@ class FootstepPlanner:
         P = f0.poses_of(w.x)[: w.n]
         tol_xy, tol_th = cfg.goal_tolerance_xy, cfg.goal_tolerance_theta
         n0 = max(w.n, min_steps or 0)
-        n_max = min(cfg.max_steps, cfg.capacity.steps[-1])
-        for n in range(n0, min(n0 + 3, n_max + 1)):
+        for n in range(n0, min(n0 + 3, cfg.plan_steps_max + 1)):
             # past the capacity: the next class, from the same poses (its multipliers belong to another layout)
             cap = f0.cap if n <= f0.cap.steps else cfg.capacity.for_steps(n, len(f0.bars))
             poses = extended(P, n, req.support)
@@ -397,7 +396,7 @@ class FootstepPlanner:
                     done[m] = att
                 return att
 
-            max_free = min(cfg.max_steps, cfg.capacity.steps[-1]) - req.k
+            max_free = cfg.plan_steps_max - req.k
             lower = fewest_steps(req.stance, prior.goal, cfg.bounds)  # no plan does with fewer
             n0 = max(prior.estimate, 2) if keep is None else max(keep, 1)
             return search_step_count(
@@ -450,7 +449,7 @@ class FootstepPlanner:
         if seeded is None:
             return None
         req2, seed = seeded
-        n_max = min(cfg.max_steps, cfg.capacity.steps[-1])
+        n_max = cfg.plan_steps_max
         if seed.n > n_max:
             # the lattice's greedy plan is longer than the NLP holds: its path re-laid with the most steps
             call.tries.append(f"search plan of {seed.n - req.k} steps re-laid to {n_max - req.k}")
