@@ -9,9 +9,7 @@ including pairs that overlap, touch nearly, or are far apart.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from typing import ClassVar
 
 import numpy as np
 import pytest
@@ -19,7 +17,6 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon
 
 from stepopt.errors import SceneError
-from stepopt.geometry.exact import sole_obstacle_distances, sole_pair_distances
 from stepopt.geometry.footprint import FootSize
 from stepopt.geometry.obstacles import Bar, Box, CircleHole, PolygonHole
 from stepopt.geometry.sat import (
@@ -236,43 +233,3 @@ def test_subset_keeps_the_order_asked() -> None:
         ).max()
         < TOL
     )
-
-
-@dataclasses.dataclass(frozen=True)
-class LHole:
-    """A non-convex (L-shaped) hole: its rounded polygon (the NLP's) is its convex hull, bigger than it."""
-
-    kind: ClassVar[str] = "l_hole"
-    x: float
-    y: float
-
-    def ground_shape(self) -> Polygon:
-        x, y = self.x, self.y
-        return Polygon([(x, y), (x + 0.6, y), (x + 0.6, y + 0.2), (x + 0.2, y + 0.2), (x + 0.2, y + 0.6), (x, y + 0.6)])
-
-    @property
-    def ground_radius(self) -> float:
-        return 0.0
-
-    def rounded_polygon(self) -> tuple[np.ndarray, float]:
-        return np.asarray(self.ground_shape().convex_hull.exterior.coords)[:-1], 0.0
-
-
-def test_the_planner_checks_give_shapely_values_for_every_kind_registered_ones_too() -> None:
-    """The planner's exact checks (:func:`sole_obstacle_distances`): the SAT for the built-in kinds and the
-    kind's own ground shape for any other, whose rounded polygon may be larger than its region (here the
-    L-shaped hole's convex hull: measuring it would refuse soles in the L's notch)."""
-    rng = np.random.default_rng(9)
-    obstacles = [*random_obstacles(rng)[:8], LHole(-0.3, -0.3)]
-    poses = random_poses(rng, N_POSES)
-    D = sole_obstacle_distances(poses, FOOT, obstacles)
-    S = shapely_distances(poses, obstacles[:-1])
-    notch = shapely.distance(rectangles(poses), obstacles[-1].ground_shape())
-    assert np.abs(D[:, :-1] - S).max() < TOL
-    assert np.abs(D[:, -1] - notch).max() < TOL
-    hull = rect_polygon_distances(poses, HALF, RoundedPolygons.from_obstacles(obstacles[-1:]))[:, 0]
-    assert (hull < notch - 0.01).sum() > 10  # soles near the notch, which the hull would have measured wrong
-    assert sole_obstacle_distances(poses[:0], FOOT, obstacles).shape == (0, len(obstacles))
-    assert sole_obstacle_distances(poses, FOOT, []).shape == (N_POSES, 0)
-    A, B = poses[:500], poses[500:1000]
-    assert np.abs(sole_pair_distances(A, B, FOOT) - shapely.distance(rectangles(A), rectangles(B))).max() < TOL

@@ -21,7 +21,7 @@ from stepopt.footsteps.chain import relative_parameters
 from stepopt.footsteps.crossing import Anchor, assign_sides, pin_targets
 from stepopt.footsteps.initial import StanceTrajectory, elastic_band, lay_footsteps, relay_footsteps, trajectory
 from stepopt.footsteps.path import stance_path
-from stepopt.geometry.exact import sole_obstacle_distances
+from stepopt.geometry.exact import footprint_polygons
 from stepopt.geometry.obstacles import Bar
 from stepopt.geometry.se2 import midpose
 from stepopt.planner.config import PlannerConfig
@@ -170,7 +170,8 @@ def blocked_pins(pins: Mapping[int, NDArray[np.float64]], req: Request, config: 
     if not pins or not req.scene.obstacles:
         return []
     index = sorted(pins)
-    dobs, _ = obstacle_clearance(np.array([pins[i] for i in index]), req.scene, config)
+    polys = footprint_polygons(np.array([pins[i] for i in index]), req.scene.foot)
+    dobs, _ = obstacle_clearance(polys, req.scene, config)
     short = dobs < obstacle_margins(req.scene, config)[None, :] - TOL
     return [i for i, row in zip(index, short, strict=True) if row.any()]
 
@@ -189,27 +190,32 @@ def push_off_obstacles(
     A warm start after an obstacle moved, appeared or grew onto the plan then starts (nearly) feasible,
     which the SQP converges from in a few iterations instead of climbing out of the obstacle.
     """
-    from shapely import Point, shortest_line
+    from shapely import Point, distance, shortest_line
+
+    from stepopt.geometry.exact import footprint_polygons
+    from stepopt.geometry.obstacles import Bar
 
     P = np.array(poses, dtype=float)
     obstacles = [req.scene.obstacles[i] for i in req.kept]
     if k >= len(P) or not obstacles:
         return P
     foot = req.scene.foot
+    cores = [o.ground_shape() for o in obstacles]
+    radii = np.array([o.ground_radius for o in obstacles])
     margins = np.array([bar_margin if isinstance(o, Bar) else margin for o in obstacles])
     for _ in range(rounds):
-        d = sole_obstacle_distances(P[k:], foot, obstacles)
+        soles = footprint_polygons(P[k:], foot)
+        d = distance(soles[:, None], np.array(cores, dtype=object)[None, :]) - radii[None, :]
         short = margins[None, :] - d
         if not np.any(short > 0):
             break
         for i, j in zip(*np.nonzero(short > 0), strict=True):
             c = P[k + i, :2]
-            core = obstacles[j].ground_shape()
-            line = shortest_line(core, Point(c))
+            line = shortest_line(cores[j], Point(c))
             a, b = np.asarray(line.coords[0]), np.asarray(line.coords[1])
             v = b - a
             if np.linalg.norm(v) < 1e-9:  # the centre is inside the core: away from its centroid
-                v = c - np.asarray(core.centroid.coords[0])
+                v = c - np.asarray(cores[j].centroid.coords[0])
             norm = float(np.linalg.norm(v))
             if norm < 1e-9:
                 continue

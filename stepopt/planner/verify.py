@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from stepopt.footsteps.bounds import StepBounds
 from stepopt.footsteps.step import Footstep, other_side
-from stepopt.geometry.exact import footprint_polygons, sole_obstacle_distances
+from stepopt.geometry.exact import footprint_polygons
 from stepopt.geometry.footprint import FootSize
 from stepopt.geometry.obstacles import Bar
 from stepopt.geometry.se2 import wrap_angle
@@ -122,14 +122,8 @@ def verify_plan(
     for m, n, d in zip(ii, jj, dfeet):
         if d < config.margins.feet - TOL:
             v.append(f"footprints {m - 1} and {n - 1} are {d:.4f} m apart (< {config.margins.feet} m)")
-    # shapely here, not the planner's SAT checks: this is the independent check of a plan
-    if scene.obstacles:
-        cores = np.array([o.ground_shape() for o in scene.obstacles], dtype=object)
-        radii = np.array([o.ground_radius for o in scene.obstacles])
-        dobs = shapely.distance(polys[1:, None], cores[None, :]) - radii[None, :]
-    else:
-        dobs = np.zeros((len(footsteps), 0))
-    v.extend(_clearance_violations(dobs, scene, config))
+    dobs, bad = obstacle_clearance(polys[1:], scene, config)
+    v.extend(bad)
     return Verification(not v, v, dmin, float(dobs.min()) if dobs.size else float("inf"))
 
 
@@ -139,22 +133,21 @@ def obstacle_margins(scene: Scene, config: PlannerConfig) -> NDArray[np.float64]
 
 
 def obstacle_clearance(
-    poses: NDArray[np.float64], scene: Scene, config: PlannerConfig
+    polys: NDArray[np.object_], scene: Scene, config: PlannerConfig
 ) -> tuple[NDArray[np.float64], list[str]]:
-    """Exact distances (steps × obstacles) [m] of the footprints at ``poses`` (N×3) to the scene's obstacles
-    (:func:`stepopt.geometry.exact.sole_obstacle_distances`), and the violations of their margins (rule 4)."""
-    dobs = sole_obstacle_distances(poses, scene.foot, scene.obstacles)
-    return dobs, _clearance_violations(dobs, scene, config)
-
-
-def _clearance_violations(dobs: NDArray[np.float64], scene: Scene, config: PlannerConfig) -> list[str]:
-    if not dobs.size:
-        return []
+    """Exact distances (steps × obstacles) [m] of footprints (shapely polygons, step ``i`` at ``polys[i]``) to
+    the scene's obstacles, and the violations of their margins (rule 4)."""
+    if not scene.obstacles or not len(polys):
+        return np.zeros((len(polys), len(scene.obstacles))), []
+    cores = np.array([o.ground_shape() for o in scene.obstacles], dtype=object)
+    radii = np.array([o.ground_radius for o in scene.obstacles])
     margins = obstacle_margins(scene, config)
-    return [
+    dobs = shapely.distance(polys[:, None], cores[None, :]) - radii[None, :]
+    bad = [
         f"step {i} is {dobs[i, k]:.4f} m from obstacles[{k}] ({scene.obstacles[k].kind}; margin {margins[k]} m)"
         for i, k in zip(*np.nonzero(dobs < margins[None, :] - TOL))
     ]
+    return dobs, bad
 
 
 def committed_clearance(committed: list[Footstep], scene: Scene, config: PlannerConfig) -> list[str]:
@@ -162,4 +155,5 @@ def committed_clearance(committed: list[Footstep], scene: Scene, config: Planner
     moved, so no plan that keeps it passes the exact check; the planner says so at once."""
     if not committed or not scene.obstacles:
         return []
-    return [f"committed {b}" for b in obstacle_clearance(np.array([c.pose for c in committed]), scene, config)[1]]
+    polys = footprint_polygons(np.array([c.pose for c in committed]), scene.foot)
+    return [f"committed {b}" for b in obstacle_clearance(polys, scene, config)[1]]

@@ -15,10 +15,11 @@ from typing import Literal
 
 import casadi as ca
 import numpy as np
+import shapely
 from numpy.typing import NDArray
 
 from stepopt.footsteps.step import Footstep, poses_of
-from stepopt.geometry.exact import sole_pair_distances
+from stepopt.geometry.exact import footprint_polygons
 from stepopt.geometry.smooth import consecutive_feet_separation
 from stepopt.nlp.capacity import Capacity
 from stepopt.nlp.formulation import Formulation
@@ -79,8 +80,9 @@ class FeetSeparation(Term):
         if memo is not None and memo[0] is f and memo[1] is steps:
             return memo[2]
         ground = np.vstack([f.support, poses_of(steps)])
+        polys = footprint_polygons(ground, f.foot)
         ii, jj = self._pairs(len(ground))
-        out = (ii, jj, sole_pair_distances(ground[ii], ground[jj], f.foot))
+        out = (ii, jj, shapely.distance(polys[ii], polys[jj]))
         self._memo = (f, steps, out)
         return out
 

@@ -15,14 +15,18 @@ a plan that went near an obstacle it was not given fails verification.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Hashable, Mapping, Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
+import shapely
 from numpy.typing import NDArray
+from shapely.geometry.base import BaseGeometry
 
 from stepopt.footsteps.step import Footstep, poses_of
-from stepopt.geometry.exact import sole_obstacle_distances
+from stepopt.geometry.exact import footprint_polygons
 from stepopt.geometry.obstacles import Bar
 from stepopt.geometry.smooth import rect_slot_separation
 from stepopt.nlp.capacity import Capacity
@@ -94,7 +98,10 @@ class ObstacleSeparation(Term):
         obstacles = f.scene.obstacles
         if not steps or not obstacles:
             return np.zeros((len(steps), len(obstacles)))
-        d = sole_obstacle_distances(poses_of(steps), f.foot, obstacles)
+        polys = footprint_polygons(poses_of(steps), f.foot)
+        cores: NDArray[Any] = np.array([_ground_shape(o) for o in obstacles], dtype=object)  # type: ignore[arg-type]
+        radii = np.array([o.ground_radius for o in obstacles])
+        d = shapely.distance(polys[:, None], cores[None, :]) - radii[None, :]
         self._memo = (f, steps, d)
         return d
 
@@ -107,3 +114,9 @@ class ObstacleSeparation(Term):
             f"step {i} is {d[i, k]:.4f} m from obstacles[{k}] ({f.scene.obstacles[k].kind}; margin {m[k]} m)"
             for i, k in zip(*np.nonzero(d < m[None, :] - TOL))
         ]
+
+
+@functools.lru_cache(maxsize=4096)
+def _ground_shape(o: Hashable) -> BaseGeometry:
+    """The obstacle's ground core (shapely geometry, built once per obstacle value)."""
+    return o.ground_shape()  # type: ignore[attr-defined]
