@@ -508,12 +508,16 @@ class WholeBodyPlanner:
         n0 = max(1, n_est - 1)
         n_max = min(n_est + cfg.max_extra_steps, classes.steps[-1], cfg.footsteps.max_steps)
 
+        tried: list[WholeBodyAttempt] = []
+
         def search(ipopt: bool) -> WholeBodyAttempt:
             def attempt(n: int) -> WholeBodyAttempt:
                 cap = classes.for_steps(max(n, 2))
                 laid = lay_footsteps(traj, n, req.first, b.width_nominal).reshape(-1, 3)
                 f, bf = formulation(req, cfg, cap, n, laid, stance)
-                return self._solve(req, f, bf, self._initial(f, bf, None), call, solver="ipopt" if ipopt else "sqp")
+                att = self._solve(req, f, bf, self._initial(f, bf, None), call, solver="ipopt" if ipopt else "sqp")
+                tried.append(att)
+                return att
 
             return search_step_count(
                 attempt,
@@ -535,6 +539,13 @@ class WholeBodyPlanner:
             if cfg.solver != "auto" or not exc.reason.startswith(NOTHING_VERIFIED) or call.left_ms() <= 0:
                 raise InfeasibleError(
                     "no verified whole-body plan reaches the target: " + exc.reason.removeprefix(NOTHING_VERIFIED)
+                ) from None
+            if tried and all(_converged_refused(a) for a in tried):
+                # every step count converged to a posture the exact check refuses: the seeds were not the trouble,
+                # and IPOPT from them lands on the same postures (measured: 1 plan in 33 such searches, for 1-3.7 s)
+                raise InfeasibleError(
+                    "no verified whole-body plan reaches the target (every step count converged; IPOPT not tried): "
+                    + exc.reason.removeprefix(NOTHING_VERIFIED)
                 ) from None
             call.tries.append("IPOPT")
             try:
@@ -639,6 +650,11 @@ def _clean(lam: NDArray[np.float64], floor: float = MULTIPLIER_FLOOR) -> NDArray
     out = np.array(lam, dtype=float)
     out[np.abs(out) < floor] = 0.0
     return out
+
+
+def _converged_refused(att: WholeBodyAttempt) -> bool:
+    """Whether a solve converged (the SQP's own test) and only the exact check refused its plan."""
+    return att.result.status == "converged" and att.posture is not None and not att.verified
 
 
 def _slot_miss(f: Formulation, steps: Sequence[Footstep], terms: Sequence[Term]) -> bool:
