@@ -10,6 +10,7 @@ import numpy as np
 import pinocchio as pin
 import pybullet as pb
 import pytest
+from loopkit import CountingPlanner
 from shapely.geometry import Polygon
 
 from services.commands.simulate import simulate_main
@@ -319,3 +320,40 @@ def test_ball_on_a_table_behind_the_robot_is_grasped_without_touching_the_table(
     assert s["zmp_in_support_ratio"] >= 0.95
     assert s["grasp_error_m"] <= 0.02
     assert s["obstacle_contact_cycles"] == 0  # neither the walk nor the reach brushes the table
+
+
+def test_a_late_plan_is_asked_again_only_while_a_step_of_the_hand_goal_can_change(robot: Robot) -> None:
+    """A plan that changes a step which lifted off meanwhile is refused (``CommittedStepError``). The loop then asks
+    again with the steps now committed, but for a hand goal only while some step lies beyond the commit horizon:
+    with every step committed a new plan could only add steps after the last stance (it did: four shuffling steps at
+    the table, ``sim_grasp_side_left``), and the reach follows the ball from the last stance instead."""
+    planner = CountingPlanner()
+    sim = Simulation(ground_scene(1.6, -0.25), planner, (), SimConfig(), robot=robot)
+    sim.start()
+    loop = sim.loop
+    assert loop.pg is not None and loop.current_plan is not None
+    sched = loop.pg.schedule
+    assert sched.n >= 4
+
+    def late() -> Plan:  # the current plan with its first step moved by 1 cm: planned before that step lifted off
+        plan = loop.current_plan
+        assert plan is not None
+        steps = list(plan.footsteps)
+        steps[0] = replace(steps[0], x=steps[0].x + 0.01)
+        return replace(plan, footsteps=steps)
+
+    try:
+        while loop.pg.n_committed < 1:
+            sim.cycle()
+        assert len(loop.committed()) < sched.n  # steps are left to change
+        before = planner.requests
+        loop._apply_plan(late())
+        assert planner.requests == before + 1
+        while len(loop.committed()) < sched.n:
+            sim.cycle()
+        before, rejected = planner.requests, loop.recorder.plan_changes_rejected
+        loop._apply_plan(late())
+        assert loop.recorder.plan_changes_rejected == rejected + 1
+        assert planner.requests == before  # nothing left to change: not asked again
+    finally:
+        sim.plant.close()

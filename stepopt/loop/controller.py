@@ -228,6 +228,18 @@ class WalkingLoop:
             return list(sched.steps[: sched.n_started(self.t + self.config.commit_ahead)])
         return self.pg.committed_steps()
 
+    def _steps_left(self) -> bool:
+        """Whether a new plan could still change a step: always for a stance goal (a plan may add steps to a moved
+        goal); for a hand goal, while some step lies beyond the commit horizon (:meth:`committed`).
+
+        With every step of a hand goal's plan committed, a replan can only add steps after the last stance, and it
+        did: a ball estimate 1-2 cm off, answered after the last lift-off, became four shuffling steps back and forth
+        at the table (``sim_grasp_side_left``; the robot fell in 1 of 5 runs) where the reach alone absorbs it.
+        """
+        if self.pg is None or not isinstance(self.scene.goal, HandGoal):
+            return True
+        return len(self.committed()) < self.pg.schedule.n
+
     def request_plan(self) -> None:
         """Ask for a plan of the current scene with the committed steps."""
         self.plans.request(self.scene, self.committed())
@@ -294,9 +306,11 @@ class WalkingLoop:
                 return
             self.pg.update_footprints(steps, start_index=0, arcs=arcs)
         except CommittedStepError:
-            # It was planned before the latest lift-off: ask again with the steps now committed.
+            # It was planned before the latest lift-off: ask again with the steps now committed (for a hand goal,
+            # only while a step is left to change: the reach follows the ball from the last stance).
             self.recorder.plan_changes_rejected += 1
-            self.request_plan()
+            if self._steps_left():
+                self.request_plan()
             return
         except WalkingError as exc:
             self.recorder.plan_changes_rejected += 1
@@ -406,7 +420,7 @@ class WalkingLoop:
                 self.scene = self.scene.with_goal(HandGoal(_point3(ball.position), self.scene.goal.side))
                 self.recorder.retargets += 1
                 goal = ball.position
-                if far and self.pg.n_committed < self.pg.schedule.n:
+                if far and self._steps_left():
                     self.request_plan()
         if not np.array_equal(goal, self.grasp.target):  # moved or just seen elsewhere
             self.grasp.retarget(self.t, goal)
