@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 from loopkit import CountingPlanner
 
-from stepopt.geometry.obstacles import Bar
+from stepopt.geometry.obstacles import Bar, Box
 from stepopt.loop import InProcessPlanner
+from stepopt.loop.perceived import support_height
 from stepopt.perception.errors import PerceptionError
 from stepopt.perception.estimates import BallEstimate, BarEstimate, ExtrinsicSigma, Status
 from stepopt.perception.extrinsic import Extrinsic
@@ -334,3 +335,33 @@ def test_simulate_by_default_sees_the_bar_through_the_perception_service(tmp_pat
     assert s["calibration"]["source"] == "nominal" and s["obstacles_perceived"] >= 1
     worst = max(b["max_mm"] for b in p["objects"]["bar"]["error_by_range"])
     assert worst < 20.0  # exact mount: the stereo error only
+
+
+def test_a_ball_at_rest_is_put_on_its_support(robot: Robot) -> None:
+    """Stereo depth errs along the line of sight, which looks down on the ball: a centre estimated within a radius
+    of resting on what is under it (here the floor) is put on it; one higher up keeps its height."""
+    sim, _planner = start(robot, "ball")
+    assert sim.perceived is not None and sim.perceived.ball_radius == pytest.approx(0.05)
+
+    def sent(centre: list[float], stamp: float) -> np.ndarray | None:
+        est = BallEstimate(Status.SEEN, stamp, np.array(centre), 1e-6 * np.eye(3), 50, 1.5)
+        assert sim.perceived is not None
+        return sim.perceived.offer(PerceptionResult(stamp, est, None), sim.loop).ball
+
+    try:
+        assert sent([1.63, -0.2, 0.032], 0.2) is None  # the first frame: not yet at rest
+        low = sent([1.63, -0.2, 0.032], 0.4)
+        assert low is not None and low == pytest.approx([1.63, -0.2, 0.05])  # 1.8 cm low: on the floor
+        assert sent([1.58, -0.2, 0.12], 0.6) is None  # moved: not at rest
+        high = sent([1.58, -0.2, 0.12], 0.8)
+        assert high is not None and high == pytest.approx([1.58, -0.2, 0.12])  # 7 cm above resting: kept
+    finally:
+        sim.plant.close()
+
+
+def test_the_support_under_a_point_is_the_highest_box_top_over_it() -> None:
+    table = Box(0.0, 0.0, 0.375, 1.2, 0.6, 0.75, math.radians(90.0))  # turned: 0.6 m along x, 1.2 m along y
+    shelf = Box(0.0, 0.5, 0.5, 0.4, 0.4, 1.0)
+    assert support_height(np.array([0.0, -0.55]), (table, shelf)) == pytest.approx(0.75)
+    assert support_height(np.array([0.4, 0.0]), (table, shelf)) == 0.0  # beside the turned table: the floor
+    assert support_height(np.array([0.0, 0.5]), (table, shelf)) == pytest.approx(1.0)  # on both: the higher

@@ -10,8 +10,8 @@ Per perception result (one stereo frame's estimates, stamped with the frame's ti
             (a replan with the committed steps: Algorithm 1 moves the crossing pair)
     ball  seen, at rest (within max(k σ, rest_min) of the previous seen estimate), the
           hand not near it → the inverse-variance mean of the estimates since it came to
-          rest → BallChangeFilter → sent: WalkingLoop.observe_ball(...) → the hand target
-          (and a replan while steps remain)
+          rest → resting on its support (below) → BallChangeFilter → sent:
+          WalkingLoop.observe_ball(...) → the hand target (and a replan while steps remain)
     else  lost, not in view, moving, or nothing left to adapt: nothing is sent;
           the last plan stands (nothing is invented)
 
@@ -28,6 +28,12 @@ it; the disparities along its edge are the hand's. Estimates 0.7-1 m away were 2
 before, and up to 44 mm once the hand came near (``sim_grasp_ground``, 320x240), so once the
 gripper (forward kinematics of the measured configuration) is within ``hand_near`` of the
 ball the target stays the last one sent.
+A ball at rest lies on something: when the ball's radius ``r`` is known (``ball_radius``) and the
+estimate's centre is within ``r`` of resting on the support under it (the highest box top whose
+footprint contains the centre, else the floor), its height becomes the support's plus ``r``. Stereo
+depth errs most along the line of sight, which looks down on the ball: estimates of a ball on a table
+were 1-2 cm low, and a hand target 1.6 cm low put the gripper's URDF shape into the table at every
+step count (``sim_grasp_side_left``: every replan refused, and the reach brushed the table).
 The ball's speed from frame-to-frame differences is mostly noise at 5 Hz, so "at rest" is
 the agreement of two consecutive estimates instead; an estimate that is not at rest is
 not offered to the change filter (it would become the filter's reference, and the ball's
@@ -41,13 +47,13 @@ frames, statuses, what was sent, and the error of each estimate against the trut
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from stepopt.geometry.obstacles import Bar
+from stepopt.geometry.obstacles import Bar, Box
 from stepopt.loop.observation import ObjectObservation
 from stepopt.perception.change_filter import BallChangeFilter, BarChangeFilter, ChangeFilterParams, Decision
 from stepopt.perception.errors import PerceptionError
@@ -109,10 +115,15 @@ class PerceivedScene:
     Args:
         scene: The scene as the robot is told it (the priors: its first bar, the goal's ball).
         params: Change filters and the rest test.
+        ball_radius: The ball's radius [m], for its support (module docstring); ``None``: no support prior.
     """
 
-    def __init__(self, scene: Scene, params: PerceivedParams = PerceivedParams()) -> None:
+    def __init__(
+        self, scene: Scene, params: PerceivedParams = PerceivedParams(), ball_radius: float | None = None
+    ) -> None:
         self.params = params
+        self.ball_radius = ball_radius
+        self.boxes = tuple(o for o in scene.obstacles if isinstance(o, Box))
         self.bar_index = next((k for k, o in enumerate(scene.obstacles) if isinstance(o, Bar)), None)
         self.bar_filter = BarChangeFilter(params.bar)
         self.ball_filter = BallChangeFilter(params.ball)
@@ -165,6 +176,19 @@ class PerceivedScene:
         centre = f[0] / f[1]
         return BallEstimate(Status.SEEN, est.stamp, centre, (f[2] ** 2) * np.eye(3), est.points, est.range)
 
+    def _supported(self, est: BallEstimate) -> BallEstimate:
+        """``est`` with the centre's height on its support when it is within a radius of it (module docstring)."""
+        r = self.ball_radius
+        assert est.centre is not None
+        if r is None:
+            return est
+        rest = support_height(est.centre[:2], self.boxes) + r
+        if abs(float(est.centre[2]) - rest) > r:
+            return est
+        centre = est.centre.copy()
+        centre[2] = rest
+        return replace(est, centre=centre)
+
     def _offer_ball(self, est: BallEstimate | None, loop: WalkingLoop) -> tuple[NDArray[np.float64] | None, str]:
         if est is None or not isinstance(loop.scene.goal, HandGoal):
             return None, ""
@@ -180,13 +204,25 @@ class PerceivedScene:
         if float(np.linalg.norm(est.centre - last.centre)) > max(p.rest_k_sigma * est.sigma, p.rest_min):
             self._fused = None
             return None, "moving"
-        d = self.ball_filter.offer(self._fuse(est))
+        d = self.ball_filter.offer(self._supported(self._fuse(est)))
         if not d.send:
             return None, d.reason
         fused = self.ball_filter.sent
         assert fused is not None and fused.centre is not None
         loop.observe_ball(ObjectObservation(fused.centre.copy(), 0.0, True))
         return fused.centre.copy(), d.reason
+
+
+def support_height(point: NDArray[np.float64], boxes: tuple[Box, ...]) -> float:
+    """Height [m] of what is under ``point`` ``(x, y)``: the highest top ``z + sz/2`` of the boxes whose footprint
+    (the rotated ``sx × sy`` rectangle) contains it, else the floor (0)."""
+    top = 0.0
+    for b in boxes:
+        c, s = math.cos(b.yaw), math.sin(b.yaw)
+        dx, dy = float(point[0]) - b.x, float(point[1]) - b.y
+        if abs(c * dx + s * dy) <= 0.5 * b.sx and abs(-s * dx + c * dy) <= 0.5 * b.sy:
+            top = max(top, b.z + 0.5 * b.sz)
+    return top
 
 
 @dataclass(frozen=True)

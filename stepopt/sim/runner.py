@@ -140,7 +140,7 @@ class Simulation:
             self._substeps = self.plant.substeps(self.dt)
             if self.stereo is not None:
                 self.perception = perception or InProcessStereo(self.plant.world, scene, self.stereo)
-                self.perceived = PerceivedScene(scene, self.stereo.perceived)
+                self.perceived = PerceivedScene(scene, self.stereo.perceived, self.plant.world.params.ball_radius)
                 cam = self.stereo.camera
                 self.perception_recorder = PerceptionRecorder(cam.rate, (cam.width, cam.height), self.stereo.keep_trace)
         except BaseException:
