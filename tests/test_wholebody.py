@@ -280,7 +280,7 @@ def test_an_unconverged_cold_plan_is_polished() -> None:
 def test_a_target_the_exact_check_refuses_at_every_step_count_fails_without_ipopt(planner: WholeBodyPlanner) -> None:
     """A ball estimate 2.5 cm too low on a table: at every step count the SQP converges to a posture whose hand shape
     (the URDF's, checked exactly) enters the table. The answer is "not reachable" at once: the IPOPT search that
-    used to follow (1-4 s; it rescued 1 of 33 such plans of perturbed grasp targets) is not run, since the seeds
+    used to follow (1-4 s; a plan in 1 of 25 such searches of perturbed grasp targets) is not run, since the seeds
     were not the trouble."""
     scene = load_scene(SCENES[0].parent / "sim_grasp_side_left.json")
     with pytest.raises(InfeasibleError, match=r"every step count converged; IPOPT not tried\): .*link shape l_hand_0"):

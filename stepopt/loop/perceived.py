@@ -33,7 +33,7 @@ estimate's centre is within ``r`` of resting on the support under it (the highes
 footprint contains the centre, else the floor), its height becomes the support's plus ``r``. Stereo
 depth errs most along the line of sight, which looks down on the ball: estimates of a ball on a table
 were 1-2 cm low, and a hand target 1.6 cm low put the gripper's URDF shape into the table at every
-step count (``sim_grasp_side_left``: every replan refused, and the reach brushed the table).
+step count (``sim_grasp_side_left``: the first two replans of each run refused).
 The ball's speed from frame-to-frame differences is mostly noise at 5 Hz, so "at rest" is
 the agreement of two consecutive estimates instead; an estimate that is not at rest is
 not offered to the change filter (it would become the filter's reference, and the ball's

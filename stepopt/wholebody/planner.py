@@ -541,8 +541,8 @@ class WholeBodyPlanner:
                     "no verified whole-body plan reaches the target: " + exc.reason.removeprefix(NOTHING_VERIFIED)
                 ) from None
             if tried and all(_converged_refused(a) for a in tried):
-                # every step count converged to a posture the exact check refuses: the seeds were not the trouble,
-                # and IPOPT from them lands on the same postures (measured: 1 plan in 33 such searches, for 1-3.7 s)
+                # every step count converged to a posture the exact check refuses: the seeds were not the trouble, and
+                # IPOPT from them lands on the same postures (measured: a plan in 1 of 25 such searches, 1-3.7 s each)
                 raise InfeasibleError(
                     "no verified whole-body plan reaches the target (every step count converged; IPOPT not tried): "
                     + exc.reason.removeprefix(NOTHING_VERIFIED)
