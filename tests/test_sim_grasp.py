@@ -324,9 +324,10 @@ def test_ball_on_a_table_behind_the_robot_is_grasped_without_touching_the_table(
 
 def test_a_late_plan_is_asked_again_only_while_a_step_of_the_hand_goal_can_change(robot: Robot) -> None:
     """A plan that changes a step which lifted off meanwhile is refused (``CommittedStepError``). The loop then asks
-    again with the steps now committed, but for a hand goal only while some step lies beyond the commit horizon:
-    with every step committed a new plan could only add steps after the last stance (it did: four shuffling steps at
-    the table, ``sim_grasp_side_left``), and the reach follows the ball from the last stance instead."""
+    again with the steps now committed, but for a hand goal only while some step lies beyond the commit horizon, or
+    when the target moved more than ``restep_distance`` from the plan's: with every step committed a new plan could
+    only add steps after the last stance (it did, for a 1-2 cm change: four shuffling steps at the table,
+    ``sim_grasp_side_left``), and the reach follows the ball from the last stance instead."""
     planner = CountingPlanner()
     sim = Simulation(ground_scene(1.6, -0.25), planner, (), SimConfig(), robot=robot)
     sim.start()
@@ -355,5 +356,11 @@ def test_a_late_plan_is_asked_again_only_while_a_step_of_the_hand_goal_can_chang
         loop._apply_plan(late())
         assert loop.recorder.plan_changes_rejected == rejected + 1
         assert planner.requests == before  # nothing left to change: not asked again
+        goal = loop.scene.goal
+        assert isinstance(goal, HandGoal)
+        far = (goal.point[0], goal.point[1] + 0.1, goal.point[2])  # beyond restep_distance: worth more steps
+        loop.scene = loop.scene.with_goal(HandGoal(far, goal.side))
+        loop._apply_plan(late())
+        assert planner.requests == before + 1
     finally:
         sim.plant.close()

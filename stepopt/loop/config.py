@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from stepopt.control import WalkingControllerConfig
@@ -31,6 +32,9 @@ class LoopConfig:
         landing_delay: A landed sole is measured this long after touch-down [s].
         commit_ahead: Requests for hand goals also commit the steps lifting off
             within this time [s] (covers the whole-body planner's latency).
+        restep_distance: With every step of a hand goal's plan committed, a new plan (it can only add steps after
+            the last stance) is asked for only when the target moved more than this [m] from the plan's; closer,
+            the reach follows the ball from the last stance.
         ball_rest_speed: The ball counts as at rest (its place is taken as the
             target) below this speed [m/s].
         hand_correction: Where the reach's hand-eye correction measures the gripper: ``"encoders"``
@@ -50,6 +54,7 @@ class LoopConfig:
     grasp: GraspParams = field(default_factory=GraspParams)
     landing_delay: float = 0.1
     commit_ahead: float = 1.0
+    restep_distance: float = 0.05
     ball_rest_speed: float = 0.01
     hand_correction: str = "encoders"
     gaze: bool = False
@@ -59,3 +64,5 @@ class LoopConfig:
             raise ControlError(f"loop.hand_correction {self.hand_correction!r} must be one of {HAND_CORRECTIONS}")
         if abs(self.controller.dt - self.gait.dt) > 1e-12:
             raise ControlError(f"controller.dt {self.controller.dt} s must equal gait.dt {self.gait.dt} s")
+        if not (math.isfinite(self.restep_distance) and self.restep_distance >= 0.0):
+            raise ControlError(f"loop.restep_distance {self.restep_distance} must be a finite number >= 0 [m]")

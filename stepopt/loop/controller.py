@@ -229,16 +229,23 @@ class WalkingLoop:
         return self.pg.committed_steps()
 
     def _steps_left(self) -> bool:
-        """Whether a new plan could still change a step: always for a stance goal (a plan may add steps to a moved
-        goal); for a hand goal, while some step lies beyond the commit horizon (:meth:`committed`).
+        """Whether a new plan is worth asking for: always for a stance goal (a plan may add steps to a moved goal);
+        for a hand goal, while some step lies beyond the commit horizon (:meth:`committed`), or when the target moved
+        more than ``restep_distance`` from the one the current plan reaches.
 
         With every step of a hand goal's plan committed, a replan can only add steps after the last stance, and it
-        did: a ball estimate 1-2 cm off, answered after the last lift-off, became four shuffling steps back and forth
-        at the table (``sim_grasp_side_left``; the robot fell in 1 of 5 runs) where the reach alone absorbs it.
+        did for a ball estimate 1-2 cm off, answered after the last lift-off: four shuffling steps back and forth at
+        the table (``sim_grasp_side_left``; the robot fell in 1 of 5 runs), where the reach alone absorbs it.
         """
         if self.pg is None or not isinstance(self.scene.goal, HandGoal):
             return True
-        return len(self.committed()) < self.pg.schedule.n
+        if len(self.committed()) < self.pg.schedule.n:
+            return True
+        wb = self.current_plan.wholebody if self.current_plan is not None else None
+        if wb is None:
+            return True
+        moved = float(np.linalg.norm(np.subtract(self.scene.goal.point, wb.target)))
+        return moved > self.config.restep_distance
 
     def request_plan(self) -> None:
         """Ask for a plan of the current scene with the committed steps."""
