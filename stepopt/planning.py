@@ -83,9 +83,7 @@ def keep_out(box: Box, distance: float) -> PolygonHole:
 def with_walk_clearance(scene: Scene, params: WalkClearance) -> Scene:
     """``scene`` with a keep-out :func:`keep_out` added for every box taller than ``params.min_height``."""
     extra = tuple(
-        keep_out(o, params.distance)
-        for o in scene.obstacles
-        if isinstance(o, Box) and o.z + 0.5 * o.sz > params.min_height
+        keep_out(o, params.distance) for o in scene.obstacles if isinstance(o, Box) and o.top > params.min_height
     )
     return scene.with_obstacles(scene.obstacles + extra) if extra else scene
 

@@ -228,7 +228,7 @@ class WalkingLoop:
             return list(sched.steps[: sched.n_started(self.t + self.config.commit_ahead)])
         return self.pg.committed_steps()
 
-    def _steps_left(self) -> bool:
+    def _replan_worthwhile(self) -> bool:
         """Whether a new plan is worth asking for: always for a stance goal (a plan may add steps to a moved goal);
         for a hand goal, while some step lies beyond the commit horizon (:meth:`committed`), or when the target moved
         more than ``restep_distance`` from the one the current plan reaches.
@@ -316,7 +316,7 @@ class WalkingLoop:
             # It was planned before the latest lift-off: ask again with the steps now committed (for a hand goal,
             # only while a step is left to change: the reach follows the ball from the last stance).
             self.recorder.plan_changes_rejected += 1
-            if self._steps_left():
+            if self._replan_worthwhile():
                 self.request_plan()
             return
         except WalkingError as exc:
@@ -427,7 +427,7 @@ class WalkingLoop:
                 self.scene = self.scene.with_goal(HandGoal(_point3(ball.position), self.scene.goal.side))
                 self.recorder.retargets += 1
                 goal = ball.position
-                if far and self._steps_left():
+                if far and self._replan_worthwhile():
                     self.request_plan()
         if not np.array_equal(goal, self.grasp.target):  # moved or just seen elsewhere
             self.grasp.retarget(self.t, goal)

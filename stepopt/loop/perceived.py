@@ -52,6 +52,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
+from shapely.geometry import Point
 
 from stepopt.geometry.obstacles import Bar, Box
 from stepopt.loop.observation import ObjectObservation
@@ -214,15 +215,10 @@ class PerceivedScene:
 
 
 def support_height(point: NDArray[np.float64], boxes: tuple[Box, ...]) -> float:
-    """Height [m] of what is under ``point`` ``(x, y)``: the highest top ``z + sz/2`` of the boxes whose footprint
-    (the rotated ``sx × sy`` rectangle) contains it, else the floor (0)."""
-    top = 0.0
-    for b in boxes:
-        c, s = math.cos(b.yaw), math.sin(b.yaw)
-        dx, dy = float(point[0]) - b.x, float(point[1]) - b.y
-        if abs(c * dx + s * dy) <= 0.5 * b.sx and abs(-s * dx + c * dy) <= 0.5 * b.sy:
-            top = max(top, b.z + 0.5 * b.sz)
-    return top
+    """Height [m] of what is under ``point`` ``(x, y)``: the highest :attr:`~stepopt.geometry.obstacles.Box.top` of the
+    boxes whose ground footprint covers it, else the floor (0)."""
+    p = Point(float(point[0]), float(point[1]))
+    return max((b.top for b in boxes if b.ground_shape().covers(p)), default=0.0)
 
 
 @dataclass(frozen=True)

@@ -58,6 +58,11 @@ class Box:
     def ground_radius(self) -> float:
         return 0.0
 
+    @property
+    def top(self) -> float:
+        """Height of its top face [m]: ``z + sz / 2``."""
+        return self.z + 0.5 * self.sz
+
     def rounded_polygon(self) -> tuple[NDArray[np.float64], float]:
         return self.corners(), 0.0
 
