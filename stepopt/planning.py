@@ -6,7 +6,11 @@
   plans from a start stance. With committed steps ``c_1 … c_k`` the remaining
   walk is planned from the stance they leave, ``(last committed sole of each
   side, or its start pose)``, its first step on the side opposite ``c_k``, and
-  the plan returned is ``c_1 … c_k`` followed by the new steps (``committed = k``).
+  the plan returned is ``c_1 … c_k`` followed by the new steps (``committed = k``). When
+  ``c_1 … c_k`` are the previous plan's first steps, the whole-body planner starts warm from its
+  remaining ones and keeps their count; a target moved ``WholeBodyConfig.restep_move`` or more
+  since that plan searches the step count again (cold), as a walking robot should step after a far
+  target rather than lean to it.
   The whole-body extras (final posture, predicted hand and CoM, base pose) are
   those of the new final stance.
 
@@ -142,6 +146,13 @@ class GoalPlanner:
         if not isinstance(scene.goal, HandGoal):
             return self.footsteps.plan(scene, committed or None, timeout_ms=timeout_ms)
         start = stance_after(scene, committed)
+        w = self.wholebody.warm_start
+        if (
+            committed
+            and w is not None
+            and np.linalg.norm(np.asarray(scene.goal.point) - w.target) >= self.wholebody.config.restep_move
+        ):
+            self.wholebody.reset()  # a far move while walking: the step count is searched again (cold)
         key = (scene.goal, scene.obstacles)
         # A replan of a goal that had no plan with the clearance skips that attempt (~2.5 s):
         # it would arrive after the steps it plans have started.

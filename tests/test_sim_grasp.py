@@ -14,6 +14,7 @@ from loopkit import CountingPlanner
 from shapely.geometry import Polygon
 
 from services.commands.simulate import simulate_main
+from stepopt.config import ConfigError, from_dict
 from stepopt.control import ControlError, WalkingController
 from stepopt.control.grasp import GraspMotion, GraspParams, GraspRelease, PlannedPosture
 from stepopt.geometry.obstacles import Box, PolygonHole
@@ -26,6 +27,7 @@ from stepopt.scene import HandGoal, Scene, load_scene, parse_scene
 from stepopt.sim.runner import SimConfig, Simulation
 from stepopt.sim.world import build_world
 from stepopt.walking import PatternGenerator, Stance
+from stepopt.wholebody import WholeBodyConfig
 
 pytestmark = pytest.mark.sim
 
@@ -74,6 +76,34 @@ def test_goal_planner_keeps_committed_steps_and_reaches_the_ball(planner: GoalPl
     # A stance goal still goes to the footstep planner.
     stance = parse_scene({"version": 1, "start": START, "goal": {"x": 0.5, "y": 0.0, "theta": 0.0}})
     assert "posture" not in planner.plan(stance).to_json()
+
+
+def test_a_replan_after_walked_steps_keeps_their_warm_start_unless_the_target_moved_far() -> None:
+    """A hand goal replanned with the plan's first steps committed starts warm from its remaining steps and keeps
+    their count for a target 1.4 cm off (cold, such replans searched the count again and planned one to four more
+    steps, which shuffled at the table); a target moved ``restep_move`` or more searches the count again."""
+    planner = GoalPlanner()
+    scene = load_scene(SCENES / "grasp_table_front.json")
+    assert isinstance(scene.goal, HandGoal)
+    first = planner.plan(scene)
+    n = len(first.footsteps)
+    point = np.asarray(scene.goal.point)
+    near = scene.with_goal(HandGoal(tuple(point + [0.01, -0.01, 0.0]), scene.goal.side))
+    for k in (3, n - 2):
+        planner.wholebody.warm_start = None
+        planner.plan(scene)  # the warm start is the first plan again
+        plan = planner.plan(near, list(first.footsteps[:k]))
+        assert plan.stats.warm and plan.committed == k
+        assert len(plan.footsteps) == n, (k, [(s.x, s.y) for s in plan.footsteps])
+        assert np.linalg.norm(np.asarray(plan.wholebody.hand) - near.goal.point) < 0.01  # type: ignore[union-attr,operator]
+    far = scene.with_goal(HandGoal(tuple(point + [0.0, planner.wholebody.config.restep_move + 0.02, 0.0]), "right"))
+    planner.wholebody.warm_start = None
+    planner.plan(scene)
+    plan = planner.plan(far, list(first.footsteps[:3]))
+    assert not plan.stats.warm and plan.committed == 3
+    assert planner.wholebody.last_warm_failure is None  # cold at once: no warm attempt failed first
+    with pytest.raises(ConfigError, match="restep_move"):
+        from_dict(WholeBodyConfig, {"restep_move": -0.01}, "wholebody")
 
 
 def test_reach_brings_the_model_gripper_to_the_planned_grasp(planner: GoalPlanner, robot: Robot) -> None:

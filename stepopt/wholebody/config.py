@@ -191,6 +191,11 @@ class WholeBodyConfig:
             horizontal displacement ``Δ``, ``p_i ← p_i + min(1, i/(n-1)) Δ`` (the final stance and
             posture move rigidly with the target, so the hand starts on it) instead of starting
             exactly at the previous solution.
+        restep_move: A replan with committed steps (:class:`~stepopt.planning.GoalPlanner`, a walking robot) whose
+            target moved this far [m] or more from the warm solution's searches the step count again (cold) from
+            the stance the committed steps leave; closer, it starts warm from the remaining steps and keeps their
+            count. A warm seed of the old count leans towards a far target instead of stepping after it (a ball
+            moved 35 cm: final stance 13 cm to the side instead of 23–30 cm).
     """
 
     footsteps: PlannerConfig = field(default_factory=PlannerConfig)
@@ -220,7 +225,12 @@ class WholeBodyConfig:
     warm_acceptable_tol: float = 1e-3
     warm_shift: bool = True
     warm_fast_steps: bool = True
+    restep_move: float = 0.05
     exact_collision: ExactCollisionCheck = field(default_factory=ExactCollisionCheck)
+
+    def __post_init__(self) -> None:
+        if not self.restep_move >= 0.0:
+            raise ValueError(f"wholebody.restep_move = {self.restep_move}: must be >= 0 [m]")
 
     def warm_ipopt_options(self) -> dict[str, str | float]:
         """IPOPT options of warm replans (start from the previous primal and dual solution)."""

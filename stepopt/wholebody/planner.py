@@ -4,11 +4,12 @@
 (formulate → seed → solve and verify → plan):
 
 - **warm** (a warm start of the same structure: start feet, sole, first foot, hand, mode, frozen
-  posture): the previous solution, shifted with the target (:func:`~stepopt.wholebody.formulate.shifted`),
-  is re-solved with the previous multipliers by the real-time SQP; when it stops short of the
-  target, once more without them, then with one and two more active steps (steps in place: the
-  same NLP, the active count is a parameter), within the replan's budget (``timeout_ms``, default
-  ``config.timeout_ms``);
+  posture; or a start the previous plan's first steps lead to, whose remaining steps are then the
+  seed, without multipliers): the previous solution, shifted with the target
+  (:func:`~stepopt.wholebody.formulate.shifted`), is re-solved with the previous multipliers by the
+  real-time SQP; when it stops short of the target, once more without them, then with one and two
+  more active steps (steps in place: the same NLP, the active count is a parameter), within the
+  replan's budget (``timeout_ms``, default ``config.timeout_ms``);
 - **cold** (or when the warm replan fails, then within what is left of the replan's budget: a replan never
   blocks past it, :class:`~stepopt.errors.PlanningTimeout`): footsteps are laid towards a stance from which the
   target is in reach and the step count is searched upwards from the estimate minus one
@@ -272,13 +273,23 @@ class WholeBodyPlanner:
         sig = self._signature(scene, goal.side, first, qf)
         self.last_warm_failure = None
         warm = w is not None and w.signature == sig
+        walked = 0 if warm or w is None else self._walked(w, scene, sig)
+        warm = warm or walked > 0
         budget = (
-            timeout_ms if timeout_ms is not None else (self.config.timeout_ms if warm else self.config.cold_timeout_ms)
+            timeout_ms
+            if timeout_ms is not None
+            else (self.config.timeout_ms if warm and not walked else self.config.cold_timeout_ms)
         )
         call = Call(t0, t0 + 1e-3 * budget)
         if warm:
             assert w is not None
-            att = self._replan_warm(req, w, call)
+            # a replan after walked steps was a cold plan before: it keeps the cold budget, of which its warm
+            # attempt takes at most a warm replan's
+            end = call.deadline
+            cut = min(end, t0 + 1e-3 * self.config.timeout_ms) if walked else end
+            call.deadline = cut
+            att = self._replan_warm(req, w, call, walked)
+            call.deadline = end + (call.deadline - cut)  # builds paused the clock
             if att is not None and att.verified:
                 return self._finish(req, sig, att, call, warm=True)
             self.last_warm_failure = att.why if att is not None else "the warm budget ran out"
@@ -302,6 +313,31 @@ class WholeBodyPlanner:
     # ------------------------------------------------------------------ stages
     def _first(self, scene: Scene, target: np.ndarray, side: Side) -> Side:
         return choose_first(scene.left, scene.right, stance_goal(scene, target, side, self.config.stance_reach))
+
+    def _walked(self, w: WholeBodyWarm, scene: Scene, sig: tuple) -> int:
+        """How many steps ``j`` of the warm plan lead to ``scene``'s start (its feet and first foot), ``0`` if none do.
+
+        A replan with committed steps starts from the stance they leave (``stepopt.planning.stance_after``); when
+        those are the warm plan's first ``j`` steps, its remaining ``n - j`` steps are still the warm start (measured:
+        cold, such replans searched the step count again from the estimate, and for a target 1-2 cm off planned
+        one to four more steps, which shuffled at the table). ``j < n``: at least one step is left to move.
+        """
+        foot, hand, mode, frozen = sig[2], sig[3], sig[5], sig[6]
+        if w.signature[2:4] != (foot, hand) or w.signature[5:] != (mode, frozen):
+            return 0
+        f0 = w.formulation
+        P = f0.poses_of(w.x)
+        poses = {"left": np.array(w.signature[0]), "right": np.array(w.signature[1])}
+        for j in range(w.n - 1):
+            side = f0.sides[j]
+            poses[side] = P[j]
+            if (
+                f0.sides[j + 1] == sig[4]
+                and _same_pose(poses["left"], scene.left)
+                and _same_pose(poses["right"], scene.right)
+            ):
+                return j + 1
+        return 0
 
     def _signature(self, scene: Scene, side: Side, first: Side, qf: np.ndarray | None) -> tuple:
         return (
@@ -450,25 +486,33 @@ class WholeBodyPlanner:
             z = self.body_layout.initial(b, self.q_ref if b.frozen is None else b.frozen)
         return np.concatenate([initial_point(f), z])
 
-    def _replan_warm(self, req: HandRequest, w: WholeBodyWarm, call: Call) -> WholeBodyAttempt | None:
+    def _replan_warm(self, req: HandRequest, w: WholeBodyWarm, call: Call, walked: int = 0) -> WholeBodyAttempt | None:
         """The previous solution shifted with the target, with its multipliers, then without; then with one and two
-        more active steps (in place), warm, while the budget lasts."""
+        more active steps (in place), warm, while the budget lasts.
+
+        ``walked`` steps of the previous plan lead to the request's start (:meth:`_walked`): its remaining steps are
+        the seed, without multipliers (their rows moved)."""
         cfg = self.config
         f0 = w.formulation
         N = f0.cap.steps
-        P = f0.poses_of(w.x)[: w.n]
+        left = w.n - walked
+        P = f0.poses_of(w.x)[walked : w.n]
         if cfg.warm_shift:
             P = shifted(P, req.target - w.target)
         z0 = w.x[6 * N :]
         last: WholeBodyAttempt | None = None
-        for n in range(w.n, min(w.n + 3, N + 1)):
+        for n in range(left, min(left + 3, N + 1)):
             poses = extended(P, n, req.support)
-            f, b = formulation(req, cfg, f0.cap, n, poses, f0.goal, previous=f0)
+            f, b = formulation(req, cfg, f0.cap, n, poses, f0.goal, previous=None if walked else f0)
             x0 = self._initial(f, b, z0)
-            for duals in (True, False) if n == w.n else (False,):
+            for duals in (True, False) if n == w.n and not walked else (False,):
                 if call.left_ms() <= 0:
                     return last
-                call.tries.append(("warm" if duals else "warm-primal") + (f" {n} steps" if n != w.n else ""))
+                call.tries.append(
+                    ("warm" if duals else "warm-primal")
+                    + (f" {n} steps" if n != left else "")
+                    + (f" after {walked} walked" if walked else "")
+                )
                 att = self._solve(
                     req,
                     f,
@@ -650,6 +694,12 @@ def _clean(lam: NDArray[np.float64], floor: float = MULTIPLIER_FLOOR) -> NDArray
     out = np.array(lam, dtype=float)
     out[np.abs(out) < floor] = 0.0
     return out
+
+
+def _same_pose(a: NDArray[np.float64], b: NDArray[np.float64], tol: float = 1e-6) -> bool:
+    """Whether two sole poses ``(x, y, θ)`` agree within ``tol`` [m, rad] (the angle modulo 2π)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return bool(np.all(np.abs(a[:2] - b[:2]) <= tol) and abs(wrap_angle(float(a[2] - b[2]))) <= tol)
 
 
 def _converged_refused(att: WholeBodyAttempt) -> bool:
