@@ -266,7 +266,10 @@ def test_an_unconverged_cold_plan_is_polished() -> None:
     out = {}
     for polish in (False, True):
         cfg = WholeBodyConfig(polish=polish)
-        cfg = replace(cfg, sqp=replace(cfg.sqp, max_iter=20))  # fewer: the SQP verifies nothing, IPOPT answers
+        # 24: the first step count stops unconverged but verified, and its polish converges. From 16-20 iterations the
+        # polish itself may stop unverified (then the plan is kept as it was), depending on the last digits of the
+        # path; fewer than 16: the SQP verifies nothing and IPOPT answers
+        cfg = replace(cfg, sqp=replace(cfg.sqp, max_iter=24))
         planner = WholeBodyPlanner(cfg)
         plan = planner.plan(scene)
         assert planner.last_attempt is not None

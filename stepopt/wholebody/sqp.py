@@ -32,6 +32,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 from numpy.typing import NDArray
 
 from stepopt.footsteps.chain import chain_poses
@@ -385,6 +386,11 @@ class WholeBodySqp(SqpSolver):
         *mirrored* Hessian ``V max(|Λ|, ε) Vᵀ``: the posture's nonconvex directions get their curvature's
         magnitude and the convex ones keep theirs (a uniform shift ``H + |λ_min| I`` would also damp the
         weakly regularised joints, and crawl).
+
+        The mirror changes only the eigenpairs below the floor ``ε = 10⁻⁸ max(‖H‖_∞, 1)`` (the row-sum norm
+        bounds ``|λ|``), so only those are computed (LAPACK ``dsyevr`` on a value range): ``H + V_ε
+        (max(|Λ_ε|, ε) - Λ_ε) V_εᵀ``. Whole-body warm replans have 4 such pairs at the median, 8 at p90, of
+        46-85 (10 bench grasps, 243 mirrored Hessians: 0.29-0.43 ms against 0.39-0.85 ms for ``eigh``).
         """
         n = H.shape[0]
         act = sense != 0
@@ -407,11 +413,11 @@ class WholeBodySqp(SqpSolver):
             got = augmented(self._lmin)
             if got is not None:
                 return got[0], got[1], "augmented"
-        lam, Vec = np.linalg.eigh(H)
-        self._lmin = float(lam[0])
+        floor = 1e-8 * max(float(np.abs(H).sum(axis=1).max()), 1.0)
+        lam, Vec = scipy.linalg.eigh(H, subset_by_value=(-np.inf, floor), driver="evr", check_finite=False)
+        self._lmin = float(lam[0]) if lam.size else floor
         for scale in (1.0, 10.0):
             got = augmented(scale * self._lmin)
             if got is not None:
                 return got[0], got[1], "augmented"
-        floor = 1e-8 * max(float(np.abs(lam).max()), 1.0)
-        return (Vec * np.maximum(np.abs(lam), floor)) @ Vec.T, c, "mirrored"
+        return H + (Vec * (np.maximum(np.abs(lam), floor) - lam)) @ Vec.T, c, "mirrored"
