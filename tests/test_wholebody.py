@@ -259,6 +259,33 @@ def test_planners_sharing_a_solver_cache_build_each_nlp_once() -> None:
         WholeBodyPlanner(replace(WholeBodyConfig(), ipopt_max_iter=7), solvers=cache)
 
 
+def test_a_warm_replan_past_its_soft_deadline_returns_its_first_verified_feasible_iterate() -> None:
+    """``warm_soft_ms``: past it, the warm SQP stops at the first iterate that meets every row, and that iterate is
+    the plan when it passes the exact checks, a little above the optimum's cost; when it does not (here a reach
+    tolerance of 0.15 mm that only the converged posture meets), the solve goes on from it and converges.
+    ``1e-6`` ms puts the soft deadline before the first iteration: deterministic, no timing."""
+    scene = load_scene(next(p for p in SCENES if p.stem == "grasp_table_front"))
+    assert isinstance(scene.goal, HandGoal)
+    moved = scene.with_goal(HandGoal(tuple(np.asarray(scene.goal.point) + [0.0, 0.1, 0.0]), scene.goal.side))
+    out = {}
+    for soft in (0.0, 1e-6):
+        planner = WholeBodyPlanner(WholeBodyConfig(warm_soft_ms=soft))
+        planner.plan(scene)
+        plan = planner.plan(moved)
+        out[soft] = plan.stats
+        assert plan.stats.warm and plan.stats.verified and plan.goal_error_xy <= planner.config.reach_tolerance
+    assert out[0.0].status == "converged" and out[1e-6].status == "soft"
+    assert out[1e-6].iterations < out[0.0].iterations
+    assert out[0.0].cost <= out[1e-6].cost <= 1.01 * out[0.0].cost
+    planner = WholeBodyPlanner(WholeBodyConfig(warm_soft_ms=1e-6, reach_tolerance=1.5e-4))
+    planner.plan(scene)
+    plan = planner.plan(moved)
+    assert plan.stats.status == "converged" and plan.stats.solves == 2  # the soft iterate refused, then resumed
+    assert plan.goal_error_xy <= 1.5e-4
+    with pytest.raises(ValueError, match="warm_soft_ms"):
+        WholeBodyConfig(warm_soft_ms=-1.0)
+
+
 def test_an_unconverged_cold_plan_is_polished() -> None:
     """With a tight iteration limit the cold SQP stops unconverged; the plan is then solved once more from itself
     and kept only if it verifies at a lower cost (``polish``); off, the unconverged plan is the answer."""

@@ -191,6 +191,10 @@ class WholeBodyConfig:
             horizontal displacement ``Δ``, ``p_i ← p_i + min(1, i/(n-1)) Δ`` (the final stance and
             posture move rigidly with the target, so the hand starts on it) instead of starting
             exactly at the previous solution.
+        warm_soft_ms: A warm replan's SQP, this long [ms] after the call began, stops at its first iterate that
+            meets every row, and that iterate is returned if it passes the exact checks (else the solve goes on
+            from it): replans sliding down the flat valley of the posture's regularisation, 20-37 iterations
+            for a 1-10 cm move, no longer run to 30-100 ms for a cost a few per mille lower. ``0``: off.
         restep_move: A replan with committed steps (:class:`~stepopt.planning.GoalPlanner`, a walking robot) whose
             target moved this far [m] or more from the warm solution's searches the step count again (cold) from
             the stance the committed steps leave; closer, it starts warm from the remaining steps and keeps their
@@ -226,11 +230,14 @@ class WholeBodyConfig:
     warm_shift: bool = True
     warm_fast_steps: bool = True
     restep_move: float = 0.05
+    warm_soft_ms: float = 25.0
     exact_collision: ExactCollisionCheck = field(default_factory=ExactCollisionCheck)
 
     def __post_init__(self) -> None:
         if not self.restep_move >= 0.0:
             raise ValueError(f"wholebody.restep_move = {self.restep_move}: must be >= 0 [m]")
+        if not self.warm_soft_ms >= 0.0:
+            raise ValueError(f"wholebody.warm_soft_ms = {self.warm_soft_ms}: must be >= 0 [ms] (0: off)")
 
     def warm_ipopt_options(self) -> dict[str, str | float]:
         """IPOPT options of warm replans (start from the previous primal and dual solution)."""

@@ -137,6 +137,7 @@ class WholeBodyAttempt:
     mode: str
     violations: list[str] = field(default_factory=list)
     posture: PostureVerification | None = None
+    deadline: float = math.inf
     cascade: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -374,10 +375,19 @@ class WholeBodyPlanner:
         lam_g: NDArray[np.float64] | None = None,
         solver: str = "sqp",
         share: float = 1.0,
+        soft: float | None = None,
     ) -> WholeBodyAttempt:
         """Solve (``solver``: ``"sqp"``, ``"ipopt"`` or ``"ipopt-warm"``) and verify; if a footprint strays near an
-        obstacle it was not given, refill its slots from the solution and solve once more."""
-        att = self._solve_once(req, f, b, x0, call, lam_x, lam_g, solver, share)
+        obstacle it was not given, refill its slots from the solution and solve once more.
+
+        ``soft`` (``perf_counter``, the SQP only): past it the SQP returns its first iterate that meets every row;
+        when that one fails the exact checks (say the gripper is still short of the target), the solve goes on
+        from it, warm, until the deadline the first run had."""
+        att = self._solve_once(req, f, b, x0, call, lam_x, lam_g, solver, share, soft if solver == "sqp" else None)
+        res = att.result
+        if res.status == "soft" and not att.verified and time.perf_counter() < att.deadline:
+            call.tries.append("resumed")
+            att = self._solve_once(req, f, b, res.x, call, res.lam_x, res.lam_g, solver, share, until=att.deadline)
         if att.success and att.violations and _slot_miss(f, att.steps, self.step_terms):
             f2 = with_slots_from(f, f.poses_of(att.result.x)[: f.n], req, self.config)
             att = self._solve_once(req, f2, b, att.result.x, call, att.result.lam_x, None, solver, 1.0)
@@ -394,6 +404,8 @@ class WholeBodyPlanner:
         lam_g: NDArray[np.float64] | None,
         kind: str,
         share: float,
+        soft: float | None = None,
+        until: float | None = None,
     ) -> WholeBodyAttempt:
         cfg = self.config
         solvers = self._solvers(f, call)
@@ -406,8 +418,12 @@ class WholeBodyPlanner:
                 call.built += 1
                 call.pause(t)
         now = time.perf_counter()
-        deadline = min(call.deadline, now + share * max(call.deadline - now, 0.0))
-        res = solver.solve(packed, x0, lam_x, lam_g, deadline)
+        deadline = min(call.deadline, now + share * max(call.deadline - now, 0.0)) if until is None else until
+        res: SolveResult = (
+            solver.solve(packed, x0, lam_x, lam_g, deadline, soft_deadline=soft)
+            if isinstance(solver, WholeBodySqp)
+            else solver.solve(packed, x0, lam_x, lam_g, deadline)
+        )
         call.solves += 1
         runs: list[SolveResult] = [res]
         x = res.x
@@ -445,7 +461,17 @@ class WholeBodyPlanner:
             )
         steps = f.footsteps(x)
         att = WholeBodyAttempt(
-            f, b, packed, np.asarray(x0, dtype=float), res, runs, steps, solvers, cfg.mode, cascade=cascade
+            f,
+            b,
+            packed,
+            np.asarray(x0, dtype=float),
+            res,
+            runs,
+            steps,
+            solvers,
+            cfg.mode,
+            cascade=cascade,
+            deadline=deadline,
         )
         if not att.success:
             return att
@@ -500,6 +526,7 @@ class WholeBodyPlanner:
         if cfg.warm_shift:
             P = shifted(P, req.target - w.target)
         z0 = w.x[6 * N :]
+        soft = call.t0 + 1e-3 * cfg.warm_soft_ms if cfg.warm_soft_ms > 0 else None
         last: WholeBodyAttempt | None = None
         for n in range(left, min(left + 3, N + 1)):
             poses = extended(P, n, req.support)
@@ -523,6 +550,7 @@ class WholeBodyPlanner:
                     w.lam_g if duals else None,
                     "sqp" if cfg.warm_solver == "sqp" else "ipopt-warm",
                     0.7 if duals else 1.0,
+                    soft,
                 )
                 att.result.warm = True
                 last = att

@@ -149,15 +149,20 @@ class WholeBodySqp(SqpSolver):
         rows = np.r_[0 : nr * m, nr * N : nr * N + nbr]
         return _Reduced(m, sel, P, packed.lbx[sel], packed.ubx[sel], packed.lbg[rows], packed.ubg[rows]), rows
 
-    def solve(
+    def solve(  # type: ignore[override]
         self,
-        packed: WholeBodyPacked,  # type: ignore[override]
+        packed: WholeBodyPacked,
         x0: NDArray[np.float64],
         lam_x0: NDArray[np.float64] | None = None,
         lam_g0: NDArray[np.float64] | None = None,
         deadline: float | None = None,
+        soft_deadline: float | None = None,
     ) -> WholeBodyResult:
-        """Solve from ``x0`` (warm when multipliers are given); stop by ``deadline`` (``perf_counter``)."""
+        """Solve from ``x0`` (warm when multipliers are given); stop by ``deadline`` (``perf_counter``).
+
+        Past ``soft_deadline`` (``perf_counter``), the first accepted iterate that meets every row ends the solve
+        (status ``"soft"``): a warm replan sliding down a flat valley of the posture's regularisation returns it
+        while the caller checks it (:meth:`stepopt.wholebody.WholeBodyPlanner.plan`)."""
         t0 = time.perf_counter()
         blocks = self._blocks
         red, rows = self._reduce_wb(packed, blocks)
@@ -168,7 +173,9 @@ class WholeBodySqp(SqpSolver):
         with self._lock, _single_threaded_blas():
             ev = blocks.bound(packed.n, packed.reference)
             self._bound, self._qp_s = ev, 0.0  # self._lmin carries over: the next solve's Hessian is alike
-            x, lam_x, lam_g, f, status, it, viol = self._iterate(red, packed.n, x, lam_x, lam_g, warm, deadline)
+            x, lam_x, lam_g, f, status, it, viol = self._iterate(
+                red, packed.n, x, lam_x, lam_g, warm, deadline, soft_deadline
+            )
             eval_ms, qp_ms = 1e3 * ev.eval_s, 1e3 * self._qp_s
         X = np.array(x0, dtype=float)
         X[red.sel] = x
@@ -190,6 +197,7 @@ class WholeBodySqp(SqpSolver):
         lam_g: NDArray[np.float64],
         warm: bool,
         deadline: float | None,
+        soft_deadline: float | None = None,
     ) -> tuple:
         """The SQP iterations (see the module docstring); ``(x, λ_x, λ_g, f, status, iterations, violation)``."""
         o, m, nr = self.options, red.m, self.layout.nr
@@ -360,6 +368,13 @@ class WholeBodySqp(SqpSolver):
             # step the model called final once ended 1.1e-6 outside, "converged" yet refused (60 more iterations)
             if (final and alpha == 1.0 and float(vt.max(initial=0.0)) <= o.tol_viol) or stalled:
                 status = "converged"
+                break
+            if (
+                soft_deadline is not None
+                and float(vt.max(initial=0.0)) <= o.tol_viol
+                and time.perf_counter() > soft_deadline
+            ):
+                status = "soft"
                 break
             if deadline is not None and time.perf_counter() > deadline:
                 status = "deadline"
