@@ -124,6 +124,7 @@ class WholeBodyAttempt:
         solvers: The solvers used.
         mode: ``"weighted"`` or ``"cascade"``.
         cascade: The cascade's kept hand residual and level-2 slack (cascade mode).
+        deadline: The solver run's deadline [s, ``time.perf_counter()``] (a resumed run keeps it).
     """
 
     formulation: Formulation
