@@ -132,6 +132,10 @@ def test_an_interrupted_simulation_exits_130_without_a_traceback_and_stops_the_p
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        # a terminal's foreground job: SIGINT at its default, also when the tests themselves run in the background
+        # (a shell starts background jobs with SIGINT ignored, the child inherits that, and Python then keeps it:
+        # the simulation ran to its end, exit 0)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     assert proc.stderr is not None
     err = Lines(proc.stderr)
