@@ -130,8 +130,9 @@ def test_warm_solves_take_the_mirrored_hessian_where_the_augmented_model_fails()
 
 
 def test_a_solve_stuck_at_an_infeasible_point_stops_early() -> None:
-    """A cold seed laid with too many steps through a cluttered scene (random scene 141, 29 steps): the
-    Gauss–Newton iterates stop at a violation of 1.7 cm that no later iteration reduces. The solve now stops
+    """A cold seed laid through a cluttered scene (random scene 13, 23 steps): the Gauss–Newton iterates
+    stop at a violation that no later iteration reduces (random scene 141, used before, converges since its
+    laid seed ends at the goal heading). The solve now stops
     there (``infeasible``) instead of running on to the line search's failure: fewer iterations, and the
     same answer, no verified plan."""
     from stepopt.bench.cold import random_scenes
@@ -141,7 +142,7 @@ def test_a_solve_stuck_at_an_infeasible_point_stops_early() -> None:
     planner = FootstepPlanner(PlannerConfig())
     planner.prepare()
     cfg = planner.config
-    req = request_of(random_scenes(142)[141], [], cfg)
+    req = request_of(random_scenes(14)[13], [], cfg)
     prior = stance_prior(req, cfg)
     n = prior.estimate
     seed = cold_seed(req, cfg, prior, n)

@@ -10,9 +10,10 @@ import pytest
 
 from stepopt.bench.cold import random_scenes
 from stepopt.errors import InfeasibleError, StepoptError
-from stepopt.footsteps.initial import fewest_steps, relay_footsteps
+from stepopt.footsteps.initial import StanceTrajectory, fewest_steps, lay_footsteps, relay_footsteps
 from stepopt.planner import FootstepPlanner, PlannerConfig
 from stepopt.planner.formulate import request_of, unwrap_goal
+from stepopt.planner.seed import cold_seed, stance_prior
 from stepopt.planner.stepcount import NOTHING_VERIFIED, search_step_count
 
 
@@ -77,6 +78,28 @@ def test_relay_lays_soles_on_the_stances_it_is_given() -> None:
     turned[:, 2] = np.angle(np.exp(1j * np.linspace(0.0, 5.0, 21)))  # wrapped: it jumps at π
     Q = relay_footsteps(turned, 5, "right", 0.2)
     np.testing.assert_allclose(Q[:, 2], [1.25, 2.5, 3.75, 5.0, 5.0])  # interpolated unwrapped
+
+
+def test_a_laid_seed_ends_at_the_goal_heading_the_nlp_is_given_however_the_path_winds() -> None:
+    """The goal behind and to the left, the path curving on round it: the *facing* profile turns onto the
+    path, follows its direction continuously and ends exactly at the goal heading the NLP compares with
+    (unwrapped near the start), never 2π from it (a full turn the solver had to unwind: 30 iterations)."""
+    path = np.array([[0.0, 0.0], [0.07, 0.8], [-0.18, 2.1], [-0.38, 2.25], [-1.23, 2.48]])  # random_161's
+    for goal in (-0.463, 2.5, -2.9):
+        tr = StanceTrajectory(path, 0.0, goal, "facing")
+        S = tr.poses(np.linspace(0.0, 1.0, 201))
+        assert S[-1, 2] == pytest.approx(goal, abs=1e-12)
+        assert np.max(np.abs(np.diff(S[:, 2]))) < 1.0, "the heading jumps by more than the path's corners"
+        P = lay_footsteps(tr, 24, "left", 0.19)
+        assert 0.5 * (P[-1, 2] + P[-2, 2]) == pytest.approx(goal, abs=1e-12)
+    config = PlannerConfig()
+    scenes = random_scenes(200, seed=0)
+    for i in (13, 34, 161):  # the bench's random scenes where the profile wound
+        req = request_of(scenes[i], [], config, None, None)
+        prior = stance_prior(req, config)
+        seed = cold_seed(req, config, prior, prior.estimate)
+        final = 0.5 * (seed.poses[-1, 2] + seed.poses[-2, 2])
+        assert final == pytest.approx(seed.goal[2], abs=1e-9), (i, final, seed.goal[2])
 
 
 def _counting() -> tuple[Callable[[int], int], list[int]]:

@@ -32,8 +32,9 @@ def goal_reached(plan: Plan, scene: Scene, config: PlannerConfig = CONFIG) -> bo
 @pytest.fixture(scope="module")
 def u_trap() -> Scene:
     """A U-shaped wall of holes opening away from the start, in which the stance-path seed's NLP stays stuck
-    (the benchmark's trap_u_wall_015: the NLP-only planner ends 0.21 m short after 40 steps)."""
-    return make_trap("u_wall", 15).parsed()
+    (seed 57: the NLP-only planner ends 0.21 m short after 40 steps). Seed 15, used before, the NLP alone
+    plans since the laid seed ends at the goal heading it is given (no full turn to unwind)."""
+    return make_trap("u_wall", 57).parsed()
 
 
 def test_the_global_search_gets_a_u_trap_the_local_nlp_cannot(u_trap: Scene) -> None:

@@ -62,10 +62,37 @@ class StanceTrajectory:
         return float(self._tangents(np.array([s]))[0])
 
     def _tangents(self, s: NDArray[np.float64]) -> NDArray[np.float64]:
-        L = self.lengths
-        k = np.clip(np.searchsorted(L, s, side="right") - 1, 0, len(L) - 2)
-        d = self.points[k + 1] - self.points[k]
+        d = np.diff(self.points, axis=0)[self._segment(s)]
         return np.arctan2(d[:, 1], d[:, 0])
+
+    def _segment(self, s: NDArray[np.float64]) -> NDArray[np.int64]:
+        L = self.lengths
+        return np.clip(np.searchsorted(L, s, side="right") - 1, 0, len(L) - 2)
+
+    @functools.cached_property
+    def facing(self) -> tuple[NDArray[np.float64], float, float]:
+        """The *facing* profile's headings: per segment the path's direction ``a_k`` unwrapped along the
+        path (continuous, however much it winds) and shifted by ``2πj``, then the headings ``h0 = a_0``
+        onto the path and ``h1 = a_{K-1}`` off it [rad].
+
+        The profile turns from ``θ_s`` to ``h0``, follows the path, and turns from ``h1`` to ``θ_g``
+        exactly (the goal as unwrapped for the NLP, whose goal term compares unwrapped angles). ``j``
+        minimises the turns ``|h0 - θ_s| + |θ_g - h1|``. Unwrapping each end on its own (``h0`` near
+        ``θ_s``, the final heading near ``h1``) left a seed 2π from its goal where the path winds (the goal
+        behind, the path curving round an obstacle): 13 of the 200 random scenes of ``bench cold``, whose
+        solves then spent some 20 iterations unwinding a full turn and stopped at the limit (up to 260 ms).
+        """
+        d = np.diff(self.points, axis=0)
+        a = np.arctan2(d[:, 1], d[:, 0])
+        real = np.nonzero(np.hypot(d[:, 0], d[:, 1]) > 1e-9)[0]  # a repeated point has no direction
+        a = np.unwrap(a[real])[np.clip(np.searchsorted(real, np.arange(len(a)), side="right") - 1, 0, None)]
+        tau = 2.0 * math.pi
+        j0 = round((self.theta_start - a[0]) / tau)
+        j1 = round((self.theta_goal - a[-1]) / tau)
+        js = range(min(j0, j1) - 1, max(j0, j1) + 2)
+        j = min(js, key=lambda j: abs(a[0] + tau * j - self.theta_start) + abs(self.theta_goal - a[-1] - tau * j))
+        a = a + tau * j
+        return a, float(a[0]), float(a[-1])
 
     def pose(self, t: float) -> NDArray[np.float64]:
         """Stance pose at progress ``t ∈ [0, 1]`` (see :meth:`poses`)."""
@@ -89,16 +116,12 @@ class StanceTrajectory:
         if self.profile == "keeping" or self.length < 1e-6:
             out[:, 2] = self.theta_start + t * (self.theta_goal - self.theta_start)
             return out
-        ends = self._tangents(np.array([0.0, self.length]))
-        h0 = self.theta_start + wrap_angle(float(ends[0]) - self.theta_start)
-        h1 = h0 + wrap_angle(float(ends[1]) - h0)
-        hg = h1 + wrap_angle(self.theta_goal - h1)
-        tan = self._tangents(s) - h0
-        mid = h0 + np.arctan2(np.sin(tan), np.cos(tan))
+        a, h0, h1 = self.facing
+        mid = a[self._segment(s)]
         out[:, 2] = np.where(
             t < 0.2,
             self.theta_start + (t / 0.2) * (h0 - self.theta_start),
-            np.where(t > 0.8, h1 + ((t - 0.8) / 0.2) * (hg - h1), mid),
+            np.where(t > 0.8, h1 + ((t - 0.8) / 0.2) * (self.theta_goal - h1), mid),
         )
         return out
 
@@ -128,8 +151,10 @@ def estimate_steps(traj: StanceTrajectory, bounds: StepBounds) -> int:
         extra = max(L - float(np.linalg.norm(d)), 0.0)
         n = _body_motion(dx + extra, dy, traj.theta_goal - traj.theta_start, bounds)
     else:
-        h0 = traj.tangent_heading(0.0)
-        h1 = traj.tangent_heading(L)
+        # the turns onto and off the path the short way: the laid profile may turn farther where the path
+        # winds (see StanceTrajectory.facing), but the NLP turns while it walks (counted so, the search
+        # started 5-8 steps higher on two scenes of bench cold and ended there: 29 and 34 steps for 24 and 26)
+        _a, h0, h1 = traj.facing
         turn = abs(wrap_angle(h0 - traj.theta_start)) + abs(wrap_angle(traj.theta_goal - h1))
         n = _body_motion(L, 0.0, 0.0, bounds) + _body_motion(0.0, 0.0, turn, bounds)
     return max(2, int(math.ceil(n)) + 1)
