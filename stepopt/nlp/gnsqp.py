@@ -278,16 +278,13 @@ class SqpSolver:
             JRp = JR[:, sF]
             A = JR[:, sV] + JRp @ M
             shift = JRp @ mv
-            H, c = self._condensed(e.H, e.grad, ixVV, ixVF, ixFF, sV, sF, M, mv)
             xV = x[V]
             bl = np.concatenate([np.maximum(lbx[V] - xV, -radius), lbR - gR[near] - shift])
             bu = np.concatenate([np.minimum(ubx[V] - xV, radius), ubR - gR[near] - shift])
             exact = o.exact_hessian and float(viol_all.max(initial=0.0)) <= o.exact_viol
-            model = "exact"
-            if not exact:
-                H, c = self._condensed(ev.gauss_newton(m, e), e.grad, ixVV, ixVF, ixFF, sV, sF, M, mv)
-                model = "gauss-newton"
-            elif not _positive_definite(H):
+            model = "exact" if exact else "gauss-newton"
+            H, c = self._condensed(e.H if exact else ev.gauss_newton(m, e), e.grad, ixVV, ixVF, ixFF, sV, sF, M, mv)
+            if exact and not _positive_definite(H):
                 H, c, model = self._convexified(H, c, A, bl, bu, sense, mirror=warm and o.mirror_warm)
             d, lam_qp = self._qp(H, c, A, bu, bl, sense)
             if d is None and o.elastic:
