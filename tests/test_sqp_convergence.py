@@ -104,9 +104,7 @@ def _table1_models(mirror_warm: bool, d: float = 0.2, replans: int = 180) -> tup
     scene, region = parse_scene(T.SCENE), T.Region()
     planner = FootstepPlanner(config)
     planner.prepare()
-    far = planner.plan(scene.with_goal(StanceGoal(region.x_max, region.y_abs, 0.0)))
-    planner.reset()
-    planner.plan(scene, min_steps=len(far.footsteps) + T.EXTRA_STEPS)
+    planner.plan(scene, min_steps=T.fixed_steps(planner, scene, region))
     w = planner.warm_start
     assert w is not None
     rt = planner.solvers.get(planner.terms, w.formulation.cap)[0].rt

@@ -2,7 +2,7 @@
 
 Scene: start stance at the origin, a goal 2 to 3 m ahead, three holes on the
 way and one in the goal region. The step count is fixed, as in the paper, to the
-fewest steps that reach the farthest corner of the goal region plus three (room for
+fewest steps that reach the farthest corner of the goal region plus three (:func:`fixed_steps`; room for
 detours around the holes), so every replanning re-solves the same NLP. For each
 goal modification ``d`` [m] in {0.01, 0.02, 0.05, 0.1, 0.2, 0.5}, ``tests`` times: move the goal by exactly
 ``d`` in a seeded random direction from the previous goal (redraw the
@@ -68,6 +68,9 @@ SCENE_OTHER = {
 """Another scene with four holes (Table I "as a user meets it": through the service, automatic step count)."""
 
 EXTRA_STEPS = 3  # margin over the far corner's step count, for detours around the holes
+FAR_SLACK = 0.25
+"""The far corner's plan reaches it within this fraction of the goal tolerances: the protocol's own, fixed (it was
+the planner's ``fresh_plan_slack`` when the protocol was set; the planner's 0.5 ends 15 steps there, 4.5 mm short)."""
 
 
 @dataclass(frozen=True)
@@ -88,6 +91,24 @@ def stance_clear(scene: Scene, goal: np.ndarray, width: float) -> bool:
             if footprint_obstacle_distance(pose, scene.foot, o) < 0.03:
                 return False
     return True
+
+
+def fixed_steps(planner: FootstepPlanner, scene: Scene, region: Region) -> int:
+    """The protocol's step count: as in the paper it stays fixed while the goal moves, so that every goal of the
+    region is reachable with it: the fewest steps that reach the region's farthest corner within :data:`FAR_SLACK`
+    of the tolerances, plus :data:`EXTRA_STEPS` (19 with the default sole). Leaves ``planner`` without a warm start.
+    """
+    cfg = planner.config
+    corner = scene.with_goal(StanceGoal(region.x_max, region.y_abs, 0.0))
+    far = planner.plan(corner)
+    while not (
+        far.goal_error_xy <= FAR_SLACK * cfg.goal_tolerance_xy
+        and far.goal_error_theta <= FAR_SLACK * cfg.goal_tolerance_theta
+    ):
+        planner.reset()
+        far = planner.plan(corner, min_steps=len(far.footsteps) + 1)
+    planner.reset()
+    return len(far.footsteps) + EXTRA_STEPS
 
 
 def goal_sequence(
@@ -143,11 +164,7 @@ def run_table1(
     planner = FootstepPlanner(config)
     t0 = time.perf_counter()
     planner.prepare()  # the compiled library (from the disk cache once built) and every capacity
-    # As in the paper, the number of steps stays fixed while the goal moves: plan first for the
-    # farthest corner of the region, so that every goal of the region is reachable with that many.
-    far = planner.plan(scene.with_goal(StanceGoal(region.x_max, region.y_abs, 0.0)))
-    planner.reset()
-    first = planner.plan(scene, min_steps=len(far.footsteps) + EXTRA_STEPS)
+    first = planner.plan(scene, min_steps=fixed_steps(planner, scene, region))
     prep_s = time.perf_counter() - t0
     rng = np.random.default_rng(seed)
     rows = []

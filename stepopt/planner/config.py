@@ -78,7 +78,10 @@ class PlannerConfig:
             plan that reaches the goal is returned, else :class:`~stepopt.errors.PlanningTimeout`.
         cold_timeout_ms: Time budget of a cold plan [ms].
         fresh_plan_slack: A cold plan must reach the goal within this fraction of the tolerances
-            (room for the next replan, with the goal moved a little, not to start at the edge).
+            (room for the next replan, with the goal moved a little, not to start at the edge). The goal is a
+            cost, so a plan ends where it balances the step regularisation, typically 1-4 mm and 5-9 mrad from
+            the goal; at 0.25 (2.5 mm, 5 mrad) the step-count search added steps only to shave that heading
+            error: ``bench cold``'s 247 plans had 3840 steps, 3546 at 0.5 (p99 202 → 169 ms, max 304 → 207 ms).
         sqp: Options of the real-time SQP.
         global_search: When no stance-path seed gives a verified plan, seed the NLP with the global
             lattice search (and answer ``infeasible`` when the search proves there is no path).
@@ -109,7 +112,7 @@ class PlannerConfig:
     slot_radius: float = 1.0
     timeout_ms: float = 50.0
     cold_timeout_ms: float = 2000.0
-    fresh_plan_slack: float = 0.25
+    fresh_plan_slack: float = 0.5
     sqp: SqpOptions = field(default_factory=SqpOptions)
     global_search: bool = True
     global_epsilon: float = 2.0
