@@ -164,3 +164,19 @@ def test_the_ascent_hands_over_when_more_steps_stop_helping() -> None:
     assert len(_ascent(closing, stall=3)) > 6
     # an unverified count (inf) does not make progress either
     assert _ascent({10: 0.3, 11: math.inf, 12: math.inf}, stall=3) == [10, 11, 12]
+
+
+@pytest.mark.parametrize(("fewest", "solves"), [(13, 3), (17, 4), (20, 5)])
+def test_the_ascent_skips_the_counts_a_short_plan_still_needs(fewest: int, solves: int) -> None:
+    """A verified plan short of the goal says how many more steps it needs at least (``short_by``): the ascent
+    goes on from there instead of one step at a time, and the search for fewer steps still ends at the fewest."""
+    reached, error = (lambda m: m >= fewest), (lambda m: 0.1 * (fewest - m))
+    attempt, tried = _counting()
+    got = search_step_count(
+        attempt, 10, 40, reached, error, lambda: math.inf, short_by=lambda m: (fewest - m + 1) // 2
+    )  # half the steps missing: an underestimate
+    assert got == fewest
+    assert len(tried) == solves and tried == sorted(tried), tried
+    plain, tried_plain = _counting()
+    assert search_step_count(plain, 10, 40, reached, error, lambda: math.inf) == fewest
+    assert len(tried_plain) > solves, tried_plain  # one count at a time up to n0 + 5, then by 1.4

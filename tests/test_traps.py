@@ -32,9 +32,9 @@ def goal_reached(plan: Plan, scene: Scene, config: PlannerConfig = CONFIG) -> bo
 @pytest.fixture(scope="module")
 def u_trap() -> Scene:
     """A U-shaped wall of holes opening away from the start, in which the stance-path seed's NLP stays stuck
-    (seed 57: the NLP-only planner ends 0.21 m short after 40 steps). Seed 15, used before, the NLP alone
-    plans since the laid seed ends at the goal heading it is given (no full turn to unwind)."""
-    return make_trap("u_wall", 57).parsed()
+    (seed 42: the NLP-only planner ends 1.07 m short after 40 steps). Seeds 15 and 57, used before, the NLP
+    alone now plans: the laid seed ends at the goal heading it is given, and the ascent skips counts."""
+    return make_trap("u_wall", 42).parsed()
 
 
 def test_the_global_search_gets_a_u_trap_the_local_nlp_cannot(u_trap: Scene) -> None:

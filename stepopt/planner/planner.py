@@ -379,10 +379,12 @@ class FootstepPlanner:
                     if att.verified:
                         done[m] = att
                         return att
-                near = done.get(m - 1)
+                below = max((k for k in done if k < m), default=None)
+                near = done[below] if below is not None else None
                 if near is not None and not req.crossed and not ipopt:
-                    # a verified plan of one step more or less: its poses, cut or extended, are a better
-                    # seed than a fresh laid one (a few iterations instead of a cold solve)
+                    # a verified plan of fewer steps (the ascent's last: one step fewer, or as many fewer as it
+                    # skipped): its poses, the new steps in place at its end, are a better seed than a fresh
+                    # laid one (a few iterations instead of a cold solve)
                     P = near.formulation.poses_of(near.result.x)[: near.formulation.n]
                     f = formulation(req, cfg, cap, n, extended(P, n, req.support), prior.goal)
                     att = self._solve(req, f, call)
@@ -416,6 +418,7 @@ class FootstepPlanner:
                 give_up=self._give_up if global_next and not ipopt else None,
                 stall=stall,
                 progress=lambda a: a.goal_error_xy + STALL_TURN_WEIGHT * a.goal_error_theta if a.verified else math.inf,
+                short_by=lambda a: short_by(a, cfg),
             )
 
         stall = STALL_COUNTS if global_next and not exact and keep is None else None
@@ -501,6 +504,14 @@ class FootstepPlanner:
         )
         self.warm_start = WarmStart(structure, f, res.x, res.lam_x, res.lam_g, tuple(anchors), plan, searched)
         return plan
+
+
+def short_by(att: Attempt, config: PlannerConfig) -> int:
+    """The steps a verified plan short of the goal still needs at least, were its steps kept: its final stance's
+    distance and turn to the goal over one step's reach (:func:`fewest_steps`). The cold ascent goes on from that
+    many more (``bench cold``: one step at a time, 5-6 counts on the scenes whose estimate was 4-5 steps short)."""
+    error = np.array([att.goal_error_xy, 0.0, att.goal_error_theta])
+    return fewest_steps(np.zeros(3), error, config.bounds)
 
 
 def _slot_miss(f: Formulation, att: Attempt, terms: Sequence[Term]) -> bool:

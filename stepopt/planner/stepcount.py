@@ -41,6 +41,7 @@ def search_step_count(
     give_up: int | None = None,
     stall: int | None = None,
     progress: Callable[[A], float] | None = None,
+    short_by: Callable[[A], int] | None = None,
 ) -> A:
     """The attempt with the fewest steps for which ``reached`` holds.
 
@@ -68,6 +69,9 @@ def search_step_count(
             little, a local minimum the caller's fallback may avoid; ``None``: the whole ascent.
         progress: How far an attempt ends from the goal for ``stall`` (``inf`` when unverified; default
             ``error``), e.g. with the heading error weighted in.
+        short_by: For a verified attempt that does not reach, at least how many more steps it needs (e.g. its
+            distance and turn to the goal over one step's reach): the ascent skips the counts below (the
+            search for fewer steps comes back to them if the count it lands on reaches).
 
     Raises:
         InfeasibleError: no count reaches the goal (the message gives the closest verified plan).
@@ -93,7 +97,10 @@ def search_step_count(
     timed_out = False
     unverified = 0  # consecutive attempts without a verified plan, none verified before
     far: list[float] = []  # progress of each count tried
-    for i, m in enumerate(candidates):
+    i, queue = -1, list(candidates)
+    while queue:
+        m = queue.pop(0)
+        i += 1
         a = run(m)
         if a is None:
             timed_out = True
@@ -101,6 +108,9 @@ def search_step_count(
         if reached(a):
             best_m = m
             break
+        if short_by is not None and verified(a) and queue:
+            target = min(m + max(1, short_by(a)), n_max)
+            queue = [target] + [c for c in queue if c > target]
         unverified = unverified + 1 if not verified(a) and unverified == i else unverified
         if give_up is not None and unverified >= give_up:
             break  # the seeds of this search fail at every count: the caller's fallback is the better bet
