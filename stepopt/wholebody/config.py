@@ -195,7 +195,8 @@ class WholeBodyConfig:
             meets every row, and that iterate is returned if it passes the exact checks (else the solve goes on
             from it): replans sliding down the flat valley of the posture's regularisation, 20-37 iterations
             for a 1-10 cm move, no longer run to 30-100 ms for a cost a few per mille lower (docs/wholebody.md:
-            25 ms cut the max of the rows up to 0.1 m from 34-64 to 28-35 ms, 20 ms to 22-29). ``0``: off.
+            25 ms cut the max of the rows up to 0.1 m from 34-64 to 28-35 ms, 20 ms to 22-29, 15 ms the means
+            by 6-12 % more). ``0``: off.
         restep_move: A replan with committed steps (:class:`~stepopt.planning.GoalPlanner`, a walking robot) whose
             target moved this far [m] or more from the warm solution's searches the step count again (cold) from
             the stance the committed steps leave; closer, it starts warm from the remaining steps and keeps their
@@ -231,7 +232,7 @@ class WholeBodyConfig:
     warm_shift: bool = True
     warm_fast_steps: bool = True
     restep_move: float = 0.05
-    warm_soft_ms: float = 20.0
+    warm_soft_ms: float = 15.0
     exact_collision: ExactCollisionCheck = field(default_factory=ExactCollisionCheck)
 
     def __post_init__(self) -> None:
