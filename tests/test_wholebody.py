@@ -260,9 +260,10 @@ def test_planners_sharing_a_solver_cache_build_each_nlp_once() -> None:
 
 
 def test_a_warm_replan_past_its_soft_deadline_returns_its_first_verified_feasible_iterate() -> None:
-    """``warm_soft_ms``: past it, the warm SQP stops at the first iterate that meets every row, and that iterate is
-    the plan when it passes the exact checks, a little above the optimum's cost; when it does not (here a reach
-    tolerance of 0.15 mm that only the converged posture meets), the solve goes on from it and converges.
+    """``warm_soft_ms``: past it, the warm SQP stops at the first iterate that meets every row within
+    ``accept_viol``, and that iterate is the plan when it passes the exact checks, a little above the optimum's
+    cost; when it does not (here a reach tolerance of 0.15 mm that only the converged posture meets), the solve
+    goes on from it and converges.
     ``1e-6`` ms puts the soft deadline before the first iteration: deterministic, no timing."""
     scene = load_scene(next(p for p in SCENES if p.stem == "grasp_table_front"))
     assert isinstance(scene.goal, HandGoal)
@@ -276,7 +277,14 @@ def test_a_warm_replan_past_its_soft_deadline_returns_its_first_verified_feasibl
         assert plan.stats.warm and plan.stats.verified and plan.goal_error_xy <= planner.config.reach_tolerance
     assert out[0.0].status == "converged" and out[1e-6].status == "soft"
     assert out[1e-6].iterations < out[0.0].iterations
-    assert out[0.0].cost <= out[1e-6].cost <= 1.01 * out[0.0].cost
+    # the first iterate within accept_viol (1e-5) of every row: after 2 iterations here, 2.3 % above the optimum
+    assert out[0.0].cost <= out[1e-6].cost <= 1.05 * out[0.0].cost
+    # the soft stop's feasibility is accept_viol, not the convergence's 1e-6: tightened to it, the stop comes later
+    strict = WholeBodyConfig(warm_soft_ms=1e-6)
+    strict = replace(strict, sqp=replace(strict.sqp, accept_viol=strict.sqp.tol_viol))
+    planner = WholeBodyPlanner(strict)
+    planner.plan(scene)
+    assert planner.plan(moved).stats.iterations > out[1e-6].iterations
     planner = WholeBodyPlanner(WholeBodyConfig(warm_soft_ms=1e-6, reach_tolerance=1.5e-4))
     planner.plan(scene)
     plan = planner.plan(moved)

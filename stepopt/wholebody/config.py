@@ -192,11 +192,11 @@ class WholeBodyConfig:
             posture move rigidly with the target, so the hand starts on it) instead of starting
             exactly at the previous solution.
         warm_soft_ms: A warm replan's SQP, this long [ms] after the call began, stops at its first iterate that
-            meets every row, and that iterate is returned if it passes the exact checks (else the solve goes on
-            from it): replans sliding down the flat valley of the posture's regularisation, 20-37 iterations
-            for a 1-10 cm move, no longer run to 30-100 ms for a cost a few per mille lower (docs/wholebody.md:
-            25 ms cut the max of the rows up to 0.1 m from 34-64 to 28-35 ms, 20 ms to 22-29, 15 ms the means
-            by 6-12 % more). ``0``: off.
+            meets every row within ``sqp.accept_viol``, and that iterate is returned if it passes the exact
+            checks (else the solve goes on from it): replans sliding down the flat valley of the posture's
+            regularisation, 20-37 iterations for a 1-10 cm move, no longer run to 30-100 ms for a cost a few
+            per mille lower (docs/wholebody.md: 25 ms cut the max of the rows up to 0.1 m from 34-64 to 28-35
+            ms, 20 ms to 22-29, 15 ms the means by 6-12 % more, ``accept_viol`` the max to 19-25). ``0``: off.
         restep_move: A replan with committed steps (:class:`~stepopt.planning.GoalPlanner`, a walking robot) whose
             target moved this far [m] or more from the warm solution's searches the step count again (cold) from
             the stance the committed steps leave; closer, it starts warm from the remaining steps and keeps their

@@ -183,7 +183,9 @@ class WholeBodySqp(SqpSolver):
         LX[red.sel] = lam_x
         LG = np.zeros(packed.lbg.size)
         LG[rows] = lam_g
-        ok = viol <= (self.options.tol_viol if status == "converged" else FEASIBILITY) and bool(np.all(np.isfinite(x)))
+        o = self.options
+        tol = o.tol_viol if status == "converged" else o.accept_viol if status == "soft" else FEASIBILITY
+        ok = viol <= tol and bool(np.all(np.isfinite(x)))
         return WholeBodyResult(
             X, LX, LG, float(f), ok, status, it, 1e3 * (time.perf_counter() - t0), self.name, warm, eval_ms, qp_ms
         )
@@ -371,7 +373,7 @@ class WholeBodySqp(SqpSolver):
                 break
             if (
                 soft_deadline is not None
-                and float(vt.max(initial=0.0)) <= o.tol_viol
+                and float(vt.max(initial=0.0)) <= o.accept_viol
                 and time.perf_counter() > soft_deadline
             ):
                 status = "soft"
