@@ -341,6 +341,8 @@ class FootstepPlanner:
                 if att.verified:
                     short = True  # a local minimum short of the goal: the multipliers are not the trouble
                     break
+                if duals and att.result.status in NOT_THE_MULTIPLIERS:
+                    break  # the same solve without them fails the same way: the cold plan gets the time
             if not short:
                 return None
         return None
@@ -504,6 +506,12 @@ class FootstepPlanner:
         )
         self.warm_start = WarmStart(structure, f, res.x, res.lam_x, res.lam_g, tuple(anchors), plan, searched)
         return plan
+
+
+NOT_THE_MULTIPLIERS = frozenset({"line_search_failed", "infeasible", "qp_failed"})
+"""How a warm solve fails that its retry without the multipliers fails too: ``bench changes`` (obstacles appearing and
+moving), 55 of 55 such retries failed the same way (most in as many iterations), at 5-16 ms each of the 50 ms budget
+the cold plan then lacked; a retry helped only past a deadline (2 of 16)."""
 
 
 def short_by(att: Attempt, config: PlannerConfig) -> int:
