@@ -31,6 +31,7 @@ import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,6 +40,7 @@ from stepopt.errors import InfeasibleError, SceneError
 from stepopt.footsteps.initial import choose_first, lay_footsteps, trajectory
 from stepopt.footsteps.path import stance_path
 from stepopt.footsteps.step import Footstep, Side
+from stepopt.geometry.footprint import FootSize
 from stepopt.geometry.se2 import wrap_angle
 from stepopt.kinematics import CasadiKinematics
 from stepopt.nlp.capacity import Capacity
@@ -85,19 +87,40 @@ MULTIPLIER_FLOOR = 1e-7
 """Multipliers of a warm start smaller than this are taken as 0 (an interior point's inactive ones are ~1e-9)."""
 
 
+class WarmSignature(NamedTuple):
+    """What must match for a warm replan (rounded to 1e-9, so that it compares exactly).
+
+    Attributes:
+        left, right: Start feet ``(x, y, θ)`` [m, rad].
+        foot: The sole.
+        hand: The hand that grasps.
+        first: The foot that steps first.
+        mode: The whole-body formulation's mode.
+        frozen: The frozen posture ``q`` [rad], or ``None``.
+    """
+
+    left: tuple[float, ...]
+    right: tuple[float, ...]
+    foot: FootSize
+    hand: Side
+    first: Side
+    mode: str
+    frozen: tuple[float, ...] | None
+
+
 @dataclass
 class WholeBodyWarm:
     """The warm start kept between calls (a public record: assign one read earlier to replan from it again).
 
     Attributes:
-        signature: What must match for a warm replan: start feet, sole, hand, first foot, mode, frozen posture.
+        signature: What must match for a warm replan (:class:`WarmSignature`).
         formulation: The last solve's footstep formulation (its capacity, step count, slots).
         body: Its body formulation.
         x: Its primal solution ``(q, p, z)``; ``lam_x``, ``lam_g``: its multipliers.
         target: The hand target it reached [m].
     """
 
-    signature: tuple
+    signature: WarmSignature
     formulation: Formulation
     body: BodyFormulation
     x: NDArray[np.float64]
@@ -316,7 +339,7 @@ class WholeBodyPlanner:
     def _first(self, scene: Scene, target: np.ndarray, side: Side) -> Side:
         return choose_first(scene.left, scene.right, stance_goal(scene, target, side, self.config.stance_reach))
 
-    def _walked(self, w: WholeBodyWarm, scene: Scene, sig: tuple) -> int:
+    def _walked(self, w: WholeBodyWarm, scene: Scene, sig: WarmSignature) -> int:
         """How many steps ``j`` of the warm plan lead to ``scene``'s start (its feet and first foot), ``0`` if none do.
 
         A replan with committed steps starts from the stance they leave (``stepopt.planning.stance_after``); when
@@ -324,32 +347,32 @@ class WholeBodyPlanner:
         cold, such replans searched the step count again from the estimate, and for a target 1-2 cm off planned
         one to four more steps, which shuffled at the table). ``j < n``: at least one step is left to move.
         """
-        foot, hand, mode, frozen = sig[2], sig[3], sig[5], sig[6]
-        if w.signature[2:4] != (foot, hand) or w.signature[5:] != (mode, frozen):
+        ws = w.signature
+        if (ws.foot, ws.hand, ws.mode, ws.frozen) != (sig.foot, sig.hand, sig.mode, sig.frozen):
             return 0
         f0 = w.formulation
         P = f0.poses_of(w.x)
-        poses = {"left": np.array(w.signature[0]), "right": np.array(w.signature[1])}
+        poses = {"left": np.array(ws.left), "right": np.array(ws.right)}
         for j in range(w.n - 1):
             side = f0.sides[j]
             poses[side] = P[j]
             if (
-                f0.sides[j + 1] == sig[4]
+                f0.sides[j + 1] == sig.first
                 and _same_pose(poses["left"], scene.left)
                 and _same_pose(poses["right"], scene.right)
             ):
                 return j + 1
         return 0
 
-    def _signature(self, scene: Scene, side: Side, first: Side, qf: np.ndarray | None) -> tuple:
-        return (
-            tuple(np.round(scene.left, 9)),
-            tuple(np.round(scene.right, 9)),
+    def _signature(self, scene: Scene, side: Side, first: Side, qf: np.ndarray | None) -> WarmSignature:
+        return WarmSignature(
+            tuple(map(float, np.round(scene.left, 9))),
+            tuple(map(float, np.round(scene.right, 9))),
             scene.foot,
             side,
             first,
             self.config.mode,
-            None if qf is None else tuple(np.round(qf, 9)),
+            None if qf is None else tuple(map(float, np.round(qf, 9))),
         )
 
     def _solvers(self, f: Formulation, call: Call) -> WholeBodySolvers:
@@ -658,7 +681,7 @@ class WholeBodyPlanner:
         out.update(att.cascade)
         return out
 
-    def _finish(self, req: HandRequest, sig: tuple, att: WholeBodyAttempt, call: Call, warm: bool) -> Plan:
+    def _finish(self, req: HandRequest, sig: WarmSignature, att: WholeBodyAttempt, call: Call, warm: bool) -> Plan:
         self.last_attempt = att
         res = att.result
         f, b = att.formulation, att.body
