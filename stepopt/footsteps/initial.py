@@ -57,14 +57,6 @@ class StanceTrajectory:
             return self.points[0].copy()
         return np.array([np.interp(s, L, self.points[:, 0]), np.interp(s, L, self.points[:, 1])])
 
-    def tangent_heading(self, s: float) -> float:
-        """Heading [rad] of the path at arc length ``s``."""
-        return float(self._tangents(np.array([s]))[0])
-
-    def _tangents(self, s: NDArray[np.float64]) -> NDArray[np.float64]:
-        d = np.diff(self.points, axis=0)[self._segment(s)]
-        return np.arctan2(d[:, 1], d[:, 0])
-
     def _segment(self, s: NDArray[np.float64]) -> NDArray[np.int64]:
         L = self.lengths
         return np.clip(np.searchsorted(L, s, side="right") - 1, 0, len(L) - 2)

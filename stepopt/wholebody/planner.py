@@ -87,6 +87,11 @@ MULTIPLIER_FLOOR = 1e-7
 """Multipliers of a warm start smaller than this are taken as 0 (an interior point's inactive ones are ~1e-9)."""
 
 
+WALKED_TOL = 1e-6
+"""[m, rad] A replan's start feet are the warm plan's steps when they agree this closely (heading modulo 2π)."""
+SIDES: tuple[Side, Side] = ("left", "right")
+
+
 class WarmSignature(NamedTuple):
     """What must match for a warm replan (rounded to 1e-9, so that it compares exactly).
 
@@ -356,10 +361,8 @@ class WholeBodyPlanner:
         for j in range(w.n - 1):
             side = f0.sides[j]
             poses[side] = P[j]
-            if (
-                f0.sides[j + 1] == sig.first
-                and _same_pose(poses["left"], scene.left)
-                and _same_pose(poses["right"], scene.right)
+            if f0.sides[j + 1] == sig.first and all(
+                Footstep.at(s, poses[s]).same_pose(Footstep.at(s, getattr(scene, s)), WALKED_TOL) for s in SIDES
             ):
                 return j + 1
         return 0
@@ -404,7 +407,8 @@ class WholeBodyPlanner:
         """Solve (``solver``: ``"sqp"``, ``"ipopt"`` or ``"ipopt-warm"``) and verify; if a footprint strays near an
         obstacle it was not given, refill its slots from the solution and solve once more.
 
-        ``soft`` (``perf_counter``, the SQP only): past it the SQP returns its first iterate that meets every row;
+        ``soft`` (``perf_counter``, the SQP only): past it the SQP returns its first iterate within ``accept_viol``
+        of every row;
         when that one fails the exact checks (say the gripper is still short of the target), the solve goes on
         from it, warm, until the deadline the first run had."""
         att = self._solve_once(req, f, b, x0, call, lam_x, lam_g, solver, share, soft if solver == "sqp" else None)
@@ -746,12 +750,6 @@ def _clean(lam: NDArray[np.float64], floor: float = MULTIPLIER_FLOOR) -> NDArray
     out = np.array(lam, dtype=float)
     out[np.abs(out) < floor] = 0.0
     return out
-
-
-def _same_pose(a: NDArray[np.float64], b: NDArray[np.float64], tol: float = 1e-6) -> bool:
-    """Whether two sole poses ``(x, y, θ)`` agree within ``tol`` [m, rad] (the angle modulo 2π)."""
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    return bool(np.all(np.abs(a[:2] - b[:2]) <= tol) and abs(wrap_angle(float(a[2] - b[2]))) <= tol)
 
 
 def _converged_refused(att: WholeBodyAttempt) -> bool:

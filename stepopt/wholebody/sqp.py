@@ -160,7 +160,8 @@ class WholeBodySqp(SqpSolver):
     ) -> WholeBodyResult:
         """Solve from ``x0`` (warm when multipliers are given); stop by ``deadline`` (``perf_counter``).
 
-        Past ``soft_deadline`` (``perf_counter``), the first accepted iterate that meets every row ends the solve
+        Past ``soft_deadline`` (``perf_counter``), the first accepted iterate within ``accept_viol`` of every row ends
+        the solve
         (status ``"soft"``): a warm replan sliding down a flat valley of the posture's regularisation returns it
         while the caller checks it (:meth:`stepopt.wholebody.WholeBodyPlanner.plan`)."""
         t0 = time.perf_counter()
